@@ -31,7 +31,7 @@ import numpy as np
 from . import simulate
 from .errors import PlanFileError
 from .plan import Plan
-from .robot import REPO_ROOT, ROOT_TYPES, Robot, attitude_distance, load_robot
+from .robot import REPO_ROOT, Robot, attitude_distance, load_robot
 
 log = logging.getLogger(__name__)
 
@@ -141,9 +141,6 @@ def replay(plan: Plan, *, ee_tol: float = EE_TOL_M, att_tol: float = ATT_TOL_RAD
     if plan.mode not in MODES:
         raise PlanFileError(f"unknown plan mode {plan.mode!r}", field="mode", value=plan.mode,
                             allowed=" | ".join(MODES))
-    if isinstance(plan.robot, dict) and plan.robot.get("root") not in ROOT_TYPES:
-        raise PlanFileError("plan field robot.root is not a known root joint", field="robot.root",
-                            value=plan.robot.get("root"), allowed=" | ".join(ROOT_TYPES))
     robot = _robot_for(plan)
     nan = float("nan")
     tol = dict(ee_tol_m=ee_tol, att_tol_rad=att_tol, fuel_rel_tol=fuel_rel_tol, substeps=substeps)
