@@ -20,6 +20,7 @@ import logging
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
@@ -185,6 +186,11 @@ def load_robot(urdf: str | Path, root: str, ee_frame: str, name: str | None = No
     else:
         raise UnknownRootJointError(f"unknown root joint {root!r}", field="robot.root", value=root,
                                     allowed=" | ".join(ROOT_TYPES))
+    try:  # urdfdom writes its own parse errors to stderr; catch malformed XML first
+        ElementTree.parse(path)
+    except ElementTree.ParseError as exc:
+        raise RobotError(f"URDF {path.name} is not well-formed XML: {exc}", field="robot.urdf",
+                         value=str(urdf)) from exc
     try:
         model = pin.buildModelFromUrdf(str(path), jm)
     except (RuntimeError, ValueError) as exc:
