@@ -114,6 +114,13 @@ class Plan:
             raise PlanFileError(f"plan is missing {', '.join(missing)}", field=missing[0], allowed=", ".join(REQUIRED))
         if d["status"] not in STATUSES:
             raise PlanFileError("bad plan status", field="status", value=d["status"], allowed=" | ".join(STATUSES))
+        for k in ("robot", "goal", "metrics", "verification"):
+            if not isinstance(d[k], dict):
+                raise PlanFileError(f"plan field {k} must be a JSON object", field=k,
+                                    value=type(d[k]).__name__, allowed="object")
+        if not (isinstance(d["joint_names"], list) and all(isinstance(x, str) for x in d["joint_names"])):
+            raise PlanFileError("plan field joint_names must be a list of strings", field="joint_names",
+                                value=d["joint_names"], allowed="list of strings")
         arr = {}
         for k in ("t", "q", "qd", "base", "ee"):
             try:
@@ -121,12 +128,18 @@ class Plan:
             except (TypeError, ValueError) as exc:
                 raise PlanFileError(f"plan field {k} is not a numeric array", field=k) from exc
         n = len(d["joint_names"])
+        if arr["t"].ndim != 1:
+            raise PlanFileError(f"plan field t has shape {arr['t'].shape}", field="t", allowed="(N+1,)")
         N1 = len(arr["t"])
         if d["status"] == "solved":
             for k in ("q", "qd"):
                 if arr[k].shape != (N1, n):
                     raise PlanFileError(f"plan field {k} has shape {arr[k].shape}", field=k,
                                         allowed=f"({N1}, {n}) = (len(t), len(joint_names))")
+            for k, widths in (("base", (3, 7)), ("ee", (2, 3))):
+                if arr[k].ndim != 2 or arr[k].shape[0] != N1 or arr[k].shape[1] not in widths:
+                    raise PlanFileError(f"plan field {k} has shape {arr[k].shape}", field=k,
+                                        allowed=f"({N1}, {' or '.join(map(str, widths))})")
         return cls(problem=d["problem"], status=d["status"], robot=d["robot"], mode=d["mode"],
                    goal=d["goal"], joint_names=list(d["joint_names"]), metrics=dict(d["metrics"]),
                    verification=dict(d["verification"]), error=d.get("error"), extra=d.get("extra", {}),
