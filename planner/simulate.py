@@ -223,24 +223,39 @@ def torque_driven(robot: Robot, qfull0, v0, tau_fn, T: float, dt: float = 1e-3,
     def acc(qc, vc, u):
         return pin.aba(model, data, qc, vc, u)
 
+    def tangent_rate(d, vc):
+        # only the base block of dIntegrate/dv differs from the identity
+        J = pin.dIntegrate(model, qf, d, pin.ArgumentPosition.ARG1)
+        out = np.array(vc, dtype=float)
+        out[:nb] = np.linalg.solve(J[:nb, :nb], vc[:nb])
+        return out
+
     for i in range(steps):
         t = i * dt
         tau = np.asarray(tau_fn(t, qf, v), dtype=float)
         wb = np.zeros(nb) if base_wrench_fn is None else np.asarray(base_wrench_fn(t, qf, v), dtype=float)
         u = np.concatenate([wb, tau])
-        # RK4 in the tangent space at qf
+        # RK4 in tangent coordinates d at qf (q = integrate(qf, d)): d' = dIntegrate_dv(qf, d)^-1 v.
+        # (Combining the stage velocities v_i directly, which live in different tangent spaces,
+        # is only 2nd order for the base pose: its twists do not commute.)
         a1 = acc(qf, v, u)
-        v1 = v
-        q2 = pin.integrate(model, qf, v1 * dt / 2)
+        d1 = v
+        e2 = d1 * dt / 2
+        q2 = pin.integrate(model, qf, e2)
         v2 = v + a1 * dt / 2
         a2 = acc(q2, v2, u)
-        q3 = pin.integrate(model, qf, v2 * dt / 2)
+        d2 = tangent_rate(e2, v2)
+        e3 = d2 * dt / 2
+        q3 = pin.integrate(model, qf, e3)
         v3 = v + a2 * dt / 2
         a3 = acc(q3, v3, u)
-        q4 = pin.integrate(model, qf, v3 * dt)
+        d3 = tangent_rate(e3, v3)
+        e4 = d3 * dt
+        q4 = pin.integrate(model, qf, e4)
         v4 = v + a3 * dt
         a4 = acc(q4, v4, u)
-        qf = pin.integrate(model, qf, dt / 6 * (v1 + 2 * v2 + 2 * v3 + v4))
+        d4 = tangent_rate(e4, v4)
+        qf = pin.integrate(model, qf, dt / 6 * (d1 + 2 * d2 + 2 * d3 + d4))
         v = v + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
         Q[i + 1], V[i + 1], TAU[i] = qf, v, tau
     TAU[-1] = TAU[-2] if steps else 0
