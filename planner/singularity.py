@@ -1,0 +1,782 @@
+"""Dynamic singularities, Path Dependent and Path Independent Workspaces (paper Sec. VI-F).
+
+* A configuration ``q`` is *dynamically singular* when the generalized
+  Jacobian ``J*(q)`` (eq. 20-21, :func:`planner.momentum.generalized_jacobian`)
+  loses rank: ``sigma_min(J*) = 0`` (eq. 23).  Because ``J*`` contains the
+  momentum map, these configurations depend on the masses and inertias and
+  differ from the fixed-base singular set (``J_q`` rank loss; planar2:
+  ``q2 = 0, pi``).
+* Rank loss is found as the common zeros of the *maximal minors* of the
+  Jacobian (its determinant when square):
+
+  - two joints (planar2): the determinant on a grid over the joint limits,
+    sign changes on grid edges refined by bracketing root finding
+    (:func:`find_root`) to machine precision, joined into curves by
+    marching squares;
+  - otherwise: seeded random samples within the joint limits, the ones with
+    the smallest ``sigma_min`` projected onto the singular set by a bounded
+    Levenberg-Marquardt iteration on the minors (:func:`project_to_zero_set`)
+    and kept if ``sigma_min < SINGULAR_TOL`` there.
+
+  (Plain numpy: scipy is not a dependency of ffplan.)
+
+* ``R(q) = |p_E - c|`` (the VM's reach, :meth:`VirtualManipulator.radius`)
+  does not depend on the base attitude, so every singular configuration
+  marks a shell ``R = R(q_s)`` about the CM.  PDW = union of the radius
+  intervals ``[R_min, R_max]`` of the singular set's components; PIW =
+  reachable radii minus the PDW widened by ``margin``.
+
+:func:`analyze_workspace` returns a :class:`PIWResult` (cached per robot)
+whose :meth:`PIWResult.in_piw` is a pure interval test for seed paths.
+"""
+from __future__ import annotations
+
+import bisect
+import itertools
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import momentum as mo
+from .errors import InvalidRequestError
+from .robot import Robot
+from .vm import VirtualManipulator
+
+log = logging.getLogger(__name__)
+
+SINGULAR_TOL = 1e-6      # sigma_min(J*) below which a refined point counts as singular [m/rad]
+ROWS = ("position", "full")
+KINDS = ("dynamic", "fixed-base")
+JOINT_RANGES = ("full", "limits")
+
+
+def joint_box(robot: Robot, joint_range: str = "full") -> tuple[np.ndarray, np.ndarray]:
+    """The joint-space box searched: ``(lower, upper)``, each shape (n,).
+
+    ``"limits"``: the URDF limits.  ``"full"``: every revolute joint over
+    ``[-pi, pi]`` (prismatic joints keep their limits).  The PIW guarantee
+    (no dynamic singularity along a path in the PIW) holds for any motion only
+    if every configuration that motion can visit was searched; free-floating
+    resolved-rate motion is not confined to the joint limits, hence the
+    default "full".
+    """
+    if joint_range not in JOINT_RANGES:
+        raise InvalidRequestError(f"unknown joint range {joint_range!r}", field="joint_range",
+                                  value=joint_range, allowed=" | ".join(JOINT_RANGES))
+    lo, hi = robot.lower.copy(), robot.upper.copy()
+    if joint_range == "full":
+        m = robot.model
+        for i in range(robot.n):
+            if m.joints[i + 2].shortname().startswith(("JointModelR", "JointModelRevolute")):
+                lo[i], hi[i] = -np.pi, np.pi
+    return lo, hi
+
+
+# --- small numerics (no scipy) ------------------------------------------------------
+def find_root(f, a: float, b: float, fa: float | None = None, fb: float | None = None,
+              xtol: float = 1e-14, maxiter: int = 200) -> float:
+    """A root of ``f`` in ``[a, b]`` with ``f(a) f(b) <= 0`` (Illinois regula falsi + bisection)."""
+    fa = f(a) if fa is None else fa
+    fb = f(b) if fb is None else fb
+    if fa == 0:
+        return a
+    if fb == 0:
+        return b
+    if (fa > 0) == (fb > 0):
+        raise ValueError("find_root: no sign change on the bracket")
+    side = 0
+    for it in range(maxiter):
+        if abs(b - a) <= xtol * (1 + abs(a) + abs(b)):
+            break
+        c = (a * fb - b * fa) / (fb - fa) if it % 4 != 3 else 0.5 * (a + b)
+        if not (min(a, b) < c < max(a, b)):
+            c = 0.5 * (a + b)
+        fc = f(c)
+        if fc == 0:
+            return c
+        if (fc > 0) == (fb > 0):
+            b, fb = c, fc
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = c, fc
+            if side == 1:
+                fb *= 0.5
+            side = 1
+    return a if abs(fa) < abs(fb) else b
+
+
+def project_to_zero_set(res, x0, lower, upper, maxiter: int = 60, h: float = 1e-7,
+                        tol: float = 1e-15) -> np.ndarray:
+    """Bounded Levenberg-Marquardt on ``res(x) -> (C,)`` from ``x0`` (finite-difference Jacobian).
+
+    Returns the last iterate (inside ``[lower, upper]``); the caller checks the residual.
+    """
+    x = np.clip(np.asarray(x0, dtype=float), lower, upper)
+    r = res(x)
+    f = float(r @ r)
+    lam = 1e-3
+    n = len(x)
+    for _ in range(maxiter):
+        if f < tol:
+            break
+        Jr = np.empty((len(r), n))
+        for k in range(n):
+            e = np.zeros(n)
+            e[k] = h
+            Jr[:, k] = (res(np.clip(x + e, lower - 1, upper + 1)) - r) / h
+        g = Jr.T @ r
+        JtJ = Jr.T @ Jr
+        improved = False
+        for _ in range(12):
+            A = JtJ + lam * (np.diag(np.diag(JtJ)) + 1e-12 * np.eye(n))
+            try:
+                dx = -np.linalg.lstsq(A, g, rcond=None)[0]
+            except np.linalg.LinAlgError:
+                break
+            xn = np.clip(x + dx, lower, upper)
+            rn = res(xn)
+            fn = float(rn @ rn)
+            if fn < f:
+                x, r, f = xn, rn, fn
+                lam = max(lam / 3, 1e-12)
+                improved = True
+                break
+            lam *= 4
+        if not improved:
+            break
+    return x
+
+
+def bounded_extremum(fun, x0, lower, upper, sign: float = 1.0, maxiter: int = 100,
+                     h: float = 1e-7) -> tuple[np.ndarray, float]:
+    """Local minimum of ``sign * fun`` in a box by projected gradient descent with backtracking.
+
+    Returns ``(x, fun(x))``.
+    """
+    x = np.clip(np.asarray(x0, dtype=float), lower, upper)
+    fx = sign * fun(x)
+    step = 0.1
+    n = len(x)
+    for _ in range(maxiter):
+        g = np.empty(n)
+        for k in range(n):
+            e = np.zeros(n)
+            e[k] = h
+            g[k] = (sign * fun(np.clip(x + e, lower, upper + h)) - fx) / h
+        moved = False
+        while step > 1e-12:
+            xn = np.clip(x - step * g, lower, upper)
+            fn = sign * fun(xn)
+            if fn < fx - 1e-4 * float(g @ (x - xn)) and np.any(xn != x):
+                x, fx = xn, fn
+                step *= 2
+                moved = True
+                break
+            step *= 0.5
+        if not moved:
+            break
+    return x, sign * fx
+
+
+# --- Jacobians ------------------------------------------------------------------
+def jacobian(robot: Robot, q, rows: str, kind: str = "dynamic") -> np.ndarray:
+    """``J*(q)`` (kind "dynamic") or the fixed-base ``J_q`` ("fixed-base"), base frame rows."""
+    if kind == "dynamic":
+        return mo.generalized_jacobian(robot, q, rows=rows)
+    return mo.fixed_base_jacobian(robot, q, rows=rows)
+
+
+def _check(rows, kind):
+    if rows not in ROWS:
+        raise InvalidRequestError(f"unknown Jacobian rows {rows!r}", field="rows", value=rows,
+                                  allowed=" | ".join(ROWS))
+    if kind not in KINDS:
+        raise InvalidRequestError(f"unknown singularity kind {kind!r}", field="kind", value=kind,
+                                  allowed=" | ".join(KINDS))
+
+
+def maximal_minors(J: np.ndarray) -> np.ndarray:
+    """All k x k minors of J with k = min(J.shape): zero together iff rank(J) < k. Shape (C,)."""
+    m, n = J.shape
+    if m == n:
+        return np.array([np.linalg.det(J)])
+    if m < n:
+        return np.array([np.linalg.det(J[:, list(c)]) for c in itertools.combinations(range(n), m)])
+    return np.array([np.linalg.det(J[list(c), :]) for c in itertools.combinations(range(m), n)])
+
+
+def sigma_min(robot: Robot, q, rows: str | None = None, kind: str = "dynamic") -> float:
+    """Smallest singular value of ``J*`` (or ``J_q``) at ``q`` [m/rad for position rows]."""
+    rows = rows or mo.singularity_rows(robot)
+    return float(np.linalg.svd(jacobian(robot, q, rows, kind), compute_uv=False)[-1])
+
+
+@dataclass
+class JacobianGrid:
+    """``det`` and ``sigma_min`` of a Jacobian over a 2-D joint grid (two-joint robots).
+
+    ``det[i, j]`` and ``sigma[i, j]`` at ``(q1[i], q2[j])``; shapes (n1, n2).
+    ``periodic[k]``: axis k spans a full turn; its nodes are then offset by half
+    a step from ``-pi`` (so that no node sits on ``q = 0`` or ``q = pi``) and
+    the last node neighbours the first.
+    """
+
+    q1: np.ndarray
+    q2: np.ndarray
+    det: np.ndarray
+    sigma: np.ndarray
+    rows: str
+    kind: str
+    joint_range: str = "full"
+    periodic: tuple = (False, False)
+
+
+def _axis(lo, hi, n):
+    if np.isclose(hi - lo, 2 * np.pi):
+        h = 2 * np.pi / n
+        return lo + h * (np.arange(n) + 0.5), True
+    return np.linspace(lo, hi, n), False
+
+
+def jacobian_grid(robot: Robot, n_grid: int = 121, rows: str | None = None,
+                  kind: str = "dynamic", joint_range: str = "full") -> JacobianGrid:
+    """Evaluate the Jacobian of a two-joint robot on an ``n_grid`` x ``n_grid`` grid over
+    :func:`joint_box`. ``det`` is the determinant for a square Jacobian, else ``sigma_min``."""
+    rows = rows or mo.singularity_rows(robot)
+    _check(rows, kind)
+    if robot.n != 2:
+        raise InvalidRequestError("a joint-plane grid needs a robot with 2 joints", field="robot",
+                                  value=robot.name, allowed="robots with n = 2 (planar2)")
+    if not (isinstance(n_grid, (int, np.integer)) and n_grid >= 8):
+        raise InvalidRequestError("grid size too small", field="n_grid", value=n_grid,
+                                  allowed="integer >= 8")
+    lo, hi = joint_box(robot, joint_range)
+    q1, p1 = _axis(lo[0], hi[0], n_grid)
+    q2, p2 = _axis(lo[1], hi[1], n_grid)
+    det = np.empty((n_grid, n_grid))
+    sig = np.empty((n_grid, n_grid))
+    for i, a in enumerate(q1):
+        for j, b in enumerate(q2):
+            J = jacobian(robot, (a, b), rows, kind)
+            s = np.linalg.svd(J, compute_uv=False)
+            sig[i, j] = s[-1]
+            det[i, j] = maximal_minors(J)[0] if J.shape[0] == J.shape[1] else s[-1]
+    return JacobianGrid(q1=q1, q2=q2, det=det, sigma=sig, rows=rows, kind=kind,
+                        joint_range=joint_range, periodic=(p1, p2))
+
+
+# --- singular sets --------------------------------------------------------------
+@dataclass
+class SingularSet:
+    """Singular configurations found in joint space.
+
+    Attributes:
+        robot_name, rows, kind: what was searched ("dynamic" = J*, "fixed-base" = J_q).
+        method: "grid+root" (two joints) or "sampling+projection".
+        q: singular configurations [rad]. Shape (K, n).
+        radius: ``R(q)`` of each [m]. Shape (K,).
+        component: connected-component label of each point (grid method; the
+            sampling method labels by radius cluster). Shape (K,).
+        segments: for the grid method, curve pieces in the joint plane as index
+            pairs into ``q``. Shape (S, 2); empty otherwise.
+        sigma_max: largest ``sigma_min`` at the returned points (a quality figure).
+        resolution: grid size or sample counts used.
+    """
+
+    robot_name: str
+    rows: str
+    kind: str
+    method: str
+    q: np.ndarray
+    radius: np.ndarray
+    component: np.ndarray
+    segments: np.ndarray
+    sigma_max: float
+    resolution: dict = field(default_factory=dict)
+
+    def radius_intervals(self, merge_gap: float = 0.0) -> list[tuple[float, float]]:
+        """Union of ``[R_min, R_max]`` over components, merged when closer than ``merge_gap`` [m]."""
+        iv = []
+        for c in np.unique(self.component):
+            r = self.radius[self.component == c]
+            iv.append((float(r.min()), float(r.max())))
+        return merge_intervals(iv, merge_gap)
+
+    def curves(self) -> list[np.ndarray]:
+        """Joint-plane polylines (grid method): list of segment arrays, shape (S_c, 2, n) each."""
+        out = []
+        if len(self.segments) == 0:
+            return out
+        comp_of_seg = self.component[self.segments[:, 0]]
+        for c in np.unique(comp_of_seg):
+            s = self.segments[comp_of_seg == c]
+            out.append(self.q[s])
+        return out
+
+
+def merge_intervals(iv, gap: float = 0.0) -> list[tuple[float, float]]:
+    """Merge ``[(lo, hi), ...]`` that overlap or are closer than ``gap``; sorted."""
+    out = []
+    for lo, hi in sorted(iv):
+        if out and lo <= out[-1][1] + gap:
+            out[-1] = (out[-1][0], max(out[-1][1], hi))
+        else:
+            out.append((lo, hi))
+    return out
+
+
+class _UnionFind:
+    def __init__(self, n):
+        self.p = list(range(n))
+
+    def find(self, a):
+        while self.p[a] != a:
+            self.p[a] = self.p[self.p[a]]
+            a = self.p[a]
+        return a
+
+    def union(self, a, b):
+        ra, rb = self.find(a), self.find(b)
+        if ra != rb:
+            self.p[rb] = ra
+
+
+def _wrap(x):
+    return (x + np.pi) % (2 * np.pi) - np.pi
+
+
+def _grid_singular_set(robot, rows, kind, n_grid, joint_range,
+                       grid: JacobianGrid | None = None) -> SingularSet:
+    """Zero set of ``det J`` on the grid: roots on sign-changing edges, joined by marching squares."""
+    g = grid if grid is not None else jacobian_grid(robot, n_grid, rows, kind, joint_range)
+    F = g.det
+    pos = F >= 0
+    n1, n2 = F.shape
+    axes = (g.q1, g.q2)
+    sizes = (n1, n2)
+
+    def f_at(x):
+        return maximal_minors(jacobian(robot, x, rows, kind))[0]
+
+    def nxt(d, i):
+        """Index after i on axis d, or None at a non-periodic end."""
+        if i + 1 < sizes[d]:
+            return i + 1
+        return 0 if g.periodic[d] else None
+
+    def coord(d, i, after):
+        """Coordinate of node ``after`` (the neighbour of node i on axis d), unwrapped."""
+        x = axes[d][after]
+        return x + 2 * np.pi if after < i else x
+
+    roots = {}                     # edge (d, i, j) -> index; d=0 along q1 from (i,j), d=1 along q2
+    pts = []
+
+    def edge_root(key):
+        if key in roots:
+            return roots[key]
+        d, i, j = key
+        if d == 0:
+            i2 = nxt(0, i)
+            fa, fb = F[i, j], F[i2, j]
+            x0, x1 = g.q1[i], coord(0, i, i2)
+            t = find_root(lambda x: f_at((x, g.q2[j])), x0, x1, fa, fb)
+            p = (_wrap(t) if g.periodic[0] else t, g.q2[j])
+        else:
+            j2 = nxt(1, j)
+            fa, fb = F[i, j], F[i, j2]
+            x0, x1 = g.q2[j], coord(1, j, j2)
+            t = find_root(lambda x: f_at((g.q1[i], x)), x0, x1, fa, fb)
+            p = (g.q1[i], _wrap(t) if g.periodic[1] else t)
+        roots[key] = len(pts)
+        pts.append(p)
+        return roots[key]
+
+    for i in range(n1):
+        i2 = nxt(0, i)
+        for j in range(n2):
+            if i2 is not None and pos[i, j] != pos[i2, j]:
+                edge_root((0, i, j))
+            j2 = nxt(1, j)
+            if j2 is not None and pos[i, j] != pos[i, j2]:
+                edge_root((1, i, j))
+    segs = []
+    for i in range(n1):
+        i2 = nxt(0, i)
+        if i2 is None:
+            continue
+        for j in range(n2):
+            j2 = nxt(1, j)
+            if j2 is None:
+                continue
+            # cell edges in cyclic order: bottom, right, top, left
+            e = [(0, i, j), (1, i2, j), (0, i, j2), (1, i, j)]
+            cross = [k for k in e if k in roots]
+            if len(cross) == 2:
+                segs.append((roots[cross[0]], roots[cross[1]]))
+            elif len(cross) == 4:          # saddle: decide by the value at the cell centre
+                c = (0.5 * (g.q1[i] + coord(0, i, i2)), 0.5 * (g.q2[j] + coord(1, j, j2)))
+                if (f_at(c) >= 0) == pos[i, j]:
+                    segs += [(roots[e[0]], roots[e[1]]), (roots[e[2]], roots[e[3]])]
+                else:
+                    segs += [(roots[e[0]], roots[e[3]]), (roots[e[1]], roots[e[2]])]
+    uf = _UnionFind(len(pts))
+    for a, b in segs:
+        uf.union(a, b)
+    q = np.array(pts, dtype=float).reshape(-1, 2)
+    labels = np.array([uf.find(k) for k in range(len(pts))], dtype=int)
+    comp = np.unique(labels, return_inverse=True)[1] if len(labels) else labels
+    comp = np.asarray(comp, dtype=int).reshape(-1)
+    vm = VirtualManipulator.from_robot(robot)
+    radius = vm.radius(q) if len(q) else np.zeros(0)
+    # slide the extreme points of every component along the curve to the true extremes of R
+    lo, hi = joint_box(robot, joint_range)
+    extra_q, extra_c = [], []
+    for c in np.unique(comp):
+        idx = np.flatnonzero(comp == c)
+        for sign, k in ((-1.0, idx[np.argmin(radius[idx])]), (1.0, idx[np.argmax(radius[idx])])):
+            x = _slide_extreme(vm, lambda z: f_at(z), q[k], sign, lo, hi)
+            if x is not None:
+                extra_q.append(x)
+                extra_c.append(c)
+    if extra_q:
+        q = np.vstack([q, extra_q])
+        comp = np.concatenate([comp, extra_c]).astype(int)
+        radius = vm.radius(q)
+    smax = max((sigma_min(robot, qq, rows, kind) for qq in q), default=0.0)
+    return SingularSet(robot_name=robot.name, rows=rows, kind=kind, method="grid+root", q=q,
+                       radius=radius, component=comp,
+                       segments=np.array(segs, dtype=int).reshape(-1, 2), sigma_max=float(smax),
+                       resolution={"grid": [int(n1), int(n2)], "joint_range": joint_range,
+                                   "periodic": [bool(x) for x in g.periodic],
+                                   "step_rad": [float(g.q1[1] - g.q1[0]), float(g.q2[1] - g.q2[0])]})
+
+
+def _fd_grad(f, x, h=1e-7):
+    g = np.empty(len(x))
+    for k in range(len(x)):
+        e = np.zeros(len(x))
+        e[k] = h
+        g[k] = (f(x + e) - f(x - e)) / (2 * h)
+    return g
+
+
+def _slide_extreme(vm, F, q0, sign, lo, hi, iters: int = 60):
+    """Move along the zero set of the scalar ``F`` from ``q0`` to a local extremum of R.
+
+    Projected-gradient steps on R tangent to ``F = 0``, each followed by Newton
+    steps back onto ``F = 0``. Returns the point (``None`` if it left the set).
+    """
+    def R(x):
+        return float(vm.radius(x))
+
+    q = np.array(q0, dtype=float)
+    step = 0.05
+    moved = False
+    for _ in range(iters):
+        gR, gF = _fd_grad(R, q), _fd_grad(F, q)
+        nF = float(gF @ gF)
+        if nF == 0:
+            break
+        t = gR - (gR @ gF) / nF * gF
+        nt = float(np.linalg.norm(t))
+        if nt < 1e-12:
+            break
+        qn = np.clip(q + sign * step * t / nt, lo, hi)
+        for _ in range(10):
+            f = F(qn)
+            if abs(f) < 1e-14:
+                break
+            g = _fd_grad(F, qn)
+            qn = np.clip(qn - f / float(g @ g) * g, lo, hi)
+        if abs(F(qn)) < 1e-12 and sign * (R(qn) - R(q)) > 0:
+            q, moved = qn, True
+            step *= 1.5
+        else:
+            step *= 0.5
+            if step < 1e-10:
+                break
+    return q if moved else None
+
+
+def _sampled_singular_set(robot, rows, kind, n_samples, n_refine, seed, merge_gap,
+                          joint_range) -> SingularSet:
+    rng = np.random.default_rng(seed)
+    lo, hi = joint_box(robot, joint_range)
+    Q = rng.uniform(lo, hi, size=(n_samples, robot.n))
+    s = np.array([sigma_min(robot, qq, rows, kind) for qq in Q])
+    order = np.argsort(s)[:n_refine]
+    scale = max(float(np.median(s)), 1e-12)
+    found = []
+    for k in order:
+        def res(x):
+            return maximal_minors(jacobian(robot, x, rows, kind)) / scale
+        x = project_to_zero_set(res, Q[k], lo, hi)
+        sm = sigma_min(robot, x, rows, kind)
+        if sm < SINGULAR_TOL:
+            found.append((x, sm))
+    q = np.array([f[0] for f in found]).reshape(-1, robot.n)
+    vm = VirtualManipulator.from_robot(robot)
+    radius = vm.radius(q) if len(q) else np.zeros(0)
+    # components: clusters of radii closer than merge_gap
+    comp = np.zeros(len(q), dtype=int)
+    if len(q):
+        o = np.argsort(radius)
+        c = 0
+        for a, b in zip(o[:-1], o[1:]):
+            comp[a] = c
+            if radius[b] - radius[a] > merge_gap:
+                c += 1
+        comp[o[-1]] = c
+    return SingularSet(robot_name=robot.name, rows=rows, kind=kind, method="sampling+projection",
+                       q=q, radius=radius, component=comp, segments=np.zeros((0, 2), dtype=int),
+                       sigma_max=float(max((f[1] for f in found), default=0.0)),
+                       resolution={"samples": int(n_samples), "refined": int(n_refine),
+                                   "accepted": int(len(q)), "seed": int(seed),
+                                   "joint_range": joint_range,
+                                   "merge_gap_m": float(merge_gap)})
+
+
+def singular_set(robot: Robot, kind: str = "dynamic", rows: str | None = None, *,
+                 joint_range: str = "full", n_grid: int = 121, n_samples: int = 4000,
+                 n_refine: int = 200, seed: int = 0, merge_gap: float = 0.05) -> SingularSet:
+    """Find the singular set of ``J*`` (kind "dynamic") or ``J_q`` ("fixed-base").
+
+    Args:
+        joint_range: "full" | "limits", see :func:`joint_box`.
+        n_grid: grid size per joint for two-joint robots with a square Jacobian.
+        n_samples, n_refine, seed: sampling method (other robots): random
+            configurations, how many of the lowest-``sigma_min`` ones to project.
+        merge_gap: sampling method: singular radii closer than this [m] form one component.
+    """
+    rows = rows or mo.singularity_rows(robot)
+    _check(rows, kind)
+    if _use_grid(robot, rows):
+        return _grid_singular_set(robot, rows, kind, n_grid, joint_range)
+    return _sampled_singular_set(robot, rows, kind, n_samples, n_refine, seed, merge_gap,
+                                 joint_range)
+
+
+def jacobian_rows_count(robot: Robot, rows: str) -> int:
+    """Number of rows of J* for ``rows`` ("position": 2 planar / 3 spatial; "full": 3 / 6)."""
+    return {(True, "position"): 2, (True, "full"): 3,
+            (False, "position"): 3, (False, "full"): 6}[(robot.planar, rows)]
+
+
+def _use_grid(robot, rows) -> bool:
+    return robot.n == 2 and jacobian_rows_count(robot, rows) == 2
+
+
+# --- reachable radii -------------------------------------------------------------
+def reachable_radii(robot: Robot, joint_range: str = "full", n_samples: int = 20000,
+                    seed: int = 0) -> tuple[float, float]:
+    """``[min R(q), max R(q)]`` over :func:`joint_box` [m] (samples, then bounded local refinement).
+
+    The joint box is connected and R continuous, so the reachable radii are one interval.
+    """
+    vm = VirtualManipulator.from_robot(robot)
+    rng = np.random.default_rng(seed)
+    blo, bhi = joint_box(robot, joint_range)
+    if robot.n == 2:
+        g = np.linspace(blo, bhi, 201)
+        Q = np.stack(np.meshgrid(g[:, 0], g[:, 1], indexing="ij"), -1).reshape(-1, 2)
+    else:
+        Q = rng.uniform(blo, bhi, size=(n_samples, robot.n))
+    R = vm.radius(Q)
+    fun = lambda x: float(vm.radius(x))  # noqa: E731
+    _, lo = bounded_extremum(fun, Q[np.argmin(R)], blo, bhi, sign=1.0)
+    _, hi = bounded_extremum(fun, Q[np.argmax(R)], blo, bhi, sign=-1.0)
+    return float(min(R.min(), lo)), float(max(R.max(), hi))
+
+
+def subtract_intervals(base: tuple[float, float], holes, margin: float = 0.0) -> list[tuple[float, float]]:
+    """``base`` minus the union of ``holes`` each widened by ``margin`` (open ends dropped)."""
+    lo, hi = base
+    out = []
+    cur = lo
+    for a, b in merge_intervals([(a - margin, b + margin) for a, b in holes]):
+        if b <= cur:
+            continue
+        if a > cur:
+            out.append((cur, min(a, hi)))
+        cur = max(cur, b)
+        if cur >= hi:
+            break
+    if cur < hi:
+        out.append((cur, hi))
+    return [(a, b) for a, b in out if b > a]
+
+
+# --- PIW --------------------------------------------------------------------------
+@dataclass
+class PIWResult:
+    """Reachable, Path Dependent and Path Independent Workspaces as radius intervals about the CM.
+
+    Attributes:
+        robot_name, rows, margin: robot, Jacobian rows, PDW widening [m].
+        joint_range: joint box searched ("full" | "limits", :func:`joint_box`).
+        reachable: ``(R_min, R_max)`` over that box [m].
+        pdw_intervals: radius intervals of the singular configurations [m] (not widened).
+        piw_intervals: reachable minus the PDW widened by ``margin`` [m].
+        com0: default CM for :meth:`in_piw`: the system CM in W for the base at
+            the origin of W (W = base frame at t = 0) and ``q = 0`` clipped to the
+            limits [m]. Shape (3,).  Pass ``com=robot.com(base0, q0)`` for another start.
+        planar: planar robots measure distances in the xy plane.
+        singular: the dynamic singular set used; fixed_singular: the fixed-base one.
+        sigma_min_piw: smallest ``sigma_min(J*)`` seen on the analysis samples whose R is in the PIW.
+    """
+
+    robot_name: str
+    rows: str
+    margin: float
+    reachable: tuple
+    pdw_intervals: list
+    piw_intervals: list
+    com0: np.ndarray
+    planar: bool
+    joint_range: str
+    singular: SingularSet = field(repr=False)
+    fixed_singular: SingularSet | None = field(repr=False, default=None)
+    sigma_min_piw: float = float("nan")
+
+    def __post_init__(self):
+        self._lo = [float(a) for a, _ in self.piw_intervals]
+        self._hi = [float(b) for _, b in self.piw_intervals]
+        c = np.asarray(self.com0, dtype=float)
+        self._c = (float(c[0]), float(c[1]), float(c[2]))
+
+    def radius_in_piw(self, R: float) -> bool:
+        """True when the radius ``R`` [m] lies in a PIW interval (closed). Pure interval check."""
+        k = bisect.bisect_right(self._lo, R) - 1
+        return k >= 0 and R <= self._hi[k]
+
+    def piw_component(self, R: float) -> int:
+        """Index of the PIW interval containing ``R`` [m], or -1."""
+        k = bisect.bisect_right(self._lo, R) - 1
+        return k if k >= 0 and R <= self._hi[k] else -1
+
+    def radius_of(self, point, com=None) -> float:
+        """Distance of ``point`` (in W) from the CM [m]; xy only for planar robots."""
+        cx, cy, cz = self._c if com is None else (float(com[0]), float(com[1]),
+                                                   float(com[2]) if len(com) > 2 else 0.0)
+        dx = float(point[0]) - cx
+        dy = float(point[1]) - cy
+        if self.planar:
+            return math.sqrt(dx * dx + dy * dy)
+        dz = float(point[2]) - cz
+        return math.sqrt(dx * dx + dy * dy + dz * dz)
+
+    def in_piw(self, point, com=None) -> bool:
+        """Is the W point ``point`` in the PIW of a robot whose CM is ``com``?
+
+        Args:
+            point: position in W [m]: (2,) or (3,) for planar (z ignored), (3,) spatial.
+            com: system CM in W [m] (fixed under free floating); default ``self.com0``
+                (base at the origin of W, q = 0 clipped). Use ``robot.com(base0, q0)``.
+        """
+        return self.radius_in_piw(self.radius_of(point, com))
+
+    def in_piw_many(self, points, com=None) -> np.ndarray:
+        """Vectorised :meth:`in_piw` for points of shape (K, 2|3). Returns (K,) bool."""
+        P = np.atleast_2d(np.asarray(points, dtype=float))
+        c = np.asarray(self._c if com is None else com, dtype=float)
+        d = P[:, :2] - c[:2] if self.planar else P[:, :3] - c[:3]
+        R = np.linalg.norm(d, axis=1)
+        ok = np.zeros(len(R), dtype=bool)
+        for lo, hi in self.piw_intervals:
+            ok |= (R >= lo) & (R <= hi)
+        return ok
+
+    def to_dict(self) -> dict:
+        """JSON-able summary: intervals [m], widths, the singular sets' sizes."""
+        def width(iv):
+            return float(sum(b - a for a, b in iv))
+        d = {"robot": self.robot_name, "rows": self.rows, "margin_m": self.margin,
+             "joint_range": self.joint_range,
+             "reachable_m": [float(x) for x in self.reachable],
+             "pdw_intervals_m": [[float(a), float(b)] for a, b in self.pdw_intervals],
+             "piw_intervals_m": [[float(a), float(b)] for a, b in self.piw_intervals],
+             "piw_width_m": width(self.piw_intervals), "pdw_width_m": width(self.pdw_intervals),
+             "com0_m": [float(x) for x in self.com0],
+             "sigma_min_piw": float(self.sigma_min_piw),
+             "singular": {"method": self.singular.method, "points": int(len(self.singular.q)),
+                          "components": int(len(np.unique(self.singular.component))),
+                          "max_sigma_at_points": self.singular.sigma_max,
+                          "resolution": self.singular.resolution}}
+        if self.fixed_singular is not None:
+            d["fixed_base_singular"] = {
+                "points": int(len(self.fixed_singular.q)),
+                "radius_intervals_m": [[float(a), float(b)]
+                                       for a, b in self.fixed_singular.radius_intervals()]}
+        return d
+
+
+_CACHE: dict = {}
+
+
+def _robot_key(robot: Robot):
+    p = robot.urdf_path.resolve()
+    try:
+        mtime = p.stat().st_mtime_ns
+    except OSError:
+        mtime = 0
+    return (str(p), mtime, robot.root, robot.ee_frame)
+
+
+def analyze_workspace(robot: Robot, margin: float = 0.05, *, rows: str | None = None,
+                      joint_range: str = "full", n_grid: int = 121, n_samples: int = 4000,
+                      n_refine: int = 200, seed: int = 0) -> PIWResult:
+    """Reachable radii, PDW and PIW of ``robot`` (cached per robot file and arguments).
+
+    Args:
+        margin: PDW widening before subtraction [m] (>= 0).
+        rows: Jacobian rows ("position" | "full"); default
+            :func:`planner.momentum.singularity_rows`.
+        joint_range: "full" (revolute joints over [-pi, pi], the default: the
+            PIW guarantee then holds for motions that leave the URDF limits too)
+            or "limits" (URDF limits only), see :func:`joint_box`.
+        n_grid: joint grid per axis (two-joint robots); n_samples, n_refine,
+            seed: sampling (others), see :func:`singular_set`.
+    """
+    if not (isinstance(margin, (int, float)) and margin >= 0 and math.isfinite(margin)):
+        raise InvalidRequestError("margin must be a finite number >= 0", field="margin",
+                                  value=margin, allowed=">= 0 [m]")
+    rows = rows or mo.singularity_rows(robot)
+    _check(rows, "dynamic")
+    key = (_robot_key(robot), float(margin), rows, joint_range, n_grid, n_samples, n_refine, seed)
+    if key in _CACHE:
+        return _CACHE[key]
+    if _use_grid(robot, rows):
+        grid = jacobian_grid(robot, n_grid, rows, "dynamic", joint_range)
+        sing = _grid_singular_set(robot, rows, "dynamic", n_grid, joint_range, grid)
+        fixed = _grid_singular_set(robot, rows, "fixed-base", n_grid, joint_range)
+        Qs = np.stack(np.meshgrid(grid.q1, grid.q2, indexing="ij"), -1).reshape(-1, 2)
+        sig = grid.sigma.reshape(-1)
+    else:
+        sing = _sampled_singular_set(robot, rows, "dynamic", n_samples, n_refine, seed, 2 * margin,
+                                     joint_range)
+        fixed = None
+        rng = np.random.default_rng(seed + 1)
+        blo, bhi = joint_box(robot, joint_range)
+        Qs = rng.uniform(blo, bhi, size=(min(n_samples, 2000), robot.n))
+        sig = np.array([sigma_min(robot, qq, rows) for qq in Qs])
+    reach = reachable_radii(robot, joint_range, seed=seed)
+    pdw = sing.radius_intervals()
+    piw = subtract_intervals(reach, pdw, margin)
+    vm = VirtualManipulator.from_robot(robot)
+    Rs = vm.radius(Qs)
+    inside = np.zeros(len(Rs), dtype=bool)
+    for a, b in piw:
+        inside |= (Rs >= a) & (Rs <= b)
+    smin = float(sig[inside].min()) if inside.any() else float("nan")
+    res = PIWResult(robot_name=robot.name, rows=rows, margin=float(margin), reachable=reach,
+                    pdw_intervals=pdw, piw_intervals=piw, com0=vm.vg.copy(), planar=robot.planar,
+                    joint_range=joint_range,
+                    singular=sing, fixed_singular=fixed, sigma_min_piw=smin)
+    log.info("PIW of %s: reachable %s, PDW %s, PIW %s", robot.name, reach, pdw, piw)
+    _CACHE[key] = res
+    return res
