@@ -135,8 +135,12 @@ def attitude_distance(robot: Robot, base_a, base_b) -> float:
         return abs((d + np.pi) % (2 * np.pi) - np.pi)
     qa = np.asarray(base_a[3:7], dtype=float)
     qb = np.asarray(base_b[3:7], dtype=float)
-    c = abs(float(np.dot(qa / np.linalg.norm(qa), qb / np.linalg.norm(qb))))
-    return 2.0 * float(np.arccos(min(1.0, c)))
+    qa = qa / np.linalg.norm(qa)
+    qb = qb / np.linalg.norm(qb)
+    if np.dot(qa, qb) < 0:
+        qb = -qb
+    # 4 atan2(|qa - qb|, |qa + qb|) = 2 arccos|qa . qb|, without arccos' loss of precision near 0
+    return 4.0 * float(np.arctan2(np.linalg.norm(qa - qb), np.linalg.norm(qa + qb)))
 
 
 def _check_inertias(model: pin.Model, path: Path) -> None:
