@@ -232,7 +232,7 @@ def _finite(x) -> bool:
 
 
 def _reject_constant(name: str):
-    raise ValueError(f"{name} is not a number")
+    raise InvalidRequestError(f"non-finite number {name} in case line", value=name, allowed="finite numbers")
 
 
 def parse_case_line(text: str, *, base_dir: Path | None = None, source: str = "") -> Case:
@@ -251,8 +251,10 @@ def parse_case_line(text: str, *, base_dir: Path | None = None, source: str = ""
         raise InvalidRequestError("line too long", value=len(text), allowed=f"<= {MAX_LINE_CHARS} characters")
     try:
         d = json.loads(text, parse_constant=_reject_constant)
-    except (json.JSONDecodeError, ValueError) as exc:
+    except json.JSONDecodeError as exc:
         raise InvalidRequestError(f"not JSON: {exc}") from exc
+    except RecursionError as exc:
+        raise InvalidRequestError("case line nested too deeply", allowed="a flat case object") from exc
     if not isinstance(d, dict):
         raise InvalidRequestError("a case line must be a JSON object", value=type(d).__name__,
                                   allowed='{"problem": ..., "overrides": {...}}')
