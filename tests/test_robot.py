@@ -46,13 +46,29 @@ def test_shipped_robot_loads(name):
     base, q = r.random_base(rng), r.random_q(rng)
     b2, q2 = r.split(r.qfull(base, q))
     assert np.allclose(q2, q, atol=TOL_EXACT)
-    assert attitude_distance(r, b2, base) < 1e-7       # arccos near 1 loses half the digits
+    assert attitude_distance(r, b2, base) < TOL_EXACT
     assert np.allclose(b2[: 2 if r.planar else 3], base[: 2 if r.planar else 3], atol=TOL_EXACT)
     R = r.base_rotation(base)
     assert np.allclose(R.T @ R, np.eye(3), atol=TOL_EXACT)
     # gravity zero => rnea at rest is zero (no generalised gravity force)
     assert np.allclose(pin.rnea(r.model, r.data, r.qfull(base, q), np.zeros(r.model.nv),
                                 np.zeros(r.model.nv)), 0.0, atol=TOL_EXACT)
+
+
+def test_attitude_distance_small_and_large_angles(robots):
+    rng = np.random.default_rng(3)
+    for name in ("planar3", "spatial7"):
+        r = robots[name]
+        for ang in (1e-10, 1e-6, 0.3, 2.9):
+            b = r.random_base(rng)
+            if r.planar:
+                b2 = b.copy()
+                b2[2] += ang + 2 * np.pi            # wrapped
+            else:
+                ax = rng.normal(size=3)
+                R = pin.exp3(ax / np.linalg.norm(ax) * ang) @ r.base_rotation(b)
+                b2 = np.concatenate([b[:3], -pin.Quaternion(R).coeffs()])   # q and -q: same attitude
+            assert attitude_distance(r, b, b2) == pytest.approx(ang, rel=1e-6, abs=TOL_EXACT)
 
 
 def test_unknown_robot_name():
