@@ -163,6 +163,7 @@ class CaseResult:
     wall_s: float | None = None      # [s] in the worker, from request to answer
     resumed: bool = False
     file: str | None = None
+    finished_s: float | None = None  # [s] since the batch started planning, when the answer was recorded
 
     def row(self) -> dict:
         m = self.metrics or {}
@@ -580,6 +581,7 @@ class _Writer:
         self.out = out
         self.progress = progress
         self.results: dict[str, CaseResult] = {}
+        self.t0 = time.monotonic()
 
     def record(self, case: Case, res: dict) -> CaseResult:
         wall = _num(res.get("wall_s"))
@@ -610,6 +612,7 @@ class _Writer:
             write_json_atomic(ep, doc, indent=1)
             _unlink(pp)
             r = CaseResult(case, "failed", error=err, metrics=metrics, verification=ver, wall_s=wall, file=ep.name)
+        r.finished_s = time.monotonic() - self.t0
         self.results[case.id] = r
         self.progress.update(solved=int(r.status == "solved"), failed=int(r.status != "solved"))
         log.debug("case %s: %s", case.id, r.status if r.error is None else r.error.get("code"))
@@ -791,7 +794,16 @@ def remote_plan(client, req: dict, timeout_s: float | None):
 
 
 def run_batch(cases: list[Case], opts: BatchOptions, *, input_errors: list | None = None) -> dict:
-    """Plan every case (resuming from ``opts.out``), write the files and the summary; return the summary.
+    """:func:`run_batch_results` without the per-case results: the summary."""
+    return run_batch_results(cases, opts, input_errors=input_errors)[0]
+
+
+def run_batch_results(cases: list[Case], opts: BatchOptions, *, input_errors: list | None = None
+                      ) -> tuple[dict, list[CaseResult]]:
+    """Plan every case (resuming from ``opts.out``), write the files and the summary.
+
+    Returns ``(summary, results)``: :func:`summarize` of the run and one :class:`CaseResult` per case
+    answered (resumed ones included), in input order.
 
     Duplicate cases (same id) are planned once.  On Ctrl-C (KeyboardInterrupt) the workers are
     killed, and the summary of what is done is written and returned with ``interrupted: true``.
@@ -828,7 +840,7 @@ def run_batch(cases: list[Case], opts: BatchOptions, *, input_errors: list | Non
                     not_replaying += 1
                     log.warning("case %s: re-planning (%s)", c.id, why)
                 todo.append(c)
-        progress.t0 = time.monotonic()
+        progress.t0 = writer.t0 = time.monotonic()
         interrupted = False
         try:
             if todo:
@@ -848,4 +860,4 @@ def run_batch(cases: list[Case], opts: BatchOptions, *, input_errors: list | Non
         summary["counts"]["not_replaying_replanned"] = not_replaying
         write_summary(out, results, summary)
         progress.close(" (interrupted; rerun the same command to finish)" if interrupted else "")
-    return summary
+    return summary, results
