@@ -1,0 +1,528 @@
+"""Client of the ffplan Zenoh service: discovery, load balancing, fail-over.
+
+Zenoh does not load-balance several queryables on one key, so the client
+does (DESIGN §4):
+
+* **discovery** -- a liveliness subscriber on ``ffplan/nodes/*`` (with
+  history) keeps the set of live nodes; a node's token disappears when it
+  shuts down or its process dies;
+* **choice** -- ``"least-loaded"`` (default: smallest ``(busy + queue) /
+  workers`` from the nodes' ``ffplan/nodes/<id>/health``, refreshed when older
+  than ``health_max_age_s``, combined with this client's own outstanding
+  requests) or ``"p2c"`` (power of two choices: the less loaded of two random
+  nodes);
+* **fail-over** -- a request goes to ``ffplan/nodes/<id>/plan`` of one node.
+  When that node's token disappears, or the query completes without a reply,
+  the request is re-sent (same request id) to another live node; a node that
+  answers ``BUSY`` is skipped in favour of another.  Each request is resolved
+  exactly once: a reply belonging to an abandoned attempt (or with a foreign
+  request id) is discarded and counted in ``stats["discarded"]``.
+
+All request state lives in one driver thread; Zenoh callbacks only post events
+to it.  :meth:`PlanClient.submit` returns a :class:`concurrent.futures.Future`
+(so many requests can be in flight from one thread); :meth:`PlanClient.plan`
+blocks.  Errors are raised as the typed :mod:`planner.errors` classes of the
+reply's error code (``UNAVAILABLE`` when no node could answer).
+"""
+from __future__ import annotations
+
+import collections
+import json
+import logging
+import queue
+import random
+import threading
+import time
+import uuid
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import zenoh
+
+from planner.errors import (BusyError, FFPlanError, InvalidRequestError, PlanTimeoutError,
+                            ServiceUnavailableError)
+from planner.plan import Plan
+
+from . import protocol
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
+STRATEGIES = ("least-loaded", "p2c")
+DEFAULT_TIMEOUT_S = 60.0     # [s] assumed node default when the node's health is not known yet
+REPLY_SLACK_S = 2.0          # [s] a Zenoh query waits timeout_s plus this for the node's answer
+TICK_S = 0.1                 # [s] driver housekeeping period
+
+
+@dataclass
+class ServiceReply:
+    """A plan answered by the service.
+
+    Attributes:
+        plan: the plan JSON (dict, schema ``ffplan/plan@1``).
+        node: id of the node that answered.
+        request_id: the request id (sent with every attempt).
+        attempts: ``[{"node", "outcome"}]`` in order (outcome: ``"plan"``,
+            ``"BUSY"``, ``"node lost"``, ``"no reply"``, an error code).
+        elapsed_s: wall time from submit to answer [s].
+    """
+
+    plan: dict
+    node: str
+    request_id: str
+    attempts: list = field(default_factory=list)
+    elapsed_s: float = 0.0
+
+    @property
+    def status(self) -> str:
+        return str(self.plan.get("status"))
+
+    def to_plan(self) -> Plan:
+        return Plan.from_dict(self.plan)
+
+
+@dataclass
+class _Req:
+    rid: str
+    payload: bytes
+    timeout_s: float | None
+    future: Future
+    t0: float
+    discover_until: float
+    pinned: str | None = None
+    node: str | None = None
+    attempt: int = 0
+    answered: bool = True          # the current attempt is closed (nothing outstanding)
+    excluded: set = field(default_factory=set)
+    attempts: list = field(default_factory=list)
+    last_error: FFPlanError | None = None
+    guard: float = float("inf")
+
+
+def client_config(*, connect: list[str] | str | None = None, config_file: str | Path | None = None,
+                  mode: str = "peer", scouting: bool = False) -> zenoh.Config:
+    """A Zenoh config for a client session.
+
+    Without a config file: a peer that connects to ``connect`` (default
+    ``tcp/127.0.0.1:7447``), listens nowhere and has multicast scouting off
+    (unless ``scouting``).  With a file (credentials, TLS), the file's settings
+    stay; ``connect`` is added when given.
+    """
+    if isinstance(connect, str):
+        connect = [connect]
+    if config_file is not None:
+        p = Path(config_file)
+        if not p.is_file():
+            raise InvalidRequestError(f"zenoh config file not found: {p}", field="--config", value=str(p))
+        try:
+            conf = zenoh.Config.from_file(str(p))
+        except zenoh.ZError as exc:
+            raise InvalidRequestError(f"invalid zenoh config {p}: {exc}", field="--config", value=str(p)) from None
+    else:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(mode))
+        conf.insert_json5("listen/endpoints", "[]")
+        if not connect:
+            connect = [DEFAULT_CONNECT]
+    try:
+        if connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        if scouting:
+            conf.insert_json5("scouting/multicast/enabled", "true")
+        elif json.loads(conf.get_json("scouting/multicast/enabled")) is None:
+            conf.insert_json5("scouting/multicast/enabled", "false")
+    except zenoh.ZError as exc:
+        raise InvalidRequestError(f"invalid endpoint: {exc}", field="--connect", value=connect,
+                                  allowed="e.g. tcp/127.0.0.1:7447") from None
+    return conf
+
+
+class PlanClient:
+    """Send plan requests to the live ffplan nodes, with load balancing and fail-over.
+
+    Args:
+        conf: a Zenoh config (default :func:`client_config` from ``connect`` / ``config_file``).
+        connect: endpoint(s) to connect to when ``conf`` is not given.
+        config_file: a Zenoh JSON5 config file (credentials, TLS) when ``conf`` is not given.
+        session: use this open session instead (not closed by :meth:`close`).
+        strategy: ``"least-loaded"`` or ``"p2c"``.
+        max_attempts: nodes tried per request (fail-over and BUSY retries included).
+        health_max_age_s: health figures older than this are refreshed before a submit [s].
+        discovery_timeout_s: how long a request waits for a first live node [s].
+        reply_slack_s: a Zenoh query waits ``timeout_s`` plus this [s].
+        seed: seed of the node-choice tie-breaks (reproducible tests).
+    """
+
+    def __init__(self, conf: zenoh.Config | None = None, *, connect: list[str] | str | None = None,
+                 config_file: str | Path | None = None, session: zenoh.Session | None = None,
+                 strategy: str = "least-loaded", max_attempts: int = 3, health_max_age_s: float = 0.5,
+                 discovery_timeout_s: float = 5.0, reply_slack_s: float = REPLY_SLACK_S,
+                 seed: int | None = None):
+        if strategy not in STRATEGIES:
+            raise InvalidRequestError("unknown node-choice strategy", field="strategy", value=strategy,
+                                      allowed=", ".join(STRATEGIES))
+        if not isinstance(max_attempts, int) or max_attempts < 1:
+            raise InvalidRequestError("max_attempts must be >= 1", field="max_attempts", value=max_attempts)
+        self.strategy = strategy
+        self.max_attempts = max_attempts
+        self.health_max_age_s = health_max_age_s
+        self.discovery_timeout_s = discovery_timeout_s
+        self.reply_slack_s = reply_slack_s
+        self._rng = random.Random(seed)
+        self._own_session = session is None
+        if session is None:
+            conf = conf if conf is not None else client_config(connect=connect, config_file=config_file)
+            try:
+                session = zenoh.open(conf)
+            except zenoh.ZError as exc:
+                raise ServiceUnavailableError(f"cannot open a zenoh session: {exc}", field="--connect") from None
+        self._session = session
+        self._lock = threading.Lock()
+        self._live_cond = threading.Condition(self._lock)
+        self._live: set[str] = set()
+        self._health: dict[str, dict] = {}
+        self._health_t = -float("inf")
+        self._outstanding: collections.Counter = collections.Counter()
+        self._pending: dict[str, _Req] = {}
+        self._events: queue.Queue = queue.Queue()
+        self._closed = False
+        self.stats: collections.Counter = collections.Counter()
+        self._driver = threading.Thread(target=self._run, name="ffplan-client", daemon=True)
+        self._driver.start()
+        self._sub = self._session.liveliness().declare_subscriber(
+            f"{protocol.KEY_NODES}/*", self._on_liveliness, history=True)
+
+    # --- public -------------------------------------------------------------------------
+    def close(self) -> None:
+        """Fail what is pending (UNAVAILABLE), stop the driver, close the session if owned."""
+        if self._closed:
+            return
+        self._closed = True
+        self._events.put(("stop",))
+        self._driver.join(5.0)
+        try:
+            self._sub.undeclare()
+        except zenoh.ZError:
+            pass
+        if self._own_session:
+            try:
+                self._session.close()
+            except zenoh.ZError:
+                pass
+
+    def __enter__(self) -> "PlanClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def session(self) -> zenoh.Session:
+        return self._session
+
+    def nodes(self) -> list[str]:
+        """Ids of the nodes whose liveliness token is present (sorted)."""
+        with self._lock:
+            return sorted(self._live)
+
+    def wait_for_nodes(self, n: int = 1, timeout_s: float = 5.0) -> list[str]:
+        """Block until at least ``n`` nodes are live (or the timeout); returns the live ids."""
+        end = time.monotonic() + timeout_s
+        with self._live_cond:
+            while len(self._live) < n:
+                left = end - time.monotonic()
+                if left <= 0:
+                    break
+                self._live_cond.wait(left)
+            return sorted(self._live)
+
+    def health(self, timeout_s: float = 1.0) -> dict[str, dict]:
+        """``{node id: health dict}`` of every node that answers ``ffplan/nodes/*/health``."""
+        out: dict[str, dict] = {}
+        replies = self._session.get(f"{protocol.KEY_NODES}/*/health", target=zenoh.QueryTarget.ALL,
+                                    consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout_s)
+        for r in replies:
+            if r.ok is None:
+                continue
+            node = protocol.node_id_from_key(str(r.ok.key_expr))
+            try:
+                h = json.loads(r.ok.payload.to_bytes())
+            except ValueError:
+                continue
+            if node and isinstance(h, dict):
+                out[node] = h
+        with self._lock:
+            self._health.update(out)
+            self._health_t = time.monotonic()
+        return out
+
+    def problems(self, timeout_s: float = 2.0) -> list[dict]:
+        """The shipped problems ``[{"name", "description"}]`` as a node lists them."""
+        for r in self._session.get(protocol.KEY_PROBLEMS, timeout=timeout_s):
+            if r.ok is not None:
+                return json.loads(r.ok.payload.to_bytes())
+        raise ServiceUnavailableError("no node answered ffplan/problems", field="ffplan/problems")
+
+    def submit(self, problem: str | dict, overrides: dict | None = None, *, timeout_s: float | None = None,
+               request_id: str | None = None, seed: int | None = None, warm_start: bool = True,
+               node: str | None = None) -> Future:
+        """Send one plan request; returns a Future of :class:`ServiceReply`.
+
+        The future's exception is the typed error of the reply's code, or
+        :class:`ServiceUnavailableError` when no node could answer.  Future
+        callbacks run in the client's driver thread: keep them short.
+        """
+        if self._closed:
+            raise ServiceUnavailableError("client is closed")
+        rid = request_id or uuid.uuid4().hex
+        try:
+            payload = protocol.encode_request(problem, overrides, timeout_s=timeout_s, request_id=rid,
+                                              seed=seed, warm_start=warm_start)
+        except (TypeError, ValueError) as exc:
+            raise InvalidRequestError(f"request is not JSON-serialisable: {exc}", field="overrides") from None
+        if time.monotonic() - self._health_t > self.health_max_age_s and self.nodes():
+            try:
+                self.health(timeout_s=0.5)
+            except zenoh.ZError as exc:
+                log.debug("health refresh failed: %s", exc)
+        now = time.monotonic()
+        fut: Future = Future()
+        req = _Req(rid=rid, payload=payload, timeout_s=timeout_s, future=fut, t0=now,
+                   discover_until=now + self.discovery_timeout_s, pinned=node)
+        self._events.put(("start", req))
+        return fut
+
+    def plan(self, problem: str | dict, overrides: dict | None = None, *, timeout_s: float | None = None,
+             request_id: str | None = None, seed: int | None = None, warm_start: bool = True,
+             node: str | None = None) -> ServiceReply:
+        """Blocking :meth:`submit`: the :class:`ServiceReply`, or raises the typed error."""
+        fut = self.submit(problem, overrides, timeout_s=timeout_s, request_id=request_id, seed=seed,
+                          warm_start=warm_start, node=node)
+        t = timeout_s if timeout_s is not None else DEFAULT_TIMEOUT_S
+        limit = self.discovery_timeout_s + self.max_attempts * (t + self.reply_slack_s) + 5.0
+        try:
+            return fut.result(timeout=limit)
+        except TimeoutError:
+            raise PlanTimeoutError(f"no answer within {limit:.1f} s", field="timeout_s", value=timeout_s) from None
+
+    # --- zenoh callbacks (post events only) ---------------------------------------------
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        node = protocol.node_id_from_key(str(sample.key_expr))
+        if node is None:
+            return
+        alive = sample.kind == zenoh.SampleKind.PUT
+        with self._live_cond:
+            if alive:
+                self._live.add(node)
+            else:
+                self._live.discard(node)
+                self._health.pop(node, None)
+            self._live_cond.notify_all()
+        self._events.put(("live", node, alive))
+
+    def _reply_cb(self, rid: str, attempt: int):
+        def cb(reply: zenoh.Reply) -> None:
+            if reply.ok is not None:
+                att = reply.ok.attachment
+                self._events.put(("reply", rid, attempt, True, reply.ok.payload.to_bytes(),
+                                  att.to_bytes() if att is not None else None))
+            else:
+                self._events.put(("reply", rid, attempt, False, reply.err.payload.to_bytes(), None))
+        return cb
+
+    def _done_cb(self, rid: str, attempt: int):
+        def cb() -> None:
+            self._events.put(("done", rid, attempt))
+        return cb
+
+    # --- the driver ---------------------------------------------------------------------
+    def _run(self) -> None:
+        while True:
+            try:
+                ev = self._events.get(timeout=TICK_S)
+            except queue.Empty:
+                ev = ("tick",)
+            try:
+                if ev[0] == "stop":
+                    break
+                getattr(self, "_ev_" + ev[0])(*ev[1:])
+                if ev[0] != "tick":
+                    self._ev_tick()
+            except Exception:   # noqa: BLE001 - the driver must keep running
+                log.exception("client driver error on %s", ev[0])
+        for req in list(self._pending.values()):
+            self._resolve(req, exc=ServiceUnavailableError("client closed before the answer"))
+
+    def _ev_start(self, req: _Req) -> None:
+        if req.rid in self._pending:
+            req.future.set_exception(InvalidRequestError("duplicate request id in flight", field="id",
+                                                         value=req.rid))
+            return
+        t = req.timeout_s if req.timeout_s is not None else DEFAULT_TIMEOUT_S
+        req.guard = req.discover_until + self.max_attempts * (t + self.reply_slack_s) + 1.0
+        self._pending[req.rid] = req
+        self._dispatch(req)
+
+    def _ev_reply(self, rid: str, attempt: int, ok: bool, data: bytes, attachment: bytes | None) -> None:
+        req = self._pending.get(rid)
+        if req is None or attempt != req.attempt or req.answered:
+            self.stats["discarded"] += 1
+            return
+        if ok:
+            if attachment is not None and attachment.decode("utf-8", "replace") != rid:
+                self.stats["discarded"] += 1
+                log.warning("reply for request %s carries id %r: discarded", rid, attachment)
+                return
+            try:
+                plan = json.loads(data)
+            except ValueError:
+                plan = None
+            self._close_attempt(req, "plan" if isinstance(plan, dict) else "malformed plan")
+            if not isinstance(plan, dict) or plan.get("schema") != protocol.SCHEMA_PLAN:
+                self._resolve(req, exc=FFPlanError("node answered with something that is not a plan",
+                                                   field="reply", value=data[:80]))
+                return
+            self._resolve(req, result=ServiceReply(plan=plan, node=req.node, request_id=rid,
+                                                   attempts=list(req.attempts),
+                                                   elapsed_s=time.monotonic() - req.t0))
+            return
+        err = protocol.parse_error_payload(data)
+        if err.get("id") not in (None, rid):
+            self.stats["discarded"] += 1
+            return
+        code = err.get("code")
+        self._close_attempt(req, code)
+        exc = protocol.exception_from_error(err)
+        if code == "BUSY" and req.pinned is None:
+            self.stats["busy_retries"] += 1
+            req.excluded.add(req.node)
+            req.last_error = exc
+            self._dispatch(req)
+        else:
+            self._resolve(req, exc=exc)
+
+    def _ev_done(self, rid: str, attempt: int) -> None:
+        req = self._pending.get(rid)
+        if req is None or attempt != req.attempt or req.answered:
+            return
+        # the query finished without an answer: the node vanished, or its queryable is gone
+        self._failover(req, "no reply")
+
+    def _ev_live(self, node: str, alive: bool) -> None:
+        if alive:
+            for req in list(self._pending.values()):
+                if req.answered and req.rid in self._pending:
+                    self._dispatch(req)        # requests waiting for a node
+            return
+        for req in list(self._pending.values()):
+            if req.node == node and not req.answered:
+                self._failover(req, "node lost")
+
+    def _ev_tick(self) -> None:
+        now = time.monotonic()
+        for req in list(self._pending.values()):
+            if req.answered and now >= req.discover_until:
+                self._dispatch(req)            # gives up when there is still no node
+            elif now >= req.guard:
+                self._close_attempt(req, "guard timeout")
+                self._resolve(req, exc=PlanTimeoutError("no answer from the service in time",
+                                                        field="timeout_s", value=req.timeout_s))
+
+    # --- helpers (driver thread) --------------------------------------------------------
+    def _close_attempt(self, req: _Req, outcome: str | None) -> None:
+        if req.node is not None and not req.answered:
+            req.attempts.append({"node": req.node, "outcome": outcome})
+            with self._lock:
+                self._outstanding[req.node] -= 1
+                if self._outstanding[req.node] <= 0:
+                    del self._outstanding[req.node]
+        req.answered = True
+
+    def _failover(self, req: _Req, why: str) -> None:
+        self.stats["failovers"] += 1
+        log.info("request %s: node %s %s; failing over", req.rid, req.node, why)
+        self._close_attempt(req, why)
+        req.excluded.add(req.node)
+        req.last_error = ServiceUnavailableError(f"node {req.node}: {why}")
+        if req.pinned is not None:
+            self._resolve(req, exc=req.last_error)
+            return
+        self._dispatch(req)
+
+    def _resolve(self, req: _Req, result: ServiceReply | None = None, exc: BaseException | None = None) -> None:
+        if self._pending.pop(req.rid, None) is None:
+            return
+        if not req.answered:
+            self._close_attempt(req, "abandoned")
+        if req.future.done():        # cannot happen: every request is resolved once, here
+            log.error("request %s resolved twice", req.rid)
+            return
+        if exc is not None:
+            self.stats["errors"] += 1
+            req.future.set_exception(exc)
+        else:
+            self.stats["answered"] += 1
+            req.future.set_result(result)
+
+    def _score(self, node: str) -> float:
+        h = self._health.get(node)
+        local = self._outstanding.get(node, 0)
+        if not h:
+            return local + 0.5
+        workers = max(1, int(h.get("workers") or 1))
+        return max(int(h.get("busy", 0)) + int(h.get("queue", 0)), local) / workers
+
+    def _choose(self, req: _Req) -> str | None:
+        with self._lock:
+            if req.pinned is not None:
+                return req.pinned if req.pinned in self._live and req.pinned not in req.excluded else None
+            cands = [n for n in sorted(self._live) if n not in req.excluded
+                     and not (self._health.get(n) or {}).get("draining")]
+            if not cands:
+                return None
+            if self.strategy == "p2c" and len(cands) > 2:
+                cands = self._rng.sample(cands, 2)
+            scores = {n: self._score(n) for n in cands}
+        best = min(scores.values())
+        return self._rng.choice([n for n in cands if scores[n] == best])
+
+    def _dispatch(self, req: _Req) -> None:
+        """Send ``req`` to a node, or wait for one, or fail it."""
+        if req.attempt >= self.max_attempts:
+            self._resolve(req, exc=req.last_error or ServiceUnavailableError("no node answered"))
+            return
+        node = self._choose(req)
+        if node is None:
+            with self._lock:
+                any_live = bool(self._live)
+            if not any_live and time.monotonic() < req.discover_until:
+                return                          # wait: a liveliness PUT or a tick retries
+            if req.last_error is not None and isinstance(req.last_error, BusyError):
+                self._resolve(req, exc=req.last_error)
+            elif req.last_error is not None:
+                self._resolve(req, exc=req.last_error)
+            else:
+                where = f"node {req.pinned}" if req.pinned else "ffplan node"
+                self._resolve(req, exc=ServiceUnavailableError(
+                    f"no live {where} found within {self.discovery_timeout_s:g} s", field="--connect",
+                    hint="is `ffplan serve` running, and reachable with these credentials?"))
+            return
+        req.attempt += 1
+        req.node = node
+        req.answered = False
+        with self._lock:
+            self._outstanding[node] += 1
+            h = self._health.get(node) or {}
+        t = req.timeout_s if req.timeout_s is not None else float(h.get("timeout_default_s", DEFAULT_TIMEOUT_S))
+        try:
+            self._session.get(protocol.node_plan_key(node),
+                              zenoh.handlers.Callback(self._reply_cb(req.rid, req.attempt),
+                                                      self._done_cb(req.rid, req.attempt)),
+                              payload=req.payload, encoding=zenoh.Encoding.APPLICATION_JSON,
+                              timeout=t + self.reply_slack_s)
+        except zenoh.ZError as exc:
+            self._close_attempt(req, f"send failed: {exc}")
+            req.excluded.add(node)
+            req.last_error = ServiceUnavailableError(f"cannot query node {node}: {exc}")
+            self._dispatch(req)

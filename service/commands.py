@@ -1,0 +1,186 @@
+"""``ffplan serve`` and ``ffplan query`` (registered by :mod:`planner.cli`).
+
+``ffplan serve`` runs a planning node (:mod:`service.server`) until SIGTERM /
+Ctrl-C; it prints one line ``ffplan serve: node <id> ready ...`` on stdout
+when it takes requests.
+
+``ffplan query PROBLEM`` sends one request through :class:`service.client.PlanClient`
+(discovery, least-loaded choice, fail-over), prints a summary (or the plan
+JSON with ``--json``) and writes the plan with ``-o``.  Exit codes: 0 solved,
+1 the plan came back ``failed`` (its error code and message are printed),
+2 an error reply (code and message printed, e.g. ``TIMEOUT``, ``BUSY``,
+``UNKNOWN_PROBLEM``) or no reachable node (``UNAVAILABLE``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import sys
+
+from planner.errors import FFPlanError, InvalidRequestError
+
+log = logging.getLogger(__name__)
+
+
+def add_parser(subparsers) -> None:
+    from . import protocol, server
+    from .workers import DEFAULT_TARGET
+
+    s = subparsers.add_parser(
+        "serve", help="run a planning node on Zenoh",
+        description="Serve plans on Zenoh: keys ffplan/plan, ffplan/problems, ffplan/health, "
+                    "ffplan/nodes/<id>/plan|health and the liveliness token ffplan/nodes/<id>. "
+                    "Solves run in worker processes; SIGTERM / Ctrl-C answers what is in flight and exits 0.")
+    s.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help=f"Zenoh endpoint to listen on (repeatable; default {server.DEFAULT_LISTEN} "
+                        "unless --config gives one)")
+    s.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to: another node or a router (repeatable)")
+    s.add_argument("--config", metavar="FILE", help="Zenoh JSON5 config file (TLS, user/password, access control)")
+    s.add_argument("--mode", choices=("peer", "router", "client"), default=None,
+                   help="Zenoh session mode (default: peer, or the config file's)")
+    s.add_argument("--scouting", action="store_true", help="enable Zenoh multicast scouting (off by default)")
+    s.add_argument("--node-id", metavar="ID", help="node id in ffplan/nodes/<id> (default: the Zenoh session id)")
+    s.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
+                   help=f"worker processes (default: {os.cpu_count() or 1}, the machine's cores)")
+    s.add_argument("--queue", type=int, default=server.DEFAULT_QUEUE, metavar="N",
+                   help=f"waiting requests beyond the busy workers; more get BUSY (default {server.DEFAULT_QUEUE})")
+    s.add_argument("--timeout-default", type=float, default=server.DEFAULT_TIMEOUT_S, metavar="S",
+                   help=f"timeout_s of requests that give none [s] (default {server.DEFAULT_TIMEOUT_S:g})")
+    s.add_argument("--timeout-max", type=float, default=server.DEFAULT_TIMEOUT_MAX_S, metavar="S",
+                   help=f"largest timeout_s accepted [s] (default {server.DEFAULT_TIMEOUT_MAX_S:g})")
+    s.add_argument("--grace", type=float, default=server.DEFAULT_GRACE_S, metavar="S",
+                   help=f"on shutdown, how long in-flight solves may finish [s] (default {server.DEFAULT_GRACE_S:g})")
+    s.add_argument("--max-request-bytes", type=int, default=protocol.MAX_REQUEST_BYTES, metavar="B",
+                   help=f"request payload limit (default {protocol.MAX_REQUEST_BYTES})")
+    s.add_argument("--max-tasks-per-worker", type=int, default=None, metavar="N",
+                   help="recycle a worker process after N solves (default: never)")
+    s.add_argument("--allow-robot-files", action="store_true",
+                   help="accept inline robots {urdf, root, ee_frame} (URDF paths on this machine)")
+    s.add_argument("--target", default=DEFAULT_TARGET, metavar="MODULE:FUNCTION",
+                   help=f"solve function run by the workers (default {DEFAULT_TARGET})")
+    s.set_defaults(func=run_serve)
+
+    q = subparsers.add_parser(
+        "query", help="ask the Zenoh planning service for a plan",
+        description="Send one plan request to a live ffplan node (least loaded; fails over to another node "
+                    "if the chosen one disappears). Exit 0: solved; 1: the plan failed; 2: an error reply.")
+    q.add_argument("problem", metavar="PROBLEM", help="a shipped problem name, or a .toml/.json file sent inline")
+    q.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint of a node or router (repeatable; default tcp/127.0.0.1:7447)")
+    q.add_argument("--config", metavar="FILE", help="Zenoh JSON5 config file (e.g. user/password credentials)")
+    q.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a problem field, e.g. goal.ee_position=[1.2,0.4] (repeatable)")
+    q.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan JSON here")
+    q.add_argument("--timeout", type=float, default=None, metavar="S", help="timeout_s of the request [s]")
+    q.add_argument("--seed", type=int, default=None, help="planner RNG seed")
+    q.add_argument("--node", metavar="ID", help="send to this node only (no fail-over)")
+    q.add_argument("--strategy", choices=("least-loaded", "p2c"), default="least-loaded",
+                   help="how to choose among several nodes (default least-loaded)")
+    q.add_argument("--discovery-timeout", type=float, default=5.0, metavar="S",
+                   help="how long to wait for a live node [s] (default 5)")
+    q.add_argument("--json", action="store_true", help="print the plan JSON on stdout instead of the summary")
+    q.set_defaults(func=run_query)
+
+
+# --------------------------------------------------------------------------------------------
+def run_serve(args) -> int:
+    from . import server
+
+    conf = server.build_config(listen=args.listen, connect=args.connect, config_file=args.config,
+                               scouting=args.scouting, mode=args.mode)
+    level = logging.getLogger().getEffectiveLevel()
+
+    def ready(node) -> None:
+        listen = conf.get_json("listen/endpoints")
+        print(f"ffplan serve: node {node.node_id} ready; {node.pool.n_workers} workers; listening on {listen}; "
+              f"keys ffplan/plan, ffplan/nodes/{node.node_id}/plan", flush=True)
+
+    code = server.serve(conf, on_ready=ready, grace_s=args.grace, node_id=args.node_id, workers=args.workers,
+                        queue=args.queue, timeout_default=args.timeout_default, timeout_max=args.timeout_max,
+                        target=args.target, max_request_bytes=args.max_request_bytes,
+                        allow_robot_files=args.allow_robot_files,
+                        max_tasks_per_worker=args.max_tasks_per_worker, worker_log_level=level)
+    print("ffplan serve: stopped", flush=True)
+    return code
+
+
+def _num(x, fmt: str = ".4g") -> str:
+    return format(x, fmt) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else "-"
+
+
+def format_summary(plan: dict, node: str | None = None, elapsed_s: float | None = None) -> str:
+    """A few lines describing a plan dict (status, goal error, attitude change, fuel, timings)."""
+    m = plan.get("metrics") or {}
+    v = plan.get("verification") or {}
+    t = plan.get("t") or []
+    lines = [f"{plan.get('problem')}: {plan.get('status')} ({plan.get('mode')}, "
+             f"{len(t) - 1 if t else 0} intervals, T = {_num(t[-1] if t else None)} s)"]
+    if plan.get("error"):
+        e = plan["error"]
+        lines.append(f"  error {e.get('code')}: {e.get('message')}")
+    lines.append(f"  end-effector error {_num(m.get('ee_error_m'))} m; base attitude change "
+                 f"{_num(m.get('base_attitude_change_rad'))} rad; effort {_num(m.get('effort'))}"
+                 + (f"; fuel {_num(m.get('fuel'))}" if m.get("fuel") is not None else ""))
+    lines.append(f"  min sigma(J*) {_num(m.get('min_sigma_jstar'))}; ipopt {m.get('ipopt_status')} "
+                 f"in {m.get('ipopt_iterations')} iterations, solve {_num(m.get('solve_time_s'), '.3f')} s")
+    lines.append(f"  verification: {'passed' if v.get('passed') else 'FAILED'} (max ee dev "
+                 f"{_num(v.get('max_ee_dev_m'))} m, max attitude dev {_num(v.get('max_attitude_dev_rad'))} rad)")
+    if node is not None:
+        lines.append(f"  served by node {node}" + (f" in {elapsed_s:.3f} s" if elapsed_s is not None else ""))
+    return "\n".join(lines)
+
+
+def _problem_arg(text: str):
+    """A shipped name stays a name; a .toml / .json file is read and sent inline."""
+    from pathlib import Path
+    p = Path(text)
+    if text.endswith((".toml", ".json")) or ("/" in text and p.exists()):
+        if not p.is_file():
+            raise InvalidRequestError(f"problem file not found: {text}", field="problem", value=text)
+        try:
+            if text.endswith(".json"):
+                return json.loads(p.read_text())
+            import tomllib
+            with open(p, "rb") as f:
+                d = tomllib.load(f)
+            d.setdefault("name", p.stem)
+            return d
+        except (OSError, ValueError) as exc:
+            raise InvalidRequestError(f"cannot read problem file {text}: {exc}", field="problem",
+                                      value=text) from None
+    return text
+
+
+def run_query(args) -> int:
+    from planner.plan import write_json_atomic
+    from planner.problem import parse_set
+
+    from .client import PlanClient
+
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise InvalidRequestError("--timeout must be a positive number of seconds", field="--timeout",
+                                  value=args.timeout)
+    overrides = parse_set(args.set) if args.set else None
+    problem = _problem_arg(args.problem)
+    with PlanClient(connect=args.connect, config_file=args.config, strategy=args.strategy,
+                    discovery_timeout_s=args.discovery_timeout) as client:
+        reply = client.plan(problem, overrides, timeout_s=args.timeout, seed=args.seed, node=args.node)
+    plan = reply.plan
+    if args.output:
+        write_json_atomic(args.output, plan)
+    if args.json:
+        print(json.dumps(plan, allow_nan=False))
+    else:
+        print(format_summary(plan, reply.node, reply.elapsed_s))
+        if args.output:
+            print(f"  wrote {args.output}")
+    if plan.get("status") != "solved":
+        e = plan.get("error") or {}
+        print(f"ffplan query: plan failed: {e.get('code', 'SOLVER_FAILED')}: {e.get('message', '')}",
+              file=sys.stderr)
+        return 1
+    return 0

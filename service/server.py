@@ -1,0 +1,413 @@
+"""``ffplan serve``: a planning node on Zenoh (DESIGN §4).
+
+A node opens one Zenoh session (an embedded peer listening on
+``tcp/127.0.0.1:7447`` by default, multicast scouting off), starts a
+:class:`~service.workers.WorkerPool` and, once every worker is ready, declares:
+
+==============================  ==========================================================
+``ffplan/plan``                 plan request -> plan JSON or ``reply_err`` (shared by all nodes)
+``ffplan/nodes/<id>/plan``      the same, on this node only (what :class:`~service.client.PlanClient` uses)
+``ffplan/problems``             JSON list ``[{"name", "description"}]``
+``ffplan/health``               JSON load figures (also ``ffplan/nodes/<id>/health``)
+``ffplan/nodes/<id>``           liveliness token: present while the node serves
+==============================  ==========================================================
+
+The queryable callbacks never solve: a plan callback parses the payload
+(:func:`service.protocol.parse_plan_request`), then either replies at once
+(``INVALID_REQUEST``, ``UNKNOWN_PROBLEM``, ``BUSY``) or hands the request to
+the pool; the pool's dispatcher thread replies when the worker is done or the
+deadline passed.  Every query is answered exactly once and then dropped
+(:class:`_Responder`) -- Zenoh sends a query's final reply only when the
+query object is dropped.
+
+Shutdown (:meth:`PlanNode.close`, SIGTERM / Ctrl-C under :func:`serve`): new
+plan requests get ``BUSY`` ("shutting down"), queued and running solves are
+answered (or failed with ``BUSY`` after the grace period), the liveliness token
+and queryables are undeclared and the session is closed.
+"""
+from __future__ import annotations
+
+import collections
+import json
+import logging
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import zenoh
+
+from planner import __version__
+from planner.errors import BusyError, FFPlanError, InvalidRequestError
+
+from . import protocol
+from .workers import DEFAULT_TARGET, TaskResult, WorkerPool
+
+log = logging.getLogger(__name__)
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+DEFAULT_TIMEOUT_S = 60.0        # [s] timeout_s when a request gives none
+DEFAULT_TIMEOUT_MAX_S = 600.0   # [s] largest timeout_s accepted
+DEFAULT_QUEUE = 16
+DEFAULT_GRACE_S = 30.0          # [s] shutdown: how long in-flight solves may still finish
+READY_WAIT_S = 180.0            # [s] how long start() waits for the workers' imports
+JSON = zenoh.Encoding.APPLICATION_JSON
+
+
+def build_config(*, listen: list[str] | None = None, connect: list[str] | None = None,
+                 config_file: str | Path | None = None, scouting: bool = False,
+                 mode: str | None = None) -> zenoh.Config:
+    """A Zenoh config: a JSON5 file (optional) plus command-line overrides.
+
+    Args:
+        listen: endpoints to listen on (None: the file's, else ``tcp/127.0.0.1:7447``).
+        connect: endpoints to connect to (a router or other nodes).
+        config_file: a full Zenoh JSON5 config (TLS, user/password, access control).
+        scouting: enable multicast scouting.  Without it multicast scouting is
+            switched off unless the config file switches it on explicitly.
+        mode: ``"peer"`` (default), ``"client"`` or ``"router"``.
+    """
+    if config_file is not None:
+        p = Path(config_file)
+        if not p.is_file():
+            raise InvalidRequestError(f"zenoh config file not found: {p}", field="--config", value=str(p))
+        try:
+            conf = zenoh.Config.from_file(str(p))
+        except zenoh.ZError as exc:
+            raise InvalidRequestError(f"invalid zenoh config {p}: {exc}", field="--config",
+                                      value=str(p), allowed="a Zenoh JSON5 config") from None
+    else:
+        conf = zenoh.Config()
+    try:
+        if mode is not None:
+            conf.insert_json5("mode", json.dumps(mode))
+        if listen is not None:
+            conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+        elif config_file is None:
+            conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
+        if connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+        if scouting:
+            conf.insert_json5("scouting/multicast/enabled", "true")
+        elif json.loads(conf.get_json("scouting/multicast/enabled")) is None:
+            conf.insert_json5("scouting/multicast/enabled", "false")
+    except zenoh.ZError as exc:
+        raise InvalidRequestError(f"invalid zenoh option: {exc}", field="--listen/--connect",
+                                  allowed="endpoints like tcp/127.0.0.1:7447") from None
+    return conf
+
+
+class _Responder:
+    """Answers one query exactly once (reply or reply_err), then drops it."""
+
+    __slots__ = ("query", "key", "request_id", "_done", "_lock", "_on_answer", "t0")
+
+    def __init__(self, query: zenoh.Query, key: str, on_answer: Callable[[str | None], None]):
+        self.query = query
+        self.key = key
+        self.request_id: str | None = None
+        self._done = False
+        self._lock = threading.Lock()
+        self._on_answer = on_answer
+        self.t0 = time.monotonic()
+
+    def _claim(self) -> bool:
+        with self._lock:
+            if self._done:
+                log.error("query %s answered twice (second answer dropped)", self.key)
+                return False
+            self._done = True
+            return True
+
+    def ok(self, payload: bytes, status: str | None = None) -> None:
+        if not self._claim():
+            return
+        try:
+            att = self.request_id.encode() if self.request_id else None
+            self.query.reply(self.key, payload, encoding=JSON, attachment=att)
+        except zenoh.ZError as exc:
+            log.warning("could not send the reply to %s: %s", self.key, exc)
+        finally:
+            self._drop()
+        self._on_answer(None if status != "failed" else "FAILED_PLAN")
+
+    def err(self, exc: BaseException | dict) -> None:
+        if not self._claim():
+            return
+        obj = protocol.error_object(exc)
+        try:
+            self.query.reply_err(protocol.error_payload(obj, self.request_id), encoding=JSON)
+        except zenoh.ZError as e:
+            log.warning("could not send the error reply to %s: %s", self.key, e)
+        finally:
+            self._drop()
+        self._on_answer(obj["code"])
+
+    def _drop(self) -> None:
+        try:
+            self.query.drop()
+        except zenoh.ZError:
+            pass
+        self.query = None
+
+
+class PlanNode:
+    """One planning node: a Zenoh session, a worker pool and the ffplan keys.
+
+    Args:
+        conf: the Zenoh config (:func:`build_config`).
+        node_id: the node's id in ``ffplan/nodes/<id>`` (default: the Zenoh session id).
+        workers: worker processes (default ``os.cpu_count()``).
+        queue: maximum waiting requests; more get ``BUSY`` at once.
+        timeout_default: ``timeout_s`` [s] for requests that give none.
+        timeout_max: largest ``timeout_s`` [s] accepted (larger: ``INVALID_REQUEST``).
+        target: the solve function ``"module:function"`` run by the workers.
+        max_request_bytes: request payload size limit [bytes].
+        allow_robot_files: accept robot tables with URDF paths in requests.
+        max_tasks_per_worker: recycle workers after this many solves (None: never).
+    """
+
+    def __init__(self, conf: zenoh.Config, *, node_id: str | None = None, workers: int | None = None,
+                 queue: int = DEFAULT_QUEUE, timeout_default: float = DEFAULT_TIMEOUT_S,
+                 timeout_max: float = DEFAULT_TIMEOUT_MAX_S, target: str = DEFAULT_TARGET,
+                 max_request_bytes: int = protocol.MAX_REQUEST_BYTES, allow_robot_files: bool = False,
+                 max_tasks_per_worker: int | None = None, worker_log_level: int = logging.WARNING):
+        if node_id is not None and not protocol.NODE_ID_RE.match(node_id):
+            raise InvalidRequestError("invalid node id", field="--node-id", value=node_id,
+                                      allowed="1-64 of letters, digits, '_', '.', '-' (starting alphanumeric)")
+        for name, v in (("--timeout-default", timeout_default), ("--timeout-max", timeout_max)):
+            if not (isinstance(v, (int, float)) and v > 0 and v < float("inf")):
+                raise InvalidRequestError(f"{name} must be a positive number of seconds", field=name, value=v)
+        if timeout_default > timeout_max:
+            raise InvalidRequestError("--timeout-default exceeds --timeout-max", field="--timeout-default",
+                                      value=timeout_default, allowed=f"<= {timeout_max:g} s")
+        if not isinstance(max_request_bytes, int) or max_request_bytes < 64:
+            raise InvalidRequestError("max request size too small", field="--max-request-bytes",
+                                      value=max_request_bytes, allowed=">= 64 bytes")
+        self.conf = conf
+        self._node_id = node_id
+        self.timeout_default = float(timeout_default)
+        self.timeout_max = float(timeout_max)
+        self.max_request_bytes = max_request_bytes
+        self.allow_robot_files = allow_robot_files
+        self.pool = WorkerPool(workers or os.cpu_count() or 1, target=target, queue_size=queue,
+                               max_tasks_per_worker=max_tasks_per_worker, log_level=worker_log_level)
+        self._session: zenoh.Session | None = None
+        self._entities: list = []
+        self._token = None
+        self._draining = False
+        self._closed = False
+        self._lock = threading.Lock()
+        self._counts: collections.Counter = collections.Counter()
+        self._errors: collections.Counter = collections.Counter()
+        self._in_flight = 0
+        self._t_start = time.monotonic()
+        self._problems: list[dict] = []
+        self._problem_names: frozenset[str] = frozenset()
+
+    # --- lifecycle ----------------------------------------------------------------------
+    @property
+    def node_id(self) -> str:
+        if self._node_id is None:
+            raise FFPlanError("node not started")
+        return self._node_id
+
+    @property
+    def session(self) -> zenoh.Session | None:
+        return self._session
+
+    def start(self, ready_timeout_s: float = READY_WAIT_S) -> "PlanNode":
+        """Start workers, open the session, wait for the workers, declare the keys."""
+        from planner.problem import list_problems   # the node's catalogue, read once
+        self._problems = [{"name": n, "description": d} for n, d in list_problems()]
+        self._problem_names = frozenset(p["name"] for p in self._problems)
+        self.pool.start()
+        try:
+            self._session = zenoh.open(self.conf)
+        except zenoh.ZError as exc:
+            self.pool.shutdown(grace_s=0.0)
+            raise InvalidRequestError(f"cannot open the zenoh session: {exc}", field="--listen/--connect/--config",
+                                      hint="is another node already listening on that port?") from None
+        try:
+            if self._node_id is None:
+                self._node_id = str(self._session.zid())
+            if not self.pool.wait_ready(ready_timeout_s):
+                raise FFPlanError(f"workers not ready after {ready_timeout_s:g} s"
+                                  + (f": {self.pool.fatal}" if self.pool.fatal else ""), field="--target",
+                                  value=self.pool.target)
+            s, nid = self._session, self._node_id
+            decl = s.declare_queryable
+            self._entities = [
+                decl(protocol.KEY_PLAN, self._plan_callback(protocol.KEY_PLAN)),
+                decl(protocol.node_plan_key(nid), self._plan_callback(protocol.node_plan_key(nid))),
+                decl(protocol.KEY_PROBLEMS, self._on_problems),
+                decl(protocol.KEY_HEALTH, self._health_callback(protocol.KEY_HEALTH)),
+                decl(protocol.node_health_key(nid), self._health_callback(protocol.node_health_key(nid))),
+            ]
+            self._token = s.liveliness().declare_token(protocol.node_token_key(nid))
+        except BaseException:
+            self.close(grace_s=0.0)
+            raise
+        self._t_start = time.monotonic()
+        log.info("node %s ready: %d workers, queue %d", self._node_id, self.pool.n_workers, self.pool.queue_size)
+        return self
+
+    def close(self, grace_s: float = DEFAULT_GRACE_S) -> None:
+        """Stop taking work, answer or fail what is in flight, undeclare everything, close the session."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._draining = True
+        log.info("node %s shutting down (grace %.1f s)", self._node_id, grace_s)
+        self.pool.shutdown(grace_s=grace_s)      # every in-flight query is answered by now
+        for e in [self._token] + self._entities[::-1]:
+            if e is None:
+                continue
+            try:
+                e.undeclare()
+            except zenoh.ZError:
+                pass
+        self._token, self._entities = None, []
+        if self._session is not None:
+            try:
+                self._session.close()
+            except zenoh.ZError as exc:
+                log.warning("closing the session: %s", exc)
+            self._session = None
+
+    def __enter__(self) -> "PlanNode":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # --- health -------------------------------------------------------------------------
+    def health(self) -> dict:
+        """The ``ffplan/health`` reply: version, workers, busy, queue, served, failed, ..."""
+        st = self.pool.stats()
+        with self._lock:
+            c, errors, in_flight = dict(self._counts), dict(self._errors), self._in_flight
+        return {
+            "node": self._node_id, "version": __version__, "pid": os.getpid(),
+            "workers": st["workers"], "ready": st["ready"], "busy": st["busy"],
+            "queue": st["queue"], "queue_max": st["queue_max"], "in_flight": in_flight,
+            "served": c.get("served", 0), "solved": c.get("solved", 0), "failed": c.get("failed", 0),
+            "errors": errors, "timeouts": st["timeouts"], "restarts": st["restarts"],
+            "crashes": st["crashes"], "draining": self._draining,
+            "timeout_default_s": self.timeout_default, "timeout_max_s": self.timeout_max,
+            "max_request_bytes": self.max_request_bytes, "uptime_s": round(time.monotonic() - self._t_start, 3),
+        }
+
+    def _health_callback(self, key: str):
+        def cb(query: zenoh.Query) -> None:
+            with query:
+                try:
+                    query.reply(key, json.dumps(self.health()).encode(), encoding=JSON)
+                except zenoh.ZError as exc:
+                    log.warning("health reply failed: %s", exc)
+        return cb
+
+    def _on_problems(self, query: zenoh.Query) -> None:
+        with query:
+            try:
+                query.reply(protocol.KEY_PROBLEMS, json.dumps(self._problems).encode(), encoding=JSON)
+            except zenoh.ZError as exc:
+                log.warning("problems reply failed: %s", exc)
+
+    # --- plan ---------------------------------------------------------------------------
+    def _answered(self, code: str | None) -> None:
+        with self._lock:
+            if code is None or code == "FAILED_PLAN":
+                self._counts["served"] += 1
+                self._counts["solved" if code is None else "failed_plans"] += 1
+            else:
+                self._counts["failed"] += 1
+                self._errors[code] += 1
+
+    def _plan_callback(self, key: str):
+        def cb(query: zenoh.Query) -> None:
+            self._on_plan(query, key)
+        return cb
+
+    def _on_plan(self, query: zenoh.Query, key: str) -> None:
+        """Parse and enqueue (or answer at once). Runs in a Zenoh callback thread: never solves."""
+        r = _Responder(query, key, self._answered)
+        try:
+            payload = query.payload
+            if payload is not None and len(payload) > self.max_request_bytes:
+                raise InvalidRequestError(f"request payload of {len(payload)} bytes is too large",
+                                          field="payload", value=len(payload),
+                                          allowed=f"at most {self.max_request_bytes} bytes")
+            req = protocol.parse_plan_request(
+                None if payload is None else payload.to_bytes(), problems=self._problem_names,
+                timeout_max=self.timeout_max, max_bytes=self.max_request_bytes,
+                allow_robot_files=self.allow_robot_files)
+            r.request_id = req.id
+            if self._draining:
+                raise BusyError("node is shutting down", hint="send the request to another node")
+            timeout = req.timeout_s if req.timeout_s is not None else self.timeout_default
+            task = {"problem": req.problem, "overrides": req.overrides, "seed": req.seed,
+                    "warm_start": req.warm_start, "timeout_s": timeout, "id": req.id}
+            with self._lock:
+                self._in_flight += 1
+            try:
+                self.pool.submit(task, r.t0 + timeout, lambda res: self._on_result(r, req, res))
+            except BaseException:
+                with self._lock:
+                    self._in_flight -= 1
+                raise
+        except FFPlanError as exc:
+            log.info("request %s on %s rejected: %s", r.request_id, key, exc.code)
+            r.err(exc)
+        except Exception as exc:   # noqa: BLE001 - a query must be answered whatever happened
+            log.exception("unexpected error handling a plan query")
+            r.err(exc)
+
+    def _on_result(self, r: _Responder, req: protocol.PlanRequest, res: TaskResult) -> None:
+        """Dispatcher thread: send the worker's answer."""
+        with self._lock:
+            self._in_flight -= 1
+        if res.ok:
+            r.ok(res.payload, res.status)
+        else:
+            r.err(res.error or {"code": "INTERNAL", "message": "no result"})
+        log.info("request %s (%s) -> %s in %.3f s (queued %.3f s)", req.id,
+                 req.problem if isinstance(req.problem, str) else "inline",
+                 res.status if res.ok else res.code, time.monotonic() - r.t0, res.queued_s)
+
+
+def serve(conf: zenoh.Config, *, stop: threading.Event | None = None, on_ready: Callable[[PlanNode], None] | None = None,
+          grace_s: float = DEFAULT_GRACE_S, install_signals: bool = True, **node_kw) -> int:
+    """Run a node until ``stop`` is set (or SIGTERM / SIGINT); returns the exit code 0.
+
+    A second signal during shutdown cuts the grace period to zero.
+    """
+    stop = stop or threading.Event()
+    hits = {"n": 0}
+    node = PlanNode(conf, **node_kw)
+
+    def handler(signum, _frame):
+        hits["n"] += 1
+        log.info("signal %s received", signal.Signals(signum).name)
+        stop.set()
+        if hits["n"] > 1:
+            node.pool.hurry()
+
+    old = {}
+    if install_signals and threading.current_thread() is threading.main_thread():
+        for s in (signal.SIGTERM, signal.SIGINT):
+            old[s] = signal.signal(s, handler)
+    try:
+        node.start()
+        if on_ready is not None:
+            on_ready(node)
+        while not stop.wait(0.5):
+            pass
+    finally:
+        node.close(grace_s=grace_s if hits["n"] <= 1 else 0.0)
+        for s, h in old.items():
+            signal.signal(s, h)
+    return 0

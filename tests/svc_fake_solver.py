@@ -1,0 +1,55 @@
+"""Test scaffolding for the service tests: a solve function with scripted behaviour.
+
+Not a test module (no ``test_`` prefix) and not a planner: the worker pool
+calls :func:`fake_plan` like ``planner.api.plan`` so the pool, the server and
+the client can be exercised for deadlines, crashes and load without Ipopt.
+The behaviour is scripted by ``overrides["fake"]``:
+
+* ``{"sleep_s": s}``      take ``s`` seconds, then return the canned plan;
+* ``{"hang": true}``      never return, ignoring ``time_budget_s`` (like an Ipopt that cannot be interrupted);
+* ``{"crash": code}``     ``os._exit(code)`` mid-solve;
+* ``{"raise": CODE}``     raise the typed error with that code;
+* ``{"boom": true}``      raise a plain ``ZeroDivisionError`` (must become INTERNAL).
+
+The canned plan records what the worker received (problem, time budget, seed,
+pid) in ``extra`` so tests can check what crossed the process boundary.
+"""
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+from planner import errors
+from planner.plan import Plan
+
+_CODES = {"INFEASIBLE": errors.InfeasibleError, "INVALID_PROBLEM": errors.ProblemError,
+          "UNREACHABLE_GOAL": errors.UnreachableGoalError, "SOLVER_FAILED": errors.SolverFailedError}
+
+
+def fake_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, seed=None):
+    """Scripted stand-in for ``planner.api.plan`` (see the module docstring)."""
+    fake = dict((overrides or {}).get("fake", {}))
+    if fake.get("hang"):
+        while True:                       # stuck solver: only SIGKILL ends this
+            time.sleep(0.05)
+    if "crash" in fake:
+        os._exit(int(fake["crash"]))
+    if "raise" in fake:
+        raise _CODES[fake["raise"]]("scripted failure", field="fake.raise", value=fake["raise"])
+    if fake.get("boom"):
+        return 1 / 0
+    end = time.monotonic() + float(fake.get("sleep_s", 0.0))
+    while time.monotonic() < end:         # simulated work (inside the worker process)
+        time.sleep(min(0.01, max(0.0, end - time.monotonic())))
+    t = np.linspace(0.0, 1.0, 3)
+    q = np.zeros((3, 2))
+    name = problem if isinstance(problem, str) else str(problem.get("name", "inline"))
+    return Plan(problem=name, status="solved",
+                robot={"urdf": "problems/robots/planar2.urdf", "root": "planar", "ee_frame": "ee"},
+                mode="free-floating", goal={"ee_position": [1.0, 0.0]}, joint_names=["j1", "j2"],
+                t=t, q=q, qd=q.copy(), base=np.zeros((3, 3)), ee=np.zeros((3, 2)),
+                metrics={"solve_time_s": 0.0}, verification={"passed": True},
+                extra={"fake": True, "pid": os.getpid(), "time_budget_s": time_budget_s, "seed": seed,
+                       "warm_start": warm_start, "overrides": overrides})

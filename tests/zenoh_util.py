@@ -1,0 +1,201 @@
+"""Shared helpers for tests that open real Zenoh sessions (loopback only).
+
+* :func:`free_port` -- a TCP port on 127.0.0.1 that was free a moment ago;
+* :func:`node_config` / :func:`client_config` -- Zenoh configs bound to
+  127.0.0.1 with multicast scouting off (nothing leaves the machine);
+* :class:`ServeProcess` -- an ``ffplan serve`` child process (own process
+  group, so its workers die with it), waited for by its ready line and always
+  terminated (SIGTERM, then SIGKILL of the group);
+* :func:`wait_until` -- poll a predicate with a deadline (no sleeps as
+  synchronisation).
+"""
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import zenoh
+
+TESTS_DIR = Path(__file__).resolve().parent
+REPO = TESTS_DIR.parent
+FAKE_TARGET = "svc_fake_solver:fake_plan"
+READY_TIMEOUT_S = 90.0      # [s] an `ffplan serve` child must print its ready line by then
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 the OS just reported free."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def node_config(port: int, connect: list[str] | None = None, auth: dict | None = None) -> zenoh.Config:
+    """A peer listening on 127.0.0.1:``port``, multicast scouting off."""
+    c = zenoh.Config()
+    c.insert_json5("mode", '"peer"')
+    c.insert_json5("listen/endpoints", json.dumps([endpoint(port)]))
+    c.insert_json5("connect/endpoints", json.dumps(connect or []))
+    c.insert_json5("scouting/multicast/enabled", "false")
+    if auth:
+        c.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+    return c
+
+
+def client_config(ports: list[int], auth: dict | None = None) -> zenoh.Config:
+    """A peer that listens nowhere and connects to 127.0.0.1 ``ports``, multicast scouting off."""
+    c = zenoh.Config()
+    c.insert_json5("mode", '"peer"')
+    c.insert_json5("listen/endpoints", "[]")
+    c.insert_json5("connect/endpoints", json.dumps([endpoint(p) for p in ports]))
+    c.insert_json5("scouting/multicast/enabled", "false")
+    if auth:
+        c.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+    return c
+
+
+def wait_until(pred, timeout_s: float, interval_s: float = 0.02, what: str = "condition"):
+    """Poll ``pred()`` until truthy; returns its value or raises AssertionError at the deadline."""
+    end = time.monotonic() + timeout_s
+    while True:
+        v = pred()
+        if v:
+            return v
+        if time.monotonic() >= end:
+            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}")
+        ev = threading.Event()
+        ev.wait(interval_s)        # a bounded poll interval, not synchronisation
+
+
+def child_env() -> dict:
+    """Environment for child processes: the tests dir importable (fake solver), quiet logs."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS_DIR), str(REPO)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env.setdefault("RUST_LOG", "error")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class ServeProcess:
+    """``python -m planner.cli serve ...`` as a child process in its own process group.
+
+    Args:
+        port: listen port on 127.0.0.1.
+        args: extra ``ffplan serve`` arguments.
+        node_id: ``--node-id``.
+    """
+
+    def __init__(self, port: int, *args: str, node_id: str | None = None, verbose: bool = False):
+        self.port = port
+        self.node_id = node_id
+        cmd = [sys.executable, "-m", "planner.cli"] + (["-v"] if verbose else []) + \
+              ["serve", "--listen", endpoint(port)] + list(args)
+        if node_id:
+            cmd += ["--node-id", node_id]
+        self.cmd = cmd
+        self.proc = subprocess.Popen(cmd, cwd=str(REPO), env=child_env(), stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, text=True, start_new_session=True)
+        self.lines: queue.Queue = queue.Queue()
+        self.stdout: list[str] = []
+        self.stderr: list[str] = []
+        self._readers = [threading.Thread(target=self._read, args=(self.proc.stdout, self.stdout, True), daemon=True),
+                         threading.Thread(target=self._read, args=(self.proc.stderr, self.stderr, False), daemon=True)]
+        for t in self._readers:
+            t.start()
+
+    def _read(self, stream, sink: list, to_queue: bool) -> None:
+        for line in stream:
+            sink.append(line)
+            if to_queue:
+                self.lines.put(line)
+        if to_queue:
+            self.lines.put(None)
+
+    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> str:
+        """Block until the ready line; returns the node id it names."""
+        end = time.monotonic() + timeout_s
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                raise AssertionError(f"ffplan serve not ready in {timeout_s:g} s; stderr:\n{''.join(self.stderr)}")
+            try:
+                line = self.lines.get(timeout=left)
+            except queue.Empty:
+                continue
+            if line is None:
+                raise AssertionError(f"ffplan serve exited ({self.proc.poll()}); stderr:\n{''.join(self.stderr)}")
+            if " ready;" in line:
+                nid = line.split("node ", 1)[1].split(" ready;", 1)[0]
+                self.node_id = nid
+                return nid
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def signal(self, sig: int) -> None:
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, sig)
+
+    def kill_group(self) -> None:
+        """SIGKILL the server and every process of its group (its workers)."""
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        self.proc.wait(10)
+
+    def stop(self, timeout_s: float = 20.0) -> int | None:
+        """SIGTERM and wait; SIGKILL the group if it does not exit in time. Returns the exit code."""
+        if self.proc.poll() is None:
+            self.signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                pass
+        rc = self.proc.poll()
+        try:
+            os.killpg(self.proc.pid, signal.SIGKILL)     # leftovers (workers) of the group
+        except (ProcessLookupError, PermissionError):
+            pass
+        if rc is None:
+            self.proc.wait(10)
+        for t in self._readers:
+            t.join(5)
+        return rc
+
+
+def rss_tree_kb(pid: int) -> int:
+    """Resident memory [kB] of ``pid`` and all its descendants (Linux /proc)."""
+    children: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(d.name))
+    total, todo = 0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for line in Path(f"/proc/{p}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1])
+        except OSError:
+            pass
+        todo.extend(children.get(p, []))
+    return total
