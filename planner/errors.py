@@ -119,3 +119,9 @@ class PlanFileError(FFPlanError):
     """A plan JSON file is missing, unreadable or not of schema ``ffplan/plan@1``."""
 
     code = "INVALID_REQUEST"
+
+
+class ServiceUnavailableError(FFPlanError):
+    """Client side of the service: no live planning node answered (none found, all gone)."""
+
+    code = "UNAVAILABLE"
