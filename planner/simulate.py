@@ -110,20 +110,25 @@ def free_floating(robot: Robot, t_knots, q, qd, base0, substeps: int = 20,
         grid.extend(np.linspace(a, b, substeps + 1)[1:])
     grid = np.array(grid)
 
-    def rate(tt, base):
-        qq, qqd, _ = hermite(tk, q, qd, tt)
-        vb = mo.base_rate_map(robot, qq) @ qqd
-        return base_pose_rate(robot, base, vb)
+    # The base twist v_b = Z(q) qd depends on time only (not on the base pose): evaluate it once
+    # at every RK4 stage time (grid points and midpoints; k2, k3 share the midpoint, k4 of a step
+    # is k1 of the next).
+    def twist_at(ts):
+        qq, qqd, _ = hermite(tk, q, qd, ts)
+        return np.array([mo.base_rate_map(robot, a) @ b for a, b in zip(qq, qqd)])
+
+    vb_grid = twist_at(grid)
+    vb_mid = twist_at(grid[:-1] + (grid[1:] - grid[:-1]) / 2)
 
     bases = np.empty((len(grid), robot.pose_dim))
     b = np.asarray(base0, dtype=float).copy()
     bases[0] = b
     for i in range(len(grid) - 1):
-        t0, h = grid[i], grid[i + 1] - grid[i]
-        k1 = rate(t0, b)
-        k2 = rate(t0 + h / 2, _normalize(robot, b + h / 2 * k1))
-        k3 = rate(t0 + h / 2, _normalize(robot, b + h / 2 * k2))
-        k4 = rate(t0 + h, _normalize(robot, b + h * k3))
+        h = grid[i + 1] - grid[i]
+        k1 = base_pose_rate(robot, b, vb_grid[i])
+        k2 = base_pose_rate(robot, _normalize(robot, b + h / 2 * k1), vb_mid[i])
+        k3 = base_pose_rate(robot, _normalize(robot, b + h / 2 * k2), vb_mid[i])
+        k4 = base_pose_rate(robot, _normalize(robot, b + h * k3), vb_grid[i + 1])
         b = _normalize(robot, b + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
         bases[i + 1] = b
     if t_out is None:
