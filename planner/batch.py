@@ -46,7 +46,6 @@ import os
 import signal
 import sys
 import tempfile
-import threading
 import time
 import traceback
 from collections import Counter, deque
@@ -405,6 +404,15 @@ def solve_request(fn: Callable, req: dict, timeout_s: float | None) -> dict:
     return res
 
 
+def verify_request(req: dict) -> dict:
+    """Worker side of the resume check: ``{"result": CaseResult | None, "reason": str}``."""
+    try:
+        r, why = check_done(Path(req["out"]), req["case"])
+    except Exception as exc:  # noqa: BLE001 -- an unexpected failure only means "plan it again"
+        r, why = None, f"check failed: {type(exc).__name__}: {exc}"
+    return {"result": r, "reason": why}
+
+
 def _worker_main(conn, solver: str, timeout_s: float | None) -> None:
     """Worker process loop: receive a request, answer it, until ``None`` or the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -425,7 +433,10 @@ def _worker_main(conn, solver: str, timeout_s: float | None) -> None:
             return
         if req is None:
             return
-        res = solve_request(fn, req, timeout_s)
+        if req.get("kind") == "verify":
+            res = verify_request(req)
+        else:
+            res = solve_request(fn, req, timeout_s)
         res["id"] = req["id"]
         try:
             conn.send(res)
@@ -453,13 +464,17 @@ class _Worker:
                     os.environ[k] = v
         child.close()
         self.case: Case | None = None
+        self.kind = "plan"
         self.started = 0.0
         self.ready = False
 
-    def send(self, case: Case) -> None:
-        self.case = case
+    def send(self, kind: str, case: Case, out: Path) -> None:
+        self.case, self.kind = case, kind
         self.started = time.monotonic()
-        self.conn.send(case.request())
+        if kind == "verify":
+            self.conn.send({"kind": "verify", "id": case.id, "case": case, "out": str(out)})
+        else:
+            self.conn.send({"kind": "plan", **case.request()})
 
     def kill(self) -> None:
         if self.proc.is_alive():
@@ -582,6 +597,18 @@ class _Writer:
         self.progress = progress
         self.results: dict[str, CaseResult] = {}
         self.t0 = time.monotonic()
+        self.not_replaying = 0
+
+    def resumed(self, case: Case, r: CaseResult | None, why: str) -> bool:
+        """Record the resume check of ``case``; True when it is done (a replaying plan on disk)."""
+        if r is not None:
+            self.results[case.id] = r
+            self.progress.update(resumed=1)
+            return True
+        if why:
+            self.not_replaying += 1
+            log.warning("case %s: planning again (%s)", case.id, why)
+        return False
 
     def record(self, case: Case, res: dict) -> CaseResult:
         wall = _num(res.get("wall_s"))
@@ -632,13 +659,16 @@ def _run_inprocess(todo: Iterable[Case], opts: BatchOptions, writer: _Writer) ->
         writer.record(case, solve_request(fn, case.request(), opts.timeout_s))
 
 
-def _run_pool(todo: list[Case], opts: BatchOptions, writer: _Writer, nworkers: int) -> None:
+def _run_pool(verify: list[Case], todo: list[Case], opts: BatchOptions, writer: _Writer, nworkers: int) -> None:
+    """Worker processes: first the resume checks of ``verify`` (replay of the plans on disk), then
+    the plans of ``todo`` and of every ``verify`` case whose check failed."""
     ctx = mp.get_context("spawn")
-    pending = deque(todo)
+    tasks = deque([("verify", c) for c in verify] + [("plan", c) for c in todo])
     workers: list[_Worker] = []
     deadline_s = None if opts.timeout_s is None else opts.timeout_s + opts.kill_grace_s
     restarts = 0
-    max_restarts = 4 * nworkers + len(todo)
+    max_restarts = 4 * nworkers + len(tasks)
+    out = Path(opts.out)
 
     def spawn(i):
         w = _Worker(ctx, i, opts.solver, opts.timeout_s)
@@ -647,12 +677,16 @@ def _run_pool(todo: list[Case], opts: BatchOptions, writer: _Writer, nworkers: i
 
     def fail_worker(w: _Worker, err: dict):
         nonlocal restarts
-        case = w.case
+        case, kind = w.case, w.kind
         w.kill()
         workers.remove(w)
         if case is not None:
-            writer.record(case, {"error": err, "wall_s": time.monotonic() - w.started})
-        if pending:
+            if kind == "verify":
+                writer.resumed(case, None, f"resume check lost: {err['message']}")
+                tasks.append(("plan", case))
+            else:
+                writer.record(case, {"error": err, "wall_s": time.monotonic() - w.started})
+        if tasks:
             restarts += 1
             if restarts > max_restarts:
                 raise InvalidRequestError("worker processes keep dying; giving up", field="workers",
@@ -673,17 +707,22 @@ def _run_pool(todo: list[Case], opts: BatchOptions, writer: _Writer, nworkers: i
             elif "fatal" in msg:
                 raise InvalidRequestError(msg["fatal"]["message"], field="solver", value=opts.solver)
             else:
-                case, w.case = w.case, None
-                if case is not None and msg.get("id") == case.id:
+                case, kind, w.case = w.case, w.kind, None
+                if case is None or msg.get("id") != case.id:
+                    continue
+                if kind == "verify":
+                    if not writer.resumed(case, msg.get("result"), msg.get("reason", "")):
+                        tasks.append(("plan", case))
+                else:
                     writer.record(case, msg)
 
     try:
-        for i in range(min(nworkers, len(pending))):
+        for i in range(min(nworkers, len(tasks))):
             spawn(i)
-        while pending or any(w.case is not None for w in workers):
+        while tasks or any(w.case is not None for w in workers):
             for w in workers:
-                if w.ready and w.case is None and pending:
-                    w.send(pending.popleft())
+                if w.ready and w.case is None and tasks:
+                    w.send(*tasks.popleft(), out)
             if not workers:
                 break
             conns = {w.conn: w for w in workers}
@@ -724,73 +763,88 @@ def _run_pool(todo: list[Case], opts: BatchOptions, writer: _Writer, nworkers: i
                 w.stop()
 
 
-def _run_remote(todo: list[Case], opts: BatchOptions, writer: _Writer, nthreads: int) -> None:
-    from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor
-    from concurrent.futures import wait as fwait
-    client = open_remote_client(opts.remote)
-    lock = threading.Lock()
+def remote_problem(problem):
+    """What a service request carries for a case's problem: names as they are, problem files inline.
 
-    def one(case: Case) -> dict:
-        t0 = time.perf_counter()
-        try:
-            plan = remote_plan(client, case.request(), opts.timeout_s)
-            res = {"plan": _plan_to_dict(plan)}
-        except FFPlanError as exc:
-            res = {"error": exc.to_dict()}
-        except Exception as exc:  # noqa: BLE001 -- a transport failure fails this case only
-            res = {"error": {"code": "INTERNAL", "message": f"{type(exc).__name__}: {exc}"}}
-        res["wall_s"] = time.perf_counter() - t0
-        return res
-
-    try:
-        with ThreadPoolExecutor(max_workers=nthreads, thread_name_prefix="ffplan-remote") as ex:
-            futs = {}
-            it = iter(todo)
-            for case in itertools.islice(it, nthreads * 2):
-                futs[ex.submit(one, case)] = case
-            while futs:
-                done, _ = fwait(list(futs), timeout=1.0, return_when=FIRST_COMPLETED)
-                for f in done:
-                    case = futs.pop(f)
-                    with lock:
-                        writer.record(case, f.result())
-                    nxt = next(it, None)
-                    if nxt is not None:
-                        futs[ex.submit(one, nxt)] = nxt
-    finally:
-        close = getattr(client, "close", None)
-        if callable(close):
-            close()
-
-
-def open_remote_client(endpoint: str):
-    """A :mod:`service.client` client connected to ``endpoint``.
+    A node only knows its shipped problems by name, so a problem file is read here and sent as an
+    inline problem (its ``name`` defaulting to the file stem, as :func:`planner.problem.load_problem`
+    does).
 
     Raises:
-        InvalidRequestError: the service package is not there.
+        InvalidRequestError: the file cannot be read or is not TOML.
+    """
+    from .cases import is_problem_path
+    if isinstance(problem, str) and is_problem_path(problem):
+        import tomllib
+        p = Path(problem)
+        try:
+            with open(p, "rb") as f:
+                d = tomllib.load(f)
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise InvalidRequestError(f"cannot read problem file {p}: {exc}", field="problem", value=str(p)) from exc
+        d.setdefault("name", p.stem)
+        return d
+    return problem
+
+
+def open_remote_client(endpoint: str, discovery_timeout_s: float = 5.0):
+    """A :class:`service.client.PlanClient` connected to ``endpoint`` with at least one live node.
+
+    Raises:
+        InvalidRequestError: the service package is not installed.
+        ServiceUnavailableError: no planning node is live at ``endpoint`` within the discovery time.
     """
     try:
-        from service import client as sc
+        from service.client import PlanClient
     except ImportError as exc:
         raise InvalidRequestError("--remote needs service.client, which is not installed", field="remote",
                                   value=endpoint) from exc
-    cls = getattr(sc, "Client", None) or getattr(sc, "PlanClient", None) or getattr(sc, "FFPlanClient", None)
-    if cls is None:
-        raise InvalidRequestError("service.client has no client class", field="remote", value=endpoint)
-    for kw in ("connect", "endpoint", "endpoints"):
+    from .errors import ServiceUnavailableError
+    client = PlanClient(connect=endpoint, discovery_timeout_s=discovery_timeout_s)
+    if not client.wait_for_nodes(1, timeout_s=discovery_timeout_s):
+        client.close()
+        raise ServiceUnavailableError(f"no ffplan node is live at {endpoint}", field="remote", value=endpoint,
+                                      hint="start one with `ffplan serve --listen ENDPOINT`")
+    return client
+
+
+def _run_remote(todo: list[Case], opts: BatchOptions, writer: _Writer, inflight: int) -> None:
+    """Send the cases to the planning service, ``inflight`` requests at a time (the client balances nodes)."""
+    from concurrent.futures import FIRST_COMPLETED
+    from concurrent.futures import wait as fwait
+    client = open_remote_client(opts.remote)
+    pending = deque(todo)
+    futs: dict = {}
+
+    def submit(case: Case) -> None:
         try:
-            return cls(**{kw: [endpoint] if kw == "endpoints" else endpoint})
-        except TypeError:
-            continue
-    return cls(endpoint)
+            fut = client.submit(remote_problem(case.problem), case.overrides or None, timeout_s=opts.timeout_s)
+        except FFPlanError as exc:
+            writer.record(case, {"error": exc.to_dict(), "wall_s": 0.0})
+            return
+        futs[fut] = (case, time.perf_counter())
 
-
-def remote_plan(client, req: dict, timeout_s: float | None):
-    """Send one case to the service; returns the plan (object or dict)."""
-    kwargs = {"overrides": req["overrides"] or None}
-    if timeout_s is not None:
-        kwargs["timeout_s"] = timeout_s
-    return client.plan(req["problem"], **kwargs)
+    try:
+        while pending or futs:
+            while pending and len(futs) < inflight:
+                submit(pending.popleft())
+            if not futs:
+                continue
+            done, _ = fwait(list(futs), timeout=1.0, return_when=FIRST_COMPLETED)
+            for f in done:
+                case, t0 = futs.pop(f)
+                wall = time.perf_counter() - t0
+                try:
+                    reply = f.result()
+                    res = {"plan": _plan_to_dict(getattr(reply, "plan", reply)), "wall_s": wall,
+                           "node": getattr(reply, "node", None)}
+                except FFPlanError as exc:
+                    res = {"error": exc.to_dict(), "wall_s": wall}
+                except Exception as exc:  # noqa: BLE001 -- a transport failure fails this case only
+                    res = {"error": {"code": "INTERNAL", "message": f"{type(exc).__name__}: {exc}"}, "wall_s": wall}
+                writer.record(case, res)
+    finally:
+        client.close()
 
 
 def run_batch(cases: list[Case], opts: BatchOptions, *, input_errors: list | None = None) -> dict:
@@ -828,28 +882,23 @@ def run_batch_results(cases: list[Case], opts: BatchOptions, *, input_errors: li
         remove_stale_temporaries(out)
         progress = Progress(len(cases), stream=opts.progress_stream, enabled=opts.progress)
         writer = _Writer(out, progress)
-        todo: list[Case] = []
-        not_replaying = 0
-        for c in cases:
-            r, why = check_done(out, c) if opts.resume else (None, "")
-            if r is not None:
-                writer.results[c.id] = r
-                progress.update(resumed=1)
-            else:
-                if why:
-                    not_replaying += 1
-                    log.warning("case %s: re-planning (%s)", c.id, why)
-                todo.append(c)
+        verify = [c for c in cases if opts.resume and plan_path(out, c.id).exists()]
+        todo = [c for c in cases if not (opts.resume and plan_path(out, c.id).exists())]
         progress.t0 = writer.t0 = time.monotonic()
         interrupted = False
         try:
-            if todo:
+            if opts.remote or nworkers == 0:
+                for c in verify:                      # resume checks here (no worker pool needed)
+                    if not writer.resumed(c, *check_done(out, c)):
+                        todo.append(c)
+                verify = []
+            if todo or verify:
                 if opts.remote:
                     _run_remote(todo, opts, writer, max(1, nworkers))
                 elif nworkers == 0:
                     _run_inprocess(todo, opts, writer)
                 else:
-                    _run_pool(todo, opts, writer, nworkers)
+                    _run_pool(verify, todo, opts, writer, nworkers)
         except KeyboardInterrupt:
             interrupted = True
         results = [writer.results[c.id] for c in cases if c.id in writer.results]
@@ -857,7 +906,7 @@ def run_batch_results(cases: list[Case], opts: BatchOptions, *, input_errors: li
         summary = summarize(results, input_errors=input_errors, out=out, elapsed_s=elapsed,
                             workers=nworkers, remote=opts.remote, interrupted=interrupted)
         summary["counts"]["remaining"] = len(cases) - len(results)
-        summary["counts"]["not_replaying_replanned"] = not_replaying
+        summary["counts"]["not_replaying_replanned"] = writer.not_replaying
         write_summary(out, results, summary)
         progress.close(" (interrupted; rerun the same command to finish)" if interrupted else "")
     return summary, results
