@@ -223,9 +223,16 @@ def test_free_floating_keeps_cm_fixed(robots, name):
         ee_disp = np.linalg.norm(sim.ee - sim.ee[0], axis=1).max()
         drift[substeps] = np.linalg.norm(sim.com - sim.com[0], axis=1).max() / ee_disp
     order = np.log2(drift[20] / drift[40])
+    # momentum of the simulated motion at the knots (base twist Z qd, as integrated), vs the arm's own
+    h = [np.linalg.norm(mo.momentum(r, b, qk, np.concatenate([mo.base_rate_map(r, qk) @ vk, vk])))
+         for b, qk, vk in zip(sim.base, sim.q, sim.qd)]
+    h_arm = [np.linalg.norm(mo.momentum(r, b, qk, np.concatenate([np.zeros(r.nb), vk])))
+             for b, qk, vk in zip(sim.base, sim.q, sim.qd)]
+    rel_h = max(h) / max(h_arm)
     print(f"\n(b) {name} free_floating: ee moved {ee_disp:.3f} m; CM drift / ee travel "
-          + ", ".join(f"{v:.2e} ({k} steps)" for k, v in drift.items()) + f"; observed order {order:.2f}")
+          + ", ".join(f"{v:.2e} ({k} steps)" for k, v in drift.items()) + f"; observed order {order:.2f}; |h|/|h_arm| {rel_h:.1e}")
     assert ee_disp > 0.05
+    assert rel_h < TOL_CONSERVE
     assert drift[80] < TOL_CONSERVE
     assert order > 3.5, "RK4 is 4th order"
 
