@@ -557,7 +557,9 @@ class WorkerPool:
             self._finish(t, TaskResult(ok=False, error={"code": code, "message": message}))
         for w in running:
             t, w.task = w.task, None
-            self._finish(t, TaskResult(ok=False, worker_pid=w.proc.pid, error={"code": code, "message": message}))
+            pid = w.proc.pid
+            self._kill(w)                      # abandoned mid-solve: nothing to wait for
+            self._finish(t, TaskResult(ok=False, worker_pid=pid, error={"code": code, "message": message}))
 
     def _loop_inner(self) -> None:
         while True:

@@ -199,3 +199,78 @@ def rss_tree_kb(pid: int) -> int:
             pass
         todo.extend(children.get(p, []))
     return total
+
+
+# --------------------------------------------------------------------------------------------
+# malformed requests (shared by test_protocol and test_server)
+# --------------------------------------------------------------------------------------------
+def malformed_requests(rng, n: int, *, max_bytes: int, timeout_max: float, valid_problem: str = "planar3-reach"):
+    """``n`` malformed plan-request payloads with the error code each must get.
+
+    Returns ``[(label, payload_bytes | None, expected_code), ...]``, cycling
+    over the categories below with seeded random variations (``rng`` is a
+    ``numpy.random.Generator``).  All are rejected by the protocol layer,
+    before any solve.
+    """
+    ok = valid_problem
+
+    def j(d) -> bytes:
+        return json.dumps(d).encode()
+
+    def rand_word(k=8) -> str:
+        return "".join(chr(int(c)) for c in rng.integers(97, 123, size=k))
+
+    makers = [
+        ("not JSON", lambda: rand_word(int(rng.integers(1, 30))).encode(), "INVALID_REQUEST"),
+        ("truncated JSON", lambda: j({"problem": ok, "timeout_s": 5})[: int(rng.integers(1, 20))], "INVALID_REQUEST"),
+        ("binary garbage", lambda: bytes(rng.integers(128, 256, size=int(rng.integers(4, 64))).astype("uint8")),
+         "INVALID_REQUEST"),
+        ("empty payload", lambda: b"", "INVALID_REQUEST"),
+        ("no payload", lambda: None, "INVALID_REQUEST"),
+        ("top level not an object", lambda: j([[], 1, "x", None, True, 2.5][int(rng.integers(0, 6))]), "INVALID_REQUEST"),
+        ("NaN", lambda: b'{"problem": "%s", "timeout_s": NaN}' % ok.encode(), "INVALID_REQUEST"),
+        ("Infinity", lambda: b'{"problem": "%s", "overrides": {"horizon": {"duration": Infinity}}}' % ok.encode(),
+         "INVALID_REQUEST"),
+        ("-Infinity", lambda: b'{"problem": "%s", "overrides": {"goal": {"ee_position": [-Infinity, 0]}}}' % ok.encode(),
+         "INVALID_REQUEST"),
+        ("overflowing number", lambda: b'{"problem": "%s", "timeout_s": 1e%d}' % (ok.encode(), int(rng.integers(309, 999))),
+         "INVALID_REQUEST"),
+        ("huge integer", lambda: b'{"problem": "%s", "seed": %s}' % (ok.encode(), b"9" * 5000), "INVALID_REQUEST"),
+        ("problem not a string/object", lambda: j({"problem": [1, None, 3.5, True, ["a"]][int(rng.integers(0, 5))]}),
+         "INVALID_REQUEST"),
+        ("missing problem", lambda: j({"overrides": {}, "timeout_s": 3}), "INVALID_REQUEST"),
+        ("overrides not an object", lambda: j({"problem": ok, "overrides": [[1], "x", 3, True][int(rng.integers(0, 4))]}),
+         "INVALID_REQUEST"),
+        ("timeout_s wrong type", lambda: j({"problem": ok, "timeout_s": ["5", True, [1], {"s": 1}][int(rng.integers(0, 4))]}),
+         "INVALID_REQUEST"),
+        ("timeout_s not positive", lambda: j({"problem": ok, "timeout_s": float(-rng.uniform(0, 100)) if rng.random() < 0.8 else 0}),
+         "INVALID_REQUEST"),
+        ("timeout_s above max", lambda: j({"problem": ok, "timeout_s": timeout_max * (1.0 + float(rng.uniform(0.01, 10)))}),
+         "INVALID_REQUEST"),
+        ("seed wrong", lambda: j({"problem": ok, "seed": ["1", 1.5, -3, True, 2**40][int(rng.integers(0, 5))]}),
+         "INVALID_REQUEST"),
+        ("warm_start wrong", lambda: j({"problem": ok, "warm_start": ["yes", 1, None, [True]][int(rng.integers(0, 4))]}),
+         "INVALID_REQUEST"),
+        ("id wrong", lambda: j({"problem": ok, "id": [5, "", "has space", "x" * 200, "semi;colon"][int(rng.integers(0, 5))]}),
+         "INVALID_REQUEST"),
+        ("unknown key", lambda: j({"problem": ok, rand_word(): 1}), "INVALID_REQUEST"),
+        ("unknown problem", lambda: j({"problem": "no-such-" + rand_word(6)}), "UNKNOWN_PROBLEM"),
+        ("path as problem", lambda: j({"problem": ["/etc/passwd", "../problems/planar3-reach.toml", "x.toml",
+                                                  "a/b", "~root"][int(rng.integers(0, 5))]}), "INVALID_REQUEST"),
+        ("robot file in overrides", lambda: j({"problem": ok, "overrides": {"robot": {
+            "urdf": "/etc/passwd", "root": "planar", "ee_frame": "ee"}}}), "INVALID_REQUEST"),
+        ("robot path in inline problem", lambda: j({"problem": {"robot": "../../etc/x", "start": {"q": [0]}}}),
+         "INVALID_REQUEST"),
+        ("duplicate key", lambda: b'{"problem": "%s", "problem": "%s"}' % (ok.encode(), ok.encode()), "INVALID_REQUEST"),
+        ("oversized payload", lambda: j({"problem": ok, "overrides": {"pad": "x" * (max_bytes + int(rng.integers(1, 5000)))}}),
+         "INVALID_REQUEST"),
+        ("hostile nesting", lambda: b'{"problem": "%s", "overrides": %s%s}' % (
+            ok.encode(), b'{"a":' * int(rng.integers(40, 20000)), b"1" + b"}" * 3), "INVALID_REQUEST"),
+        ("hostile array nesting", lambda: b"[" * int(rng.integers(40, max_bytes // 2)), "INVALID_REQUEST"),
+        ("control character", lambda: b'{"problem": "planar3\x01reach"}', "INVALID_REQUEST"),
+    ]
+    out = []
+    for i in range(n):
+        label, make, code = makers[i % len(makers)]
+        out.append((label, make(), code))
+    return out
