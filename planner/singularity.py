@@ -276,7 +276,7 @@ class SingularSet:
 
     Attributes:
         robot_name, rows, kind: what was searched ("dynamic" = J*, "fixed-base" = J_q).
-        method: "grid+root" (two joints) or "sampling+projection".
+        method: "grid+root" (two joints), "continuation" (planar) or "radius-sweep" (spatial).
         q: singular configurations [rad]. Shape (K, n).
         radius: ``R(q)`` of each [m]. Shape (K,).
         component: connected-component label of each point (grid method; the
@@ -541,6 +541,175 @@ def _sampled_singular_set(robot, rows, kind, n_samples, n_refine, seed, merge_ga
                                    "merge_gap_m": float(merge_gap)})
 
 
+def _swept_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range,
+                        dr: float = 0.05, seeds_per_radius: int = 3) -> SingularSet:
+    """Spatial robots: for radii ``R_j`` every ``dr`` [m] over the reachable range, look for a
+    singular configuration with ``R(q) = R_j`` (Levenberg-Marquardt on the minors and
+    ``R(q) - R_j`` from the lowest-``sigma_min`` samples near that radius), plus the
+    :func:`_sampled_singular_set` projections.  Consecutive radii found form one component.
+    A sampled estimate: a radius with no singular configuration found may still have one.
+    """
+    base = _sampled_singular_set(robot, rows, kind, n_samples, n_refine, seed, dr, joint_range)
+    rng = np.random.default_rng(seed + 7)
+    lo, hi = joint_box(robot, joint_range)
+    vm = VirtualManipulator.from_robot(robot)
+    Q = rng.uniform(lo, hi, size=(n_samples, robot.n))
+    R = vm.radius(Q)
+    s = np.array([sigma_min(robot, qq, rows, kind) for qq in Q])
+    scale = max(float(np.median(s)), 1e-12)
+    found = [(x, r) for x, r in zip(base.q, base.radius)]
+    rlo, rhi = reachable_radii(robot, joint_range, n_samples=min(n_samples, 5000), seed=seed)
+    radii = np.arange(rlo + dr / 2, rhi + dr / 2, dr)
+    hit = np.zeros(len(radii), dtype=bool)
+    for j, Rj in enumerate(radii):
+        if any(abs(r - Rj) < dr / 2 for _, r in found):
+            hit[j] = True
+            continue
+        near = np.argsort(np.abs(R - Rj))[: 4 * seeds_per_radius]    # nearest radii, then lowest sigma
+        for k in near[np.argsort(s[near])][:seeds_per_radius]:
+            def res(x, Rj=Rj):
+                return np.concatenate([maximal_minors(jacobian(robot, x, rows, kind)) / scale,
+                                       [float(vm.radius(x)) - Rj]])
+            x = project_to_zero_set(res, Q[k], lo, hi)
+            if sigma_min(robot, x, rows, kind) < SINGULAR_TOL and abs(float(vm.radius(x)) - Rj) < dr / 2:
+                found.append((x, float(vm.radius(x))))
+                hit[j] = True
+                break
+    q = np.array([f[0] for f in found]).reshape(-1, robot.n)
+    radius = np.array([f[1] for f in found])
+    comp = np.zeros(len(q), dtype=int)
+    if len(q):
+        o = np.argsort(radius)
+        c = 0
+        for a, b in zip(o[:-1], o[1:]):
+            comp[a] = c
+            if radius[b] - radius[a] > 1.5 * dr:
+                c += 1
+        comp[o[-1]] = c
+    smax = max((sigma_min(robot, x, rows, kind) for x in q), default=0.0)
+    return SingularSet(robot_name=robot.name, rows=rows, kind=kind, method="radius-sweep",
+                       q=q, radius=radius, component=comp, segments=np.zeros((0, 2), dtype=int),
+                       sigma_max=float(smax),
+                       resolution={"samples": int(n_samples), "seeds": int(n_refine), "dr_m": dr,
+                                   "radii_tested": int(len(radii)), "radii_found": int(hit.sum()),
+                                   "seed": int(seed), "joint_range": joint_range})
+
+
+def _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range,
+                         step: float = 0.02, max_steps: int = 4000) -> SingularSet:
+    """Singular curves of a planar robot (2-row J*: the singular set is 1-D for any n).
+
+    Seeds as in the sampling method, then predictor-corrector continuation
+    along each curve (tangent = null vector of the minors' Jacobian, minimum-
+    norm Newton correction) in both directions until it closes, leaves the
+    box or ``max_steps`` [step in rad].
+    """
+    rng = np.random.default_rng(seed)
+    lo, hi = joint_box(robot, joint_range)
+    n = robot.n
+    periodic = np.isclose(hi - lo, 2 * np.pi)
+    Q = rng.uniform(lo, hi, size=(n_samples, n))
+    s0 = np.array([sigma_min(robot, qq, rows, kind) for qq in Q])
+    scale = max(float(np.median(s0)), 1e-12)
+
+    def res(x):
+        return maximal_minors(jacobian(robot, x, rows, kind)) / scale
+
+    def dres(x, r0, h=1e-7):
+        D = np.empty((len(r0), n))
+        for k in range(n):
+            e = np.zeros(n)
+            e[k] = h
+            D[:, k] = (res(x + e) - res(x - e)) / (2 * h)
+        return D
+
+    def wrap(x):
+        y = x.copy()
+        y[periodic] = (y[periodic] + np.pi) % (2 * np.pi) - np.pi
+        return y
+
+    def dist(a, b):
+        d = np.abs(np.asarray(a) - np.asarray(b))
+        d = np.where(periodic, np.minimum(d, 2 * np.pi - d), d)
+        return np.linalg.norm(d, axis=-1)
+
+    def correct(x):
+        for _ in range(10):
+            r = res(x)
+            if float(r @ r) < 1e-26:
+                return x, True
+            x = x - np.linalg.pinv(dres(x, r), rcond=1e-9) @ r
+        r = res(x)
+        return x, bool(float(r @ r) < 1e-22)
+
+    def tangent(x):
+        _, _, vt = np.linalg.svd(dres(x, res(x)))
+        return vt[-1]
+
+    curves = []
+    all_pts = np.zeros((0, n))
+    for k in np.argsort(s0)[:n_refine]:
+        x0 = project_to_zero_set(res, Q[k], lo, hi)
+        x0, ok = correct(x0)
+        if not ok or sigma_min(robot, x0, rows, kind) >= SINGULAR_TOL:
+            continue
+        x0 = wrap(x0)
+        if len(all_pts) and dist(all_pts, x0).min() < 3 * step:
+            continue
+        branches = []
+        closed = False
+        for direction in (1.0, -1.0):
+            if closed:
+                break
+            pts = [x0]
+            t = direction * tangent(x0)
+            h = step
+            x = x0
+            for it in range(max_steps):
+                xp = x + h * t
+                if np.any((xp < lo - 1e-12) & ~periodic) or np.any((xp > hi + 1e-12) & ~periodic):
+                    break
+                xc, ok = correct(xp)
+                if not ok or not (0.25 * h < dist(xc, x) < 2 * h):    # diverged or stalled
+                    h *= 0.5
+                    if h < 1e-4:
+                        break
+                    continue
+                xc = wrap(xc)
+                tn = tangent(xc)
+                if tn @ t < 0:
+                    tn = -tn
+                x, t = xc, tn
+                pts.append(x)
+                h = min(step, 1.5 * h)
+                if it > 5 and dist(x, x0) < 0.75 * step:
+                    closed = True
+                    break
+            branches.append(pts)
+        pts = branches[0][::-1] + (branches[1][1:] if len(branches) > 1 else [])
+        curves.append(np.array(pts))
+        all_pts = np.vstack([all_pts] + curves[-1:])
+    q = np.vstack(curves) if curves else np.zeros((0, n))
+    comp = np.concatenate([np.full(len(c), i) for i, c in enumerate(curves)]).astype(int) \
+        if curves else np.zeros(0, dtype=int)
+    segs, off = [], 0
+    for c in curves:
+        for i in range(len(c) - 1):
+            if dist(c[i], c[i + 1]) < 3 * step:
+                segs.append((off + i, off + i + 1))
+        off += len(c)
+    vm = VirtualManipulator.from_robot(robot)
+    radius = vm.radius(q) if len(q) else np.zeros(0)
+    idx = np.linspace(0, len(q) - 1, min(len(q), 200)).astype(int) if len(q) else []
+    smax = max((sigma_min(robot, q[i], rows, kind) for i in idx), default=0.0)
+    return SingularSet(robot_name=robot.name, rows=rows, kind=kind, method="continuation",
+                       q=q, radius=radius, component=comp,
+                       segments=np.array(segs, dtype=int).reshape(-1, 2), sigma_max=float(smax),
+                       resolution={"samples": int(n_samples), "seeds": int(n_refine),
+                                   "curves": len(curves), "step_rad": step, "seed": int(seed),
+                                   "joint_range": joint_range})
+
+
 def singular_set(robot: Robot, kind: str = "dynamic", rows: str | None = None, *,
                  joint_range: str = "full", n_grid: int = 121, n_samples: int = 4000,
                  n_refine: int = 200, seed: int = 0, merge_gap: float = 0.05) -> SingularSet:
@@ -551,14 +720,16 @@ def singular_set(robot: Robot, kind: str = "dynamic", rows: str | None = None, *
         n_grid: grid size per joint for two-joint robots with a square Jacobian.
         n_samples, n_refine, seed: sampling method (other robots): random
             configurations, how many of the lowest-``sigma_min`` ones to project.
-        merge_gap: sampling method: singular radii closer than this [m] form one component.
+        merge_gap: spatial robots: radius step of the sweep [m] (see :func:`_swept_singular_set`).
     """
     rows = rows or mo.singularity_rows(robot)
     _check(rows, kind)
     if _use_grid(robot, rows):
         return _grid_singular_set(robot, rows, kind, n_grid, joint_range)
-    return _sampled_singular_set(robot, rows, kind, n_samples, n_refine, seed, merge_gap,
-                                 joint_range)
+    if jacobian_rows_count(robot, rows) == 2:
+        return _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range)
+    return _swept_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range,
+                               dr=merge_gap)
 
 
 def jacobian_rows_count(robot: Robot, rows: str) -> int:
@@ -594,7 +765,7 @@ def reachable_radii(robot: Robot, joint_range: str = "full", n_samples: int = 20
 
 
 def subtract_intervals(base: tuple[float, float], holes, margin: float = 0.0) -> list[tuple[float, float]]:
-    """``base`` minus the union of ``holes`` each widened by ``margin`` (open ends dropped)."""
+    """``base`` minus the union of ``holes`` each widened by ``margin``; pieces under 1 um dropped."""
     lo, hi = base
     out = []
     cur = lo
@@ -608,7 +779,7 @@ def subtract_intervals(base: tuple[float, float], holes, margin: float = 0.0) ->
             break
     if cur < hi:
         out.append((cur, hi))
-    return [(a, b) for a, b in out if b > a]
+    return [(a, b) for a, b in out if b - a > 1e-6]
 
 
 # --- PIW --------------------------------------------------------------------------
@@ -757,8 +928,8 @@ def analyze_workspace(robot: Robot, margin: float = 0.05, *, rows: str | None = 
         Qs = np.stack(np.meshgrid(grid.q1, grid.q2, indexing="ij"), -1).reshape(-1, 2)
         sig = grid.sigma.reshape(-1)
     else:
-        sing = _sampled_singular_set(robot, rows, "dynamic", n_samples, n_refine, seed, 2 * margin,
-                                     joint_range)
+        sing = singular_set(robot, "dynamic", rows, joint_range=joint_range, n_samples=n_samples,
+                            n_refine=n_refine, seed=seed, merge_gap=max(margin, 0.02))
         fixed = None
         rng = np.random.default_rng(seed + 1)
         blo, bhi = joint_box(robot, joint_range)
@@ -780,3 +951,167 @@ def analyze_workspace(robot: Robot, margin: float = 0.05, *, rows: str | None = 
     log.info("PIW of %s: reachable %s, PDW %s, PIW %s", robot.name, reach, pdw, piw)
     _CACHE[key] = res
     return res
+
+
+# --- paths inside the PIW and free-floating resolved-rate motion ----------------------------
+@dataclass
+class PIWPath:
+    """An end-effector path in W about the CM ``com``: ``x(s)``, ``dx/ds`` for ``s`` in [0, 1].
+
+    ``kind``: "straight" (the segment stays inside one radius interval) or
+    "arc+radial" (an arc at the start radius about the CM — a great circle for
+    spatial robots — then a radial segment to the goal).
+    """
+
+    kind: str
+    com: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+    length: float
+
+    def __call__(self, s: float):
+        """``(x(s), dx/ds)`` [m]. Shapes (dim,), (dim,)."""
+        s = min(max(float(s), 0.0), 1.0)
+        a, b = self.start, self.goal
+        if self.kind == "straight":
+            return a + s * (b - a), b - a
+        c = self.com
+        ra, rb = np.linalg.norm(a - c), np.linalg.norm(b - c)
+        ua, ub = (a - c) / ra, (b - c) / rb
+        ang = float(np.arccos(np.clip(ua @ ub, -1.0, 1.0)))
+        la, lr = ang * ra, abs(rb - ra)
+        f = la / (la + lr) if la + lr > 0 else 0.0
+        if s < f:
+            # slerp from ua to ub at radius ra
+            w = ub - (ua @ ub) * ua
+            nw = np.linalg.norm(w)
+            if nw < 1e-12:                     # antipodal: any perpendicular direction
+                w = (np.array([-ua[1], ua[0]]) if len(ua) == 2
+                     else np.cross(ua, [1.0, 0, 0] if abs(ua[0]) < 0.9 else [0, 1.0, 0]))
+                nw = np.linalg.norm(w)
+            w = w / nw
+            phi = ang * s / f
+            u = np.cos(phi) * ua + np.sin(phi) * w
+            du = (-np.sin(phi) * ua + np.cos(phi) * w) * ang / f
+            return c + ra * u, ra * du
+        r = ra + (rb - ra) * ((s - f) / (1 - f) if f < 1 else 1.0)
+        return c + r * ub, (rb - ra) / (1 - f) * ub if f < 1 else np.zeros_like(ub)
+
+
+def piw_path(piw: PIWResult, start, goal, com=None) -> PIWPath:
+    """A path from ``start`` to ``goal`` (points in W) that stays inside one PIW interval.
+
+    Straight when the segment's distance to the CM stays in the interval,
+    else arc + radial. Raises :class:`InvalidRequestError` if the two points
+    are not in the same PIW interval (no path inside the PIW joins them).
+    """
+    c = np.asarray(piw.com0 if com is None else com, dtype=float)
+    dim = 2 if piw.planar else 3
+    c = c[:dim] if len(c) >= dim else np.concatenate([c, np.zeros(dim - len(c))])
+    a = np.asarray(start, dtype=float)[:dim]
+    b = np.asarray(goal, dtype=float)[:dim]
+    ka = piw.piw_component(float(np.linalg.norm(a - c)))
+    kb = piw.piw_component(float(np.linalg.norm(b - c)))
+    if ka < 0 or ka != kb:
+        raise InvalidRequestError("start and goal are not in one PIW interval", field="goal",
+                                  value=[float(x) for x in b],
+                                  allowed=f"radii about the CM in one of {piw.piw_intervals}")
+    lo, hi = piw.piw_intervals[ka]
+    d = b - a
+    t = float(np.clip(-(a - c) @ d / max(float(d @ d), 1e-300), 0.0, 1.0))
+    if np.linalg.norm(a + t * d - c) >= lo:          # the farthest points are the ends (convexity)
+        return PIWPath("straight", c, a, b, float(np.linalg.norm(d)))
+    ra, rb = np.linalg.norm(a - c), np.linalg.norm(b - c)
+    ang = float(np.arccos(np.clip((a - c) @ (b - c) / (ra * rb), -1, 1)))
+    return PIWPath("arc+radial", c, a, b, float(ang * ra + abs(rb - ra)))
+
+
+@dataclass
+class ResolvedRateResult:
+    """Free-floating resolved-rate motion along a path (:func:`resolved_rate`).
+
+    Arrays at the integration steps: ``t`` (K,) [s], ``q`` (K, n) [rad],
+    ``base`` (K, 3|7), ``ee`` (K, dim) and ``x_des`` (K, dim) [m],
+    ``sigma`` (K,) = sigma_min(J*) [m/rad].
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    base: np.ndarray
+    ee: np.ndarray
+    x_des: np.ndarray
+    sigma: np.ndarray
+
+    @property
+    def final_error(self) -> float:
+        """|ee - goal| at the end [m]."""
+        return float(np.linalg.norm(self.ee[-1] - self.x_des[-1]))
+
+    @property
+    def max_tracking_error(self) -> float:
+        """max_t |ee - x_des| [m]."""
+        return float(np.max(np.linalg.norm(self.ee - self.x_des, axis=1)))
+
+    @property
+    def min_sigma(self) -> float:
+        """min_t sigma_min(J*) [m/rad]."""
+        return float(self.sigma.min())
+
+
+def resolved_rate(robot: Robot, base0, q0, path, T: float, steps: int = 200,
+                  gain: float = 10.0) -> ResolvedRateResult:
+    """Integrate ``qd = J*(base, q)^+ (x_des' + gain (x_des - x))`` with the base from momentum.
+
+    The base pose follows ``v_b = Z(q) qd`` (zero momentum), so the CM stays
+    where it was; ``J*`` is the position-row generalized Jacobian in W.
+    ``x_des(t) = path(s(t))`` with the smooth time law ``s = 3 tau^2 - 2 tau^3``,
+    ``tau = t / T``. Classical RK4, ``steps`` steps.
+
+    Args:
+        path: callable ``s -> (x(s), dx/ds)`` in W [m] (e.g. :class:`PIWPath`).
+        T: duration [s]; gain: position feedback [1/s].
+    """
+    from .simulate import base_pose_rate    # local import: simulate imports momentum only
+
+    def law(t):
+        tau = min(max(t / T, 0.0), 1.0)
+        return 3 * tau ** 2 - 2 * tau ** 3, (6 * tau - 6 * tau ** 2) / T
+
+    def rhs(t, b, q):
+        s, sd = law(t)
+        xd, dxds = path(s)
+        J = mo.generalized_jacobian(robot, q, base=b, rows="position")
+        x = robot.ee_position(b, q)
+        qd = np.linalg.lstsq(J, dxds * sd + gain * (xd - x), rcond=None)[0]
+        vb = mo.base_rate_map(robot, q) @ qd
+        return base_pose_rate(robot, b, vb), qd
+
+    def norm(b):
+        if not robot.planar:
+            b = b.copy()
+            b[3:7] /= np.linalg.norm(b[3:7])
+        return b
+
+    h = T / steps
+    b = np.asarray(base0, dtype=float).copy()
+    q = np.asarray(q0, dtype=float).copy()
+    ts, Q, B, E, X, S = [], [], [], [], [], []
+    for i in range(steps + 1):
+        t = i * h
+        ts.append(t)
+        Q.append(q.copy())
+        B.append(b.copy())
+        E.append(robot.ee_position(b, q))
+        X.append(path(law(t)[0])[0])
+        S.append(np.linalg.svd(mo.generalized_jacobian(robot, q, base=b, rows="position"),
+                               compute_uv=False)[-1])
+        if i == steps:
+            break
+        k1b, k1q = rhs(t, b, q)
+        k2b, k2q = rhs(t + h / 2, norm(b + h / 2 * k1b), q + h / 2 * k1q)
+        k3b, k3q = rhs(t + h / 2, norm(b + h / 2 * k2b), q + h / 2 * k2q)
+        k4b, k4q = rhs(t + h, norm(b + h * k3b), q + h * k3q)
+        b = norm(b + h / 6 * (k1b + 2 * k2b + 2 * k3b + k4b))
+        q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+    return ResolvedRateResult(t=np.array(ts), q=np.array(Q), base=np.array(B), ee=np.array(E),
+                              x_des=np.array(X), sigma=np.array(S))
