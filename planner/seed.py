@@ -274,10 +274,16 @@ def _smooth_polyline(P, passes: int = 3):
 # --------------------------------------------------------------------------------------------
 # PIW
 # --------------------------------------------------------------------------------------------
-def piw_result(robot: Robot):
-    """planner.singularity's PIW analysis of ``robot`` (cached there)."""
+def piw_result(robot: Robot, joint_limits: bool = True):
+    """planner.singularity's PIW analysis of ``robot`` (cached there).
+
+    With ``joint_limits`` the singular set is searched inside the URDF limits
+    (``joint_range="limits"``): the seed checks the limits on every sample, so
+    configurations outside them cannot occur on a seed; otherwise over
+    [-pi, pi] (``"full"``).
+    """
     from .singularity import analyze_workspace
-    return analyze_workspace(robot)
+    return analyze_workspace(robot, joint_range="limits" if joint_limits else "full")
 
 
 def piw_band(problem: Problem):
@@ -287,7 +293,7 @@ def piw_band(problem: Problem):
     if not problem.free_floating:
         return None, "free-flying: the base is held, no dynamic singularities (PIW not used)"
     robot = problem.robot_model()
-    res = piw_result(robot)
+    res = piw_result(robot, problem.limits.joint)
     c0 = problem.start_com()
     R0 = mo.ee_cm_distance(robot, problem.start.q)
     Rg = res.radius_of(problem.goal.ee_position, c0)
