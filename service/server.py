@@ -296,7 +296,7 @@ class PlanNode:
             "queue": st["queue"], "queue_max": st["queue_max"], "in_flight": in_flight,
             "served": c.get("served", 0), "solved": c.get("solved", 0), "failed": c.get("failed", 0),
             "errors": errors, "timeouts": st["timeouts"], "restarts": st["restarts"],
-            "crashes": st["crashes"], "draining": self._draining,
+            "crashes": st["crashes"], "worker_pids": st["worker_pids"], "draining": self._draining,
             "timeout_default_s": self.timeout_default, "timeout_max_s": self.timeout_max,
             "max_request_bytes": self.max_request_bytes, "uptime_s": round(time.monotonic() - self._t_start, 3),
         }

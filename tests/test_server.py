@@ -1,0 +1,280 @@
+"""service.server: the ffplan keys over real Zenoh sessions on 127.0.0.1.
+
+In-process nodes (:class:`service.server.PlanNode`) with the scripted solve
+function (``tests/svc_fake_solver.py``) check the protocol, deadlines and
+BUSY; a node running ``planner.api.plan`` checks that every shipped problem
+comes back as the same plan as an in-process ``planner.api.plan``, replayable
+from the JSON alone; an ``ffplan serve`` child process checks SIGTERM.
+"""
+from __future__ import annotations
+
+import collections
+import json
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from planner.problem import list_problems
+from service import protocol as P
+from service.server import PlanNode, build_config
+from zenoh_util import (FAKE_TARGET, ServeProcess, client_config, free_port, malformed_requests, node_config,
+                        wait_until)
+
+N_MALFORMED = 200
+SEED = 7
+TIMEOUT_MAX = 30.0          # [s] node --timeout-max in these tests
+DEADLINE_SLACK_S = 1.0      # [s] TIMEOUT must arrive within timeout_s plus this
+PROMPT_S = 1.0              # [s] an immediate (error) reply must complete the query within this
+TOL_EE_M = 1e-4             # [m] end point of the service plan vs the in-process plan
+READY_S = 120.0
+
+
+def ask(session, key, payload=None, timeout=10.0):
+    """One get: ``([(kind, bytes, attachment)], seconds until the query completed)``."""
+    t0 = time.monotonic()
+    out = []
+    for r in session.get(key, payload=payload, timeout=timeout):
+        if r.ok is not None:
+            att = r.ok.attachment
+            out.append(("ok", r.ok.payload.to_bytes(), att.to_bytes() if att is not None else None))
+        else:
+            out.append(("err", r.err.payload.to_bytes(), None))
+    return out, time.monotonic() - t0
+
+
+def ask_plan(session, node_id, req: dict, timeout=10.0):
+    return ask(session, P.node_plan_key(node_id), json.dumps(req).encode(), timeout)
+
+
+def err_code(replies) -> str:
+    assert len(replies) == 1, replies
+    kind, data, _ = replies[0]
+    assert kind == "err", data[:200]
+    return P.parse_error_payload(data)["code"]
+
+
+class NodeHarness:
+    """An in-process PlanNode plus a client session connected to it."""
+
+    def __init__(self, node_id, **kw):
+        self.port = free_port()
+        self.node = PlanNode(node_config(self.port), node_id=node_id, **kw).start(ready_timeout_s=READY_S)
+        self.session = zenoh.open(client_config([self.port]))
+        wait_until(lambda: [r for r in self.session.liveliness().get(P.node_token_key(node_id), timeout=1)
+                            if r.ok is not None], 10, what="the node's liveliness token")
+
+    def health(self) -> dict:
+        replies, _ = ask(self.session, P.node_health_key(self.node.node_id), timeout=2)
+        return json.loads(replies[0][1])
+
+    def close(self):
+        self.session.close()
+        self.node.close(grace_s=0.0)
+
+
+@pytest.fixture
+def fake_node():
+    h = NodeHarness("t-fake", workers=1, queue=2, target=FAKE_TARGET, timeout_default=10.0,
+                    timeout_max=TIMEOUT_MAX)
+    yield h
+    h.close()
+
+
+@pytest.fixture(scope="module")
+def real_node():
+    pytest.importorskip("planner.api", reason="planner.api (the planner) has not landed yet")
+    h = NodeHarness("t-real", workers=2, queue=8, timeout_default=120.0, timeout_max=300.0)
+    yield h
+    h.close()
+
+
+# --- keys -------------------------------------------------------------------------------------
+def test_problems_health_and_token(fake_node):
+    replies, dt = ask(fake_node.session, P.KEY_PROBLEMS)
+    assert len(replies) == 1 and replies[0][0] == "ok"
+    listed = json.loads(replies[0][1])
+    assert [(d["name"], d["description"]) for d in listed] == list_problems()
+    for key in (P.KEY_HEALTH, P.node_health_key("t-fake")):
+        replies, dt = ask(fake_node.session, key)
+        h = json.loads(replies[0][1])
+        assert h["node"] == "t-fake" and h["workers"] == 1 and h["ready"] == 1
+        for k in ("version", "busy", "queue", "served", "failed"):
+            assert k in h
+        assert dt < PROMPT_S
+    toks = [str(r.ok.key_expr) for r in fake_node.session.liveliness().get("ffplan/nodes/*", timeout=1)
+            if r.ok is not None]
+    assert toks == ["ffplan/nodes/t-fake"]
+
+
+def test_plan_on_shared_and_node_keys_with_request_id(fake_node):
+    req = {"problem": "planar3-reach", "id": "req-1", "seed": 3, "timeout_s": 5}
+    for key in (P.KEY_PLAN, P.node_plan_key("t-fake")):
+        replies, dt = ask(fake_node.session, key, json.dumps(req).encode())
+        assert len(replies) == 1 and replies[0][0] == "ok"
+        plan = json.loads(replies[0][1])
+        assert plan["schema"] == "ffplan/plan@1" and plan["problem"] == "planar3-reach"
+        assert plan["extra"]["seed"] == 3 and 0 < plan["extra"]["time_budget_s"] < 5
+        assert replies[0][2] == b"req-1"           # request id echoed as the attachment
+        assert dt < PROMPT_S                       # the query was finalised (dropped) right after the reply
+    h = fake_node.health()
+    assert h["served"] == 2 and h["failed"] == 0
+
+
+def test_200_malformed_requests_then_a_valid_one(fake_node):
+    rng = np.random.default_rng(SEED)
+    cases = malformed_requests(rng, N_MALFORMED, max_bytes=P.MAX_REQUEST_BYTES, timeout_max=TIMEOUT_MAX)
+    got = collections.Counter()
+    wrong, slow = [], []
+    for label, payload, code in cases:
+        replies, dt = ask(fake_node.session, P.KEY_PLAN, payload, timeout=5)
+        c = err_code(replies)
+        got[c] += 1
+        if c != code:
+            wrong.append((label, code, c))
+        if dt > PROMPT_S:
+            slow.append((label, dt))
+    assert not wrong, wrong[:5]
+    assert not slow, slow[:5]
+    h = fake_node.health()
+    assert h["failed"] == N_MALFORMED and h["errors"] == dict(got) and h["served"] == 0
+    assert h["restarts"] == 0 and h["ready"] == 1       # nothing reached (or hurt) a worker
+    replies, _ = ask_plan(fake_node.session, "t-fake", {"problem": "planar3-reach"})
+    assert replies[0][0] == "ok" and json.loads(replies[0][1])["status"] == "solved"
+
+
+def test_timeout_kills_and_replaces_the_worker(fake_node):
+    before = fake_node.health()
+    timeout = 1.0
+    replies, dt = ask_plan(fake_node.session, "t-fake",
+                           {"problem": "planar3-reach", "timeout_s": timeout, "overrides": {"fake": {"hang": True}}})
+    assert err_code(replies) == "TIMEOUT"
+    assert timeout - 0.05 <= dt <= timeout + DEADLINE_SLACK_S, dt
+    h = wait_until(lambda: (lambda h: h if h["ready"] == 1 else None)(fake_node.health()), 30,
+                   what="the replacement worker")
+    assert h["timeouts"] == before["timeouts"] + 1 and h["restarts"] == before["restarts"] + 1
+    assert set(h["worker_pids"]).isdisjoint(before["worker_pids"])
+    replies, _ = ask_plan(fake_node.session, "t-fake", {"problem": "planar3-reach"})
+    assert replies[0][0] == "ok"
+
+
+def test_full_queue_answers_busy_at_once(fake_node):
+    s = fake_node.session
+    done = collections.defaultdict(threading.Event)
+    answers = {}
+
+    def send(i, req):
+        def cb(r):
+            answers[i] = ("ok", None) if r.ok is not None else ("err", P.parse_error_payload(r.err.payload.to_bytes()))
+        s.get(P.node_plan_key("t-fake"), zenoh.handlers.Callback(cb, done[i].set), payload=json.dumps(req).encode(),
+              timeout=10)
+    send(0, {"problem": "planar3-reach", "timeout_s": 1.5, "overrides": {"fake": {"hang": True}}})
+    wait_until(lambda: fake_node.health()["busy"] == 1, 5, what="the worker to be busy")
+    send(1, {"problem": "planar3-reach"})
+    send(2, {"problem": "planar3-reach"})
+    wait_until(lambda: fake_node.health()["queue"] == 2, 5, what="two waiting requests")
+    t = time.monotonic()
+    replies, dt = ask_plan(s, "t-fake", {"problem": "planar3-reach"})
+    assert err_code(replies) == "BUSY" and dt < PROMPT_S
+    for i in range(3):
+        assert done[i].wait(10)
+    assert answers[0][1]["code"] == "TIMEOUT"
+    assert answers[1] == ("ok", None) and answers[2] == ("ok", None)   # the queue drained after the kill
+    assert time.monotonic() - t < 10
+
+
+def test_sigterm_answers_in_flight_then_exits_zero():
+    port = free_port()
+    srv = ServeProcess(port, "--workers", "1", "--target", FAKE_TARGET, "--grace", "20", node_id="t-term")
+    try:
+        srv.wait_ready()
+        with zenoh.open(client_config([port])) as s:
+            wait_until(lambda: [r for r in s.liveliness().get("ffplan/nodes/t-term", timeout=1) if r.ok], 10,
+                       what="the node's token")
+            got, done = [], threading.Event()
+            s.get(P.node_plan_key("t-term"), zenoh.handlers.Callback(got.append, done.set),
+                  payload=json.dumps({"problem": "planar3-reach", "overrides": {"fake": {"sleep_s": 1.5}}}).encode(),
+                  timeout=15)
+            h = wait_until(lambda: (lambda r: json.loads(r[0][1]) if r and json.loads(r[0][1])["busy"] else None)(
+                ask(s, P.node_health_key("t-term"), timeout=1)[0]), 5, what="the solve to start")
+            workers = h["worker_pids"]
+            srv.signal(signal.SIGTERM)
+            assert done.wait(15)
+            assert len(got) == 1 and got[0].ok is not None
+            assert json.loads(got[0].ok.payload.to_bytes())["status"] == "solved"
+            rc = srv.proc.wait(20)
+            assert rc == 0, "".join(srv.stderr)
+            wait_until(lambda: not [r for r in s.liveliness().get("ffplan/nodes/t-term", timeout=1) if r.ok], 5,
+                       what="the token to disappear")
+        from test_workers import pid_gone
+        assert all(pid_gone(p) for p in workers)
+        assert any("stopped" in line for line in srv.stdout)
+    finally:
+        srv.stop()
+
+
+def test_build_config_defaults_and_scouting(tmp_path):
+    c = build_config()
+    assert json.loads(c.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
+    assert json.loads(c.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(build_config(scouting=True).get_json("scouting/multicast/enabled")) is True
+    f = tmp_path / "z.json5"
+    f.write_text('{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:0"] }, scouting: { multicast: { enabled: true } } }')
+    c = build_config(config_file=f)
+    assert json.loads(c.get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]       # the file's, not the default
+    assert json.loads(c.get_json("scouting/multicast/enabled")) is True             # the file decides
+    c = build_config(config_file=f, connect=["tcp/127.0.0.1:9"])
+    assert json.loads(c.get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
+    from planner.errors import InvalidRequestError
+    with pytest.raises(InvalidRequestError):
+        build_config(config_file=tmp_path / "missing.json5")
+    with pytest.raises(InvalidRequestError):
+        PlanNode(build_config(), node_id="bad/id", target=FAKE_TARGET)
+    with pytest.raises(InvalidRequestError):
+        PlanNode(build_config(), timeout_default=50, timeout_max=10, target=FAKE_TARGET)
+
+
+# --- the real planner ---------------------------------------------------------------------------
+def test_real_planner_rejects_invalid_problems_through_the_worker(real_node):
+    cases = [({"goal": {"bogus": 1}}, "INVALID_PROBLEM"), ({"horizon": {"intervals": -3}}, "INVALID_PROBLEM"),
+             ({"goal": {"ee_position": [50.0, 0.0]}}, "UNREACHABLE_GOAL")]
+    for ov, code in cases:
+        replies, _ = ask_plan(real_node.session, "t-real", {"problem": "planar3-reach", "overrides": ov}, timeout=60)
+        assert err_code(replies) == code, ov
+
+
+def test_real_planner_timeout(real_node):
+    """A solve that cannot finish in timeout_s: TIMEOUT (a failed plan or an error reply) in time."""
+    timeout = 0.3
+    replies, dt = ask_plan(real_node.session, "t-real", {
+        "problem": "spatial7-reach", "timeout_s": timeout, "overrides": {"horizon": {"intervals": 150}}}, timeout=30)
+    assert len(replies) == 1
+    kind, data, _ = replies[0]
+    code = P.parse_error_payload(data)["code"] if kind == "err" else (json.loads(data).get("error") or {}).get("code")
+    assert code == "TIMEOUT", data[:300]
+    assert dt <= timeout + DEADLINE_SLACK_S, dt
+    replies, _ = ask_plan(real_node.session, "t-real", {"problem": "planar3-reach"}, timeout=120)
+    assert replies[0][0] == "ok"
+
+
+def test_every_shipped_problem_matches_the_in_process_plan(real_node, tmp_path):
+    from planner.api import plan as plan_in_process
+    from planner.plan import Plan
+    from planner.replay import replay
+    names = [n for n, _ in list_problems()]
+    assert len(names) >= 8
+    for name in names:
+        replies, _ = ask_plan(real_node.session, "t-real", {"problem": name}, timeout=300)
+        assert len(replies) == 1 and replies[0][0] == "ok", (name, replies[0][1][:300])
+        path = tmp_path / f"{name}.json"
+        path.write_bytes(replies[0][1])
+        served = Plan.load(path)                               # from the JSON alone
+        local = plan_in_process(name)
+        assert served.status == local.status, (name, served.error, local.error)
+        assert served.problem == name
+        if local.status == "solved":
+            assert np.linalg.norm(np.asarray(served.ee)[-1] - np.asarray(local.ee)[-1]) <= TOL_EE_M, name
+            assert replay(served).passed, name
