@@ -1,0 +1,424 @@
+"""Exact double integrator + Gauss–Legendre attitude quadrature (planar) / Gauss–Magnus steps (spatial).
+
+Why this scheme (and not RK4 multiple shooting or generic collocation):
+
+* **Joints: exact.**  The control is a piecewise-constant joint acceleration
+  ``u_k`` on N intervals of length ``h = T/N``; ``q, qd`` at the knots obey
+  the exact double integrator ``q_{k+1} = q_k + h qd_k + h^2/2 u_k``,
+  ``qd_{k+1} = qd_k + h u_k`` (linear equalities, no integration error).
+  Inside an interval ``q(tau) = q_k + qd_k tau + u_k tau^2 / 2`` *is* the
+  cubic Hermite interpolant of the two knots, which is how the plan JSON
+  defines the trajectory between knots: the plan replays exactly.
+* **Attitude: a quadrature, not an ODE.**  The base angular velocity
+  ``omega(q, qd)`` depends on the joint path only (eq. 8, 19), so over one
+  interval the planar attitude change is ``int omega dt``, evaluated with
+  ``nodes``-point Gauss–Legendre quadrature at the exact ``q(tau), qd(tau)``
+  (order ``2 nodes``; the prototype's RK4 at N = 40 stayed at 1.3e-6 rad,
+  Gauss at N = 20 replayed to 2e-9, DESIGN §6).  A spatial attitude is a
+  rotation, ``R' = R [omega]x`` with body-frame omega: each interval is
+  split into ``substeps`` Lie-group steps of the 4th-order two-point Gauss
+  Magnus method ``Omega = hs/2 (w1 + w2) + sqrt(3) hs^2 / 12 (w1 x w2)``
+  (w1 at the earlier node), ``quat_{i+1} = quat_i (x) exp(Omega)``, which
+  keeps the quaternion of unit norm by construction.
+* **Base rate in closed form by default.**  ``omega = z2(q) qd`` is
+  substituted at the nodes (:meth:`planner.ocp.Blocks._omega_expr`).  The
+  alternative, the node base twists as algebraic variables with the momentum
+  equation as a constraint (``base_rate = "algebraic"``), has a 5-10x
+  cheaper Hessian but was measured to need 2-12x more Ipopt iterations from
+  a straight-line guess (planar3-reach 21-69 vs 8-13; spatial7-reach 311 vs
+  25): the line search fights the bilinear momentum constraint.
+* **Base position: none.**  The CM is fixed (zero momentum), so positions in
+  W follow from the attitude (:mod:`planner.ocp`).
+* **Fuel (free-flying): exact L1 with slacks.**  At the Gauss nodes of every
+  interval the jet wrench ``w`` is bounded by slacks ``s >= +-w`` and the cost
+  is ``sum h weights s``, a smooth NLP whose optimum has ``s = |w|``.
+
+Construction.  One SX function of one interval (dynamics, attitude step,
+fuel slacks, torques, and the path constraints at its end knot) is built and
+*mapped* over the N intervals in an MX graph; CasADi then differentiates one
+interval, not N copies, which keeps building a spatial NLP to seconds.  The
+start, goal, duration, weights, margin and obstacle geometry are NLP
+parameters; joint / rate / torque limits, the PIW band and the fixed start are
+bounds; so one built solver serves every request of that shape.
+
+Decision variables, stage by stage (k = 0..N-1): ``q_k (n), qd_k (n),
+att_k (0|1|4), u_k (n), vb_k (algebraic only), s_k (nodes * nb, fuel only)``;
+then ``q_N, qd_N, att_N``; then ``T`` (free final time only).
+"""
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..ocp import (WEIGHT_KEYS, OCP, Blocks, OCPStructure, gauss_legendre, param_layout, quat_conj,
+                   quat_exp, quat_mul)
+from ..twin import quat_to_rot
+
+log = logging.getLogger(__name__)
+
+NAME = "gauss"
+INF = np.inf
+MAGNUS_C = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
+COST_TERMS = ("effort", "rate", "attitude", "fuel")
+
+
+def _rot2(theta):
+    c, s = ca.cos(theta), ca.sin(theta)
+    return ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
+
+
+def nodes_per_interval(s: OCPStructure) -> int:
+    """Base-rate nodes per interval: Gauss nodes (planar) or 2 per Magnus step (spatial)."""
+    if not s.free_floating:
+        return 0
+    return s.nodes if s.planar else 2 * s.substeps
+
+
+def node_fractions(s: OCPStructure) -> np.ndarray:
+    """Times of the base-rate nodes as fractions of an interval. Shape (M,)."""
+    if s.planar or not s.free_floating:
+        return gauss_legendre(s.nodes)[0]
+    return np.array([(i + c) / s.substeps for i in range(s.substeps) for c in MAGNUS_C])
+
+
+@dataclass
+class Transcription:
+    """A transcribed NLP: symbols, expressions, index maps and bound builders.
+
+    Attributes:
+        structure: the :class:`~planner.ocp.OCPStructure`.
+        x, p: decision variables (nx,) and parameters (np,) (MX).
+        f: objective; g: constraints (ng,).
+        idx: name -> integer index array of the variables: ``q``, ``qd`` (N+1, n),
+            ``att`` (N+1, 0|1|4), ``u`` (N, n), ``vb`` (N, nb*M), ``s`` (N, nodes*nb),
+            ``T`` (0|1,).
+        gidx: constraint group name -> integer index array into g.
+        cost_terms: ``Function(x, p) -> (effort, rate, attitude, fuel)`` unweighted.
+        step_att: ``(q, qd, u, h, att) -> att_next`` (free-floating).
+        node_values: ``(q, qd, u, h) -> (vb (nb, M), wrench (nb, nodes))``.
+    """
+
+    structure: OCPStructure
+    x: ca.MX
+    p: ca.MX
+    f: ca.MX
+    g: ca.MX
+    idx: dict
+    gidx: dict
+    cost_terms: ca.Function | None = None
+    step_att: ca.Function | None = None
+    node_values: ca.Function | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def nx(self) -> int:
+        return int(self.x.numel())
+
+    @property
+    def ng(self) -> int:
+        return int(self.g.numel())
+
+    # -------------------------------------------------------------------------- bounds
+    def bounds(self, ocp: OCP):
+        """``(lbx, ubx, lbg, ubg)`` for one request (numpy, shapes (nx,), (ng,))."""
+        s, pr, robot = self.structure, ocp.problem, ocp.robot
+        lbx = np.full(self.nx, -INF)
+        ubx = np.full(self.nx, INF)
+        lim = pr.limits
+        lo = np.asarray(lim.lower, dtype=float)
+        hi = np.asarray(lim.upper, dtype=float)
+        rate = np.asarray(lim.rate, dtype=float)
+        iq, iqd = self.idx["q"], self.idx["qd"]
+        lbx[iq] = np.broadcast_to(lo, iq.shape)
+        ubx[iq] = np.broadcast_to(hi, iq.shape)
+        lbx[iqd] = np.broadcast_to(-rate, iqd.shape)
+        ubx[iqd] = np.broadcast_to(rate, iqd.shape)
+        q0 = np.asarray(pr.start.q, dtype=float)
+        lbx[iq[0]] = ubx[iq[0]] = q0
+        lbx[iqd[0]] = ubx[iqd[0]] = 0.0          # rest to rest
+        lbx[iqd[-1]] = ubx[iqd[-1]] = 0.0
+        if s.att_dim:
+            ia = self.idx["att"]
+            lbx[ia[0]] = ubx[ia[0]] = np.atleast_1d(ocp.att0)
+            if s.att_dim == 4:
+                lbx[ia[1:]] = -1.0 - 1e-6
+                ubx[ia[1:]] = 1.0 + 1e-6
+        if s.fuel:
+            lbx[self.idx["s"]] = 0.0
+        if s.free_time:
+            lbx[self.idx["T"]] = ocp.T_bounds[0]
+            ubx[self.idx["T"]] = ocp.T_bounds[1]
+        lbg = np.zeros(self.ng)
+        ubg = np.zeros(self.ng)
+        for name, ii in self.gidx.items():
+            if name in ("fuel", "sigma", "obstacles"):
+                ubg[ii] = INF
+            elif name == "torque":
+                tmax = np.broadcast_to(np.asarray(lim.torque, dtype=float), (robot.n,))
+                tt = np.tile(tmax, len(ii) // robot.n)
+                lbg[ii], ubg[ii] = -tt, tt
+            elif name == "piw":
+                lo_r, hi_r = ocp.piw_band
+                lbg[ii], ubg[ii] = lo_r ** 2, hi_r ** 2
+        return lbx, ubx, lbg, ubg
+
+    # -------------------------------------------------------------------------- packing
+    def pack(self, guess: dict) -> np.ndarray:
+        """Initial point from a dict of arrays keyed like :attr:`idx` (missing -> 0)."""
+        x = np.zeros(self.nx)
+        for k, ii in self.idx.items():
+            if k in guess and guess[k] is not None and ii.size:
+                x[ii] = np.broadcast_to(np.asarray(guess[k], dtype=float), ii.shape)
+        return x
+
+    def unpack(self, x) -> dict:
+        """Solution arrays keyed like :attr:`idx` from a variable vector."""
+        x = np.asarray(x, dtype=float).ravel()
+        return {k: x[ii] for k, ii in self.idx.items()}
+
+
+def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
+    """Build the NLP of a structure over the robot's :class:`~planner.ocp.Blocks`."""
+    if s.scheme != NAME:
+        raise ValueError(f"structure scheme {s.scheme!r} is not {NAME!r}")
+    n, N, nb, A = s.n, s.N, s.nb, s.att_dim
+    edim = 2 if s.planar else 3
+    lay = param_layout(s)
+    npar = lay["_size"].stop
+    m = s.nodes
+    gl_c, gl_w = gauss_legendre(m)
+    M = nodes_per_interval(s)
+    alg = s.free_floating and s.base_rate == "algebraic"
+    nvb = nb * M if alg else 0
+    ns = m * nb if s.fuel else 0
+    nxs = 2 * n + A                 # knot state: q, qd, att
+    nus = n + nvb + ns              # interval vars: u, vb, s
+    nst = nxs + nus
+
+    # ------------------------------------------------------------------ one interval (SX)
+    xk = ca.SX.sym("xk", nxs)
+    xk1 = ca.SX.sym("xk1", nxs)
+    uk = ca.SX.sym("uk", nus)
+    h = ca.SX.sym("h")
+    p = ca.SX.sym("p", npar)
+    c0, base0 = p[lay["c0"]], p[lay["base0"]]
+    q, qd, att = xk[:n], xk[n:2 * n], xk[2 * n:]
+    q1, qd1, att1 = xk1[:n], xk1[n:2 * n], xk1[2 * n:]
+    u = uk[:n]
+    vbk = ca.reshape(uk[n:n + nvb], nb, M) if alg else None
+    sk = ca.reshape(uk[n + nvb:], nb, m) if ns else None
+
+    def at(tau):
+        return q + qd * tau + 0.5 * u * tau ** 2, qd + u * tau
+
+    groups: list[tuple[str, ca.SX]] = []
+    groups.append(("dyn_q", q1 - (q + h * qd + 0.5 * h ** 2 * u)))
+    groups.append(("dyn_qd", qd1 - (qd + h * u)))
+    effort = h * ca.sumsqr(u)
+    rate_cost = h * ca.sumsqr(qd) + h ** 2 * ca.dot(qd, u) + h ** 3 / 3 * ca.sumsqr(u)
+    att_cost = ca.SX(0)
+    fuel_cost = ca.SX(0)
+    if s.free_floating:
+        oms = []
+        if alg:
+            cols = []
+            for j, f in enumerate(node_fractions(s)):
+                qq, qqd = at(float(f) * h)
+                cols.append(blocks.momentum_b(qq, vbk[:, j], qqd))
+                oms.append(vbk[blocks.ang, j])
+            groups.append(("momentum", ca.vertcat(*cols)))
+        else:
+            for f in node_fractions(s):
+                oms.append(blocks.omega(*at(float(f) * h)))
+        if s.planar:
+            dth = sum(wq * om for wq, om in zip(map(float, gl_w), oms))
+            att_cost = h * sum(wq * om ** 2 for wq, om in zip(map(float, gl_w), oms))
+            groups.append(("attitude", att1 - (att + h * dth)))
+        else:
+            hs = h / s.substeps
+            quat = att
+            for i in range(s.substeps):
+                o1, o2 = oms[2 * i], oms[2 * i + 1]
+                Om = hs / 2 * (o1 + o2) + math.sqrt(3) * hs ** 2 / 12 * ca.cross(o1, o2)
+                quat = quat_mul(quat, quat_exp(Om))
+                att_cost += hs / 2 * (ca.sumsqr(o1) + ca.sumsqr(o2))
+            groups.append(("attitude", att1 - quat))
+    if s.fuel:
+        rows = []
+        for j, (c, wq) in enumerate(zip(map(float, gl_c), map(float, gl_w))):
+            wj = blocks.wrench(*at(c * h), u)
+            rows.append(ca.vertcat(sk[:, j] - wj, sk[:, j] + wj))
+            fuel_cost += h * wq * ca.sum1(sk[:, j])
+        groups.append(("fuel", ca.vertcat(*rows)))
+    if s.torque:
+        tau_fn = blocks.torque_ff if s.free_floating else blocks.torque_fixed
+        groups.append(("torque", ca.vertcat(tau_fn(q, qd, u), tau_fn(q1, qd1, u))))
+
+    # path constraints at the end knot k+1 (the start knot is fixed and checked on load)
+    def rot_of(a):
+        return _rot2(a) if s.planar else quat_to_rot(a)
+
+    base_rot0 = _rot2(base0[2]) if s.planar else quat_to_rot(base0[3:7])
+
+    def world_points(qq, aa):
+        P = blocks.points_local(qq)                       # (3, P) base axes, base at origin
+        k = P.shape[1]
+        if s.free_floating:
+            rel = P - ca.repmat(blocks.c_local(qq), 1, k)
+            if s.planar:
+                return ca.repmat(c0[:2], 1, k) + rot_of(aa) @ rel[:2, :]
+            return ca.repmat(c0, 1, k) + rot_of(aa) @ rel
+        if s.planar:
+            return ca.repmat(base0[:2], 1, k) + base_rot0 @ P[:2, :]
+        return ca.repmat(base0[:3], 1, k) + base_rot0 @ P
+
+    if s.sigma:
+        groups.append(("sigma", blocks.sigma_con(q1, p[lay["eps"]])))
+    if s.piw:
+        groups.append(("piw", ca.sumsqr(blocks.r_local(q1))))
+    if s.obstacles:
+        # the end knot and the interval midpoint: exact joints; the midpoint attitude is the
+        # average of the knots' (it changes slowly; the clearance margin covers the difference)
+        qm = at(0.5 * h)[0]
+        am = None
+        if A == 1:
+            am = 0.5 * (att + att1)
+        elif A == 4:
+            am = 0.5 * (att + att1)
+            am = am / ca.norm_2(am)
+        d = 2 if s.planar else 3
+        vals = []
+        for i, typ in enumerate(s.obstacles):
+            ob = p[lay[f"obs{i}"]]
+            oc, osz, omg = ob[0:d], ob[3:3 + d], ob[6]
+            for qq, aa in ((qm, am), (q1, att1 if A else None)):
+                Pw = world_points(qq, aa)
+                for j in range(Pw.shape[1]):
+                    dp = Pw[:, j] - oc
+                    if typ == "sphere":
+                        vals.append(ca.sumsqr(dp) - (osz[0] + omg) ** 2)
+                    else:
+                        a = (osz + omg) * d ** 0.125
+                        vals.append(ca.sum1((dp / a) ** 8) - 1)
+        groups.append(("obstacles", ca.vertcat(*vals)))
+
+    g_int = ca.vertcat(*[ca.vec(e) for _, e in groups])
+    costs = ca.vertcat(effort, rate_cost, att_cost, fuel_cost)
+    F_int = ca.Function("interval", [xk, xk1, uk, h, p], [g_int, costs])
+    offsets, off = {}, 0
+    for name, e in groups:
+        offsets[name] = np.arange(off, off + e.numel())
+        off += e.numel()
+    ngi = off
+
+    # ------------------------------------------------------------------ terminal (SX)
+    xN = ca.SX.sym("xN", nxs)
+    qN, attN = xN[:n], xN[2 * n:]
+    goal = p[lay["goal"]]
+    tgroups = []
+    if s.free_floating:
+        r = blocks.r_local(qN)
+        eeN = c0[:edim] + rot_of(attN) @ r if s.planar else c0 + rot_of(attN) @ r
+    else:
+        eeN = blocks.twin.ee_pos(base0, qN)
+    tgroups.append(("goal_ee", eeN - goal))
+    if s.attitude_goal:
+        ga = p[lay["goal_att"]]
+        tgroups.append(("goal_att", attN - ga if s.planar else quat_mul(quat_conj(ga), attN)[0:3]))
+    if s.ee_orientation_goal:
+        Rb = rot_of(attN) if s.free_floating else base_rot0
+        Rerr = quat_to_rot(p[lay["goal_eerot"]]).T @ (Rb @ blocks.ee_rot_local(qN))
+        tgroups.append(("goal_eerot", ca.vertcat(Rerr[2, 1] - Rerr[1, 2], Rerr[0, 2] - Rerr[2, 0],
+                                                 Rerr[1, 0] - Rerr[0, 1]) / 2))
+    F_term = ca.Function("terminal", [xN, p], [ca.vertcat(*[ca.vec(e) for _, e in tgroups])])
+
+    # ------------------------------------------------------------------ the NLP (MX)
+    nx = N * nst + nxs + (1 if s.free_time else 0)
+    X = ca.MX.sym("x", nx)
+    P = ca.MX.sym("p", npar)
+    W = ca.reshape(X[:N * nst], nst, N)
+    XK = ca.horzcat(W[:nxs, :], X[N * nst:N * nst + nxs])       # (nxs, N+1)
+    UK = W[nxs:, :]
+    T = X[nx - 1] if s.free_time else P[lay["T"]]
+    hh = T / N
+    G, C = F_int.map(N)(XK[:, :N], XK[:, 1:], UK, hh, P)
+    gN = F_term(XK[:, N], P)
+    g = ca.vertcat(ca.vec(G), gN)
+    csum = ca.sum2(C)                                            # (4,) effort, rate, att, fuel
+    w = {k: P[lay["w"]][i] for i, k in enumerate(WEIGHT_KEYS)}
+    f = w["effort"] * csum[0] + w["rate"] * csum[1]
+    if s.free_floating:
+        f += w["attitude"] * csum[2]
+    if s.fuel:
+        f += w["fuel"] * csum[3]
+    if s.free_time:
+        f += w["time"] * T
+
+    # ------------------------------------------------------------------ index maps
+    base = np.arange(N)[:, None] * nst
+    last = N * nst
+    idx = {
+        "q": np.vstack([base + np.arange(n), last + np.arange(n)[None]]),
+        "qd": np.vstack([base + n + np.arange(n), last + n + np.arange(n)[None]]),
+        "att": np.vstack([base + 2 * n + np.arange(A), last + 2 * n + np.arange(A)[None]]),
+        "u": base + nxs + np.arange(n),
+        "vb": base + nxs + n + np.arange(nvb),
+        "s": base + nxs + n + nvb + np.arange(ns),
+        "T": np.array([nx - 1]) if s.free_time else np.zeros(0, dtype=int),
+    }
+    gidx = {}
+    for name, o in offsets.items():
+        gidx[name] = (np.arange(N)[:, None] * ngi + o[None, :]).ravel()
+    off = N * ngi
+    for name, e in tgroups:
+        gidx[name] = np.arange(off, off + e.numel())
+        off += e.numel()
+    cost_terms = ca.Function("cost_terms", [X, P], [csum])
+    step_att, node_values = _interval_functions(s, blocks)
+    return Transcription(structure=s, x=X, p=P, f=f, g=g, idx=idx, gidx=gidx,
+                         cost_terms=cost_terms, step_att=step_att, node_values=node_values,
+                         info={"interval_function_instructions": F_int.n_instructions(),
+                               "ng_interval": ngi})
+
+
+def _interval_functions(s: OCPStructure, blocks: Blocks):
+    """Numeric helpers with exactly the NLP's discretisation of one interval.
+
+    ``step_att(q, qd, u, h, att) -> att_next`` (free-floating; None otherwise) and
+    ``node_values(q, qd, u, h) -> (vb (nb, M) base twist at the nodes, wrench (nb, nodes)
+    at the Gauss nodes)``.
+    """
+    n, nb = s.n, s.nb
+    q, qd, u = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("u", n)
+    h = ca.SX.sym("h")
+    gl_c, gl_w = gauss_legendre(s.nodes)
+
+    def at(tau):
+        return q + qd * tau + 0.5 * u * tau ** 2, qd + u * tau
+
+    W = ca.horzcat(*[blocks.wrench(*at(c * h), u) for c in map(float, gl_c)])
+    step = None
+    if s.free_floating:
+        fr = node_fractions(s)
+        VB = ca.horzcat(*[blocks.base_twist(*at(float(f) * h)) for f in fr])
+        oms = [blocks.omega(*at(float(f) * h)) for f in fr]
+        if s.planar:
+            att = ca.SX.sym("att", 1)
+            step = ca.Function("step_att", [q, qd, u, h, att],
+                               [att + h * sum(w * o for w, o in zip(map(float, gl_w), oms))])
+        else:
+            att = ca.SX.sym("att", 4)
+            hs = h / s.substeps
+            quat = att
+            for i in range(s.substeps):
+                o1, o2 = oms[2 * i], oms[2 * i + 1]
+                Om = hs / 2 * (o1 + o2) + math.sqrt(3) * hs ** 2 / 12 * ca.cross(o1, o2)
+                quat = quat_mul(quat, quat_exp(Om))
+            step = ca.Function("step_att", [q, qd, u, h, att], [quat])
+    else:
+        VB = ca.SX.zeros(nb, 0)
+    return step, ca.Function("node_values", [q, qd, u, h], [VB, W])
