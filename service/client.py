@@ -185,6 +185,7 @@ class PlanClient:
         self._health_t = -float("inf")
         self._outstanding: collections.Counter = collections.Counter()
         self._pending: dict[str, _Req] = {}
+        self._where: dict[str, str | None] = {}
         self._events: queue.Queue = queue.Queue()
         self._closed = False
         self.stats: collections.Counter = collections.Counter()
@@ -225,6 +226,11 @@ class PlanClient:
         """Ids of the nodes whose liveliness token is present (sorted)."""
         with self._lock:
             return sorted(self._live)
+
+    def in_flight(self) -> dict[str, str | None]:
+        """``{request id: node currently asked (None while waiting for a node)}`` of unanswered requests."""
+        with self._lock:
+            return dict(self._where)
 
     def wait_for_nodes(self, n: int = 1, timeout_s: float = 5.0) -> list[str]:
         """Block until at least ``n`` nodes are live (or the timeout); returns the live ids."""
@@ -362,6 +368,8 @@ class PlanClient:
         t = req.timeout_s if req.timeout_s is not None else DEFAULT_TIMEOUT_S
         req.guard = req.discover_until + self.max_attempts * (t + self.reply_slack_s) + 1.0
         self._pending[req.rid] = req
+        with self._lock:
+            self._where[req.rid] = None
         self._dispatch(req)
 
     def _ev_reply(self, rid: str, attempt: int, ok: bool, data: bytes, attachment: bytes | None) -> None:
@@ -453,6 +461,8 @@ class PlanClient:
     def _resolve(self, req: _Req, result: ServiceReply | None = None, exc: BaseException | None = None) -> None:
         if self._pending.pop(req.rid, None) is None:
             return
+        with self._lock:
+            self._where.pop(req.rid, None)
         if not req.answered:
             self._close_attempt(req, "abandoned")
         if req.future.done():        # cannot happen: every request is resolved once, here
@@ -513,6 +523,7 @@ class PlanClient:
         req.answered = False
         with self._lock:
             self._outstanding[node] += 1
+            self._where[req.rid] = node
             h = self._health.get(node) or {}
         t = req.timeout_s if req.timeout_s is not None else float(h.get("timeout_default_s", DEFAULT_TIMEOUT_S))
         try:

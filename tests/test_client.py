@@ -1,0 +1,264 @@
+"""service.client and ``ffplan query``: discovery, least-loaded choice, fail-over, load, auth.
+
+Nodes are real ``ffplan serve`` child processes on 127.0.0.1 (own process
+groups, always killed by the fixtures).  The scripted solve function
+(``tests/svc_fake_solver.py``) makes solves last long enough to kill a node
+mid-request; with ``fake.real`` it calls ``planner.api.plan`` after the delay,
+so the load test serves real plans once the planner is there.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from concurrent.futures import wait as futures_wait
+
+import pytest
+import zenoh
+
+from planner import errors
+from service import protocol as P
+from service.client import PlanClient, ServiceReply
+from zenoh_util import (FAKE_TARGET, REPO, ServeProcess, child_env, client_config, endpoint, free_port,
+                        rss_tree_kb, wait_until)
+
+RSS_TOL = 0.10             # memory after the load run within 10 % of before
+N_LOAD = 100               # concurrent requests in the load test
+LOAD_DEADLINE_S = 240.0    # [s] every one of them answered by then
+CLI_TIMEOUT_S = 60.0
+
+
+def have_planner() -> bool:
+    try:
+        import planner.api  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+@pytest.fixture
+def servers():
+    started = []
+
+    def start(*args, node_id=None, port=None):
+        s = ServeProcess(port or free_port(), *args, node_id=node_id)
+        started.append(s)
+        return s
+    yield start
+    for s in started:
+        s.stop()
+
+
+@pytest.fixture(scope="module")
+def pair():
+    """Nodes c-a and c-b (fake solver, 2 workers each); c-b joins the network through c-a."""
+    a = ServeProcess(free_port(), "--workers", "2", "--queue", "8", "--target", FAKE_TARGET, node_id="c-a")
+    b = None
+    try:
+        a.wait_ready()
+        b = ServeProcess(free_port(), "--workers", "2", "--queue", "8", "--target", FAKE_TARGET,
+                         "--connect", endpoint(a.port), node_id="c-b")
+        b.wait_ready()
+        yield a, b
+    finally:
+        for s in (b, a):
+            if s is not None:
+                s.stop()
+
+
+def run_cli(*args, timeout=CLI_TIMEOUT_S):
+    return subprocess.run([sys.executable, "-m", "planner.cli", *args], cwd=str(REPO), env=child_env(),
+                          capture_output=True, text=True, timeout=timeout)
+
+
+# --- discovery and choice -----------------------------------------------------------------------
+def test_discovers_both_nodes_through_one_endpoint(pair):
+    a, b = pair
+    with PlanClient(client_config([a.port]), seed=1) as c:
+        assert c.wait_for_nodes(2, timeout_s=15) == ["c-a", "c-b"]
+        h = c.health()
+        assert set(h) == {"c-a", "c-b"} and all(v["workers"] == 2 for v in h.values())
+        r = c.plan("planar3-reach", node="c-b", timeout_s=10)       # routed through c-a
+        assert isinstance(r, ServiceReply) and r.node == "c-b" and r.status == "solved"
+        assert [p["name"] for p in c.problems()][:1] == ["planar2-pdw"]
+
+
+def test_least_loaded_and_p2c_avoid_the_busy_node(pair):
+    a, b = pair
+    for strategy in ("least-loaded", "p2c"):
+        with PlanClient(client_config([a.port, b.port]), strategy=strategy, seed=2, health_max_age_s=0.0) as c:
+            c.wait_for_nodes(2, timeout_s=15)
+            blockers = [c.submit("planar3-reach", {"fake": {"sleep_s": 1.5}}, node="c-a", timeout_s=10)
+                        for _ in range(2)]
+            wait_until(lambda: c.health().get("c-a", {}).get("busy") == 2, 5, what="c-a to be busy")
+            picks = [c.plan("planar3-reach", timeout_s=10).node for _ in range(3)]
+            assert picks == ["c-b"] * 3, (strategy, picks)
+            assert all(f.result(15).node == "c-a" for f in blockers)
+
+
+def test_unknown_problem_and_typed_errors_come_back_typed(pair):
+    a, _ = pair
+    with PlanClient(client_config([a.port]), seed=3) as c:
+        c.wait_for_nodes(2, timeout_s=15)
+        with pytest.raises(errors.UnknownProblemError):
+            c.plan("no-such-problem", timeout_s=5)
+        with pytest.raises(errors.InfeasibleError):
+            c.plan("planar3-reach", {"fake": {"raise": "INFEASIBLE"}}, timeout_s=5)
+        t = time.monotonic()
+        with pytest.raises(errors.PlanTimeoutError):
+            c.plan("planar3-reach", {"fake": {"hang": True}}, timeout_s=0.5)
+        assert time.monotonic() - t < 0.5 + 1.0
+        with pytest.raises(errors.InvalidRequestError):
+            c.plan("planar3-reach", {"x": float("nan")})
+
+
+def test_stale_and_foreign_replies_are_discarded(pair):
+    a, _ = pair
+    with PlanClient(client_config([a.port]), seed=4) as c:
+        c.wait_for_nodes(1, timeout_s=15)
+        r = c.plan("planar3-reach", request_id="once-1", timeout_s=5)
+        before = c.stats["discarded"]
+        # a late duplicate of the same answer for a finished request: dropped, the result stands
+        c._events.put(("reply", "once-1", 1, True, json.dumps(r.plan).encode(), b"once-1"))
+        wait_until(lambda: c.stats["discarded"] == before + 1, 5, what="the duplicate to be discarded")
+        assert c.stats["answered"] == 1
+        # a reply carrying another request's id is not taken for this one
+        fut = c.submit("planar3-reach", {"fake": {"sleep_s": 0.5}}, request_id="once-2", timeout_s=5)
+        wait_until(lambda: c.in_flight().get("once-2"), 5, what="dispatch")
+        att = 1
+        c._events.put(("reply", "once-2", att, True, json.dumps(r.plan).encode(), b"someone-else"))
+        res = fut.result(10)
+        assert res.request_id == "once-2" and c.stats["discarded"] == before + 2
+        assert c.stats["answered"] == 2
+
+
+def test_no_node_is_unavailable_fast():
+    port = free_port()                       # nobody listens here
+    with PlanClient(client_config([port]), discovery_timeout_s=1.0) as c:
+        t = time.monotonic()
+        with pytest.raises(errors.ServiceUnavailableError):
+            c.plan("planar3-reach", timeout_s=5)
+        assert time.monotonic() - t < 3.0
+
+
+# --- fail-over ----------------------------------------------------------------------------------
+def test_failover_when_a_node_is_killed_mid_request(servers):
+    a = servers("--workers", "2", "--queue", "8", "--target", FAKE_TARGET, node_id="f-a")
+    b = servers("--workers", "2", "--queue", "8", "--target", FAKE_TARGET, node_id="f-b")
+    a.wait_ready(), b.wait_ready()
+    n = 6
+    with PlanClient(client_config([a.port, b.port]), seed=5, health_max_age_s=0.0) as c:
+        assert c.wait_for_nodes(2, timeout_s=15) == ["f-a", "f-b"]
+        futs = [c.submit("planar3-reach", {"fake": {"sleep_s": 1.0}}, request_id=f"fo-{i}", timeout_s=20)
+                for i in range(n)]
+        wait_until(lambda: c.health().get("f-a", {}).get("busy", 0) >= 1, 5, what="f-a to be solving")
+        on_a = [rid for rid, node in c.in_flight().items() if node == "f-a"]
+        assert on_a, "no request went to f-a"
+        a.kill_group()                                  # SIGKILL the node and its workers mid-solve
+        done, not_done = futures_wait(futs, timeout=30)
+        assert not not_done, "requests lost"
+        replies = [f.result() for f in futs]            # no exception: every request got a plan
+        assert sorted(r.request_id for r in replies) == sorted(f"fo-{i}" for i in range(n))
+        assert all(r.status == "solved" and r.node == "f-b" for r in replies if r.request_id in on_a)
+        for r in replies:
+            if r.request_id in on_a:
+                assert r.attempts[0]["node"] == "f-a" and r.attempts[0]["outcome"] in ("node lost", "no reply")
+                assert r.attempts[-1] == {"node": "f-b", "outcome": "plan"}
+        assert c.stats["answered"] == n and c.stats["errors"] == 0 and c.stats["failovers"] >= len(on_a)
+        wait_until(lambda: c.nodes() == ["f-b"], 5, what="f-a's token to vanish")
+        hb = c.health()["f-b"]
+        # f-b solved its own share plus each failed-over request, each exactly once
+        assert hb["served"] == sum(1 for r in replies if r.node == "f-b") == n
+        print(f"\nfail-over: {len(on_a)} of {n} requests were on the killed node; all {n} answered by f-b "
+              f"(failovers {c.stats['failovers']}, discarded {c.stats['discarded']})")
+
+
+# --- load ---------------------------------------------------------------------------------------
+def test_load_100_concurrent_against_2_workers(servers):
+    real = have_planner()
+    target = [] if real else ["--target", FAKE_TARGET]
+    srv = servers("--workers", "2", "--queue", "8", *target, node_id="l-1")
+    srv.wait_ready()
+    ov = None if real else {"fake": {"sleep_s": 0.02}}
+    with PlanClient(client_config([srv.port]), seed=6, health_max_age_s=0.0) as c:
+        c.wait_for_nodes(1, timeout_s=15)
+
+        def burst():
+            t0 = time.monotonic()
+            futs = [c.submit("planar3-reach", ov, timeout_s=120) for _ in range(N_LOAD)]
+            done, not_done = futures_wait(futs, timeout=LOAD_DEADLINE_S)
+            assert not not_done, f"{len(not_done)} requests hang"
+            plans = busy = 0
+            for f in futs:
+                exc = f.exception()
+                if exc is None:
+                    assert f.result().plan["schema"] == "ffplan/plan@1"
+                    plans += 1
+                else:
+                    assert isinstance(exc, errors.BusyError), repr(exc)
+                    busy += 1
+            return plans, busy, time.monotonic() - t0
+
+        warm = burst()                                  # warm-up: NLP caches, zenoh buffers
+        rss0 = rss_tree_kb(srv.pid)
+        plans, busy, dt = burst()
+        rss1 = rss_tree_kb(srv.pid)
+        assert plans + busy == N_LOAD and plans >= 10     # 2 running + 8 queued at least
+        h = c.health()["l-1"]
+        assert h["busy"] == 0 and h["queue"] == 0 and h["restarts"] == 0
+        print(f"\nload ({'planner.api' if real else 'fake solver'}): {N_LOAD} concurrent -> {plans} plans, "
+              f"{busy} BUSY in {dt:.2f} s (warm-up {warm[0]} plans / {warm[1]} BUSY); "
+              f"RSS server+workers {rss0 / 1024:.1f} MB before, {rss1 / 1024:.1f} MB after "
+              f"({100 * (rss1 - rss0) / rss0:+.1f} %)")
+        assert abs(rss1 - rss0) <= RSS_TOL * rss0
+
+
+# --- authentication -----------------------------------------------------------------------------
+def test_user_password_config_keeps_out_clients_without_credentials(servers, tmp_path):
+    creds = tmp_path / "credentials.txt"
+    creds.write_text("alice:s3cret-alice\nnode:s3cret-node\n")
+    port = free_port()
+    conf = tmp_path / "node.json5"
+    conf.write_text(json.dumps({
+        "mode": "peer",
+        "listen": {"endpoints": [endpoint(port)]},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"auth": {"usrpwd": {"user": "node", "password": "s3cret-node",
+                                          "dictionary_file": str(creds)}}},
+    }, indent=1))
+    srv = servers("--config", str(conf), "--workers", "1", "--target", FAKE_TARGET, node_id="auth-1", port=port)
+    # ServeProcess adds --listen for the same endpoint; the config's endpoint is identical
+    srv.wait_ready()
+    good = {"user": "alice", "password": "s3cret-alice"}
+    with PlanClient(client_config([port], auth=good), seed=7) as c:
+        assert c.wait_for_nodes(1, timeout_s=15) == ["auth-1"]
+        assert c.plan("planar3-reach", timeout_s=10).status == "solved"
+    for auth in (None, {"user": "alice", "password": "wrong"}, {"user": "mallory", "password": "s3cret-alice"}):
+        with PlanClient(client_config([port], auth=auth), discovery_timeout_s=1.5) as c:
+            with pytest.raises(errors.ServiceUnavailableError):
+                c.plan("planar3-reach", timeout_s=5)
+            assert c.nodes() == []
+            replies = list(c.session.get(P.KEY_PLAN, payload=b'{"problem": "planar3-reach"}', timeout=1.5))
+            assert replies == []
+
+
+# --- ffplan query -------------------------------------------------------------------------------
+def test_ffplan_query_cli(pair, tmp_path):
+    a, _ = pair
+    out = tmp_path / "plan.json"
+    r = run_cli("query", "planar3-reach", "--connect", endpoint(a.port), "-o", str(out), "--timeout", "10")
+    assert r.returncode == 0, r.stderr
+    assert "planar3-reach: solved" in r.stdout and "served by node c-" in r.stdout
+    from planner.plan import Plan
+    assert Plan.load(out).problem == "planar3-reach"
+    r = run_cli("query", "planar3-reach", "--connect", endpoint(a.port), "--json", "--set", "fake.sleep_s=0.01")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["extra"]["overrides"] == {"fake": {"sleep_s": 0.01}}
+    for args, code in ((["no-such-problem"], "UNKNOWN_PROBLEM"),
+                       (["planar3-reach", "--set", "fake.raise='INFEASIBLE'"], "INFEASIBLE"),
+                       (["planar3-reach", "--set", "fake.hang=true", "--timeout", "0.5"], "TIMEOUT")):
+        r = run_cli("query", *args, "--connect", endpoint(a.port))
+        assert r.returncode == 2 and f"error {code}" in r.stderr, (args, r.returncode, r.stderr)
+    r = run_cli("query", "planar3-reach", "--connect", endpoint(free_port()), "--discovery-timeout", "1")
+    assert r.returncode == 2 and "UNAVAILABLE" in r.stderr, r.stderr
