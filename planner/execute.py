@@ -417,6 +417,10 @@ def execute(plan: Plan, controller: str | None = None, *, model_error: float = 0
         (ee at the end of the run vs the plan's last ee), ``final_goal_error_m``
         (vs ``target``/goal), ``final_attitude_error_rad`` (base attitude vs the
         plan's last), ``final_joint_error_rad``, ``final_speed`` (|qd|_inf [rad/s]),
+        ``final_ee_speed`` [m/s], ``ee_drift_last_1s_m`` (how far the ee moved in the
+        last second: ~0 when it has come to rest), ``max_joint_limit_violation_rad``
+        (the plant does not enforce the URDF position limits; this says by how much
+        the motion left them),
         ``max_ee_tracking_error_m`` / ``max_attitude_tracking_error_rad`` (over the
         plan's duration, vs the plan at the same time), ``max_ee_dev_knots_m``
         (vs ``plan.ee`` at the knots), ``effort_tau`` = ∫|tau|² dt [N² m² s] and
@@ -505,12 +509,20 @@ def execute(plan: Plan, controller: str | None = None, *, model_error: float = 0
     def _num(x):
         return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else None
 
+    d_end = true.model.createData()
+    pin.forwardKinematics(true.model, d_end, tr.qfull[-1], tr.v[-1])
+    pin.updateFramePlacements(true.model, d_end)
+    ee_speed = pin.getFrameVelocity(true.model, d_end, true.ee_id, pin.LOCAL_WORLD_ALIGNED).linear[: true.ee_dim]
+    last1 = max(0, K - 1 - int(round(1.0 / dt)))
     metrics = {
         "final_ee_error_m": float(np.linalg.norm(ee[-1] - np.asarray(plan.ee[-1]))),
         "final_goal_error_m": float(np.linalg.norm(ee[-1] - target_x)),
         "final_attitude_error_rad": float(attitude_distance(true, bases[-1], plan.base[-1])),
         "final_joint_error_rad": float(np.max(np.abs(qs[-1] - np.asarray(plan.q[-1])))),
         "final_speed": float(np.max(np.abs(qd[-1]))),
+        "final_ee_speed": float(np.linalg.norm(ee_speed)),
+        "ee_drift_last_1s_m": float(np.max(np.linalg.norm(ee[last1:] - ee[-1], axis=1))),
+        "max_joint_limit_violation_rad": float(max(0.0, np.max(qs - true.upper), np.max(true.lower - qs))),
         "max_ee_tracking_error_m": float(np.max(ee_err[in_plan])),
         "max_attitude_tracking_error_rad": float(np.max(att_err[in_plan])),
         "max_ee_dev_knots_m": float(max(knot_dev)) if knot_dev else None,
