@@ -75,7 +75,8 @@ GOAL_TOL_M = 1e-9             # Newton polish target [m]
 SIGMA_MIN_JV = 1e-6           # J V below this is a singularity of the EDM path [m/rad]
 DAMPING = 1e-3                # lambda of the least-disturbance / IK damping
 LIMIT_TOL_RAD = 1e-7          # joint-limit tolerance of the checks [rad]
-NLP_SEGMENTS = 40             # Hermite segments of the shortest in-null-space path
+INTERIOR_TAUS = (0.5,)          # null(z2) is imposed at these points of every NLP segment too
+NLP_SEGMENTS = {True: 40, False: 16}   # Hermite segments of the shortest path (planar / spatial)
 
 
 # --------------------------------------------------------------------------- task
@@ -139,58 +140,30 @@ class BaselineTask:
         return (R.T @ (F - t0))[:d]
 
 
-def _attr(obj, *names, default=None):
-    for name in names:
-        cur = obj
-        ok = True
-        for part in name.split("."):
-            if isinstance(cur, dict):
-                if part not in cur:
-                    ok = False
-                    break
-                cur = cur[part]
-            elif hasattr(cur, part):
-                cur = getattr(cur, part)
-            else:
-                ok = False
-                break
-        if ok and cur is not None:
-            return cur
-    return default
+def task_from_problem(problem, overrides: dict | None = None) -> BaselineTask:
+    """A :class:`BaselineTask` from a problem.
 
+    Args:
+        problem: a :class:`planner.problem.Problem`, or anything
+            :func:`planner.problem.load_problem` accepts (name, path, dict),
+            with ``overrides`` deep-merged.
 
-def task_from_problem(problem) -> BaselineTask:
-    """A :class:`BaselineTask` from a :class:`planner.problem.Problem` (or a similar object / dict).
-
-    Reads the robot, the start joint angles and base pose, the end-effector
-    goal and the duration; raises :class:`ProblemError` naming the missing field.
+    Uses the robot, ``start.q``, ``start.base``, ``goal.ee_position`` and
+    ``horizon.duration``; raises :class:`ProblemError` naming a missing field.
     """
-    robot = _attr(problem, "robot")
-    if not isinstance(robot, Robot):
-        from .robot import get_robot
-        if isinstance(robot, str):
-            robot = get_robot(robot)
-        else:
-            raise ProblemError("problem has no robot", field="robot", value=type(robot).__name__,
-                               allowed="a shipped robot name or a Robot")
-    q0 = _attr(problem, "q0", "start.q", "start_q", "initial.q")
-    if q0 is None:
-        raise ProblemError("problem has no initial joint angles", field="start.q",
-                           allowed=f"{robot.n} numbers [rad]")
-    base0 = _attr(problem, "base0", "start.base", "start_base", "initial.base")
-    goal_obj = _attr(problem, "goal")
-    goal = _attr(problem, "goal.ee_position", "goal_ee", "ee_goal")
-    if goal is None:
+    from .problem import Problem, load_problem
+    if not isinstance(problem, Problem):
+        problem = load_problem(problem, overrides)
+    elif overrides:
+        problem = load_problem(problem.to_dict(), overrides)
+    robot = problem.robot_model()
+    if problem.goal.ee_position is None:
         raise ProblemError("the EDM / straight-line baselines need an end-effector goal",
                            field="goal.ee_position", allowed=f"{robot.ee_dim} numbers [m] in W")
-    T = _attr(problem, "T", "duration", "horizon.T", "time.T", "T_s", default=PAPER_T)
-    name = _attr(problem, "name", default="custom")
-    if goal_obj is not None and not isinstance(goal_obj, dict):
-        goal_obj = {k: v for k, v in vars(goal_obj).items() if v is not None} if hasattr(goal_obj, "__dict__") \
-            else None
-    return BaselineTask(robot=robot, q0=np.asarray(q0, dtype=float), goal=np.asarray(goal, dtype=float),
-                        T=float(T), base0=None if base0 is None else np.asarray(base0, dtype=float),
-                        problem=str(name), goal_dict=goal_obj)
+    return BaselineTask(robot=robot, q0=np.array(problem.start.q, dtype=float),
+                        goal=np.array(problem.goal.ee_position, dtype=float),
+                        T=float(problem.horizon.duration), base0=np.array(problem.start.base, dtype=float),
+                        problem=problem.name, goal_dict=problem.to_dict()["goal"])
 
 
 # --------------------------------------------------------------------------- geometry
@@ -446,7 +419,12 @@ def _resample(Q, D, K):
 
 
 def _shortest_nlp(robot: Robot, K: int):
-    """Cached Ipopt solver: the shortest (min-energy) Hermite path in null(z2) from q0 to the goal."""
+    """Cached Ipopt solver: the shortest (min-energy) Hermite path in null(z2) from q0 to the goal.
+
+    null(z2) is imposed as ``K_q(q) q' = 0`` with the twin's angular-momentum
+    map (base angular momentum about the CM ``K_w ω + K_q q̇``, z2 = -K_w⁻¹ K_q,
+    K_w invertible): the same null space without a symbolic solve.
+    """
     cache = robot.__dict__.setdefault("_edm_nlp", {})
     if K in cache:
         return cache[K]
@@ -454,28 +432,33 @@ def _shortest_nlp(robot: Robot, K: int):
     from .twin import get_twin
     tw = get_twin(robot)
     n, h = robot.n, 1.0 / K
+    qs, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
+    _, Kq = tw.ang_momentum_map(qs)
+    res = ca.Function("res", [qs, dq], [Kq @ dq])
     Q = ca.SX.sym("Q", n, K + 1)
     D = ca.SX.sym("D", n, K + 1)
     par = ca.SX.sym("p", n + robot.ee_dim)        # [q0; F_local]
-    qs, dq = ca.SX.sym("q", n), ca.SX.sym("dq", n)
-    res = ca.Function("res", [qs, dq], [tw.z2(qs) @ dq])
-    Qm = 0.5 * (Q[:, :-1] + Q[:, 1:]) + h / 8 * (D[:, :-1] - D[:, 1:])
-    Dm = 1.5 / h * (Q[:, 1:] - Q[:, :-1]) - 0.25 * (D[:, :-1] + D[:, 1:])
-    rmap_k = res.map(K + 1)
-    rmap_m = res.map(K)
-    g_knot = ca.vec(rmap_k(Q, D))
-    g_mid = ca.vec(rmap_m(Qm, Dm))
+    P0, P1, M0, M1 = Q[:, :-1], Q[:, 1:], D[:, :-1], D[:, 1:]
+
+    def at(tau):        # Hermite point and derivative inside every segment
+        return (_hermite_p(P0, P1, M0, M1, h, tau), _hermite_d(P0, P1, M0, M1, h, tau))
+
+    g_knot = ca.vec(res.map(K + 1)(Q, D))
+    g_int = []
+    for tau in INTERIOR_TAUS:
+        Qi, Di = at(tau)
+        g_int.append(ca.vec(res.map(K)(Qi, Di)))
+    Qm, Dm = at(0.5)
     g_end = tw.ee_pos(ca.DM(robot.identity_base()), Q[:, -1]) - par[n:]
     g_start = Q[:, 0] - par[:n]
     energy = h / 6 * (ca.sumsqr(D[:, :-1]) + 4 * ca.sumsqr(Dm) + ca.sumsqr(D[:, 1:]))
-    g_lim = ca.vec(Qm)
-    g = ca.vertcat(g_start, g_end, g_knot, g_mid, g_lim)
+    g = ca.vertcat(g_start, g_end, g_knot, *g_int, ca.vec(Qm))
     x = ca.vertcat(ca.vec(Q), ca.vec(D))
     opts = {"print_time": 0, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
             "ipopt.constr_viol_tol": 1e-11, "ipopt.max_iter": 500, "ipopt.mumps_scaling": 0}
     solver = ca.nlpsol("edm_shortest", "ipopt", {"x": x, "p": par, "f": energy, "g": g}, opts)
     m = 1 if robot.planar else 3
-    n_eq = n + robot.ee_dim + m * (2 * K + 1)
+    n_eq = n + robot.ee_dim + m * (K + 1 + len(INTERIOR_TAUS) * K)
     lo = np.concatenate([np.zeros(n_eq), np.tile(robot.lower, K)])
     hi = np.concatenate([np.zeros(n_eq), np.tile(robot.upper, K)])
     cache[K] = (solver, lo, hi)
@@ -511,7 +494,7 @@ EDM_METHODS = ("auto", "resolved-rate", "shortest")
 
 
 def edm_path(task: BaselineTask, method: str = "auto", steps: int = PATH_STEPS,
-             gain: float = FEEDBACK_GAIN, segments: int = NLP_SEGMENTS) -> GeometricPath:
+             gain: float = FEEDBACK_GAIN, segments: int | None = None) -> GeometricPath:
     """The EDM minimum-disturbance path (module docstring), or the least-disturbance one.
 
     Args:
@@ -541,6 +524,7 @@ def edm_path(task: BaselineTask, method: str = "auto", steps: int = PATH_STEPS,
         UnreachableGoalError: no in-null-space path was found.
     """
     robot = task.robot
+    segments = segments or NLP_SEGMENTS[robot.planar]
     if method not in EDM_METHODS:
         raise InvalidRequestError("unknown EDM path method", field="edm.method", value=method,
                                   allowed=" | ".join(EDM_METHODS))
