@@ -595,6 +595,19 @@ def _swept_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_rang
                                    "seed": int(seed), "joint_range": joint_range})
 
 
+def _stratified_seeds(R, s, count, bins: int = 8) -> list[int]:
+    """Indices of the lowest-``s`` samples in each of ``bins`` radius strata, round robin."""
+    edges = np.quantile(R, np.linspace(0, 1, bins + 1))
+    strata = [np.flatnonzero((R >= a) & (R <= b)) for a, b in zip(edges[:-1], edges[1:])]
+    strata = [st[np.argsort(s[st])] for st in strata]
+    out: list[int] = []
+    k = 0
+    while len(out) < min(count, len(R)) and any(k < len(st) for st in strata):
+        out += [int(st[k]) for st in strata if k < len(st) and int(st[k]) not in out]
+        k += 1
+    return out[:count]
+
+
 def _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range,
                          step: float = 0.02, max_steps: int = 4000) -> SingularSet:
     """Singular curves of a planar robot (2-row J*: the singular set is 1-D for any n).
@@ -648,7 +661,7 @@ def _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_ran
 
     curves = []
     all_pts = np.zeros((0, n))
-    for k in np.argsort(s0)[:n_refine]:
+    for k in _stratified_seeds(VirtualManipulator.from_robot(robot).radius(Q), s0, n_refine):
         x0 = project_to_zero_set(res, Q[k], lo, hi)
         x0, ok = correct(x0)
         if not ok or sigma_min(robot, x0, rows, kind) >= SINGULAR_TOL:

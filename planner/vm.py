@@ -98,6 +98,8 @@ class VirtualManipulator:
         placement_rot: rotation of joint i's frame in its parent body. Shape (n, 3, 3).
         prismatic_ratio: VM slide per real slide (eq. 5), per joint (0 for revolute). Shape (n,).
         vg: virtual ground = system CM in W [m]. Shape (3,).
+        joint_trans: real joint origins in their parent body [m]. Shape (n, 3).
+        ee_trans: end-effector frame origin in the last body [m]. Shape (3,).
     """
 
     robot_name: str
@@ -114,6 +116,8 @@ class VirtualManipulator:
     placement_rot: np.ndarray
     prismatic_ratio: np.ndarray
     vg: np.ndarray
+    joint_trans: np.ndarray
+    ee_trans: np.ndarray
 
     @property
     def n(self) -> int:
@@ -174,9 +178,12 @@ class VirtualManipulator:
             raise RobotError("the virtual ground must be a 2-D or 3-D point", field="vg",
                              value=vg.tolist(), allowed="shape (2,) or (3,) [m]")
         vg = np.concatenate([vg, np.zeros(3 - len(vg))])
+        jt = np.array([np.asarray(m.jointPlacements[j].translation, dtype=float) for j in range(2, nj)])
         return cls(robot_name=robot.name, planar=robot.planar, masses=masses, mass_ratio=ratio,
                    R=R, L=L, D=D, H=H, V=V, joint_kind=kinds, joint_axis=np.array(axes),
-                   placement_rot=np.array(rots), prismatic_ratio=pr, vg=vg)
+                   placement_rot=np.array(rots), prismatic_ratio=pr, vg=vg,
+                   joint_trans=jt.reshape(-1, 3),
+                   ee_trans=np.asarray(m.frames[robot.ee_id].placement.translation, dtype=float).copy())
 
     # --- kinematics ---------------------------------------------------------------
     def _base_rot(self, base_attitude, K):
@@ -222,6 +229,34 @@ class VirtualManipulator:
             pts[:, i + 2] = p
         dim = 2 if self.planar else 3
         out = pts[..., :dim]
+        return out[0] if single else out
+
+    def fixed_base_end_point(self, base_pose, q) -> np.ndarray:
+        """End effector of the REAL chain with the spacecraft held at ``base_pose`` [m].
+
+        ``base_pose``: planar ``[x, y, theta]``, spatial ``[x, y, z, qx, qy, qz, qw]``.
+        ``q``: shape (n,) or (K, n). Returns (2|3,) or (K, 2|3). (Fixed-spacecraft workspace.)
+        """
+        q = np.asarray(q, dtype=float)
+        single = q.ndim == 1
+        Q = np.atleast_2d(q)
+        K = len(Q)
+        b = np.asarray(base_pose, dtype=float)
+        if self.planar:
+            rot = np.array(self._base_rot(b[2], K))
+            p = np.broadcast_to(np.array([b[0], b[1], 0.0]), (K, 3)).copy()
+        else:
+            rot = np.array(self._base_rot(b[3:7], K))
+            p = np.broadcast_to(b[:3], (K, 3)).copy()
+        for i in range(self.n):
+            p = p + np.einsum("kab,b->ka", rot, self.joint_trans[i])
+            rot = rot @ self.placement_rot[i]
+            if self.joint_kind[i] == "revolute":
+                rot = rot @ _rodrigues(self.joint_axis[i], Q[:, i])
+            else:
+                p = p + np.einsum("kab,b->ka", rot, self.joint_axis[i]) * Q[:, i, None]
+        p = p + np.einsum("kab,b->ka", rot, self.ee_trans)
+        out = p[:, :2] if self.planar else p
         return out[0] if single else out
 
     def end_point(self, base_attitude, q, vg=None) -> np.ndarray:

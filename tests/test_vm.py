@@ -31,6 +31,7 @@ def test_vm_end_point_is_the_end_effector(name):
         err = np.abs(vm.end_point(_att(r, base)[0], q) - r.ee_position(base, q)).max()
         assert err < TOL_KIN
         assert abs(float(vm.radius(q)) - mo.ee_cm_distance(r, q)) < TOL_KIN
+        assert np.abs(vm.fixed_base_end_point(base, q) - r.ee_position(base, q)).max() < TOL_KIN
     # batch evaluation equals one-by-one
     Q = np.array([r.random_q(rng) for _ in range(5)])
     B = np.array([r.random_base(rng) for _ in range(5)])
@@ -96,6 +97,7 @@ def test_vm_prismatic_joint(tmp_path):
         base, q = r.random_base(rng), r.random_q(rng, margin=0.0)
         vm0 = VirtualManipulator.from_robot(r, base0=base, q0=q)
         assert np.abs(vm0.end_point(base[2], q) - r.ee_position(base, q)).max() < TOL_KIN
+        assert np.abs(vm0.fixed_base_end_point(base, q) - r.ee_position(base, q)).max() < TOL_KIN
 
 
 def test_vm_bad_input():
