@@ -5,7 +5,9 @@ object::
 
     {"problem": "<name>" | {inline problem},
      "overrides"?: {...},          # deep-merged over the problem, as ``--set`` does
-     "timeout_s"?: s,              # wall-time budget [s] from arrival at the node
+     "timeout_s"?: s,              # deadline [s] from arrival at the node, also the planner's
+                                   # time budget; without it the problem's solver.time_budget_s
+                                   # applies and the node's --timeout-default is the hard limit
      "id"?: "<request id>",        # echoed in the reply (attachment / error payload)
      "seed"?: int, "warm_start"?: bool}
 

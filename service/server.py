@@ -124,6 +124,7 @@ class _Responder:
     def ok(self, payload: bytes, status: str | None = None) -> None:
         if not self._claim():
             return
+        self._on_answer(None if status != "failed" else "FAILED_PLAN")   # counted before the client can ask
         try:
             att = self.request_id.encode() if self.request_id else None
             self.query.reply(self.key, payload, encoding=JSON, attachment=att)
@@ -131,19 +132,18 @@ class _Responder:
             log.warning("could not send the reply to %s: %s", self.key, exc)
         finally:
             self._drop()
-        self._on_answer(None if status != "failed" else "FAILED_PLAN")
 
     def err(self, exc: BaseException | dict) -> None:
         if not self._claim():
             return
         obj = protocol.error_object(exc)
+        self._on_answer(obj["code"])
         try:
             self.query.reply_err(protocol.error_payload(obj, self.request_id), encoding=JSON)
         except zenoh.ZError as e:
             log.warning("could not send the error reply to %s: %s", self.key, e)
         finally:
             self._drop()
-        self._on_answer(obj["code"])
 
     def _drop(self) -> None:
         try:
@@ -349,8 +349,11 @@ class PlanNode:
             if self._draining:
                 raise BusyError("node is shutting down", hint="send the request to another node")
             timeout = req.timeout_s if req.timeout_s is not None else self.timeout_default
+            # an explicit timeout_s is the planner's time budget; without one the problem's own
+            # solver.time_budget_s applies (as for `ffplan plan`) and timeout_default is the hard limit
             task = {"problem": req.problem, "overrides": req.overrides, "seed": req.seed,
-                    "warm_start": req.warm_start, "timeout_s": timeout, "id": req.id}
+                    "warm_start": req.warm_start, "timeout_s": timeout, "id": req.id,
+                    "budget_from_deadline": req.timeout_s is not None}
             with self._lock:
                 self._in_flight += 1
             try:

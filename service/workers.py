@@ -265,7 +265,11 @@ class WorkerPool:
         """Queue one task; returns its id.  Never blocks.
 
         Args:
-            request: ``{"problem", "overrides"?, "seed"?, "warm_start"?}``.
+            request: ``{"problem", "overrides"?, "seed"?, "warm_start"?, "timeout_s"?,
+                "budget_from_deadline"?}``.  The solve function gets ``time_budget_s`` =
+                the time left to the deadline (minus a small margin) when it starts,
+                or None (its own default) when ``budget_from_deadline`` is false; the
+                deadline is enforced by killing the worker either way.
             deadline: absolute ``time.monotonic()`` by which the result is due.
             on_done: called once, from the dispatcher thread, with the :class:`TaskResult`.
 
@@ -452,9 +456,12 @@ class WorkerPool:
                 self._finish(expired, self._timeout_result(expired, started=False))
                 continue
             req = dict(task.request)
-            remaining = task.deadline - now
-            budget = remaining - min(BUDGET_MARGIN_S, 0.2 * remaining)
-            req["time_budget_s"] = max(0.01, budget)
+            if req.pop("budget_from_deadline", True):
+                remaining = task.deadline - now
+                budget = remaining - min(BUDGET_MARGIN_S, 0.2 * remaining)
+                req["time_budget_s"] = max(0.01, budget)
+            else:
+                req["time_budget_s"] = None       # the solve function's own default budget
             try:
                 w.conn.send((task.tid, req))
             except (BrokenPipeError, OSError, ValueError):

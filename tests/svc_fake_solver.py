@@ -6,6 +6,7 @@ the client can be exercised for deadlines, crashes and load without Ipopt.
 The behaviour is scripted by ``overrides["fake"]``:
 
 * ``{"sleep_s": s}``      take ``s`` seconds, then return the canned plan;
+* ``{"spin_s": s}``       burn ``s`` seconds of CPU (a stand-in for a solve, for throughput checks);
 * ``{"hang": true}``      never return, ignoring ``time_budget_s`` (like an Ipopt that cannot be interrupted);
 * ``{"crash": code}``     ``os._exit(code)`` mid-solve;
 * ``{"raise": CODE}``     raise the typed error with that code;
@@ -40,6 +41,10 @@ def fake_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, s
         raise _CODES[fake["raise"]]("scripted failure", field="fake.raise", value=fake["raise"])
     if fake.get("boom"):
         return 1 / 0
+    spin_end = time.process_time() + float(fake.get("spin_s", 0.0))
+    x = 0
+    while time.process_time() < spin_end:
+        x += sum(range(1000))
     end = time.monotonic() + float(fake.get("sleep_s", 0.0))
     while time.monotonic() < end:         # simulated work (inside the worker process)
         time.sleep(min(0.01, max(0.0, end - time.monotonic())))

@@ -120,8 +120,11 @@ def test_plan_on_shared_and_node_keys_with_request_id(fake_node):
         assert plan["extra"]["seed"] == 3 and 0 < plan["extra"]["time_budget_s"] < 5
         assert replies[0][2] == b"req-1"           # request id echoed as the attachment
         assert dt < PROMPT_S                       # the query was finalised (dropped) right after the reply
+    # without timeout_s the planner keeps its own budget (the problem's), the node default is the hard limit
+    replies, _ = ask_plan(fake_node.session, "t-fake", {"problem": "planar3-reach"})
+    assert json.loads(replies[0][1])["extra"]["time_budget_s"] is None
     h = fake_node.health()
-    assert h["served"] == 2 and h["failed"] == 0
+    assert h["served"] == 3 and h["failed"] == 0
 
 
 def test_200_malformed_requests_then_a_valid_one(fake_node):
