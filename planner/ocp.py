@@ -185,7 +185,9 @@ class Blocks:
     * ``c_local(q)`` -> CM in base axes (3,) [m]
     * ``jstar(q)`` -> J* rows for the singularity test (2 x n planar position,
       6 x n spatial full, as :func:`planner.momentum.singularity_rows`)
-    * ``sigma_con(q, eps)`` -> constraint values >= 0 for ``sigma_min(J*) >= eps``
+    * ``sigma_con(q, eps)`` -> constraint values >= 0 for ``sigma_min(J*) >= eps``;
+      ``sigma_con_fixed(q, eps)`` the same for the fixed-base Jacobian (free-flying: the
+      base is held, so its singularities are the fixed-base ones)
     * ``torque_ff(q, qd, qdd)`` -> joint torques of the free-floating system (H* qdd + c*) [N m]
     * ``torque_fixed(q, qd, qdd)`` -> joint torques with the base held (free-flying) [N m]
     * ``wrench(q, qd, qdd)`` -> jet wrench (nb,) [N, N m]
@@ -231,14 +233,13 @@ class Blocks:
         Js = Jpos if self.rows == "position" else Jfull
         self.jstar = ca.Function("jstar", [q], [Js])
         self.jstar_full = ca.Function("jstar_full", [q], [Jfull])
-        m = Js.shape[0]
-        S = Js @ Js.T - eps ** 2 * ca.SX.eye(m)
-        if m == 2:
-            con = ca.vertcat(S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0], S[0, 0] + S[1, 1])
+        Jq = twin.ee_jacobian(ident, q)[:, nb:]
+        if robot.planar:
+            Jfix = Jq[[0, 1], :] if self.rows == "position" else Jq[[0, 1, 5], :]
         else:
-            con = ca.det(S)
-        self.sigma_con = ca.Function("sigma_con", [q, eps], [con])
-        self.n_sigma = int(con.numel())
+            Jfix = Jq[:3, :] if self.rows == "position" else Jq
+        self.sigma_con = ca.Function("sigma_con", [q, eps], [self._margin(Js, eps)])
+        self.sigma_con_fixed = ca.Function("sigma_con_fixed", [q, eps], [self._margin(Jfix, eps)])
         # torques
         zero_b = ca.SX.zeros(nb)
         self.torque_fixed = ca.Function(
@@ -250,6 +251,15 @@ class Blocks:
         # sampled link points (joint origins -> next joint / ee frame)
         self.points_local = ca.Function("points_local", [q], [self._link_points(q)])
         self.n_points = int(self.points_local.size_out(0)[1])
+
+    @staticmethod
+    def _margin(J, eps):
+        """Constraint values >= 0 for ``sigma_min(J) >= eps`` (module docstring)."""
+        m = J.shape[0]
+        S = J @ J.T - eps ** 2 * ca.SX.eye(m)
+        if m == 2:
+            return ca.vertcat(S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0], S[0, 0] + S[1, 1])
+        return ca.det(S)
 
     def _omega_expr(self, q, qd):
         """Base angular velocity under zero momentum, closed form, in base axes.
@@ -448,19 +458,15 @@ def default_substeps(problem) -> int:
     return max(1, int(math.ceil(h / 0.05 - 1e-9)))
 
 
-def piw_band(robot: Robot, c0, q0, problem) -> tuple[float, float]:
-    """The PIW radius interval [m] that contains the start (planner.singularity's PIW)."""
-    from .singularity import analyze_workspace
-    from .vm import VirtualManipulator
-    res = analyze_workspace(robot)
-    R0 = float(VirtualManipulator.from_robot(robot).radius(np.atleast_2d(q0))[0])
-    k = res.piw_component(R0)
-    if k < 0:
-        raise ProblemError("limits.piw: the start is not inside the PIW", field="limits.piw",
-                           value=True, allowed=f"a start with R(q0) in {res.piw_intervals} m "
-                                               f"(R(q0) = {R0:.4f} m)",
-                           hint="set limits.piw = false or move the start")
-    return tuple(float(x) for x in res.piw_intervals[k])
+def piw_band(problem) -> tuple[float, float]:
+    """The PIW radius interval [m] holding the start and the goal (:func:`planner.seed.piw_band`)."""
+    from .seed import piw_band as _band
+    band, why = _band(problem)
+    if band is None:
+        raise ProblemError(f"limits.piw = true but there is no PIW band for this problem: {why}",
+                           field="limits.piw", value=True,
+                           allowed="a start and goal in one PIW interval, or limits.piw = false")
+    return band
 
 
 def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
@@ -519,7 +525,7 @@ def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
                 size[2] = 1.0           # unused third axis (z = 0 for planar robots)
         p[lay[f"obs{i}"]] = np.concatenate([c, size, [OBSTACLE_MARGIN_M]])
     att0 = float(base0[2]) if robot.planar else base0[3:7].copy()
-    band = piw_band(robot, c0, q0, problem) if s.piw else None
+    band = piw_band(problem) if s.piw else None
     hz = problem.horizon
     if s.free_time:
         Tb = (max(float(hz.min_duration or 0.0), MIN_DURATION_S), float(hz.max_duration))

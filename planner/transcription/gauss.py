@@ -277,7 +277,8 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
         return ca.repmat(base0[:3], 1, k) + base_rot0 @ P
 
     if s.sigma:
-        groups.append(("sigma", blocks.sigma_con(q1, p[lay["eps"]])))
+        sig = blocks.sigma_con if s.free_floating else blocks.sigma_con_fixed
+        groups.append(("sigma", sig(q1, p[lay["eps"]])))
     if s.piw:
         groups.append(("piw", ca.sumsqr(blocks.r_local(q1))))
     if s.obstacles:

@@ -1,0 +1,438 @@
+"""``plan()``: a problem in, a replayed plan out (DESIGN §3-4).
+
+Pipeline: :func:`planner.problem.load_problem` (typed errors for bad input)
+→ :func:`planner.ocp.build_ocp` → built solver for the structure (cached in
+the process: a second plan of the same shape does not rebuild) → initial
+guess (the nearest solved plan of the library, :mod:`planner.warmstart`, else
+the seed :func:`planner.seed.make_seed`: OMPL inside the PIW or the straight
+line) → Ipopt (:mod:`planner.solve`) within the wall-time budget → the plan
+arrays (base pose from the CM relation, end effector by pinocchio) →
+:func:`planner.replay.replay` → :class:`~planner.plan.Plan`.
+
+A plan is ``"solved"`` only when Ipopt converged **and** the pinocchio replay
+passed (1e-3 m end effector, 1e-3 rad attitude, fuel within 2 %) **and** the
+plan meets its goal (end effector within :data:`GOAL_TOL_M`, base attitude
+within :data:`ATT_GOAL_TOL_RAD`), its singularity margin at the knots and its
+obstacle clearance; otherwise ``"failed"`` with ``plan.error = {code,
+message}`` (INFEASIBLE, SOLVER_FAILED, TIMEOUT).
+
+Singularity margin, lazily.  The margin constraint (``sigma_min(J*) >= eps``
+at the knots, :mod:`planner.ocp`) is costly (spatial: a 6x6 determinant of J*
+J*^T whose Hessian is larger than the dynamics'), and for most requests it is
+inactive.  The OCP is therefore solved without it first; only when the
+solution's ``sigma_min`` at some knot is below the margin is the structure
+with the constraint built (once, cached) and solved from that solution.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import momentum as mo
+from . import solve as solve_mod
+from .errors import FFPlanError, InvalidRequestError, PlanTimeoutError, SolverFailedError
+from .ocp import OCP, OCPStructure, build_ocp, get_blocks
+from .plan import Plan
+from .problem import Problem, deep_merge, load_problem
+from .robot import attitude_distance
+from .transcription import gauss
+from .warmstart import LIBRARY, features
+
+log = logging.getLogger(__name__)
+
+GOAL_TOL_M = 1e-3          # end effector at the goal [m]
+ATT_GOAL_TOL_RAD = 1e-3    # base attitude at its goal [rad]
+SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
+
+SCHEMES = {gauss.NAME: gauss}
+
+
+@dataclass
+class Built:
+    """A transcribed and built NLP of one structure."""
+
+    structure: OCPStructure
+    transcription: gauss.Transcription
+    solver: solve_mod.Solver
+    transcribe_time_s: float
+    build_time_s: float
+
+
+_BUILT: dict[OCPStructure, Built] = {}
+_BUILD_LOCK = threading.Lock()
+BUILD_COUNT = {"n": 0}
+
+
+def get_built(ocp: OCP) -> tuple[Built, bool]:
+    """The cached built NLP of ``ocp.structure`` and whether it was built now."""
+    s = ocp.structure
+    with _BUILD_LOCK:
+        b = _BUILT.get(s)
+        if b is not None:
+            return b, False
+        t0 = time.perf_counter()
+        tr = SCHEMES[s.scheme].transcribe(s, get_blocks(ocp.robot))
+        t1 = time.perf_counter()
+        sv = solve_mod.build(tr.x, tr.p, tr.f, tr.g, plugin=s.nlpsol, tol=s.tol,
+                             max_iter=s.max_iter)
+        b = Built(s, tr, sv, t1 - t0, time.perf_counter() - t1)
+        _BUILT[s] = b
+        BUILD_COUNT["n"] += 1
+        log.info("built NLP %s: nx %d, ng %d, %.2f s", s.robot_key[0], tr.nx, tr.ng,
+                 b.transcribe_time_s + b.build_time_s)
+        return b, True
+
+
+def clear_cache() -> None:
+    """Forget built solvers (and nothing else)."""
+    with _BUILD_LOCK:
+        _BUILT.clear()
+
+
+# ---------------------------------------------------------------------------------------------
+# initial guesses
+# ---------------------------------------------------------------------------------------------
+def guess_from_trajectory(ocp: OCP, tr: gauss.Transcription, t, q, qd, T: float | None = None) -> dict:
+    """NLP initial point from a joint trajectory at (any) knots.
+
+    The trajectory is resampled to the OCP's knots (cubic Hermite), the
+    controls are ``u_k = (qd_{k+1} - qd_k) / h``; the attitude, the node base
+    twists and the fuel slacks follow from the transcription's own
+    discretisation, so the guess is consistent except where the seed's
+    joints are not an exact double integrator.
+    """
+    from .simulate import hermite
+    s = ocp.structure
+    T = float(T if T is not None else ocp.duration)
+    N = s.N
+    h = T / N
+    t = np.asarray(t, dtype=float)
+    tk = np.linspace(0, T, N + 1)
+    qq, qqd, _ = hermite(t * (T / t[-1]), q, np.asarray(qd, dtype=float) * (t[-1] / T), tk)
+    qqd[0] = 0.0
+    qqd[-1] = 0.0
+    qq[0] = np.asarray(ocp.problem.start.q, dtype=float)
+    u = np.diff(qqd, axis=0) / h
+    guess = {"q": qq, "qd": qqd, "u": u, "T": [T]}
+    if s.att_dim:
+        att = [np.atleast_1d(np.asarray(ocp.att0, dtype=float))]
+        for k in range(N):
+            att.append(np.asarray(tr.step_att(qq[k], qqd[k], u[k], h, att[-1])).ravel())
+        guess["att"] = np.array(att)
+    if s.fuel or (s.free_floating and s.base_rate == "algebraic"):
+        vb, sl = [], []
+        for k in range(N):
+            V, W = tr.node_values(qq[k], qqd[k], u[k], h)
+            vb.append(np.asarray(V).T.ravel())
+            sl.append(np.abs(np.asarray(W)).T.ravel())
+        if s.fuel:
+            guess["s"] = np.array(sl)
+        if s.base_rate == "algebraic":
+            guess["vb"] = np.array(vb)
+    return guess
+
+
+def _seed_for(problem: Problem, seed):
+    from . import seed as seed_mod
+    if isinstance(seed, seed_mod.Seed):
+        return seed
+    return seed_mod.make_seed(problem)
+
+
+# ---------------------------------------------------------------------------------------------
+# post-processing
+# ---------------------------------------------------------------------------------------------
+def trajectory(ocp: OCP, sol: dict, T: float):
+    """Plan arrays ``(t, q, qd, base, ee)`` from an NLP solution (numeric, pinocchio)."""
+    robot, s = ocp.robot, ocp.structure
+    N = s.N
+    t = np.linspace(0.0, T, N + 1)
+    q, qd = sol["q"], sol["qd"]
+    base0 = np.asarray(ocp.problem.start.base, dtype=float)
+    base = np.repeat(base0[None], N + 1, axis=0)
+    if s.free_floating:
+        ident = robot.identity_base()
+        for k in range(N + 1):
+            c_loc = robot.com(ident, q[k])
+            if robot.planar:
+                th = float(sol["att"][k, 0])
+                R = robot.base_rotation([0, 0, th])
+                pos = ocp.c0 - R @ c_loc
+                base[k] = [pos[0], pos[1], th]
+            else:
+                quat = sol["att"][k] / np.linalg.norm(sol["att"][k])
+                R = robot.base_rotation(np.r_[0, 0, 0, quat])
+                base[k, :3] = ocp.c0 - R @ c_loc
+                base[k, 3:7] = quat
+    ee = np.array([robot.ee_position(base[k], q[k]) for k in range(N + 1)])
+    return t, q, qd, base, ee
+
+
+def _sigma_knots(ocp: OCP, q) -> np.ndarray:
+    from .seed import sigma_check
+    ff = ocp.structure.free_floating
+    return np.array([sigma_check(ocp.robot, qk, ff) for qk in q])
+
+
+def _fuel_claim(ocp: OCP, tr: gauss.Transcription, sol: dict, T: float) -> dict:
+    """Fuel ``int |w|_1 dt`` by the OCP's own Gauss quadrature of the twin's jet wrench."""
+    s = ocp.structure
+    N, h = s.N, T / s.N
+    _, wq = gauss.gauss_legendre(s.nodes)
+    nlin = 2 if s.planar else 3
+    lin = ang = 0.0
+    for k in range(N):
+        _, W = tr.node_values(sol["q"][k], sol["qd"][k], sol["u"][k], h)
+        W = np.abs(np.asarray(W))
+        lin += h * float(np.dot(wq, W[:nlin].sum(axis=0)))
+        ang += h * float(np.dot(wq, W[nlin:].sum(axis=0)))
+    return {"fuel": lin + ang, "fuel_linear": lin, "fuel_angular": ang}
+
+
+def _clearance(ocp: OCP, t, q, qd, base) -> float:
+    """Smallest link-point obstacle distance at the knots and interval midpoints [m]."""
+    pr = ocp.problem
+    if not pr.obstacles:
+        return math.inf
+    from .seed import min_clearance
+    from .simulate import hermite
+    robot = ocp.robot
+    best = min(min_clearance(pr, robot, base[k], q[k]) for k in range(len(t)))
+    tm = 0.5 * (t[:-1] + t[1:])
+    qm, _, _ = hermite(t, q, qd, tm)
+    for k in range(len(tm)):
+        b = 0.5 * (base[k] + base[k + 1])
+        if not robot.planar:
+            b[3:7] /= np.linalg.norm(b[3:7])
+        best = min(best, min_clearance(pr, robot, b, qm[k]))
+    return float(best)
+
+
+def _goal_dict(problem: Problem) -> dict:
+    return problem.to_dict()["goal"]
+
+
+def _robot_dict(robot) -> dict:
+    return {"urdf": robot.relpath(), "root": robot.root, "ee_frame": robot.ee_frame}
+
+
+def _failed_plan(problem: Problem, robot, err: FFPlanError, metrics: dict, extra: dict,
+                 arrays=None) -> Plan:
+    if arrays is None:
+        z = np.zeros((0, robot.n))
+        arrays = (np.zeros(0), z, z, np.zeros((0, robot.pose_dim)), np.zeros((0, robot.ee_dim)))
+    t, q, qd, base, ee = arrays
+    return Plan(problem=problem.name, status="failed", robot=_robot_dict(robot), mode=problem.mode,
+                goal=_goal_dict(problem), joint_names=list(robot.joint_names), t=t, q=q, qd=qd,
+                base=base, ee=ee, metrics=metrics,
+                verification={"passed": False, "max_ee_dev_m": None, "max_attitude_dev_rad": None,
+                              "reasons": [f"not replayed: {err.code}"]},
+                error={"code": err.code, "message": str(err)}, extra=extra)
+
+
+# ---------------------------------------------------------------------------------------------
+# plan()
+# ---------------------------------------------------------------------------------------------
+def _budget(problem: Problem, time_budget_s) -> float:
+    if time_budget_s is None:
+        return float(problem.solver.time_budget_s)
+    if isinstance(time_budget_s, bool) or not isinstance(time_budget_s, (int, float)) \
+            or not math.isfinite(time_budget_s) or time_budget_s <= 0:
+        raise InvalidRequestError("time budget must be a finite number > 0 s", field="time_budget_s",
+                                  value=time_budget_s, allowed="> 0 [s]")
+    return float(time_budget_s)
+
+
+def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None) -> Plan:
+    """Plan a problem: returns a replayed :class:`~planner.plan.Plan` (module docstring).
+
+    Args:
+        spec: a shipped problem name, a path to a TOML file, or an inline problem dict.
+        overrides: a partial problem deep-merged over ``spec``.
+        time_budget_s: wall-time budget of the whole call [s] (default the problem's
+            ``solver.time_budget_s``); when it runs out the plan fails with TIMEOUT.
+        warm_start: start from the nearest solved plan of the same structure when the
+            library has one (and the problem's ``solver.warm_start`` is true).
+        seed: an int overrides the OMPL RNG seed (``solver.seed``); a
+            :class:`planner.seed.Seed` is used as the initial guess as it is.
+
+    Raises:
+        ProblemError, UnknownProblemError, UnreachableGoalError, RobotError,
+        InvalidRequestError: invalid input (nothing is solved).
+    """
+    t_start = time.perf_counter()
+    if seed is not None and isinstance(seed, int) and not isinstance(seed, bool):
+        overrides = deep_merge(overrides or {}, {"solver": {"seed": int(seed)}})
+    problem = load_problem(spec, overrides)
+    budget = _budget(problem, time_budget_s)
+    deadline = t_start + budget
+    robot = problem.robot_model()
+    ocp = build_ocp(problem, sigma=False)
+    built, fresh = get_built(ocp)
+    tr = built.transcription
+    lbx, ubx, lbg, ubg = tr.bounds(ocp)
+    extra = {"planner": "ocp", "scheme": ocp.structure.scheme, "nlpsol": ocp.structure.nlpsol,
+             "N": ocp.structure.N, "nodes": ocp.structure.nodes, "substeps": ocp.structure.substeps,
+             "base_rate": ocp.structure.base_rate, "nx": tr.nx, "ng": tr.ng,
+             "built_now": fresh, "build_time_s": built.transcribe_time_s + built.build_time_s,
+             "time_budget_s": budget, "attempts": []}
+    feats = features(problem)
+    key = ocp.structure
+
+    attempts = []
+    if warm_start and problem.solver.warm_start:
+        hit = LIBRARY.nearest(key, feats)
+        if hit is not None:
+            e, dist = hit
+            attempts.append(("warm", e, dist))
+    attempts.append(("seed", None, None))
+
+    result, guess_kind, seed_obj, total_iters, total_solve = None, None, None, 0, 0.0
+    for kind, entry, dist in attempts:
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0:
+            break
+        if kind == "warm":
+            x0, lam_x0, lam_g0 = entry.x, entry.lam_x, entry.lam_g
+            info = {"kind": "warm", "distance": dist}
+        else:
+            if seed_obj is None:
+                try:
+                    seed_obj = _seed_for(problem, seed)
+                except FFPlanError as exc:
+                    log.warning("no seed: %s", exc)
+                    extra["seed_error"] = str(exc)
+                    break
+                extra["seed"] = {"planner": seed_obj.planner_name, "status": seed_obj.status,
+                                 "rng_seed": seed_obj.rng_seed, "message": seed_obj.message,
+                                 "time_s": seed_obj.plan_time_s}
+            x0 = tr.pack(guess_from_trajectory(ocp, tr, seed_obj.t, seed_obj.q, seed_obj.qd))
+            lam_x0 = lam_g0 = None
+            info = {"kind": "seed"}
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0:
+                break
+        r = solve_mod.run(built.solver, x0, ocp.p, lbx, ubx, lbg, ubg, lam_x0=lam_x0,
+                          lam_g0=lam_g0, time_budget_s=remaining)
+        total_iters += r.iterations
+        total_solve += r.solve_time_s
+        info.update(status=r.return_status, iterations=r.iterations, time_s=r.solve_time_s)
+        extra["attempts"].append(info)
+        result, guess_kind = r, kind
+        if r.converged:
+            break
+        if r.status == "TIMEOUT":
+            break
+
+    metrics = {"solve_time_s": total_solve, "ipopt_iterations": total_iters,
+               "ipopt_status": None if result is None else result.return_status,
+               "guess": guess_kind}
+    if result is None:
+        err = (PlanTimeoutError(f"the wall-time budget of {budget:g} s ran out before Ipopt started",
+                                field="time_budget_s", value=budget)
+               if time.perf_counter() >= deadline else
+               SolverFailedError(f"no initial guess: {extra.get('seed_error', 'unknown')}",
+                                 field="solver.initial_guess", value=problem.solver.initial_guess))
+        metrics["plan_time_s"] = time.perf_counter() - t_start
+        return _failed_plan(problem, robot, err, metrics, extra)
+
+    # lazy singularity margin
+    sol = tr.unpack(result.x)
+    margin = problem.solver.sigma_margin
+    if result.converged and margin > 0:
+        sig = _sigma_knots(ocp, sol["q"])
+        if sig.min() < margin - SIGMA_SLACK:
+            ocp2 = build_ocp(problem, sigma=True)
+            b2, fresh2 = get_built(ocp2)
+            l2 = b2.transcription.bounds(ocp2)
+            remaining = deadline - time.perf_counter()
+            extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "built_now": fresh2}
+            if remaining > 0:
+                r2 = solve_mod.run(b2.solver, result.x, ocp2.p, *l2, time_budget_s=remaining)
+                total_iters += r2.iterations
+                total_solve += r2.solve_time_s
+                extra["attempts"].append({"kind": "sigma", "status": r2.return_status,
+                                          "iterations": r2.iterations, "time_s": r2.solve_time_s})
+                result = r2
+                ocp, tr = ocp2, b2.transcription
+                sol = tr.unpack(result.x)
+            else:
+                result = solve_mod.SolveResult(
+                    result.x, result.lam_x, result.lam_g, result.f, result.g, "Maximum_WallTime_Exceeded",
+                    "TIMEOUT", result.iterations, result.solve_time_s,
+                    solve_mod.error_for("TIMEOUT", "Maximum_WallTime_Exceeded",
+                                        "no time left to add the singularity margin"))
+    metrics.update(solve_time_s=total_solve, ipopt_iterations=total_iters,
+                   ipopt_status=result.return_status)
+
+    T = float(sol["T"][0]) if ocp.structure.free_time else ocp.duration
+    arrays = trajectory(ocp, sol, T)
+    t, q, qd, base, ee = arrays
+    u = sol["u"]
+    goal = np.asarray(problem.goal.ee_position, dtype=float)
+    metrics.update(
+        ee_error_m=float(np.linalg.norm(ee[-1] - goal)),
+        base_attitude_change_rad=float(attitude_distance(robot, base[-1], base[0])),
+        effort=float(np.sum(u ** 2) * (T / ocp.structure.N)),
+        duration_s=T,
+        objective=float(result.f),
+        warm_started=guess_kind == "warm",
+    )
+    if not ocp.structure.free_floating:
+        metrics.update(_fuel_claim(ocp, tr, sol, T))
+    else:
+        metrics["fuel"] = None
+    sig = _sigma_knots(ocp, q)
+    metrics["min_sigma_jstar"] = float(sig.min())
+    metrics["min_sigma_kind"] = "J*" if ocp.structure.free_floating else "fixed-base J"
+    if problem.goal.base_attitude is not None:
+        gb = base[0].copy()
+        if robot.planar:
+            gb[2] = float(problem.goal.base_attitude)
+        else:
+            gb[3:7] = np.asarray(problem.goal.base_attitude, dtype=float)
+        metrics["base_attitude_goal_error_rad"] = float(attitude_distance(robot, base[-1], gb))
+    if problem.obstacles:
+        metrics["min_obstacle_clearance_m"] = _clearance(ocp, t, q, qd, base)
+    if ocp.piw_band is not None:
+        metrics["piw_band_m"] = list(ocp.piw_band)
+
+    if not result.converged:
+        metrics["plan_time_s"] = time.perf_counter() - t_start
+        return _failed_plan(problem, robot, result.error, metrics, extra, arrays)
+
+    p = Plan(problem=problem.name, status="solved", robot=_robot_dict(robot), mode=problem.mode,
+             goal=_goal_dict(problem), joint_names=list(robot.joint_names), t=t, q=q, qd=qd,
+             base=base, ee=ee, metrics=metrics, verification={}, extra=extra)
+    from .replay import replay, verification_dict
+    t_rep = time.perf_counter()
+    rep = replay(p)
+    p.verification = verification_dict(rep)
+    metrics["replay_time_s"] = time.perf_counter() - t_rep
+    reasons = list(rep.reasons)
+    if metrics["ee_error_m"] > GOAL_TOL_M:
+        reasons.append(f"end effector {metrics['ee_error_m']:.3g} m from the goal > {GOAL_TOL_M:g} m")
+    if metrics.get("base_attitude_goal_error_rad", 0.0) > ATT_GOAL_TOL_RAD:
+        reasons.append(f"base attitude {metrics['base_attitude_goal_error_rad']:.3g} rad from its "
+                       f"goal > {ATT_GOAL_TOL_RAD:g} rad")
+    if margin > 0 and metrics["min_sigma_jstar"] < margin - SIGMA_SLACK:
+        reasons.append(f"sigma_min {metrics['min_sigma_jstar']:.3g} below the margin {margin:g}")
+    if metrics.get("min_obstacle_clearance_m", math.inf) < 0:
+        reasons.append(f"a link point is {-metrics['min_obstacle_clearance_m']:.3g} m inside an obstacle")
+    metrics["plan_time_s"] = time.perf_counter() - t_start
+    if reasons:
+        p.status = "failed"
+        err = SolverFailedError("Ipopt converged but the plan failed its checks: " + "; ".join(reasons),
+                                field="verification", value=reasons[0])
+        p.error = {"code": err.code, "message": str(err)}
+        return p
+    if ocp.structure == key:
+        LIBRARY.add(key, feats, result.x, result.lam_x, result.lam_g)
+    else:
+        LIBRARY.add(key, feats, result.x, np.zeros(len(result.x)), None)
+    return p
