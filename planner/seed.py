@@ -27,8 +27,8 @@ seed avoids that.  Two seeds:
      knots, i.e. exactly what a replay of the seed would give.
   3. **Checks, lazily.** The knot trajectory (4 samples per interval) must
      keep ``σ_min(J) ≥ max(solver.sigma_margin, SIGMA_FLOOR)``, the joint
-     limits, ``R(q)`` in the PIW band, and every link point (joint origins,
-     the end effector and points between) at least
+     limits, ``R(q)`` in the PIW band, and every arm segment (between joint
+     origins and the end effector; :func:`segment_distance`) at least
      :data:`LINK_CLEARANCE_M` clear of the obstacles.  A violation adds a
      forbidden ball about the end effector where it happened and step 1 is
      repeated (at most :data:`MAX_REPLANS` times).
@@ -82,12 +82,12 @@ SUBSTEPS = 20              # resolved-rate steps per knot interval
 K_TRACK = 20.0             # tracking feedback gain [1/s]
 K_NULL = 2.0               # null-space gain [1/s]
 EE_CLEARANCE_M = 0.04      # end-effector clearance from obstacles in the OMPL validity [m]
-LINK_CLEARANCE_M = 0.01    # link-point clearance required on the final seed [m]
+LINK_CLEARANCE_M = 0.005   # arm-segment clearance required on the final seed [m]
 SIGMA_FLOOR = 0.02         # seeds keep sigma_min >= max(sigma_margin, this) [m/rad]
 PIW_EDGE_M = 0.01          # keep this far inside the PIW band [m]
 SHELL_EDGE_M = 0.02        # keep this far inside the reachable shell [m]
 FORBID_RADIUS_M = 0.06     # radius of a forbidden ball added after a failed check [m]
-MAX_REPLANS = 3
+MAX_REPLANS = 5
 RHO_MAX = 0.6              # largest reorientation loop radius [rad]
 OMPL_TIME_S = 2.0          # OMPL time limit per query [s]
 POINTS_PER_LINK = 3        # link points between consecutive joint origins (for obstacles)
@@ -168,12 +168,39 @@ def link_points(robot: Robot, base, q) -> np.ndarray:
     return np.array(out)
 
 
+def arm_segments(robot: Robot, base, q) -> np.ndarray:
+    """The arm as segments between consecutive joint origins and the end effector, in W [m].
+    Shape (n, 2, 2|3)."""
+    pin.framesForwardKinematics(robot.model, robot.data, robot.qfull(base, q))
+    d = robot.ee_dim
+    P = [robot.data.oMi[j].translation[:d].copy() for j in range(2, robot.model.njoints)]
+    P.append(robot.data.oMf[robot.ee_id].translation[:d].copy())
+    return np.array([[a, b] for a, b in zip(P[:-1], P[1:])])
+
+
+def segment_distance(obstacle, a, b, step: float = 0.005) -> float:
+    """Signed distance from the segment [a, b] to an obstacle [m] (< 0: they intersect).
+
+    Spheres: exact (closest point of the segment to the centre).  Boxes: the minimum over
+    points of the segment ``step`` apart [m] (and the signed box distance), exact to ``step``.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    ab = b - a
+    L2 = float(ab @ ab)
+    if obstacle.type == "sphere":
+        s = 0.0 if L2 == 0 else min(1.0, max(0.0, float((obstacle.center - a) @ ab) / L2))
+        return float(np.linalg.norm(a + s * ab - obstacle.center) - obstacle.radius)
+    k = max(2, int(math.ceil(math.sqrt(L2) / step)) + 1)
+    return float(min(obstacle.distance(a + s * ab) for s in np.linspace(0, 1, k)))
+
+
 def min_clearance(problem: Problem, robot: Robot, base, q) -> float:
-    """Smallest signed distance of the link points to the obstacles [m] (inf without obstacles)."""
+    """Smallest signed distance of the arm's segments to the obstacles [m] (inf without obstacles)."""
     if not problem.obstacles:
         return float("inf")
-    P = link_points(robot, base, q)
-    return float(min(o.distance(p) for o in problem.obstacles for p in P))
+    S = arm_segments(robot, base, q)
+    return float(min(segment_distance(o, a, b) for o in problem.obstacles for a, b in S))
 
 
 def _Z(robot: Robot, q) -> np.ndarray:
@@ -365,7 +392,8 @@ def _rrt_connect(dim, low, high, valid, start, goal, time_limit, range_frac=0.05
 # --------------------------------------------------------------------------------------------
 # resolved rate
 # --------------------------------------------------------------------------------------------
-def _null_gradient(problem: Problem, robot: Robot, q, base, margin: float) -> np.ndarray:
+def _null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
+                   obs_gain: float = 1.0) -> np.ndarray:
     """Gradient of the null-space cost h(q): joint-limit centring, singularity and obstacles."""
     lo, hi = robot.lower, robot.upper
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
@@ -378,19 +406,21 @@ def _null_gradient(problem: Problem, robot: Robot, q, base, margin: float) -> np
         g -= gs / max(s0, 1e-6)              # h += -log(sigma)
     if problem.obstacles:
         def obs_cost(qq):
-            P = link_points(robot, base, qq)
+            S = arm_segments(robot, base, qq)
             c = 0.0
             for o in problem.obstacles:
-                for p in P:
-                    c += max(0.0, 3 * EE_CLEARANCE_M - o.distance(p)) ** 2
+                for a, b in S:
+                    c += max(0.0, 3 * EE_CLEARANCE_M - segment_distance(o, a, b, 0.02)) ** 2
             return c
         c0 = obs_cost(q)
         if c0 > 0:
-            g += 50.0 * np.array([(obs_cost(q + eps * e) - c0) / eps for e in np.eye(robot.n)])
+            g += 50.0 * obs_gain * np.array([(obs_cost(q + eps * e) - c0) / eps
+                                             for e in np.eye(robot.n)])
     return g
 
 
-def _resolved_rate(problem: Problem, robot: Robot, path: _Polyline, margin: float):
+def _resolved_rate(problem: Problem, robot: Robot, path: _Polyline, margin: float,
+                   obs_gain: float = 1.0):
     """Track ``path`` (in W) over the horizon; returns the fine-grid (t, q, qd)."""
     T, N = problem.horizon.duration, problem.horizon.intervals
     M = N * SUBSTEPS
@@ -416,7 +446,8 @@ def _resolved_rate(problem: Problem, robot: Robot, path: _Polyline, margin: floa
         Jp = J.T @ np.linalg.inv(J @ J.T + lam ** 2 * np.eye(J.shape[0]))
         qd = Jp @ (xd_ref + K_TRACK * (x_ref - x))
         if redundant:
-            qd += (np.eye(robot.n) - Jp @ J) @ (-K_NULL * _null_gradient(problem, robot, q, base, margin))
+            qd += (np.eye(robot.n) - Jp @ J) @ (-K_NULL * _null_gradient(problem, robot, q, base, margin,
+                                                                      obs_gain))
         return qd
 
     def base_rate(q, qd, base):
@@ -573,9 +604,12 @@ def _workspace_seed(problem, robot, used_seed, time_limit_s, band, band_msg) -> 
                             field=fld, value=x.tolist(), allowed=f"clearance >= {EE_CLEARANCE_M} m")
     low, high = centre - rmax, centre + rmax
     last_reason = "no attempt"
+    obs_gain = 1.0
+    P = None
     for attempt in range(MAX_REPLANS + 1):
-        P = _rrt_connect(d, low, high, valid, x0, xg, time_limit_s,
-                         range_frac=0.05, resolution=0.002)
+        if P is None:
+            P = _rrt_connect(d, low, high, valid, x0, xg, time_limit_s,
+                             range_frac=0.05, resolution=0.002)
         if P is None:
             raise SeedError(f"OMPL RRTConnect found no workspace path in {time_limit_s:g} s "
                             f"({band_msg}; {len(forbidden)} forbidden balls; last: {last_reason})",
@@ -585,7 +619,7 @@ def _workspace_seed(problem, robot, used_seed, time_limit_s, band, band_msg) -> 
         if not all(valid(p) or np.allclose(p, x0) or np.allclose(p, xg) for p in Ps):
             Ps = P
         path = _Polyline(Ps)
-        _, Q, QD = _resolved_rate(problem, robot, path, margin)
+        _, Q, QD = _resolved_rate(problem, robot, path, margin, obs_gain)
         t, q, qd = _knots_from_fine(problem, Q, QD)
         kb, kee, tt, qs, bases = _replay_knots(problem, robot, t, q, qd)
         ok, checks, i, reason = _check(problem, robot, tt, qs, bases, band, margin)
@@ -604,13 +638,22 @@ def _workspace_seed(problem, robot, used_seed, time_limit_s, band, band_msg) -> 
                         min_clearance=checks["min_clearance_m"], in_piw=checks["in_piw"],
                         piw_band=band, checks=checks)
         last_reason = reason
+        if "obstacle clearance" in reason and obs_gain < 16 and \
+                checks["min_clearance_m"] > -EE_CLEARANCE_M:
+            # a link grazes an obstacle: same path, stronger null-space avoidance (redundant arms)
+            if robot.n > d:
+                obs_gain *= 4.0
+                log.info("seed attempt %d failed (%s): obstacle gain -> %g", attempt + 1, reason,
+                         obs_gain)
+                continue
         x_bad = robot.ee_position(bases[i], qs[i])
         if np.linalg.norm(x_bad - x0) < FORBID_RADIUS_M + 1e-3 or \
                 np.linalg.norm(x_bad - xg) < FORBID_RADIUS_M + 1e-3:
             break
         forbidden.append((x_bad, FORBID_RADIUS_M))
+        P = None
         log.info("seed attempt %d failed (%s): forbidding a ball at %s", attempt + 1, reason, x_bad)
-    raise SeedError(f"no valid seed after {len(forbidden) + 1} attempts: {last_reason}",
+    raise SeedError(f"no valid seed after {attempt + 1} attempts: {last_reason}",
                     field="goal.ee_position", value=xg.tolist(),
                     allowed="a goal reachable inside the PIW, clear of obstacles",
                     hint="lower solver.sigma_margin or move the obstacles / goal")
