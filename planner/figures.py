@@ -232,7 +232,7 @@ def fig_edm(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
         fig = plt.figure(figsize=(8, 6.5))
         ax = fig.add_subplot(projection="3d")
         ax.plot_surface(S.q[..., 0], S.q[..., 1], S.q[..., 2], facecolors=cm.viridis(norm(S.sigma)),
-                        rstride=1, cstride=1, linewidth=0.3, edgecolor="k", alpha=0.9, shade=False)
+                        rstride=1, cstride=1, linewidth=0.3, edgecolor="k", alpha=0.7, shade=False)
         c = k // 2
         ax.plot(S.q[:, c, 0], S.q[:, c, 1], S.q[:, c, 2], color="r", lw=2.5, label="spine")
         ax.scatter(*q0, color="r", s=40, label=r"$q_0$")
@@ -283,6 +283,10 @@ def fig_workspace(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
                    Patch(color="#9ecae1", label=f"constrained attitude ({d['constrained']['area_m2']:.2f} m²)"),
                    Patch(color="#31a354", label=f"free ({d['free']['area_m2']:.2f} m²)")] + handles
         ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.9)
+        occ = w.fixed.centres()[w.fixed.occupied]
+        pad = 0.15 * float(np.ptp(occ[:, 0]))
+        ax.set_xlim(occ[:, 0].min() - pad, occ[:, 0].max() + pad)
+        ax.set_ylim(occ[:, 1].min() - pad, occ[:, 1].max() + 3 * pad)
         ax.set_aspect("equal")
         ax.set_xlabel("x in W [m]")
         ax.set_ylabel("y in W [m]")
