@@ -28,7 +28,7 @@ import numpy as np
 from . import baseline as bl
 from . import fuel as fu
 from .errors import FFPlanError
-from .plan import Plan
+from .plan import Plan, _clean
 
 log = logging.getLogger(__name__)
 
@@ -114,11 +114,12 @@ class CompareResult:
         return {k: float(v) for k, v in out.items()}
 
     def to_dict(self) -> dict:
-        return {"problem": self.problem, "robot": self.robot, "T_s": self.T, "mode": "free-flying",
+        """JSON-safe (non-finite numbers become None)."""
+        return _clean({"problem": self.problem, "robot": self.robot, "T_s": self.T, "mode": "free-flying",
                 "fuel_units": "N s (force) + N m s (torque): integral of |w_base|_1 dt",
                 "rows": [r.to_dict() for r in self.rows],
                 "lower_bound": None if self.lower_bound is None else self.lower_bound.to_dict(),
-                "ratios": self.ratios(), "paper_fuel": dict(PAPER_FUEL)}
+                "ratios": self.ratios(), "paper_fuel": dict(PAPER_FUEL)})
 
 
 def _row_from_plan(name: str, plan: Plan, task: bl.BaselineTask, dt: float) -> Row:
