@@ -35,6 +35,7 @@ log = logging.getLogger(__name__)
 PAPER_FUEL = {"arbitrary": 0.587, "edm": 0.160}      # the paper's "units of fuel"
 PAPER_RATIO = PAPER_FUEL["edm"] / PAPER_FUEL["arbitrary"]
 PATHS = ("arbitrary", "edm", "ocp")
+EDM_ZERO_TOL_RAD = 1e-4      # an EDM path disturbing the attitude more than this is flagged [rad]
 
 
 @dataclass
@@ -129,10 +130,16 @@ def _row_from_plan(name: str, plan: Plan, task: bl.BaselineTask, dt: float) -> R
         return Row(name, "failed", plan=plan, compute_time_s=dt, message=msg or "no trajectory")
     rep = fu.fuel_report(task.robot, plan.t, plan.q, plan.qd, np.asarray(plan.base)[0], goal=task.goal)
     ver = plan.verification or {}
+    msg = ""
+    if name == "edm":
+        msg = str(plan.extra.get("fallback") or plan.extra.get("note") or "")
+        if plan.extra.get("redundant") and rep.ff_attitude_change_rad > EDM_ZERO_TOL_RAD:
+            msg += (f"; this EDM path is not disturbance-free ({rep.ff_attitude_change_rad:.2g} rad): no short "
+                    f"in-null(z2) path was found, and the {plan.extra.get('method')} path's discretisation "
+                    "leaks attitude")
     return Row(name, "solved", plan=plan, fuel=rep.fuel, fuel_linear=rep.fuel_linear, fuel_angular=rep.fuel_angular,
                ff_attitude_change_rad=rep.ff_attitude_change_rad, ee_error_m=rep.ee_error_m, compute_time_s=dt,
-               replay_passed=ver.get("passed"), wrench_t=rep.t, wrench=rep.wrench,
-               message=str(plan.extra.get("fallback") or plan.extra.get("note") or "") if name == "edm" else "")
+               replay_passed=ver.get("passed"), wrench_t=rep.t, wrench=rep.wrench, message=msg)
 
 
 def _run_ocp(spec, overrides, time_budget_s, seed):

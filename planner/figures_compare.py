@@ -14,7 +14,8 @@ def plot_compare(result, path, instants: int = 5, title: str | None = None):
     start pose, the end-effector trace, start I (square) and goal F (star);
     planar robots in the x-y plane of W, spatial robots in 3-D.  Bottom row:
     the jet wrench in the base frame over time (forces [N] solid, torques
-    [N m] dashed), on a common scale, with each path's fuel in the title.
+    [N m] dashed), on a common scale (unless one path's peak is more than 5x
+    another's: then each on its own, said in the title), with each path's fuel.
 
     Args:
         result: a :class:`planner.compare.CompareResult`.
@@ -37,7 +38,9 @@ def plot_compare(result, path, instants: int = 5, title: str | None = None):
     fig = plt.figure(figsize=(4.6 * len(rows), 8.6))
     names = ["fx", "fy", "tz"] if planar else ["fx", "fy", "fz", "tx", "ty", "tz"]
     nlin = 2 if planar else 3
-    wmax = max([float(np.max(np.abs(r.wrench))) for r in rows if r.ok and r.wrench is not None] or [1.0])
+    peaks = [float(np.max(np.abs(r.wrench))) for r in rows if r.ok and r.wrench is not None] or [1.0]
+    wmax = max(peaks)
+    common = wmax <= 5 * min(peaks)       # one scale unless a path's peak dwarfs the others
 
     def chain(q):
         qf = robot.qfull(task.base0, q)
@@ -93,11 +96,12 @@ def plot_compare(result, path, instants: int = 5, title: str | None = None):
         W = np.asarray(r.wrench)
         for c in range(W.shape[1]):
             bx.plot(r.wrench_t, W[:, c], "-" if c < nlin else "--", lw=1.2, label=names[c])
-        bx.set_ylim(-1.05 * wmax, 1.05 * wmax)
+        if common:
+            bx.set_ylim(-1.05 * wmax, 1.05 * wmax)
         bx.set_xlabel("t [s]")
         bx.set_ylabel("jet wrench, base frame [N, N m]")
-        bx.set_title(f"fuel {r.fuel:.3g} = linear {r.fuel_linear:.3g} + angular {r.fuel_angular:.3g}",
-                     fontsize=9)
+        bx.set_title(f"fuel {r.fuel:.3g} = linear {r.fuel_linear:.3g} + angular {r.fuel_angular:.3g}"
+                     + ("" if common else "  (own scale)"), fontsize=9)
         bx.grid(alpha=0.3)
         bx.legend(fontsize=7, ncol=2)
     rt = result.ratios()
