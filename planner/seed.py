@@ -44,8 +44,9 @@ seed avoids that.  Two seeds:
   the attitude from which ``q_g`` puts the end effector on the goal.
   Spatial robots (whose "full-row" singular set covers almost every radius,
   so the PIW is a small ball about the CM) are planned in the workspace
-  without the PIW band, the singularity margin being checked in step 3;
-  the seed's message says so.
+  without the PIW band — the PIW analysis is skipped for them unless the
+  problem asks for the PIW constraint (``limits.piw``) — the singularity
+  margin being checked in step 3; the seed's message says so.
 
 * :func:`straight_seed` — the straight joint-space line from ``q0`` to an
   inverse-kinematics solution for the goal (the VM relation with the base
@@ -88,6 +89,7 @@ PIW_EDGE_M = 0.01          # keep this far inside the PIW band [m]
 SHELL_EDGE_M = 0.02        # keep this far inside the reachable shell [m]
 FORBID_RADIUS_M = 0.06     # radius of a forbidden ball added after a failed check [m]
 MAX_REPLANS = 5
+ABORT_LIMIT_RAD = 0.05     # resolved rate: abort an attempt this far beyond a joint limit [rad]
 RHO_MAX = 0.6              # largest reorientation loop radius [rad]
 OMPL_TIME_S = 2.0          # OMPL time limit per query [s]
 POINTS_PER_LINK = 3        # link points between consecutive joint origins (for obstacles)
@@ -208,9 +210,13 @@ def _Z(robot: Robot, q) -> np.ndarray:
     ~4x cheaper: seeds evaluate it tens of thousands of times). Shape (nb, n)."""
     M = pin.crba(robot.model, robot.data, robot.qfull(robot.identity_base(), q))
     nb = robot.nb
-    A = np.triu(M[:nb, :nb])
-    A = A + np.triu(A, 1).T
+    A = M[:nb, :nb].copy()
+    il = _TRIL[nb]
+    A[il] = A.T[il]
     return -np.linalg.solve(A, M[:nb, nb:])
+
+
+_TRIL = {3: np.tril_indices(3, -1), 6: np.tril_indices(6, -1)}
 
 
 def _z2(robot: Robot, q) -> np.ndarray:
@@ -420,8 +426,12 @@ def _null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
 
 
 def _resolved_rate(problem: Problem, robot: Robot, path: _Polyline, margin: float,
-                   obs_gain: float = 1.0):
-    """Track ``path`` (in W) over the horizon; returns the fine-grid (t, q, qd)."""
+                   obs_gain: float = 1.0, abort_check: bool = True):
+    """Track ``path`` (in W) over the horizon; returns the fine-grid (t, q, qd).
+
+    With ``abort_check`` the integration stops early (t = None, and the arrays so far) when
+    the joints leave their limits by ABORT_LIMIT_RAD or sigma_min drops below half the margin:
+    that attempt would fail its checks anyway."""
     T, N = problem.horizon.duration, problem.horizon.intervals
     M = N * SUBSTEPS
     dt = T / M
@@ -457,6 +467,10 @@ def _resolved_rate(problem: Problem, robot: Robot, path: _Polyline, margin: floa
 
     for k in range(M):
         tt = k * dt
+        if abort_check and k % SUBSTEPS == 0 and (
+                np.any(q < robot.lower - ABORT_LIMIT_RAD) or np.any(q > robot.upper + ABORT_LIMIT_RAD)
+                or sigma_check(robot, q, ff) < 0.5 * margin):
+            return None, Q[: k + 1], QD[: k + 1], robot.ee_position(base, q)
         qd1 = rate(tt, q, base)
         QD[k] = qd1
         qm = q + 0.5 * dt * qd1
@@ -467,7 +481,7 @@ def _resolved_rate(problem: Problem, robot: Robot, path: _Polyline, margin: floa
         Q[k + 1] = q
     QD[M] = 0.0
     QD[0] = 0.0
-    return np.linspace(0, T, M + 1), Q, QD
+    return np.linspace(0, T, M + 1), Q, QD, robot.ee_position(base, q)
 
 
 def _knots_from_fine(problem: Problem, Q, QD):
@@ -549,7 +563,15 @@ def ompl_seed(problem: Problem, *, time_limit_s: float = OMPL_TIME_S) -> Seed:
     t_start = time.perf_counter()
     robot = problem.robot_model()
     used_seed = set_ompl_seed(problem.solver.seed)
-    band, band_msg = piw_band(problem)
+    if robot.planar or problem.limits.piw or not problem.free_floating:
+        band, band_msg = piw_band(problem)
+    else:
+        # Spatial arms: the singular set of the full 6-row J* (wrist and elbow singularities)
+        # spans almost every radius, so planner.singularity's PIW is a small ball about the CM
+        # (spatial6 / spatial7: < 0.6 m, inside the spacecraft).  Its analysis takes seconds;
+        # it is skipped and the singularity margin is checked along the path instead.
+        band, band_msg = None, ("spatial arm: PIW not analysed for the seed (the full-row "
+                                "singular set covers almost every radius)")
     try:
         seed = _workspace_seed(problem, robot, used_seed, time_limit_s, band, band_msg)
     except SeedError as exc:
@@ -606,7 +628,8 @@ def _workspace_seed(problem, robot, used_seed, time_limit_s, band, band_msg) -> 
     last_reason = "no attempt"
     obs_gain = 1.0
     P = None
-    for attempt in range(MAX_REPLANS + 1):
+    max_attempts = MAX_REPLANS + 1 if (band is not None or not (ff and robot.planar)) else 2
+    for attempt in range(max_attempts):
         if P is None:
             P = _rrt_connect(d, low, high, valid, x0, xg, time_limit_s,
                              range_frac=0.05, resolution=0.002)
@@ -619,7 +642,19 @@ def _workspace_seed(problem, robot, used_seed, time_limit_s, band, band_msg) -> 
         if not all(valid(p) or np.allclose(p, x0) or np.allclose(p, xg) for p in Ps):
             Ps = P
         path = _Polyline(Ps)
-        _, Q, QD = _resolved_rate(problem, robot, path, margin, obs_gain)
+        tf, Q, QD, x_abort = _resolved_rate(problem, robot, path, margin, obs_gain)
+        if tf is None:
+            t_abort = (len(Q) - 1) * problem.horizon.duration / (problem.horizon.intervals * SUBSTEPS)
+            last_reason = (f"t = {t_abort:.3f} s: the resolved rate left the joint limits or the "
+                           f"singularity margin")
+            if np.linalg.norm(x_abort - x0) < FORBID_RADIUS_M + 1e-3 or \
+                    np.linalg.norm(x_abort - xg) < FORBID_RADIUS_M + 1e-3:
+                break
+            forbidden.append((x_abort, FORBID_RADIUS_M))
+            P = None
+            log.info("seed attempt %d aborted (%s): forbidding a ball at %s", attempt + 1,
+                     last_reason, x_abort)
+            continue
         t, q, qd = _knots_from_fine(problem, Q, QD)
         kb, kee, tt, qs, bases = _replay_knots(problem, robot, t, q, qd)
         ok, checks, i, reason = _check(problem, robot, tt, qs, bases, band, margin)
@@ -747,20 +782,21 @@ def _reorientation_seed(problem, robot, used_seed, time_limit_s, band_msg) -> Se
     cands.sort(key=rank)
     # 2. joint-space OMPL paths q0 -> q_g that keep the margin; attitude mismatch of each
     best = None
-    tried = 0
+    tried = found = 0
     for qc in cands[:8]:
         tried += 1
-        P = _rrt_connect(robot.n, lo, hi, valid_q, q0, qc, min(time_limit_s, 1.0),
+        P = _rrt_connect(robot.n, lo, hi, valid_q, q0, qc, min(time_limit_s, 0.5),
                          range_frac=0.1, resolution=0.002)
         if P is None:
             continue
+        found += 1
         Pd = _densify(P, 0.01)
         d1 = mismatch0(qc, Pd)
         length = float(np.sum(np.linalg.norm(np.diff(Pd, axis=0), axis=1)))
         score = abs(d1) + 0.05 * length
         if best is None or score < best[0]:
             best = (score, qc, P, Pd, d1)
-        if abs(d1) < 0.02:
+        if abs(d1) < 0.02 or found >= 3:
             break
     if best is None:
         raise SeedError(f"OMPL found no joint path from the start to any of {tried} goal "
