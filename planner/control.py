@@ -382,6 +382,14 @@ class Coordinated:
     is the identity here.  For ``dim z < nv`` the pseudo-inverse is used with a
     joint-posture term (gains ``kpn``, ``kdn``) in the null space of J_z.
 
+    Near a kinematic singularity of the arm J_z loses rank (planar3 with
+    ``theta_E`` in z: ``q2 = 0``) and eq. 18 does not exist; when
+    ``sigma_min(J_z) < sigma_damp`` the commanded ``dv`` uses the damped
+    least-squares inverse ``J_z^T (J_z J_z^T + lambda^2 I)^-1`` with
+    ``lambda^2 = damping^2 (1 - (sigma/sigma_damp)^2)`` (the bias ``h`` stays
+    fully compensated) plus the posture term; ``damped_calls`` and
+    ``min_sigma`` report it.
+
     Args:
         robot: the controller's model.
         reference: ``t -> (qfull_d, v_d, a_d)``.
@@ -393,7 +401,7 @@ class Coordinated:
     name = "coordinated"
 
     def __init__(self, robot: Robot, reference: Reference, kp=16.0, kd=10.0, orientation=None,
-                 kpn=25.0, kdn=10.0):
+                 kpn=25.0, kdn=10.0, sigma_damp=0.05, damping=0.05):
         self.robot, self.reference = robot, reference
         self.erows = ee_rows(robot, orientation)
         self.brows = base_rows(robot)
@@ -404,6 +412,9 @@ class Coordinated:
         self.kin_d = _Kin(robot)
         self.data = robot.model.createData()
         self.last_error = np.zeros(self.nz)
+        self.sigma_damp, self.damping = float(sigma_damp), float(damping)
+        self.last_sigma = self.min_sigma = float("inf")
+        self.damped_calls = 0
 
     def task(self, kin: _Kin, qfull, v, a=None):
         """Task pose (positions, rotations), ż and (J̇_z v or z̈) from frame kinematics."""
@@ -435,7 +446,19 @@ class Coordinated:
         M = pin.crba(model, self.data, qfull)
         M = np.triu(M) + np.triu(M, 1).T
         h = pin.rnea(model, self.data, qfull, v, np.zeros(model.nv))
-        if Jz.shape[0] == Jz.shape[1]:
+        sig = np.linalg.svd(Jz, compute_uv=False)
+        self.last_sigma = float(sig[-1])
+        self.min_sigma = min(self.min_sigma, self.last_sigma)
+        if self.last_sigma < self.sigma_damp:
+            # near a kinematic singularity of J_z (the paper: eq. 18 needs J_z invertible): damped
+            # least squares in the computed-torque form, bias h fully compensated
+            self.damped_calls += 1
+            lam2 = self.damping ** 2 * (1.0 - (self.last_sigma / self.sigma_damp) ** 2)
+            Jd = Jz.T @ np.linalg.solve(Jz @ Jz.T + lam2 * np.eye(self.nz), np.eye(self.nz))
+            N = np.eye(model.nv) - Jd @ Jz
+            post = a_d + self.kdn * (v_d - v) + self.kpn * pin.difference(model, qfull, qf_d)
+            Q = M @ (Jd @ (zdd_ref - Jdv) + N @ post) + h
+        elif Jz.shape[0] == Jz.shape[1]:
             Jinv = np.linalg.inv(Jz)
             Ht = Jinv.T @ M @ Jinv                      # H~
             Ct = Jinv.T @ h - Ht @ Jdv                  # C~

@@ -5,8 +5,8 @@ controllers of :mod:`planner.control` on the full rigid-body dynamics
 
     M(qfull) dv + h(qfull, v) = [w_base; tau]
 
-integrated with ``pin.aba`` and classical RK4 on the configuration manifold
-(the scheme of :func:`planner.simulate.torque_driven`) at a fixed step ``dt``;
+integrated by :func:`planner.simulate.torque_driven` (``pin.aba``, classical
+RK4 in tangent coordinates of the configuration manifold) at a fixed step ``dt``;
 the controller is sampled at the start of every step and its output held over
 the step (zero-order hold, as a digital controller).  The base is unactuated
 (``w_base = 0``) for free-floating controllers; the coordinated controller
@@ -39,13 +39,14 @@ from . import momentum as mo
 from .errors import InvalidRequestError, PlanFileError
 from .plan import Plan
 from .robot import REPO_ROOT, Robot, attitude_distance, load_robot
+from . import simulate as sim
 from .simulate import base_pose_rate, free_floating, hermite
 
 log = logging.getLogger(__name__)
 
 DT = 1e-3                    # default integration / control step [s]
 DIVERGE_SPEED = 1e3          # |v|_inf above this [rad/s, m/s] stops the run as diverged
-TJ_SETTLE_S = 8.0            # extra time after the plan for the (regulating) transposed-Jacobian law [s]
+TJ_SETTLE_S = 15.0           # extra time after the plan for the (regulating) transposed-Jacobian law [s]
 FREE_FLOATING_CONTROLLERS = ("computed-torque", "resolved-rate", "resolved-acceleration",
                              "transposed-jacobian")
 
@@ -221,9 +222,17 @@ class LoopTrace:
     steps: int
 
 
+class _Diverged(Exception):
+    pass
+
+
 def closed_loop(robot: Robot, controller, qfull0, v0, T: float, dt: float = DT,
                 tau_limit=None, wrench_limit=None) -> LoopTrace:
-    """Integrate the plant ``robot`` under ``controller`` with RK4 + ``pin.aba``, zero-order hold.
+    """Integrate the plant ``robot`` under ``controller``: :func:`planner.simulate.torque_driven`.
+
+    The integrator is the foundation's (``pin.aba``, RK4 in tangent
+    coordinates, zero-order hold over each step); this wraps the controller,
+    saturates its output and records what was commanded and applied.
 
     Args:
         robot: the plant (true model).
@@ -234,74 +243,67 @@ def closed_loop(robot: Robot, controller, qfull0, v0, T: float, dt: float = DT,
         tau_limit: joint torque limits [N m], shape (n,) (None: no saturation).
         wrench_limit: per-axis base wrench limits, shape (nb,) (None: no saturation).
 
-    Stops early (``diverged = True``) when the state becomes non-finite or
-    ``|v|_inf > DIVERGE_SPEED``; the trace is then cut at the last good sample.
+    Stops early (``diverged = True``) when the state or the command becomes
+    non-finite, ``|v|_inf > DIVERGE_SPEED`` or the controller raises
+    ``LinAlgError``; the trace then ends at the last good state.
     """
-    model = robot.model
-    data = model.createData()
     nb, n = robot.nb, robot.n
-    steps = int(round(T / dt))
-    K = steps + 1
-    Q = np.empty((K, model.nq))
-    V = np.empty((K, model.nv))
-    TAU, W = np.zeros((K, n)), np.zeros((K, nb))
-    TAUc, Wc = np.zeros((K, n)), np.zeros((K, nb))
+    flying = getattr(controller, "free_flying", False)
     has_err = hasattr(controller, "last_error")
-    E = np.zeros((K, len(controller.last_error))) if has_err else None
-    qf, v = np.asarray(qfull0, dtype=float).copy(), np.asarray(v0, dtype=float).copy()
-    Q[0], V[0] = qf, v
-    diverged = False
-    last = steps
+    rec = {"q": [], "v": [], "tau": [], "w": [], "tau_c": [], "w_c": [], "e": []}
+    pending = {}
 
-    def acc(qc, vc, u):
-        return pin.aba(model, data, qc, vc, u)
-
-    for i in range(K):
-        t = i * dt
+    def control(t, qf, v):
+        if not (np.all(np.isfinite(qf)) and np.all(np.isfinite(v))) or np.max(np.abs(v)) > DIVERGE_SPEED:
+            log.warning("simulation diverged at t = %.4g s", t)
+            raise _Diverged
         try:
             out = controller(t, qf, v)
         except np.linalg.LinAlgError as exc:       # an inverse-Jacobian law at a singularity
             log.warning("controller failed at t = %.4g s: %s", t, exc)
-            diverged, last = True, i
-            break
-        if getattr(controller, "free_flying", False):
+            raise _Diverged from exc
+        if flying:
             tau_c, w_c = (np.asarray(x, dtype=float) for x in out)
         else:
             tau_c, w_c = np.asarray(out, dtype=float), np.zeros(nb)
         if not (np.all(np.isfinite(tau_c)) and np.all(np.isfinite(w_c))):
-            diverged, last = True, i
-            break
+            log.warning("controller output not finite at t = %.4g s", t)
+            raise _Diverged
         tau = tau_c if tau_limit is None else np.clip(tau_c, -tau_limit, tau_limit)
         w = w_c if wrench_limit is None else np.clip(w_c, -wrench_limit, wrench_limit)
-        TAU[i], W[i], TAUc[i], Wc[i] = tau, w, tau_c, w_c
+        for k, x in (("q", qf), ("v", v), ("tau", tau), ("w", w), ("tau_c", tau_c), ("w_c", w_c)):
+            rec[k].append(np.array(x, dtype=float))
         if has_err:
-            E[i] = controller.last_error
-        if i == steps:
-            break
-        u = np.concatenate([w, tau])
-        a1 = acc(qf, v, u)
-        v1 = v
-        q2 = pin.integrate(model, qf, v1 * dt / 2)
-        v2 = v + a1 * dt / 2
-        a2 = acc(q2, v2, u)
-        q3 = pin.integrate(model, qf, v2 * dt / 2)
-        v3 = v + a2 * dt / 2
-        a3 = acc(q3, v3, u)
-        q4 = pin.integrate(model, qf, v3 * dt)
-        v4 = v + a3 * dt
-        a4 = acc(q4, v4, u)
-        qf = pin.integrate(model, qf, dt / 6 * (v1 + 2 * v2 + 2 * v3 + v4))
-        v = v + dt / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(qf))) or np.max(np.abs(v)) > DIVERGE_SPEED:
-            log.warning("simulation diverged at t = %.4g s", t + dt)
-            diverged, last = True, i
-            break
-        Q[i + 1], V[i + 1] = qf, v
-    K = last + 1
-    cut = slice(0, max(K, 1))
-    return LoopTrace(t=np.arange(K) * dt, qfull=Q[cut], v=V[cut], tau=TAU[cut], wrench=W[cut],
-                     tau_cmd=TAUc[cut], wrench_cmd=Wc[cut], task_error=None if E is None else E[cut],
-                     diverged=diverged, steps=last)
+            rec["e"].append(np.array(controller.last_error, dtype=float))
+        return tau, w
+
+    def tau_fn(t, qf, v):
+        tau, w = control(t, qf, v)
+        pending["w"] = w
+        return tau
+
+    def wrench_fn(t, qf, v):
+        return pending["w"]
+
+    diverged = False
+    try:
+        res = sim.torque_driven(robot, qfull0, v0, tau_fn, T, dt, base_wrench_fn=wrench_fn, model=robot.model)
+        try:                                       # the command at the final state (for the record)
+            control(res.t[-1], res.qfull[-1], res.v[-1])
+        except _Diverged:
+            diverged = True
+    except _Diverged:
+        diverged = True
+    K = len(rec["q"])
+    if K == 0:                                     # diverged before the first command
+        rec["q"], rec["v"] = [np.asarray(qfull0, dtype=float)], [np.asarray(v0, dtype=float)]
+        for k, m in (("tau", n), ("w", nb), ("tau_c", n), ("w_c", nb)):
+            rec[k] = [np.zeros(m)]
+        K = 1
+    E = np.array(rec["e"][:K]) if has_err and rec["e"] else None
+    return LoopTrace(t=np.arange(K) * dt, qfull=np.array(rec["q"]), v=np.array(rec["v"]),
+                     tau=np.array(rec["tau"]), wrench=np.array(rec["w"]), tau_cmd=np.array(rec["tau_c"]),
+                     wrench_cmd=np.array(rec["w_c"]), task_error=E, diverged=diverged, steps=K - 1)
 
 
 # ----------------------------------------------------------------------------- execution
@@ -357,7 +359,7 @@ GAINS = {"computed-torque": ("kp", "kd"),
          "resolved-rate": ("kx", "kv", "kn", "orientation", "damping"),
          "resolved-acceleration": ("kp", "kd", "kpn", "kdn", "orientation", "damping"),
          "transposed-jacobian": ("kp", "kd"),
-         "coordinated": ("kp", "kd", "orientation", "kpn", "kdn")}
+         "coordinated": ("kp", "kd", "orientation", "kpn", "kdn", "sigma_damp", "damping")}
 
 
 def make_controller(name: str, robot: Robot, reference: PlanReference, plan: Plan, gains=None,
@@ -424,7 +426,10 @@ def execute(plan: Plan, controller: str | None = None, *, model_error: float = 0
         ``max_ee_tracking_error_m`` / ``max_attitude_tracking_error_rad`` (over the
         plan's duration, vs the plan at the same time), ``max_ee_dev_knots_m``
         (vs ``plan.ee`` at the knots), ``effort_tau`` = ∫|tau|² dt [N² m² s] and
-        ``plan_effort_tau`` (the plan's own inverse dynamics), ``max_abs_tau``,
+        ``plan_effort_tau`` (the plan's own inverse dynamics), ``effort_qdd`` =
+        ∫|qdd|² dt [rad² s⁻³] (from the executed joint rates; the planner's
+        ``effort`` metric is this integral) with ``plan_effort_qdd`` (of the plan's
+        Hermite trajectory) and ``plan_effort_claimed`` (plan.metrics.effort), ``max_abs_tau``,
         ``fuel`` = ∫|w|_1 dt and ``plan_fuel_id`` (the plan's inverse-dynamics
         wrench) and ``plan_fuel_claimed`` (plan.metrics.fuel), ``plan_effort_claimed``,
         ``saturated_fraction``, ``diverged``, ``wall_time_s``.
@@ -528,6 +533,8 @@ def execute(plan: Plan, controller: str | None = None, *, model_error: float = 0
         "max_ee_dev_knots_m": float(max(knot_dev)) if knot_dev else None,
         "effort_tau": float(np.sum(tr.tau[steps] ** 2) * dt),
         "plan_effort_tau": float(np.sum(ref.tau[: int(round(T_plan / dt))] ** 2) * dt),
+        "effort_qdd": float(np.sum((np.diff(qd, axis=0) / dt) ** 2) * dt) if K > 1 else 0.0,
+        "plan_effort_qdd": float(np.sum(ref.a[: int(round(T_plan / dt)), true.nb:] ** 2) * dt),
         "plan_effort_claimed": _num(claimed.get("effort")),
         "max_abs_tau": float(np.max(np.abs(tr.tau))),
         "plan_max_abs_tau": float(np.max(np.abs(ref.tau))),
@@ -538,6 +545,8 @@ def execute(plan: Plan, controller: str | None = None, *, model_error: float = 0
         "plan_fuel_claimed": _num(claimed.get("fuel")),
         "saturated_fraction": float(np.mean(sat_tau | sat_w)),
         "diverged": bool(tr.diverged),
+        "damped_fraction": float(getattr(ctrl, "damped_calls", 0) / max(K, 1)),
+        "min_sigma_jz": float(getattr(ctrl, "min_sigma", float("nan"))),
         "simulated_s": float(tr.t[-1]),
         "wall_time_s": float(wall),
     }

@@ -26,7 +26,8 @@ log = logging.getLogger(__name__)
 # =============================================================================================
 # Plan execution (planner.execute / ffplan simulate) — section owned by the execution helper
 # =============================================================================================
-def plot_execution(results, plan, path, title: str | None = None, labels=None):
+def plot_execution(results, plan, path, title: str | None = None, labels=None, shells=None,
+                   center=None):
     """Figure of one or more closed-loop runs of a plan (:class:`planner.execute.ExecutionResult`).
 
     Panels: (a) end-effector path in W — the plan (dashed), each run, the
@@ -41,6 +42,10 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None):
         plan: the :class:`planner.plan.Plan` they executed.
         path: output file (PNG).
         labels: legend names (default: the controller names).
+        shells: optional radius intervals [(R_lo, R_hi), ...] [m] about ``center``
+            (e.g. the PDW of :func:`planner.singularity.analyze_workspace`), drawn
+            as shaded annuli in panel (a).
+        center: the shells' centre in W (e.g. the system CM), shape (2|3,).
 
     Returns:
         the path written.
@@ -56,6 +61,13 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None):
     fig, ax = plt.subplots(2, 2, figsize=(11, 8.5))
     a, b, c, d = ax.ravel()
     pe = np.asarray(plan.ee)
+    if shells and center is not None:
+        from matplotlib.patches import Wedge
+        for k, (r_lo, r_hi) in enumerate(shells):
+            a.add_patch(Wedge((float(center[0]), float(center[1])), float(r_hi), 0, 360,
+                              width=float(r_hi - r_lo), color="0.85", zorder=0,
+                              label="PDW shells" if k == 0 else None))
+        a.plot(float(center[0]), float(center[1]), "k+", ms=8, label="system CM")
     a.plot(pe[:, 0], pe[:, 1], "k--", lw=1.2, label="plan")
     goal = plan.goal.get("ee_position") if isinstance(plan.goal, dict) else None
     for r, lab in zip(runs, labels):
@@ -73,15 +85,20 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None):
     a.legend(fontsize=8, loc="best")
 
     for r, lab in zip(runs, labels):
-        err_plan = np.linalg.norm(r.ee - r.ee_ref, axis=1)
-        (line,) = b.semilogy(r.t, np.maximum(err_plan, 1e-12), lw=1.4, label=f"{lab}: vs plan")
-        if goal is not None:
-            eg = np.linalg.norm(r.ee - np.asarray(goal, dtype=float)[: r.ee.shape[1]], axis=1)
-            b.semilogy(r.t, np.maximum(eg, 1e-12), ":", color=line.get_color(), lw=1.4, label=f"{lab}: vs goal")
+        line = None
+        if r.target is None:          # a tracker: distance to the plan at the same time
+            err_plan = np.linalg.norm(r.ee - r.ee_ref, axis=1)
+            (line,) = b.semilogy(r.t, np.maximum(err_plan, 1e-12), lw=1.4, label=f"{lab}: vs plan")
+        if goal is not None or r.target is not None:
+            g = np.asarray(r.target if r.target is not None else goal, dtype=float)[: r.ee.shape[1]]
+            eg = np.linalg.norm(r.ee - g, axis=1)
+            kw = {"color": line.get_color()} if line is not None else {}
+            b.semilogy(r.t, np.maximum(eg, 1e-12), ":" if line is not None else "-", lw=1.4,
+                       label=f"{lab}: vs goal", **kw)
     b.axvline(float(plan.t[-1] - plan.t[0]), color="0.6", lw=0.8)
     b.set_xlabel("t [s]")
     b.set_ylabel("end-effector error [m]")
-    b.set_title("(b) tracking error (grey line: end of plan)")
+    b.set_title("(b) ee error (grey line: end of plan)")
     b.legend(fontsize=7)
 
     planar = np.asarray(plan.base).shape[1] == 3
@@ -107,13 +124,13 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None):
         for k in range(r0.wrench.shape[1]):
             d.plot(r0.t, r0.wrench[:, k], lw=1.2, label=names[k])
         d.set_ylabel("jet wrench (base frame) [N, N m]")
-        d.set_title(f"(d) jets of {labels[0]}")
+        d.set_title(f"(d) jets: {labels[0]}", fontsize=10)
     else:
         for k in range(r0.tau.shape[1]):
             (line,) = d.plot(r0.t, r0.tau[:, k], lw=1.2, label=f"τ{k + 1}")
             d.plot(r0.t, r0.tau_ref[:, k], "--", color=line.get_color(), lw=0.9)
         d.set_ylabel("joint torque [N m]")
-        d.set_title(f"(d) torques of {labels[0]} (dashed: plan's inverse dynamics)")
+        d.set_title(f"(d) torques: {labels[0]}\n(dashed: the plan's inverse dynamics)", fontsize=10)
     d.set_xlabel("t [s]")
     d.legend(fontsize=8, ncol=2)
     fig.suptitle(title or f"{plan.problem}: closed-loop execution")

@@ -38,7 +38,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the model-error signs (default 0)")
     p.add_argument("--dt", type=float, default=1e-3, metavar="S", help="integration / control step [s]")
     p.add_argument("--settle", type=float, default=None, metavar="S",
-                   help="time simulated after the plan ends [s] (default 0; 8 for transposed-jacobian)")
+                   help="time simulated after the plan ends [s] (default 0; 15 for transposed-jacobian)")
     p.add_argument("--no-saturation", action="store_true", help="do not clip joint torques to the URDF limits")
     p.add_argument("--max-thrust", type=float, default=None, metavar="N", help="per-axis jet force limit [N]")
     p.add_argument("--max-jet-torque", type=float, default=None, metavar="NM",
@@ -96,9 +96,10 @@ def _text(path, res) -> str:
         f"{_fmt(m['max_attitude_tracking_error_rad'], ' rad')} (during the plan)",
         f"  end state                 |qd| {_fmt(m['final_speed'], ' rad/s')}, ee speed "
         f"{_fmt(m['final_ee_speed'], ' m/s')}, ee moved {_fmt(m['ee_drift_last_1s_m'], ' m')} in the last 1 s",
-        f"  joint torque              effort ∫|tau|² {_fmt(m['effort_tau'])} (plan {_fmt(m['plan_effort_tau'])}"
-        f", claimed {_fmt(m['plan_effort_claimed'])}); max |tau| {_fmt(m['max_abs_tau'], ' N m')} "
-        f"(plan {_fmt(m['plan_max_abs_tau'], ' N m')})",
+        f"  joint torque              ∫|tau|² dt {_fmt(m['effort_tau'])} (plan {_fmt(m['plan_effort_tau'])}); "
+        f"max |tau| {_fmt(m['max_abs_tau'], ' N m')} (plan {_fmt(m['plan_max_abs_tau'], ' N m')})",
+        f"  effort                    ∫|qdd|² dt {_fmt(m['effort_qdd'])} (plan {_fmt(m['plan_effort_qdd'])}, "
+        f"claimed {_fmt(m['plan_effort_claimed'])})",
         f"  jets                      fuel ∫|w|_1 {_fmt(m['fuel'])} (linear {_fmt(m['fuel_linear'])}, angular "
         f"{_fmt(m['fuel_angular'])}); plan {_fmt(m['plan_fuel_id'])}, claimed {_fmt(m['plan_fuel_claimed'])}",
         f"  saturated                 {100 * m['saturated_fraction']:.3g} % of steps; joint-limit excursion "

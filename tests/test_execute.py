@@ -1,0 +1,354 @@
+"""Executing plans in closed loop (planner.execute, ffplan simulate).
+
+What the issue asks to show, each with the numbers printed:
+
+* computed torque (H*, c*) tracking a planar3-reach plan ends within 1e-3 m
+  and 1e-3 rad of the plan's end with a perfect model; with 5 % mass error
+  the error is reported and stays bounded;
+* coordinated control (eq. 18) of a free-flying plan drives the end effector
+  and the spacecraft to their desired poses together, exponentially, at the
+  rate the gains predict (fit of log|e(t)|);
+* the transposed-Jacobian law (eq. 24) stalls away from the planar2-pdw goal
+  at a dynamic singularity (Fig. 13) while tracking the planner's plan
+  reaches it.
+
+Plans come from the planner (planner.api.plan) when it is there and solves;
+otherwise from the planner's own seed path (planner.seed.make_seed: OMPL +
+free-floating resolved rate, dynamically consistent) — the test prints which.
+Ground truth: pinocchio (aba, RK4) and planner.simulate.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from planner import control as ctl
+from planner import execute as ex
+from planner import momentum as mo
+from planner import simulate as sim
+from planner.cli import main as cli_main
+from planner.errors import InvalidRequestError, PlanFileError
+from planner.plan import Plan
+from planner.robot import get_robot
+
+TOL_SAME = 1e-12          # two integrations of the same ODE with the same scheme [rad, rad/s]
+TOL_REF_BASE = 1e-6       # reference base (RK4 at dt) vs simulate.free_floating at the knots [m, rad]
+TOL_END_M = 1e-3          # computed torque, perfect model: final ee vs plan end [m]
+TOL_END_RAD = 1e-3        # ... final base attitude vs plan end [rad]
+BOUND_5PCT_M = 1e-2       # 5 % mass error: tracking error must stay below this [m]
+RATE_REL_TOL = 0.03       # fitted exponential rate vs the gains' prediction (relative)
+CURVE_REL_TOL = 0.05      # |e(t)|/|e0| vs the linear error dynamics' solution (relative)
+STALL_MIN_ERR_M = 0.1     # transposed Jacobian: "stalled away from the goal" means at least this far
+STALL_DRIFT_M = 5e-3      # ... and moving less than this in the last second [m]
+STALL_SIGMA = 0.05        # ... at a near-singular configuration: sigma_min(J*) below this (start: 0.24)
+REACH_M = 1e-3            # tracking the plan reaches the goal within this [m]
+SEED = 11
+PLAN_BUDGET_S = 120.0     # planner wall-time budget here (the machine is shared; the default is 10 s)
+TJ_RUN_S = 25.0           # transposed Jacobian: simulated time from the start [s] ...
+TJ_DT = 2e-3              # ... at this step [s] (regulation to rest, not precision tracking)
+
+
+def _planned(name: str):
+    """(plan, source): the OCP plan when planner.api solves, else the planner's seed path."""
+    from planner.problem import load_problem
+    try:
+        from planner.api import plan as api_plan
+    except ModuleNotFoundError as exc:
+        if exc.name != "planner.api":
+            raise
+        api_plan = None
+    why = "planner.api not available"
+    if api_plan is not None:
+        p = api_plan(name, seed=0, time_budget_s=PLAN_BUDGET_S)
+        if p.status == "solved":
+            return p, "OCP (planner.api.plan)"
+        why = f"planner.api.plan status {p.status}: {p.error}"
+    from planner import seed as sd
+    prob = load_problem(name)
+    s = sd.make_seed(prob)
+    robot = prob.robot_model() if callable(prob.robot_model) else prob.robot_model
+    p = ex.joint_plan(robot, s.t, s.q, s.qd, mode=prob.mode, base0=s.base[0], problem=name,
+                      goal={"ee_position": [float(x) for x in prob.goal.ee_position]})
+    return p, f"seed path ({s.planner_name}; {why})"
+
+
+@pytest.fixture(scope="module")
+def reach_plan():
+    p, src = _planned("planar3-reach")
+    print(f"\nplanar3-reach plan from {src}: T = {p.t[-1]:.3g} s, {len(p.t) - 1} intervals")
+    return p
+
+
+@pytest.fixture(scope="module")
+def quintic_plan():
+    robot = get_robot("planar3")
+    t, q, qd = ex.quintic_knots([0.3, 0.8, 0.6], [-0.4, 1.4, -0.5], 2.0, 20)
+    return ex.joint_plan(robot, t, q, qd)
+
+
+# ----------------------------------------------------------------------------- the simulator itself
+class _PD:
+    """A plain joint PD law used to compare integrators (no model inside)."""
+
+    free_flying = False
+
+    def __init__(self, robot, q_goal):
+        self.robot, self.q_goal = robot, np.asarray(q_goal)
+
+    def __call__(self, t, qf, v):
+        return 8.0 * (self.q_goal - qf[self.robot.nbq:]) - 3.0 * v[self.robot.nb:] + np.sin(3 * t)
+
+
+@pytest.mark.parametrize("name", ("planar3", "spatial7"))
+def test_closed_loop_matches_simulate_torque_driven(name):
+    """closed_loop and planner.simulate.torque_driven integrate the same ODE with the same RK4 / ZOH."""
+    robot = get_robot(name)
+    rng = np.random.default_rng(SEED)
+    q0 = robot.random_q(rng)
+    qf0 = robot.qfull(robot.random_base(rng), q0)
+    qd0 = rng.uniform(-0.2, 0.2, robot.n)
+    v0 = np.concatenate([mo.base_rate_map(robot, q0) @ qd0, qd0])
+    law = _PD(robot, robot.random_q(rng))
+    a = ex.closed_loop(robot, law, qf0, v0, T=0.3, dt=2e-3)
+    b = sim.torque_driven(robot, qf0, v0, law, T=0.3, dt=2e-3)
+    dq = max(np.max(np.abs(pin.difference(robot.model, x, y))) for x, y in zip(a.qfull, b.qfull))
+    assert a.qfull.shape == b.qfull.shape and not a.diverged
+    assert dq < TOL_SAME and np.max(np.abs(a.v - b.v)) < TOL_SAME
+
+
+def test_closed_loop_conserves_momentum_free_floating():
+    """Base unactuated: the system momentum stays at its (zero) start value under any joint torques."""
+    robot = get_robot("planar3")
+    rng = np.random.default_rng(SEED + 1)
+    q0 = robot.random_q(rng)
+    qf0 = robot.qfull(robot.identity_base(), q0)
+    law = _PD(robot, robot.random_q(rng))
+    tr = ex.closed_loop(robot, law, qf0, np.zeros(robot.model.nv), T=1.0, dt=1e-3)
+    h = [mo.momentum(robot, *robot.split(x), v) for x, v in zip(tr.qfull[::50], tr.v[::50])]
+    assert np.max(np.abs(h)) < 1e-9
+
+
+def test_saturation_clips_applied_torque():
+    robot = get_robot("planar3")
+    law = _PD(robot, [2.0, -2.0, 2.0])
+    lim = np.array([1.0, 0.5, 0.25])
+    tr = ex.closed_loop(robot, law, robot.qfull(robot.identity_base(), np.zeros(3)), np.zeros(6), T=0.2,
+                        dt=1e-3, tau_limit=lim)
+    assert np.all(np.abs(tr.tau) <= lim + 1e-15)
+    assert np.any(np.abs(tr.tau_cmd) > lim)            # the law asked for more
+
+
+def test_reference_base_matches_free_floating_replay(quintic_plan):
+    """PlanReference: base = simulate.free_floating at the knots, no jets needed, tau = H* qdd + c*."""
+    robot = get_robot("planar3")
+    ref = ex.PlanReference(robot, quintic_plan, 1e-3, 2.0)
+    idx = [int(round(t / 1e-3)) for t in quintic_plan.t]
+    dev = np.max(np.abs(ref.base[idx] - quintic_plan.base))
+    assert dev < TOL_REF_BASE
+    assert np.max(np.abs(ref.wrench)) < 1e-9 * max(1.0, np.max(np.abs(ref.tau)))
+    for i in (0, 700, 1333, 2000):
+        q, qd, qdd = ref.qfull[i][4:], ref.v[i][3:], ref.a[i][3:]
+        want = mo.reduced_inertia(robot, q) @ qdd + mo.reduced_bias(robot, q, qd)
+        assert np.max(np.abs(ref.tau[i] - want)) < 1e-9
+
+
+# ----------------------------------------------------------------------------- computed torque
+def test_computed_torque_perfect_model_ends_at_plan_end(reach_plan):
+    res = ex.execute(reach_plan, "computed-torque")
+    m = res.metrics
+    print(f"\ncomputed torque, perfect model, planar3-reach: final ee error {m['final_ee_error_m']:.3e} m, "
+          f"attitude {m['final_attitude_error_rad']:.3e} rad, max tracking {m['max_ee_tracking_error_m']:.3e} m; "
+          f"int |tau|^2 {m['effort_tau']:.4g} vs plan {m['plan_effort_tau']:.4g}; int |qdd|^2 {m['effort_qdd']:.4g} vs "
+          f"plan {m['plan_effort_qdd']:.4g} (claimed {m['plan_effort_claimed']})")
+    assert not m["diverged"]
+    assert m["final_ee_error_m"] < TOL_END_M
+    assert m["final_attitude_error_rad"] < TOL_END_RAD
+    assert m["effort_tau"] == pytest.approx(m["plan_effort_tau"], rel=0.01)
+    assert m["effort_qdd"] == pytest.approx(m["plan_effort_qdd"], rel=0.01)
+    if m["plan_effort_claimed"] is not None:               # the planner's effort is int |qdd|^2 dt
+        assert m["plan_effort_qdd"] == pytest.approx(m["plan_effort_claimed"], rel=0.01)
+
+
+def test_computed_torque_with_5pct_mass_error_stays_bounded(reach_plan):
+    perfect = ex.execute(reach_plan, "computed-torque").metrics
+    runs = [ex.execute(reach_plan, "computed-torque", model_error=0.05, seed=s) for s in range(3)]
+    for s, r in enumerate(runs):
+        m = r.metrics
+        print(f"\ncomputed torque, 5 % mass error (signs {np.round(r.model_factors, 2).tolist()}, seed {s}): "
+              f"final ee error {m['final_ee_error_m']:.3e} m, attitude {m['final_attitude_error_rad']:.3e} rad, "
+              f"max tracking {m['max_ee_tracking_error_m']:.3e} m / {m['max_attitude_tracking_error_rad']:.3e} rad")
+        assert not m["diverged"]
+        assert m["max_ee_tracking_error_m"] < BOUND_5PCT_M
+    # the error comes from the model: it is larger than with the perfect model
+    assert max(r.metrics["max_ee_tracking_error_m"] for r in runs) > 2 * perfect["max_ee_tracking_error_m"]
+    again = ex.execute(reach_plan, "computed-torque", model_error=0.05, seed=0)
+    assert again.metrics["final_ee_error_m"] == runs[0].metrics["final_ee_error_m"]     # seeded
+
+
+def test_endpoint_controllers_track_the_plan(quintic_plan):
+    """Resolved rate / acceleration through J* track the inertial ee path of the plan."""
+    for name in ("resolved-rate", "resolved-acceleration"):
+        m = ex.execute(quintic_plan, name).metrics
+        print(f"\n{name}: final ee error {m['final_ee_error_m']:.2e} m, attitude {m['final_attitude_error_rad']:.2e} rad")
+        assert m["final_ee_error_m"] < TOL_END_M and m["max_ee_tracking_error_m"] < TOL_END_M
+
+
+def test_coordinated_on_free_floating_plan_needs_no_jets(quintic_plan):
+    """Tracking a dynamically consistent free-floating plan with eq. 18, the jets stay (nearly) idle."""
+    res = ex.execute(quintic_plan, "coordinated")
+    m = res.metrics
+    print(f"\ncoordinated on a free-floating plan: fuel {m['fuel']:.2e} (the plan needs "
+          f"{m['plan_fuel_id']:.1e}); joint effort {m['effort_tau']:.4g} vs {m['plan_effort_tau']:.4g}")
+    assert m["final_ee_error_m"] < 1e-4
+    assert m["fuel"] < 1e-2 * m["effort_tau"]
+
+
+# ----------------------------------------------------------------------------- coordinated (eq. 18)
+def test_coordinated_converges_exponentially_at_the_gains_rate():
+    """From an offset start, e = z_des - z obeys e'' + kd e' + kp e = 0: fit log|e(t)| and compare.
+
+    The plan is our own free-flying joint trajectory that stays clear of the
+    arm's kinematic singularity (q2 = 0, where J_z with theta_E loses rank and
+    eq. 18 does not exist); the planner's planar3-edm plan crosses q2 = 0 and
+    is flown in the next test.
+    """
+    robot = get_robot("planar3")
+    t, q, qd = ex.quintic_knots([0.6, 1.2, 0.9], [0.2, 0.9, 0.4], 2.0, 20)
+    plan = ex.joint_plan(robot, t, q, qd, mode="free-flying", problem="planar3-free-flying-quintic")
+    kp, kd = 16.0, 10.0
+    lam1 = (kd - np.sqrt(kd ** 2 - 4 * kp)) / 2          # slow root of s^2 + kd s + kp: 2 /s
+    lam2 = (kd + np.sqrt(kd ** 2 - 4 * kp)) / 2          # fast root: 8 /s
+    # start off the plan: spacecraft displaced and rotated, joints off (at rest, as the plan)
+    dq = np.array([0.05, -0.04, 0.06, 0.08, -0.06, 0.05])
+    res = ex.execute(plan, "coordinated", gains={"kp": kp, "kd": kd}, initial_offset=(dq, np.zeros(6)),
+                     settle=2.0)
+    E = res.task_error                                    # z_des - z, z = [x_E, y_E, th_E, x_S, y_S, th_S]
+    e = np.linalg.norm(E, axis=1)
+    t = res.t
+    w = (t >= 0.5) & (t <= 3.0)
+    slope = np.polyfit(t[w], np.log(e[w]), 1)[0]
+    # e-dot(0) = 0, so every coordinate follows f(t) = (l2 e^{-l1 t} - l1 e^{-l2 t}) / (l2 - l1)
+    f = (lam2 * np.exp(-lam1 * t) - lam1 * np.exp(-lam2 * t)) / (lam2 - lam1)
+    curve = np.max(np.abs(e[t <= 3] / e[0] - f[t <= 3]) / f[t <= 3])
+    i2 = int(round(2.0 / res.dt))
+    dev2 = np.max(np.abs(E[i2] - f[i2] * E[0])) / (f[i2] * e[0])
+    m = res.metrics
+    print(f"\ncoordinated control (eq. 18), planar3 free-flying: e(0) = {np.round(E[0], 3).tolist()}; fitted "
+          f"rate {-slope:.4f} /s (log|e| on t in [0.5, 3] s) vs predicted {lam1:.4f} /s (kp {kp:g}, kd {kd:g}); "
+          f"max |e/e0 - f| / f = {curve:.3g}; at t = 2 s e_j = {np.round(E[i2], 5).tolist()} vs f(2) e_j(0) "
+          f"(max deviation {dev2:.3g} of f(2)|e0|); end: ee {m['final_ee_error_m']:.2e} m, spacecraft attitude "
+          f"{m['final_attitude_error_rad']:.2e} rad, |e| {e[-1]:.2e}")
+    assert m["saturated_fraction"] == 0.0 and not m["diverged"]
+    assert abs(-slope - lam1) < RATE_REL_TOL * lam1
+    assert curve < CURVE_REL_TOL
+    assert dev2 < CURVE_REL_TOL            # together: ee and spacecraft coordinates decay alike
+    assert e[-1] < 1e-3 * e[0]
+    assert m["final_ee_error_m"] < 1e-4 and m["final_attitude_error_rad"] < 1e-4
+
+
+def test_coordinated_flies_the_planners_free_flying_plan():
+    """planar3-edm (minimum fuel): eq. 18 tracks the plan, the jets spend what the plan says."""
+    plan, src = _planned("planar3-edm")
+    assert plan.mode == "free-flying"
+    res = ex.execute(plan, "coordinated")
+    m = res.metrics
+    claimed = m["plan_fuel_claimed"]
+    print(f"\ncoordinated on planar3-edm ({src}): final ee error {m['final_ee_error_m']:.2e} m, spacecraft "
+          f"attitude {m['final_attitude_error_rad']:.2e} rad; fuel {m['fuel']:.4g} vs the plan's inverse "
+          f"dynamics {m['plan_fuel_id']:.4g} (claimed {claimed}); max |tau| {m['max_abs_tau']:.3g} N m "
+          f"(plan {m['plan_max_abs_tau']:.3g}); damped (near-singular J_z) steps: "
+          f"{100 * m['damped_fraction']:.2g} %, min sigma(J_z) {m['min_sigma_jz']:.3g}")
+    assert not m["diverged"]
+    assert m["final_ee_error_m"] < TOL_END_M and m["final_attitude_error_rad"] < TOL_END_RAD
+    assert m["fuel"] == pytest.approx(m["plan_fuel_id"], rel=0.03)
+    if claimed is not None:
+        assert m["fuel"] == pytest.approx(claimed, rel=0.03)
+
+
+def test_coordinated_respects_jet_limits():
+    robot = get_robot("planar3")
+    t, q, qd = ex.quintic_knots([0.6, 1.2, 0.9], [0.2, 0.9, 0.4], 2.0, 20)
+    plan = ex.joint_plan(robot, t, q, qd, mode="free-flying")
+    free = ex.execute(plan, "coordinated").metrics
+    res = ex.execute(plan, "coordinated", thrust_limit=1.0, jet_torque_limit=1.0)
+    assert np.all(np.abs(res.wrench) <= 1.0 + 1e-15)
+    assert res.metrics["saturated_fraction"] > 0
+    assert res.metrics["max_ee_tracking_error_m"] > free["max_ee_tracking_error_m"]
+
+
+# ----------------------------------------------------------------------------- Fig. 13
+def test_transposed_jacobian_stalls_on_planar2_pdw_while_the_plan_reaches_the_goal():
+    from planner.problem import load_problem
+    prob = load_problem("planar2-pdw")
+    robot = get_robot("planar2")
+    goal = np.asarray(prob.goal.ee_position, dtype=float)
+    q0 = np.asarray(prob.start.q, dtype=float)
+    plan, src = _planned("planar2-pdw")
+    assert np.allclose(plan.q[0], q0)
+    tj = ex.execute(plan, "transposed-jacobian", settle=TJ_RUN_S - plan.t[-1], dt=TJ_DT)
+    ct = ex.execute(plan, "computed-torque")
+    mt, mc = tj.metrics, ct.metrics
+    s_end = mo.sigma_min_jstar(robot, tj.q[-1])
+    print(f"\nplanar2-pdw goal {goal.tolist()} (start ee {np.round(plan.ee[0], 4).tolist()}, "
+          f"sigma_min(J*) {mo.sigma_min_jstar(robot, q0):.3f})")
+    print(f"  transposed Jacobian (eq. 24, kp 50, kd 20): ends at {np.round(tj.ee[-1], 4).tolist()}, "
+          f"{mt['final_goal_error_m']:.3f} m from the goal, moved {mt['ee_drift_last_1s_m']:.2e} m in the "
+          f"last 1 s, q = {np.round(tj.q[-1], 3).tolist()}, sigma_min(J*) = {s_end:.2e}, base theta "
+          f"{tj.base[-1][2]:.3f} rad; joint-limit excursion {mt['max_joint_limit_violation_rad']:.3f} rad")
+    print(f"  computed torque tracking the plan ({src}): ends at {np.round(ct.ee[-1], 4).tolist()}, "
+          f"{mc['final_goal_error_m']:.2e} m from the goal (plan's own end {np.linalg.norm(plan.ee[-1] - goal):.2e} m),"
+          f" base theta {ct.base[-1][2]:.3f} rad")
+    assert mt["final_goal_error_m"] > STALL_MIN_ERR_M
+    assert mt["ee_drift_last_1s_m"] < STALL_DRIFT_M
+    assert s_end < STALL_SIGMA
+    assert mc["final_goal_error_m"] < REACH_M
+    assert mc["saturated_fraction"] == 0.0
+
+
+# ----------------------------------------------------------------------------- errors and CLI
+def test_execute_rejects_bad_requests(quintic_plan):
+    with pytest.raises(InvalidRequestError) as e:
+        ex.execute(quintic_plan, "pid")
+    assert e.value.field == "controller"
+    with pytest.raises(InvalidRequestError) as e:
+        ex.execute(quintic_plan, model_error=1.5)
+    assert e.value.field == "model_error"
+    with pytest.raises(InvalidRequestError) as e:
+        ex.execute(quintic_plan, gains={"kq": 1.0})
+    assert e.value.field == "gains"
+    ff = ex.joint_plan(get_robot("planar3"), quintic_plan.t, quintic_plan.q, quintic_plan.qd, mode="free-flying")
+    with pytest.raises(InvalidRequestError) as e:
+        ex.execute(ff, "computed-torque")
+    assert e.value.allowed == "coordinated"
+    failed = Plan.from_dict({**quintic_plan.to_dict(), "status": "failed", "error": {"code": "INFEASIBLE"}})
+    with pytest.raises(PlanFileError) as e:
+        ex.execute(failed)
+    assert e.value.field == "status"
+
+
+def test_cli_simulate_json_plot_and_errors(tmp_path, capsys):
+    robot = get_robot("planar2")
+    t, q, qd = ex.quintic_knots([0.3, 1.0], [0.9, 0.5], 1.0, 10)
+    path = tmp_path / "p.json"
+    ex.joint_plan(robot, t, q, qd).save(path)
+    png = tmp_path / "run.png"
+    out = tmp_path / "run.json"
+    rc = cli_main(["simulate", str(path), "--model-error", "0.05", "--json", "--plot", str(png),
+                   "-o", str(out), "--gain", "kp=64", "--gain", "kd=16"])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["controller"] == "computed-torque" and d["model_error"] == 0.05
+    assert 0 < d["metrics"]["final_ee_error_m"] < 1e-2
+    assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+    full = json.loads(out.read_text())
+    assert len(full["t"]) == 1001 and len(full["tau"][0]) == 2
+    rc = cli_main(["simulate", str(path), "--controller", "transposed-jacobian", "--settle", "0.5"])
+    text = capsys.readouterr().out
+    assert rc == 0 and "transposed-jacobian" in text and "target" in text
+    assert cli_main(["simulate", str(path), "--model-error", "2"]) == 2
+    assert "model-error" in capsys.readouterr().err
+    assert cli_main(["simulate", str(tmp_path / "missing.json")]) == 2
+    assert cli_main(["simulate", str(path), "--gain", "kp"]) == 2
