@@ -34,7 +34,7 @@ def add_parser(subparsers) -> None:
     p.add_argument("--out", metavar="DIR", help="write <problem>-{arbitrary,edm,ocp}.json here "
                    "(default with --json: compare-<problem>)")
     p.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a problem key, e.g. --set goal.ee_position=[0.62,1.01] (repeatable)")
+                   help="override a problem key, e.g. --set goal.ee_position=[0.69,0.88] (repeatable)")
     p.add_argument("--knots", type=int, default=None, metavar="N",
                    help="knot intervals of the baseline plans (default 100)")
     p.add_argument("--edm-method", choices=("auto", "resolved-rate", "shortest"), default="auto",
