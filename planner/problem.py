@@ -516,7 +516,7 @@ def load_problem(spec, overrides: dict | None = None) -> Problem:
     elif isinstance(spec, (str, Path)):
         s = str(spec)
         p = Path(s)
-        looks_like_path = isinstance(spec, Path) or s.endswith(".toml") or "/" in s or p.exists()
+        looks_like_path = isinstance(spec, Path) or s.endswith(".toml") or "/" in s or p.is_file()
         if looks_like_path:
             if not p.is_file():
                 raise UnknownProblemError(f"problem file not found: {s}", field="problem", value=s,
@@ -779,6 +779,10 @@ def _validate(raw: dict, source: str | None = None, base_dir: Path | None = None
             tmax = 3.0 * T
         if tmin is None:
             tmin = 0.0
+        if not tmin < tmax:
+            raise ProblemError("horizon.min_duration must be below horizon.max_duration",
+                               field="horizon.min_duration", value=tmin,
+                               allowed=f"< max_duration = {tmax:g} s")
         if not tmin <= T <= tmax:
             raise ProblemError("horizon.duration (the initial guess) is outside "
                                "[min_duration, max_duration]", field="horizon.duration", value=T,

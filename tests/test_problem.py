@@ -247,6 +247,11 @@ def test_mode_objective_consistency():
     _expect(ProblemError, {"goal": {"base_attitude": 0.0}}, "goal.base_attitude", name="planar3-edm")
     _expect(ProblemError, {"goal": {"ee_orientation": [0, 0, 0, 1]}}, "goal.ee_orientation")
     _expect(ProblemError, {"horizon": {"max_duration": 3.0}}, "horizon.max_duration")
+    _expect(ProblemError, {"horizon": {"min_duration": 3.0, "max_duration": 2.0}},
+            "horizon.min_duration", name="planar3-time")
+    _expect(ProblemError, {"horizon": {"duration": 9.0}}, "horizon.duration", name="planar3-time")
+    p = load_problem("planar3-time")
+    assert p.horizon.free_time and p.horizon.min_duration == 0.2 and p.horizon.max_duration == 6.0
 
 
 def test_start_inside_singularity_margin():
