@@ -392,3 +392,30 @@ def test_cli_problems(capsys):
     assert cli.main(["problems", "--show", "planar3-reach", "--set", "goal.ee_postion=[1,2]"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "INVALID_PROBLEM" in err[0] and "goal.ee_postion" in err[0]
+
+
+def test_planar2_pdw_goal_in_pdw_and_missed_by_transposed_jacobian():
+    """The shipped planar2-pdw goal lies in the PDW (planner.singularity) and the transposed
+    generalized-Jacobian controller of eq. 24, simulated with pinocchio (torque level, 20 s),
+    stalls at a dynamic singularity away from it (paper Fig. 13)."""
+    from planner import momentum as mo
+    from planner.control import TransposedJacobian
+    from planner.simulate import torque_driven
+    from planner.singularity import analyze_workspace
+    p = load_problem("planar2-pdw")
+    r = p.robot_model()
+    c0 = p.start_com()[:2]
+    ws = analyze_workspace(r, joint_range="limits")
+    Rg = float(np.linalg.norm(p.goal.ee_position - c0))
+    assert any(a <= Rg <= b for a, b in ws.pdw_intervals), (Rg, ws.pdw_intervals)
+    assert ws.in_piw(robot_ee := r.ee_position(p.start.base, p.start.q), com=p.start_com())
+    ctrl = TransposedJacobian(r, p.goal.ee_position, kp=50.0, kd=20.0)
+    res = torque_driven(r, r.qfull(p.start.base, p.start.q), np.zeros(r.model.nv), ctrl, 20.0, dt=4e-3)
+    b, q = r.split(res.qfull[-1])
+    ee = r.ee_position(b, q)
+    miss = float(np.linalg.norm(ee - p.goal.ee_position))
+    sig = mo.sigma_min_jstar(r, q)
+    print(f"planar2-pdw: start ee {np.round(robot_ee, 3)}, goal {p.goal.ee_position} (R = {Rg:.3f} m, "
+          f"PDW {ws.pdw_intervals}); transposed Jacobian ends at {np.round(ee, 3)}, "
+          f"{miss:.3f} m away, sigma_min(J*) = {sig:.2e}, |v| = {np.linalg.norm(res.v[-1]):.2e}")
+    assert miss > 0.2 and sig < 0.01
