@@ -62,7 +62,6 @@ passes, so a fixed seed gives the same path (checked in tests/test_seed.py).
 """
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import time
@@ -92,7 +91,6 @@ MAX_REPLANS = 5
 ABORT_LIMIT_RAD = 0.05     # resolved rate: abort an attempt this far beyond a joint limit [rad]
 RHO_MAX = 0.6              # largest reorientation loop radius [rad]
 OMPL_TIME_S = 2.0          # OMPL time limit per query [s]
-POINTS_PER_LINK = 3        # link points between consecutive joint origins (for obstacles)
 ATT_TOL = 1e-6             # reorientation: attitude target tolerance [rad]
 
 
@@ -119,7 +117,7 @@ class Seed:
         message: what was done and checked.
         path: the geometric path's waypoints. Shape (K, 2|3) in W or (K, n) in joint space.
         min_sigma: smallest sigma_min of the relevant Jacobian on the checked samples [m/rad].
-        min_clearance: smallest link-point obstacle distance [m] (inf without obstacles).
+        min_clearance: smallest arm-segment obstacle distance [m] (inf without obstacles).
         in_piw: all checked samples inside the PIW band (None when no band was used).
         piw_band: the PIW radius interval used [m], or None.
         plan_time_s: wall time to build the seed [s].
@@ -154,20 +152,6 @@ class Seed:
 def _mount(robot: Robot, base) -> np.ndarray:
     pin.forwardKinematics(robot.model, robot.data, robot.qfull(base, np.zeros(robot.n)))
     return robot.data.oMi[2].translation[: robot.ee_dim].copy()
-
-
-def link_points(robot: Robot, base, q) -> np.ndarray:
-    """Points along the arm in W: joint origins, the end effector and POINTS_PER_LINK between
-    consecutive ones [m]. Shape (K, 2|3)."""
-    pin.framesForwardKinematics(robot.model, robot.data, robot.qfull(base, q))
-    d = robot.ee_dim
-    P = [robot.data.oMi[j].translation[:d].copy() for j in range(2, robot.model.njoints)]
-    P.append(robot.data.oMf[robot.ee_id].translation[:d].copy())
-    out = [P[0]]
-    for a, b in zip(P[:-1], P[1:]):
-        for s in np.linspace(0, 1, POINTS_PER_LINK + 2)[1:]:
-            out.append((1 - s) * a + s * b)
-    return np.array(out)
 
 
 def arm_segments(robot: Robot, base, q) -> np.ndarray:
