@@ -124,15 +124,25 @@ def guess_from_trajectory(ocp: OCP, tr: gauss.Transcription, t, q, qd, T: float 
         for k in range(N):
             att.append(np.asarray(tr.step_att(qq[k], qqd[k], u[k], h, att[-1])).ravel())
         guess["att"] = np.array(att)
-    if s.fuel or (s.free_floating and s.base_rate == "algebraic"):
+    if s.free_floating and s.node_vars:
+        fr = gauss.node_fractions(s)
+        qn = []
+        for k in range(N):
+            cols = [np.concatenate([qq[k] + qqd[k] * f * h + 0.5 * u[k] * (f * h) ** 2,
+                                    qqd[k] + u[k] * f * h]) for f in fr]
+            qn.append(np.concatenate(cols))
+        guess["qn"] = np.array(qn)
+    if s.fuel or (s.free_floating and s.base_rate in ("algebraic", "explicit")):
         vb, sl = [], []
+        ang = slice(2, 3) if s.planar else slice(3, 6)
         for k in range(N):
             V, W = tr.node_values(qq[k], qqd[k], u[k], h)
-            vb.append(np.asarray(V).T.ravel())
+            V = np.asarray(V)
+            vb.append((V if s.base_rate == "algebraic" else V[ang]).T.ravel())
             sl.append(np.abs(np.asarray(W)).T.ravel())
         if s.fuel:
             guess["s"] = np.array(sl)
-        if s.base_rate == "algebraic":
+        if s.free_floating and s.base_rate in ("algebraic", "explicit"):
             guess["vb"] = np.array(vb)
     return guess
 

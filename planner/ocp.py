@@ -81,6 +81,7 @@ DEFAULT_WEIGHTS = {
 }
 OBSTACLE_MARGIN_M = 0.03      # clearance kept between sampled link points and obstacles [m]
 POINTS_PER_LINK = 4           # sampled points per link segment (including its far end)
+MAGNUS_STEP_S = 0.1           # longest Magnus step of a spatial attitude [s]
 MIN_DURATION_S = 0.05         # lower bound on a free final time when the problem gives 0 [s]
 
 
@@ -112,6 +113,7 @@ class OCPStructure:
     nodes: int = 3              # Gauss-Legendre nodes per interval (quadrature / Magnus points)
     substeps: int = 1           # Magnus steps per interval (spatial free-floating)
     base_rate: str = "closed"   # "closed" (z2(q) qd) | "algebraic" (node base twists + momentum)
+    node_vars: bool = False     # joint angles / rates at the base-rate nodes as variables
     tol: float = 1e-8
     max_iter: int = 500
     nlpsol: str = "ipopt"
@@ -448,14 +450,16 @@ class OCP:
 def default_substeps(problem) -> int:
     """Magnus steps per interval for a spatial free-floating robot.
 
-    Chosen so that one step spans at most 0.05 s: with the 4th-order two-point
-    Gauss Magnus step the attitude then replays to < 1e-8 rad on the shipped
-    spatial problems (measured in ``tests/test_transcription.py``).
+    Chosen so that one step spans at most :data:`MAGNUS_STEP_S`: with the
+    4th-order two-point Gauss Magnus step spatial7-reach (N = 30, T = 3 s,
+    one step of 0.1 s) replays to ~2e-7 rad (measured in
+    ``tests/test_transcription.py``); every node costs a Hessian of the base
+    rate, so no finer than needed.
     """
     h = problem.horizon.duration / problem.horizon.intervals
     if problem.horizon.free_time and problem.horizon.max_duration:
         h = problem.horizon.max_duration / problem.horizon.intervals
-    return max(1, int(math.ceil(h / 0.05 - 1e-9)))
+    return max(1, int(math.ceil(h / MAGNUS_STEP_S - 1e-9)))
 
 
 def piw_band(problem) -> tuple[float, float]:
@@ -471,7 +475,7 @@ def piw_band(problem) -> tuple[float, float]:
 
 def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
               substeps: int | None = None, sigma: bool | None = None,
-              base_rate: str | None = None) -> OCP:
+              base_rate: str | None = None, node_vars: bool | None = None) -> OCP:
     """The OCP of a validated problem (structure + parameter values).
 
     ``sigma``: include the singularity-margin constraint (default: when the
@@ -495,7 +499,8 @@ def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
         sigma=(problem.solver.sigma_margin > 0) if sigma is None else bool(sigma),
         obstacles=tuple(o.type for o in problem.obstacles),
         scheme=scheme, nodes=int(nodes), substeps=int(substeps),
-        base_rate=base_rate or "closed", tol=float(problem.solver.tol),
+        base_rate=base_rate or "closed",
+        node_vars=False if node_vars is None else bool(node_vars), tol=float(problem.solver.tol),
         max_iter=int(problem.solver.max_iter), nlpsol=problem.solver.nlpsol)
     lay = param_layout(s)
     p = np.zeros(lay["_size"].stop)

@@ -42,7 +42,8 @@ parameters; joint / rate / torque limits, the PIW band and the fixed start are
 bounds; so one built solver serves every request of that shape.
 
 Decision variables, stage by stage (k = 0..N-1): ``q_k (n), qd_k (n),
-att_k (0|1|4), u_k (n), vb_k (algebraic only), s_k (nodes * nb, fuel only)``;
+att_k (0|1|4), u_k (n), node joints (2 n M, node_vars only), vb_k (algebraic only),
+s_k (nodes * nb, fuel only)``;
 then ``q_N, qd_N, att_N``; then ``T`` (free final time only).
 """
 from __future__ import annotations
@@ -193,10 +194,13 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
     gl_c, gl_w = gauss_legendre(m)
     M = nodes_per_interval(s)
     alg = s.free_floating and s.base_rate == "algebraic"
-    nvb = nb * M if alg else 0
+    expl = s.free_floating and s.base_rate == "explicit"
+    na = 1 if s.planar else 3
+    nvb = nb * M if alg else (na * M if expl else 0)
+    nnd = 2 * n * M if (s.free_floating and s.node_vars) else 0
     ns = m * nb if s.fuel else 0
     nxs = 2 * n + A                 # knot state: q, qd, att
-    nus = n + nvb + ns              # interval vars: u, vb, s
+    nus = n + nnd + nvb + ns        # interval vars: u, node joints, vb, s
     nst = nxs + nus
 
     # ------------------------------------------------------------------ one interval (SX)
@@ -209,8 +213,9 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
     q, qd, att = xk[:n], xk[n:2 * n], xk[2 * n:]
     q1, qd1, att1 = xk1[:n], xk1[n:2 * n], xk1[2 * n:]
     u = uk[:n]
-    vbk = ca.reshape(uk[n:n + nvb], nb, M) if alg else None
-    sk = ca.reshape(uk[n + nvb:], nb, m) if ns else None
+    qn = ca.reshape(uk[n:n + nnd], 2 * n, M) if nnd else None
+    vbk = ca.reshape(uk[n + nnd:n + nnd + nvb], nvb // M, M) if (alg or expl) else None
+    sk = ca.reshape(uk[n + nnd + nvb:], nb, m) if ns else None
 
     def at(tau):
         return q + qd * tau + 0.5 * u * tau ** 2, qd + u * tau
@@ -231,6 +236,25 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
                 cols.append(blocks.momentum_b(qq, vbk[:, j], qqd))
                 oms.append(vbk[blocks.ang, j])
             groups.append(("momentum", ca.vertcat(*cols)))
+        elif nnd:
+            res, res2 = [], []
+            for j, f in enumerate(node_fractions(s)):
+                qq, qqd = at(float(f) * h)
+                res.append(ca.vertcat(qn[:n, j] - qq, qn[n:, j] - qqd))
+                if expl:
+                    res2.append(vbk[:, j] - blocks.omega(qn[:n, j], qn[n:, j]))
+                    oms.append(vbk[:, j])
+                else:
+                    oms.append(blocks.omega(qn[:n, j], qn[n:, j]))
+            groups.append(("nodes", ca.vertcat(*res)))
+            if expl:
+                groups.append(("omega", ca.vertcat(*res2)))
+        elif expl:
+            res2 = []
+            for j, f in enumerate(node_fractions(s)):
+                res2.append(vbk[:, j] - blocks.omega(*at(float(f) * h)))
+                oms.append(vbk[:, j])
+            groups.append(("omega", ca.vertcat(*res2)))
         else:
             for f in node_fractions(s):
                 oms.append(blocks.omega(*at(float(f) * h)))
@@ -367,8 +391,9 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
         "qd": np.vstack([base + n + np.arange(n), last + n + np.arange(n)[None]]),
         "att": np.vstack([base + 2 * n + np.arange(A), last + 2 * n + np.arange(A)[None]]),
         "u": base + nxs + np.arange(n),
-        "vb": base + nxs + n + np.arange(nvb),
-        "s": base + nxs + n + nvb + np.arange(ns),
+        "qn": base + nxs + n + np.arange(nnd),
+        "vb": base + nxs + n + nnd + np.arange(nvb),
+        "s": base + nxs + n + nnd + nvb + np.arange(ns),
         "T": np.array([nx - 1]) if s.free_time else np.zeros(0, dtype=int),
     }
     gidx = {}

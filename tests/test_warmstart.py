@@ -1,0 +1,98 @@
+"""planner.warmstart: the solution library (nearest lookup, eviction, keys) and its use by plan()."""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from planner import api
+from planner.problem import load_problem
+from planner.warmstart import LIBRARY, SolutionLibrary, features
+
+
+def _entry(lib, key, f, tag):
+    lib.add(key, f, x=np.full(3, tag), lam_x=np.zeros(3), lam_g=np.full(2, tag), meta={"tag": tag})
+
+
+def test_nearest_entry_of_the_same_key():
+    lib = SolutionLibrary()
+    assert lib.nearest("a", [0.0, 0.0]) is None
+    _entry(lib, "a", [0.0, 0.0], 1.0)
+    _entry(lib, "a", [1.0, 1.0], 2.0)
+    _entry(lib, "b", [0.9, 0.9], 3.0)
+    e, d = lib.nearest("a", [0.8, 0.7])
+    assert e.meta["tag"] == 2.0 and np.isclose(d, np.hypot(0.2, 0.3))
+    e, _ = lib.nearest("b", [0.0, 0.0])
+    assert e.meta["tag"] == 3.0
+    assert lib.size() == 3 and lib.size("a") == 2
+    # features of another length (another robot under a colliding key) are ignored
+    assert lib.nearest("a", [0.0, 0.0, 0.0]) is None
+
+
+def test_eviction_and_replacement():
+    lib = SolutionLibrary(max_per_key=3)
+    for i in range(5):
+        _entry(lib, "k", [float(i)], float(i))
+    assert lib.size("k") == 3
+    e, _ = lib.nearest("k", [0.0])          # 0 and 1 were evicted, oldest first
+    assert e.meta["tag"] == 2.0
+    _entry(lib, "k", [2.0], 20.0)            # same features: replaced, not duplicated
+    assert lib.size("k") == 3
+    assert lib.nearest("k", [2.0])[0].meta["tag"] == 20.0
+    lib.clear()
+    assert lib.size() == 0
+
+
+def test_copies_are_stored():
+    lib = SolutionLibrary()
+    x = np.zeros(3)
+    lib.add("k", [0.0], x, np.zeros(3), None)
+    x[:] = 7
+    assert np.all(lib.nearest("k", [0.0])[0].x == 0)
+
+
+def test_thread_safe_adds():
+    lib = SolutionLibrary(max_per_key=10_000)
+
+    def work(j):
+        for i in range(200):
+            _entry(lib, "k", [float(j), float(i)], float(i))
+
+    th = [threading.Thread(target=work, args=(j,)) for j in range(4)]
+    for t in th:
+        t.start()
+    for t in th:
+        t.join()
+    assert lib.size("k") == 800
+
+
+def test_features_distinguish_requests():
+    a = load_problem("planar3-reach")
+    b = load_problem("planar3-reach", {"goal": {"ee_position": [0.40, 0.30]}})
+    fa, fb = features(a), features(b)
+    assert fa.shape == fb.shape
+    assert not np.allclose(fa, fb)
+    assert np.allclose(fa, features(load_problem("planar3-reach")))
+
+
+BUDGET_S = 120.0   # generous: the OMPL seed alone can take ~10 s on a loaded 2-core machine
+
+
+def test_plan_uses_the_library_and_saves_iterations():
+    LIBRARY.clear()
+    cold = api.plan("planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}, warm_start=False,
+                    time_budget_s=BUDGET_S)
+    assert cold.solved and cold.metrics["guess"] == "seed"
+    warm = api.plan("planar3-reach", {"goal": {"ee_position": [0.44, 0.31]}}, time_budget_s=BUDGET_S)
+    assert warm.solved, warm.error
+    assert warm.metrics["guess"] == "warm" and warm.metrics["warm_started"]
+    print(f"cold (seed) {cold.metrics['ipopt_iterations']} iterations "
+          f"{cold.metrics['solve_time_s'] * 1e3:.1f} ms; warm {warm.metrics['ipopt_iterations']} "
+          f"iterations {warm.metrics['solve_time_s'] * 1e3:.1f} ms")
+    assert warm.metrics["ipopt_iterations"] <= cold.metrics["ipopt_iterations"]
+    # a solved plan is added to the library; warm_start=False neither reads nor is hurt by it
+    n = LIBRARY.size()
+    assert n >= 2
+    again = api.plan("planar3-reach", {"goal": {"ee_position": [0.44, 0.31]}}, warm_start=False,
+                     time_budget_s=BUDGET_S)
+    assert again.metrics["guess"] == "seed" and again.solved
