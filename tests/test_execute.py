@@ -308,6 +308,34 @@ def test_transposed_jacobian_stalls_on_planar2_pdw_while_the_plan_reaches_the_go
     assert mc["saturated_fraction"] == 0.0
 
 
+def test_inverse_jacobian_laws_suffer_at_a_dynamic_singularity():
+    """Sec. VI-G: laws built on the inverse of J* break down at a dynamic singularity; joint space does not.
+
+    A planar2 joint path that crosses the singular curve (det J* = 0 near
+    q2 = 0.3 rad at q1 = 1 rad): plain-inverse resolved acceleration and
+    resolved rate ask for torque spikes (clipped at the URDF limit) and leave
+    the path; computed torque with H* (which is never singular) tracks it.
+    """
+    robot = get_robot("planar2")
+    t, q, qd = ex.quintic_knots([1.0, 0.9], [1.0, -0.2], 2.0, 20)
+    plan = ex.joint_plan(robot, t, q, qd)
+    qq = sim.hermite(t, q, qd, np.linspace(0, 2, 401))[0]
+    smin = min(mo.sigma_min_jstar(robot, x) for x in qq)
+    ct = ex.execute(plan, "computed-torque").metrics
+    ra = ex.execute(plan, "resolved-acceleration", gains={"damping": 0.0}).metrics
+    rr = ex.execute(plan, "resolved-rate", gains={"damping": 0.0}).metrics
+    print(f"\nthrough a dynamic singularity (min sigma_min(J*) on the path {smin:.1e}): computed torque max "
+          f"tracking {ct['max_ee_tracking_error_m']:.2e} m, max |tau| {ct['max_abs_tau']:.3g} N m; resolved "
+          f"acceleration (plain J*^-1) {ra['max_ee_tracking_error_m']:.2e} m, {ra['max_abs_tau']:.3g} N m, saturated "
+          f"{100 * ra['saturated_fraction']:.2g} %; resolved rate {rr['max_ee_tracking_error_m']:.2e} m, "
+          f"{rr['max_abs_tau']:.3g} N m, saturated {100 * rr['saturated_fraction']:.2g} %")
+    assert smin < 1e-3
+    assert ct["saturated_fraction"] == 0.0 and ct["max_ee_tracking_error_m"] < 1e-4
+    for m in (ra, rr):
+        assert m["saturated_fraction"] > 0 and m["max_abs_tau"] == pytest.approx(robot.effort_limit.max())
+        assert m["max_ee_tracking_error_m"] > 10 * ct["max_ee_tracking_error_m"]
+
+
 # ----------------------------------------------------------------------------- errors and CLI
 def test_execute_rejects_bad_requests(quintic_plan):
     with pytest.raises(InvalidRequestError) as e:
