@@ -480,3 +480,77 @@ def fig_singularity(robot: Robot, out, quality: str = "fine", joint_range: str =
 
 
 FIGURES = {"edm": fig_edm, "workspace": fig_workspace, "piw": fig_piw, "singularity": fig_singularity}
+
+
+# =============================================================================================
+# Plans (ffplan plan --plot) — section owned by the OCP helper
+# =============================================================================================
+def plot_plan(plan, path, title: str | None = None):
+    """Figure of a plan: joints, base attitude and end effector.
+
+    Panels: (a) joint angles [rad] against time, the cubic Hermite trajectory
+    between the knots (dots); (b) base attitude against time: planar theta
+    [rad], spatial rotation angle from the start [rad]; (c) end-effector path in
+    W (planar: x-y; spatial: x-y and x-z) with start, end, goal and obstacles;
+    (d) joint rates [rad/s].
+
+    Args:
+        plan: a :class:`planner.plan.Plan` (solved or failed with a trajectory).
+        path: output file (PNG).
+
+    Returns:
+        the path written.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from .simulate import hermite
+
+    t = np.asarray(plan.t, dtype=float)
+    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+    a, b, c, d = ax.ravel()
+    if len(t) >= 2:
+        tt = np.linspace(t[0], t[-1], 20 * (len(t) - 1) + 1)
+        qq, qd, _ = hermite(t, plan.q, plan.qd, tt)
+        for j, name in enumerate(plan.joint_names):
+            line, = a.plot(tt, qq[:, j], label=name)
+            a.plot(t, np.asarray(plan.q)[:, j], ".", color=line.get_color(), ms=4)
+            d.plot(tt, qd[:, j], color=line.get_color(), label=name)
+        base = np.asarray(plan.base, dtype=float)
+        if base.shape[1] == 3:
+            b.plot(t, base[:, 2], ".-")
+            b.set_ylabel("base attitude theta [rad]")
+        else:
+            q0 = base[0, 3:7] / np.linalg.norm(base[0, 3:7])
+            ang = [2 * np.arccos(min(1.0, abs(float(np.dot(q0, qk / np.linalg.norm(qk))))))
+                   for qk in base[:, 3:7]]
+            b.plot(t, ang, ".-")
+            b.set_ylabel("base rotation from the start [rad]")
+        ee = np.asarray(plan.ee, dtype=float)
+        goal = np.asarray(plan.goal.get("ee_position", ee[-1]), dtype=float)
+        c.plot(ee[:, 0], ee[:, 1], ".-", label="end effector (x-y)")
+        if ee.shape[1] == 3:
+            c.plot(ee[:, 0], ee[:, 2], ".-", alpha=0.6, label="end effector (x-z)")
+        c.plot(ee[0, 0], ee[0, 1], "go", label="start")
+        c.plot(ee[-1, 0], ee[-1, 1], "bs", label="end")
+        c.plot(goal[0], goal[1], "r*", ms=12, label="goal")
+    a.set_xlabel("t [s]")
+    a.set_ylabel("joint angle [rad]")
+    a.legend(fontsize=8)
+    b.set_xlabel("t [s]")
+    d.set_xlabel("t [s]")
+    d.set_ylabel("joint rate [rad/s]")
+    c.set_xlabel("x [m]")
+    c.set_ylabel("y (or z) [m]")
+    c.set_aspect("equal", adjustable="datalim")
+    c.legend(fontsize=8)
+    m = plan.metrics or {}
+    fig.suptitle(title or f"{plan.problem}: {plan.status} ({plan.mode}); ee error "
+                 f"{m.get('ee_error_m') if m.get('ee_error_m') is None else format(m['ee_error_m'], '.2g')} m, "
+                 f"attitude change {m.get('base_attitude_change_rad') if m.get('base_attitude_change_rad') is None else format(m['base_attitude_change_rad'], '.3g')} rad")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
