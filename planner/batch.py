@@ -23,7 +23,10 @@ the parent through a pipe so the parent knows which case each worker holds.
 A worker that dies (segfault, OOM kill) fails only its case and is replaced;
 with a ``timeout_s`` a worker still busy ``timeout_s + kill_grace_s`` after it
 started a case is killed (Ipopt cannot be interrupted) and the case fails with
-``TIMEOUT``.  Workers ignore SIGINT (the parent handles Ctrl-C) and, on Linux,
+``TIMEOUT`` (a case's own ``timeout_s`` wins over the batch's).  A worker's
+first plan fills the process's caches (NLP builds, workspace analysis): when it
+fails with ``TIMEOUT`` it is tried once more in the same, now warm, worker
+(``extra.batch.cold_retry`` says so).  Workers ignore SIGINT (the parent handles Ctrl-C) and, on Linux,
 die with their parent (``PR_SET_PDEATHSIG``), so a SIGKILLed batch leaves no
 orphan writing into ``DIR``.  Only the parent writes files.
 
@@ -46,6 +49,7 @@ import os
 import signal
 import sys
 import tempfile
+import threading
 import time
 import traceback
 from collections import Counter, deque
@@ -386,11 +390,20 @@ def _plan_to_dict(plan) -> dict:
     raise TypeError(f"solver returned {type(plan).__name__}, not a Plan")
 
 
+def _code(res: dict) -> str | None:
+    if "plan" in res:
+        return (res["plan"].get("error") or {}).get("code") if res["plan"].get("status") != "solved" else None
+    return (res.get("error") or {}).get("code")
+
+
 def solve_request(fn: Callable, req: dict, timeout_s: float | None) -> dict:
     """Run one case through ``fn`` and wrap the outcome: ``{"plan": dict}`` or ``{"error": {...}}``.
 
-    Every exception of the case is caught here on purpose: one bad case must not stop the batch.
+    ``req["timeout_s"]`` (the case's own budget) wins over ``timeout_s``.  Every exception of the
+    case is caught here on purpose: one bad case must not stop the batch.
     """
+    if req.get("timeout_s") is not None:
+        timeout_s = req["timeout_s"]
     t0 = time.perf_counter()
     try:
         plan = fn(req["problem"], req["overrides"] or None, time_budget_s=timeout_s)
@@ -426,6 +439,7 @@ def _worker_main(conn, solver: str, timeout_s: float | None) -> None:
         conn.send({"fatal": exc.to_dict()})
         return
     conn.send({"ready": os.getpid()})
+    first = True
     while True:
         try:
             req = conn.recv()
@@ -437,6 +451,13 @@ def _worker_main(conn, solver: str, timeout_s: float | None) -> None:
             res = verify_request(req)
         else:
             res = solve_request(fn, req, timeout_s)
+            if first and _code(res) == "TIMEOUT":
+                # The first plan of a process fills its caches (NLP build, workspace analysis); a
+                # budget that ran out on that alone says nothing of the case: try it once more, warm.
+                cold = res["wall_s"]
+                res = solve_request(fn, req, timeout_s)
+                res["cold_retry"] = {"first_wall_s": cold}
+            first = False
         res["id"] = req["id"]
         try:
             conn.send(res)
@@ -466,11 +487,14 @@ class _Worker:
         self.case: Case | None = None
         self.kind = "plan"
         self.started = 0.0
+        self.deadline: float | None = None
         self.ready = False
 
-    def send(self, kind: str, case: Case, out: Path) -> None:
+    def send(self, kind: str, case: Case, out: Path, deadline_s: float | None = None) -> None:
+        """Hand ``case`` to the worker; ``deadline_s`` [s] from now it is killed if still busy."""
         self.case, self.kind = case, kind
         self.started = time.monotonic()
+        self.deadline = None if deadline_s is None else self.started + deadline_s
         if kind == "verify":
             self.conn.send({"kind": "verify", "id": case.id, "case": case, "out": str(out)})
         else:
@@ -614,6 +638,8 @@ class _Writer:
         wall = _num(res.get("wall_s"))
         batch_meta = {"case_id": case.id, "source": case.source, "overrides": case.overrides,
                       "label": case.label, "wall_s": wall}
+        if res.get("cold_retry"):
+            batch_meta["cold_retry"] = res["cold_retry"]
         pp, ep = plan_path(self.out, case.id), error_path(self.out, case.id)
         plan = res.get("plan")
         if plan is not None and plan.get("schema") == PLAN_SCHEMA and plan.get("status") == "solved":
@@ -636,6 +662,8 @@ class _Writer:
             doc = {"schema": ERROR_SCHEMA, "case_id": case.id, "problem": case.problem, "overrides": case.overrides,
                    "source": case.source, "label": case.label, "status": "failed", "error": err,
                    "metrics": metrics, "verification": ver, "wall_s": wall}
+            if res.get("cold_retry"):
+                doc["cold_retry"] = res["cold_retry"]
             write_json_atomic(ep, doc, indent=1)
             _unlink(pp)
             r = CaseResult(case, "failed", error=err, metrics=metrics, verification=ver, wall_s=wall, file=ep.name)
@@ -665,9 +693,15 @@ def _run_pool(verify: list[Case], todo: list[Case], opts: BatchOptions, writer: 
     ctx = mp.get_context("spawn")
     tasks = deque([("verify", c) for c in verify] + [("plan", c) for c in todo])
     workers: list[_Worker] = []
-    deadline_s = None if opts.timeout_s is None else opts.timeout_s + opts.kill_grace_s
     restarts = 0
     max_restarts = 4 * nworkers + len(tasks)
+
+    def deadline_for(kind: str, case: Case) -> float | None:
+        t = case.timeout_s if case.timeout_s is not None else opts.timeout_s
+        if t is None:
+            return None
+        # a cold first plan may be retried once in the worker (see _worker_main): allow for both
+        return (2 * t if kind == "plan" else t) + opts.kill_grace_s
     out = Path(opts.out)
 
     def spawn(i):
@@ -722,17 +756,16 @@ def _run_pool(verify: list[Case], todo: list[Case], opts: BatchOptions, writer: 
         while tasks or any(w.case is not None for w in workers):
             for w in workers:
                 if w.ready and w.case is None and tasks:
-                    w.send(*tasks.popleft(), out)
+                    kind, case = tasks.popleft()
+                    w.send(kind, case, out, deadline_for(kind, case))
             if not workers:
                 break
             conns = {w.conn: w for w in workers}
             sentinels = {w.proc.sentinel: w for w in workers}
             timeout = 1.0
-            if deadline_s is not None:
-                busy = [w for w in workers if w.case is not None]
-                if busy:
-                    timeout = max(0.0, min(w.started + deadline_s for w in busy) - time.monotonic())
-                    timeout = min(timeout, 1.0)
+            dls = [w.deadline for w in workers if w.case is not None and w.deadline is not None]
+            if dls:
+                timeout = min(1.0, max(0.0, min(dls) - time.monotonic()))
             ready = mp_wait(list(conns) + list(sentinels), timeout=timeout)
             for obj in ready:
                 w = conns.get(obj)
@@ -748,13 +781,13 @@ def _run_pool(verify: list[Case], todo: list[Case], opts: BatchOptions, writer: 
                 why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
                 log.warning("worker %d died (%s) on case %s", w.index, why, w.case.id if w.case else "-")
                 fail_worker(w, {"code": "INTERNAL", "message": f"worker process died ({why})"})
-            if deadline_s is not None:
-                now = time.monotonic()
-                for w in list(workers):
-                    if w.case is not None and now - w.started > deadline_s:
-                        log.warning("case %s exceeded %.1f s; killing worker %d", w.case.id, deadline_s, w.index)
-                        fail_worker(w, {"code": "TIMEOUT", "message": f"no answer within {opts.timeout_s:g} s "
-                                        f"(+{opts.kill_grace_s:g} s grace); worker killed"})
+            now = time.monotonic()
+            for w in list(workers):
+                if w.case is not None and w.deadline is not None and now > w.deadline:
+                    lim = w.deadline - w.started
+                    log.warning("case %s exceeded %.1f s; killing worker %d", w.case.id, lim, w.index)
+                    fail_worker(w, {"code": "TIMEOUT", "message": f"no answer within {lim:.3g} s (budget "
+                                    f"+ {opts.kill_grace_s:g} s grace); worker killed"})
     finally:
         for w in workers:
             if w.case is not None:
@@ -818,7 +851,8 @@ def _run_remote(todo: list[Case], opts: BatchOptions, writer: _Writer, inflight:
 
     def submit(case: Case) -> None:
         try:
-            fut = client.submit(remote_problem(case.problem), case.overrides or None, timeout_s=opts.timeout_s)
+            t = case.timeout_s if case.timeout_s is not None else opts.timeout_s
+            fut = client.submit(remote_problem(case.problem), case.overrides or None, timeout_s=t)
         except FFPlanError as exc:
             writer.record(case, {"error": exc.to_dict(), "wall_s": 0.0})
             return
@@ -901,12 +935,24 @@ def run_batch_results(cases: list[Case], opts: BatchOptions, *, input_errors: li
                     _run_pool(verify, todo, opts, writer, nworkers)
         except KeyboardInterrupt:
             interrupted = True
-        results = [writer.results[c.id] for c in cases if c.id in writer.results]
-        elapsed = time.monotonic() - t0
-        summary = summarize(results, input_errors=input_errors, out=out, elapsed_s=elapsed,
-                            workers=nworkers, remote=opts.remote, interrupted=interrupted)
-        summary["counts"]["remaining"] = len(cases) - len(results)
-        summary["counts"]["not_replaying_replanned"] = writer.not_replaying
-        write_summary(out, results, summary)
-        progress.close(" (interrupted; rerun the same command to finish)" if interrupted else "")
+        old_int = None
+        if threading.current_thread() is threading.main_thread():
+            old_int = signal.signal(signal.SIGINT, signal.SIG_IGN)   # a second Ctrl-C: let the summary finish
+        try:
+            return _finish(cases, writer, progress, out, t0, input_errors, nworkers, opts, interrupted)
+        finally:
+            if old_int is not None:
+                signal.signal(signal.SIGINT, old_int)
+
+
+def _finish(cases, writer, progress, out, t0, input_errors, nworkers, opts, interrupted):
+    """Summary of a run (written to ``out``) and the results in input order."""
+    results = [writer.results[c.id] for c in cases if c.id in writer.results]
+    elapsed = time.monotonic() - t0
+    summary = summarize(results, input_errors=input_errors, out=out, elapsed_s=elapsed,
+                        workers=nworkers, remote=opts.remote, interrupted=interrupted)
+    summary["counts"]["remaining"] = len(cases) - len(results)
+    summary["counts"]["not_replaying_replanned"] = writer.not_replaying
+    write_summary(out, results, summary)
+    progress.close(" (interrupted; rerun the same command to finish)" if interrupted else "")
     return summary, results

@@ -41,7 +41,7 @@ from .errors import FFPlanError, InvalidRequestError, ProblemError
 log = logging.getLogger(__name__)
 
 CASE_SCHEMA = "ffplan/case@1"
-LINE_KEYS = ("problem", "overrides", "label", "meta", "schema", "id")
+LINE_KEYS = ("problem", "overrides", "label", "meta", "timeout_s", "schema", "id")
 PROBLEM_SUFFIXES = (".toml",)
 GOAL_KEY = "goal.ee_position"
 MAX_LINE_CHARS = 1_000_000
@@ -62,6 +62,7 @@ class Case:
         source: where the case came from (``"cases.jsonl:7"``, ``"argv:2"``).
         label: optional free text carried to the summary.
         meta: optional data carried along (e.g. the sampled joint angles of :func:`random_cases`).
+        timeout_s: this case's time budget [s] (None: the batch's ``--timeout``); not part of the id.
     """
 
     problem: Any
@@ -70,6 +71,7 @@ class Case:
     source: str = ""
     label: str | None = None
     meta: dict = field(default_factory=dict, compare=False)
+    timeout_s: float | None = None
 
     @property
     def problem_name(self) -> str:
@@ -83,12 +85,14 @@ class Case:
             d["label"] = self.label
         if self.meta:
             d["meta"] = self.meta
+        if self.timeout_s is not None:
+            d["timeout_s"] = self.timeout_s
         return d
 
     def request(self) -> dict:
         """The pickle/JSON-safe request a worker or the service receives."""
         return {"id": self.id, "problem": self.problem, "overrides": self.overrides,
-                "source": self.source, "label": self.label}
+                "source": self.source, "label": self.label, "timeout_s": self.timeout_s}
 
 
 def _canonical(x):
@@ -161,13 +165,23 @@ def case_id(problem, overrides: dict | None = None) -> str:
 
 
 def make_case(problem, overrides: dict | None = None, *, source: str = "", label: str | None = None,
-              meta: dict | None = None) -> Case:
-    """A :class:`Case` with its id computed (problem paths made absolute)."""
+              meta: dict | None = None, timeout_s: float | None = None) -> Case:
+    """A :class:`Case` with its id computed (problem paths made absolute).
+
+    Raises:
+        InvalidRequestError: ``timeout_s`` not a finite number > 0.
+    """
     if isinstance(problem, str) and is_problem_path(problem):
         problem = str(Path(problem).resolve())
+    if timeout_s is not None:
+        if isinstance(timeout_s, bool) or not isinstance(timeout_s, (int, float)) or not math.isfinite(timeout_s) \
+                or timeout_s <= 0:
+            raise InvalidRequestError("timeout_s must be a number > 0", field="timeout_s", value=timeout_s,
+                                      allowed="> 0 [s]")
+        timeout_s = float(timeout_s)
     overrides = dict(overrides or {})
     return Case(problem=problem, overrides=overrides, id=case_id(problem, overrides), source=source,
-                label=label, meta=dict(meta or {}))
+                label=label, meta=dict(meta or {}), timeout_s=timeout_s)
 
 
 def nested(key: str, value) -> dict:
@@ -239,7 +253,7 @@ def parse_case_line(text: str, *, base_dir: Path | None = None, source: str = ""
     """One JSON Lines record -> :class:`Case`.
 
     Record: ``{"problem": NAME | PATH | {inline problem}, "overrides"?: {...}, "label"?: str,
-    "meta"?: {...}, "id"?: str}``.  A relative problem path is looked up next to the case file
+    "meta"?: {...}, "timeout_s"?: s, "id"?: str}``.  A relative problem path is looked up next to the case file
     (``base_dir``) first, then in the working directory.  A given ``id`` must equal the id computed
     from the problem and overrides (it is there so a reader can see which files belong to a line).
 
@@ -293,7 +307,7 @@ def parse_case_line(text: str, *, base_dir: Path | None = None, source: str = ""
     meta = d.get("meta") or {}
     if not isinstance(meta, dict):
         raise InvalidRequestError("meta must be an object", field="meta", value=type(meta).__name__)
-    case = make_case(prob, over, source=source, label=label, meta=meta)
+    case = make_case(prob, over, source=source, label=label, meta=meta, timeout_s=d.get("timeout_s"))
     if "id" in d and d["id"] != case.id:
         raise InvalidRequestError("case id does not match its problem and overrides", field="id",
                                   value=d["id"], allowed=case.id,

@@ -180,3 +180,237 @@ def test_bad_options(tmp_path):
         B.import_function("planner.api")
     with pytest.raises(InvalidRequestError):
         B.import_function("planner.nope:plan")
+
+
+# ------------------------------------------------------------------------------------------------
+# the real planner
+# ------------------------------------------------------------------------------------------------
+def flaky_plan(problem, overrides=None, **kw):
+    """The real planner, except for cases marked ``{"_test": "crash" | "hang"}`` (robustness tests).
+
+    ``crash`` kills the worker process mid-case (like a segfault); ``hang`` never returns (like an
+    Ipopt call that ignores its budget).  Everything else goes to planner.api.plan unchanged.
+    """
+    from planner.api import plan
+    o = dict(overrides or {})
+    mark = o.pop("_test", None)
+    if mark == "crash":
+        os._exit(7)
+    if mark == "hang":
+        while True:
+            time.sleep(1.0)
+    return plan(problem, o or None, **kw)
+
+
+BROKEN = {  # line number in the main case file -> (line text, expected code, words of the reason)
+    3: ("{not json", "INVALID_REQUEST", "not JSON"),
+    10: (json.dumps({"problem": "planar3-reach", "overrides": {"goal": {"ee_position": "far"}}}),
+         "INVALID_PROBLEM", "goal.ee_position"),
+    20: (json.dumps({"problem": "no-such-problem"}), "UNKNOWN_PROBLEM", "no-such-problem"),
+    33: (json.dumps({"problem": "planar3-reach", "extra": 1}), "INVALID_REQUEST", "extra"),
+    47: (json.dumps({"problem": "planar3-reach", "overrides": {"goal": {"ee_position": [0.1, 0.2, 0.3]}}}),
+         "INVALID_PROBLEM", "length 3"),
+}
+
+
+@pytest.fixture(scope="module")
+def main_batch(tmp_path_factory):
+    """The issue's batch: 50 random planar3-reach goals, 2 workers, via the CLI (``--json``), in a case
+    file that also holds the broken lines of :data:`BROKEN`."""
+    root = tmp_path_factory.mktemp("main")
+    cases = C.random_cases("planar3-reach", N_MAIN, SEED)
+    good = iter(json.dumps(c.to_line()) for c in cases)
+    lines = []
+    while len(lines) < N_MAIN + len(BROKEN):
+        k = len(lines) + 1
+        lines.append(BROKEN[k][0] if k in BROKEN else next(good))
+    cf = root / "cases.jsonl"
+    cf.write_text("\n".join(lines) + "\n")
+    out = root / "out"
+    t0 = time.perf_counter()
+    r = _run_cli(["batch", str(cf), "--out", str(out), "--workers", str(WORKERS), "--json"])
+    wall = time.perf_counter() - t0
+    assert r.returncode in (0, 1), r.stderr
+    summary = json.loads(r.stdout)
+    print(f"\nmain batch: {N_MAIN} cases + {len(BROKEN)} broken lines, {WORKERS} workers, {wall:.1f} s: "
+          f"counts {summary['counts']}, errors {summary['errors']}, solve time median "
+          f"{summary['solve_time_s']['median']} p95 {summary['solve_time_s']['p95']} s")
+    return {"cases": cases, "cf": cf, "out": out, "summary": summary, "rc": r.returncode, "stderr": r.stderr}
+
+
+def test_batch_of_50_counts_match_files_and_every_plan_replays(main_batch):
+    out, cases, s = main_batch["out"], main_batch["cases"], main_batch["summary"]
+    plans, errs = _check_outputs(out, cases)
+    c = s["counts"]
+    assert c["cases"] == N_MAIN and c["planned"] == N_MAIN and c["resumed"] == 0
+    assert c["solved"] == len(plans) and c["failed"] == len(errs) and c["solved"] + c["failed"] == N_MAIN
+    assert sum(s["errors"].values()) == len(errs)
+    assert c["solved"] >= 1
+    worst = 0.0
+    for p in _files(out, B.PLAN_SUFFIX):
+        plan = Plan.load(p)
+        cid = p.name[: -len(B.PLAN_SUFFIX)]
+        assert plan.status == "solved" and plan.extra["batch"]["case_id"] == cid
+        rep = replay(plan)                                             # pinocchio, from the file alone
+        assert rep.passed, (p.name, rep.reasons)
+        worst = max(worst, rep.max_ee_dev_m)
+        goal = next(x for x in cases if x.id == cid).overrides["goal"]["ee_position"]
+        assert np.linalg.norm(np.asarray(plan.ee)[-1] - goal) < 1e-3   # the plan reaches its case's goal
+    print(f"replayed {len(plans)} plans, worst end-effector deviation {worst:.2e} m; failed {len(errs)}: "
+          f"{s['errors']}")
+    for p in _files(out, B.ERROR_SUFFIX):
+        e = json.loads(p.read_text())
+        assert e["schema"] == B.ERROR_SCHEMA and e["status"] == "failed" and e["error"]["code"]
+    # summary files agree with the printed JSON and with the folder
+    assert json.loads((out / "summary.json").read_text())["counts"] == c
+    import csv
+    rows = list(csv.DictReader((out / "summary.csv").open()))
+    assert len(rows) == N_MAIN
+    assert sorted(r["id"] for r in rows if r["status"] == "solved") == sorted(plans)
+    assert sorted(r["id"] for r in rows if r["status"] == "failed") == sorted(errs)
+    st = [float(r["solve_time_s"]) for r in rows if r["status"] == "solved"]
+    assert s["solve_time_s"]["median"] == pytest.approx(np.median(st))
+    assert s["solve_time_s"]["p95"] == pytest.approx(np.percentile(st, 95))
+
+
+def test_case_file_with_broken_lines_reports_each_and_plans_the_rest(main_batch):
+    s, stderr = main_batch["summary"], main_batch["stderr"]
+    assert main_batch["rc"] == 1                                      # bad lines -> exit code 1
+    bad = {e["line"]: e for e in s["input_error_lines"]}
+    assert sorted(bad) == sorted(BROKEN)
+    for k, (_, code, words) in BROKEN.items():
+        assert bad[k]["code"] == code and words in bad[k]["reason"], bad[k]
+        assert f"cases.jsonl:{k}: {code}" in stderr                    # each reported on stderr
+    assert s["counts"]["input_errors"] == len(BROKEN)
+    assert s["counts"]["cases"] == N_MAIN                             # ... and every good line planned
+    sources = {int(r["source"].rsplit(":", 1)[1]) for r in s["failed_cases"]}
+    assert not sources & set(BROKEN)
+
+
+def _outputs(out: Path) -> int:
+    return len(list(out.glob("*" + B.PLAN_SUFFIX))) + len(list(out.glob("*" + B.ERROR_SUFFIX)))
+
+
+def test_sigkill_then_ctrl_c_then_rerun_finishes_each_case_once(main_batch, tmp_path):
+    """SIGKILL half-way, rerun and Ctrl-C it, corrupt two plan files, rerun: every case exactly once."""
+    solved = [c for c in main_batch["cases"] if B.plan_path(main_batch["out"], c.id).exists()]
+    cases = solved[:16]                                                # cases the planner solves
+    n = len(cases)
+    assert n >= 8
+    cf = tmp_path / "kill.jsonl"
+    C.write_case_file(cf, cases)
+    out = tmp_path / "out"
+    cmd = FFPLAN + ["batch", str(cf), "--out", str(out), "--workers", str(WORKERS), "--json"]
+
+    # 1. SIGKILL half-way
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for(lambda: _outputs(out) >= n // 2, "half of the cases written", proc=proc)
+        workers = _children(proc.pid)
+        proc.kill()
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(30)
+    assert proc.returncode == -signal.SIGKILL
+    assert workers, "the batch had worker processes"
+    _wait_for(lambda: not any(_alive(p) for p in workers), "orphaned workers to die", deadline_s=30)
+    k1 = _outputs(out)
+    assert n // 2 <= k1 < n, "the kill must land half-way"
+    for p in out.glob("*.json"):
+        json.loads(p.read_text())                                      # nothing truncated
+    assert not (out / "summary.json").exists()                        # it never got that far
+
+    # 2. rerun, Ctrl-C it once it has written something new
+    plans1 = {p.name: p.read_bytes() for p in _files(out, B.PLAN_SUFFIX)}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for(lambda: _outputs(out) > k1, "a new case written", proc=proc)
+        workers = _children(proc.pid)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(30)
+    s2 = json.loads(stdout)
+    print(f"\nSIGKILL after {k1} of {n}; rerun interrupted (rc {proc.returncode}): {s2['counts']}")
+    assert s2["counts"]["resumed"] == len(plans1)                     # it skipped what was done
+    if proc.returncode == 0:
+        assert s2["counts"]["remaining"] == 0                         # finished before SIGINT landed
+    else:
+        assert proc.returncode == 130, stderr
+        assert s2["interrupted"] and "rerun the same command" in stderr
+    _wait_for(lambda: not any(_alive(p) for p in workers), "workers to stop", deadline_s=30)
+    for p in out.glob("*.json"):
+        json.loads(p.read_text())
+
+    # 3. corrupt two finished plans: they must be planned again, the others skipped untouched
+    done = _files(out, B.PLAN_SUFFIX)
+    done[0].write_text('{"schema": "ffplan/plan@1", "status": "sol')   # as a non-atomic writer would leave it
+    d = json.loads(done[1].read_text())
+    d["q"][len(d["q"]) // 2][0] += 0.05                               # the replay no longer matches
+    done[1].write_text(json.dumps(d))
+    keep = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in done[2:]}
+    r = _run_cli(["batch", str(cf), "--out", str(out), "--workers", str(WORKERS), "--json", "--no-progress"])
+    s3 = json.loads(r.stdout)
+    print(f"final rerun: {s3['counts']}")
+    assert s3["counts"]["resumed"] == len(keep) and s3["counts"]["not_replaying_replanned"] == 2
+    assert s3["counts"]["planned"] == n - len(keep) and s3["counts"]["remaining"] == 0
+    plans, errs = _check_outputs(out, cases)                           # each case exactly once, all parse
+    assert s3["counts"]["solved"] == len(plans) and s3["counts"]["failed"] == len(errs)
+    for name, v in keep.items():
+        assert ((out / name).stat().st_mtime_ns, (out / name).read_bytes()) == v   # skipped, not rewritten
+    for p in done[:2]:
+        if p.exists():
+            assert replay(Plan.load(p)).passed
+
+
+def test_one_crashing_and_one_hanging_case_do_not_stop_the_batch(main_batch, tmp_path):
+    solved = [c for c in main_batch["cases"] if B.plan_path(main_batch["out"], c.id).exists()]
+    good = solved[-3:]
+    crash = C.make_case("planar3-reach", {**good[0].overrides, "_test": "crash"})
+    hang = C.make_case("planar3-reach", {**good[1].overrides, "_test": "hang"}, timeout_s=1.0)
+    cases = [crash, good[0], hang, good[1], good[2]]
+    opts = B.BatchOptions(out=tmp_path, workers=WORKERS, solver=f"{__name__}:flaky_plan", kill_grace_s=0.5,
+                          progress=False)
+    t0 = time.perf_counter()
+    s, results = B.run_batch_results(cases, opts)
+    print(f"\ncrash + hang batch: {time.perf_counter() - t0:.1f} s, {s['counts']}, {s['errors']}")
+    by = {r.case.id: r for r in results}
+    assert by[crash.id].status == "failed" and by[crash.id].error["code"] == "INTERNAL"
+    assert "died" in by[crash.id].error["message"]
+    assert by[hang.id].status == "failed" and by[hang.id].error["code"] == "TIMEOUT"
+    for g in good:
+        assert by[g.id].status == "solved", by[g.id].error
+        assert replay(Plan.load(B.plan_path(tmp_path, g.id))).passed
+    _check_outputs(tmp_path, cases)
+
+
+def test_inputs_names_files_case_files_and_set(tmp_path):
+    """What cases a command line makes (no planning): names, files, case files, --set, duplicates."""
+    import shutil
+    from planner.commands.batch import collect_cases
+    from planner.problem import PROBLEMS_DIR
+    pf = tmp_path / "mine.toml"
+    shutil.copy(PROBLEMS_DIR / "planar3-reach.toml", pf)
+    cf = tmp_path / "c.jsonl"
+    grid = C.grid_cases("planar3-reach", "goal.ee_position", [[0.5, 0.3], [0.6, 0.3]])
+    C.write_case_file(cf, grid)
+    over = {"horizon": {"duration": 2.5}}
+    cases, errors = collect_cases(["planar3-reach", str(pf), str(cf)], over)
+    assert not errors
+    assert [c.id for c in cases] == [C.case_id("planar3-reach", over), C.case_id(str(pf), over)] + [
+        C.case_id("planar3-reach", C.merge(g.overrides, over)) for g in grid]
+    assert cases[1].problem == str(pf.resolve())
+    r = _run_cli(["batch", "planar3-nope", "--out", str(tmp_path / "o")])
+    assert r.returncode == 2 and "UNKNOWN_PROBLEM" in r.stderr and "Traceback" not in r.stderr
+    r = _run_cli(["batch", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")])
+    assert r.returncode == 2 and "input not found" in r.stderr and "Traceback" not in r.stderr
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text("nope\n")
+    r = _run_cli(["batch", str(bad), "--out", str(tmp_path / "o")])
+    assert r.returncode == 2 and "bad.jsonl:1: INVALID_REQUEST" in r.stderr and "no case to plan" in r.stderr
+    r = _run_cli(["batch", "planar3-reach", "--out", str(tmp_path / "o"), "--workers", "-1"])
+    assert r.returncode == 2 and "Traceback" not in r.stderr
