@@ -287,3 +287,15 @@ def test_cli_cases_random_and_grid(tmp_path, capsys):
 def test_get_robot_matches_problem_robot():
     # random_cases uses the problem's robot; the shipped planar3 robot is that robot
     assert load_problem("planar3-reach").robot_model() is get_robot("planar3")
+
+
+def test_case_timeout_is_carried_and_checked_but_not_hashed():
+    line = json.dumps({"problem": "planar3-reach", "timeout_s": 5})
+    c = C.parse_case_line(line)
+    assert c.timeout_s == 5.0 and c.id == C.case_id("planar3-reach")
+    assert c.request()["timeout_s"] == 5.0 and C.parse_case_line(json.dumps(c.to_line())).timeout_s == 5.0
+    for bad in (0, -1, "5", True, 1e400):
+        with pytest.raises(InvalidRequestError) as ei:
+            C.parse_case_line(json.dumps({"problem": "planar3-reach", "timeout_s": bad}) if bad != 1e400
+                              else '{"problem": "planar3-reach", "timeout_s": 1e400}')
+        assert ei.value.field == "timeout_s"
