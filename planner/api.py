@@ -147,6 +147,11 @@ def guess_from_trajectory(ocp: OCP, tr: gauss.Transcription, t, q, qd, T: float 
     return guess
 
 
+def _seed_type():
+    from .seed import Seed
+    return Seed
+
+
 def _seed_for(problem: Problem, seed):
     from . import seed as seed_mod
     if isinstance(seed, seed_mod.Seed):
@@ -298,35 +303,42 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
     if warm_start and problem.solver.warm_start:
         hit = LIBRARY.nearest(key, feats)
         if hit is not None:
-            e, dist = hit
-            attempts.append(("warm", e, dist))
+            attempts.append(("warm",) + hit)
     attempts.append(("seed", None, None))
+    if not isinstance(seed, _seed_type()) and problem.solver.initial_guess != "straight":
+        attempts.append(("straight", None, None))      # a second chance from another guess
 
     result, guess_kind, seed_obj, total_iters, total_solve = None, None, None, 0, 0.0
     for kind, entry, dist in attempts:
-        remaining = deadline - time.perf_counter()
-        if remaining <= 0:
+        if time.perf_counter() >= deadline:
             break
         if kind == "warm":
             x0, lam_x0, lam_g0 = entry.x, entry.lam_x, entry.lam_g
             info = {"kind": "warm", "distance": dist}
         else:
-            if seed_obj is None:
-                try:
+            try:
+                if kind == "seed":
                     seed_obj = _seed_for(problem, seed)
-                except FFPlanError as exc:
-                    log.warning("no seed: %s", exc)
-                    extra["seed_error"] = str(exc)
-                    break
-                extra["seed"] = {"planner": seed_obj.planner_name, "status": seed_obj.status,
-                                 "rng_seed": seed_obj.rng_seed, "message": seed_obj.message,
-                                 "time_s": seed_obj.plan_time_s}
+                else:
+                    if seed_obj is not None and seed_obj.planner_name == "straight":
+                        continue                         # the seed already was the straight line
+                    from .seed import straight_seed
+                    seed_obj = straight_seed(problem)
+            except FFPlanError as exc:
+                log.warning("no %s seed: %s", kind, exc)
+                extra.setdefault("seed_errors", []).append(str(exc))
+                continue
+            extra.setdefault("seeds", []).append(
+                {"planner": seed_obj.planner_name, "status": seed_obj.status,
+                 "rng_seed": seed_obj.rng_seed, "message": seed_obj.message,
+                 "time_s": seed_obj.plan_time_s})
+            extra["seed"] = extra["seeds"][-1]
             x0 = tr.pack(guess_from_trajectory(ocp, tr, seed_obj.t, seed_obj.q, seed_obj.qd))
             lam_x0 = lam_g0 = None
-            info = {"kind": "seed"}
-            remaining = deadline - time.perf_counter()
-            if remaining <= 0:
-                break
+            info = {"kind": kind}
+        remaining = deadline - time.perf_counter()
+        if remaining <= 0:
+            break
         r = solve_mod.run(built.solver, x0, ocp.p, lbx, ubx, lbg, ubg, lam_x0=lam_x0,
                           lam_g0=lam_g0, time_budget_s=remaining)
         total_iters += r.iterations
@@ -334,9 +346,7 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
         info.update(status=r.return_status, iterations=r.iterations, time_s=r.solve_time_s)
         extra["attempts"].append(info)
         result, guess_kind = r, kind
-        if r.converged:
-            break
-        if r.status == "TIMEOUT":
+        if r.converged or r.status == "TIMEOUT":
             break
 
     metrics = {"solve_time_s": total_solve, "ipopt_iterations": total_iters,
@@ -346,7 +356,7 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
         err = (PlanTimeoutError(f"the wall-time budget of {budget:g} s ran out before Ipopt started",
                                 field="time_budget_s", value=budget)
                if time.perf_counter() >= deadline else
-               SolverFailedError(f"no initial guess: {extra.get('seed_error', 'unknown')}",
+               SolverFailedError(f"no initial guess: {'; '.join(extra.get('seed_errors', ['?']))}",
                                  field="solver.initial_guess", value=problem.solver.initial_guess))
         metrics["plan_time_s"] = time.perf_counter() - t_start
         return _failed_plan(problem, robot, err, metrics, extra)
