@@ -58,7 +58,8 @@ class Built:
 
     structure: OCPStructure
     transcription: gauss.Transcription
-    solver: solve_mod.Solver
+    solver: solve_mod.Solver          # cold: Ipopt's own multiplier initialisation (seeds)
+    warm_solver: solve_mod.Solver     # warm-start options (library solutions, primal + dual)
     transcribe_time_s: float
     build_time_s: float
 
@@ -80,7 +81,9 @@ def get_built(ocp: OCP) -> tuple[Built, bool]:
         t1 = time.perf_counter()
         sv = solve_mod.build(tr.x, tr.p, tr.f, tr.g, plugin=s.nlpsol, tol=s.tol,
                              max_iter=s.max_iter)
-        b = Built(s, tr, sv, t1 - t0, time.perf_counter() - t1)
+        sw = solve_mod.build(tr.x, tr.p, tr.f, tr.g, plugin=s.nlpsol, tol=s.tol,
+                             max_iter=s.max_iter, warm=True)
+        b = Built(s, tr, sv, sw, t1 - t0, time.perf_counter() - t1)
         _BUILT[s] = b
         BUILD_COUNT["n"] += 1
         log.info("built NLP %s: nx %d, ng %d, %.2f s", s.robot_key[0], tr.nx, tr.ng,
@@ -339,7 +342,8 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
         remaining = deadline - time.perf_counter()
         if remaining <= 0:
             break
-        r = solve_mod.run(built.solver, x0, ocp.p, lbx, ubx, lbg, ubg, lam_x0=lam_x0,
+        sv = built.warm_solver if kind == "warm" else built.solver
+        r = solve_mod.run(sv, x0, ocp.p, lbx, ubx, lbg, ubg, lam_x0=lam_x0,
                           lam_g0=lam_g0, time_budget_s=remaining)
         total_iters += r.iterations
         total_solve += r.solve_time_s

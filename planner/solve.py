@@ -7,11 +7,14 @@ Options (DESIGN §6, measured on prototypes of these NLPs):
   solve was 15x faster.
 * exact Hessian (L-BFGS doubled the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).
-* ``ipopt.warm_start_init_point = yes`` is set on every solver: Ipopt then
-  starts from the given multipliers.  A cold request passes zero multipliers
-  (the bound multipliers are pushed to ``warm_start_mult_bound_push``); a warm
-  request passes the nearest library solution's (:mod:`planner.warmstart`).
-  One built solver serves both, so a warm start never rebuilds.
+* Two solvers per structure, built together: a *cold* one (Ipopt's own
+  initial multipliers: bound multipliers 1, constraint multipliers by least
+  squares) for a seed, and a *warm* one (``ipopt.warm_start_init_point =
+  yes``, tiny bound pushes) that starts from the multipliers of the nearest
+  solved plan (:mod:`planner.warmstart`).  Options are fixed when CasADi
+  builds a solver, and one solver cannot do both well: with warm-start
+  options and zero multipliers a seeded spatial7-reach took 40 iterations,
+  with Ipopt's own initialisation 18.
 * fatrop (in the casadi wheel, ``casadi.has_nlpsol('fatrop')``, ~0.1 ms an
   iteration of its own against Ipopt's ~0.8 ms) is available through
   ``solver.nlpsol = "fatrop"`` in a problem; Ipopt is the default.
@@ -185,9 +188,9 @@ class SolveResult:
         return self.status == CONVERGED
 
 
-def ipopt_options(tol: float = 1e-8, max_iter: int = 500) -> dict:
-    """The Ipopt options ffplan uses (see the module docstring)."""
-    return {
+def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False) -> dict:
+    """The Ipopt options ffplan uses (see the module docstring); ``warm``: warm-start options."""
+    o = {
         "print_time": 0,
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
@@ -197,25 +200,29 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500) -> dict:
         "ipopt.acceptable_iter": 10,
         "ipopt.max_iter": max_iter,
         "ipopt.max_wall_time": WALL_TIME_CEILING_S,
-        "ipopt.warm_start_init_point": "yes",
-        "ipopt.warm_start_bound_push": 1e-9,
-        "ipopt.warm_start_bound_frac": 1e-9,
-        "ipopt.warm_start_slack_bound_frac": 1e-9,
-        "ipopt.warm_start_slack_bound_push": 1e-9,
-        "ipopt.warm_start_mult_bound_push": 1e-9,
         "ipopt.mu_init": 1e-3,
         "ipopt.bound_relax_factor": 1e-10,
     }
+    if warm:
+        o.update({
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-9,
+            "ipopt.warm_start_bound_frac": 1e-9,
+            "ipopt.warm_start_slack_bound_frac": 1e-9,
+            "ipopt.warm_start_slack_bound_push": 1e-9,
+            "ipopt.warm_start_mult_bound_push": 1e-9,
+        })
+    return o
 
 
 def build(x, p, f, g, *, plugin: str = "ipopt", tol: float = 1e-8, max_iter: int = 500,
-          extra_options: dict | None = None) -> Solver:
+          warm: bool = False, extra_options: dict | None = None) -> Solver:
     """Construct an ``nlpsol`` for an NLP (SX expressions in ``x``, ``p``)."""
     t0 = time.perf_counter()
     nx, ng, np_ = int(x.numel()), int(g.numel()), int(p.numel())
     cb = _Deadline(nx, ng, np_)
     if plugin == "ipopt":
-        opts = ipopt_options(tol, max_iter)
+        opts = ipopt_options(tol, max_iter, warm)
     elif plugin == "fatrop":
         opts = {"print_time": 0, "fatrop.print_level": 0, "structure_detection": "auto",
                 "fatrop.tol": tol, "fatrop.max_iter": max_iter}

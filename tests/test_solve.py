@@ -57,6 +57,9 @@ def test_options_follow_design():
     assert o["print_time"] == 0 and o["ipopt.print_level"] == 0 and o["ipopt.sb"] == "yes"
     assert o["ipopt.mumps_scaling"] == 0
     assert o["ipopt.max_wall_time"] > 0
+    assert "ipopt.warm_start_init_point" not in o
+    w = solve.ipopt_options(warm=True)
+    assert w["ipopt.warm_start_init_point"] == "yes" and w["ipopt.mumps_scaling"] == 0
 
 
 def _rosenbrock(extra_g=None):
@@ -119,8 +122,9 @@ def test_nan_evaluation_is_solver_failed():
 def test_warm_start_multipliers_cut_iterations():
     x, p, f, g = _rosenbrock(lambda x, p: ca.vertcat(x[0] ** 2 + x[1] ** 2 - p[0]))
     S = solve.build(x, p, f, g)
+    W = solve.build(x, p, f, g, warm=True)
     cold = solve.run(S, [0.0, 0.0], [0.5], [-10, -10], [10, 10], [-math.inf], [0.0])
-    warm = solve.run(S, cold.x, [0.5], [-10, -10], [10, 10], [-math.inf], [0.0],
+    warm = solve.run(W, cold.x, [0.5], [-10, -10], [10, 10], [-math.inf], [0.0],
                      lam_x0=cold.lam_x, lam_g0=cold.lam_g)
     assert cold.converged and warm.converged
     print(f"cold {cold.iterations} iterations, warm (primal + dual) {warm.iterations}")
