@@ -600,6 +600,7 @@ class BatchOptions:
         solver: ``"module:function"`` with the signature of :func:`planner.api.plan`.
         resume: skip cases with a replaying plan on disk.
         progress: show the progress bar (stderr).
+        discovery_timeout_s: with ``remote``, how long to wait for a first live node [s].
     """
 
     out: Path
@@ -611,6 +612,7 @@ class BatchOptions:
     kill_grace_s: float = KILL_GRACE_S
     progress: bool = True
     progress_stream: Any = None
+    discovery_timeout_s: float = 5.0
 
 
 class _Writer:
@@ -845,7 +847,7 @@ def _run_remote(todo: list[Case], opts: BatchOptions, writer: _Writer, inflight:
     """Send the cases to the planning service, ``inflight`` requests at a time (the client balances nodes)."""
     from concurrent.futures import FIRST_COMPLETED
     from concurrent.futures import wait as fwait
-    client = open_remote_client(opts.remote)
+    client = open_remote_client(opts.remote, opts.discovery_timeout_s)
     pending = deque(todo)
     futs: dict = {}
 

@@ -414,3 +414,46 @@ def test_inputs_names_files_case_files_and_set(tmp_path):
     assert r.returncode == 2 and "bad.jsonl:1: INVALID_REQUEST" in r.stderr and "no case to plan" in r.stderr
     r = _run_cli(["batch", "planar3-reach", "--out", str(tmp_path / "o"), "--workers", "-1"])
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_remote_batch_on_a_service_node(main_batch, tmp_path):
+    """``--remote``: the same cases planned by an ``ffplan serve`` node (1 worker) over Zenoh."""
+    solved = [c for c in main_batch["cases"] if B.plan_path(main_batch["out"], c.id).exists()]
+    failed = [c for c in main_batch["cases"] if B.error_path(main_batch["out"], c.id).exists()]
+    cases = solved[:3] + failed[:1]
+    cf = tmp_path / "remote.jsonl"
+    C.write_case_file(cf, cases)
+    ep = f"tcp/127.0.0.1:{_free_port()}"
+    r = _run_cli(["batch", str(cf), "--out", str(tmp_path / "none"), "--remote", ep, "--discovery-timeout", "0.5"])
+    assert r.returncode == 2 and "UNAVAILABLE" in r.stderr and "Traceback" not in r.stderr
+    log = open(tmp_path / "serve.log", "w")
+    srv = subprocess.Popen(FFPLAN + ["serve", "--listen", ep, "--workers", "1"], stdout=log, stderr=subprocess.STDOUT)
+    try:
+        _wait_for(lambda: "ready" in (tmp_path / "serve.log").read_text(), "the node to be ready", 60, proc=srv)
+        assert srv.poll() is None, (tmp_path / "serve.log").read_text()
+        out = tmp_path / "out"
+        r = _run_cli(["batch", str(cf), "--out", str(out), "--remote", ep, "--workers", "2", "--json"])
+        s = json.loads(r.stdout)
+        print(f"\nremote batch: {s['counts']} {s['errors']} in {s['elapsed_s']:.1f} s")
+        plans, errs = _check_outputs(out, cases)
+        assert s["remote"] == ep and s["counts"]["solved"] == len(plans) and s["counts"]["failed"] == len(errs)
+        assert {c.id for c in solved[:3]} <= set(plans)          # what solved locally solves on the node
+        for p in _files(out, B.PLAN_SUFFIX):
+            assert replay(Plan.load(p)).passed
+        r2 = _run_cli(["batch", str(cf), "--out", str(out), "--remote", ep, "--json"])
+        assert json.loads(r2.stdout)["counts"]["resumed"] == len(plans)
+    finally:
+        srv.send_signal(signal.SIGTERM)
+        try:
+            srv.wait(30)
+        except subprocess.TimeoutExpired:
+            srv.kill()
+            srv.wait(10)
+        log.close()

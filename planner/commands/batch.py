@@ -68,6 +68,8 @@ def add_parser(sub) -> None:
     b.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: os.cpu_count(); 0 = in this process)")
     b.add_argument("--remote", metavar="ENDPOINT", help="plan on the Zenoh service at ENDPOINT instead")
+    b.add_argument("--discovery-timeout", type=float, default=5.0, metavar="S",
+                   help="with --remote: wait this long for a first live node [s] (default 5)")
     b.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="time budget per case [s]; a worker still busy S + grace later is killed")
     b.add_argument("--kill-grace", type=float, default=B.KILL_GRACE_S, help=argparse.SUPPRESS)
@@ -197,7 +199,7 @@ def run_batch(args) -> int:
     try:
         opts = B.BatchOptions(out=Path(args.out), workers=args.workers, timeout_s=args.timeout, remote=args.remote,
                               solver=args.solver, resume=not args.no_resume, kill_grace_s=args.kill_grace,
-                              progress=not args.no_progress)
+                              progress=not args.no_progress, discovery_timeout_s=args.discovery_timeout)
         summary = B.run_batch(cases, opts, input_errors=errors)
     finally:
         signal.signal(signal.SIGTERM, old)
