@@ -1,0 +1,146 @@
+"""Benchmark of the OCP planner: ``python tests/bench/bench_plan.py [--quick]``.
+
+For planar3-reach and spatial7-reach (both restore the base attitude) it prints
+
+* cold time: building the NLP (transcription + the cold and warm Ipopt solvers)
+  and the first solve, in a process that has built nothing;
+* with the NLP built, over new seeded random goals: the median Ipopt solve
+  time and iteration count from the OMPL seed, the success rate, the largest
+  replay deviations (end effector, attitude) of the solved plans;
+* the same goals from the straight-line joint guess (iterations, success);
+* the same goals warm-started from the solution library (nearest solved plan,
+  primal and dual): median time, iterations and the speed-up over the seed.
+
+Targets (issue 4): planar3-reach <= 30 ms, spatial7-reach <= 1 s with the NLP
+built, replay error <= 1e-6.  Times are wall-clock on whatever the machine is
+doing; the solve time is Ipopt's (``metrics.solve_time_s``), the plan time
+adds the seed, the trajectory arrays and the pinocchio replay.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+
+def _goals(name: str, k: int, rng):
+    """Seeded random goals: planar3 in the start's PIW interval; spatial7 the end effector of
+    a perturbed start configuration (reachable by construction)."""
+    from planner import momentum as mo
+    from planner.problem import load_problem
+    pr = load_problem(name)
+    robot = pr.robot_model()
+    c0 = pr.start_com()
+    out = []
+    if robot.planar:
+        from planner.seed import piw_result
+        res = piw_result(robot, pr.limits.joint)
+        k0 = res.piw_component(mo.ee_cm_distance(robot, pr.start.q))
+        lo, hi = res.piw_intervals[k0]
+        while len(out) < k:
+            R, phi = rng.uniform(lo, hi), rng.uniform(-np.pi, np.pi)
+            g = c0[:2] + R * np.array([np.cos(phi), np.sin(phi)])
+            if res.in_piw(g, com=c0):
+                out.append(g)
+    else:
+        while len(out) < k:
+            q = np.clip(pr.start.q + rng.normal(scale=0.35, size=robot.n), robot.lower, robot.upper)
+            out.append(robot.ee_position(pr.start.base, q))
+    return out
+
+
+def _run(name, goals, *, guess="ompl", warm=False):
+    from planner import api
+    from planner.replay import replay
+    rows = []
+    for g in goals:
+        ov = {"goal": {"ee_position": np.asarray(g).tolist()}, "solver": {"initial_guess": guess}}
+        t0 = time.perf_counter()
+        p = api.plan(name, ov, time_budget_s=300.0, warm_start=warm)
+        wall = time.perf_counter() - t0
+        ok = p.solved
+        ee = att = np.nan
+        if ok:
+            rep = replay(p)
+            ee, att = rep.max_ee_dev_m, rep.max_attitude_dev_rad
+        rows.append({"ok": ok, "solve": p.metrics.get("solve_time_s") or np.nan,
+                     "it": p.metrics.get("ipopt_iterations") or 0, "plan": wall, "ee": ee, "att": att,
+                     "guess": p.metrics.get("guess"), "code": (p.error or {}).get("code")})
+    return rows
+
+
+def _stats(rows):
+    ok = [r for r in rows if r["ok"]]
+    med = (lambda k: float(np.median([r[k] for r in ok])) if ok else float("nan"))
+    mx = (lambda k: float(np.nanmax([r[k] for r in ok])) if ok else float("nan"))
+    return {"n": len(rows), "ok": len(ok), "solve_ms": 1e3 * med("solve"), "it": med("it"),
+            "plan_ms": 1e3 * med("plan"), "ee": mx("ee"), "att": mx("att"),
+            "fails": [r["code"] for r in rows if not r["ok"]]}
+
+
+def bench(name: str, k: int, seed: int = 0) -> dict:
+    from planner import api
+    from planner.problem import load_problem
+    from planner.warmstart import LIBRARY
+    rng = np.random.default_rng(seed)
+    goals = _goals(name, k, rng)
+    api.clear_cache()
+    LIBRARY.clear()
+    n0 = api.BUILD_COUNT["n"]
+    # cold: build + solve of the problem as shipped (OMPL seed)
+    t0 = time.perf_counter()
+    p = api.plan(name, time_budget_s=300.0, warm_start=False)
+    cold_wall = time.perf_counter() - t0
+    build = p.extra["build_time_s"]
+    cold = {"build_s": build, "solve_s": p.metrics["solve_time_s"], "it": p.metrics["ipopt_iterations"],
+            "plan_s": cold_wall, "seed_s": (p.extra.get("seed") or {}).get("time_s"), "ok": p.solved,
+            "nx": p.extra["nx"], "ng": p.extra["ng"]}
+    ompl = _stats(_run(name, goals, guess="ompl"))
+    straight = _stats(_run(name, goals, guess="straight"))
+    # warm: fill the library with the OMPL-seeded solutions of other goals, then re-plan
+    LIBRARY.clear()
+    _run(name, _goals(name, max(2, k // 2), np.random.default_rng(seed + 100)), guess="ompl")
+    warm = _stats(_run(name, goals, guess="ompl", warm=True))
+    builds = api.BUILD_COUNT["n"] - n0
+    s = load_problem(name)
+    return {"name": name, "N": s.horizon.intervals, "cold": cold, "ompl": ompl, "straight": straight,
+            "warm": warm, "builds": builds}
+
+
+def _print(r):
+    c, o, s, w = r["cold"], r["ompl"], r["straight"], r["warm"]
+    print(f"\n== {r['name']} (N = {r['N']}, nx = {c['nx']}, ng = {c['ng']})")
+    print(f"  cold: build {c['build_s']:.2f} s + solve {c['solve_s'] * 1e3:.0f} ms ({c['it']} it), "
+          f"seed {c['seed_s'] or float('nan'):.2f} s, whole plan {c['plan_s']:.2f} s, solved {c['ok']}")
+    print(f"  NLP built, new goals, OMPL seed:     {o['ok']}/{o['n']} solved, median solve "
+          f"{o['solve_ms']:.1f} ms, median {o['it']:.0f} it, median plan {o['plan_ms']:.0f} ms, "
+          f"max replay dev ee {o['ee']:.1e} m att {o['att']:.1e} rad  fails {o['fails']}")
+    print(f"  NLP built, new goals, straight line: {s['ok']}/{s['n']} solved, median solve "
+          f"{s['solve_ms']:.1f} ms, median {s['it']:.0f} it  fails {s['fails']}")
+    sp = o["solve_ms"] / w["solve_ms"] if w["solve_ms"] > 0 else float("nan")
+    print(f"  warm start from the library:         {w['ok']}/{w['n']} solved, median solve "
+          f"{w['solve_ms']:.1f} ms, median {w['it']:.0f} it (speed-up {sp:.1f}x over the seed), "
+          f"max replay dev ee {w['ee']:.1e} m att {w['att']:.1e} rad")
+    print(f"  NLP builds in the whole run: {r['builds']} (one structure: cold + warm solver)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="a CI smoke: few goals")
+    ap.add_argument("--problems", nargs="*", default=["planar3-reach", "spatial7-reach"])
+    args = ap.parse_args(argv)
+    import logging
+    logging.basicConfig(level=logging.ERROR)
+    k = {"planar3-reach": 3 if args.quick else 20, "spatial7-reach": 1 if args.quick else 6}
+    out = []
+    for name in args.problems:
+        r = bench(name, k.get(name, 3 if args.quick else 10))
+        _print(r)
+        out.append(r)
+    return 0 if all(r["ompl"]["ok"] > 0 for r in out) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
