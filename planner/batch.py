@@ -31,7 +31,8 @@ die with their parent (``PR_SET_PDEATHSIG``), so a SIGKILLed batch leaves no
 orphan writing into ``DIR``.  Only the parent writes files.
 
 **Remote.** With ``remote=ENDPOINT`` the cases are sent to the planning service
-(:mod:`service.client`) from ``workers`` threads instead.
+(:class:`service.client.PlanClient`: discovery, least-loaded node, fail-over) with
+``workers`` requests in flight; problem files are sent inline.
 """
 from __future__ import annotations
 
@@ -40,7 +41,6 @@ import ctypes
 import fcntl
 import importlib
 import io
-import itertools
 import json
 import logging
 import math
@@ -59,7 +59,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from .cases import Case
-from .errors import FFPlanError, InvalidRequestError, PlanFileError
+from .errors import FFPlanError, InvalidRequestError
 from .plan import SCHEMA as PLAN_SCHEMA
 from .plan import write_json_atomic
 
@@ -270,7 +270,7 @@ def format_summary(s: dict) -> str:
     """Human table of a :func:`summarize` result."""
     c = s["counts"]
     lines = []
-    head = (f"batch {'(interrupted) ' if s.get('interrupted') else ''}{s.get('out') or ''}: {c['cases']} cases — "
+    head = (f"batch {'(interrupted) ' if s.get('interrupted') else ''}{s.get('out') or ''}: {c['cases']} cases: "
             f"{c['solved']} solved, {c['failed']} failed; {c['resumed']} resumed from disk, {c['planned']} planned"
             + (f", {c['input_errors']} bad input lines" if c["input_errors"] else ""))
     lines.append(head)
@@ -396,17 +396,20 @@ def _code(res: dict) -> str | None:
     return (res.get("error") or {}).get("code")
 
 
-def solve_request(fn: Callable, req: dict, timeout_s: float | None) -> dict:
+def solve_request(fn: Callable, req: dict, timeout_s: float | None, warm_start: bool = True) -> dict:
     """Run one case through ``fn`` and wrap the outcome: ``{"plan": dict}`` or ``{"error": {...}}``.
 
-    ``req["timeout_s"]`` (the case's own budget) wins over ``timeout_s``.  Every exception of the
+    ``req["timeout_s"]`` (the case's own budget) wins over ``timeout_s``; ``warm_start=False`` is
+    passed on to the planner (each case then starts from its own seed, independent of the order in
+    which a worker met the cases).  Every exception of the
     case is caught here on purpose: one bad case must not stop the batch.
     """
     if req.get("timeout_s") is not None:
         timeout_s = req["timeout_s"]
     t0 = time.perf_counter()
     try:
-        plan = fn(req["problem"], req["overrides"] or None, time_budget_s=timeout_s)
+        kw = {} if warm_start else {"warm_start": False}
+        plan = fn(req["problem"], req["overrides"] or None, time_budget_s=timeout_s, **kw)
         res = {"plan": _plan_to_dict(plan)}
     except FFPlanError as exc:
         res = {"error": exc.to_dict()}
@@ -426,7 +429,7 @@ def verify_request(req: dict) -> dict:
     return {"result": r, "reason": why}
 
 
-def _worker_main(conn, solver: str, timeout_s: float | None) -> None:
+def _worker_main(conn, solver: str, timeout_s: float | None, warm_start: bool = True) -> None:
     """Worker process loop: receive a request, answer it, until ``None`` or the pipe closes."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _set_pdeathsig()
@@ -450,12 +453,12 @@ def _worker_main(conn, solver: str, timeout_s: float | None) -> None:
         if req.get("kind") == "verify":
             res = verify_request(req)
         else:
-            res = solve_request(fn, req, timeout_s)
+            res = solve_request(fn, req, timeout_s, warm_start)
             if first and _code(res) == "TIMEOUT":
                 # The first plan of a process fills its caches (NLP build, workspace analysis); a
                 # budget that ran out on that alone says nothing of the case: try it once more, warm.
                 cold = res["wall_s"]
-                res = solve_request(fn, req, timeout_s)
+                res = solve_request(fn, req, timeout_s, warm_start)
                 res["cold_retry"] = {"first_wall_s": cold}
             first = False
         res["id"] = req["id"]
@@ -466,7 +469,7 @@ def _worker_main(conn, solver: str, timeout_s: float | None) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx, index: int, solver: str, timeout_s: float | None):
+    def __init__(self, ctx, index: int, solver: str, timeout_s: float | None, warm_start: bool = True):
         self.index = index
         parent, child = ctx.Pipe(duplex=True)
         self.conn = parent
@@ -474,7 +477,7 @@ class _Worker:
         for k in THREAD_ENV:                           # one BLAS thread per worker process
             os.environ.setdefault(k, "1")
         try:
-            self.proc = ctx.Process(target=_worker_main, args=(child, solver, timeout_s),
+            self.proc = ctx.Process(target=_worker_main, args=(child, solver, timeout_s, warm_start),
                                     name=f"ffplan-batch-{index}", daemon=True)
             self.proc.start()
         finally:
@@ -601,6 +604,8 @@ class BatchOptions:
         resume: skip cases with a replaying plan on disk.
         progress: show the progress bar (stderr).
         discovery_timeout_s: with ``remote``, how long to wait for a first live node [s].
+        warm_start: let the planner start from the nearest plan it solved before (per worker
+            process; faster, but a case's outcome can depend on what its worker solved earlier).
     """
 
     out: Path
@@ -613,6 +618,7 @@ class BatchOptions:
     progress: bool = True
     progress_stream: Any = None
     discovery_timeout_s: float = 5.0
+    warm_start: bool = True
 
 
 class _Writer:
@@ -686,7 +692,7 @@ def _unlink(p: Path) -> None:
 def _run_inprocess(todo: Iterable[Case], opts: BatchOptions, writer: _Writer) -> None:
     fn = import_function(opts.solver)
     for case in todo:
-        writer.record(case, solve_request(fn, case.request(), opts.timeout_s))
+        writer.record(case, solve_request(fn, case.request(), opts.timeout_s, opts.warm_start))
 
 
 def _run_pool(verify: list[Case], todo: list[Case], opts: BatchOptions, writer: _Writer, nworkers: int) -> None:
@@ -707,7 +713,7 @@ def _run_pool(verify: list[Case], todo: list[Case], opts: BatchOptions, writer: 
     out = Path(opts.out)
 
     def spawn(i):
-        w = _Worker(ctx, i, opts.solver, opts.timeout_s)
+        w = _Worker(ctx, i, opts.solver, opts.timeout_s, opts.warm_start)
         workers.append(w)
         return w
 
@@ -854,7 +860,8 @@ def _run_remote(todo: list[Case], opts: BatchOptions, writer: _Writer, inflight:
     def submit(case: Case) -> None:
         try:
             t = case.timeout_s if case.timeout_s is not None else opts.timeout_s
-            fut = client.submit(remote_problem(case.problem), case.overrides or None, timeout_s=t)
+            fut = client.submit(remote_problem(case.problem), case.overrides or None, timeout_s=t,
+                                warm_start=opts.warm_start)
         except FFPlanError as exc:
             writer.record(case, {"error": exc.to_dict(), "wall_s": 0.0})
             return
@@ -921,6 +928,7 @@ def run_batch_results(cases: list[Case], opts: BatchOptions, *, input_errors: li
         verify = [c for c in cases if opts.resume and plan_path(out, c.id).exists()]
         todo = [c for c in cases if not (opts.resume and plan_path(out, c.id).exists())]
         progress.t0 = writer.t0 = time.monotonic()
+        progress.update()                             # draw 0/N at once (TTY only)
         interrupted = False
         try:
             if opts.remote or nworkers == 0:

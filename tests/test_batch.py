@@ -374,7 +374,7 @@ def test_one_crashing_and_one_hanging_case_do_not_stop_the_batch(main_batch, tmp
     hang = C.make_case("planar3-reach", {**good[1].overrides, "_test": "hang"}, timeout_s=1.0)
     cases = [crash, good[0], hang, good[1], good[2]]
     opts = B.BatchOptions(out=tmp_path, workers=WORKERS, solver=f"{__name__}:flaky_plan", kill_grace_s=0.5,
-                          progress=False)
+                          progress=False, warm_start=False)
     t0 = time.perf_counter()
     s, results = B.run_batch_results(cases, opts)
     print(f"\ncrash + hang batch: {time.perf_counter() - t0:.1f} s, {s['counts']}, {s['errors']}")
@@ -384,6 +384,7 @@ def test_one_crashing_and_one_hanging_case_do_not_stop_the_batch(main_batch, tmp
     assert by[hang.id].status == "failed" and by[hang.id].error["code"] == "TIMEOUT"
     for g in good:
         assert by[g.id].status == "solved", by[g.id].error
+        assert by[g.id].metrics.get("guess") != "warm"                 # warm_start=False reached the planner
         assert replay(Plan.load(B.plan_path(tmp_path, g.id))).passed
     _check_outputs(tmp_path, cases)
 

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import os
 import signal
 import sys
 from pathlib import Path
@@ -76,6 +75,8 @@ def add_parser(sub) -> None:
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every case")
     b.add_argument("--json", action="store_true", help="print the summary as JSON (stdout)")
     b.add_argument("--no-resume", action="store_true", help="plan every case again")
+    b.add_argument("--no-warm-start", action="store_true",
+                   help="every case from its own seed (outcome independent of the order of the cases)")
     b.add_argument("--no-progress", action="store_true", help="no progress output on stderr")
     b.add_argument("--solver", default=B.DEFAULT_SOLVER, help=argparse.SUPPRESS)   # tests: module:function
     b.set_defaults(func=run_batch)
@@ -199,7 +200,8 @@ def run_batch(args) -> int:
     try:
         opts = B.BatchOptions(out=Path(args.out), workers=args.workers, timeout_s=args.timeout, remote=args.remote,
                               solver=args.solver, resume=not args.no_resume, kill_grace_s=args.kill_grace,
-                              progress=not args.no_progress, discovery_timeout_s=args.discovery_timeout)
+                              progress=not args.no_progress, discovery_timeout_s=args.discovery_timeout,
+                              warm_start=not args.no_warm_start)
         summary = B.run_batch(cases, opts, input_errors=errors)
     finally:
         signal.signal(signal.SIGTERM, old)
