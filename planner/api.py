@@ -41,7 +41,7 @@ from .plan import Plan
 from .problem import Problem, deep_merge, load_problem
 from .robot import attitude_distance
 from .transcription import gauss
-from .warmstart import LIBRARY, features
+from .warmstart import LIBRARY, features, max_distance
 
 log = logging.getLogger(__name__)
 
@@ -305,8 +305,10 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
     attempts = []
     if warm_start and problem.solver.warm_start:
         hit = LIBRARY.nearest(key, feats)
-        if hit is not None:
+        if hit is not None and hit[1] <= max_distance(robot.planar):
             attempts.append(("warm",) + hit)
+        elif hit is not None:
+            extra["library_nearest_distance"] = hit[1]
     attempts.append(("seed", None, None))
     if not isinstance(seed, _seed_type()) and problem.solver.initial_guess != "straight":
         attempts.append(("straight", None, None))      # a second chance from another guess

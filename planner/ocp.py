@@ -20,13 +20,26 @@ The continuous OCP (DESIGN §2-3, paper Sec. II, VI):
 * **Base rate.** ``omega = z2(q) qd`` (eq. 8, 19): the attitude rate depends
   on ``q, qd`` only, never on the attitude, so the attitude is a quadrature /
   Lie-group integral of a known function of the joint path.  The momentum
-  map's expression is what dominates the NLP's cost (DESIGN §6): the
-  transcriptions therefore carry the base twist ``vb`` at every quadrature
-  node as an algebraic variable with the momentum equation
-  ``A(q) vb + B(q) qd = 0`` as a constraint, written as the base rows of
-  ``rnea(q, 0, [vb; qd])`` (an O(n) recursion, linear in ``vb, qd``); no
-  matrix is inverted symbolically.  The base position needs no state: the CM
-  relation gives it.
+  map's expression is what dominates the NLP's cost (DESIGN §6), so it is
+  written without a symbolic inverse of the 6x6 / 3x3 base inertia: planar
+  robots use the angular momentum about the CM (one scalar division),
+  spatial ones the composite inertia from the twin's O(n) RNEA and a written
+  out 3x3 adjugate (:meth:`Blocks._omega_expr`).  ``OCPStructure.base_rate``
+  selects how the transcription uses it; measured on spatial7-reach from the
+  same OMPL seed (loaded 2-core machine):
+
+  ==============  ============================  ==========  ==================
+  base_rate       what                          iterations  Hessian / iteration
+  ==============  ============================  ==========  ==================
+  ``closed``      omega substituted at nodes    18          80 ms
+  ``algebraic``   node base twists + momentum   97          12 ms
+  ``explicit``    node omegas + node joints     82          44 ms
+  ==============  ============================  ==========  ==================
+
+  ``closed`` (the default) wins on time and is the most robust: lifting the
+  base rate makes Ipopt's filter line search reject the long Newton steps a
+  nonholonomic attitude goal needs (planar3-reach: 21-69 iterations lifted,
+  6-13 closed).  The base position needs no state: the CM relation gives it.
 * **Free-flying.** The base is held at ``base0``; the jets push the wrench
   ``w = rnea(q, [0; qd], [0; qdd])[:nb]``; fuel = ``int |w|_1 dt``.
 * **Constraints.** End-effector goal in W (equality), optional base-attitude

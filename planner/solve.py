@@ -211,6 +211,7 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False) ->
             "ipopt.warm_start_slack_bound_frac": 1e-9,
             "ipopt.warm_start_slack_bound_push": 1e-9,
             "ipopt.warm_start_mult_bound_push": 1e-9,
+            "ipopt.mu_init": 1e-6,       # the start is (nearly) optimal: a small barrier
         })
     return o
 

@@ -14,6 +14,12 @@ DESIGN §6: starting from the nearest solved plan (primal and dual) cut Ipopt
 iterations from 10-16 to 4-6 on a planar reach; the benchmark
 (``tests/bench/bench_plan.py``) reports the speed-up measured here.
 
+A far neighbour is worse than the seed: measured on spatial7-reach (cold from
+the OMPL seed: 18 iterations), a library solution 0.05 away took 9-11
+iterations, 0.2 or 0.4 away 43-52; on planar3-reach (seed: 6) 3-6 at 0.02-0.2.
+:func:`max_distance` is therefore 0.1 for spatial and 0.3 for planar robots
+(feature units as above); beyond it the request starts from its seed.
+
 The library lives in the process (the service's workers each keep their
 own); it is thread-safe.
 """
@@ -29,6 +35,12 @@ import numpy as np
 log = logging.getLogger(__name__)
 
 MAX_PER_KEY = 64
+MAX_DISTANCE = {"planar": 0.3, "spatial": 0.1}
+
+
+def max_distance(planar: bool) -> float:
+    """Largest feature distance at which a library solution is used (module docstring)."""
+    return MAX_DISTANCE["planar" if planar else "spatial"]
 
 
 @dataclass

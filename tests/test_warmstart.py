@@ -96,3 +96,18 @@ def test_plan_uses_the_library_and_saves_iterations():
     again = api.plan("planar3-reach", {"goal": {"ee_position": [0.44, 0.31]}}, warm_start=False,
                      time_budget_s=BUDGET_S)
     assert again.metrics["guess"] == "seed" and again.solved
+
+
+def test_far_neighbour_is_not_used():
+    from planner.warmstart import max_distance
+    LIBRARY.clear()
+    a = api.plan("planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}, time_budget_s=BUDGET_S)
+    assert a.solved
+    far = [-0.30, -0.35]
+    pr = load_problem("planar3-reach", {"goal": {"ee_position": far}})
+    d = float(np.linalg.norm(features(pr) - features(load_problem(
+        "planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}))))
+    assert d > max_distance(True)
+    b = api.plan("planar3-reach", {"goal": {"ee_position": far}}, time_budget_s=BUDGET_S)
+    assert b.metrics["guess"] == "seed"
+    assert abs(b.extra["library_nearest_distance"] - d) < 1e-9

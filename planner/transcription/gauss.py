@@ -22,11 +22,10 @@ Why this scheme (and not RK4 multiple shooting or generic collocation):
   keeps the quaternion of unit norm by construction.
 * **Base rate in closed form by default.**  ``omega = z2(q) qd`` is
   substituted at the nodes (:meth:`planner.ocp.Blocks._omega_expr`).  The
-  alternative, the node base twists as algebraic variables with the momentum
-  equation as a constraint (``base_rate = "algebraic"``), has a 5-10x
-  cheaper Hessian but was measured to need 2-12x more Ipopt iterations from
-  a straight-line guess (planar3-reach 21-69 vs 8-13; spatial7-reach 311 vs
-  25): the line search fights the bilinear momentum constraint.
+  alternatives (``base_rate = "algebraic"``: node base twists with the
+  momentum equation as a constraint; ``"explicit"``: node omegas, optionally
+  with node joint variables) have 2-7x cheaper Hessians but need 5x more
+  Ipopt iterations (measurements in :mod:`planner.ocp`).
 * **Base position: none.**  The CM is fixed (zero momentum), so positions in
   W follow from the attitude (:mod:`planner.ocp`).
 * **Fuel (free-flying): exact L1 with slacks.**  At the Gauss nodes of every
