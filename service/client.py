@@ -18,8 +18,11 @@ does (DESIGN §4):
   exactly once: a reply belonging to an abandoned attempt (or with a foreign
   request id) is discarded and counted in ``stats["discarded"]``.
 
-All request state lives in one driver thread; Zenoh callbacks only post events
-to it.  :meth:`PlanClient.submit` returns a :class:`concurrent.futures.Future`
+Request state is guarded by one lock: :meth:`PlanClient.submit` sends the first
+query from the caller's thread and the Zenoh reply callback resolves the future
+directly (no thread hand-over on the hot path); fail-over and BUSY re-sends and
+the housekeeping (discovery and guard timeouts) run in a driver thread.
+:meth:`PlanClient.submit` returns a :class:`concurrent.futures.Future`
 (so many requests can be in flight from one thread); :meth:`PlanClient.plan`
 blocks.  Errors are raised as the typed :mod:`planner.errors` classes of the
 reply's error code (``UNAVAILABLE`` when no node could answer).
@@ -66,6 +69,7 @@ class ServiceReply:
         attempts: ``[{"node", "outcome"}]`` in order (outcome: ``"plan"``,
             ``"BUSY"``, ``"node lost"``, ``"no reply"``, an error code).
         elapsed_s: wall time from submit to answer [s].
+        server: the node's timing ``{"queued_s", "worker_s", "node_s"}`` [s] (reply attachment).
     """
 
     plan: dict
@@ -73,6 +77,7 @@ class ServiceReply:
     request_id: str
     attempts: list = field(default_factory=list)
     elapsed_s: float = 0.0
+    server: dict = field(default_factory=dict)
 
     @property
     def status(self) -> str:
@@ -178,7 +183,7 @@ class PlanClient:
             except zenoh.ZError as exc:
                 raise ServiceUnavailableError(f"cannot open a zenoh session: {exc}", field="--connect") from None
         self._session = session
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()            # all request state; callbacks and the driver take it
         self._live_cond = threading.Condition(self._lock)
         self._live: set[str] = set()
         self._health: dict[str, dict] = {}
@@ -277,7 +282,8 @@ class PlanClient:
 
         The future's exception is the typed error of the reply's code, or
         :class:`ServiceUnavailableError` when no node could answer.  Future
-        callbacks run in the client's driver thread: keep them short.
+        callbacks run in a Zenoh callback or the client's driver thread with the
+        client's lock held: keep them short.
         """
         if self._closed:
             raise ServiceUnavailableError("client is closed")
@@ -296,7 +302,15 @@ class PlanClient:
         fut: Future = Future()
         req = _Req(rid=rid, payload=payload, timeout_s=timeout_s, future=fut, t0=now,
                    discover_until=now + self.discovery_timeout_s, pinned=node)
-        self._events.put(("start", req))
+        t = timeout_s if timeout_s is not None else DEFAULT_TIMEOUT_S
+        req.guard = req.discover_until + self.max_attempts * (t + self.reply_slack_s) + 1.0
+        with self._lock:
+            if rid in self._pending:
+                raise InvalidRequestError("duplicate request id in flight", field="id", value=rid)
+            self._pending[rid] = req
+            self._where[rid] = None
+            send = self._dispatch_locked(req)
+        self._send(send)          # from this thread: no hand-over on the way out
         return fut
 
     def plan(self, problem: str | dict, overrides: dict | None = None, *, timeout_s: float | None = None,
@@ -312,37 +326,100 @@ class PlanClient:
         except TimeoutError:
             raise PlanTimeoutError(f"no answer within {limit:.1f} s", field="timeout_s", value=timeout_s) from None
 
-    # --- zenoh callbacks (post events only) ---------------------------------------------
+    # --- zenoh callbacks ------------------------------------------------------------------
+    # They update the request state under the lock and resolve futures directly; anything that
+    # needs a new query (fail-over, BUSY retry) is handed to the driver thread.
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         node = protocol.node_id_from_key(str(sample.key_expr))
         if node is None:
             return
         alive = sample.kind == zenoh.SampleKind.PUT
+        sends = []
         with self._live_cond:
             if alive:
                 self._live.add(node)
+                for req in list(self._pending.values()):
+                    if req.answered:                       # waiting for a node
+                        sends.append(self._dispatch_locked(req))
             else:
                 self._live.discard(node)
                 self._health.pop(node, None)
+                for req in list(self._pending.values()):
+                    if req.node == node and not req.answered:
+                        sends.append(self._failover_locked(req, "node lost"))
             self._live_cond.notify_all()
-        self._events.put(("live", node, alive))
+        self._post_sends(sends)
 
     def _reply_cb(self, rid: str, attempt: int):
         def cb(reply: zenoh.Reply) -> None:
             if reply.ok is not None:
                 att = reply.ok.attachment
-                self._events.put(("reply", rid, attempt, True, reply.ok.payload.to_bytes(),
-                                  att.to_bytes() if att is not None else None))
+                self._on_reply(rid, attempt, True, reply.ok.payload.to_bytes(),
+                               att.to_bytes() if att is not None else None)
             else:
-                self._events.put(("reply", rid, attempt, False, reply.err.payload.to_bytes(), None))
+                self._on_reply(rid, attempt, False, reply.err.payload.to_bytes(), None)
         return cb
 
     def _done_cb(self, rid: str, attempt: int):
         def cb() -> None:
-            self._events.put(("done", rid, attempt))
+            with self._lock:
+                req = self._pending.get(rid)
+                if req is None or attempt != req.attempt or req.answered:
+                    return
+                # the query finished without an answer: the node vanished, or its queryable is gone
+                send = self._failover_locked(req, "no reply")
+            self._post_sends([send])
         return cb
 
-    # --- the driver ---------------------------------------------------------------------
+    def _on_reply(self, rid: str, attempt: int, ok: bool, data: bytes, attachment: bytes | None) -> None:
+        send = None
+        with self._lock:
+            req = self._pending.get(rid)
+            if req is None or attempt != req.attempt or req.answered:
+                self.stats["discarded"] += 1
+                return
+            if ok:
+                info = protocol.parse_reply_info(attachment)
+                if attachment is not None and info.get("id") != rid:
+                    self.stats["discarded"] += 1
+                    log.warning("reply for request %s carries id %r: discarded", rid, info.get("id"))
+                    return
+                try:
+                    plan = json.loads(data)
+                except ValueError:
+                    plan = None
+                self._close_attempt(req, "plan" if isinstance(plan, dict) else "malformed plan")
+                if not isinstance(plan, dict) or plan.get("schema") != protocol.SCHEMA_PLAN:
+                    self._resolve(req, exc=FFPlanError("node answered with something that is not a plan",
+                                                       field="reply", value=data[:80]))
+                    return
+                self._resolve(req, result=ServiceReply(
+                    plan=plan, node=req.node, request_id=rid, attempts=list(req.attempts),
+                    elapsed_s=time.monotonic() - req.t0,
+                    server={k: info.get(k) for k in ("queued_s", "worker_s", "node_s")}))
+                return
+            err = protocol.parse_error_payload(data)
+            if err.get("id") not in (None, rid):
+                self.stats["discarded"] += 1
+                return
+            code = err.get("code")
+            self._close_attempt(req, code)
+            exc = protocol.exception_from_error(err)
+            if code == "BUSY" and req.pinned is None:
+                self.stats["busy_retries"] += 1
+                req.excluded.add(req.node)
+                req.last_error = exc
+                send = self._dispatch_locked(req)
+            else:
+                self._resolve(req, exc=exc)
+        self._post_sends([send])
+
+    # --- the driver thread: re-sends and housekeeping ------------------------------------
+    def _post_sends(self, sends) -> None:
+        for snd in sends:
+            if snd is not None:
+                self._events.put(("send", snd))
+
     def _run(self) -> None:
         while True:
             try:
@@ -352,102 +429,61 @@ class PlanClient:
             try:
                 if ev[0] == "stop":
                     break
-                getattr(self, "_ev_" + ev[0])(*ev[1:])
-                if ev[0] != "tick":
-                    self._ev_tick()
+                if ev[0] == "send":
+                    self._send(ev[1])
+                elif ev[0] == "reply":            # (tests inject replies this way)
+                    self._on_reply(*ev[1:])
+                self._tick()
             except Exception:   # noqa: BLE001 - the driver must keep running
                 log.exception("client driver error on %s", ev[0])
-        for req in list(self._pending.values()):
-            self._resolve(req, exc=ServiceUnavailableError("client closed before the answer"))
-
-    def _ev_start(self, req: _Req) -> None:
-        if req.rid in self._pending:
-            req.future.set_exception(InvalidRequestError("duplicate request id in flight", field="id",
-                                                         value=req.rid))
-            return
-        t = req.timeout_s if req.timeout_s is not None else DEFAULT_TIMEOUT_S
-        req.guard = req.discover_until + self.max_attempts * (t + self.reply_slack_s) + 1.0
-        self._pending[req.rid] = req
         with self._lock:
-            self._where[req.rid] = None
-        self._dispatch(req)
-
-    def _ev_reply(self, rid: str, attempt: int, ok: bool, data: bytes, attachment: bytes | None) -> None:
-        req = self._pending.get(rid)
-        if req is None or attempt != req.attempt or req.answered:
-            self.stats["discarded"] += 1
-            return
-        if ok:
-            if attachment is not None and attachment.decode("utf-8", "replace") != rid:
-                self.stats["discarded"] += 1
-                log.warning("reply for request %s carries id %r: discarded", rid, attachment)
-                return
-            try:
-                plan = json.loads(data)
-            except ValueError:
-                plan = None
-            self._close_attempt(req, "plan" if isinstance(plan, dict) else "malformed plan")
-            if not isinstance(plan, dict) or plan.get("schema") != protocol.SCHEMA_PLAN:
-                self._resolve(req, exc=FFPlanError("node answered with something that is not a plan",
-                                                   field="reply", value=data[:80]))
-                return
-            self._resolve(req, result=ServiceReply(plan=plan, node=req.node, request_id=rid,
-                                                   attempts=list(req.attempts),
-                                                   elapsed_s=time.monotonic() - req.t0))
-            return
-        err = protocol.parse_error_payload(data)
-        if err.get("id") not in (None, rid):
-            self.stats["discarded"] += 1
-            return
-        code = err.get("code")
-        self._close_attempt(req, code)
-        exc = protocol.exception_from_error(err)
-        if code == "BUSY" and req.pinned is None:
-            self.stats["busy_retries"] += 1
-            req.excluded.add(req.node)
-            req.last_error = exc
-            self._dispatch(req)
-        else:
-            self._resolve(req, exc=exc)
-
-    def _ev_done(self, rid: str, attempt: int) -> None:
-        req = self._pending.get(rid)
-        if req is None or attempt != req.attempt or req.answered:
-            return
-        # the query finished without an answer: the node vanished, or its queryable is gone
-        self._failover(req, "no reply")
-
-    def _ev_live(self, node: str, alive: bool) -> None:
-        if alive:
             for req in list(self._pending.values()):
-                if req.answered and req.rid in self._pending:
-                    self._dispatch(req)        # requests waiting for a node
-            return
-        for req in list(self._pending.values()):
-            if req.node == node and not req.answered:
-                self._failover(req, "node lost")
+                self._resolve(req, exc=ServiceUnavailableError("client closed before the answer"))
 
-    def _ev_tick(self) -> None:
+    def _tick(self) -> None:
         now = time.monotonic()
-        for req in list(self._pending.values()):
-            if req.answered and now >= req.discover_until:
-                self._dispatch(req)            # gives up when there is still no node
-            elif now >= req.guard:
-                self._close_attempt(req, "guard timeout")
-                self._resolve(req, exc=PlanTimeoutError("no answer from the service in time",
-                                                        field="timeout_s", value=req.timeout_s))
+        sends = []
+        with self._lock:
+            for req in list(self._pending.values()):
+                if req.answered and now >= req.discover_until:
+                    sends.append(self._dispatch_locked(req))     # gives up when there is still no node
+                elif now >= req.guard:
+                    self._close_attempt(req, "guard timeout")
+                    self._resolve(req, exc=PlanTimeoutError("no answer from the service in time",
+                                                            field="timeout_s", value=req.timeout_s))
+        for snd in sends:
+            self._send(snd)
 
-    # --- helpers (driver thread) --------------------------------------------------------
+    def _send(self, snd) -> None:
+        """Issue the Zenoh query of one attempt ``(req, node, attempt, wait_s)`` (no lock held)."""
+        if snd is None:
+            return
+        req, node, attempt, wait_s = snd
+        try:
+            self._session.get(protocol.node_plan_key(node),
+                              zenoh.handlers.Callback(self._reply_cb(req.rid, attempt),
+                                                      self._done_cb(req.rid, attempt)),
+                              payload=req.payload, encoding=zenoh.Encoding.APPLICATION_JSON, timeout=wait_s)
+        except zenoh.ZError as exc:
+            with self._lock:
+                if req.rid not in self._pending or req.attempt != attempt or req.answered:
+                    return
+                self._close_attempt(req, f"send failed: {exc}")
+                req.excluded.add(node)
+                req.last_error = ServiceUnavailableError(f"cannot query node {node}: {exc}")
+                nxt = self._dispatch_locked(req)
+            self._send(nxt)
+
+    # --- state helpers (caller holds the lock) -------------------------------------------
     def _close_attempt(self, req: _Req, outcome: str | None) -> None:
         if req.node is not None and not req.answered:
             req.attempts.append({"node": req.node, "outcome": outcome})
-            with self._lock:
-                self._outstanding[req.node] -= 1
-                if self._outstanding[req.node] <= 0:
-                    del self._outstanding[req.node]
+            self._outstanding[req.node] -= 1
+            if self._outstanding[req.node] <= 0:
+                del self._outstanding[req.node]
         req.answered = True
 
-    def _failover(self, req: _Req, why: str) -> None:
+    def _failover_locked(self, req: _Req, why: str):
         self.stats["failovers"] += 1
         log.info("request %s: node %s %s; failing over", req.rid, req.node, why)
         self._close_attempt(req, why)
@@ -455,17 +491,17 @@ class PlanClient:
         req.last_error = ServiceUnavailableError(f"node {req.node}: {why}")
         if req.pinned is not None:
             self._resolve(req, exc=req.last_error)
-            return
-        self._dispatch(req)
+            return None
+        return self._dispatch_locked(req)
 
     def _resolve(self, req: _Req, result: ServiceReply | None = None, exc: BaseException | None = None) -> None:
+        """Resolve a request's future -- the one place it happens, so at most once."""
         if self._pending.pop(req.rid, None) is None:
             return
-        with self._lock:
-            self._where.pop(req.rid, None)
+        self._where.pop(req.rid, None)
         if not req.answered:
             self._close_attempt(req, "abandoned")
-        if req.future.done():        # cannot happen: every request is resolved once, here
+        if req.future.done():        # cannot happen: a request leaves _pending only here
             log.error("request %s resolved twice", req.rid)
             return
         if exc is not None:
@@ -484,56 +520,42 @@ class PlanClient:
         return max(int(h.get("busy", 0)) + int(h.get("queue", 0)), local) / workers
 
     def _choose(self, req: _Req) -> str | None:
-        with self._lock:
-            if req.pinned is not None:
-                return req.pinned if req.pinned in self._live and req.pinned not in req.excluded else None
-            cands = [n for n in sorted(self._live) if n not in req.excluded
-                     and not (self._health.get(n) or {}).get("draining")]
-            if not cands:
-                return None
-            if self.strategy == "p2c" and len(cands) > 2:
-                cands = self._rng.sample(cands, 2)
-            scores = {n: self._score(n) for n in cands}
+        if req.pinned is not None:
+            return req.pinned if req.pinned in self._live and req.pinned not in req.excluded else None
+        cands = [n for n in sorted(self._live) if n not in req.excluded
+                 and not (self._health.get(n) or {}).get("draining")]
+        if not cands:
+            return None
+        if self.strategy == "p2c" and len(cands) > 2:
+            cands = self._rng.sample(cands, 2)
+        scores = {n: self._score(n) for n in cands}
         best = min(scores.values())
         return self._rng.choice([n for n in cands if scores[n] == best])
 
-    def _dispatch(self, req: _Req) -> None:
-        """Send ``req`` to a node, or wait for one, or fail it."""
+    def _dispatch_locked(self, req: _Req):
+        """Open the next attempt of ``req`` (returns what :meth:`_send` needs), wait, or fail it."""
+        if req.rid not in self._pending:
+            return None
         if req.attempt >= self.max_attempts:
             self._resolve(req, exc=req.last_error or ServiceUnavailableError("no node answered"))
-            return
+            return None
         node = self._choose(req)
         if node is None:
-            with self._lock:
-                any_live = bool(self._live)
-            if not any_live and time.monotonic() < req.discover_until:
-                return                          # wait: a liveliness PUT or a tick retries
-            if req.last_error is not None and isinstance(req.last_error, BusyError):
-                self._resolve(req, exc=req.last_error)
-            elif req.last_error is not None:
+            if not self._live and time.monotonic() < req.discover_until:
+                return None                       # wait: a liveliness PUT or a tick retries
+            if req.last_error is not None:
                 self._resolve(req, exc=req.last_error)
             else:
                 where = f"node {req.pinned}" if req.pinned else "ffplan node"
                 self._resolve(req, exc=ServiceUnavailableError(
                     f"no live {where} found within {self.discovery_timeout_s:g} s", field="--connect",
                     hint="is `ffplan serve` running, and reachable with these credentials?"))
-            return
+            return None
         req.attempt += 1
         req.node = node
         req.answered = False
-        with self._lock:
-            self._outstanding[node] += 1
-            self._where[req.rid] = node
-            h = self._health.get(node) or {}
+        self._outstanding[node] += 1
+        self._where[req.rid] = node
+        h = self._health.get(node) or {}
         t = req.timeout_s if req.timeout_s is not None else float(h.get("timeout_default_s", DEFAULT_TIMEOUT_S))
-        try:
-            self._session.get(protocol.node_plan_key(node),
-                              zenoh.handlers.Callback(self._reply_cb(req.rid, req.attempt),
-                                                      self._done_cb(req.rid, req.attempt)),
-                              payload=req.payload, encoding=zenoh.Encoding.APPLICATION_JSON,
-                              timeout=t + self.reply_slack_s)
-        except zenoh.ZError as exc:
-            self._close_attempt(req, f"send failed: {exc}")
-            req.excluded.add(node)
-            req.last_error = ServiceUnavailableError(f"cannot query node {node}: {exc}")
-            self._dispatch(req)
+        return (req, node, req.attempt, t + self.reply_slack_s)

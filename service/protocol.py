@@ -12,8 +12,11 @@ object::
      "seed"?: int, "warm_start"?: bool}
 
 A plan comes back as ``query.reply`` with the plan JSON (schema
-``ffplan/plan@1``, ``status`` solved or failed) and the request id as the
-reply attachment; anything else as ``query.reply_err`` with::
+``ffplan/plan@1``, ``status`` solved or failed); the reply attachment is a
+small JSON object ``{"id", "node", "queued_s", "worker_s", "node_s"}``
+(request id, serving node, seconds waiting in the queue, inside the worker,
+and from arrival to reply at the node).  Anything else comes back as
+``query.reply_err`` with::
 
     {"error": {"code": ..., "message": ..., "field"?: ...}, "id"?: "<request id>"}
 
@@ -388,3 +391,14 @@ def exception_from_error(err: dict) -> FFPlanError:
     if cls is FFPlanError and err.get("code") not in (None, "INTERNAL"):
         exc.code = str(err["code"])
     return exc
+
+
+def parse_reply_info(attachment: bytes | None) -> dict:
+    """Client side: the plan reply's attachment as a dict (``{}`` when absent or not JSON)."""
+    if not attachment:
+        return {}
+    try:
+        d = json.loads(attachment)
+    except ValueError:
+        return {}
+    return d if isinstance(d, dict) else {}

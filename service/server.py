@@ -121,13 +121,16 @@ class _Responder:
             self._done = True
             return True
 
-    def ok(self, payload: bytes, status: str | None = None) -> None:
+    def ok(self, payload: bytes, status: str | None = None, info: dict | None = None) -> None:
+        """Reply with a plan; the attachment is JSON ``{"id", "node", "queued_s", "worker_s", "node_s"}``."""
         if not self._claim():
             return
         self._on_answer(None if status != "failed" else "FAILED_PLAN")   # counted before the client can ask
         try:
-            att = self.request_id.encode() if self.request_id else None
-            self.query.reply(self.key, payload, encoding=JSON, attachment=att)
+            att = dict(info or {})
+            att["id"] = self.request_id
+            att["node_s"] = round(time.monotonic() - self.t0, 6)
+            self.query.reply(self.key, payload, encoding=JSON, attachment=json.dumps(att).encode())
         except zenoh.ZError as exc:
             log.warning("could not send the reply to %s: %s", self.key, exc)
         finally:
@@ -374,7 +377,8 @@ class PlanNode:
         with self._lock:
             self._in_flight -= 1
         if res.ok:
-            r.ok(res.payload, res.status)
+            r.ok(res.payload, res.status, {"node": self._node_id, "queued_s": round(res.queued_s, 6),
+                                           "worker_s": None if res.worker_s is None else round(res.worker_s, 6)})
         else:
             r.err(res.error or {"code": "INTERNAL", "message": "no result"})
         log.info("request %s (%s) -> %s in %.3f s (queued %.3f s)", req.id,

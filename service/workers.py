@@ -66,7 +66,8 @@ class TaskResult:
         status: the plan's ``status`` ("solved" / "failed") when ``ok``.
         error: ``{"code", "message", "field"?}`` when not ``ok``.
         worker_pid: pid of the worker that ran it (None if never started).
-        queued_s: time waiting in the queue [s]; run_s: time in the worker [s].
+        queued_s: time waiting in the queue [s]; run_s: dispatch to result [s];
+        worker_s: time inside the worker (solve + plan JSON encoding) [s].
     """
 
     ok: bool
@@ -76,6 +77,7 @@ class TaskResult:
     worker_pid: int | None = None
     queued_s: float = 0.0
     run_s: float = 0.0
+    worker_s: float | None = None
 
     @property
     def code(self) -> str | None:
@@ -291,8 +293,14 @@ class WorkerPool:
                                 hint="retry later or on another node")
             task = _Task(tid=next(self._ids), request=dict(request), deadline=float(deadline),
                          on_done=on_done, submitted=time.monotonic())
-            self._pending.append(task)
-        self._wake()
+            if idle and not self._pending:
+                # fast path: hand it to an idle worker from this thread (no dispatcher wake-up on the way)
+                w = next(w for w in self._workers if w.ready and not w.dead and w.task is None)
+                if not self._start_locked(w, task, task.submitted):
+                    self._pending.append(task)
+            else:
+                self._pending.append(task)
+        self._wake()          # the dispatcher re-computes its deadlines
         return task.tid
 
     def stats(self) -> dict:
@@ -433,45 +441,51 @@ class WorkerPool:
                else f"request waited in the queue past its timeout{t}")
         return TaskResult(ok=False, error={"code": "TIMEOUT", "message": msg, "field": "timeout_s"})
 
+    def _start_locked(self, w: _Worker, task: _Task, now: float) -> bool:
+        """Send ``task`` to the idle worker ``w`` (caller holds the lock). False if the pipe is broken."""
+        req = dict(task.request)
+        if req.pop("budget_from_deadline", True):
+            remaining = task.deadline - now
+            budget = remaining - min(BUDGET_MARGIN_S, 0.2 * remaining)
+            req["time_budget_s"] = max(0.01, budget)
+        else:
+            req["time_budget_s"] = None       # the solve function's own default budget
+        # mark first: the worker may answer before send() returns to this thread
+        task.started = time.monotonic()
+        task.worker = w
+        w.task = task
+        try:
+            w.conn.send((task.tid, req))
+        except (BrokenPipeError, OSError, ValueError):
+            task.started = task.worker = w.task = None
+            return False
+        return True
+
     def _assign(self) -> None:
         """Give pending tasks to idle ready workers; fail expired pending tasks."""
         now = time.monotonic()
-        while True:
-            with self._lock:
-                if not self._pending:
-                    return
-                idle = [w for w in self._workers if w.ready and not w.dead and w.task is None]
+        expired, broken = [], []
+        with self._lock:
+            idle = [w for w in self._workers if w.ready and not w.dead and w.task is None]
+            while self._pending:
                 task = self._pending[0]
                 if task.deadline <= now:
-                    self._pending.popleft()
-                    expired = task
-                else:
-                    expired = None
-                    if not idle:
-                        return
-                    self._pending.popleft()
-                    w = idle[0]
-            if expired is not None:
-                self.stats_counters["timeouts"] += 1
-                self._finish(expired, self._timeout_result(expired, started=False))
-                continue
-            req = dict(task.request)
-            if req.pop("budget_from_deadline", True):
-                remaining = task.deadline - now
-                budget = remaining - min(BUDGET_MARGIN_S, 0.2 * remaining)
-                req["time_budget_s"] = max(0.01, budget)
-            else:
-                req["time_budget_s"] = None       # the solve function's own default budget
-            try:
-                w.conn.send((task.tid, req))
-            except (BrokenPipeError, OSError, ValueError):
-                with self._lock:
+                    expired.append(self._pending.popleft())
+                    continue
+                if not idle:
+                    break
+                w = idle.pop(0)
+                self._pending.popleft()
+                if not self._start_locked(w, task, now):
                     self._pending.appendleft(task)
-                self._replace(w, "pipe broken at dispatch")
-                continue
-            task.started = time.monotonic()
-            task.worker = w
-            w.task = task
+                    broken.append(w)
+        for task in expired:
+            self.stats_counters["timeouts"] += 1
+            self._finish(task, self._timeout_result(task, started=False))
+        for w in broken:
+            self._replace(w, "pipe broken at dispatch")
+        if broken:
+            self._assign()
 
     def _on_message(self, w: _Worker) -> None:
         try:
@@ -492,19 +506,22 @@ class WorkerPool:
             self._ready_event.set()
             self._on_death(w, restart=False)
         elif kind == "result":
-            _, tid, ok, out, status, _run = msg
-            task = w.task
-            if task is None or task.tid != tid:
-                log.warning("worker %d sent a result for task %s it does not hold", w.wid, tid)
-                return
-            w.task = None
-            w.tasks_done += 1
+            _, tid, ok, out, status, worker_s = msg
+            with self._lock:
+                task = w.task
+                if task is None or task.tid != tid:
+                    log.warning("worker %d sent a result for task %s it does not hold", w.wid, tid)
+                    return
+                w.task = None
+                w.tasks_done += 1
             if ok:
-                res = TaskResult(ok=True, payload=out, status=status, worker_pid=w.proc.pid)
+                res = TaskResult(ok=True, payload=out, status=status, worker_pid=w.proc.pid, worker_s=worker_s)
             else:
-                res = TaskResult(ok=False, error=out, worker_pid=w.proc.pid)
+                res = TaskResult(ok=False, error=out, worker_pid=w.proc.pid, worker_s=worker_s)
             self._finish(task, res)
             if self.max_tasks_per_worker and w.tasks_done >= self.max_tasks_per_worker and not self._closing:
+                with self._lock:
+                    w.dead = True                      # retire it before submit() can pick it
                 try:
                     w.conn.send(None)
                 except OSError:
@@ -621,10 +638,13 @@ class WorkerPool:
             for w in workers:
                 if w.dead:
                     continue
-                if w.task is not None and w.task.deadline <= now:
-                    task, w.task = w.task, None
-                    with self._lock:
+                with self._lock:
+                    task = w.task if (w.task is not None and w.task.deadline <= now) else None
+                    if task is not None:
+                        w.task = None
+                        w.dead = True                  # no submit() may pick it in the meantime
                         self.stats_counters["timeouts"] += 1
+                if task is not None:
                     log.warning("task %d passed its deadline: killing worker pid %s", task.tid, w.proc.pid)
                     pid, ready_before = w.proc.pid, w.ready
                     self._kill(w)                      # SIGKILL: Ipopt cannot be interrupted

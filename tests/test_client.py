@@ -120,14 +120,14 @@ def test_stale_and_foreign_replies_are_discarded(pair):
         r = c.plan("planar3-reach", request_id="once-1", timeout_s=5)
         before = c.stats["discarded"]
         # a late duplicate of the same answer for a finished request: dropped, the result stands
-        c._events.put(("reply", "once-1", 1, True, json.dumps(r.plan).encode(), b"once-1"))
+        c._events.put(("reply", "once-1", 1, True, json.dumps(r.plan).encode(), b'{"id": "once-1"}'))
         wait_until(lambda: c.stats["discarded"] == before + 1, 5, what="the duplicate to be discarded")
         assert c.stats["answered"] == 1
         # a reply carrying another request's id is not taken for this one
         fut = c.submit("planar3-reach", {"fake": {"sleep_s": 0.5}}, request_id="once-2", timeout_s=5)
         wait_until(lambda: c.in_flight().get("once-2"), 5, what="dispatch")
         att = 1
-        c._events.put(("reply", "once-2", att, True, json.dumps(r.plan).encode(), b"someone-else"))
+        c._events.put(("reply", "once-2", att, True, json.dumps(r.plan).encode(), b'{"id": "someone-else"}'))
         res = fut.result(10)
         assert res.request_id == "once-2" and c.stats["discarded"] == before + 2
         assert c.stats["answered"] == 2

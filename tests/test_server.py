@@ -118,7 +118,9 @@ def test_plan_on_shared_and_node_keys_with_request_id(fake_node):
         plan = json.loads(replies[0][1])
         assert plan["schema"] == "ffplan/plan@1" and plan["problem"] == "planar3-reach"
         assert plan["extra"]["seed"] == 3 and 0 < plan["extra"]["time_budget_s"] < 5
-        assert replies[0][2] == b"req-1"           # request id echoed as the attachment
+        info = P.parse_reply_info(replies[0][2])     # request id and timings in the attachment
+        assert info["id"] == "req-1" and info["node"] == "t-fake"
+        assert 0 <= info["queued_s"] <= info["node_s"] and 0 <= info["worker_s"] <= info["node_s"] < dt
         assert dt < PROMPT_S                       # the query was finalised (dropped) right after the reply
     # without timeout_s the planner keeps its own budget (the problem's), the node default is the hard limit
     replies, _ = ask_plan(fake_node.session, "t-fake", {"problem": "planar3-reach"})
@@ -264,20 +266,47 @@ def test_real_planner_timeout(real_node):
 
 
 def test_every_shipped_problem_matches_the_in_process_plan(real_node, tmp_path):
+    """Service and in-process plans of each shipped problem: same status, same end point, replayable.
+
+    The service requests go one at a time from a thread while this process plans the same problems
+    (two solvers on the two cores), so the file stays fast.
+    """
     from planner.api import plan as plan_in_process
     from planner.plan import Plan
     from planner.replay import replay
     names = [n for n, _ in list_problems()]
     assert len(names) >= 8
+    served: dict = {}
+
+    def ask_all():
+        with zenoh.open(client_config([real_node.port])) as s:
+            for name in names:
+                t0 = time.monotonic()
+                served[name] = (ask_plan(s, "t-real", {"problem": name}, timeout=300)[0], time.monotonic() - t0)
+    th = threading.Thread(target=ask_all, daemon=True)
+    th.start()
+    local = {}
     for name in names:
-        replies, _ = ask_plan(real_node.session, "t-real", {"problem": name}, timeout=300)
+        t0 = time.monotonic()
+        local[name] = (plan_in_process(name), time.monotonic() - t0)
+    th.join(600)
+    assert not th.is_alive()
+    rows = []
+    for name in names:
+        replies, dt = served[name]
         assert len(replies) == 1 and replies[0][0] == "ok", (name, replies[0][1][:300])
         path = tmp_path / f"{name}.json"
         path.write_bytes(replies[0][1])
-        served = Plan.load(path)                               # from the JSON alone
-        local = plan_in_process(name)
-        assert served.status == local.status, (name, served.error, local.error)
-        assert served.problem == name
-        if local.status == "solved":
-            assert np.linalg.norm(np.asarray(served.ee)[-1] - np.asarray(local.ee)[-1]) <= TOL_EE_M, name
-            assert replay(served).passed, name
+        sp = Plan.load(path)                              # from the JSON alone
+        lp, ldt = local[name]
+        rows.append(f"{name:18s} service {sp.status:6s} {dt:6.2f} s | in process {lp.status:6s} {ldt:6.2f} s"
+                    + (f" | {(sp.error or lp.error or {}).get('code')}" if "failed" in (sp.status, lp.status) else ""))
+        assert sp.problem == name
+        assert sp.status == lp.status, (name, sp.error, lp.error)
+        if lp.status == "solved":
+            d = float(np.linalg.norm(np.asarray(sp.ee)[-1] - np.asarray(lp.ee)[-1]))
+            assert d <= TOL_EE_M, (name, d)
+            assert replay(sp).passed, name
+        else:
+            assert (sp.error or {}).get("code") == (lp.error or {}).get("code"), name
+    print("\n" + "\n".join(rows))

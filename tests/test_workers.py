@@ -177,6 +177,17 @@ def test_burst_every_task_answered_exactly_once(make_pool):
     assert pool.stats()["completed"] == n
 
 
+def test_workers_are_recycled_after_max_tasks(make_pool):
+    pool, col = make_pool(1, max_tasks_per_worker=2), Collector()
+    pids = []
+    for i in range(5):
+        assert pool.wait_ready(READY_S)
+        submit(pool, col, i)
+        pids.append(col.wait(i).worker_pid)
+    assert pids[0] == pids[1] != pids[2] == pids[3] != pids[4]
+    assert pool.stats()["restarts"] == 2
+
+
 def test_graceful_shutdown_lets_the_running_solve_finish(make_pool):
     pool, col = make_pool(1), Collector()
     pids = pool.worker_pids()

@@ -1,0 +1,183 @@
+"""Service overhead and throughput (targets: Zenoh overhead <= 5 ms median; 2 workers >= 1.7x 1 worker).
+
+    python tests/bench/bench_service.py [--quick] [--problem NAME] [--n N] [--m M] [--repeat R]
+                                        [--target MODULE:FUNCTION] [--json]
+
+1. **Latency** of a planned-before problem: ``planner.api.plan(problem)`` called in this process
+   (after two warm-up calls: the NLP is built and the warm-start library has the problem), against
+   the same request over Zenoh through :class:`service.client.PlanClient` to an ``ffplan serve``
+   child process with one worker (warmed the same way).  Medians of ``--n`` sequential calls.
+   The service overhead of a request is its wall time over Zenoh minus the time it spent inside
+   the worker (solve + plan JSON encoding, reported by the node in the reply attachment): request
+   encoding, the loopback round trip, parsing, the queue, the worker pipe, decoding.  The
+   difference of the two medians is printed too; on a shared machine it also carries the noise
+   of the solve times of two different processes.
+2. **Throughput**: ``--m`` requests with random reachable goals (:func:`planner.cases.random_cases`,
+   seeded) submitted at once to a node with 1 worker and to a node with 2 workers (queue large enough
+   for all, every worker warmed on the problem first); plans per second = m / wall time from the first
+   submit to the last answer.  Runs alternate 1, 2, 1, 2, ... with ``--repeat`` so a burst of outside
+   load on the shared 2 cores does not land on one setting only; the 1-minute load average before each
+   run is printed.
+
+``--quick`` is a CI smoke run (few samples).  ``--target`` swaps the solve function (e.g.
+``svc_fake_solver:fake_plan`` from ``tests/``) to measure the service without the planner.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import statistics
+import sys
+import time
+from concurrent.futures import wait as futures_wait
+from pathlib import Path
+
+TESTS = Path(__file__).resolve().parents[1]
+if str(TESTS) not in sys.path:
+    sys.path.insert(0, str(TESTS))
+
+TARGET_OVERHEAD_MS = 5.0
+TARGET_SPEEDUP = 1.7
+DEFAULT_TARGET = "planner.api:plan"
+
+
+def _ms(xs):
+    return 1e3 * statistics.median(xs)
+
+
+def in_process_latency(target: str, problem: str, n: int, overrides=None) -> list[float]:
+    from service.workers import resolve_target
+    fn = resolve_target(target)
+    for _ in range(2):
+        fn(problem, overrides)
+    out = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        p = fn(problem, overrides)
+        out.append(time.perf_counter() - t0)
+        assert getattr(p, "status", None) in ("solved", "failed")
+    return out
+
+
+def _node(workers: int, target: str, queue: int):
+    from zenoh_util import ServeProcess, free_port
+    srv = ServeProcess(free_port(), "--workers", str(workers), "--queue", str(queue), "--target", target)
+    srv.wait_ready(180)
+    return srv
+
+
+def zenoh_latency(client, problem: str, n: int, overrides=None) -> tuple[list[float], list[float]]:
+    """Wall times of ``client.plan`` and the time each request spent inside the worker."""
+    for _ in range(2):
+        client.plan(problem, overrides, timeout_s=120)
+    wall, worker = [], []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        r = client.plan(problem, overrides, timeout_s=120)
+        wall.append(time.perf_counter() - t0)
+        worker.append(float(r.server.get("worker_s") or 0.0))
+    return wall, worker
+
+
+def throughput_run(workers: int, target: str, problem: str, cases, warm_overrides) -> dict:
+    from service.client import PlanClient
+    from zenoh_util import client_config
+    m = len(cases)
+    srv = _node(workers, target, queue=m + 4)
+    try:
+        with PlanClient(client_config([srv.port]), health_max_age_s=0.0, seed=0) as c:
+            c.wait_for_nodes(1, timeout_s=20)
+            for _ in range(2):    # every worker builds the NLP and has the problem in its library
+                futures_wait([c.submit(problem, warm_overrides, timeout_s=120) for _ in range(workers)], timeout=300)
+            load = os.getloadavg()[0]
+            t0 = time.perf_counter()
+            futs = [c.submit(cs.problem, cs.overrides, timeout_s=300) for cs in cases]
+            done, not_done = futures_wait(futs, timeout=600)
+            wall = time.perf_counter() - t0
+            ok = sum(1 for f in done if f.exception() is None)
+            solved = sum(1 for f in done if f.exception() is None and f.result().status == "solved")
+    finally:
+        srv.stop()
+    return {"workers": workers, "requests": m, "answered": ok, "solved": solved, "lost": len(not_done),
+            "wall_s": wall, "plans_per_s": ok / wall, "load_1min_before": load}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="CI smoke: few samples, one repetition")
+    ap.add_argument("--problem", default="planar3-reach")
+    ap.add_argument("--n", type=int, default=None, help="latency samples (default 40, quick 8)")
+    ap.add_argument("--m", type=int, default=None, help="throughput requests (default 40, quick 10)")
+    ap.add_argument("--repeat", type=int, default=None, help="throughput runs per setting (default 2, quick 1)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--target", default=DEFAULT_TARGET, help=f"solve function (default {DEFAULT_TARGET})")
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON too")
+    a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+    n = a.n or (8 if a.quick else 40)
+    m = a.m or (10 if a.quick else 40)
+    reps = a.repeat or (1 if a.quick else 2)
+    fake = a.target != DEFAULT_TARGET
+    # the fake solver burns CPU like a solve; the real planner gets random reachable goals
+    ov_latency = None        # the fake solver answers at once: latency = pure service overhead
+    if fake:
+        from planner.cases import Case
+        cases = [Case(problem=a.problem, overrides={"fake": {"spin_s": 0.05}}, id=f"c{i}") for i in range(m)]
+    else:
+        from planner.cases import random_cases
+        cases = random_cases(a.problem, m, a.seed)
+
+    print(f"bench_service: problem {a.problem}, target {a.target}, {os.cpu_count()} cores (shared), "
+          f"load {os.getloadavg()[0]:.2f}", flush=True)
+    # --- latency ----------------------------------------------------------------------------
+    local = in_process_latency(a.target, a.problem, n, ov_latency)
+    from service.client import PlanClient
+    from zenoh_util import client_config
+    srv = _node(1, a.target, queue=4)
+    try:
+        with PlanClient(client_config([srv.port]), seed=0) as c:
+            c.wait_for_nodes(1, timeout_s=20)
+            remote, worker = zenoh_latency(c, a.problem, n, ov_latency)
+    finally:
+        srv.stop()
+    overhead = _ms(remote) - _ms(local)
+    per_request = [r - w for r, w in zip(remote, worker)]       # service cost around the solve itself
+    service_ms = _ms(per_request)
+    print(f"  latency ({n} calls): in process {_ms(local):.2f} ms median, over zenoh {_ms(remote):.2f} ms median; "
+          f"difference of medians {overhead:.2f} ms", flush=True)
+    print(f"  service overhead per request (zenoh wall - time inside the worker): median {service_ms:.2f} ms, "
+          f"max {1e3 * max(per_request):.2f} ms (target <= {TARGET_OVERHEAD_MS:g} ms median: "
+          f"{'met' if service_ms <= TARGET_OVERHEAD_MS else 'NOT met'}); worker median {_ms(worker):.2f} ms",
+          flush=True)
+    # --- throughput -------------------------------------------------------------------------
+    runs = []
+    for _ in range(reps):
+        for w in (1, 2):
+            r = throughput_run(w, a.target, a.problem, cases, ov_latency)
+            runs.append(r)
+            print(f"  workers {w}: {r['requests']} requests in {r['wall_s']:.2f} s = {r['plans_per_s']:.2f} plans/s "
+                  f"({r['solved']} solved, {r['answered']} answered, {r['lost']} lost; load before "
+                  f"{r['load_1min_before']:.2f})", flush=True)
+
+    def med(w):
+        return statistics.median(r["plans_per_s"] for r in runs if r["workers"] == w)
+    t1, t2 = med(1), med(2)
+    speedup = t2 / t1
+    print(f"  throughput: 1 worker {t1:.2f} plans/s, 2 workers {t2:.2f} plans/s, speed-up {speedup:.2f}x "
+          f"(target >= {TARGET_SPEEDUP}x: {'met' if speedup >= TARGET_SPEEDUP else 'NOT met'})", flush=True)
+    res = {"problem": a.problem, "target": a.target, "n": n, "m": m, "repeat": reps,
+           "latency_in_process_ms": _ms(local), "latency_zenoh_ms": _ms(remote),
+           "difference_of_medians_ms": overhead, "service_overhead_ms": service_ms,
+           "worker_ms": _ms(worker), "target_overhead_ms": TARGET_OVERHEAD_MS,
+           "plans_per_s_1": t1, "plans_per_s_2": t2, "speedup": speedup, "target_speedup": TARGET_SPEEDUP,
+           "runs": runs}
+    if a.json:
+        print(json.dumps(res, indent=1))
+    return res
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
+    sys.exit(0)
