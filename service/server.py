@@ -5,7 +5,8 @@ A node opens one Zenoh session (an embedded peer listening on
 :class:`~service.workers.WorkerPool` and, once every worker is ready, declares:
 
 ==============================  ==========================================================
-``ffplan/plan``                 plan request -> plan JSON or ``reply_err`` (shared by all nodes)
+``ffplan/plan``                 plan request -> plan JSON or ``reply_err`` (shared by all nodes:
+                                the node chosen by rendezvous hashing answers, see ``_designated``)
 ``ffplan/nodes/<id>/plan``      the same, on this node only (what :class:`~service.client.PlanClient` uses)
 ``ffplan/problems``             JSON list ``[{"name", "description"}]``
 ``ffplan/health``               JSON load figures (also ``ffplan/nodes/<id>/health``)
@@ -28,6 +29,7 @@ and queryables are undeclared and the session is closed.
 from __future__ import annotations
 
 import collections
+import hashlib
 import json
 import logging
 import os
@@ -209,6 +211,7 @@ class PlanNode:
         self._t_start = time.monotonic()
         self._problems: list[dict] = []
         self._problem_names: frozenset[str] = frozenset()
+        self._peers: set[str] = set()          # live nodes (liveliness), this one included
 
     # --- lifecycle ----------------------------------------------------------------------
     @property
@@ -249,6 +252,10 @@ class PlanNode:
                 decl(protocol.KEY_HEALTH, self._health_callback(protocol.KEY_HEALTH)),
                 decl(protocol.node_health_key(nid), self._health_callback(protocol.node_health_key(nid))),
             ]
+            with self._lock:
+                self._peers.add(nid)
+            self._entities.append(s.liveliness().declare_subscriber(
+                f"{protocol.KEY_NODES}/*", self._on_peer, history=True))
             self._token = s.liveliness().declare_token(protocol.node_token_key(nid))
         except BaseException:
             self.close(grace_s=0.0)
@@ -300,6 +307,7 @@ class PlanNode:
             "served": c.get("served", 0), "solved": c.get("solved", 0), "failed": c.get("failed", 0),
             "errors": errors, "timeouts": st["timeouts"], "restarts": st["restarts"],
             "crashes": st["crashes"], "worker_pids": st["worker_pids"], "draining": self._draining,
+            "peers": sorted(self._peers), "shared_skipped": c.get("shared_skipped", 0),
             "timeout_default_s": self.timeout_default, "timeout_max_s": self.timeout_max,
             "max_request_bytes": self.max_request_bytes, "uptime_s": round(time.monotonic() - self._t_start, 3),
         }
@@ -332,8 +340,42 @@ class PlanNode:
 
     def _plan_callback(self, key: str):
         def cb(query: zenoh.Query) -> None:
+            if key == protocol.KEY_PLAN and not self._designated(query):
+                query.drop()          # another node answers this one: no reply from here
+                with self._lock:
+                    self._counts["shared_skipped"] += 1
+                return
             self._on_plan(query, key)
         return cb
+
+    def _on_peer(self, sample: zenoh.Sample) -> None:
+        node = protocol.node_id_from_key(str(sample.key_expr))
+        if node is None or node == self._node_id:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._peers.add(node)
+            else:
+                self._peers.discard(node)
+
+    def _designated(self, query: zenoh.Query) -> bool:
+        """Whether this node answers a query on the shared key ``ffplan/plan``.
+
+        Every node receives such a query; the one with the highest rendezvous
+        hash of (node id, payload) among the live nodes answers, the others
+        drop it unanswered -- so one request is solved once, not once per node.
+        While nodes join or leave, two nodes (harmless) or none (the query ends
+        without a reply; retry, or use :class:`~service.client.PlanClient`) may
+        answer.
+        """
+        with self._lock:
+            peers = list(self._peers)
+        if len(peers) <= 1:
+            return True
+        payload = query.payload
+        digest = hashlib.blake2b(payload.to_bytes() if payload is not None else b"", digest_size=16).digest()
+        best = max(peers, key=lambda n: hashlib.blake2b(n.encode() + digest, digest_size=8).digest())
+        return best == self._node_id
 
     def _on_plan(self, query: zenoh.Query, key: str) -> None:
         """Parse and enqueue (or answer at once). Runs in a Zenoh callback thread: never solves."""

@@ -129,6 +129,34 @@ def test_plan_on_shared_and_node_keys_with_request_id(fake_node):
     assert h["served"] == 3 and h["failed"] == 0
 
 
+def test_shared_key_with_two_nodes_is_solved_once():
+    """Every node receives a query on ffplan/plan; exactly one (rendezvous hash) answers and solves it."""
+    pa, pb = free_port(), free_port()
+    a = PlanNode(node_config(pa), node_id="sh-a", workers=1, target=FAKE_TARGET).start(ready_timeout_s=READY_S)
+    b = None
+    try:
+        b = PlanNode(node_config(pb, connect=[f"tcp/127.0.0.1:{pa}"]), node_id="sh-b", workers=1,
+                     target=FAKE_TARGET).start(ready_timeout_s=READY_S)
+        with zenoh.open(client_config([pa, pb])) as s:
+            wait_until(lambda: a.health()["peers"] == b.health()["peers"] == ["sh-a", "sh-b"], 10,
+                       what="the nodes to see each other")
+            n = 20
+            nodes = []
+            for i in range(n):
+                replies, _ = ask(s, P.KEY_PLAN, json.dumps({"problem": "planar3-reach", "seed": i}).encode())
+                assert len(replies) == 1 and replies[0][0] == "ok", replies
+                nodes.append(P.parse_reply_info(replies[0][2])["node"])
+            ha, hb = a.health(), b.health()
+            assert ha["served"] + hb["served"] == n                      # no request solved twice
+            assert ha["served"] == nodes.count("sh-a") and hb["served"] == nodes.count("sh-b")
+            assert ha["shared_skipped"] == hb["served"] and hb["shared_skipped"] == ha["served"]
+            assert 0 < ha["served"] < n                                 # both take a share
+    finally:
+        for node in (b, a):
+            if node is not None:
+                node.close(grace_s=0.0)
+
+
 def test_200_malformed_requests_then_a_valid_one(fake_node):
     rng = np.random.default_rng(SEED)
     cases = malformed_requests(rng, N_MALFORMED, max_bytes=P.MAX_REQUEST_BYTES, timeout_max=TIMEOUT_MAX)
@@ -191,7 +219,9 @@ def test_full_queue_answers_busy_at_once(fake_node):
     assert time.monotonic() - t < 10
 
 
-def test_sigterm_answers_in_flight_then_exits_zero():
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_answers_in_flight_then_exits_zero(sig):
+    """SIGTERM or Ctrl-C (SIGINT): the running solve is answered, the node exits 0, no worker is left."""
     port = free_port()
     srv = ServeProcess(port, "--workers", "1", "--target", FAKE_TARGET, "--grace", "20", node_id="t-term")
     try:
@@ -206,7 +236,7 @@ def test_sigterm_answers_in_flight_then_exits_zero():
             h = wait_until(lambda: (lambda r: json.loads(r[0][1]) if r and json.loads(r[0][1])["busy"] else None)(
                 ask(s, P.node_health_key("t-term"), timeout=1)[0]), 5, what="the solve to start")
             workers = h["worker_pids"]
-            srv.signal(signal.SIGTERM)
+            srv.signal(sig)
             assert done.wait(15)
             assert len(got) == 1 and got[0].ok is not None
             assert json.loads(got[0].ok.payload.to_bytes())["status"] == "solved"

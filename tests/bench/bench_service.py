@@ -12,10 +12,10 @@
    encoding, the loopback round trip, parsing, the queue, the worker pipe, decoding.  The
    difference of the two medians is printed too; on a shared machine it also carries the noise
    of the solve times of two different processes.
-2. **Throughput**: ``--m`` requests with random reachable goals (:func:`planner.cases.random_cases`,
-   seeded) submitted at once to a node with 1 worker and to a node with 2 workers (queue large enough
-   for all, every worker warmed on the problem first); plans per second = m / wall time from the first
-   submit to the last answer.  Runs alternate 1, 2, 1, 2, ... with ``--repeat`` so a burst of outside
+2. **Throughput**: ``--m`` requests of the planned-before problem (or, with ``--random-goals``, random
+   reachable goals from :func:`planner.cases.random_cases`, seeded) submitted at once to a node with 1
+   worker and to a node with 2 workers (queue large enough for all, every worker warmed on the problem
+   first); plans per second = m / wall time from the first submit to the last answer.  Runs alternate 1, 2, 1, 2, ... with ``--repeat`` so a burst of outside
    load on the shared 2 cores does not land on one setting only; the 1-minute load average before each
    run is printed.
 
@@ -93,7 +93,7 @@ def throughput_run(workers: int, target: str, problem: str, cases, warm_override
                 futures_wait([c.submit(problem, warm_overrides, timeout_s=120) for _ in range(workers)], timeout=300)
             load = os.getloadavg()[0]
             t0 = time.perf_counter()
-            futs = [c.submit(cs.problem, cs.overrides, timeout_s=300) for cs in cases]
+            futs = [c.submit(cs.problem, cs.overrides or None, timeout_s=300) for cs in cases]
             done, not_done = futures_wait(futs, timeout=600)
             wall = time.perf_counter() - t0
             ok = sum(1 for f in done if f.exception() is None)
@@ -113,6 +113,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--repeat", type=int, default=None, help="throughput runs per setting (default 2, quick 1)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--target", default=DEFAULT_TARGET, help=f"solve function (default {DEFAULT_TARGET})")
+    ap.add_argument("--random-goals", action="store_true",
+                    help="throughput with random reachable goals instead of the planned-before problem")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON too")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -122,12 +124,14 @@ def main(argv: list[str] | None = None) -> dict:
     fake = a.target != DEFAULT_TARGET
     # the fake solver burns CPU like a solve; the real planner gets random reachable goals
     ov_latency = None        # the fake solver answers at once: latency = pure service overhead
+    from planner.cases import Case
     if fake:
-        from planner.cases import Case
         cases = [Case(problem=a.problem, overrides={"fake": {"spin_s": 0.05}}, id=f"c{i}") for i in range(m)]
-    else:
+    elif a.random_goals:
         from planner.cases import random_cases
         cases = random_cases(a.problem, m, a.seed)
+    else:
+        cases = [Case(problem=a.problem, overrides={}, id=f"c{i}") for i in range(m)]
 
     print(f"bench_service: problem {a.problem}, target {a.target}, {os.cpu_count()} cores (shared), "
           f"load {os.getloadavg()[0]:.2f}", flush=True)
