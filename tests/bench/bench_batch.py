@@ -10,8 +10,11 @@ planner (``planner.api.plan``) in spawn-context worker processes.  Reported per 
 * steady throughput = cases answered after every worker had answered its first one, divided by the
   time between that moment and the last answer — the rate once the workers are warm.
 
-The machine's 2 cores are shared with other people: the 1-minute load average before each run is
-printed next to the figures, and runs alternate (1, 2, 1, 2, ...) when ``--repeat`` > 1 so a burst
+The machine's 2 cores are shared with other people: the 1-minute load average before each run and
+the CPU time the workers obtained (``getrusage(RUSAGE_CHILDREN)``: cores obtained = worker CPU
+seconds / wall seconds; work per case = CPU seconds / case) are printed next to the figures, so a
+speed-up below target can be told apart from a parallel overhead (same work per case, fewer cores
+obtained = outside load), and runs alternate (1, 2, 1, 2, ...) when ``--repeat`` > 1 so a burst
 of outside load does not land on one setting only.  ``--quick`` is a CI smoke run (few cases).
 """
 from __future__ import annotations
@@ -20,6 +23,7 @@ import argparse
 import json
 import logging
 import os
+import resource
 import statistics
 import sys
 import tempfile
@@ -42,14 +46,19 @@ def run_once(cases, workers: int, root: Path, solver: str) -> dict:
     from planner.batch import BatchOptions, run_batch_results
     out = Path(tempfile.mkdtemp(prefix=f"w{workers}-", dir=root))
     load = os.getloadavg()[0]
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     summary, results = run_batch_results(cases, BatchOptions(out=out, workers=workers, resume=False,
                                                              progress=False, solver=solver))
     wall = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)      # the workers, joined at the end of the batch
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
     return {"workers": workers, "wall_s": wall, "cases": len(cases), "solved": summary["counts"]["solved"],
             "failed": summary["counts"]["failed"], "end_to_end_cases_per_s": len(cases) / wall,
             "steady_cases_per_s": _steady(results, workers), "load_1min_before": load,
-            "median_solve_time_s": summary["solve_time_s"]["median"], "out": str(out)}
+            "median_solve_time_s": summary["solve_time_s"]["median"], "worker_cpu_s": cpu,
+            "cores_obtained": cpu / wall, "cases_per_cpu_s": len(cases) / cpu if cpu > 0 else None,
+            "out": str(out)}
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -75,7 +84,8 @@ def main(argv: list[str] | None = None) -> dict:
                 runs.append(r)
                 print(f"  workers {w}: {r['wall_s']:7.2f} s  {r['end_to_end_cases_per_s']:6.2f} cases/s end-to-end  "
                       f"{(r['steady_cases_per_s'] or float('nan')):6.2f} cases/s steady  "
-                      f"solved {r['solved']}/{r['cases']}  load before {r['load_1min_before']:.2f}", flush=True)
+                      f"solved {r['solved']}/{r['cases']}  cores obtained {r['cores_obtained']:.2f}  "
+                      f"{r['cases_per_cpu_s']:.2f} cases/cpu-s  load before {r['load_1min_before']:.2f}", flush=True)
 
     def med(w, key):
         xs = [r[key] for r in runs if r["workers"] == w and r[key] is not None]
@@ -90,6 +100,12 @@ def main(argv: list[str] | None = None) -> dict:
           f"{os.cpu_count()} cores (shared)")
     print(f"  1 worker : {e1:.2f} cases/s end-to-end, " + (f"{s1:.2f} steady" if s1 else "steady n/a"))
     print(f"  2 workers: {e2:.2f} cases/s end-to-end, " + (f"{s2:.2f} steady" if s2 else "steady n/a"))
+    c1, c2 = med(1, "cores_obtained"), med(2, "cores_obtained")
+    k1, k2 = med(1, "cases_per_cpu_s"), med(2, "cases_per_cpu_s")
+    res.update(cores_obtained={"1": c1, "2": c2}, cases_per_cpu_s={"1": k1, "2": k2})
+    print(f"  CPU the workers got: {c1:.2f} cores (1 worker), {c2:.2f} cores (2 workers); work per case "
+          f"{1 / k1:.3f} vs {1 / k2:.3f} cpu-s; cores ratio x work ratio = {c2 / c1:.2f} x {k2 / k1:.2f} = "
+          f"{c2 / c1 * k2 / k1:.2f}x (what the wall speed-up follows)")
     sp = res["end_to_end_speedup"]
     ss = res["steady_speedup"]
     print(f"  speed-up 2 vs 1: end-to-end {sp:.2f}x, steady " + (f"{ss:.2f}x" if ss else "n/a")
