@@ -79,10 +79,11 @@ def get_built(ocp: OCP) -> tuple[Built, bool]:
         t0 = time.perf_counter()
         tr = SCHEMES[s.scheme].transcribe(s, get_blocks(ocp.robot))
         t1 = time.perf_counter()
+        eq = tr.equality_mask()
         sv = solve_mod.build(tr.x, tr.p, tr.f, tr.g, plugin=s.nlpsol, tol=s.tol,
-                             max_iter=s.max_iter)
+                             max_iter=s.max_iter, equality=eq)
         sw = solve_mod.build(tr.x, tr.p, tr.f, tr.g, plugin=s.nlpsol, tol=s.tol,
-                             max_iter=s.max_iter, warm=True)
+                             max_iter=s.max_iter, warm=True, equality=eq)
         b = Built(s, tr, sv, sw, t1 - t0, time.perf_counter() - t1)
         _BUILT[s] = b
         BUILD_COUNT["n"] += 1

@@ -17,7 +17,12 @@ Options (DESIGN §6, measured on prototypes of these NLPs):
   with Ipopt's own initialisation 18.
 * fatrop (in the casadi wheel, ``casadi.has_nlpsol('fatrop')``, ~0.1 ms an
   iteration of its own against Ipopt's ~0.8 ms) is available through
-  ``solver.nlpsol = "fatrop"`` in a problem; Ipopt is the default.
+  ``solver.nlpsol = "fatrop"`` in a problem (structure detection "auto" with
+  the transcription's equality mask; its integer status is mapped through
+  ``stats()["success"]``).  Ipopt is the default: here the function
+  evaluations, not the solver, dominate, and fatrop measured no faster
+  (planar3-reach 6 iterations / 23 ms, spatial7-reach 32 / 1.8 s) and failed
+  on the fuel problem (planar3-edm, 671 iterations).
 
 Wall-time budget.  CasADi fixes Ipopt's options when a solver is built, but
 the budget is per request, so the deadline is enforced by an iteration
@@ -87,7 +92,7 @@ MESSAGES = {
 }
 
 
-def map_status(return_status: str, deadline_hit: bool = False) -> str:
+def map_status(return_status: str, deadline_hit: bool = False) -> str:  # noqa: D401
     """``"converged"`` or an error code for an Ipopt ``return_status``.
 
     ``User_Requested_Stop`` is ``TIMEOUT`` only when our deadline callback
@@ -96,7 +101,7 @@ def map_status(return_status: str, deadline_hit: bool = False) -> str:
     """
     if return_status == "User_Requested_Stop" and not deadline_hit:
         return "SOLVER_FAILED"
-    return STATUS_MAP.get(return_status, "SOLVER_FAILED")
+    return STATUS_MAP.get(return_status.split(" (")[0], "SOLVER_FAILED")
 
 
 def error_for(code: str, return_status: str, detail: str = "") -> FFPlanError:
@@ -217,7 +222,8 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False) ->
 
 
 def build(x, p, f, g, *, plugin: str = "ipopt", tol: float = 1e-8, max_iter: int = 500,
-          warm: bool = False, extra_options: dict | None = None) -> Solver:
+          warm: bool = False, equality: list | None = None,
+          extra_options: dict | None = None) -> Solver:
     """Construct an ``nlpsol`` for an NLP (SX expressions in ``x``, ``p``)."""
     t0 = time.perf_counter()
     nx, ng, np_ = int(x.numel()), int(g.numel()), int(p.numel())
@@ -226,7 +232,8 @@ def build(x, p, f, g, *, plugin: str = "ipopt", tol: float = 1e-8, max_iter: int
         opts = ipopt_options(tol, max_iter, warm)
     elif plugin == "fatrop":
         opts = {"print_time": 0, "fatrop.print_level": 0, "structure_detection": "auto",
-                "fatrop.tol": tol, "fatrop.max_iter": max_iter}
+                "fatrop.tol": tol, "fatrop.max_iter": max_iter,
+                "equality": list(equality) if equality is not None else [True] * ng}
     else:
         raise SolverFailedError(f"unknown NLP solver plugin {plugin!r}", field="solver.nlpsol",
                                 value=plugin, allowed="ipopt | fatrop")
@@ -256,6 +263,8 @@ def run(solver: Solver, x0, p, lbx, ubx, lbg, ubg, *, lam_x0=None, lam_g0=None,
         r = solver.nlpsol(**args)
         stats = solver.nlpsol.stats()
         rs = str(stats.get("return_status", "Unknown"))
+        if solver.plugin != "ipopt":      # fatrop reports an integer code: map through success
+            rs = "Solve_Succeeded" if stats.get("success") else f"Unknown ({solver.plugin} {rs})"
     except RuntimeError as exc:          # e.g. a NaN in a function evaluation
         stats = {}
         rs = "NonIpopt_Exception_Thrown"

@@ -41,6 +41,7 @@ def test_status_meaning():
     assert solve.map_status("User_Requested_Stop", deadline_hit=False) == "SOLVER_FAILED"
     assert solve.map_status("User_Requested_Stop", deadline_hit=True) == "TIMEOUT"
     assert solve.map_status("Some_New_Status") == "SOLVER_FAILED"
+    assert solve.map_status("Unknown (fatrop 1)") == "SOLVER_FAILED"
 
 
 @pytest.mark.parametrize("code", sorted(CODES))

@@ -166,6 +166,14 @@ class Transcription:
                 lbg[ii], ubg[ii] = lo_r ** 2, hi_r ** 2
         return lbx, ubx, lbg, ubg
 
+    def equality_mask(self) -> list[bool]:
+        """Which constraints are equalities (fixed by the structure; fatrop needs it)."""
+        eq = np.ones(self.ng, dtype=bool)
+        for name, ii in self.gidx.items():
+            if name in ("fuel", "sigma", "obstacles", "torque", "piw"):
+                eq[ii] = False
+        return eq.tolist()
+
     # -------------------------------------------------------------------------- packing
     def pack(self, guess: dict) -> np.ndarray:
         """Initial point from a dict of arrays keyed like :attr:`idx` (missing -> 0)."""
