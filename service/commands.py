@@ -5,8 +5,8 @@ Ctrl-C; it prints one line ``ffplan serve: node <id> ready ...`` on stdout
 when it takes requests.
 
 ``ffplan query PROBLEM`` sends one request through :class:`service.client.PlanClient`
-(discovery, least-loaded choice, fail-over), prints a summary (or the plan
-JSON with ``--json``) and writes the plan with ``-o``.  Exit codes: 0 solved,
+(discovery, least-loaded choice, fail-over), prints the summary of ``ffplan
+plan`` (or the plan JSON with ``--json``) and writes the plan with ``-o``.  Exit codes: 0 solved,
 1 the plan came back ``failed`` (its error code and message are printed),
 2 an error reply (code and message printed, e.g. ``TIMEOUT``, ``BUSY``,
 ``UNKNOWN_PROBLEM``) or no reachable node (``UNAVAILABLE``).
@@ -76,7 +76,9 @@ def add_parser(subparsers) -> None:
                    help="override a problem field, e.g. goal.ee_position=[1.2,0.4] (repeatable)")
     q.add_argument("-o", "--output", metavar="PLAN.json", help="write the plan JSON here")
     q.add_argument("--timeout", type=float, default=None, metavar="S", help="timeout_s of the request [s]")
-    q.add_argument("--seed", type=int, default=None, help="planner RNG seed")
+    q.add_argument("--seed", type=int, default=None, help="planner RNG seed (solver.seed)")
+    q.add_argument("--no-warm-start", action="store_true",
+                   help="the node must not start from a previously solved plan of the same shape")
     q.add_argument("--node", metavar="ID", help="send to this node only (no fail-over)")
     q.add_argument("--strategy", choices=("least-loaded", "p2c"), default="least-loaded",
                    help="how to choose among several nodes (default least-loaded)")
@@ -106,32 +108,6 @@ def run_serve(args) -> int:
                         max_tasks_per_worker=args.max_tasks_per_worker, worker_log_level=level)
     print("ffplan serve: stopped", flush=True)
     return code
-
-
-def _num(x, fmt: str = ".4g") -> str:
-    return format(x, fmt) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else "-"
-
-
-def format_summary(plan: dict, node: str | None = None, elapsed_s: float | None = None) -> str:
-    """A few lines describing a plan dict (status, goal error, attitude change, fuel, timings)."""
-    m = plan.get("metrics") or {}
-    v = plan.get("verification") or {}
-    t = plan.get("t") or []
-    lines = [f"{plan.get('problem')}: {plan.get('status')} ({plan.get('mode')}, "
-             f"{len(t) - 1 if t else 0} intervals, T = {_num(t[-1] if t else None)} s)"]
-    if plan.get("error"):
-        e = plan["error"]
-        lines.append(f"  error {e.get('code')}: {e.get('message')}")
-    lines.append(f"  end-effector error {_num(m.get('ee_error_m'))} m; base attitude change "
-                 f"{_num(m.get('base_attitude_change_rad'))} rad; effort {_num(m.get('effort'))}"
-                 + (f"; fuel {_num(m.get('fuel'))}" if m.get("fuel") is not None else ""))
-    lines.append(f"  min sigma(J*) {_num(m.get('min_sigma_jstar'))}; ipopt {m.get('ipopt_status')} "
-                 f"in {m.get('ipopt_iterations')} iterations, solve {_num(m.get('solve_time_s'), '.3f')} s")
-    lines.append(f"  verification: {'passed' if v.get('passed') else 'FAILED'} (max ee dev "
-                 f"{_num(v.get('max_ee_dev_m'))} m, max attitude dev {_num(v.get('max_attitude_dev_rad'))} rad)")
-    if node is not None:
-        lines.append(f"  served by node {node}" + (f" in {elapsed_s:.3f} s" if elapsed_s is not None else ""))
-    return "\n".join(lines)
 
 
 def _problem_arg(text: str):
@@ -168,16 +144,22 @@ def run_query(args) -> int:
     problem = _problem_arg(args.problem)
     with PlanClient(connect=args.connect, config_file=args.config, strategy=args.strategy,
                     discovery_timeout_s=args.discovery_timeout) as client:
-        reply = client.plan(problem, overrides, timeout_s=args.timeout, seed=args.seed, node=args.node)
+        reply = client.plan(problem, overrides, timeout_s=args.timeout, seed=args.seed, node=args.node,
+                            warm_start=not args.no_warm_start)
     plan = reply.plan
     if args.output:
-        write_json_atomic(args.output, plan)
+        write_json_atomic(args.output, plan)      # the plan JSON exactly as the node sent it
     if args.json:
         print(json.dumps(plan, allow_nan=False))
     else:
-        print(format_summary(plan, reply.node, reply.elapsed_s))
+        from planner.commands.plan import summary
+        from planner.plan import Plan
+        print(summary(Plan.from_dict(plan)))
+        hops = " -> ".join(f"{a['node']} ({a['outcome']})" for a in reply.attempts)
+        print(f"  served by node {reply.node} in {reply.elapsed_s:.3f} s"
+              + (f" (attempts: {hops})" if len(reply.attempts) > 1 else ""))
         if args.output:
-            print(f"  wrote {args.output}")
+            print(f"  plan written to {args.output}")
     if plan.get("status") != "solved":
         e = plan.get("error") or {}
         print(f"ffplan query: plan failed: {e.get('code', 'SOLVER_FAILED')}: {e.get('message', '')}",

@@ -249,7 +249,7 @@ def test_ffplan_query_cli(pair, tmp_path):
     out = tmp_path / "plan.json"
     r = run_cli("query", "planar3-reach", "--connect", endpoint(a.port), "-o", str(out), "--timeout", "10")
     assert r.returncode == 0, r.stderr
-    assert "planar3-reach: solved" in r.stdout and "served by node c-" in r.stdout
+    assert "planar3-reach: SOLVED" in r.stdout and "served by node c-" in r.stdout
     from planner.plan import Plan
     assert Plan.load(out).problem == "planar3-reach"
     r = run_cli("query", "planar3-reach", "--connect", endpoint(a.port), "--json", "--set", "fake.sleep_s=0.01")
@@ -262,3 +262,25 @@ def test_ffplan_query_cli(pair, tmp_path):
         assert r.returncode == 2 and f"error {code}" in r.stderr, (args, r.returncode, r.stderr)
     r = run_cli("query", "planar3-reach", "--connect", endpoint(free_port()), "--discovery-timeout", "1")
     assert r.returncode == 2 and "UNAVAILABLE" in r.stderr, r.stderr
+
+
+def test_ffplan_query_writes_the_plan_ffplan_plan_writes(servers, tmp_path):
+    if not have_planner():
+        pytest.skip("planner.api (the planner) has not landed yet")
+    import numpy as np
+
+    from planner.plan import Plan
+    srv = servers("--workers", "1", node_id="q-real")
+    srv.wait_ready()
+    q, p = tmp_path / "query.json", tmp_path / "plan.json"
+    rq = run_cli("query", "planar3-reach", "--connect", endpoint(srv.port), "-o", str(q), timeout=180)
+    rp = run_cli("plan", "planar3-reach", "-o", str(p), timeout=180)
+    assert rq.returncode == rp.returncode == 0, (rq.stderr, rp.stderr)
+    # the same summary lines (plus where it was served)
+    first = lambda out: out.splitlines()[0]
+    assert first(rq.stdout) == first(rp.stdout)
+    assert "served by node q-real" in rq.stdout
+    a, b = Plan.load(q), Plan.load(p)
+    assert a.status == b.status == "solved" and a.joint_names == b.joint_names
+    assert np.asarray(a.q).shape == np.asarray(b.q).shape
+    assert float(np.linalg.norm(np.asarray(a.ee)[-1] - np.asarray(b.ee)[-1])) <= 1e-4
