@@ -424,6 +424,12 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
         else:
             gb[3:7] = np.asarray(problem.goal.base_attitude, dtype=float)
         metrics["base_attitude_goal_error_rad"] = float(attitude_distance(robot, base[-1], gb))
+    if problem.goal.ee_orientation is not None:
+        import pinocchio as pin
+        pin.framesForwardKinematics(robot.model, robot.data, robot.qfull(base[-1], q[-1]))
+        Rg = pin.Quaternion(np.asarray(problem.goal.ee_orientation, dtype=float)).toRotationMatrix()
+        Re = robot.data.oMf[robot.ee_id].rotation
+        metrics["ee_orientation_error_rad"] = float(np.linalg.norm(pin.log3(Rg.T @ Re)))
     if problem.obstacles:
         metrics["min_obstacle_clearance_m"] = _clearance(ocp, t, q, qd, base)
     if ocp.piw_band is not None:
@@ -447,6 +453,9 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
     if metrics.get("base_attitude_goal_error_rad", 0.0) > ATT_GOAL_TOL_RAD:
         reasons.append(f"base attitude {metrics['base_attitude_goal_error_rad']:.3g} rad from its "
                        f"goal > {ATT_GOAL_TOL_RAD:g} rad")
+    if metrics.get("ee_orientation_error_rad", 0.0) > ATT_GOAL_TOL_RAD:
+        reasons.append(f"end-effector orientation {metrics['ee_orientation_error_rad']:.3g} rad from "
+                       f"its goal > {ATT_GOAL_TOL_RAD:g} rad")
     if margin > 0 and metrics["min_sigma_jstar"] < margin - SIGMA_SLACK:
         reasons.append(f"sigma_min {metrics['min_sigma_jstar']:.3g} below the margin {margin:g}")
     if metrics.get("min_obstacle_clearance_m", math.inf) < 0:

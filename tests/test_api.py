@@ -230,3 +230,22 @@ def test_cli_rejects_bad_budget(capsys):
     with pytest.raises(Exception) as ei:
         api.plan("planar3-reach", time_budget_s=math.nan)
     assert getattr(ei.value, "code", None) == "INVALID_REQUEST"
+
+
+def test_spatial_ee_orientation_goal():
+    import pinocchio as pin
+    from planner.robot import get_robot
+    r = get_robot("spatial6")
+    q = np.array([-0.4, 0.8, 0.9, 0.2, 0.6, 0.3])
+    pin.framesForwardKinematics(r.model, r.data, r.qfull(r.identity_base(), q))
+    quat = pin.Quaternion(r.data.oMf[r.ee_id].rotation).coeffs().tolist()
+    p = api.plan("spatial6-reach", {"goal": {"ee_orientation": quat}}, time_budget_s=BUDGET_S,
+                 warm_start=False)
+    assert p.solved, p.error
+    # independent check of the final end-effector rotation with pinocchio from the plan arrays
+    pin.framesForwardKinematics(r.model, r.data, r.qfull(p.base[-1], p.q[-1]))
+    err = np.linalg.norm(pin.log3(pin.Quaternion(np.array(quat)).toRotationMatrix().T
+                                  @ r.data.oMf[r.ee_id].rotation))
+    print(f"spatial6 ee orientation goal: rotation error {err:.1e} rad, position error "
+          f"{p.metrics['ee_error_m']:.1e} m")
+    assert err <= ATT_TOL_RAD and p.metrics["ee_error_m"] <= EE_TOL_M
