@@ -491,7 +491,8 @@ def plot_plan(plan, path, title: str | None = None):
     Panels: (a) joint angles [rad] against time, the cubic Hermite trajectory
     between the knots (dots); (b) base attitude against time: planar theta
     [rad], spatial rotation angle from the start [rad]; (c) end-effector path in
-    W (planar: x-y; spatial: x-y and x-z) with start, end, goal and obstacles;
+    W (planar: x-y; spatial: x-y and x-z) with start, end and goal (the plan JSON
+    carries no obstacles);
     (d) joint rates [rad/s].
 
     Args:
