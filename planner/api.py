@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import momentum as mo
 from . import solve as solve_mod
 from .errors import FFPlanError, InvalidRequestError, PlanTimeoutError, SolverFailedError
 from .ocp import OCP, OCPStructure, build_ocp, get_blocks

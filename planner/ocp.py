@@ -80,7 +80,7 @@ import numpy as np
 
 from .errors import ProblemError
 from .robot import Robot
-from .twin import Twin, get_twin, quat_to_rot, skew
+from .twin import Twin, get_twin, skew
 
 log = logging.getLogger(__name__)
 

@@ -12,7 +12,6 @@ printed by :mod:`planner.cli`).
 from __future__ import annotations
 
 import math
-import sys
 
 from ..errors import InvalidRequestError
 
