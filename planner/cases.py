@@ -437,10 +437,15 @@ def reachable_goal(robot, base0, q0, q, mode: str = "free-floating"):
     return robot.ee_position(base0, q) - robot.com(base0, q)[:d] + c0
 
 
-def _piw_test(robot, base0, q0):
-    """A function ``point -> bool``: is the W point in the PIW about the start CM (planner.singularity)."""
-    from .singularity import analyze_workspace
-    ws = analyze_workspace(robot)
+def _piw_test(robot, base0, q0, joint_limits: bool = True):
+    """A function ``point -> bool``: is the W point in the planning PIW about the start CM
+    (:func:`planner.singularity.planning_piw`, the one the seeds and the OCP use; joint range of
+    the problem's ``limits.joint``)."""
+    from . import singularity
+    if hasattr(singularity, "planning_piw"):
+        ws = singularity.planning_piw(robot, joint_limits)
+    else:                                   # older planner.singularity without planning_piw
+        ws = singularity.analyze_workspace(robot)
     c0 = robot.com(base0, q0)
     return lambda p: bool(ws.in_piw(p, com=c0))
 
@@ -466,7 +471,7 @@ def random_cases(problem, n: int, seed: int, in_piw: bool = False, *, margin: fl
     prob = _load_problem(problem)
     robot, base0, q0, mode = _problem_start(prob)
     rng = np.random.default_rng(seed)
-    test = _piw_test(robot, base0, q0) if in_piw else None
+    test = _piw_test(robot, base0, q0, prob.limits.joint) if in_piw else None
     d = robot.ee_dim
     c0 = robot.com(base0, q0)[:d]
     p_start = robot.ee_position(base0, q0)

@@ -149,11 +149,14 @@ def test_random_cases_seeded_and_min_distance():
 
 
 def test_random_cases_in_piw():
-    from planner.singularity import analyze_workspace
+    from planner import singularity
     prob = load_problem("planar3-reach")
     robot = prob.robot_model()
     c0 = robot.com(prob.start.base, prob.start.q)
-    ws = analyze_workspace(robot)
+    if hasattr(singularity, "planning_piw"):
+        ws = singularity.planning_piw(robot, prob.limits.joint)   # the PIW the seeds and the OCP use
+    else:
+        ws = singularity.analyze_workspace(robot)
     inside = C.random_cases("planar3-reach", 10, SEED, in_piw=True)
     for c in inside:
         R = np.linalg.norm(np.asarray(c.overrides["goal"]["ee_position"]) - c0[:2])
