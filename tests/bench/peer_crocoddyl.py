@@ -105,7 +105,7 @@ def solve(name: str, w_goal: float = 1e6, maxiter: int = 300) -> dict:
     xs = [x0] * (N + 1)
     us = problem.quasiStatic([x0] * N)
     t0 = time.perf_counter()
-    solver.solve(xs, us, maxiter, False)
+    converged = bool(solver.solve(xs, us, maxiter, False))
     t_solve = time.perf_counter() - t0
     qf, vf = rk4_replay(model, x0, solver.us, dt)
     data = model.createData()
@@ -114,7 +114,7 @@ def solve(name: str, w_goal: float = 1e6, maxiter: int = 300) -> dict:
     pin.framesForwardKinematics(model, data, np.asarray(solver.xs[-1][: model.nq]))
     res_pred = float(np.linalg.norm(data.oMf[ee].translation - goal))
     return {"problem": name, "solver": "crocoddyl FDDP " + crocoddyl.__version__, "N": N,
-            "build_s": t_build, "solve_s": t_solve, "iterations": int(solver.iter),
+            "build_s": t_build, "solve_s": t_solve, "converged": converged, "iterations": int(solver.iter),
             "ee_residual_pred_m": res_pred, "ee_residual_replayed_m": res, "goal_weight": w_goal,
             "pinocchio": pin.__version__}
 
