@@ -17,7 +17,9 @@
    worker and to a node with 2 workers (queue large enough for all, every worker warmed on the problem
    first); plans per second = m / wall time from the first submit to the last answer.  Runs alternate 1, 2, 1, 2, ... with ``--repeat`` so a burst of outside
    load on the shared 2 cores does not land on one setting only; the 1-minute load average before each
-   run is printed.
+   run is printed.  As a control, the same plans are made by plain processes without the service
+   (1 process vs 2 processes with half each): what the shared machine gives two CPU-bound processes
+   at that moment.
 
 ``--quick`` is a CI smoke run (few samples).  ``--target`` swaps the solve function (e.g.
 ``svc_fake_solver:fake_plan`` from ``tests/``) to measure the service without the planner.
@@ -87,7 +89,8 @@ def throughput_run(workers: int, target: str, problem: str, cases, warm_override
     m = len(cases)
     srv = _node(workers, target, queue=m + 4)
     try:
-        with PlanClient(client_config([srv.port]), health_max_age_s=0.0, seed=0) as c:
+        # one node: no choice to make, so no health look-ups inside the timed submit loop
+        with PlanClient(client_config([srv.port]), health_max_age_s=1e9, seed=0) as c:
             c.wait_for_nodes(1, timeout_s=20)
             for _ in range(2):    # every worker builds the NLP and has the problem in its library
                 futures_wait([c.submit(problem, warm_overrides, timeout_s=120) for _ in range(workers)], timeout=300)
@@ -104,13 +107,43 @@ def throughput_run(workers: int, target: str, problem: str, cases, warm_override
             "wall_s": wall, "plans_per_s": ok / wall, "load_1min_before": load}
 
 
+def _plan_many(target: str, cases) -> float:
+    """In a fresh process: warm up on the first case, then plan all; returns the wall time [s]."""
+    from service.workers import resolve_target
+    fn = resolve_target(target)
+    for _ in range(2):
+        fn(cases[0].problem, cases[0].overrides or None)
+    t0 = time.perf_counter()
+    for cs in cases:
+        fn(cs.problem, cs.overrides or None)
+    return time.perf_counter() - t0
+
+
+def machine_baseline(target: str, cases) -> dict:
+    """Plain processes, no service: 1 process planning all cases vs 2 processes planning half each.
+
+    The ratio is what the machine gives two CPU-bound processes right now (other people's load
+    included); the service's 1-vs-2-worker ratio is to be read against it.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=ctx) as ex:
+        t1 = ex.submit(_plan_many, target, cases).result()
+    half = len(cases) // 2
+    with ProcessPoolExecutor(2, mp_context=ctx) as ex:
+        t2 = max(f.result() for f in [ex.submit(_plan_many, target, cases[:half]),
+                                      ex.submit(_plan_many, target, cases[half:])])
+    return {"one_process_s": t1, "two_processes_s": t2, "speedup": t1 / t2}
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="CI smoke: few samples, one repetition")
     ap.add_argument("--problem", default="planar3-reach")
     ap.add_argument("--n", type=int, default=None, help="latency samples (default 40, quick 8)")
-    ap.add_argument("--m", type=int, default=None, help="throughput requests (default 40, quick 10)")
-    ap.add_argument("--repeat", type=int, default=None, help="throughput runs per setting (default 2, quick 1)")
+    ap.add_argument("--m", type=int, default=None, help="throughput requests (default 80, quick 10)")
+    ap.add_argument("--repeat", type=int, default=None, help="throughput runs per setting (default 3, quick 1)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--target", default=DEFAULT_TARGET, help=f"solve function (default {DEFAULT_TARGET})")
     ap.add_argument("--random-goals", action="store_true",
@@ -119,8 +152,8 @@ def main(argv: list[str] | None = None) -> dict:
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     n = a.n or (8 if a.quick else 40)
-    m = a.m or (10 if a.quick else 40)
-    reps = a.repeat or (1 if a.quick else 2)
+    m = a.m or (10 if a.quick else 80)
+    reps = a.repeat or (1 if a.quick else 3)
     fake = a.target != DEFAULT_TARGET
     # the fake solver burns CPU like a solve; the real planner gets random reachable goals
     ov_latency = None        # the fake solver answers at once: latency = pure service overhead
@@ -169,14 +202,23 @@ def main(argv: list[str] | None = None) -> dict:
         return statistics.median(r["plans_per_s"] for r in runs if r["workers"] == w)
     t1, t2 = med(1), med(2)
     speedup = t2 / t1
-    print(f"  throughput: 1 worker {t1:.2f} plans/s, 2 workers {t2:.2f} plans/s, speed-up {speedup:.2f}x "
-          f"(target >= {TARGET_SPEEDUP}x: {'met' if speedup >= TARGET_SPEEDUP else 'NOT met'})", flush=True)
+    best = max(r["plans_per_s"] for r in runs if r["workers"] == 2) / \
+        max(r["plans_per_s"] for r in runs if r["workers"] == 1)
+    pairs = [runs[i + 1]["plans_per_s"] / runs[i]["plans_per_s"] for i in range(0, len(runs) - 1, 2)]
+    print(f"  throughput: 1 worker {t1:.2f} plans/s, 2 workers {t2:.2f} plans/s (medians), speed-up {speedup:.2f}x "
+          f"(target >= {TARGET_SPEEDUP}x: {'met' if speedup >= TARGET_SPEEDUP else 'NOT met'}); best vs best "
+          f"{best:.2f}x; run pairs {', '.join(f'{x:.2f}x' for x in pairs)}", flush=True)
+    base = machine_baseline(a.target, cases)
+    print(f"  machine baseline without the service: 1 process {base['one_process_s']:.2f} s, 2 processes "
+          f"{base['two_processes_s']:.2f} s for the same {m} plans = {base['speedup']:.2f}x "
+          f"(load {os.getloadavg()[0]:.2f}); service / machine = {speedup / base['speedup']:.2f}", flush=True)
     res = {"problem": a.problem, "target": a.target, "n": n, "m": m, "repeat": reps,
            "latency_in_process_ms": _ms(local), "latency_zenoh_ms": _ms(remote),
            "difference_of_medians_ms": overhead, "service_overhead_ms": service_ms,
            "worker_ms": _ms(worker), "target_overhead_ms": TARGET_OVERHEAD_MS,
-           "plans_per_s_1": t1, "plans_per_s_2": t2, "speedup": speedup, "target_speedup": TARGET_SPEEDUP,
-           "runs": runs}
+           "plans_per_s_1": t1, "plans_per_s_2": t2, "speedup": speedup, "speedup_best": best,
+           "speedup_pairs": pairs, "target_speedup": TARGET_SPEEDUP,
+           "machine_baseline": base, "runs": runs}
     if a.json:
         print(json.dumps(res, indent=1))
     return res
