@@ -112,7 +112,8 @@ def client_config(*, connect: list[str] | str | None = None, config_file: str | 
     Without a config file: a peer that connects to ``connect`` (default
     ``tcp/127.0.0.1:7447``), listens nowhere and has multicast scouting off
     (unless ``scouting``).  With a file (credentials, TLS), the file's settings
-    stay; ``connect`` is added when given.
+    stay; ``connect`` is added when given; listen endpoints and multicast
+    scouting the file does not set are off.
     """
     if isinstance(connect, str):
         connect = [connect]
@@ -131,6 +132,8 @@ def client_config(*, connect: list[str] | str | None = None, config_file: str | 
         if not connect:
             connect = [DEFAULT_CONNECT]
     try:
+        if not isinstance(json.loads(conf.get_json("listen/endpoints")), list):
+            conf.insert_json5("listen/endpoints", "[]")     # a client listens nowhere unless the file says so
         if connect:
             conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
         if scouting:

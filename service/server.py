@@ -64,7 +64,8 @@ def build_config(*, listen: list[str] | None = None, connect: list[str] | None =
     """A Zenoh config: a JSON5 file (optional) plus command-line overrides.
 
     Args:
-        listen: endpoints to listen on (None: the file's, else ``tcp/127.0.0.1:7447``).
+        listen: endpoints to listen on (None: the file's ``listen.endpoints`` if it sets
+            them, else ``tcp/127.0.0.1:7447``).
         connect: endpoints to connect to (a router or other nodes).
         config_file: a full Zenoh JSON5 config (TLS, user/password, access control).
         scouting: enable multicast scouting.  Without it multicast scouting is
@@ -87,7 +88,8 @@ def build_config(*, listen: list[str] | None = None, connect: list[str] | None =
             conf.insert_json5("mode", json.dumps(mode))
         if listen is not None:
             conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-        elif config_file is None:
+        elif not isinstance(json.loads(conf.get_json("listen/endpoints")), list):
+            # not set (Zenoh's per-mode default would listen on every interface): loopback only
             conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
         if connect:
             conf.insert_json5("connect/endpoints", json.dumps(list(connect)))

@@ -143,12 +143,21 @@ def test_no_node_is_unavailable_fast():
 
 
 # --- fail-over ----------------------------------------------------------------------------------
-def test_failover_when_a_node_is_killed_mid_request(servers):
+@pytest.mark.parametrize("endpoints", ["both", "killed-only"])
+def test_failover_when_a_node_is_killed_mid_request(servers, endpoints):
+    """SIGKILL of the node holding requests: each is answered once, by the other node.
+
+    ``killed-only``: the client knows only the endpoint of the node that dies; it reached
+    f-b through Zenoh's peer gossip and keeps that link.
+    """
     a = servers("--workers", "2", "--queue", "8", "--target", FAKE_TARGET, node_id="f-a")
-    b = servers("--workers", "2", "--queue", "8", "--target", FAKE_TARGET, node_id="f-b")
-    a.wait_ready(), b.wait_ready()
+    a.wait_ready()
+    b = servers("--workers", "2", "--queue", "8", "--target", FAKE_TARGET, "--connect", endpoint(a.port),
+                node_id="f-b")
+    b.wait_ready()
     n = 6
-    with PlanClient(client_config([a.port, b.port]), seed=5, health_max_age_s=0.0) as c:
+    ports = [a.port, b.port] if endpoints == "both" else [a.port]
+    with PlanClient(client_config(ports), seed=5, health_max_age_s=0.0) as c:
         assert c.wait_for_nodes(2, timeout_s=15) == ["f-a", "f-b"]
         futs = [c.submit("planar3-reach", {"fake": {"sleep_s": 1.0}}, request_id=f"fo-{i}", timeout_s=20)
                 for i in range(n)]

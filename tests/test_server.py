@@ -263,6 +263,13 @@ def test_build_config_defaults_and_scouting(tmp_path):
     assert json.loads(c.get_json("scouting/multicast/enabled")) is True             # the file decides
     c = build_config(config_file=f, connect=["tcp/127.0.0.1:9"])
     assert json.loads(c.get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
+    bare = tmp_path / "bare.json5"
+    bare.write_text('{ mode: "peer" }')          # no listen endpoints: loopback default, not every interface
+    assert json.loads(build_config(config_file=bare).get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
+    from service.client import client_config as cc
+    assert json.loads(cc(config_file=bare).get_json("listen/endpoints")) == []
+    assert json.loads(cc(config_file=bare).get_json("scouting/multicast/enabled")) is False
+    assert json.loads(cc(connect="tcp/127.0.0.1:9").get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
     from planner.errors import InvalidRequestError
     with pytest.raises(InvalidRequestError):
         build_config(config_file=tmp_path / "missing.json5")
