@@ -544,7 +544,9 @@ class PlanClient:
             return None
         node = self._choose(req)
         if node is None:
-            if not self._live and time.monotonic() < req.discover_until:
+            waiting_for = (not self._live) if req.pinned is None else \
+                (req.pinned not in self._live and req.pinned not in req.excluded)
+            if waiting_for and time.monotonic() < req.discover_until:
                 return None                       # wait: a liveliness PUT or a tick retries
             if req.last_error is not None:
                 self._resolve(req, exc=req.last_error)

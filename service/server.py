@@ -440,9 +440,9 @@ def serve(conf: zenoh.Config, *, stop: threading.Event | None = None, on_ready: 
     hits = {"n": 0}
     node = PlanNode(conf, **node_kw)
 
-    def handler(signum, _frame):
+    def handler(signum, _frame):        # no logging here: the handler may interrupt a logging call
         hits["n"] += 1
-        log.info("signal %s received", signal.Signals(signum).name)
+        hits["sig"] = signum
         stop.set()
         if hits["n"] > 1:
             node.pool.hurry()
@@ -457,6 +457,8 @@ def serve(conf: zenoh.Config, *, stop: threading.Event | None = None, on_ready: 
             on_ready(node)
         while not stop.wait(0.5):
             pass
+        if "sig" in hits:
+            log.info("signal %s received", signal.Signals(hits["sig"]).name)
     finally:
         node.close(grace_s=grace_s if hits["n"] <= 1 else 0.0)
         for s, h in old.items():
