@@ -4,14 +4,15 @@ Ground truth is pinocchio: the free-floating attitude change of a path is
 integrated by planner.simulate.free_floating (zero-momentum base twist from
 pinocchio's mass matrix), independently of the z2 null-space construction.
 
-Two goals are used.  The shipped planar3-edm goal F = (1.30, 0.90) m is a
-*tangential* move (the end effector swings about the system CM); from its
+Two goals are used.  TANGENTIAL_GOAL F = (1.30, 0.90) m (planar3-edm's
+first goal) is a *tangential* move (the end effector swings about the system CM); from its
 start no short path on the minimum-disturbance surface reaches it (every
 in-null(z2) path we found is 5-7 rad of joint motion against 0.9 rad for the
 straight line), so there the EDM path costs more fuel than the arbitrary one.
 The paper's experiment is a goal that the surface through I reaches directly;
 PAPER_LIKE_GOAL (mostly towards the system CM) is such a goal on the same
-start, and the paper's claims are checked there.
+start, and the paper's claims are checked there; it is now the goal that
+planar3-edm ships with (the override is kept to make the test explicit).
 """
 from __future__ import annotations
 
@@ -26,6 +27,7 @@ from planner.robot import attitude_distance, get_robot
 
 PROBLEM = "planar3-edm"
 PAPER_LIKE_GOAL = {"goal": {"ee_position": [0.69, 0.88]}}
+TANGENTIAL_GOAL = {"goal": {"ee_position": [1.30, 0.90]}}
 TOL_ATT_EDM = 1e-4        # free-floating attitude change of an EDM path [rad] (brief)
 TOL_NULL = 1e-8           # |z2 qd| / |qd| at the knots of the resolved-rate EDM path [-]
 TOL_GOAL = 1e-8           # end-effector error of a baseline at T [m]
@@ -41,7 +43,8 @@ def paper_task():
 
 @pytest.fixture(scope="module")
 def shipped_task():
-    return bl.task_from_problem(PROBLEM)
+    """The tangential goal (the fixture keeps its first name: planar3-edm shipped it at first)."""
+    return bl.task_from_problem(PROBLEM, TANGENTIAL_GOAL)
 
 
 @pytest.fixture(scope="module")
@@ -54,11 +57,12 @@ def _ff_attitude(robot, plan):
     return max(attitude_distance(robot, b, plan.base[0]) for b in ff.base)
 
 
-def test_task_from_problem_reads_the_problem(shipped_task):
-    t = shipped_task
+def test_task_from_problem_reads_the_problem():
+    t = bl.task_from_problem(PROBLEM)
     assert t.robot.name == "planar3"
     np.testing.assert_allclose(t.q0, [0.6, 1.2, 0.9])
-    np.testing.assert_allclose(t.goal, [1.30, 0.90])
+    np.testing.assert_allclose(t.goal, PAPER_LIKE_GOAL["goal"]["ee_position"])
+    assert bl.task_from_problem(PROBLEM, TANGENTIAL_GOAL).goal.tolist() == [1.30, 0.90]
     assert t.T == 2.0
     # the base is held at the origin: the local goal is the goal
     np.testing.assert_allclose(t.goal_local, t.goal, atol=1e-15)

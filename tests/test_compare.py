@@ -6,7 +6,7 @@ so a planner cannot pass on its own claims.
 
 planar3-edm is run twice: with the goal that the minimum-disturbance surface
 reaches directly (PAPER_LIKE_GOAL, where the paper's claims are checked) and
-with the shipped goal (a tangential move; see tests/test_baseline.py), where
+with the tangential goal (1.30, 0.90) that planar3-edm first shipped (see tests/test_baseline.py), where
 only what holds for any goal is asserted and the numbers are printed.
 """
 from __future__ import annotations
@@ -45,7 +45,7 @@ def paper_res():
 
 @pytest.fixture(scope="module")
 def shipped_res():
-    return cmp.compare("planar3-edm", run_ocp=_has_api())
+    return cmp.compare("planar3-edm", {"goal": {"ee_position": [1.30, 0.90]}}, run_ocp=_has_api())
 
 
 @pytest.fixture(scope="module")
