@@ -26,16 +26,27 @@
   intervals ``[R_min, R_max]`` of the singular set's components; PIW =
   reachable radii minus the PDW widened by ``margin``.
 
-:func:`analyze_workspace` returns a :class:`PIWResult` (cached per robot)
-whose :meth:`PIWResult.in_piw` is a pure interval test for seed paths.
+:func:`analyze_workspace` returns a :class:`PIWResult` (cached in the process
+and on disk, see :func:`cache_dir`) whose :meth:`PIWResult.in_piw` is a pure
+interval test for seed paths.  :func:`planning_piw` is the one PIW the planner,
+the seeds and the case generator use (joint range of the problem's limits).
+
+Every search keeps its singular points inside :func:`joint_box` (the
+continuation ends a curve on the face where it leaves the box; a point a
+Newton polish moved outside is dropped), so the PDW of ``joint_range="limits"``
+holds only shells of configurations inside the URDF limits.
 """
 from __future__ import annotations
 
 import bisect
+import hashlib
 import itertools
+import json
 import logging
 import math
+import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -47,6 +58,7 @@ from .vm import VirtualManipulator
 log = logging.getLogger(__name__)
 
 SINGULAR_TOL = 1e-6      # sigma_min(J*) below which a refined point counts as singular [m/rad]
+BOX_TOL = 1e-12          # a singular point may exceed the joint box by this much [rad]
 ROWS = ("position", "full")
 KINDS = ("dynamic", "fixed-base")
 JOINT_RANGES = ("full", "limits")
@@ -147,6 +159,55 @@ def project_to_zero_set(res, x0, lower, upper, maxiter: int = 60, h: float = 1e-
                 break
             lam *= 4
         if not improved:
+            break
+    return x
+
+
+def newton_to_zero_set(res, x0, lower, upper, maxiter: int = 25, h: float = 1e-7,
+                       tol: float = 1e-28) -> np.ndarray:
+    """Minimum-norm Gauss-Newton on ``res(x) -> (C,)`` inside ``[lower, upper]`` from ``x0``.
+
+    Active set: a coordinate on a bound whose step points outwards is frozen and the
+    step recomputed on the others; backtracking on ``|res|^2``; stops when the residual
+    stalls (less than a halving over 5 iterations).  Returns the last iterate (in the box);
+    the caller checks the residual.  (Complements :func:`project_to_zero_set`, whose damped
+    steps stall on the underdetermined systems of the radius sweep.)
+    """
+    x = np.clip(np.asarray(x0, dtype=float), lower, upper)
+    n = len(x)
+    r = res(x)
+    f = float(r @ r)
+    hist = [f]
+    for it in range(maxiter):
+        if f < tol:
+            break
+        D = np.empty((len(r), n))
+        for k in range(n):
+            e = np.zeros(n)
+            e[k] = h
+            D[:, k] = (res(x + e) - r) / h
+        free = np.ones(n, dtype=bool)
+        for _ in range(n):
+            dx = np.zeros(n)
+            if free.any():
+                dx[free] = -np.linalg.pinv(D[:, free], rcond=1e-10) @ r
+            out = free & (((x <= lower) & (dx < 0)) | ((x >= upper) & (dx > 0)))
+            if not out.any():
+                break
+            free &= ~out
+        a, moved = 1.0, False
+        while a > 1e-4:
+            xn = np.clip(x + a * dx, lower, upper)
+            rn = res(xn)
+            fn = float(rn @ rn)
+            if fn < f:
+                x, r, f, moved = xn, rn, fn, True
+                break
+            a *= 0.5
+        if not moved:
+            break
+        hist.append(f)
+        if len(hist) > 5 and f > 0.5 * hist[-6]:
             break
     return x
 
@@ -545,7 +606,8 @@ def _swept_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_rang
                         dr: float = 0.05, seeds_per_radius: int = 3) -> SingularSet:
     """Spatial robots: for radii ``R_j`` every ``dr`` [m] over the reachable range, look for a
     singular configuration with ``R(q) = R_j`` (Levenberg-Marquardt on the minors and
-    ``R(q) - R_j`` from the lowest-``sigma_min`` samples near that radius), plus the
+    ``R(q) - R_j`` from the lowest-``sigma_min`` samples near that radius; for the radii
+    missed, :func:`newton_to_zero_set` from more seeds), plus the
     :func:`_sampled_singular_set` projections.  Consecutive radii found form one component.
     A sampled estimate: a radius with no singular configuration found may still have one.
     """
@@ -575,6 +637,23 @@ def _swept_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_rang
                 found.append((x, float(vm.radius(x))))
                 hit[j] = True
                 break
+    # second pass for the radii missed: more seeds (the nearest radii, lowest sigma first) and
+    # the active-set minimum-norm Newton, which does not stall where the damped steps do
+    # (e.g. spatial6 within the limits: radii 0.125-0.325 m, all singular, were missed)
+    second = 0
+    for j in np.flatnonzero(~hit):
+        Rj = radii[j]
+        near = np.argsort(np.abs(R - Rj))[: 20 * seeds_per_radius]
+        for k in near[np.argsort(s[near])][: 8 * seeds_per_radius]:
+            def res(x, Rj=Rj):
+                return np.concatenate([maximal_minors(jacobian(robot, x, rows, kind)) / scale,
+                                       [float(vm.radius(x)) - Rj]])
+            x = newton_to_zero_set(res, Q[k], lo, hi)
+            if sigma_min(robot, x, rows, kind) < SINGULAR_TOL and abs(float(vm.radius(x)) - Rj) < dr / 2:
+                found.append((x, float(vm.radius(x))))
+                hit[j] = True
+                second += 1
+                break
     q = np.array([f[0] for f in found]).reshape(-1, robot.n)
     radius = np.array([f[1] for f in found])
     comp = np.zeros(len(q), dtype=int)
@@ -592,6 +671,7 @@ def _swept_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_rang
                        sigma_max=float(smax),
                        resolution={"samples": int(n_samples), "seeds": int(n_refine), "dr_m": dr,
                                    "radii_tested": int(len(radii)), "radii_found": int(hit.sum()),
+                                   "radii_found_second_pass": int(second),
                                    "seed": int(seed), "joint_range": joint_range})
 
 
@@ -659,12 +739,46 @@ def _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_ran
         _, _, vt = np.linalg.svd(dres(x, res(x)))
         return vt[-1]
 
+    def outside(x):
+        return bool(np.any(((x < lo - BOX_TOL) | (x > hi + BOX_TOL)) & ~periodic))
+
+    def face_point(x, xc):
+        """The curve's crossing of the box face between ``x`` (inside) and ``xc`` (outside):
+        the coordinate that leaves first is fixed on its bound, Newton on the others."""
+        d = xc - x
+        t_best, k_best, b_best = 2.0, -1, 0.0
+        for k in np.flatnonzero(~periodic):
+            for b in (lo[k], hi[k]):
+                if d[k] != 0 and (xc[k] - b) * (x[k] - b) < 0:
+                    t = (b - x[k]) / d[k]
+                    if t < t_best:
+                        t_best, k_best, b_best = t, k, b
+        if k_best < 0:
+            return None
+        y = x + t_best * d
+        free = np.arange(n) != k_best
+        for _ in range(20):
+            y[k_best] = b_best
+            r = res(y)
+            if float(r @ r) < 1e-26:
+                break
+            y[free] -= np.linalg.pinv(dres(y, r)[:, free], rcond=1e-9) @ r
+        y[k_best] = b_best
+        r = res(y)
+        if float(r @ r) >= 1e-22 or outside(y) or dist(y, x) > 2 * step:
+            return None
+        return wrap(y)
+
     curves = []
     all_pts = np.zeros((0, n))
+    rejected = 0
     for k in _stratified_seeds(VirtualManipulator.from_robot(robot).radius(Q), s0, n_refine):
         x0 = project_to_zero_set(res, Q[k], lo, hi)
         x0, ok = correct(x0)
-        if not ok or sigma_min(robot, x0, rows, kind) >= SINGULAR_TOL:
+        # the unbounded Newton polish may leave the box: such a seed is not a point of the
+        # singular set inside the box (the parts inside are reached from other seeds)
+        if not ok or outside(x0) or sigma_min(robot, x0, rows, kind) >= SINGULAR_TOL:
+            rejected += ok and outside(x0)
             continue
         x0 = wrap(x0)
         if len(all_pts) and dist(all_pts, x0).min() < 3 * step:
@@ -680,14 +794,17 @@ def _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_ran
             x = x0
             for it in range(max_steps):
                 xp = x + h * t
-                if np.any((xp < lo - 1e-12) & ~periodic) or np.any((xp > hi + 1e-12) & ~periodic):
-                    break
                 xc, ok = correct(xp)
                 if not ok or not (0.25 * h < dist(xc, x) < 2 * h):    # diverged or stalled
                     h *= 0.5
                     if h < 1e-4:
                         break
                     continue
+                if outside(xc):                 # the curve leaves the box: end on its face
+                    xb = face_point(x, xc)
+                    if xb is not None:
+                        pts.append(xb)
+                    break
                 xc = wrap(xc)
                 tn = tangent(xc)
                 if tn @ t < 0:
@@ -720,7 +837,8 @@ def _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_ran
                        segments=np.array(segs, dtype=int).reshape(-1, 2), sigma_max=float(smax),
                        resolution={"samples": int(n_samples), "seeds": int(n_refine),
                                    "curves": len(curves), "step_rad": step, "seed": int(seed),
-                                   "joint_range": joint_range})
+                                   "joint_range": joint_range,
+                                   "seeds_outside_box": int(rejected)})
 
 
 def singular_set(robot: Robot, kind: str = "dynamic", rows: str | None = None, *,
@@ -738,11 +856,42 @@ def singular_set(robot: Robot, kind: str = "dynamic", rows: str | None = None, *
     rows = rows or mo.singularity_rows(robot)
     _check(rows, kind)
     if _use_grid(robot, rows):
-        return _grid_singular_set(robot, rows, kind, n_grid, joint_range)
-    if jacobian_rows_count(robot, rows) == 2:
-        return _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range)
-    return _swept_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range,
-                               dr=merge_gap)
+        S = _grid_singular_set(robot, rows, kind, n_grid, joint_range)
+    elif jacobian_rows_count(robot, rows) == 2:
+        S = _traced_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range)
+    else:
+        S = _swept_singular_set(robot, rows, kind, n_samples, n_refine, seed, joint_range,
+                                dr=merge_gap)
+    return _inside_box(S, robot, joint_range)
+
+
+def _inside_box(S: SingularSet, robot: Robot, joint_range: str) -> SingularSet:
+    """``S`` without the points outside :func:`joint_box` (by more than :data:`BOX_TOL`).
+
+    The searches keep their iterates in the box; this is the last guard, so that a
+    point outside it can never widen the PDW of that box.  Segments touching a dropped
+    point are dropped; components are relabelled 0..C-1.
+    """
+    lo, hi = joint_box(robot, joint_range)
+    lo = np.where(np.isclose(hi - lo, 2 * np.pi), -np.inf, lo)     # periodic: wrapped anyway
+    hi = np.where(np.isinf(lo), np.inf, hi)
+    keep = np.all((S.q >= lo - BOX_TOL) & (S.q <= hi + BOX_TOL), axis=1) if len(S.q) else \
+        np.zeros(0, dtype=bool)
+    if keep.all():
+        return S
+    log.debug("singular set of %s (%s): %d of %d points outside the %s joint box dropped",
+              S.robot_name, S.kind, int((~keep).sum()), len(keep), joint_range)
+    new_index = np.cumsum(keep) - 1
+    segs = S.segments
+    if len(segs):
+        segs = new_index[segs[keep[segs].all(axis=1)]]
+    comp = S.component[keep]
+    comp = np.unique(comp, return_inverse=True)[1].reshape(-1).astype(int) if len(comp) else comp
+    res = dict(S.resolution, dropped_outside_box=int((~keep).sum()))
+    return SingularSet(robot_name=S.robot_name, rows=S.rows, kind=S.kind, method=S.method,
+                       q=S.q[keep], radius=S.radius[keep], component=comp,
+                       segments=np.asarray(segs, dtype=int).reshape(-1, 2), sigma_max=S.sigma_max,
+                       resolution=res)
 
 
 def jacobian_rows_count(robot: Robot, rows: str) -> int:
@@ -899,22 +1048,211 @@ class PIWResult:
         return d
 
 
-_CACHE: dict = {}
+# --- analysis, its caches, and the PIW used for planning ------------------------------------
+CACHE_VERSION = 2        # bump when a change of the analysis changes its results (disk cache key)
+CACHE_SCHEMA = "ffplan/piw-cache@1"
+CACHE_ENV = "FFPLAN_CACHE_DIR"
+PLANNING_MARGIN_M = 0.05  # PDW widening of the planning PIW [m] (see planning_piw)
+CACHE_MAX_FILES = 200     # on writing, the oldest files beyond this many are removed
+
+_CACHE: dict = {}         # in-process memo: cache key -> PIWResult
+_CODE_HASH: list = []     # sha256 of the analysis sources, computed once per process
+_CODE_FILES = ("singularity.py", "momentum.py", "vm.py", "robot.py")
 
 
-def _robot_key(robot: Robot):
-    p = robot.urdf_path.resolve()
+def cache_dir() -> Path:
+    """Folder of the on-disk PIW cache: ``$FFPLAN_CACHE_DIR/piw``, default ``~/.cache/ffplan/piw``."""
+    root = os.environ.get(CACHE_ENV) or str(Path.home() / ".cache" / "ffplan")
+    return Path(root).expanduser() / "piw"
+
+
+def _code_hash() -> str:
+    """Hash of the sources that determine the analysis' numbers (an edit invalidates the cache)."""
+    if not _CODE_HASH:
+        h = hashlib.sha256()
+        here = Path(__file__).resolve().parent
+        for name in _CODE_FILES:
+            try:
+                h.update((here / name).read_bytes())
+            except OSError:
+                h.update(f"<{name} unreadable>".encode())
+        _CODE_HASH.append(h.hexdigest())
+    return _CODE_HASH[0]
+
+
+def _model_fingerprint(robot: Robot) -> str:
+    """Hash of the pinocchio model's numbers (inertias, joint placements, limits), so that a
+    model changed in memory after loading never hits the cache of its URDF file."""
+    m = robot.model
+    h = hashlib.sha256()
+    for i in range(m.njoints):
+        I = m.inertias[i]
+        h.update(np.asarray([I.mass], dtype=float).tobytes())
+        h.update(np.asarray(I.lever, dtype=float).tobytes())
+        h.update(np.asarray(I.inertia, dtype=float).tobytes())
+        h.update(np.asarray(m.jointPlacements[i].homogeneous, dtype=float).tobytes())
+        h.update(m.joints[i].shortname().encode())
+    for a in (m.lowerPositionLimit, m.upperPositionLimit):
+        h.update(np.asarray(a, dtype=float).tobytes())
+    F = m.frames[robot.ee_id]
+    h.update(np.asarray(F.placement.homogeneous, dtype=float).tobytes())
+    h.update(str(int(F.parentJoint if hasattr(F, "parentJoint") else F.parent)).encode())
+    return h.hexdigest()
+
+
+def _cache_key(robot: Robot, args: dict) -> tuple[str, dict]:
+    """``(hex key, key material)``: URDF content, root joint, end-effector frame, model numbers,
+    every analysis argument, :data:`CACHE_VERSION`, the analysis sources and library versions."""
     try:
-        mtime = p.stat().st_mtime_ns
+        urdf = hashlib.sha256(robot.urdf_path.read_bytes()).hexdigest()
     except OSError:
-        mtime = 0
-    return (str(p), mtime, robot.root, robot.ee_frame)
+        urdf = "unreadable:" + str(robot.urdf_path)
+    import pinocchio as pin
+    material = {"version": CACHE_VERSION, "urdf_sha256": urdf, "root": robot.root,
+                "ee_frame": robot.ee_frame, "model": _model_fingerprint(robot), "args": args,
+                "code": _code_hash(), "pinocchio": pin.__version__, "numpy": np.__version__}
+    text = json.dumps(material, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest(), material
+
+
+def _set_to_json(S: SingularSet | None):
+    if S is None:
+        return None
+    return {"robot_name": S.robot_name, "rows": S.rows, "kind": S.kind, "method": S.method,
+            "q": S.q.tolist(), "radius": S.radius.tolist(), "component": S.component.tolist(),
+            "segments": S.segments.tolist(), "sigma_max": float(S.sigma_max),
+            "resolution": S.resolution}
+
+
+def _set_from_json(d, robot: Robot) -> SingularSet | None:
+    """Rebuild a :class:`SingularSet`; ``ValueError`` / ``KeyError`` / ``TypeError`` if malformed."""
+    if d is None:
+        return None
+    q = np.array(d["q"], dtype=float).reshape(-1, robot.n) if len(d["q"]) else np.zeros((0, robot.n))
+    if q.ndim != 2 or q.shape[1] != robot.n:
+        raise ValueError("singular points of the wrong shape")
+    radius = np.array(d["radius"], dtype=float).reshape(-1)
+    comp = np.array(d["component"], dtype=int).reshape(-1)
+    segs = np.array(d["segments"], dtype=int).reshape(-1, 2)
+    if len(radius) != len(q) or len(comp) != len(q):
+        raise ValueError("singular set arrays of different lengths")
+    if len(segs) and (segs.min() < 0 or segs.max() >= len(q)):
+        raise ValueError("segment index out of range")
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(radius))):
+        raise ValueError("non-finite singular point")
+    if d["kind"] not in KINDS or d["rows"] not in ROWS or not isinstance(d["resolution"], dict):
+        raise ValueError("bad singular set header")
+    return SingularSet(robot_name=robot.name, rows=str(d["rows"]), kind=str(d["kind"]),
+                       method=str(d["method"]), q=q, radius=radius, component=comp, segments=segs,
+                       sigma_max=float(d["sigma_max"]), resolution=dict(d["resolution"]))
+
+
+def _intervals_from_json(v) -> list[tuple[float, float]]:
+    out = [(float(a), float(b)) for a, b in v]
+    for (a, b), nxt in zip(out, out[1:] + [None]):
+        if not (math.isfinite(a) and math.isfinite(b) and a <= b) or (nxt and nxt[0] < b):
+            raise ValueError("intervals not finite, ordered and disjoint")
+    return out
+
+
+def _piw_to_json(res: PIWResult, key: str, material: dict) -> dict:
+    return {"schema": CACHE_SCHEMA, "key": key, "key_material": material,
+            "result": {"rows": res.rows, "margin": res.margin, "joint_range": res.joint_range,
+                       "reachable": list(res.reachable),
+                       "pdw_intervals": [list(x) for x in res.pdw_intervals],
+                       "piw_intervals": [list(x) for x in res.piw_intervals],
+                       "com0": [float(x) for x in res.com0], "planar": bool(res.planar),
+                       "sigma_min_piw": (float(res.sigma_min_piw) if math.isfinite(res.sigma_min_piw)
+                                         else None),
+                       "singular": _set_to_json(res.singular),
+                       "fixed_singular": _set_to_json(res.fixed_singular)}}
+
+
+def _piw_from_json(d, robot: Robot, key: str, material: dict) -> PIWResult:
+    """The cached result, or ``ValueError`` / ``KeyError`` / ``TypeError`` when the file is
+    not for this key, malformed, or fails a spot check against pinocchio."""
+    if not isinstance(d, dict) or d.get("schema") != CACHE_SCHEMA:
+        raise ValueError("not a PIW cache file")
+    if d.get("key") != key or d.get("key_material") != material:
+        raise ValueError("stale: the key does not match")
+    r = d["result"]
+    if (r["rows"], r["joint_range"], float(r["margin"])) != (material["args"]["rows"],
+                                                             material["args"]["joint_range"],
+                                                             material["args"]["margin"]):
+        raise ValueError("result does not match its key")
+    reach = tuple(float(x) for x in r["reachable"])
+    if len(reach) != 2 or not (0 <= reach[0] <= reach[1] < math.inf):
+        raise ValueError("bad reachable radii")
+    pdw = _intervals_from_json(r["pdw_intervals"])
+    piw = _intervals_from_json(r["piw_intervals"])
+    if any(a < reach[0] - 1e-12 or b > reach[1] + 1e-12 for a, b in piw):
+        raise ValueError("PIW outside the reachable radii")
+    com0 = np.array(r["com0"], dtype=float)
+    if com0.shape != (3,) or not np.all(np.isfinite(com0)) or bool(r["planar"]) != robot.planar:
+        raise ValueError("bad CM / planar flag")
+    sing = _set_from_json(r["singular"], robot)
+    fixed = _set_from_json(r["fixed_singular"], robot)
+    if sing is None:
+        raise ValueError("no singular set")
+    # the intervals are what the stored singular set and reachable radii give
+    if sing.radius_intervals() != pdw or subtract_intervals(reach, pdw, float(r["margin"])) != piw:
+        raise ValueError("intervals inconsistent with the stored singular set")
+    # spot check: a few stored singular points are singular and have the stored radius
+    if len(sing.q):
+        vm = VirtualManipulator.from_robot(robot)
+        for k in np.unique(np.linspace(0, len(sing.q) - 1, 3).astype(int)):
+            if abs(float(vm.radius(sing.q[k])) - sing.radius[k]) > 1e-9:
+                raise ValueError("stored radius differs from R(q)")
+            if sigma_min(robot, sing.q[k], sing.rows) >= SINGULAR_TOL:
+                raise ValueError("stored singular point is not singular")
+        if np.any((sing.radius < pdw[0][0] - 1e-9) | (sing.radius > pdw[-1][1] + 1e-9)):
+            raise ValueError("singular radius outside the PDW")
+    smin = r["sigma_min_piw"]
+    return PIWResult(robot_name=robot.name, rows=str(r["rows"]), margin=float(r["margin"]),
+                     reachable=reach, pdw_intervals=pdw, piw_intervals=piw, com0=com0,
+                     planar=robot.planar, joint_range=str(r["joint_range"]), singular=sing,
+                     fixed_singular=fixed, sigma_min_piw=float("nan") if smin is None else float(smin))
+
+
+def _load_cached(path: Path, robot: Robot, key: str, material: dict) -> PIWResult | None:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        log.debug("PIW cache miss: %s", path)
+        return None
+    except OSError as exc:
+        log.debug("PIW cache unreadable (%s): %s", exc, path)
+        return None
+    try:
+        return _piw_from_json(json.loads(text), robot, key, material)
+    except (ValueError, KeyError, TypeError, IndexError, AttributeError) as exc:
+        log.debug("PIW cache file %s rejected (%s: %s); recomputing", path, type(exc).__name__, exc)
+        return None
+
+
+def _prune(folder: Path, keep: int = CACHE_MAX_FILES) -> None:
+    """Remove the least recently modified cache files beyond ``keep`` (stale keys pile up as
+    the code or the robots change)."""
+    try:
+        files = sorted(folder.glob("*.json"), key=lambda f: f.stat().st_mtime, reverse=True)
+        for f in files[keep:]:
+            f.unlink()
+            log.debug("PIW cache pruned: %s", f)
+    except OSError as exc:
+        log.debug("PIW cache not pruned (%s)", exc)
 
 
 def analyze_workspace(robot: Robot, margin: float = 0.05, *, rows: str | None = None,
                       joint_range: str = "full", n_grid: int = 121, n_samples: int = 4000,
-                      n_refine: int = 200, seed: int = 0) -> PIWResult:
-    """Reachable radii, PDW and PIW of ``robot`` (cached per robot file and arguments).
+                      n_refine: int = 200, seed: int = 0, disk_cache: bool = True) -> PIWResult:
+    """Reachable radii, PDW and PIW of ``robot``.
+
+    Cached in the process and on disk (JSON under :func:`cache_dir`, env ``FFPLAN_CACHE_DIR``):
+    the key hashes the URDF file's content, root joint, end-effector frame, the model's
+    numbers, every argument below, :data:`CACHE_VERSION` and the analysis sources.  A cache file
+    that is unreadable, malformed, for another key, or whose spot check (stored singular points
+    singular, radii = R(q)) fails is recomputed and rewritten (atomically); a cache folder that
+    cannot be written is skipped.  Logged at debug level.
 
     Args:
         margin: PDW widening before subtraction [m] (>= 0).
@@ -922,22 +1260,51 @@ def analyze_workspace(robot: Robot, margin: float = 0.05, *, rows: str | None = 
             :func:`planner.momentum.singularity_rows`.
         joint_range: "full" (revolute joints over [-pi, pi], the default: the
             PIW guarantee then holds for motions that leave the URDF limits too)
-            or "limits" (URDF limits only), see :func:`joint_box`.
+            or "limits" (URDF limits only), see :func:`joint_box`.  For planning use
+            :func:`planning_piw`.
         n_grid: joint grid per axis (two-joint robots); n_samples, n_refine,
             seed: sampling (others), see :func:`singular_set`.
+        disk_cache: read / write the on-disk cache (the in-process memo is always used).
     """
     if not (isinstance(margin, (int, float)) and margin >= 0 and math.isfinite(margin)):
         raise InvalidRequestError("margin must be a finite number >= 0", field="margin",
                                   value=margin, allowed=">= 0 [m]")
     rows = rows or mo.singularity_rows(robot)
     _check(rows, "dynamic")
-    key = (_robot_key(robot), float(margin), rows, joint_range, n_grid, n_samples, n_refine, seed)
-    if key in _CACHE:
-        return _CACHE[key]
+    joint_box(robot, joint_range)                       # validates joint_range
+    args = {"margin": float(margin), "rows": rows, "joint_range": joint_range, "n_grid": int(n_grid),
+            "n_samples": int(n_samples), "n_refine": int(n_refine), "seed": int(seed)}
+    key, material = _cache_key(robot, args)
+    mem = (key, robot.name)
+    if mem in _CACHE:
+        return _CACHE[mem]
+    path = cache_dir() / f"{key}.json"
+    if disk_cache:
+        res = _load_cached(path, robot, key, material)
+        if res is not None:
+            log.debug("PIW cache hit: %s (%s)", path, robot.name)
+            _CACHE[mem] = res
+            return res
+    res = _analyze(robot, float(margin), rows, joint_range, n_grid, n_samples, n_refine, seed)
+    if disk_cache:
+        try:
+            from .plan import write_json_atomic
+            write_json_atomic(path, _piw_to_json(res, key, material))
+            log.debug("PIW cache written: %s", path)
+            _prune(path.parent)
+        except (OSError, TypeError, ValueError) as exc:
+            log.debug("PIW cache not written (%s): %s", exc, path)
+    _CACHE[mem] = res
+    return res
+
+
+def _analyze(robot, margin, rows, joint_range, n_grid, n_samples, n_refine, seed) -> PIWResult:
     if _use_grid(robot, rows):
         grid = jacobian_grid(robot, n_grid, rows, "dynamic", joint_range)
-        sing = _grid_singular_set(robot, rows, "dynamic", n_grid, joint_range, grid)
-        fixed = _grid_singular_set(robot, rows, "fixed-base", n_grid, joint_range)
+        sing = _inside_box(_grid_singular_set(robot, rows, "dynamic", n_grid, joint_range, grid),
+                           robot, joint_range)
+        fixed = _inside_box(_grid_singular_set(robot, rows, "fixed-base", n_grid, joint_range),
+                            robot, joint_range)
         Qs = np.stack(np.meshgrid(grid.q1, grid.q2, indexing="ij"), -1).reshape(-1, 2)
         sig = grid.sigma.reshape(-1)
     else:
@@ -961,9 +1328,31 @@ def analyze_workspace(robot: Robot, margin: float = 0.05, *, rows: str | None = 
                     pdw_intervals=pdw, piw_intervals=piw, com0=vm.vg.copy(), planar=robot.planar,
                     joint_range=joint_range,
                     singular=sing, fixed_singular=fixed, sigma_min_piw=smin)
-    log.info("PIW of %s: reachable %s, PDW %s, PIW %s", robot.name, reach, pdw, piw)
-    _CACHE[key] = res
+    log.info("PIW of %s (%s joint range): reachable %s, PDW %s, PIW %s", robot.name, joint_range,
+             reach, pdw, piw)
     return res
+
+
+def planning_piw(robot: Robot, problem_limits: bool = True) -> PIWResult:
+    """The PIW that planning uses (seeds, the OCP's PIW band, ``ffplan batch --in-piw`` cases).
+
+    * Joint range: ``"limits"`` when the problem enforces the URDF joint limits
+      (``problem_limits``, i.e. ``limits.joint``, the default): every state of a
+      plan, a seed and a sampled goal configuration is then inside the limits, so
+      the singular configurations that matter are the ones inside them.  Searching
+      the full [-pi, pi] range instead would add shells of singular configurations
+      no plan can reach (planar3: the PIW would shrink from two intervals, 1.05 m
+      wide in total, to one 0.08 m wide).  Without joint limits: ``"full"``.
+    * Margin :data:`PLANNING_MARGIN_M` = 0.05 m: the PDW shells are widened by it
+      before they are subtracted.  It covers the resolution of the singular set
+      (continuation step 0.02 rad, radius-sweep step 0.05 m for spatial robots)
+      and lets the band constraint, enforced at the knots, hold between them; the
+      distance to a singularity is further enforced by the ``sigma_min`` margin.
+    * Analysis resolution: :func:`analyze_workspace`'s defaults (cached in the
+      process and on disk, so every process after the first pays a file read).
+    """
+    return analyze_workspace(robot, PLANNING_MARGIN_M,
+                             joint_range="limits" if problem_limits else "full")
 
 
 # --- paths inside the PIW and free-floating resolved-rate motion ----------------------------

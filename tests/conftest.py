@@ -1,5 +1,7 @@
-"""Shared fixtures: the shipped robots."""
+"""Shared fixtures: the shipped robots; a per-session on-disk PIW cache."""
 from __future__ import annotations
+
+import os
 
 import pytest
 
@@ -18,3 +20,16 @@ def robots():
 def robot(request):
     """Each shipped robot in turn (parametrised)."""
     return get_robot(request.param)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _piw_cache_dir(tmp_path_factory):
+    """Point the on-disk PIW cache (planner.singularity.cache_dir) at a folder of this session,
+    so that no test reads or writes the user's ~/.cache/ffplan (subprocesses inherit it)."""
+    old = os.environ.get("FFPLAN_CACHE_DIR")
+    os.environ["FFPLAN_CACHE_DIR"] = str(tmp_path_factory.mktemp("ffplan-cache"))
+    yield
+    if old is None:
+        os.environ.pop("FFPLAN_CACHE_DIR", None)
+    else:
+        os.environ["FFPLAN_CACHE_DIR"] = old

@@ -263,3 +263,255 @@ def test_traced_and_swept_singular_sets_planar3_spatial6():
     assert max(sigma_min(r6, q) for q in S6.q) < 1e-6
     print(f"spatial6 (full rows): singular radii found {S6.resolution['radii_found']}/"
           f"{S6.resolution['radii_tested']}, PDW {S6.radius_intervals()}")
+
+
+# --- the planning PIW: joint limits, independent cross-check, on-disk cache -----------------
+TOL_BOX = 1e-12           # singular points may exceed the joint box by this much [rad]
+GRID_N = 41               # independent grid per joint over the limits (planar): step 0.148 rad
+N_RANDOM_SEEDS = 4000     # spatial robots: uniform samples in the limits instead of a grid
+SEED_WINDOW_M = 0.05      # refinement seeds: grid nodes with |R - R*| below this [m] ...
+N_SEEDS = 6               # ... the N_SEEDS with the smallest det(J* J*^T)
+TOL_CONFIRM = 1e-6        # a PDW radius is confirmed by a refined q in the limits with
+                          # sigma_min(J*) (pinocchio) below this [m/rad] ...
+TOL_R = 1e-8              # ... and |R(q) - R*| below this [m]
+REGULAR_FLOOR = 1e-3      # PIW radii: the refinement must find no sigma_min below this [m/rad]
+TOL_SUBSET = 1e-4         # limits PDW within the full-range PDW (continuation step ~0.02 rad) [m]
+RADII_PER_INTERVAL = 7    # radii checked per PDW / PIW interval (ends included)
+
+
+class _Refiner:
+    """Independent of planner.singularity's searches: seeds on a grid (or random samples) of the
+    limits box evaluated with the CasADi twin's J* and R = |p_E - c| (tests/test_twin.py checks the
+    twin against pinocchio), then Ipopt: min det(J* J*^T) s.t. R(q) = R*, q in the limits.  The
+    result is judged by pinocchio's sigma_min(J*) (planner.momentum) and the VM radius."""
+
+    def __init__(self, robot):
+        import casadi as ca
+        from planner.twin import get_twin
+        self.robot, tw = robot, get_twin(robot)
+        self.lo, self.hi = joint_box(robot, "limits")
+        n = robot.n
+        if n <= 3:
+            axes = [np.linspace(self.lo[i], self.hi[i], GRID_N) for i in range(n)]
+            Q = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, n)
+        else:
+            Q = np.random.default_rng(3).uniform(self.lo, self.hi, (N_RANDOM_SEEDS, n))
+        jf = tw.jstar if robot.planar else tw.jstar_full
+        base = robot.identity_base()
+        m = 2 if robot.planar else 6
+        J = np.array(jf.map(len(Q))(np.tile(base, (len(Q), 1)).T, Q.T)).reshape(m, len(Q), n)
+        J = J.transpose(1, 0, 2)
+        self.det = np.linalg.det(J @ J.transpose(0, 2, 1))
+        E = np.array(tw.ee_rel_cm_local.map(len(Q))(Q.T))
+        self.R = np.linalg.norm(E[:2] if robot.planar else E, axis=0)
+        self.Q = Q
+        q, Rs = ca.SX.sym("q", n), ca.SX.sym("Rs")
+        Jq = jf(ca.DM(base), q)
+        e = tw.ee_rel_cm_local(q)
+        e = e[:2] if robot.planar else e
+        self.nlp = ca.nlpsol("x", "ipopt", {"x": q, "p": Rs, "f": ca.det(Jq @ Jq.T),
+                                            "g": ca.dot(e, e) - Rs ** 2},
+                             {"print_time": 0, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                              "ipopt.tol": 1e-16, "ipopt.max_iter": 200,
+                              "ipopt.bound_relax_factor": 0.0})      # stay inside the limits
+        self.vm = VirtualManipulator.from_robot(robot)
+
+    def min_sigma(self, R_star: float) -> tuple[float, int]:
+        """``(smallest pinocchio sigma_min(J*) over the refined configurations in the limits with
+        R = R*, how many refinements ended feasible)``."""
+        near = np.flatnonzero(np.abs(self.R - R_star) < SEED_WINDOW_M)
+        if len(near) < N_SEEDS:
+            near = np.argsort(np.abs(self.R - R_star))[:4 * N_SEEDS]
+        best, ok = np.inf, 0
+        for k in near[np.argsort(self.det[near])][:N_SEEDS]:
+            x = np.array(self.nlp(x0=self.Q[k], p=R_star, lbx=self.lo, ubx=self.hi, lbg=0,
+                                  ubg=0)["x"]).ravel()
+            if (abs(float(self.vm.radius(x)) - R_star) > TOL_R or np.any(x < self.lo - TOL_BOX)
+                    or np.any(x > self.hi + TOL_BOX)):
+                continue
+            ok += 1
+            best = min(best, sigma_min(self.robot, x))
+        return best, ok
+
+
+def _check_planning_piw(robot, P):
+    """Every PDW radius is confirmed singular inside the limits; no PIW radius is."""
+    ref = _Refiner(robot)
+    rows = []
+    for kind, ivs in (("PDW", P.pdw_intervals), ("PIW", P.piw_intervals)):
+        for a, b in ivs:
+            for R_star in np.linspace(a, b, RADII_PER_INTERVAL):
+                s, ok = ref.min_sigma(float(R_star))
+                rows.append((kind, float(R_star), s, ok))
+    print("\n" + "\n".join(f"  {k} R = {R:.4f} m: min sigma_min {s:.2e} ({ok} feasible)"
+                           for k, R, s, ok in rows))
+    for kind, R, s, ok in rows:
+        if kind == "PDW":
+            assert s < TOL_CONFIRM, f"PDW radius {R:.4f} m not singular within the limits: {s:.2e}"
+        else:
+            assert ok > 0 and s > REGULAR_FLOOR, f"PIW radius {R:.4f} m: sigma_min {s:.2e}"
+    return rows
+
+
+@pytest.mark.parametrize("name", ["planar3", "planar2"])
+def test_planning_piw_singular_points_inside_the_limits_and_no_spurious_shells(name):
+    """Issue 3: with joint_range="limits" no singular point lies outside the URDF limits (planar3
+    had 19 of 424 at |q| up to 13 rad, giving false PDW shells at 0.497, 0.508, 0.612 m ...), and
+    the planning PIW's shells are confirmed by an independent refinement inside the limits."""
+    from planner.singularity import PLANNING_MARGIN_M, planning_piw
+    r = get_robot(name)
+    P = planning_piw(r)
+    assert P.joint_range == "limits" and P.margin == PLANNING_MARGIN_M
+    lo, hi = joint_box(r, "limits")
+    q = P.singular.q
+    assert len(q) > 0
+    assert np.all(q >= lo - TOL_BOX) and np.all(q <= hi + TOL_BOX), \
+        f"{int(np.sum(np.any((q < lo - TOL_BOX) | (q > hi + TOL_BOX), axis=1)))} points outside"
+    idx = np.unique(np.linspace(0, len(q) - 1, 25).astype(int))
+    assert max(sigma_min(r, q[i]) for i in idx) < TOL_CONFIRM
+    # no degenerate one-point shells (the symptom of points from a seed polished out of the box)
+    assert all(b - a > 1e-3 for a, b in P.pdw_intervals), P.pdw_intervals
+    full = planning_piw(r, problem_limits=False)
+    assert full.joint_range == "full"
+    for a, b in P.pdw_intervals:                       # the limits box is inside the full one
+        assert any(c - TOL_SUBSET <= a and b <= e + TOL_SUBSET for c, e in full.pdw_intervals)
+    print(f"\n{name} planning PIW (limits, margin {P.margin} m): PDW {P.pdw_intervals}, PIW "
+          f"{P.piw_intervals}; full range: PDW {full.pdw_intervals}, PIW {full.piw_intervals}")
+    _check_planning_piw(r, P)
+
+
+def test_spatial_sweep_inside_the_limits_finds_the_small_radii():
+    """spatial6 within the limits: the radius sweep stays in the box and finds a singular
+    configuration at every tested radius (the damped projection alone missed R < 0.175 m with
+    these samples, R < 0.33 m with the planning analysis' 4000: a false PIW)."""
+    r6 = get_robot("spatial6")
+    S = singular_set(r6, n_samples=400, n_refine=8, seed=0, merge_gap=0.05, joint_range="limits")
+    lo, hi = joint_box(r6, "limits")
+    assert np.all(S.q >= lo - TOL_BOX) and np.all(S.q <= hi + TOL_BOX)
+    assert max(sigma_min(r6, q) for q in S.q) < TOL_CONFIRM
+    vm = VirtualManipulator.from_robot(r6)
+    assert np.allclose(vm.radius(S.q), S.radius, atol=1e-12)
+    res = S.resolution
+    print(f"\nspatial6 (limits): radii found {res['radii_found']}/{res['radii_tested']} "
+          f"({res['radii_found_second_pass']} by the second pass), PDW {S.radius_intervals()}")
+    assert res["radii_found"] == res["radii_tested"]
+    assert S.radius.min() < 0.1 and np.any((S.radius > 0.15) & (S.radius < 0.3))
+
+
+_CHILD = r"""
+import json, sys, time
+import planner.singularity as sg
+from planner.robot import get_robot
+calls = []
+_orig = sg._analyze
+def _counted(*a, **k):
+    calls.append(1)
+    return _orig(*a, **k)
+sg._analyze = _counted
+r = get_robot(sys.argv[1])
+t = time.perf_counter()
+w = sg.planning_piw(r, True)
+dt = time.perf_counter() - t
+print(json.dumps({"t": dt, "computed": len(calls), "reach": w.reachable, "pdw": w.pdw_intervals,
+                  "piw": w.piw_intervals, "n_singular": len(w.singular.q)}))
+"""
+
+
+def test_disk_cache_across_processes(tmp_path):
+    """A fresh process finds the PIW of the first one on disk: nothing recomputed, same numbers."""
+    import json
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, FFPLAN_CACHE_DIR=str(tmp_path))
+    out = []
+    for _ in range(2):
+        p = subprocess.run([sys.executable, "-c", _CHILD, "planar2"], env=env, capture_output=True,
+                           text=True, timeout=300)
+        assert p.returncode == 0, p.stderr
+        out.append(json.loads(p.stdout.strip().splitlines()[-1]))
+    cold, warm = out
+    print(f"\nplanar2 planning PIW: cold process {cold['t']:.3f} s, second process {warm['t']:.4f} s")
+    assert cold["computed"] == 1 and warm["computed"] == 0
+    for k in ("reach", "pdw", "piw", "n_singular"):
+        assert warm[k] == cold[k], k                   # bit-identical (JSON floats round-trip)
+    assert warm["t"] < 0.2 * cold["t"]
+    assert len(list((tmp_path / "piw").glob("*.json"))) == 1
+
+
+def _corruptions(text):
+    import json
+    d = json.loads(text)
+    stale = json.loads(text)
+    stale["key_material"]["version"] = -1
+    iv = json.loads(text)
+    iv["result"]["piw_intervals"][0][1] += 0.1
+    pt = json.loads(text)                              # a regular configuration as "singular"
+    pt["result"]["singular"]["q"][0] = [0.4, 1.3]
+    pt["result"]["singular"]["radius"][0] = float(
+        VirtualManipulator.from_robot(get_robot("planar2")).radius(np.array([0.4, 1.3])))
+    other = json.loads(text)
+    other["key"] = "0" * 64
+    assert d["schema"] == "ffplan/piw-cache@1"
+    return {"truncated": text[: len(text) // 2], "empty": "", "binary": "\x00\xff garbage",
+            "json list": "[1, 2, 3]", "stale key material": json.dumps(stale),
+            "tampered interval": json.dumps(iv), "regular point": json.dumps(pt),
+            "other key": json.dumps(other)}
+
+
+def test_corrupt_or_stale_cache_file_is_recomputed(tmp_path, monkeypatch, caplog):
+    import json
+    import logging
+    import planner.singularity as sg
+    monkeypatch.setenv("FFPLAN_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(sg, "_CACHE", {})
+    calls = []
+    orig = sg._analyze
+    monkeypatch.setattr(sg, "_analyze", lambda *a, **k: calls.append(1) or orig(*a, **k))
+    r = get_robot("planar2")
+    ref = analyze_workspace(r, MARGIN, n_grid=24)
+    assert len(calls) == 1
+    (path,) = list((tmp_path / "piw").glob("*.json"))
+    good = path.read_text()
+    sg._CACHE.clear()
+    assert analyze_workspace(r, MARGIN, n_grid=24).piw_intervals == ref.piw_intervals
+    assert len(calls) == 1                              # a hit
+    caplog.set_level(logging.DEBUG, logger="planner.singularity")
+    for what, bad in _corruptions(good).items():
+        path.write_text(bad)
+        sg._CACHE.clear()
+        caplog.clear()
+        n0 = len(calls)
+        res = analyze_workspace(r, MARGIN, n_grid=24)
+        assert len(calls) == n0 + 1, f"{what}: trusted"
+        assert (res.pdw_intervals, res.piw_intervals, res.reachable) == \
+            (ref.pdw_intervals, ref.piw_intervals, ref.reachable), what
+        assert any("rejected" in m for m in caplog.messages), what
+        assert json.loads(path.read_text())["key"] == json.loads(good)["key"]    # rewritten
+    print(f"\n{len(_corruptions(good))} corrupt / stale cache files recomputed and rewritten")
+
+
+def test_cache_key_is_the_urdf_content_and_an_unwritable_cache_is_skipped(tmp_path, monkeypatch):
+    import shutil
+    import planner.singularity as sg
+    monkeypatch.setenv("FFPLAN_CACHE_DIR", str(tmp_path / "c"))
+    monkeypatch.setattr(sg, "_CACHE", {})
+    calls = []
+    orig = sg._analyze
+    monkeypatch.setattr(sg, "_analyze", lambda *a, **k: calls.append(1) or orig(*a, **k))
+    r = get_robot("planar2")
+    a = analyze_workspace(r, MARGIN, n_grid=24)
+    copy = tmp_path / "copy.urdf"
+    shutil.copy(r.urdf_path, copy)                      # same content, other path and name
+    b = analyze_workspace(load_robot(copy, "planar", "ee", name="copy"), MARGIN, n_grid=24)
+    assert len(calls) == 1 and b.piw_intervals == a.piw_intervals and b.robot_name == "copy"
+    light = _with_base_mass(r, 5.0, tmp_path)           # other content: recomputed, other PDW
+    c = analyze_workspace(light, MARGIN, n_grid=24)
+    assert len(calls) == 2 and c.pdw_intervals != a.pdw_intervals
+    analyze_workspace(r, MARGIN, n_grid=24, seed=1)     # every argument is in the key (here unused
+    assert len(calls) == 3                              # by the grid method, still a new entry)
+    (tmp_path / "file").write_text("not a folder")
+    monkeypatch.setenv("FFPLAN_CACHE_DIR", str(tmp_path / "file"))
+    sg._CACHE.clear()
+    d = analyze_workspace(r, MARGIN, n_grid=24)        # cache folder cannot be made: computed
+    assert len(calls) == 4 and d.piw_intervals == a.piw_intervals
