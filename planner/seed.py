@@ -292,15 +292,15 @@ def _smooth_polyline(P, passes: int = 3):
 # PIW
 # --------------------------------------------------------------------------------------------
 def piw_result(robot: Robot, joint_limits: bool = True):
-    """planner.singularity's PIW analysis of ``robot`` (cached there).
+    """The planning PIW of ``robot``: :func:`planner.singularity.planning_piw` (cached there).
 
     With ``joint_limits`` the singular set is searched inside the URDF limits
     (``joint_range="limits"``): the seed checks the limits on every sample, so
     configurations outside them cannot occur on a seed; otherwise over
     [-pi, pi] (``"full"``).
     """
-    from .singularity import analyze_workspace
-    return analyze_workspace(robot, joint_range="limits" if joint_limits else "full")
+    from .singularity import planning_piw
+    return planning_piw(robot, joint_limits)
 
 
 def piw_band(problem: Problem):

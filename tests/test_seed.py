@@ -111,7 +111,10 @@ def _piw_case(rng):
     ws = piw_result(r, True)
     lo, hi = max(ws.piw_intervals, key=lambda iv: iv[1] - iv[0])
     for _ in range(5000):
-        q0 = r.random_q(rng, margin=0.5)
+        # 1 rad inside the limits: the planning PIW within the limits (issue 3) reaches R = 0.91 m,
+        # where starts closer to a limit let the resolved rate run into it (the PIW excludes
+        # singularities, not limits; margin 0.5 rad: 4 of 16 draws failed, 1 rad: 2 of 16)
+        q0 = r.random_q(rng, margin=1.0)
         R0 = mo.ee_cm_distance(r, q0)
         if lo + 0.05 < R0 < hi - 0.05 and mo.sigma_min_jstar(r, q0) > 0.3:
             break
