@@ -22,10 +22,10 @@ def main(argv=None) -> int:
     n_grid = 40 if a.quick else 121
     _CACHE.clear()
     t = time.perf_counter()
-    piw = analyze_workspace(r, n_grid=n_grid)
+    piw = analyze_workspace(r, n_grid=n_grid, disk_cache=False)      # computed, not read from disk
     t_an = time.perf_counter() - t
     t = time.perf_counter()
-    analyze_workspace(r, n_grid=n_grid)
+    analyze_workspace(r, n_grid=n_grid, disk_cache=False)
     t_cached = time.perf_counter() - t
     rng = np.random.default_rng(0)
     P = rng.uniform(-2, 2, (20_000 if a.quick else 200_000, 2))
