@@ -40,9 +40,9 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", metavar="FILE.png", help="figure file")
     p.add_argument("--json", action="store_true", help="print the numbers as JSON")
     p.add_argument("--margin", type=float, default=0.05, help="PDW widening [m] (default 0.05)")
-    p.add_argument("--joint-range", choices=("full", "limits"), default="full",
-                   help="joint box searched for singularities: revolute joints over [-pi, pi] "
-                        "(full, default) or the URDF limits")
+    p.add_argument("--joint-range", choices=("full", "limits"), default="limits",
+                   help="joint box searched for singularities: the URDF limits (limits, default: the "
+                        "PIW the planner uses) or revolute joints over [-pi, pi] (full)")
     p.add_argument("--quality", choices=("fast", "fine"), default="fine",
                    help="grid / sample sizes (fast: coarse, seconds)")
     p.add_argument("--q0", metavar="Q1,Q2,...", help="start joint angles [rad] (CM, EDM surface)")
