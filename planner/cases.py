@@ -441,11 +441,8 @@ def _piw_test(robot, base0, q0, joint_limits: bool = True):
     """A function ``point -> bool``: is the W point in the planning PIW about the start CM
     (:func:`planner.singularity.planning_piw`, the one the seeds and the OCP use; joint range of
     the problem's ``limits.joint``)."""
-    from . import singularity
-    if hasattr(singularity, "planning_piw"):
-        ws = singularity.planning_piw(robot, joint_limits)
-    else:                                   # older planner.singularity without planning_piw
-        ws = singularity.analyze_workspace(robot)
+    from .singularity import planning_piw
+    ws = planning_piw(robot, joint_limits)
     c0 = robot.com(base0, q0)
     return lambda p: bool(ws.in_piw(p, com=c0))
 
