@@ -48,7 +48,6 @@ import multiprocessing as mp
 import os
 import signal
 import sys
-import tempfile
 import threading
 import time
 import traceback
@@ -61,7 +60,7 @@ from typing import Any, Callable, Iterable
 from .cases import Case
 from .errors import FFPlanError, InvalidRequestError
 from .plan import SCHEMA as PLAN_SCHEMA
-from .plan import write_json_atomic
+from .plan import write_json_atomic, write_text_atomic  # noqa: F401  (write_text_atomic re-exported)
 
 log = logging.getLogger(__name__)
 
@@ -81,24 +80,6 @@ THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 # --------------------------------------------------------------------------------------------------
 # files
 # --------------------------------------------------------------------------------------------------
-def write_text_atomic(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (temporary file in the same folder, fsync, rename)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, p)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return p
 
 
 def plan_path(out: Path, cid: str) -> Path:

@@ -29,7 +29,6 @@ import logging
 import math
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -38,7 +37,8 @@ from . import control as ctl
 from . import momentum as mo
 from .errors import InvalidRequestError, PlanFileError
 from .plan import Plan
-from .robot import REPO_ROOT, Robot, attitude_distance, load_robot
+from .replay import robot_for_plan
+from .robot import Robot, attitude_distance
 from . import simulate as sim
 from .simulate import base_pose_rate, free_floating, hermite
 
@@ -50,23 +50,6 @@ TJ_SETTLE_S = 15.0           # extra time after the plan for the (regulating) tr
 FREE_FLOATING_CONTROLLERS = ("computed-torque", "resolved-rate", "resolved-acceleration",
                              "transposed-jacobian")
 
-_ROBOTS: dict[tuple, Robot] = {}
-
-
-def robot_for_plan(plan: Plan) -> Robot:
-    """The (true) robot a plan names, loaded from its URDF (cached)."""
-    r = plan.robot if isinstance(plan.robot, dict) else {}
-    for k in ("urdf", "root", "ee_frame"):
-        if not isinstance(r.get(k), str) or not r.get(k):
-            raise PlanFileError(f"plan field robot.{k} is missing or not a string", field=f"robot.{k}",
-                                value=r.get(k), allowed="a non-empty string")
-    p = Path(r["urdf"])
-    if not p.is_absolute():
-        p = REPO_ROOT / p
-    key = (str(p), r["root"], r["ee_frame"])
-    if key not in _ROBOTS:
-        _ROBOTS[key] = load_robot(p, r["root"], r["ee_frame"])
-    return _ROBOTS[key]
 
 
 # ----------------------------------------------------------------------------- test plans

@@ -111,8 +111,8 @@ def fuel_report(robot: Robot, t, q, qd, base0, goal=None, substeps: int = 16) ->
 def fuel_report_plan(plan, robot: Robot | None = None, goal=None, substeps: int = 16) -> FuelReport:
     """:func:`fuel_report` of a :class:`~planner.plan.Plan`, base held at ``plan.base[0]``."""
     if robot is None:
-        from .replay import _robot_for
-        robot = _robot_for(plan)
+        from .replay import robot_for_plan
+        robot = robot_for_plan(plan)
     if goal is None and isinstance(plan.goal, dict) and plan.goal.get("ee_position") is not None:
         goal = plan.goal["ee_position"]
     return fuel_report(robot, plan.t, plan.q, plan.qd, np.asarray(plan.base)[0], goal=goal, substeps=substeps)

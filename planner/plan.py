@@ -163,14 +163,15 @@ class Plan:
         return cls.from_dict(d)
 
 
-def write_json_atomic(path: str | Path, obj: Any, indent: int | None = None) -> Path:
-    """Write ``obj`` as JSON to ``path`` atomically: a reader never sees a partial file."""
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (temporary file in the same folder, fsync, rename):
+    a reader never sees a partial file, and a killed writer leaves only a ``.*.tmp`` file."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(_clean(obj), f, indent=indent, allow_nan=False)
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, p)
@@ -181,3 +182,8 @@ def write_json_atomic(path: str | Path, obj: Any, indent: int | None = None) -> 
             pass
         raise
     return p
+
+
+def write_json_atomic(path: str | Path, obj: Any, indent: int | None = None) -> Path:
+    """Write ``obj`` as JSON to ``path`` atomically (:func:`write_text_atomic`)."""
+    return write_text_atomic(path, json.dumps(_clean(obj), indent=indent, allow_nan=False))

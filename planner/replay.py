@@ -76,7 +76,7 @@ class ReplayReport:
         return asdict(self)
 
 
-def _robot_for(plan: Plan) -> Robot:
+def robot_for_plan(plan: Plan) -> Robot:
     """Load (cached by resolved path, root, ee frame, file mtime) the robot a plan names."""
     r = plan.robot
     if not isinstance(r, dict):
@@ -141,7 +141,7 @@ def replay(plan: Plan, *, ee_tol: float = EE_TOL_M, att_tol: float = ATT_TOL_RAD
     if plan.mode not in MODES:
         raise PlanFileError(f"unknown plan mode {plan.mode!r}", field="mode", value=plan.mode,
                             allowed=" | ".join(MODES))
-    robot = _robot_for(plan)
+    robot = robot_for_plan(plan)
     nan = float("nan")
     tol = dict(ee_tol_m=ee_tol, att_tol_rad=att_tol, fuel_rel_tol=fuel_rel_tol, substeps=substeps)
     N1 = len(plan.t)

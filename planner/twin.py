@@ -29,7 +29,6 @@ import logging
 
 import casadi as ca
 import numpy as np
-import pinocchio as pin
 
 from .errors import RobotError
 from .robot import Robot
