@@ -79,10 +79,11 @@ def get_built(ocp: OCP) -> tuple[Built, bool]:
         tr = SCHEMES[s.scheme].transcribe(s, get_blocks(ocp.robot))
         t1 = time.perf_counter()
         eq = tr.equality_mask()
+        xo = tr.solver_options()
         sv = solve_mod.build(tr.x, tr.p, tr.f, tr.g, plugin=s.nlpsol, tol=s.tol,
-                             max_iter=s.max_iter, equality=eq)
+                             max_iter=s.max_iter, equality=eq, extra_options=xo)
         sw = solve_mod.build(tr.x, tr.p, tr.f, tr.g, plugin=s.nlpsol, tol=s.tol,
-                             max_iter=s.max_iter, warm=True, equality=eq)
+                             max_iter=s.max_iter, warm=True, equality=eq, extra_options=xo)
         b = Built(s, tr, sv, sw, t1 - t0, time.perf_counter() - t1)
         _BUILT[s] = b
         BUILD_COUNT["n"] += 1
@@ -298,6 +299,7 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
              "N": ocp.structure.N, "nodes": ocp.structure.nodes, "substeps": ocp.structure.substeps,
              "base_rate": ocp.structure.base_rate, "nx": tr.nx, "ng": tr.ng,
              "built_now": fresh, "build_time_s": built.transcribe_time_s + built.build_time_s,
+             "derivatives": tr.info.get("derivatives"),
              "time_budget_s": budget, "attempts": []}
     feats = features(problem)
     key = ocp.structure

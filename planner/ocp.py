@@ -222,6 +222,13 @@ class Blocks:
         om = self._omega_expr(q, qd)
         self.omega = ca.Function("omega", [q, qd], [om], ["q", "qd"], ["omega"])
         z2 = ca.jacobian(om, qd)                            # (1|3, n), omega is linear in qd
+        lam = ca.SX.sym("lam", om.numel())
+        y = ca.vertcat(q, qd)
+        # omega's Jacobian in (q, qd) and the Hessian of lam . omega (the transcription's
+        # chain-rule Hessian of the Lagrangian, planner.transcription.gauss._closed_hessian)
+        self.omega_derivs = ca.Function(
+            "omega_derivs", [q, qd, lam],
+            [ca.jacobian(om, y), ca.hessian(ca.dot(lam, om), y)[0]], ["q", "qd", "lam"], ["W", "H"])
         self.z2 = ca.Function("z2", [q], [z2])
         vb = ca.SX.sym("vb", nb)
         # base rows of the generalised momentum M v = rnea(q, 0, v): A vb + B qd (eq. 6-7)

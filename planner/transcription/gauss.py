@@ -40,6 +40,22 @@ start, goal, duration, weights, margin and obstacle geometry are NLP
 parameters; joint / rate / torque limits, the PIW band and the fixed start are
 bounds; so one built solver serves every request of that shape.
 
+Derivatives (:data:`HESSIAN`, :data:`JACOBIAN` = ``"interval"``, the default).  The
+Lagrangian is a sum of interval terms, so its Hessian is the sum of per-interval
+SX Hessian blocks placed at their variables (and the constraint Jacobian the
+stack of per-interval blocks); both are built here, mapped over the intervals
+and handed to ``nlpsol`` (``hess_lag``, ``jac_g``) instead of CasADi's MX
+differentiation of the mapped graph.  With the closed base rate the interval
+function sees omega at its nodes as placeholder symbols and the Hessian uses the
+chain rule through them (:func:`_closed_hessian`): omega's second derivatives
+are taken in its 2n node arguments, not through the Magnus step.  spatial7-reach
+(one loaded run, the same 6 goals from the OMPL seed): Hessian of the Lagrangian
+53 -> 12.8 ms an evaluation (interval Hessian 200 k -> 89 k SX instructions with
+the chain rule), constraint Jacobian 22.6 -> 7.8 ms; median solve 2181 -> 973 ms
+(24 iterations either way); planar3-reach 30.4 -> 21.2 ms.  Both are checked
+entry by entry against CasADi's own in ``tests/test_transcription.py``.
+Optionally the two interval functions are compiled to C (:mod:`.compiled`).
+
 Decision variables, stage by stage (k = 0..N-1): ``q_k (n), qd_k (n),
 att_k (0|1|4), u_k (n), node joints (2 n M, node_vars only), vb_k (algebraic only),
 s_k (nodes * nb, fuel only)``;
@@ -49,6 +65,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -57,6 +74,7 @@ import numpy as np
 from ..ocp import (WEIGHT_KEYS, OCP, Blocks, OCPStructure, gauss_legendre, param_layout, quat_conj,
                    quat_exp, quat_mul)
 from ..twin import quat_to_rot
+from . import compiled
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +82,9 @@ NAME = "gauss"
 INF = np.inf
 MAGNUS_C = (0.5 - math.sqrt(3) / 6, 0.5 + math.sqrt(3) / 6)
 COST_TERMS = ("effort", "rate", "attitude", "fuel")
+HESSIAN = "interval"        # "interval" (assembled, solver_options) | "casadi" (nlpsol's own)
+HESSIAN_CHAIN = True
+JACOBIAN = "interval"       # "interval" (assembled) | "casadi"
 
 
 def _rot2(theta):
@@ -112,6 +133,9 @@ class Transcription:
     cost_terms: ca.Function | None = None
     step_att: ca.Function | None = None
     node_values: ca.Function | None = None
+    hess_lag: ca.Function | None = None
+    jac_g: ca.Function | None = None
+    hess_parts: tuple = ()
     info: dict = field(default_factory=dict)
 
     @property
@@ -174,6 +198,15 @@ class Transcription:
                 eq[ii] = False
         return eq.tolist()
 
+    def solver_options(self) -> dict:
+        """nlpsol options of this NLP: the interval-assembled Hessian (:data:`HESSIAN`)."""
+        out = {}
+        if HESSIAN == "interval" and self.hess_lag is not None:
+            out["hess_lag"] = self.hess_lag
+        if JACOBIAN == "interval" and self.jac_g is not None:
+            out["jac_g"] = self.jac_g
+        return out
+
     # -------------------------------------------------------------------------- packing
     def pack(self, guess: dict) -> np.ndarray:
         """Initial point from a dict of arrays keyed like :attr:`idx` (missing -> 0)."""
@@ -228,6 +261,8 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
         return q + qd * tau + 0.5 * u * tau ** 2, qd + u * tau
 
     groups: list[tuple[str, ca.SX]] = []
+    closed_nodes: list = []          # y_j = (q, qd) at the base-rate nodes (closed base rate)
+    o_sym = None
     groups.append(("dyn_q", q1 - (q + h * qd + 0.5 * h ** 2 * u)))
     groups.append(("dyn_qd", qd1 - (qd + h * u)))
     effort = h * ca.sumsqr(u)
@@ -263,8 +298,12 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
                 oms.append(vbk[:, j])
             groups.append(("omega", ca.vertcat(*res2)))
         else:
-            for f in node_fractions(s):
-                oms.append(blocks.omega(*at(float(f) * h)))
+            # omega as placeholder symbols o_j: the interval function substitutes
+            # omega(y_j(z)); the Hessian uses the chain rule through them (_closed_hessian)
+            o_sym = ca.SX.sym("o", na * M)
+            for j, f in enumerate(node_fractions(s)):
+                closed_nodes.append(ca.vertcat(*at(float(f) * h)))
+                oms.append(o_sym[j * na:(j + 1) * na])
         if s.planar:
             dth = sum(wq * om for wq, om in zip(map(float, gl_w), oms))
             att_cost = h * sum(wq * om ** 2 for wq, om in zip(map(float, gl_w), oms))
@@ -340,6 +379,11 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
 
     g_int = ca.vertcat(*[ca.vec(e) for _, e in groups])
     costs = ca.vertcat(effort, rate_cost, att_cost, fuel_cost)
+    g_phi, costs_phi = g_int, costs
+    if o_sym is not None:
+        om_all = ca.vertcat(*[blocks.omega(y[:n], y[n:]) for y in closed_nodes])
+        F_phi = ca.Function("interval_o", [xk, xk1, uk, h, p, o_sym], [g_phi, costs_phi])
+        g_int, costs = F_phi(xk, xk1, uk, h, p, om_all)
     F_int = ca.Function("interval", [xk, xk1, uk, h, p], [g_int, costs])
     offsets, off = {}, 0
     for name, e in groups:
@@ -412,10 +456,197 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
         off += e.numel()
     cost_terms = ca.Function("cost_terms", [X, P], [csum])
     step_att, node_values = _interval_functions(s, blocks)
+    # Hessian of the Lagrangian, interval by interval (SX), assembled over the NLP (MX)
+    zk = [xk, xk1, uk] + ([h] if s.free_time else [])
+    lg = ca.SX.sym("lg", ngi)
+    wc = ca.SX.sym("wc", 4)                     # lam_f * cost weights (effort, rate, att, fuel)
+    if o_sym is not None and HESSIAN_CHAIN:
+        Hk = ca.triu(_closed_hessian(ca.dot(lg, g_phi) + ca.dot(wc, costs_phi), ca.vertcat(*zk),
+                                     o_sym, closed_nodes, blocks, n, om_all))
+    else:
+        Lk = ca.dot(lg, g_int) + ca.dot(wc, costs)
+        Hk = ca.triu(ca.hessian(Lk, ca.vertcat(*zk))[0])
+    Hk_sp = Hk.sparsity()
+    H_int = ca.Function("hess_interval", [xk, xk1, uk, h, p, lg, wc], [Hk.nz[:]])
+    lgN = ca.SX.sym("lgN", F_term.size1_out(0))
+    HN = ca.triu(ca.hessian(ca.dot(lgN, F_term(xN, p)), xN)[0])
+    HN_sp = HN.sparsity()
+    H_term = ca.Function("hess_terminal", [xN, p, lgN], [HN.nz[:]])
+    # Jacobian of the constraints, interval by interval (chain rule through the base rate)
+    zv = ca.vertcat(*zk)
+    if o_sym is not None and HESSIAN_CHAIN:
+        Jo = []
+        for y in closed_nodes:
+            Jo.append(blocks.omega_derivs(y[:n], y[n:], ca.SX.zeros(na))[0] @ ca.jacobian(y, zv))
+        Jk = ca.jacobian(g_phi, zv) + ca.jacobian(g_phi, o_sym) @ ca.vertcat(*Jo)
+        Jk = ca.substitute(Jk, o_sym, om_all)
+    else:
+        Jk = ca.jacobian(g_int, zv)
+    J_int = ca.Function("jac_interval", [xk, xk1, uk, h, p], [g_int, Jk.nz[:]])
+    gN_expr = F_term(xN, p)
+    JN = ca.jacobian(gN_expr, xN)
+    J_term = ca.Function("jac_terminal", [xN, p], [gN_expr, JN.nz[:]])
+    n_hess, n_jac = H_int.n_instructions(), J_int.n_instructions()
+    deriv = {"hessian": HESSIAN, "jacobian": JACOBIAN,
+             "base_rate_chain_rule": bool(o_sym is not None and HESSIAN_CHAIN), "eval": "vm"}
+    if compiled.enabled():
+        t0 = time.perf_counter()
+        H_int, ih = compiled.compile_function(H_int)
+        J_int, ij = compiled.compile_function(J_int)
+        deriv.update(eval="compiled", libraries=[ih["path"], ij["path"]],
+                     compiled_now=ih["compiled_now"] or ij["compiled_now"],
+                     compile_s=time.perf_counter() - t0)
+    log.info("interval derivatives: %s", deriv)
+    hess_lag = _assemble_hessian(s, N, nst, nxs, nus, nx, ngi, lay, H_int, Hk_sp, H_term, HN_sp)
+    jac_g = _assemble_jacobian(s, N, nst, nxs, nus, nx, ngi, lay, J_int, Jk.sparsity(), J_term,
+                               JN.sparsity())
     return Transcription(structure=s, x=X, p=P, f=f, g=g, idx=idx, gidx=gidx,
                          cost_terms=cost_terms, step_att=step_att, node_values=node_values,
+                         hess_lag=hess_lag, hess_parts=(H_int, H_term), jac_g=jac_g,
                          info={"interval_function_instructions": F_int.n_instructions(),
+                               "hess_interval_instructions": n_hess,
+                               "jac_interval_instructions": n_jac,
+                               "derivatives": deriv,
                                "ng_interval": ngi})
+
+
+def _closed_hessian(L_phi, z, o, ys, blocks, n, om_all):
+    """Exact Hessian in ``z`` of ``L(z) = L_phi(z, o(z))``, ``o_j = omega(y_j(z))``.
+
+    The chain rule with the base rate's own derivatives at every node
+    (``W_j = d omega / d y``, ``H_j = d^2 (lam_j . omega) / d y^2`` with ``lam_j = dL_phi/do_j``,
+    :meth:`planner.ocp.Blocks.omega_derivs`):
+    ``L_zz + L_zo J + J^T L_oz + J^T L_oo J + sum_j Y_j^T H_j Y_j + sum_jk (lam_j^T W_j)_k y_jk''``
+    with ``Y_j = dy_j/dz``, ``J = [W_j Y_j]``.  ``omega``'s Hessian is taken in the 2n node
+    variables once per node instead of through the whole interval (the Magnus step, the
+    quaternion product, the costs), which is what makes it cheaper.
+    """
+    nzv = z.numel()
+    Hfull, gfull = ca.hessian(L_phi, ca.vertcat(z, o))
+    Hzz, Hzo, Hoo = Hfull[:nzv, :nzv], Hfull[:nzv, nzv:], Hfull[nzv:, nzv:]
+    lam = gfull[nzv:]
+    na = o.numel() // len(ys)
+    Js, extra = [], ca.SX(nzv, nzv)
+    for j, y in enumerate(ys):
+        Y = ca.jacobian(y, z)
+        lj = lam[j * na:(j + 1) * na]
+        Wy, Hy = blocks.omega_derivs(y[:n], y[n:], lj)
+        Js.append(Wy @ Y)
+        extra += Y.T @ Hy @ Y
+        gy = (lj.T @ Wy).T
+        for k in range(y.numel()):
+            if ca.depends_on(y[k], z) and not ca.is_linear(y[k], z):
+                extra += gy[k] * ca.hessian(y[k], z)[0]
+    J = ca.vertcat(*Js)
+    HJ = Hzo @ J
+    H = Hzz + HJ + HJ.T + J.T @ Hoo @ J + extra
+    return ca.substitute(H, o, om_all)
+
+
+def _z_map(s, N, nst, nxs, nus, nx):
+    """Global variable indices ``(N, nz)`` of the interval arguments z = (x_k, x_k+1, u_k[, h])
+    and their factors ``dx/dz`` (1, or 1/N for h = T/N)."""
+    zi = np.concatenate([np.arange(nxs), nst + np.arange(nxs), nxs + np.arange(nus)])
+    zf = np.ones(zi.size)
+    gi = zi[None, :] + nst * np.arange(N)[:, None]
+    if s.free_time:
+        gi = np.hstack([gi, np.full((N, 1), nx - 1)])
+        zf = np.append(zf, 1.0 / N)
+    return gi, zf
+
+
+def _assemble_jacobian(s, N, nst, nxs, nus, nx, ngi, lay, J_int, Jk_sp, J_term, JN_sp):
+    """``jac_g(x, p) -> (g, dg/dx)`` of the NLP from the per-interval Jacobians (each
+    constraint row belongs to one interval or to the terminal set)."""
+    gi, zf = _z_map(s, N, nst, nxs, nus, nx)
+    rows, cols = Jk_sp.get_triplet()
+    rows, cols = np.asarray(rows), np.asarray(cols)
+    nnzb = rows.size
+    R = (np.arange(N)[:, None] * ngi + rows[None, :]).ravel()
+    C = gi[:, cols].ravel()
+    V = np.tile(zf[cols], N)
+    rN, cN = JN_sp.get_triplet()
+    R = np.concatenate([R, N * ngi + np.asarray(rN, dtype=int)])
+    C = np.concatenate([C, N * nst + np.asarray(cN, dtype=int)])
+    V = np.concatenate([V, np.ones(len(rN))])
+    ng = N * ngi + J_term.size1_out(0)
+    sp = ca.Sparsity.triplet(ng, nx, R.tolist(), C.tolist())
+    ri, ci = sp.get_triplet()
+    pos = {(a, b): i for i, (a, b) in enumerate(zip(ri, ci))}
+    Smat = ca.DM.triplet([pos[(a, b)] for a, b in zip(R.tolist(), C.tolist())],
+                         list(range(R.size)), ca.DM(V), sp.nnz(), R.size)
+    X = ca.MX.sym("x", nx)
+    P = ca.MX.sym("p", lay["_size"].stop)
+    W = ca.reshape(X[:N * nst], nst, N)
+    XK = ca.horzcat(W[:nxs, :], X[N * nst:N * nst + nxs])
+    UK = W[nxs:, :]
+    T = X[nx - 1] if s.free_time else P[lay["T"]]
+    G, Jb = J_int.map(N)(XK[:, :N], XK[:, 1:], UK, T / N, P)
+    gN, JNv = J_term(XK[:, N], P)
+    nz = ca.mtimes(Smat, ca.vertcat(ca.vec(Jb), JNv))
+    return ca.Function("nlp_jac_g", [X, P], [ca.vertcat(ca.vec(G), gN), ca.MX(sp, nz)],
+                       ["x", "p"], ["g", "jac_g_x"])
+
+
+def _assemble_hessian(s, N, nst, nxs, nus, nx, ngi, lay, H_int, Hk_sp, H_term, HN_sp):
+    """``hess_lag(x, p, lam_f, lam_g) -> triu Hessian`` of the NLP from per-interval blocks.
+
+    The Lagrangian is a sum of interval terms (constraints and costs of interval k depend on
+    knots k, k+1, control k and, with a free final time, h = T/N) and the terminal term; its
+    Hessian is the sum of the blocks placed at those variables.  The placement is a constant
+    sparse matrix applied to the mapped blocks' nonzeros.
+    """
+    # global variable index (and the d z / d x factor) of every block row
+    zi = np.concatenate([np.arange(nxs), nst + np.arange(nxs), nxs + np.arange(nus)])
+    zf = np.ones(zi.size)
+    if s.free_time:
+        zi = np.append(zi, -1)
+        zf = np.append(zf, 1.0 / N)
+    rows, cols = Hk_sp.get_triplet()
+    trip = {}
+    nnzb = len(rows)
+    for k in range(N):
+        gi = np.where(zi >= 0, zi + k * nst, nx - 1)
+        for e, (r, c) in enumerate(zip(rows, cols)):
+            a, b = gi[r], gi[c]
+            if a > b:
+                a, b = b, a
+            trip.setdefault((a, b), []).append((k * nnzb + e, zf[r] * zf[c]))
+    rN, cN = HN_sp.get_triplet()
+    for e, (r, c) in enumerate(zip(rN, cN)):
+        a, b = N * nst + r, N * nst + c
+        trip.setdefault((min(a, b), max(a, b)), []).append((N * nnzb + e, 1.0))
+    keys = sorted(trip, key=lambda t: (t[1], t[0]))          # column-major
+    sp = ca.Sparsity.triplet(nx, nx, [a for a, _ in keys], [b for _, b in keys])
+    # sp's nonzero order is column-major: map each key to its nonzero index
+    ri, ci = sp.get_triplet()
+    pos = {(a, b): i for i, (a, b) in enumerate(zip(ri, ci))}
+    mr, mc, mv = [], [], []
+    for key, contrib in trip.items():
+        for j, fac in contrib:
+            mr.append(pos[key])
+            mc.append(j)
+            mv.append(fac)
+    Smat = ca.DM.triplet(mr, mc, ca.DM(mv), sp.nnz(), N * nnzb + len(rN))
+    X = ca.MX.sym("x", nx)
+    P = ca.MX.sym("p", lay["_size"].stop)
+    lam_f = ca.MX.sym("lam_f")
+    ng = N * ngi + H_term.size1_in(2)
+    lam_g = ca.MX.sym("lam_g", ng)
+    W = ca.reshape(X[:N * nst], nst, N)
+    XK = ca.horzcat(W[:nxs, :], X[N * nst:N * nst + nxs])
+    UK = W[nxs:, :]
+    T = X[nx - 1] if s.free_time else P[lay["T"]]
+    w = P[lay["w"]]
+    wc = lam_f * ca.vertcat(w[WEIGHT_KEYS.index("effort")], w[WEIGHT_KEYS.index("rate")],
+                            w[WEIGHT_KEYS.index("attitude")] if s.free_floating else 0,
+                            w[WEIGHT_KEYS.index("fuel")] if s.fuel else 0)
+    LG = ca.reshape(lam_g[:N * ngi], ngi, N)
+    Hb = H_int.map(N)(XK[:, :N], XK[:, 1:], UK, T / N, P, LG, wc)
+    HNv = H_term(XK[:, N], P, lam_g[N * ngi:])
+    nz = ca.mtimes(Smat, ca.vertcat(ca.vec(Hb), HNv))
+    return ca.Function("nlp_hess_l", [X, P, lam_f, lam_g], [ca.MX(sp, nz)],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
 
 def _interval_functions(s: OCPStructure, blocks: Blocks):

@@ -130,15 +130,23 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a CI smoke: few goals")
     ap.add_argument("--problems", nargs="*", default=["planar3-reach", "spatial7-reach"])
+    ap.add_argument("--hessian", nargs="*", default=None, choices=["interval", "casadi"],
+                    help="Hessian of the Lagrangian: 'interval' (assembled from interval blocks, "
+                         "the default) and/or 'casadi' (CasADi's MX Hessian); several: compared "
+                         "in one run")
     args = ap.parse_args(argv)
     import logging
     logging.basicConfig(level=logging.ERROR)
+    from planner.transcription import gauss
     k = {"planar3-reach": 3 if args.quick else 20, "spatial7-reach": 1 if args.quick else 6}
     out = []
-    for name in args.problems:
-        r = bench(name, k.get(name, 3 if args.quick else 10))
-        _print(r)
-        out.append(r)
+    for hess in args.hessian or [gauss.HESSIAN]:
+        gauss.HESSIAN = hess
+        for name in args.problems:
+            r = bench(name, k.get(name, 3 if args.quick else 10))
+            r["name"] += f" [hessian {hess}]"
+            _print(r)
+            out.append(r)
     return 0 if all(r["ompl"]["ok"] > 0 for r in out) else 1
 
 
