@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from planner import api, simulate
-from planner.ocp import build_ocp, get_blocks
+from planner.ocp import WEIGHT_KEYS, build_ocp, get_blocks
 from planner.problem import load_problem
 from planner.robot import attitude_distance
 from planner.transcription import gauss
@@ -237,3 +237,14 @@ def test_interval_jacobian_is_the_constraint_jacobian(name):
     assert np.abs(A).max() > 0
     assert np.abs(A - B).max() <= TOL_HESS * np.abs(A).max()
     assert ref.sparsity_out(1).is_subset(tr.jac_g.sparsity_out(1))
+    # the objective's gradient, with every cost weight non-zero
+    assert tr.solver_options().get("grad_f") is tr.grad_f
+    p = np.array(ocp.p, dtype=float)
+    p[ocp.layout["w"]] = rng.uniform(0.5, 2.0, size=len(WEIGHT_KEYS))
+    reff = ca.Function("reff", [tr.x, tr.p], [tr.f, ca.gradient(tr.f, tr.x)])
+    f1, d1 = reff(x, p)
+    f2, d2 = tr.grad_f(x, p)
+    assert abs(float(f1 - f2)) <= TOL_HESS * max(1.0, abs(float(f1)))
+    d1 = np.asarray(d1).ravel()
+    assert np.abs(d1).max() > 0
+    assert np.abs(d1 - np.asarray(d2).ravel()).max() <= TOL_HESS * np.abs(d1).max()

@@ -135,6 +135,7 @@ class Transcription:
     node_values: ca.Function | None = None
     hess_lag: ca.Function | None = None
     jac_g: ca.Function | None = None
+    grad_f: ca.Function | None = None
     hess_parts: tuple = ()
     info: dict = field(default_factory=dict)
 
@@ -205,6 +206,8 @@ class Transcription:
             out["hess_lag"] = self.hess_lag
         if JACOBIAN == "interval" and self.jac_g is not None:
             out["jac_g"] = self.jac_g
+        if JACOBIAN == "interval" and self.grad_f is not None:
+            out["grad_f"] = self.grad_f
         return out
 
     # -------------------------------------------------------------------------- packing
@@ -486,6 +489,12 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
     gN_expr = F_term(xN, p)
     JN = ca.jacobian(gN_expr, xN)
     J_term = ca.Function("jac_terminal", [xN, p], [gN_expr, JN.nz[:]])
+    # gradient of the objective, interval by interval
+    wv = ca.SX.sym("wv", 4)
+    phi = ca.dot(wv, costs)                     # reverse mode: one sweep through omega
+    gz = ca.vertcat(phi, ca.gradient(phi, zv))
+    Gf_int = ca.Function("grad_interval", [xk, xk1, uk, h, p, wv], [gz])
+    grad_f = _assemble_gradient(s, N, nst, nxs, nus, nx, lay, Gf_int)
     n_hess, n_jac = H_int.n_instructions(), J_int.n_instructions()
     deriv = {"hessian": HESSIAN, "jacobian": JACOBIAN,
              "base_rate_chain_rule": bool(o_sym is not None and HESSIAN_CHAIN), "eval": "vm"}
@@ -503,6 +512,7 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
     return Transcription(structure=s, x=X, p=P, f=f, g=g, idx=idx, gidx=gidx,
                          cost_terms=cost_terms, step_att=step_att, node_values=node_values,
                          hess_lag=hess_lag, hess_parts=(H_int, H_term), jac_g=jac_g,
+                         grad_f=grad_f,
                          info={"interval_function_instructions": F_int.n_instructions(),
                                "hess_interval_instructions": n_hess,
                                "jac_interval_instructions": n_jac,
@@ -553,6 +563,41 @@ def _z_map(s, N, nst, nxs, nus, nx):
         gi = np.hstack([gi, np.full((N, 1), nx - 1)])
         zf = np.append(zf, 1.0 / N)
     return gi, zf
+
+
+def _cost_weights(s, w):
+    """Weights of the interval cost terms (effort, rate, attitude, fuel) as the objective uses
+    them, from the parameter slice ``w`` (MX)."""
+    return ca.vertcat(w[WEIGHT_KEYS.index("effort")], w[WEIGHT_KEYS.index("rate")],
+                      w[WEIGHT_KEYS.index("attitude")] if s.free_floating else 0,
+                      w[WEIGHT_KEYS.index("fuel")] if s.fuel else 0)
+
+
+def _assemble_gradient(s, N, nst, nxs, nus, nx, lay, Gf_int):
+    """``grad_f(x, p) -> (f, df/dx)`` of the NLP from the per-interval cost gradients."""
+    gi, zf = _z_map(s, N, nst, nxs, nus, nx)
+    nzv = gi.shape[1]
+    R = gi.ravel()
+    Cc = np.arange(N * nzv)
+    V = np.tile(zf, N)
+    Smat = ca.DM.triplet(R.tolist(), Cc.tolist(), ca.DM(V), nx, N * nzv)
+    X = ca.MX.sym("x", nx)
+    P = ca.MX.sym("p", lay["_size"].stop)
+    W = ca.reshape(X[:N * nst], nst, N)
+    XK = ca.horzcat(W[:nxs, :], X[N * nst:N * nst + nxs])
+    UK = W[nxs:, :]
+    T = X[nx - 1] if s.free_time else P[lay["T"]]
+    w = P[lay["w"]]
+    Gb = Gf_int.map(N)(XK[:, :N], XK[:, 1:], UK, T / N, P, _cost_weights(s, w))   # (1 + nz, N)
+    f = ca.sum2(Gb[0, :])
+    grad = ca.mtimes(Smat, ca.vec(Gb[1:, :]))
+    if s.free_time:
+        wt = w[WEIGHT_KEYS.index("time")]
+        f = f + wt * T
+        e = np.zeros(nx)
+        e[nx - 1] = 1.0
+        grad = grad + wt * ca.DM(e)
+    return ca.Function("nlp_grad_f", [X, P], [f, grad], ["x", "p"], ["f", "grad_f_x"])
 
 
 def _assemble_jacobian(s, N, nst, nxs, nus, nx, ngi, lay, J_int, Jk_sp, J_term, JN_sp):
@@ -637,10 +682,7 @@ def _assemble_hessian(s, N, nst, nxs, nus, nx, ngi, lay, H_int, Hk_sp, H_term, H
     XK = ca.horzcat(W[:nxs, :], X[N * nst:N * nst + nxs])
     UK = W[nxs:, :]
     T = X[nx - 1] if s.free_time else P[lay["T"]]
-    w = P[lay["w"]]
-    wc = lam_f * ca.vertcat(w[WEIGHT_KEYS.index("effort")], w[WEIGHT_KEYS.index("rate")],
-                            w[WEIGHT_KEYS.index("attitude")] if s.free_floating else 0,
-                            w[WEIGHT_KEYS.index("fuel")] if s.fuel else 0)
+    wc = lam_f * _cost_weights(s, P[lay["w"]])
     LG = ca.reshape(lam_g[:N * ngi], ngi, N)
     Hb = H_int.map(N)(XK[:, :N], XK[:, 1:], UK, T / N, P, LG, wc)
     HNv = H_term(XK[:, N], P, lam_g[N * ngi:])
