@@ -345,7 +345,7 @@ class Blocks:
         """Points along every link segment in base axes, base at the origin. Shape (3, P)."""
         robot, tw = self.robot, self.twin
         model = robot.model
-        oM = tw._fk(ca.DM(robot.identity_base()), q)     # the twin's forward kinematics
+        oM = tw.joint_placements(ca.DM(robot.identity_base()), q)   # the twin's forward kinematics
         fr = model.frames[robot.ee_id]
         Re, pe = oM[fr.parentJoint]
         p_ee = pe + Re @ ca.SX(fr.placement.translation)

@@ -94,6 +94,8 @@ class Twin:
     * ``ang_momentum_map(q)`` → ``(K_w, K_q)``: base-frame angular momentum about
       the CM is ``K_w ω + K_q qd`` (the base's linear velocity does not enter)
     * ``jstar(base, q)`` → J* position rows (2|3, n); ``jstar_full(base, q)`` (3|6, n)
+    * ``joint_origins(base, q)`` → world positions of the arm's joint origins (3, n), in
+      pinocchio joint order; :meth:`joint_placements` gives every joint frame symbolically
     * ``hstar(q)`` → H* (n, n);  ``jet_wrench(q, qd, qdd)`` → base wrench (nb,)
     """
 
@@ -127,6 +129,22 @@ class Twin:
                 oM[j] = (R0 @ _rodrigues(axis, q[k]), p0)
             else:
                 oM[j] = (R0, p0 + R0 @ ca.SX(axis) * q[k])
+        return oM
+
+    def joint_placements(self, base, q) -> dict:
+        """World placements of every joint frame: ``{pinocchio joint id: (R (3, 3), p (3,))}``.
+
+        The twin's forward kinematics (id 1 is the base); ``base`` and ``q`` may be
+        SX / MX / DM / numpy (base pose as in :mod:`planner.robot`).  The public face of
+        what the OCP's link points are built from; numerically see :attr:`joint_origins`.
+        """
+        numeric = not isinstance(base, (ca.SX, ca.MX)) and not isinstance(q, (ca.SX, ca.MX))
+        if numeric:
+            base = ca.DM(np.asarray(base, dtype=float))
+            q = ca.DM(np.asarray(q, dtype=float))
+        oM = self._fk(base, q)
+        if numeric:                       # constant SX expressions -> numbers
+            oM = {j: (ca.evalf(R), ca.evalf(p)) for j, (R, p) in oM.items()}
         return oM
 
     def _ancestors(self, j):
@@ -284,6 +302,9 @@ class Twin:
         edim = 2 if self.planar else 3
         self.ee_pos = ca.Function("ee_pos", [base, q], [pe[:edim]], ["base", "q"], ["p"])
         self.ee_rot = ca.Function("ee_rot", [base, q], [Re], ["base", "q"], ["R"])
+        self.joint_origins = ca.Function(
+            "joint_origins", [base, q], [ca.horzcat(*[oM[j][1] for j in range(2, model.njoints)])],
+            ["base", "q"], ["p"])
         Jee = self._point_jacobian(oM, ee_joint, pe)
         self.ee_jacobian = ca.Function("ee_jacobian", [base, q], [Jee], ["base", "q"], ["J"])
         c = self._com(oM)

@@ -110,6 +110,16 @@ def test_link_points_are_on_the_arm(name):
     for pt in joints + [ee]:
         assert np.min(np.linalg.norm(P.T - pt, axis=1)) < TOL_TWIN
     assert P.shape[1] == b.n_points >= len(joints) + 1
+    # the twin's public joint origins / placements at a random base pose, against pinocchio
+    rng = np.random.default_rng(6)
+    base = robot.random_base(rng)
+    pin.forwardKinematics(robot.model, robot.data, robot.qfull(base, q))
+    O = np.asarray(b.twin.joint_origins(base, q))
+    ref = np.array([robot.data.oMi[j].translation for j in range(2, robot.model.njoints)]).T
+    assert O.shape == (3, robot.n) and np.abs(O - ref).max() < TOL_TWIN
+    R, p = b.twin.joint_placements(base, q)[robot.model.njoints - 1]
+    assert np.abs(np.asarray(R) - robot.data.oMi[robot.model.njoints - 1].rotation).max() < TOL_TWIN
+    assert np.abs(np.asarray(p).ravel() - ref[:, -1]).max() < TOL_TWIN
 
 
 def test_quaternion_exp_and_product():
