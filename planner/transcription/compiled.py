@@ -11,6 +11,14 @@ kept under :func:`cache_dir` named by a hash of the generated C source, the
 compiler and its flags, so a changed expression compiles anew and an unchanged
 one is loaded.
 
+Measured (``tests/bench/bench_plan.py --jit off on``, one run, loaded 2-core
+machine): spatial7-reach median warm solve 846 -> 265 ms (24 iterations either
+way), cold build 0.41 -> 3.5 s the first time (compiling 2 MB of C for the
+Hessian block and 0.6 MB for the Jacobian block with ``cc -O0``: 3.3 s; from the
+cache later: 0.4 s); planar3-reach 9.6 -> 6.9 ms (compile 0.3 s).  ``-O1`` took
+103 s for the same Hessian source (gcc on one 89 k-statement function) for
+about 1.5x more speed: not worth it.
+
 Opt-in: ``FFPLAN_JIT=1`` in the environment (or :func:`set_mode`).  The mode
 is never silently changed: when compilation is asked for and no compiler is
 found or it fails, :func:`compile_function` raises :class:`JitError`; the path

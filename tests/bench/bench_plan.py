@@ -11,6 +11,10 @@ For planar3-reach and spatial7-reach (both restore the base attitude) it prints
 * the same goals warm-started from the solution library (nearest solved plan,
   primal and dual): median time, iterations and the speed-up over the seed.
 
+``--hessian casadi interval`` compares CasADi's MX derivatives with the
+interval-assembled ones and ``--jit off on`` the VM with compiled interval
+derivatives (:mod:`planner.transcription.compiled`) in one run.
+
 Targets (issue 4): planar3-reach <= 30 ms, spatial7-reach <= 1 s with the NLP
 built, replay error <= 1e-6.  Times are wall-clock on whatever the machine is
 doing; the solve time is Ipopt's (``metrics.solve_time_s``), the plan time
@@ -96,7 +100,7 @@ def bench(name: str, k: int, seed: int = 0) -> dict:
     build = p.extra["build_time_s"]
     cold = {"build_s": build, "solve_s": p.metrics["solve_time_s"], "it": p.metrics["ipopt_iterations"],
             "plan_s": cold_wall, "seed_s": (p.extra.get("seed") or {}).get("time_s"), "ok": p.solved,
-            "nx": p.extra["nx"], "ng": p.extra["ng"]}
+            "nx": p.extra["nx"], "ng": p.extra["ng"], "derivatives": p.extra.get("derivatives")}
     ompl = _stats(_run(name, goals, guess="ompl"))
     straight = _stats(_run(name, goals, guess="straight"))
     # warm: fill the library with the OMPL-seeded solutions of other goals, then re-plan
@@ -124,6 +128,10 @@ def _print(r):
           f"{w['solve_ms']:.1f} ms, median {w['it']:.0f} it (speed-up {sp:.1f}x over the seed), "
           f"max replay dev ee {w['ee']:.1e} m att {w['att']:.1e} rad")
     print(f"  NLP builds in the whole run: {r['builds']} (one structure: cold + warm solver)")
+    d = r["cold"].get("derivatives") or {}
+    print(f"  derivatives: {d.get('hessian')} Hessian, {d.get('jacobian')} Jacobian, evaluated by "
+          f"{d.get('eval')}" + (f" (compile {d['compile_s']:.1f} s, compiled now {d['compiled_now']})"
+                                 if d.get("eval") == "compiled" else ""))
 
 
 def main(argv=None) -> int:
@@ -131,22 +139,29 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="a CI smoke: few goals")
     ap.add_argument("--problems", nargs="*", default=["planar3-reach", "spatial7-reach"])
     ap.add_argument("--hessian", nargs="*", default=None, choices=["interval", "casadi"],
-                    help="Hessian of the Lagrangian: 'interval' (assembled from interval blocks, "
-                         "the default) and/or 'casadi' (CasADi's MX Hessian); several: compared "
-                         "in one run")
+                    help="derivatives (Hessian of the Lagrangian, constraint Jacobian, gradient): "
+                         "'interval' (assembled from interval blocks, the default) and/or 'casadi' "
+                         "(CasADi's MX ones); several: compared in one run")
+    ap.add_argument("--jit", nargs="*", default=None, choices=["off", "on"],
+                    help="compiled interval derivatives (planner.transcription.compiled): 'off' "
+                         "(CasADi's VM; default unless FFPLAN_JIT=1) and/or 'on' (compiled once, "
+                         "cached on disk: the first 'on' build includes the compile time)")
     args = ap.parse_args(argv)
     import logging
     logging.basicConfig(level=logging.ERROR)
-    from planner.transcription import gauss
+    from planner.transcription import compiled, gauss
     k = {"planar3-reach": 3 if args.quick else 20, "spatial7-reach": 1 if args.quick else 6}
     out = []
+    jits = args.jit or ["on" if compiled.enabled() else "off"]
     for hess in args.hessian or [gauss.HESSIAN]:
-        gauss.HESSIAN = hess
-        for name in args.problems:
-            r = bench(name, k.get(name, 3 if args.quick else 10))
-            r["name"] += f" [hessian {hess}]"
-            _print(r)
-            out.append(r)
+        gauss.HESSIAN = gauss.JACOBIAN = hess
+        for jit in jits:
+            compiled.set_mode(jit == "on")
+            for name in args.problems:
+                r = bench(name, k.get(name, 3 if args.quick else 10))
+                r["name"] += f" [derivatives {hess}, jit {jit}]"
+                _print(r)
+                out.append(r)
     return 0 if all(r["ompl"]["ok"] > 0 for r in out) else 1
 
 

@@ -1,0 +1,80 @@
+"""planner.transcription.compiled: opt-in C compilation of the interval functions, cached on disk
+by source hash; the compiled functions give the VM's numbers; no silent fallback."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from planner.ocp import build_ocp, get_blocks
+from planner.problem import load_problem
+from planner.transcription import compiled, gauss
+
+TOL_COMPILED = 1e-12       # compiled C vs CasADi's VM, same instructions (relative)
+
+
+@pytest.fixture
+def jit_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv("FFPLAN_JIT_DIR", str(tmp_path))
+    yield tmp_path
+    compiled.set_mode(None)
+
+
+def test_mode_follows_the_environment(monkeypatch):
+    compiled.set_mode(None)
+    monkeypatch.setenv("FFPLAN_JIT", "0")
+    assert not compiled.enabled()
+    monkeypatch.setenv("FFPLAN_JIT", "1")
+    assert compiled.enabled()
+    compiled.set_mode(False)
+    assert not compiled.enabled()
+    compiled.set_mode(None)
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
+def test_compiled_function_matches_and_is_cached(jit_dir):
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("f_test", [x], [ca.vertcat(ca.sin(x[0]) * x[1], ca.exp(x[2]) / (1 + x[0] ** 2))])
+    g, info = compiled.compile_function(f)
+    assert info["compiled_now"] and info["path"].startswith(str(jit_dir))
+    v = np.array([0.3, -1.2, 0.7])
+    assert np.allclose(np.asarray(g(v)).ravel(), np.asarray(f(v)).ravel(), rtol=TOL_COMPILED, atol=0)
+    g2, info2 = compiled.compile_function(f)
+    assert not info2["compiled_now"] and info2["path"] == info["path"]
+    # another expression, another library
+    h = ca.Function("f_test", [x], [ca.vertcat(ca.cos(x[0]) * x[1], x[2])])
+    _, info3 = compiled.compile_function(h)
+    assert info3["path"] != info["path"]
+
+
+def test_no_compiler_raises(jit_dir, monkeypatch):
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(jit_dir))        # no compiler here
+    x = ca.SX.sym("x")
+    with pytest.raises(compiled.JitError) as ei:
+        compiled.compile_function(ca.Function("f_nocc", [x], [x ** 2]))
+    assert ei.value.code == "SOLVER_FAILED" and ei.value.field == "FFPLAN_JIT"
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
+def test_compiled_transcription_has_the_vm_derivatives(jit_dir):
+    pr = load_problem("planar3-reach")
+    ocp = build_ocp(pr, sigma=False)
+    blocks = get_blocks(ocp.robot)
+    compiled.set_mode(False)
+    vm = gauss.transcribe(ocp.structure, blocks)
+    compiled.set_mode(True)
+    cc = gauss.transcribe(ocp.structure, blocks)
+    assert vm.info["derivatives"]["eval"] == "vm"
+    d = cc.info["derivatives"]
+    assert d["eval"] == "compiled" and len(d["libraries"]) == 2
+    rng = np.random.default_rng(3)
+    x = rng.normal(scale=0.3, size=vm.nx)
+    lam = rng.normal(size=vm.ng)
+    A = ca.DM(vm.hess_lag(x, ocp.p, 0.5, lam)).full()
+    B = ca.DM(cc.hess_lag(x, ocp.p, 0.5, lam)).full()
+    assert np.abs(A).max() > 0 and np.abs(A - B).max() <= TOL_COMPILED * np.abs(A).max()
+    _, Ja = vm.jac_g(x, ocp.p)
+    _, Jb = cc.jac_g(x, ocp.p)
+    Ja, Jb = ca.DM(Ja).full(), ca.DM(Jb).full()
+    assert np.abs(Ja - Jb).max() <= TOL_COMPILED * np.abs(Ja).max()
