@@ -85,6 +85,9 @@ COST_TERMS = ("effort", "rate", "attitude", "fuel")
 HESSIAN = "interval"        # "interval" (assembled, solver_options) | "casadi" (nlpsol's own)
 HESSIAN_CHAIN = True
 JACOBIAN = "interval"       # "interval" (assembled) | "casadi"
+# CasADi's common-subexpression elimination on the interval derivative functions: spatial7
+# Hessian block 89.0 k -> 83.7 k instructions, 400 -> 365 us an evaluation (VM, 6 x 100 calls)
+CSE = {"cse": True}
 
 
 def _rot2(theta):
@@ -470,7 +473,7 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
         Lk = ca.dot(lg, g_int) + ca.dot(wc, costs)
         Hk = ca.triu(ca.hessian(Lk, ca.vertcat(*zk))[0])
     Hk_sp = Hk.sparsity()
-    H_int = ca.Function("hess_interval", [xk, xk1, uk, h, p, lg, wc], [Hk.nz[:]])
+    H_int = ca.Function("hess_interval", [xk, xk1, uk, h, p, lg, wc], [Hk.nz[:]], CSE)
     lgN = ca.SX.sym("lgN", F_term.size1_out(0))
     HN = ca.triu(ca.hessian(ca.dot(lgN, F_term(xN, p)), xN)[0])
     HN_sp = HN.sparsity()
@@ -485,7 +488,7 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
         Jk = ca.substitute(Jk, o_sym, om_all)
     else:
         Jk = ca.jacobian(g_int, zv)
-    J_int = ca.Function("jac_interval", [xk, xk1, uk, h, p], [g_int, Jk.nz[:]])
+    J_int = ca.Function("jac_interval", [xk, xk1, uk, h, p], [g_int, Jk.nz[:]], CSE)
     gN_expr = F_term(xN, p)
     JN = ca.jacobian(gN_expr, xN)
     J_term = ca.Function("jac_terminal", [xN, p], [gN_expr, JN.nz[:]])

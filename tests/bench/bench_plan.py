@@ -156,6 +156,8 @@ def main(argv=None) -> int:
     for hess in args.hessian or [gauss.HESSIAN]:
         gauss.HESSIAN = gauss.JACOBIAN = hess
         for jit in jits:
+            if hess == "casadi" and jit == "on":
+                continue                 # the compiled functions are the interval ones
             compiled.set_mode(jit == "on")
             for name in args.problems:
                 r = bench(name, k.get(name, 3 if args.quick else 10))
