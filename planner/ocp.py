@@ -36,6 +36,10 @@ The continuous OCP (DESIGN §2-3, paper Sec. II, VI):
   ``explicit``    node omegas + node joints     82          44 ms
   ==============  ============================  ==========  ==================
 
+  (Hessians here by CasADi's MX differentiation of the mapped interval function; the
+  transcription now assembles them from per-interval SX blocks with the chain rule
+  through omega at its nodes, :mod:`planner.transcription.gauss`: ``closed`` 12.8 ms
+  an evaluation instead of 53 ms in the same run.)
   ``closed`` (the default) wins on time and is the most robust: lifting the
   base rate makes Ipopt's filter line search reject the long Newton steps a
   nonholonomic attitude goal needs (planar3-reach: 21-69 iterations lifted,
