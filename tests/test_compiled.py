@@ -67,7 +67,7 @@ def test_compiled_transcription_has_the_vm_derivatives(jit_dir):
     cc = gauss.transcribe(ocp.structure, blocks)
     assert vm.info["derivatives"]["eval"] == "vm"
     d = cc.info["derivatives"]
-    assert d["eval"] == "compiled" and len(d["libraries"]) == 2
+    assert d["eval"] == "compiled" and len(d["libraries"]) == 3      # Hessian, Jacobian, gradient
     rng = np.random.default_rng(3)
     x = rng.normal(scale=0.3, size=vm.nx)
     lam = rng.normal(size=vm.ng)
@@ -78,3 +78,20 @@ def test_compiled_transcription_has_the_vm_derivatives(jit_dir):
     _, Jb = cc.jac_g(x, ocp.p)
     Ja, Jb = ca.DM(Ja).full(), ca.DM(Jb).full()
     assert np.abs(Ja - Jb).max() <= TOL_COMPILED * np.abs(Ja).max()
+    _, ga = vm.grad_f(x, ocp.p)
+    _, gb = cc.grad_f(x, ocp.p)
+    ga, gb = np.asarray(ga).ravel(), np.asarray(gb).ravel()
+    assert np.abs(ga).max() > 0 and np.abs(ga - gb).max() <= TOL_COMPILED * np.abs(ga).max()
+    # and a solve with the compiled derivatives converges where the VM's does, to the same point
+    from planner import solve
+    lbx, ubx, lbg, ubg = vm.bounds(ocp)
+    x0 = np.zeros(vm.nx)
+    x0[vm.idx["q"]] = np.asarray(pr.start.q)
+    x0[vm.idx["att"]] = ocp.att0
+    res = []
+    for tr in (vm, cc):
+        S = solve.build(tr.x, tr.p, tr.f, tr.g, extra_options=tr.solver_options())
+        res.append(solve.run(S, x0, ocp.p, lbx, ubx, lbg, ubg))
+    assert res[0].converged and res[1].converged
+    assert res[0].iterations == res[1].iterations
+    assert np.abs(res[0].x - res[1].x).max() < 1e-8

@@ -497,17 +497,25 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
     phi = ca.dot(wv, costs)                     # reverse mode: one sweep through omega
     gz = ca.vertcat(phi, ca.gradient(phi, zv))
     Gf_int = ca.Function("grad_interval", [xk, xk1, uk, h, p, wv], [gz])
-    grad_f = _assemble_gradient(s, N, nst, nxs, nus, nx, lay, Gf_int)
     n_hess, n_jac = H_int.n_instructions(), J_int.n_instructions()
     deriv = {"hessian": HESSIAN, "jacobian": JACOBIAN,
              "base_rate_chain_rule": bool(o_sym is not None and HESSIAN_CHAIN), "eval": "vm"}
-    if compiled.enabled():
+    # compiled interval derivatives (the NLP's own f, g stay CasADi's: nlpsol differentiates
+    # them for lam_p, which an external function without derivatives cannot serve)
+    jit = compiled.enabled() and HESSIAN == "interval" and JACOBIAN == "interval"
+    libs, t_jit, fresh = [], 0.0, False
+    if jit:
         t0 = time.perf_counter()
-        H_int, ih = compiled.compile_function(H_int)
-        J_int, ij = compiled.compile_function(J_int)
-        deriv.update(eval="compiled", libraries=[ih["path"], ij["path"]],
-                     compiled_now=ih["compiled_now"] or ij["compiled_now"],
-                     compile_s=time.perf_counter() - t0)
+        fns = []
+        for fn in (H_int, J_int, Gf_int):
+            fc, info_c = compiled.compile_function(fn)
+            fns.append(fc)
+            libs.append(info_c["path"])
+            fresh = fresh or info_c["compiled_now"]
+        H_int, J_int, Gf_int = fns
+        t_jit += time.perf_counter() - t0
+        deriv.update(eval="compiled", libraries=libs, compiled_now=fresh, compile_s=t_jit)
+    grad_f = _assemble_gradient(s, N, nst, nxs, nus, nx, lay, Gf_int)
     log.info("interval derivatives: %s", deriv)
     hess_lag = _assemble_hessian(s, N, nst, nxs, nus, nx, ngi, lay, H_int, Hk_sp, H_term, HN_sp)
     jac_g = _assemble_jacobian(s, N, nst, nxs, nus, nx, ngi, lay, J_int, Jk.sparsity(), J_term,
