@@ -67,7 +67,7 @@ def test_compiled_transcription_has_the_vm_derivatives(jit_dir):
     cc = gauss.transcribe(ocp.structure, blocks)
     assert vm.info["derivatives"]["eval"] == "vm"
     d = cc.info["derivatives"]
-    assert d["eval"] == "compiled" and len(d["libraries"]) == 3      # Hessian, Jacobian, gradient
+    assert d["eval"] == "compiled" and len(d["libraries"]) == 4   # interval, Hessian, Jacobian, gradient
     rng = np.random.default_rng(3)
     x = rng.normal(scale=0.3, size=vm.nx)
     lam = rng.normal(size=vm.ng)

@@ -81,8 +81,13 @@ def compiler() -> str | None:
     return None
 
 
-def compile_function(f: ca.Function, flags=DEFAULT_FLAGS) -> tuple[ca.Function, dict]:
+def compile_function(f: ca.Function, flags=DEFAULT_FLAGS,
+                     with_reverse: bool = False) -> tuple[ca.Function, dict]:
     """``f`` as a compiled external function, and ``{"path", "compiled_now", "compile_s"}``.
+
+    ``with_reverse``: the library also holds ``f.reverse(1)`` (CasADi's ``adj1_<name>``),
+    which the external function then uses for reverse-mode derivatives (one adjoint
+    direction; nothing else is differentiable).
 
     Raises:
         JitError: no C compiler, or the compiler failed.
@@ -96,6 +101,8 @@ def compile_function(f: ca.Function, flags=DEFAULT_FLAGS) -> tuple[ca.Function, 
     with tempfile.TemporaryDirectory(prefix="ffplan-jit-") as tmp:
         cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         cg.add(f)
+        if with_reverse:
+            cg.add(f.reverse(1))
         cg.generate(tmp + os.sep)
         src = os.path.join(tmp, f"{name}.c")
         with open(src, "rb") as fh:

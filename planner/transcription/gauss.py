@@ -427,7 +427,19 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
     UK = W[nxs:, :]
     T = X[nx - 1] if s.free_time else P[lay["T"]]
     hh = T / N
-    G, C = F_int.map(N)(XK[:, :N], XK[:, 1:], UK, hh, P)
+    # compiled interval functions (opt-in, planner.transcription.compiled); the interval
+    # function itself with its adjoint, which nlpsol needs for lam_p (its only derivative
+    # use of f, g when hess_lag, jac_g and grad_f are the assembled ones)
+    jit = compiled.enabled() and HESSIAN == "interval" and JACOBIAN == "interval"
+    libs, t_jit, fresh = [], 0.0, False
+    F_eval = F_int
+    if jit:
+        t0 = time.perf_counter()
+        F_eval, info_f = compiled.compile_function(F_int, with_reverse=True)
+        libs.append(info_f["path"])
+        fresh = info_f["compiled_now"]
+        t_jit = time.perf_counter() - t0
+    G, C = F_eval.map(N)(XK[:, :N], XK[:, 1:], UK, hh, P)
     gN = F_term(XK[:, N], P)
     g = ca.vertcat(ca.vec(G), gN)
     csum = ca.sum2(C)                                            # (4,) effort, rate, att, fuel
@@ -500,10 +512,6 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
     n_hess, n_jac = H_int.n_instructions(), J_int.n_instructions()
     deriv = {"hessian": HESSIAN, "jacobian": JACOBIAN,
              "base_rate_chain_rule": bool(o_sym is not None and HESSIAN_CHAIN), "eval": "vm"}
-    # compiled interval derivatives (the NLP's own f, g stay CasADi's: nlpsol differentiates
-    # them for lam_p, which an external function without derivatives cannot serve)
-    jit = compiled.enabled() and HESSIAN == "interval" and JACOBIAN == "interval"
-    libs, t_jit, fresh = [], 0.0, False
     if jit:
         t0 = time.perf_counter()
         fns = []
