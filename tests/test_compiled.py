@@ -95,3 +95,11 @@ def test_compiled_transcription_has_the_vm_derivatives(jit_dir):
     assert res[0].converged and res[1].converged
     assert res[0].iterations == res[1].iterations
     assert np.abs(res[0].x - res[1].x).max() < 1e-8
+
+
+def test_cache_dir_follows_the_project_cache(tmp_path, monkeypatch):
+    monkeypatch.delenv("FFPLAN_JIT_DIR", raising=False)
+    monkeypatch.setenv("FFPLAN_CACHE_DIR", str(tmp_path / "c"))
+    assert compiled.cache_dir() == str(tmp_path / "c" / "jit")
+    monkeypatch.setenv("FFPLAN_JIT_DIR", str(tmp_path / "j"))
+    assert compiled.cache_dir() == str(tmp_path / "j")

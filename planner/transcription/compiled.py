@@ -11,13 +11,16 @@ kept under :func:`cache_dir` named by a hash of the generated C source, the
 compiler and its flags, so a changed expression compiles anew and an unchanged
 one is loaded.
 
-Measured (``tests/bench/bench_plan.py --jit off on``, one run, loaded 2-core
-machine): spatial7-reach median warm solve 846 -> 265 ms (24 iterations either
-way), cold build 0.41 -> 3.5 s the first time (compiling 2 MB of C for the
-Hessian block and 0.6 MB for the Jacobian block with ``cc -O0``: 3.3 s; from the
-cache later: 0.4 s); planar3-reach 9.6 -> 6.9 ms (compile 0.3 s).  ``-O1`` took
-103 s for the same Hessian source (gcc on one 89 k-statement function) for
-about 1.5x more speed: not worth it.
+What is compiled: the interval function (with its adjoint ``adj1_``, which
+nlpsol's ``lam_p`` gradient uses) and the interval Hessian, Jacobian and
+gradient blocks.  Measured (``tests/bench/bench_plan.py --hessian casadi
+interval --jit off on``, one run, loaded 2-core machine, 6 / 20 seeded goals):
+spatial7-reach median solve with the NLP built 437 ms (VM) -> 162 ms
+(compiled), 24 iterations either way; the first cold build 0.67 -> 4.65 s
+(``cc -O0`` on 2 MB of C for the Hessian block: 3.9 s in all; from the cache
+later: ~0.4 s more than the VM for code generation and hashing); planar3-reach
+9.5 -> 6.7 ms (compile 0.5 s).  ``-O1`` took 103 s for the same Hessian source
+(gcc on one 89 k-statement function) for about 1.5x more speed: not used.
 
 Opt-in: ``FFPLAN_JIT=1`` in the environment (or :func:`set_mode`).  The mode
 is never silently changed: when compilation is asked for and no compiler is
@@ -62,9 +65,11 @@ def enabled() -> bool:
 
 
 def cache_dir() -> str:
-    """Directory of compiled libraries: ``FFPLAN_JIT_DIR`` or ``~/.cache/ffplan/jit``."""
-    d = os.environ.get("FFPLAN_JIT_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
-                                                        "ffplan", "jit")
+    """Directory of compiled libraries: ``FFPLAN_JIT_DIR``, else ``$FFPLAN_CACHE_DIR/jit`` (the
+    project's cache folder, as the PIW cache), else ``~/.cache/ffplan/jit``."""
+    base = os.environ.get("FFPLAN_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
+                                                              "ffplan")
+    d = os.environ.get("FFPLAN_JIT_DIR") or os.path.join(base, "jit")
     os.makedirs(d, exist_ok=True)
     return d
 

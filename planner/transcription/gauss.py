@@ -54,7 +54,8 @@ are taken in its 2n node arguments, not through the Magnus step.  spatial7-reach
 the chain rule), constraint Jacobian 22.6 -> 7.8 ms; median solve 2181 -> 973 ms
 (24 iterations either way); planar3-reach 30.4 -> 21.2 ms.  Both are checked
 entry by entry against CasADi's own in ``tests/test_transcription.py``.
-Optionally the two interval functions are compiled to C (:mod:`.compiled`).
+Optionally the interval function and its three derivative blocks are compiled to C
+(:mod:`.compiled`, opt-in ``FFPLAN_JIT=1``).
 
 Decision variables, stage by stage (k = 0..N-1): ``q_k (n), qd_k (n),
 att_k (0|1|4), u_k (n), node joints (2 n M, node_vars only), vb_k (algebraic only),
