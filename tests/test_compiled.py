@@ -29,6 +29,11 @@ def test_mode_follows_the_environment(monkeypatch):
     compiled.set_mode(False)
     assert not compiled.enabled()
     compiled.set_mode(None)
+    monkeypatch.setenv("FFPLAN_JIT", "auto")
+    assert compiled.enabled() == (compiled.compiler() is not None)
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", "/nonexistent-ffplan")
+    assert compiled.compiler() is None and not compiled.enabled()     # auto: off, no error
 
 
 @pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")

@@ -22,7 +22,8 @@ later: ~0.4 s more than the VM for code generation and hashing); planar3-reach
 9.5 -> 6.7 ms (compile 0.5 s).  ``-O1`` took 103 s for the same Hessian source
 (gcc on one 89 k-statement function) for about 1.5x more speed: not used.
 
-Opt-in: ``FFPLAN_JIT=1`` in the environment (or :func:`set_mode`).  The mode
+Opt-in: ``FFPLAN_JIT=1`` in the environment (or :func:`set_mode`);
+``FFPLAN_JIT=auto`` compiles when a C compiler is on the PATH.  The mode
 is never silently changed: when compilation is asked for and no compiler is
 found or it fails, :func:`compile_function` raises :class:`JitError`; the path
 used (``"vm"`` or the library's path) is logged and reported by the
@@ -58,10 +59,18 @@ def set_mode(jit: bool | None) -> None:
 
 
 def enabled() -> bool:
-    """Whether interval functions are compiled (``set_mode`` or ``FFPLAN_JIT`` in 1/true/yes)."""
+    """Whether interval functions are compiled: :func:`set_mode`, else ``FFPLAN_JIT``:
+    ``1`` / ``true`` / ``yes`` / ``on`` (a missing compiler is then an error), ``auto``
+    (compile when a C compiler is on the PATH; the choice is logged), anything else off."""
     if _MODE["jit"] is not None:
         return bool(_MODE["jit"])
-    return os.environ.get("FFPLAN_JIT", "0").strip().lower() in ("1", "true", "yes", "on")
+    v = os.environ.get("FFPLAN_JIT", "0").strip().lower()
+    if v == "auto":
+        cc = compiler()
+        log.info("FFPLAN_JIT=auto: %s", f"compiling with {cc}" if cc else
+                 "no C compiler on the PATH, CasADi's VM evaluates the derivatives")
+        return cc is not None
+    return v in ("1", "true", "yes", "on")
 
 
 def cache_dir() -> str:
