@@ -16,6 +16,17 @@ within :data:`ATT_GOAL_TOL_RAD`), its singularity margin at the knots and its
 obstacle clearance; otherwise ``"failed"`` with ``plan.error = {code,
 message}`` (INFEASIBLE, SOLVER_FAILED, TIMEOUT).
 
+Diagnosis of an INFEASIBLE fixed duration (``solver.diagnose``, default true).
+When a fixed-duration plan ends INFEASIBLE (most often the goal needs more time
+than the horizon at the rate limits), :func:`_diagnose_infeasible` re-solves the
+same request at 3x the duration and, when that is solved, with a free final
+time from that solution; the plan stays failed, but ``error["message"]`` says
+what would work, ``error["suggested_duration_s"]`` gives a duration and
+``extra["diagnosis"]`` what was tried.  It runs within the request's budget
+(not at all with less than :data:`DIAG_MIN_BUDGET_S` left).  Measured on
+planar3-reach goals of ``random_cases(.., 50, seed=1)`` that fail at 2 s:
+0.9-1.4 s extra; re-planning at the suggestion was solved (cases 4, 14, 15).
+
 Singularity margin, lazily.  The margin constraint (``sigma_min(J*) >= eps``
 at the knots, :mod:`planner.ocp`) is costly (spatial: a 6x6 determinant of J*
 J*^T whose Hessian is larger than the dynamics'), and for most requests it is
@@ -255,6 +266,130 @@ def _failed_plan(problem: Problem, robot, err: FFPlanError, metrics: dict, extra
 
 
 # ---------------------------------------------------------------------------------------------
+# diagnosis of an INFEASIBLE fixed-duration plan
+# ---------------------------------------------------------------------------------------------
+DIAG_FACTOR = 3.0            # the diagnosis re-solves at this multiple of the duration
+DIAG_MIN_BUDGET_S = 2.0      # no diagnosis with less budget left than this [s]
+DIAG_MIN_STEP_S = 0.5        # no free-final-time step with less budget left than this [s]
+DIAG_MARGIN = 1.10           # suggested duration >= this x the minimum time found
+DIAG_ROUND_S = 0.1           # the suggestion is rounded up to a multiple of this [s]
+DIAG_MIN_DURATION_FRACTION = 0.1   # free-time lower bound, as a fraction of the duration
+
+
+def _as_seed(p: Plan, name: str):
+    """A solved plan as a :class:`planner.seed.Seed` (its knots)."""
+    from .seed import Seed
+    return Seed(t=np.asarray(p.t), q=np.asarray(p.q), qd=np.asarray(p.qd), base=np.asarray(p.base),
+                ee=np.asarray(p.ee), rng_seed=None, planner_name=name, path_length=0.0, status="ok",
+                message=f"initial guess from the {name}")
+
+
+def _diagnose_infeasible(failed: Plan, problem: Problem, spec, overrides, *, seed, warm_start,
+                         deadline: float) -> None:
+    """Explain an INFEASIBLE fixed-duration plan: which duration would work (in place).
+
+    Re-solves the same request (same spec and overrides, same seed pipeline, with
+    ``solver.diagnose = false``) at ``DIAG_FACTOR x T``; when that is solved (and
+    replayed), re-solves with a free final time (objective ``"time"``, ``max_duration =
+    3T``, ``min_duration = 0.1 T``) from that solution to estimate the minimum duration
+    ``T_min`` [s].  The plan stays ``"failed"`` / INFEASIBLE: only ``error["message"]``
+    is extended, ``error["suggested_duration_s"]`` set (a duration that was solved, or
+    ``ceil(1.1 T_min)`` to 0.1 s when that is above T and below 3T) and
+    ``extra["diagnosis"]`` records the durations tried, their statuses and ``T_min``.
+    Every re-solve gets the budget left before ``deadline`` (perf_counter [s]); nothing
+    is run with less than :data:`DIAG_MIN_BUDGET_S` left.  ``T_min`` is a local optimum
+    of Ipopt: an estimate, not a bound.
+    """
+    t0 = time.perf_counter()
+    T = float(problem.horizon.duration)
+    T3 = DIAG_FACTOR * T
+    diag = {"tried": [], "T_min_s": None, "suggested_duration_s": None}
+    failed.extra["diagnosis"] = diag
+    remaining = deadline - t0
+    if remaining < DIAG_MIN_BUDGET_S:
+        diag["skipped"] = f"{remaining:.2f} s of budget left < {DIAG_MIN_BUDGET_S:g} s"
+        return
+    base_over = deep_merge(overrides or {}, {"solver": {"diagnose": False}})
+    try:
+        p3 = plan(spec, deep_merge(base_over, {"horizon": {"duration": T3}}), time_budget_s=remaining,
+                  warm_start=warm_start, seed=seed)
+    except FFPlanError as exc:
+        diag["skipped"] = f"the {T3:g} s variant is not a valid request: {exc}"
+        return
+    diag["tried"].append({"duration_s": T3, "free_time": False, "status": p3.status,
+                          "code": (p3.error or {}).get("code"),
+                          "plan_time_s": p3.metrics.get("plan_time_s")})
+    msg = failed.error["message"]
+    if not p3.solved:
+        code = (p3.error or {}).get("code")
+        if code == "TIMEOUT":
+            msg += (f"; diagnosis: the budget ran out while re-solving with duration {T3:g} s "
+                    f"({DIAG_FACTOR:g}x {T:g} s)")
+        else:
+            hint = ("try removing goal.base_attitude or check" if problem.goal.base_attitude is not None
+                    else "check")
+            msg += (f"; diagnosis: with duration {T3:g} s ({DIAG_FACTOR:g}x {T:g} s) it fails too "
+                    f"({code}): the goal may not be reachable within {T3:g} s under the problem's "
+                    f"constraints; {hint} the limits (limits.rate, limits.joint) and obstacles")
+        failed.error["message"] = msg
+        diag["time_s"] = time.perf_counter() - t0
+        return
+    suggestion = T3
+    remaining = deadline - time.perf_counter()
+    w = {k: 0.0 for k in problem.objective.weights}
+    w.update(_time_weights())
+    tlo = DIAG_MIN_DURATION_FRACTION * T
+    ft = deep_merge(base_over, {"horizon": {"duration": T3, "free_time": True, "max_duration": T3,
+                                            "min_duration": tlo},
+                                "objective": {"type": "time", "weights": w}})
+    need = DIAG_MIN_STEP_S
+    try:
+        if build_ocp(load_problem(spec, ft), sigma=False).structure not in _BUILT:
+            need += float(failed.extra.get("build_time_s") or 0.0)   # a new NLP to build: as long again
+    except FFPlanError as exc:                  # the free-time variant is not a valid problem
+        diag["free_time_error"] = str(exc)
+        need = math.inf
+    if remaining >= need:
+        pt = plan(spec, ft, time_budget_s=remaining, warm_start=False,
+                  seed=_as_seed(p3, f"{T3:g} s solution"))
+        diag["tried"].append({"duration_s": pt.metrics.get("duration_s"), "free_time": True,
+                              "bounds_s": [tlo, T3], "status": pt.status,
+                              "code": (pt.error or {}).get("code"),
+                              "plan_time_s": pt.metrics.get("plan_time_s")})
+        if pt.solved:
+            tmin = float(pt.metrics["duration_s"])
+            diag["T_min_s"] = tmin
+            z = math.ceil(DIAG_MARGIN * tmin / DIAG_ROUND_S - 1e-9) * DIAG_ROUND_S
+            z = round(z, 6)
+            if T < z < T3:
+                suggestion = z
+    else:
+        diag["free_time_skipped"] = f"{remaining:.2f} s of budget left < {need:.2f} s"
+    diag["suggested_duration_s"] = suggestion
+    tmin = diag["T_min_s"]
+    if tmin is None:
+        msg += (f"; diagnosis: with duration {T3:g} s ({DIAG_FACTOR:g}x {T:g} s) it is solved; "
+                f"try --set horizon.duration={suggestion:g}")
+    elif tmin > T:
+        msg += (f"; diagnosis: the goal needs about {tmin:.2f} s under the problem's limits (solved with "
+                f"duration {DIAG_FACTOR:g}T = {T3:g} s, then a free final time); "
+                f"try --set horizon.duration={suggestion:g}")
+    else:
+        msg += (f"; diagnosis: a free final time reaches the goal in {tmin:.2f} s <= {T:g} s, so the "
+                f"failure at {T:g} s comes from the initial guesses; duration {T3:g} s "
+                f"({DIAG_FACTOR:g}x) is solved: try --set horizon.duration={suggestion:g}")
+    failed.error["message"] = msg
+    failed.error["suggested_duration_s"] = suggestion
+    diag["time_s"] = time.perf_counter() - t0
+
+
+def _time_weights() -> dict:
+    """The OCP's default weights of the ``"time"`` objective."""
+    from .ocp import DEFAULT_WEIGHTS
+    return dict(DEFAULT_WEIGHTS["time"])
+
+
+# ---------------------------------------------------------------------------------------------
 # plan()
 # ---------------------------------------------------------------------------------------------
 def _budget(problem: Problem, time_budget_s) -> float:
@@ -438,7 +573,13 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
 
     if not result.converged:
         metrics["plan_time_s"] = time.perf_counter() - t_start
-        return _failed_plan(problem, robot, result.error, metrics, extra, arrays)
+        failed = _failed_plan(problem, robot, result.error, metrics, extra, arrays)
+        if (failed.error["code"] == "INFEASIBLE" and problem.solver.diagnose
+                and not problem.horizon.free_time):
+            _diagnose_infeasible(failed, problem, spec, overrides, seed=seed, warm_start=warm_start,
+                                 deadline=deadline)
+            metrics["plan_time_s"] = time.perf_counter() - t_start
+        return failed
 
     p = Plan(problem=problem.name, status="solved", robot=_robot_dict(robot), mode=problem.mode,
              goal=_goal_dict(problem), joint_names=list(robot.joint_names), t=t, q=q, qd=qd,

@@ -19,7 +19,9 @@ Top-level keys of a problem (a TOML file or the same dict inline)::
                 piw (bool: PIW radius band constraint, default false)
     [[obstacles]] {type = "sphere", center, radius} | {type = "box", center, half_extents}   (in W)
     [solver]    time_budget_s, max_iter, tol, seed (RNG seed), initial_guess ("ompl" | "straight"),
-                sigma_margin (sigma_min(J*) >= margin), nlpsol ("ipopt" | "fatrop"), warm_start (bool)
+                sigma_margin (sigma_min(J*) >= margin), nlpsol ("ipopt" | "fatrop"), warm_start (bool),
+                diagnose (bool, default true: an INFEASIBLE fixed-duration plan is re-solved at 3x the
+                duration and with a free final time to suggest a duration, :mod:`planner.api`)
 
 Every error is typed (:class:`~planner.errors.ProblemError` and friends) and
 names the dotted field path, the value and what is allowed.
@@ -67,13 +69,13 @@ SCHEMA: dict[str, tuple[str, ...] | None] = {
     "limits": ("joint", "rate", "torque", "piw"),
     "obstacles": None,
     "solver": ("time_budget_s", "max_iter", "tol", "seed", "initial_guess", "sigma_margin",
-               "nlpsol", "warm_start"),
+               "nlpsol", "warm_start", "diagnose"),
 }
 ROBOT_TABLE_KEYS = ("urdf", "root", "ee_frame")
 OBSTACLE_KEYS = {"sphere": ("type", "center", "radius"), "box": ("type", "center", "half_extents")}
 SOLVER_DEFAULTS = {"time_budget_s": 10.0, "max_iter": 500, "tol": 1e-8, "seed": 0,
                    "initial_guess": "ompl", "sigma_margin": 0.02, "nlpsol": "ipopt",
-                   "warm_start": True}
+                   "warm_start": True, "diagnose": True}
 
 
 # --------------------------------------------------------------------------------------------
@@ -180,7 +182,8 @@ class Obstacle:
 @dataclass(frozen=True)
 class SolverOptions:
     """Solver options: wall-time budget [s], Ipopt max_iter and tol, RNG seed, initial guess,
-    singularity margin for sigma_min(J*) [m/rad], NLP solver plugin, warm start."""
+    singularity margin for sigma_min(J*) [m/rad], NLP solver plugin, warm start, and whether an
+    INFEASIBLE fixed-duration plan is diagnosed (re-solved at a longer duration, planner.api)."""
 
     time_budget_s: float = 10.0
     max_iter: int = 500
@@ -190,6 +193,7 @@ class SolverOptions:
     sigma_margin: float = 0.02
     nlpsol: str = "ipopt"
     warm_start: bool = True
+    diagnose: bool = True
 
 
 @dataclass(frozen=True, eq=False)
@@ -274,7 +278,7 @@ class Problem:
             "solver": {"time_budget_s": s.time_budget_s, "max_iter": s.max_iter, "tol": s.tol,
                        "seed": s.seed, "initial_guess": s.initial_guess,
                        "sigma_margin": s.sigma_margin, "nlpsol": s.nlpsol,
-                       "warm_start": s.warm_start},
+                       "warm_start": s.warm_start, "diagnose": s.diagnose},
         }
 
     def structure_key(self) -> tuple:
@@ -855,6 +859,7 @@ def _validate(raw: dict, source: str | None = None, base_dir: Path | None = None
         sigma_margin=_float(sv["sigma_margin"], "solver.sigma_margin", nonneg=True),
         nlpsol=_str(sv["nlpsol"], "solver.nlpsol", NLPSOLS),
         warm_start=_bool(sv["warm_start"], "solver.warm_start"),
+        diagnose=_bool(sv["diagnose"], "solver.diagnose"),
     )
 
     problem = Problem(name=name, description=desc, robot=rspec, mode=mode, start=start, goal=goal,

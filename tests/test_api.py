@@ -249,3 +249,62 @@ def test_spatial_ee_orientation_goal():
     print(f"spatial6 ee orientation goal: rotation error {err:.1e} rad, position error "
           f"{p.metrics['ee_error_m']:.1e} m")
     assert err <= ATT_TOL_RAD and p.metrics["ee_error_m"] <= EE_TOL_M
+
+
+# --- diagnosis of an INFEASIBLE fixed duration (solver.diagnose) ------------------------------
+DIAG_CASE = 14      # random_cases("planar3-reach", 50, seed=1)[14]: R = 1.68 m, needs ~2.5 s > 2 s
+
+
+def _diag_case():
+    from planner.cases import random_cases
+    return random_cases("planar3-reach", 50, seed=1)[DIAG_CASE]
+
+
+def test_infeasible_duration_is_diagnosed_and_the_suggestion_is_solved():
+    """A goal that needs more than planar3-reach's 2 s at 2 rad/s: the plan stays failed /
+    INFEASIBLE, names a longer duration, and a fresh plan at that duration (the normal seed
+    pipeline, no warm start) is solved and replays."""
+    from planner.problem import deep_merge
+    c = _diag_case()
+    T = load_problem(c.problem, c.overrides).horizon.duration
+    p = api.plan(c.problem, c.overrides, time_budget_s=BUDGET_S, warm_start=False)
+    d = p.extra.get("diagnosis")
+    print(f"case {DIAG_CASE}: {p.status} {p.error['code']}; diagnosis {d}; message: {p.error['message']}")
+    assert p.status == "failed" and not p.solved and p.error["code"] == "INFEASIBLE"
+    z = p.error["suggested_duration_s"]
+    assert z > T
+    assert d["T_min_s"] is not None and T < d["T_min_s"] < z
+    assert [t["status"] for t in d["tried"]] == ["solved", "solved"]
+    assert f"horizon.duration={z:g}" in p.error["message"]
+    assert json.loads(p.to_json())["error"]["suggested_duration_s"] == z     # in the plan JSON
+    p2 = api.plan(c.problem, deep_merge(c.overrides, {"horizon": {"duration": z}}),
+                  time_budget_s=BUDGET_S, warm_start=False)
+    print(f"re-planned at {z:g} s: {p2.status}, ee err {p2.metrics['ee_error_m']:.1e} m, "
+          f"plan {p2.metrics['plan_time_s']:.2f} s")
+    assert p2.solved, p2.error
+    rep = replay(_roundtrip(p2))
+    assert rep.passed, rep.reasons
+    assert rep.max_ee_dev_m <= EE_TOL_M and rep.max_attitude_dev_rad <= ATT_TOL_RAD
+
+
+def test_diagnosis_can_be_turned_off_and_needs_budget():
+    from planner.problem import deep_merge
+    c = _diag_case()
+    off = api.plan(c.problem, deep_merge(c.overrides, {"solver": {"diagnose": False}}),
+                   time_budget_s=BUDGET_S, warm_start=False)
+    assert off.error["code"] == "INFEASIBLE"
+    assert "diagnosis" not in off.extra and "suggested_duration_s" not in off.error
+    assert "diagnosis" not in off.error["message"]
+    with pytest.raises(ProblemError) as ei:
+        load_problem("planar3-reach", {"solver": {"diagnose": "yes"}})
+    assert ei.value.field == "solver.diagnose"
+    # less than DIAG_MIN_BUDGET_S left: nothing is re-solved, the plan is unchanged but for the note
+    import time
+    msg = off.error["message"]
+    n_built = api.BUILD_COUNT["n"]
+    api._diagnose_infeasible(off, load_problem(c.problem, c.overrides), c.problem, c.overrides,
+                             seed=None, warm_start=False,
+                             deadline=time.perf_counter() + 0.5 * api.DIAG_MIN_BUDGET_S)
+    assert off.extra["diagnosis"]["tried"] == [] and "skipped" in off.extra["diagnosis"]
+    assert off.error["message"] == msg and "suggested_duration_s" not in off.error
+    assert off.status == "failed" and api.BUILD_COUNT["n"] == n_built
