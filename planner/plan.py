@@ -62,7 +62,8 @@ class Plan:
         ee: end-effector position in W [m]. Shape (N+1, 2|3).
         metrics: see :data:`METRIC_KEYS` (plus any extra figures).
         verification: ``{"max_ee_dev_m", "max_attitude_dev_rad", "passed", ...}``.
-        error: ``{"code", "message", "field"?}`` when failed.
+        error: ``{"code", "message", "field"?}`` when failed; an INFEASIBLE fixed-duration plan
+            may add ``"suggested_duration_s"`` [s] (see :func:`planner.api.plan`).
         extra: anything else worth keeping (seed, timings, planner name).
     """
 
