@@ -96,6 +96,29 @@ def _rot2(theta):
     return ca.vertcat(ca.horzcat(c, -s), ca.horzcat(s, c))
 
 
+def magnus_steps(att, oms, h, substeps: int):
+    """Attitude quaternion after ``substeps`` two-point Gauss Magnus steps over one interval.
+
+    Args:
+        att: quaternion ``[qx, qy, qz, qw]`` at the interval start (SX).
+        oms: base angular velocities [rad/s] at the 2 Gauss nodes of each sub-step, in order.
+            Length 2 * substeps.
+        h: interval length [s]; substeps: number of equal sub-steps.
+
+    Returns:
+        ``(quat, cost)``: the quaternion at the interval end and the Gauss quadrature of
+        ``∫|omega|^2 dt`` over the interval [rad^2/s].
+    """
+    hs = h / substeps
+    quat, cost = att, 0
+    for i in range(substeps):
+        o1, o2 = oms[2 * i], oms[2 * i + 1]
+        Om = hs / 2 * (o1 + o2) + math.sqrt(3) * hs ** 2 / 12 * ca.cross(o1, o2)
+        quat = quat_mul(quat, quat_exp(Om))
+        cost = cost + hs / 2 * (ca.sumsqr(o1) + ca.sumsqr(o2))
+    return quat, cost
+
+
 def nodes_per_interval(s: OCPStructure) -> int:
     """Base-rate nodes per interval: Gauss nodes (planar) or 2 per Magnus step (spatial)."""
     if not s.free_floating:
@@ -316,13 +339,8 @@ def transcribe(s: OCPStructure, blocks: Blocks) -> Transcription:
             att_cost = h * sum(wq * om ** 2 for wq, om in zip(map(float, gl_w), oms))
             groups.append(("attitude", att1 - (att + h * dth)))
         else:
-            hs = h / s.substeps
-            quat = att
-            for i in range(s.substeps):
-                o1, o2 = oms[2 * i], oms[2 * i + 1]
-                Om = hs / 2 * (o1 + o2) + math.sqrt(3) * hs ** 2 / 12 * ca.cross(o1, o2)
-                quat = quat_mul(quat, quat_exp(Om))
-                att_cost += hs / 2 * (ca.sumsqr(o1) + ca.sumsqr(o2))
+            quat, cost = magnus_steps(att, oms, h, s.substeps)
+            att_cost += cost
             groups.append(("attitude", att1 - quat))
     if s.fuel:
         rows = []
@@ -738,12 +756,7 @@ def _interval_functions(s: OCPStructure, blocks: Blocks):
                                [att + h * sum(w * o for w, o in zip(map(float, gl_w), oms))])
         else:
             att = ca.SX.sym("att", 4)
-            hs = h / s.substeps
-            quat = att
-            for i in range(s.substeps):
-                o1, o2 = oms[2 * i], oms[2 * i + 1]
-                Om = hs / 2 * (o1 + o2) + math.sqrt(3) * hs ** 2 / 12 * ca.cross(o1, o2)
-                quat = quat_mul(quat, quat_exp(Om))
+            quat, _ = magnus_steps(att, oms, h, s.substeps)
             step = ca.Function("step_att", [q, qd, u, h, att], [quat])
     else:
         VB = ca.SX.zeros(nb, 0)
