@@ -48,6 +48,7 @@ from planner.errors import (BusyError, FFPlanError, InvalidRequestError, PlanTim
 from planner.plan import Plan
 
 from . import protocol
+from .zconfig import config_from_file
 
 log = logging.getLogger(__name__)
 
@@ -118,13 +119,7 @@ def client_config(*, connect: list[str] | str | None = None, config_file: str | 
     if isinstance(connect, str):
         connect = [connect]
     if config_file is not None:
-        p = Path(config_file)
-        if not p.is_file():
-            raise InvalidRequestError(f"zenoh config file not found: {p}", field="--config", value=str(p))
-        try:
-            conf = zenoh.Config.from_file(str(p))
-        except zenoh.ZError as exc:
-            raise InvalidRequestError(f"invalid zenoh config {p}: {exc}", field="--config", value=str(p)) from None
+        conf = config_from_file(config_file)
     else:
         conf = zenoh.Config()
         conf.insert_json5("mode", json.dumps(mode))

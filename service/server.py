@@ -45,6 +45,7 @@ from planner import __version__
 from planner.errors import BusyError, FFPlanError, InvalidRequestError
 
 from . import protocol
+from .zconfig import config_from_file
 from .workers import DEFAULT_TARGET, TaskResult, WorkerPool
 
 log = logging.getLogger(__name__)
@@ -73,14 +74,7 @@ def build_config(*, listen: list[str] | None = None, connect: list[str] | None =
         mode: ``"peer"`` (default), ``"client"`` or ``"router"``.
     """
     if config_file is not None:
-        p = Path(config_file)
-        if not p.is_file():
-            raise InvalidRequestError(f"zenoh config file not found: {p}", field="--config", value=str(p))
-        try:
-            conf = zenoh.Config.from_file(str(p))
-        except zenoh.ZError as exc:
-            raise InvalidRequestError(f"invalid zenoh config {p}: {exc}", field="--config",
-                                      value=str(p), allowed="a Zenoh JSON5 config") from None
+        conf = config_from_file(config_file)
     else:
         conf = zenoh.Config()
     try:
