@@ -48,7 +48,7 @@ from planner.errors import (BusyError, FFPlanError, InvalidRequestError, PlanTim
 from planner.plan import Plan
 
 from . import protocol
-from .zconfig import config_from_file
+from .zconfig import config_from_file, set_connect_and_scouting
 
 log = logging.getLogger(__name__)
 
@@ -129,12 +129,7 @@ def client_config(*, connect: list[str] | str | None = None, config_file: str | 
     try:
         if not isinstance(json.loads(conf.get_json("listen/endpoints")), list):
             conf.insert_json5("listen/endpoints", "[]")     # a client listens nowhere unless the file says so
-        if connect:
-            conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-        if scouting:
-            conf.insert_json5("scouting/multicast/enabled", "true")
-        elif json.loads(conf.get_json("scouting/multicast/enabled")) is None:
-            conf.insert_json5("scouting/multicast/enabled", "false")
+        set_connect_and_scouting(conf, connect, scouting)
     except zenoh.ZError as exc:
         raise InvalidRequestError(f"invalid endpoint: {exc}", field="--connect", value=connect,
                                   allowed="e.g. tcp/127.0.0.1:7447") from None

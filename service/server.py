@@ -45,7 +45,7 @@ from planner import __version__
 from planner.errors import BusyError, FFPlanError, InvalidRequestError
 
 from . import protocol
-from .zconfig import config_from_file
+from .zconfig import config_from_file, set_connect_and_scouting
 from .workers import DEFAULT_TARGET, TaskResult, WorkerPool
 
 log = logging.getLogger(__name__)
@@ -85,12 +85,7 @@ def build_config(*, listen: list[str] | None = None, connect: list[str] | None =
         elif not isinstance(json.loads(conf.get_json("listen/endpoints")), list):
             # not set (Zenoh's per-mode default would listen on every interface): loopback only
             conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
-        if connect:
-            conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-        if scouting:
-            conf.insert_json5("scouting/multicast/enabled", "true")
-        elif json.loads(conf.get_json("scouting/multicast/enabled")) is None:
-            conf.insert_json5("scouting/multicast/enabled", "false")
+        set_connect_and_scouting(conf, connect, scouting)
     except zenoh.ZError as exc:
         raise InvalidRequestError(f"invalid zenoh option: {exc}", field="--listen/--connect",
                                   allowed="endpoints like tcp/127.0.0.1:7447") from None
