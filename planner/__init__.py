@@ -1,6 +1,14 @@
-"""ffplan: optimal-control motion planning for free-floating and free-flying space robots.
+"""The planning core of ffplan: model, analysis, problem, OCP, planning, results.
 
-The physics follows Dubowsky & Papadopoulos (1993), "The Kinematics, Dynamics,
-and Control of Free-Flying and Free-Floating Space Robotic Systems".
+Layers (each imports only those above it):
+
+- :mod:`~ffplan.planner.model`: the robot, zero-momentum kinematics, the CasADi twin, simulation.
+- :mod:`~ffplan.planner.analysis`: Virtual Manipulator, workspaces, singular sets, PIW, EDM.
+- :mod:`~ffplan.planner.problem`: problem specifications, loading, validation.
+- :mod:`~ffplan.planner.ocp`: the optimal-control problem, its transcription and solve.
+- :mod:`~ffplan.planner.planning`: seeds, warm starts, the plan pipeline.
+- :mod:`~ffplan.planner.results`: the plan, its replay, fuel.
+
+Beside the core: :mod:`~ffplan.planner.baselines`, :mod:`~ffplan.planner.sim`,
+:mod:`~ffplan.planner.batch`, :mod:`~ffplan.planner.viz`, :mod:`~ffplan.planner.cli`.
 """
-__version__ = "0.1.0"

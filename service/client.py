@@ -24,7 +24,7 @@ directly (no thread hand-over on the hot path); fail-over and BUSY re-sends and
 the housekeeping (discovery and guard timeouts) run in a driver thread.
 :meth:`PlanClient.submit` returns a :class:`concurrent.futures.Future`
 (so many requests can be in flight from one thread); :meth:`PlanClient.plan`
-blocks.  Errors are raised as the typed :mod:`planner.errors` classes of the
+blocks.  Errors are raised as the typed :mod:`ffplan.planner.errors` classes of the
 reply's error code (``UNAVAILABLE`` when no node could answer).
 """
 from __future__ import annotations
@@ -43,12 +43,17 @@ from pathlib import Path
 
 import zenoh
 
-from planner.errors import (BusyError, FFPlanError, InvalidRequestError, PlanTimeoutError,
-                            ServiceUnavailableError)
-from planner.plan import Plan
+from ffplan.planner.errors import (
+    BusyError,
+    FFPlanError,
+    InvalidRequestError,
+    PlanTimeoutError,
+    ServiceUnavailableError,
+)
+from ffplan.planner.results.plan import Plan
 
-from . import protocol
-from .zconfig import config_from_file, set_connect_and_scouting
+from ffplan.service import protocol
+from ffplan.service.zconfig import config_from_file, set_connect_and_scouting
 
 log = logging.getLogger(__name__)
 

@@ -1,10 +1,10 @@
-"""``ffplan serve`` and ``ffplan query`` (registered by :mod:`planner.cli`).
+"""``ffplan serve`` and ``ffplan query`` (registered by :mod:`ffplan.planner.cli.main`).
 
-``ffplan serve`` runs a planning node (:mod:`service.server`) until SIGTERM /
+``ffplan serve`` runs a planning node (:mod:`ffplan.service.server`) until SIGTERM /
 Ctrl-C; it prints one line ``ffplan serve: node <id> ready ...`` on stdout
 when it takes requests.
 
-``ffplan query PROBLEM`` sends one request through :class:`service.client.PlanClient`
+``ffplan query PROBLEM`` sends one request through :class:`ffplan.service.client.PlanClient`
 (discovery, least-loaded choice, fail-over), prints the summary of ``ffplan
 plan`` (or the plan JSON with ``--json``) and writes the plan with ``-o``.  Exit codes: 0 solved,
 1 the plan came back ``failed`` (its error code and message are printed),
@@ -20,14 +20,14 @@ import math
 import os
 import sys
 
-from planner.errors import FFPlanError, InvalidRequestError
+from ffplan.planner.errors import FFPlanError, InvalidRequestError
 
 log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers) -> None:
-    from . import protocol, server
-    from .workers import DEFAULT_TARGET
+    from ffplan.service import protocol, server
+    from ffplan.service.workers import DEFAULT_TARGET
 
     s = subparsers.add_parser(
         "serve", help="run a planning node on Zenoh",
@@ -90,7 +90,7 @@ def add_parser(subparsers) -> None:
 
 # --------------------------------------------------------------------------------------------
 def run_serve(args) -> int:
-    from . import server
+    from ffplan.service import server
 
     conf = server.build_config(listen=args.listen, connect=args.connect, config_file=args.config,
                                scouting=args.scouting, mode=args.mode)
@@ -132,10 +132,10 @@ def _problem_arg(text: str):
 
 
 def run_query(args) -> int:
-    from planner.plan import write_json_atomic
-    from planner.problem import parse_set
+    from ffplan.planner.results.plan import write_json_atomic
+    from ffplan.planner.problem.problem import parse_set
 
-    from .client import PlanClient
+    from ffplan.service.client import PlanClient
 
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise InvalidRequestError("--timeout must be a positive number of seconds", field="--timeout",
@@ -152,8 +152,8 @@ def run_query(args) -> int:
     if args.json:
         print(json.dumps(plan, allow_nan=False))
     else:
-        from planner.commands.plan import summary
-        from planner.plan import Plan
+        from ffplan.planner.cli.plan import summary
+        from ffplan.planner.results.plan import Plan
         print(summary(Plan.from_dict(plan)))
         hops = " -> ".join(f"{a['node']} ({a['outcome']})" for a in reply.attempts)
         print(f"  served by node {reply.node} in {reply.elapsed_s:.3f} s"

@@ -29,7 +29,7 @@ an inline problem or in the overrides must be a shipped robot name (no URDF
 paths on the server's filesystem).
 
 Error codes: :data:`ERROR_CODES`.  The error object is
-:meth:`planner.errors.FFPlanError.to_dict`.
+:meth:`ffplan.planner.errors.FFPlanError.to_dict`.
 """
 from __future__ import annotations
 
@@ -40,9 +40,18 @@ from collections.abc import Collection
 from dataclasses import dataclass
 from typing import Any
 
-from planner.errors import (BusyError, FFPlanError, InfeasibleError, InvalidRequestError, PlanTimeoutError,
-                            ProblemError, ServiceUnavailableError, SolverFailedError, UnknownProblemError,
-                            UnreachableGoalError)
+from ffplan.planner.errors import (
+    BusyError,
+    FFPlanError,
+    InfeasibleError,
+    InvalidRequestError,
+    PlanTimeoutError,
+    ProblemError,
+    ServiceUnavailableError,
+    SolverFailedError,
+    UnknownProblemError,
+    UnreachableGoalError,
+)
 
 SCHEMA_PLAN = "ffplan/plan@1"
 

@@ -2,19 +2,19 @@
 
 A node opens one Zenoh session (an embedded peer listening on
 ``tcp/127.0.0.1:7447`` by default, multicast scouting off), starts a
-:class:`~service.workers.WorkerPool` and, once every worker is ready, declares:
+:class:`~ffplan.service.workers.WorkerPool` and, once every worker is ready, declares:
 
 ==============================  ==========================================================
 ``ffplan/plan``                 plan request -> plan JSON or ``reply_err`` (shared by all nodes:
                                 the node chosen by rendezvous hashing answers, see ``_designated``)
-``ffplan/nodes/<id>/plan``      the same, on this node only (what :class:`~service.client.PlanClient` uses)
+``ffplan/nodes/<id>/plan``      the same, on this node only (what :class:`~ffplan.service.client.PlanClient` uses)
 ``ffplan/problems``             JSON list ``[{"name", "description"}]``
 ``ffplan/health``               JSON load figures (also ``ffplan/nodes/<id>/health``)
 ``ffplan/nodes/<id>``           liveliness token: present while the node serves
 ==============================  ==========================================================
 
 The queryable callbacks never solve: a plan callback parses the payload
-(:func:`service.protocol.parse_plan_request`), then either replies at once
+(:func:`ffplan.service.protocol.parse_plan_request`), then either replies at once
 (``INVALID_REQUEST``, ``UNKNOWN_PROBLEM``, ``BUSY``) or hands the request to
 the pool; the pool's dispatcher thread replies when the worker is done or the
 deadline passed.  Every query is answered exactly once and then dropped
@@ -41,12 +41,12 @@ from typing import Callable
 
 import zenoh
 
-from planner import __version__
-from planner.errors import BusyError, FFPlanError, InvalidRequestError
+from ffplan import __version__
+from ffplan.planner.errors import BusyError, FFPlanError, InvalidRequestError
 
-from . import protocol
-from .zconfig import config_from_file, set_connect_and_scouting
-from .workers import DEFAULT_TARGET, TaskResult, WorkerPool
+from ffplan.service import protocol
+from ffplan.service.zconfig import config_from_file, set_connect_and_scouting
+from ffplan.service.workers import DEFAULT_TARGET, TaskResult, WorkerPool
 
 log = logging.getLogger(__name__)
 
@@ -217,7 +217,7 @@ class PlanNode:
 
     def start(self, ready_timeout_s: float = READY_WAIT_S) -> "PlanNode":
         """Start workers, open the session, wait for the workers, declare the keys."""
-        from planner.problem import list_problems   # the node's catalogue, read once
+        from ffplan.planner.problem.problem import list_problems  # the node's catalogue, read once
         self._problems = [{"name": n, "description": d} for n, d in list_problems()]
         self._problem_names = frozenset(p["name"] for p in self._problems)
         self.pool.start()
@@ -356,7 +356,7 @@ class PlanNode:
         hash of (node id, payload) among the live nodes answers, the others
         drop it unanswered -- so one request is solved once, not once per node.
         While nodes join or leave, two nodes (harmless) or none (the query ends
-        without a reply; retry, or use :class:`~service.client.PlanClient`) may
+        without a reply; retry, or use :class:`~ffplan.service.client.PlanClient`) may
         answer.
         """
         with self._lock:

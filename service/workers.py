@@ -5,9 +5,9 @@ worker process that can be killed.  The pool:
 
 * starts ``n`` workers (``multiprocessing`` *spawn* context: a fresh
   interpreter, no inherited Zenoh threads); each imports the solve function
-  (``"module:function"``, default ``planner.api:plan``) once and reports ready;
+  (``"module:function"``, default ``ffplan.planner.planning.api:plan``) once and reports ready;
 * feeds them from a bounded queue: :meth:`WorkerPool.submit` never blocks; it
-  raises :class:`~planner.errors.BusyError` at once when the queue is full;
+  raises :class:`~ffplan.planner.errors.BusyError` at once when the queue is full;
 * gives every task an absolute deadline (``time.monotonic()``): a task still
   queued at its deadline fails with ``TIMEOUT``; a worker still solving at the
   deadline is killed (SIGKILL), replaced by a fresh one, and the task fails
@@ -17,8 +17,8 @@ worker process that can be killed.  The pool:
   thread (never from the caller's thread).
 
 The solve function is called as ``fn(problem, overrides, time_budget_s=...,
-warm_start=..., seed=...)`` and returns a :class:`planner.plan.Plan` (or a
-plan dict).  Typed errors (:class:`~planner.errors.FFPlanError`) become error
+warm_start=..., seed=...)`` and returns a :class:`ffplan.planner.results.plan.Plan` (or a
+plan dict).  Typed errors (:class:`~ffplan.planner.errors.FFPlanError`) become error
 results with their code; any other exception becomes ``INTERNAL``.
 
 Workers die with the pool's process (``PR_SET_PDEATHSIG`` on Linux, plus a
@@ -45,11 +45,11 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import wait as mp_wait
 from typing import Any, Callable
 
-from planner.errors import BusyError, FFPlanError, InvalidRequestError
+from ffplan.planner.errors import BusyError, FFPlanError, InvalidRequestError
 
 log = logging.getLogger(__name__)
 
-DEFAULT_TARGET = "planner.api:plan"
+DEFAULT_TARGET = "ffplan.planner.planning.api:plan"
 READY_TIMEOUT_S = 120.0      # [s] a worker that has not reported ready by then is killed and replaced
 KILL_JOIN_S = 5.0            # [s] wait for a killed worker to be reaped
 BUDGET_MARGIN_S = 0.25       # [s] the planner's own time budget ends this much before the hard deadline
@@ -125,7 +125,7 @@ def resolve_target(target: str) -> Callable:
     mod, sep, fn = str(target).partition(":")
     if not sep or not mod or not fn:
         raise InvalidRequestError("worker target must be 'module:function'", field="target", value=target,
-                                  allowed="e.g. planner.api:plan")
+                                  allowed="e.g. ffplan.planner.planning.api:plan")
     f = getattr(importlib.import_module(mod), fn, None)
     if not callable(f):
         raise InvalidRequestError(f"{mod} has no function {fn}", field="target", value=target)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import zenoh
 
-from planner.errors import InvalidRequestError
+from ffplan.planner.errors import InvalidRequestError
 
 
 def config_from_file(config_file: str | Path) -> zenoh.Config:

@@ -1,7 +1,7 @@
 """Test scaffolding for the service tests: a solve function with scripted behaviour.
 
 Not a test module (no ``test_`` prefix) and not a planner: the worker pool
-calls :func:`fake_plan` like ``planner.api.plan`` so the pool, the server and
+calls :func:`fake_plan` like ``ffplan.planner.planning.api.plan`` so the pool, the server and
 the client can be exercised for deadlines, crashes and load without Ipopt.
 The behaviour is scripted by ``overrides["fake"]``:
 
@@ -22,15 +22,15 @@ import time
 
 import numpy as np
 
-from planner import errors
-from planner.plan import Plan
+from ffplan.planner import errors
+from ffplan.planner.results.plan import Plan
 
 _CODES = {"INFEASIBLE": errors.InfeasibleError, "INVALID_PROBLEM": errors.ProblemError,
           "UNREACHABLE_GOAL": errors.UnreachableGoalError, "SOLVER_FAILED": errors.SolverFailedError}
 
 
 def fake_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, seed=None):
-    """Scripted stand-in for ``planner.api.plan`` (see the module docstring)."""
+    """Scripted stand-in for ``ffplan.planner.planning.api.plan`` (see the module docstring)."""
     fake = dict((overrides or {}).get("fake", {}))
     if fake.get("hang"):
         while True:                       # stuck solver: only SIGKILL ends this

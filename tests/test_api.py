@@ -1,4 +1,4 @@
-"""planner.api.plan and ``ffplan plan``: every shipped problem solved and replayed from its JSON,
+"""ffplan.planner.planning.api.plan and ``ffplan plan``: every shipped problem solved and replayed from its JSON,
 the nonholonomic attitude restoration, random PIW goals, typed errors, budget, solver caching."""
 from __future__ import annotations
 
@@ -8,13 +8,14 @@ import math
 import numpy as np
 import pytest
 
-from planner import api, simulate
-from planner.cli import main as cli_main
-from planner.errors import ProblemError, UnreachableGoalError
-from planner.plan import METRIC_KEYS, Plan
-from planner.problem import list_problems, load_problem
-from planner.replay import replay
-from planner.robot import attitude_distance
+from ffplan.planner.planning import api
+from ffplan.planner.model import simulate
+from ffplan.planner.cli.main import main as cli_main
+from ffplan.planner.errors import ProblemError, UnreachableGoalError
+from ffplan.planner.results.plan import METRIC_KEYS, Plan
+from ffplan.planner.problem.problem import list_problems, load_problem
+from ffplan.planner.results.replay import replay
+from ffplan.planner.model.robot import attitude_distance
 
 EE_TOL_M = 1e-3            # replay / goal tolerance of a solved plan [m]
 ATT_TOL_RAD = 1e-3         # base attitude tolerance [rad]
@@ -98,8 +99,8 @@ def test_random_piw_goals_planar3():
     need base rotations of ~2 rad that planar3-reach's 2 s at 2 rad/s cannot undo; a few
     of them are tried and reported, not asserted.
     """
-    from planner import momentum as mo
-    from planner.seed import piw_result
+    from ffplan.planner.model import momentum as mo
+    from ffplan.planner.planning.seed import piw_result
     pr = load_problem("planar3-reach")
     robot = pr.robot_model()
     res = piw_result(robot, pr.limits.joint)
@@ -234,7 +235,7 @@ def test_cli_rejects_bad_budget(capsys):
 
 def test_spatial_ee_orientation_goal():
     import pinocchio as pin
-    from planner.robot import get_robot
+    from ffplan.planner.model.robot import get_robot
     r = get_robot("spatial6")
     q = np.array([-0.4, 0.8, 0.9, 0.2, 0.6, 0.3])
     pin.framesForwardKinematics(r.model, r.data, r.qfull(r.identity_base(), q))
@@ -256,7 +257,7 @@ DIAG_CASE = 14      # random_cases("planar3-reach", 50, seed=1)[14]: R = 1.68 m,
 
 
 def _diag_case():
-    from planner.cases import random_cases
+    from ffplan.planner.batch.cases import random_cases
     return random_cases("planar3-reach", 50, seed=1)[DIAG_CASE]
 
 
@@ -264,7 +265,7 @@ def test_infeasible_duration_is_diagnosed_and_the_suggestion_is_solved():
     """A goal that needs more than planar3-reach's 2 s at 2 rad/s: the plan stays failed /
     INFEASIBLE, names a longer duration, and a fresh plan at that duration (the normal seed
     pipeline, no warm start) is solved and replays."""
-    from planner.problem import deep_merge
+    from ffplan.planner.problem.problem import deep_merge
     c = _diag_case()
     T = load_problem(c.problem, c.overrides).horizon.duration
     p = api.plan(c.problem, c.overrides, time_budget_s=BUDGET_S, warm_start=False)
@@ -288,7 +289,7 @@ def test_infeasible_duration_is_diagnosed_and_the_suggestion_is_solved():
 
 
 def test_diagnosis_can_be_turned_off_and_needs_budget():
-    from planner.problem import deep_merge
+    from ffplan.planner.problem.problem import deep_merge
     c = _diag_case()
     off = api.plan(c.problem, deep_merge(c.overrides, {"solver": {"diagnose": False}}),
                    time_budget_s=BUDGET_S, warm_start=False)

@@ -1,7 +1,7 @@
-"""The EDM and straight-line baselines (planner.baseline), on planar3-edm.
+"""The EDM and straight-line baselines (ffplan.planner.baselines.baseline), on planar3-edm.
 
 Ground truth is pinocchio: the free-floating attitude change of a path is
-integrated by planner.simulate.free_floating (zero-momentum base twist from
+integrated by ffplan.planner.model.simulate.free_floating (zero-momentum base twist from
 pinocchio's mass matrix), independently of the z2 null-space construction.
 
 Two goals are used.  TANGENTIAL_GOAL F = (1.30, 0.90) m (planar3-edm's
@@ -19,11 +19,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import baseline as bl
-from planner import momentum as mo
-from planner import simulate
-from planner.errors import InvalidRequestError, ProblemError, UnreachableGoalError
-from planner.robot import attitude_distance, get_robot
+from ffplan.planner.baselines import baseline as bl
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model import simulate
+from ffplan.planner.errors import InvalidRequestError, ProblemError, UnreachableGoalError
+from ffplan.planner.model.robot import attitude_distance, get_robot
 
 PROBLEM = "planar3-edm"
 PAPER_LIKE_GOAL = {"goal": {"ee_position": [0.69, 0.88]}}

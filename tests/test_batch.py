@@ -1,8 +1,8 @@
 """Batch planning: worker processes with the real planner, resume after SIGKILL / Ctrl-C, bad lines,
 atomic files, summary figures, progress bar.
 
-Every planning test here runs planner.api.plan (the real CasADi/Ipopt planner) in at most 2 worker
-processes; "replays" means planner.replay.replay (pinocchio) passes on the plan file alone.
+Every planning test here runs ffplan.planner.planning.api.plan (the real CasADi/Ipopt planner) in at most 2 worker
+processes; "replays" means ffplan.planner.results.replay.replay (pinocchio) passes on the plan file alone.
 Synchronisation with the batch subprocess is by polling the output folder with a deadline.
 """
 from __future__ import annotations
@@ -19,18 +19,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import batch as B
-from planner import cases as C
-from planner.errors import InvalidRequestError
-from planner.plan import Plan
-from planner.replay import replay
+from ffplan.planner.batch import batch as B
+from ffplan.planner.batch import cases as C
+from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.results.plan import Plan
+from ffplan.planner.results.replay import replay
 
 SEED = 11
 N_MAIN = 50                 # the issue's batch: 50 random planar3-reach cases
 WORKERS = 2                 # the machine has 2 cores shared with others: never more
 DEADLINE_S = 240.0          # [s] bound on any wait for a batch subprocess
 POLL_S = 0.01               # [s] polling period of the output folder
-FFPLAN = [sys.executable, "-m", "planner.cli"]
+FFPLAN = [sys.executable, "-m", "ffplan"]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -177,7 +177,7 @@ def test_bad_options(tmp_path):
     with pytest.raises(InvalidRequestError):
         B.run_batch([case], B.BatchOptions(out=tmp_path, timeout_s=0.0))
     with pytest.raises(InvalidRequestError):
-        B.import_function("planner.api")
+        B.import_function("ffplan.planner.planning.api")
     with pytest.raises(InvalidRequestError):
         B.import_function("planner.nope:plan")
 
@@ -189,9 +189,9 @@ def flaky_plan(problem, overrides=None, **kw):
     """The real planner, except for cases marked ``{"_test": "crash" | "hang"}`` (robustness tests).
 
     ``crash`` kills the worker process mid-case (like a segfault); ``hang`` never returns (like an
-    Ipopt call that ignores its budget).  Everything else goes to planner.api.plan unchanged.
+    Ipopt call that ignores its budget).  Everything else goes to ffplan.planner.planning.api.plan unchanged.
     """
-    from planner.api import plan
+    from ffplan.planner.planning.api import plan
     o = dict(overrides or {})
     mark = o.pop("_test", None)
     if mark == "crash":
@@ -392,8 +392,8 @@ def test_one_crashing_and_one_hanging_case_do_not_stop_the_batch(main_batch, tmp
 def test_inputs_names_files_case_files_and_set(tmp_path):
     """What cases a command line makes (no planning): names, files, case files, --set, duplicates."""
     import shutil
-    from planner.commands.batch import collect_cases
-    from planner.problem import PROBLEMS_DIR
+    from ffplan.planner.cli.batch import collect_cases
+    from ffplan.planner.problem.problem import PROBLEMS_DIR
     pf = tmp_path / "mine.toml"
     shutil.copy(PROBLEMS_DIR / "planar3-reach.toml", pf)
     cf = tmp_path / "c.jsonl"

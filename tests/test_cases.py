@@ -1,6 +1,6 @@
 """Case sets: stable ids, random reachable goals, grids, JSON Lines with per-line errors.
 
-Ground truth for "reachable": pinocchio, through planner.simulate.free_floating (zero-momentum
+Ground truth for "reachable": pinocchio, through ffplan.planner.model.simulate.free_floating (zero-momentum
 base motion, RK4) — the sampled goal must be where the arm's end effector is, relative to the
 fixed system CM, once the base attitude is back at its start value.
 """
@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import cases as C
-from planner import simulate
-from planner.cli import main as cli_main
-from planner.errors import FFPlanError, InvalidRequestError, ProblemError
-from planner.problem import PROBLEMS_DIR, load_problem
-from planner.robot import get_robot
+from ffplan.planner.batch import cases as C
+from ffplan.planner.model import simulate
+from ffplan.planner.cli.main import main as cli_main
+from ffplan.planner.errors import FFPlanError, InvalidRequestError, ProblemError
+from ffplan.planner.problem.problem import PROBLEMS_DIR, load_problem
+from ffplan.planner.model.robot import get_robot
 
 TOL_SIM = 1e-6      # [m] RK4 free-floating replay vs the VM/CM relation
 TOL_FK = 1e-12      # [m] pure kinematics (same formula, other frame)
@@ -39,7 +39,7 @@ def test_case_id_is_stable_and_canonical():
     # the hash is a pure function of the inputs: same value in another process
     import subprocess
     import sys
-    out = subprocess.run([sys.executable, "-c", "from planner.cases import case_id; print(case_id("
+    out = subprocess.run([sys.executable, "-c", "from ffplan.planner.batch.cases import case_id; print(case_id("
                           "'planar3-reach', {'goal': {'ee_position': [1, 0]}, 'horizon': {'duration': 2}}))"],
                          capture_output=True, text=True, check=True).stdout.strip()
     assert out == a
@@ -149,7 +149,7 @@ def test_random_cases_seeded_and_min_distance():
 
 
 def test_random_cases_in_piw():
-    from planner import singularity
+    from ffplan.planner.analysis import singularity
     prob = load_problem("planar3-reach")
     robot = prob.robot_model()
     c0 = robot.com(prob.start.base, prob.start.q)

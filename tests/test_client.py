@@ -1,9 +1,9 @@
-"""service.client and ``ffplan query``: discovery, least-loaded choice, fail-over, load, auth.
+"""ffplan.service.client and ``ffplan query``: discovery, least-loaded choice, fail-over, load, auth.
 
 Nodes are real ``ffplan serve`` child processes on 127.0.0.1 (own process
 groups, always killed by the fixtures).  The scripted solve function
 (``tests/svc_fake_solver.py``) makes solves last long enough to kill a node
-mid-request; with ``fake.real`` it calls ``planner.api.plan`` after the delay,
+mid-request; with ``fake.real`` it calls ``ffplan.planner.planning.api.plan`` after the delay,
 so the load test serves real plans once the planner is there.
 """
 from __future__ import annotations
@@ -17,9 +17,9 @@ from concurrent.futures import wait as futures_wait
 import pytest
 import zenoh
 
-from planner import errors
-from service import protocol as P
-from service.client import PlanClient, ServiceReply
+from ffplan.planner import errors
+from ffplan.service import protocol as P
+from ffplan.service.client import PlanClient, ServiceReply
 from zenoh_util import (FAKE_TARGET, REPO, ServeProcess, child_env, client_config, endpoint, free_port,
                         rss_tree_kb, wait_until)
 
@@ -31,7 +31,7 @@ CLI_TIMEOUT_S = 60.0
 
 def have_planner() -> bool:
     try:
-        import planner.api  # noqa: F401
+        import ffplan.planner.planning.api  # was ffplan.planner.planning.api  # noqa: F401
         return True
     except ImportError:
         return False
@@ -68,7 +68,7 @@ def pair():
 
 
 def run_cli(*args, timeout=CLI_TIMEOUT_S):
-    return subprocess.run([sys.executable, "-m", "planner.cli", *args], cwd=str(REPO), env=child_env(),
+    return subprocess.run([sys.executable, "-m", "ffplan", *args], cwd=str(REPO), env=child_env(),
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -216,7 +216,7 @@ def test_load_100_concurrent_against_2_workers(servers):
         assert plans + busy == N_LOAD and plans >= 10     # 2 running + 8 queued at least
         h = c.health()["l-1"]
         assert h["busy"] == 0 and h["queue"] == 0 and h["restarts"] == 0
-        print(f"\nload ({'planner.api' if real else 'fake solver'}): {N_LOAD} concurrent -> {plans} plans, "
+        print(f"\nload ({'ffplan.planner.planning.api' if real else 'fake solver'}): {N_LOAD} concurrent -> {plans} plans, "
               f"{busy} BUSY in {dt:.2f} s (warm-up {warm[0]} plans / {warm[1]} BUSY); "
               f"RSS server+workers {rss0 / 1024:.1f} MB before, {rss1 / 1024:.1f} MB after "
               f"({100 * (rss1 - rss0) / rss0:+.1f} %)")
@@ -259,7 +259,7 @@ def test_ffplan_query_cli(pair, tmp_path):
     r = run_cli("query", "planar3-reach", "--connect", endpoint(a.port), "-o", str(out), "--timeout", "10")
     assert r.returncode == 0, r.stderr
     assert "planar3-reach: SOLVED" in r.stdout and "served by node c-" in r.stdout
-    from planner.plan import Plan
+    from ffplan.planner.results.plan import Plan
     assert Plan.load(out).problem == "planar3-reach"
     r = run_cli("query", "planar3-reach", "--connect", endpoint(a.port), "--json", "--set", "fake.sleep_s=0.01")
     assert r.returncode == 0, r.stderr
@@ -275,10 +275,10 @@ def test_ffplan_query_cli(pair, tmp_path):
 
 def test_ffplan_query_writes_the_plan_ffplan_plan_writes(servers, tmp_path):
     if not have_planner():
-        pytest.skip("planner.api (the planner) has not landed yet")
+        pytest.skip("ffplan.planner.planning.api (the planner) has not landed yet")
     import numpy as np
 
-    from planner.plan import Plan
+    from ffplan.planner.results.plan import Plan
     srv = servers("--workers", "1", node_id="q-real")
     srv.wait_ready()
     q, p = tmp_path / "query.json", tmp_path / "plan.json"

@@ -1,7 +1,7 @@
-"""``ffplan compare``: arbitrary vs EDM vs OCP on planar3-edm and spatial7-fuel (planner.compare).
+"""``ffplan compare``: arbitrary vs EDM vs OCP on planar3-edm and spatial7-fuel (ffplan.planner.baselines.compare).
 
 The rows' numbers are recomputed from each plan's knots; here they are
-recomputed once more from the plan JSON files (Plan.load + planner.replay, pinocchio),
+recomputed once more from the plan JSON files (Plan.load + ffplan.planner.results.replay, pinocchio),
 so a planner cannot pass on its own claims.
 
 planar3-edm is run twice: with the goal that the minimum-disturbance surface
@@ -16,12 +16,12 @@ import json
 import numpy as np
 import pytest
 
-from planner import compare as cmp
-from planner import fuel as fu
-from planner import momentum as mo
-from planner.cli import main
-from planner.plan import Plan
-from planner.replay import replay
+from ffplan.planner.baselines import compare as cmp
+from ffplan.planner.results import fuel as fu
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.cli.main import main
+from ffplan.planner.results.plan import Plan
+from ffplan.planner.results.replay import replay
 
 PAPER_LIKE_GOAL = {"goal": {"ee_position": [0.69, 0.88]}}
 TOL_ATT_EDM = 1e-4        # EDM path's free-floating attitude change [rad]
@@ -32,7 +32,7 @@ OCP_OVER_EDM_GOAL = 0.5   # the brief's goal: OCP fuel at most half the EDM's (p
 
 def _has_api():
     try:
-        import planner.api  # noqa: F401
+        import ffplan.planner.planning.api  # was ffplan.planner.planning.api  # noqa: F401
     except ImportError:
         return False
     return True
@@ -74,7 +74,7 @@ def test_paper_claims_on_planar3_edm(paper_res):
 
 @pytest.mark.parametrize("which", ["paper_res", "shipped_res"])
 def test_ocp_beats_edm(which, request):
-    pytest.importorskip("planner.api", reason="planner.api (the OCP planner) is not in the tree yet")
+    pytest.importorskip("ffplan.planner.planning.api", reason="ffplan.planner.planning.api (the OCP planner) is not in the tree yet")
     res = request.getfixturevalue(which)
     ocp, edm, arb = res.row("ocp"), res.row("edm"), res.row("arbitrary")
     assert ocp.status == "solved", ocp.message
@@ -154,7 +154,7 @@ def test_cli_json_plot_and_verify(tmp_path, capsys):
     code = main(["verify", *d["plan_files"].values()])
     assert code == 0
     p = Plan.load(d["plan_files"]["edm"])
-    assert len(p.t) == 61 and p.extra["planner"] == "edm"
+    assert len(p.t) == 61 and p.extra["ffplan.planner"] == "edm"
 
 
 def test_cli_errors(capsys):

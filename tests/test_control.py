@@ -1,4 +1,4 @@
-"""Controllers of planner.control checked against plain references (pinocchio).
+"""Controllers of ffplan.planner.sim.control checked against plain references (pinocchio).
 
 Ground truth is pinocchio's forward dynamics (``pin.aba``), its frame
 kinematics and finite differences; the controllers' closed-form laws must
@@ -10,9 +10,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import control as ctl
-from planner import momentum as mo
-from planner.robot import get_robot
+from ffplan.planner.sim import control as ctl
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.robot import get_robot
 
 TOL_DYN = 1e-8        # accelerations from a linearising law vs pin.aba [rad/s^2, m/s^2]
 TOL_KIN = 1e-9        # Jacobians / kinematics vs pinocchio [m/rad]
@@ -138,7 +138,7 @@ def test_resolved_rate_commands_the_inverse_jacobian_rate():
 
 @pytest.mark.parametrize("name", ROBOTS)
 def test_transposed_jacobian_matches_eq24(name):
-    """tau = J*^T (Kp (x_des - x) - Kd xd) with J* from planner.momentum at the measured base."""
+    """tau = J*^T (Kp (x_des - x) - Kd xd) with J* from ffplan.planner.model.momentum at the measured base."""
     robot = get_robot(name)
     rng = np.random.default_rng(SEED + 5)
     qf, v, base, q, qd = _state(robot, rng)

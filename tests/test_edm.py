@@ -5,13 +5,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import momentum as mo
-from planner import simulate
-from planner.edm import (disturbance_svd, edm_grid, edm_line, edm_lines, integrate_field,
-                         line_trajectory, max_disturbance, min_disturbance_surface, null_direction,
-                         null_frame)
-from planner.errors import InvalidRequestError
-from planner.robot import attitude_distance, get_robot
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model import simulate
+from ffplan.planner.analysis.edm import (
+    disturbance_svd,
+    edm_grid,
+    edm_line,
+    edm_lines,
+    integrate_field,
+    line_trajectory,
+    max_disturbance,
+    min_disturbance_surface,
+    null_direction,
+    null_frame,
+)
+from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.model.robot import attitude_distance, get_robot
 
 TOL_LINE = 1e-6          # attitude change along a minimum-disturbance path [rad]
 TOL_FIRST_ORDER = 2e-3   # |ratio - 1| of the orthogonal step at the smallest step

@@ -1,4 +1,4 @@
-"""Executing plans in closed loop (planner.execute, ffplan simulate).
+"""Executing plans in closed loop (ffplan.planner.sim.execute, ffplan simulate).
 
 What the issue asks to show, each with the numbers printed:
 
@@ -12,10 +12,10 @@ What the issue asks to show, each with the numbers printed:
   at a dynamic singularity (Fig. 13) while tracking the planner's plan
   reaches it.
 
-Plans come from the planner (planner.api.plan) when it is there and solves;
-otherwise from the planner's own seed path (planner.seed.make_seed: OMPL +
+Plans come from the planner (ffplan.planner.planning.api.plan) when it is there and solves;
+otherwise from the planner's own seed path (ffplan.planner.planning.seed.make_seed: OMPL +
 free-floating resolved rate, dynamically consistent) — the test prints which.
-Ground truth: pinocchio (aba, RK4) and planner.simulate.
+Ground truth: pinocchio (aba, RK4) and ffplan.planner.model.simulate.
 """
 from __future__ import annotations
 
@@ -25,14 +25,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import control as ctl
-from planner import execute as ex
-from planner import momentum as mo
-from planner import simulate as sim
-from planner.cli import main as cli_main
-from planner.errors import InvalidRequestError, PlanFileError
-from planner.plan import Plan
-from planner.robot import get_robot
+from ffplan.planner.sim import control as ctl
+from ffplan.planner.sim import execute as ex
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model import simulate as sim
+from ffplan.planner.cli.main import main as cli_main
+from ffplan.planner.errors import InvalidRequestError, PlanFileError
+from ffplan.planner.results.plan import Plan
+from ffplan.planner.model.robot import get_robot
 
 TOL_SAME = 1e-12          # two integrations of the same ODE with the same scheme [rad, rad/s]
 TOL_REF_BASE = 1e-6       # reference base (RK4 at dt) vs simulate.free_floating at the knots [m, rad]
@@ -52,21 +52,21 @@ TJ_DT = 2e-3              # ... at this step [s] (regulation to rest, not precis
 
 
 def _planned(name: str):
-    """(plan, source): the OCP plan when planner.api solves, else the planner's seed path."""
-    from planner.problem import load_problem
+    """(plan, source): the OCP plan when ffplan.planner.planning.api solves, else the planner's seed path."""
+    from ffplan.planner.problem.problem import load_problem
     try:
-        from planner.api import plan as api_plan
+        from ffplan.planner.planning.api import plan as api_plan
     except ModuleNotFoundError as exc:
-        if exc.name != "planner.api":
+        if exc.name != "ffplan.planner.planning.api":
             raise
         api_plan = None
-    why = "planner.api not available"
+    why = "ffplan.planner.planning.api not available"
     if api_plan is not None:
         p = api_plan(name, seed=0, time_budget_s=PLAN_BUDGET_S)
         if p.status == "solved":
-            return p, "OCP (planner.api.plan)"
-        why = f"planner.api.plan status {p.status}: {p.error}"
-    from planner import seed as sd
+            return p, "OCP (ffplan.planner.planning.api.plan)"
+        why = f"ffplan.planner.planning.api.plan status {p.status}: {p.error}"
+    from ffplan.planner.planning import seed as sd
     prob = load_problem(name)
     s = sd.make_seed(prob)
     robot = prob.robot_model() if callable(prob.robot_model) else prob.robot_model
@@ -104,7 +104,7 @@ class _PD:
 
 @pytest.mark.parametrize("name", ("planar3", "spatial7"))
 def test_closed_loop_matches_simulate_torque_driven(name):
-    """closed_loop and planner.simulate.torque_driven integrate the same ODE with the same RK4 / ZOH."""
+    """closed_loop and ffplan.planner.model.simulate.torque_driven integrate the same ODE with the same RK4 / ZOH."""
     robot = get_robot(name)
     rng = np.random.default_rng(SEED)
     q0 = robot.random_q(rng)
@@ -281,7 +281,7 @@ def test_coordinated_respects_jet_limits():
 
 # ----------------------------------------------------------------------------- Fig. 13
 def test_transposed_jacobian_stalls_on_planar2_pdw_while_the_plan_reaches_the_goal():
-    from planner.problem import load_problem
+    from ffplan.planner.problem.problem import load_problem
     prob = load_problem("planar2-pdw")
     robot = get_robot("planar2")
     goal = np.asarray(prob.goal.ee_position, dtype=float)

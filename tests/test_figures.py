@@ -5,9 +5,10 @@ import json
 
 import pytest
 
-from planner import cli, figures
-from planner.errors import InvalidRequestError
-from planner.robot import get_robot
+from ffplan.planner.cli import main as cli
+from ffplan.planner.viz import figures
+from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.model.robot import get_robot
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MIN_BYTES = 20_000        # a drawn figure at 130 dpi is far larger than an empty canvas

@@ -1,4 +1,4 @@
-"""Fuel accounting and the linear-fuel lower bound (planner.fuel).
+"""Fuel accounting and the linear-fuel lower bound (ffplan.planner.results.fuel).
 
 Ground truth: pinocchio.  The jet force is checked against Newton's law for
 the arm's centre of mass (m_arm c̈_arm from pinocchio's centerOfMass,
@@ -12,11 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import baseline as bl
-from planner import fuel as fu
-from planner import simulate
-from planner.errors import UnreachableGoalError
-from planner.robot import get_robot
+from ffplan.planner.baselines import baseline as bl
+from ffplan.planner.results import fuel as fu
+from ffplan.planner.model import simulate
+from ffplan.planner.errors import UnreachableGoalError
+from ffplan.planner.model.robot import get_robot
 
 SEED = 5
 TOL_NEWTON = 1e-4         # jet force vs m_arm c_arm'' (relative to the peak force) [-]

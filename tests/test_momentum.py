@@ -1,4 +1,4 @@
-"""Ground truth for planner.momentum on 100 seeded random configurations of every robot.
+"""Ground truth for ffplan.planner.model.momentum on 100 seeded random configurations of every robot.
 
 Every quantity is checked against something computed another way with pinocchio:
 
@@ -22,8 +22,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import momentum as mo
-from planner import simulate
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model import simulate
 from conftest import ROBOT_NAMES
 
 SEED = 20240601

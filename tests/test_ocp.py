@@ -1,4 +1,4 @@
-"""planner.ocp: the symbolic building blocks against pinocchio, the structure and parameters."""
+"""ffplan.planner.ocp.structure: the symbolic building blocks against pinocchio, the structure and parameters."""
 from __future__ import annotations
 
 import casadi as ca
@@ -6,11 +6,19 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import momentum as mo
-from planner.ocp import (WEIGHT_KEYS, OCPStructure, build_ocp, gauss_legendre, get_blocks,
-                         param_layout, quat_exp, quat_mul)
-from planner.problem import load_problem
-from planner.robot import get_robot
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.ocp.structure import (
+    WEIGHT_KEYS,
+    OCPStructure,
+    build_ocp,
+    gauss_legendre,
+    get_blocks,
+    param_layout,
+    quat_exp,
+    quat_mul,
+)
+from ffplan.planner.problem.problem import load_problem
+from ffplan.planner.model.robot import get_robot
 
 TOL_TWIN = 1e-9            # symbolic blocks vs pinocchio (both double precision)
 TOL_QUAT = 1e-14

@@ -10,8 +10,8 @@ import threading
 import numpy as np
 import pytest
 
-from planner.errors import PlanFileError
-from planner.plan import METRIC_KEYS, REQUIRED, SCHEMA, Plan, write_json_atomic
+from ffplan.planner.errors import PlanFileError
+from ffplan.planner.results.plan import METRIC_KEYS, REQUIRED, SCHEMA, Plan, write_json_atomic
 
 SEED = 7
 N, NJ = 12, 3             # knots - 1, joints

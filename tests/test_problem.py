@@ -10,11 +10,23 @@ import math
 import numpy as np
 import pytest
 
-from planner import cli
-from planner.errors import (FFPlanError, ProblemError, UnknownProblemError, UnknownRobotError,
-                            UnreachableGoalError)
-from planner.problem import (PROBLEMS_DIR, Problem, deep_merge, list_problems, load_problem,
-                             parse_set, reach_radii)
+from ffplan.planner.cli import main as cli
+from ffplan.planner.errors import (
+    FFPlanError,
+    ProblemError,
+    UnknownProblemError,
+    UnknownRobotError,
+    UnreachableGoalError,
+)
+from ffplan.planner.problem.problem import (
+    PROBLEMS_DIR,
+    Problem,
+    deep_merge,
+    list_problems,
+    load_problem,
+    parse_set,
+    reach_radii,
+)
 
 SHIPPED = ["planar2-pdw", "planar3-edm", "planar3-obstacle", "planar3-reach", "planar3-time",
            "spatial6-reach", "spatial7-fuel", "spatial7-reach"]
@@ -111,7 +123,7 @@ def test_shipped_goal_reachable_by_ik(name):
 @pytest.mark.parametrize("robot_name", ["planar2", "planar3", "spatial7"])
 def test_reach_radii_bound_sampled_radii(robot_name, robots):
     """reach_radii's r_max is never exceeded by sampled configurations and is close to their max."""
-    from planner import momentum as mo
+    from ffplan.planner.model import momentum as mo
     r = robots[robot_name]
     rmin, rmax = reach_radii(r, "cm")
     rng = np.random.default_rng(7)
@@ -395,13 +407,13 @@ def test_cli_problems(capsys):
 
 
 def test_planar2_pdw_goal_in_pdw_and_missed_by_transposed_jacobian():
-    """The shipped planar2-pdw goal lies in the PDW (planner.singularity) and the transposed
+    """The shipped planar2-pdw goal lies in the PDW (ffplan.planner.analysis.singularity) and the transposed
     generalized-Jacobian controller of eq. 24, simulated with pinocchio (torque level, 20 s),
     stalls at a dynamic singularity away from it (paper Fig. 13)."""
-    from planner import momentum as mo
-    from planner.control import TransposedJacobian
-    from planner.simulate import torque_driven
-    from planner.singularity import analyze_workspace
+    from ffplan.planner.model import momentum as mo
+    from ffplan.planner.sim.control import TransposedJacobian
+    from ffplan.planner.model.simulate import torque_driven
+    from ffplan.planner.analysis.singularity import analyze_workspace
     p = load_problem("planar2-pdw")
     r = p.robot_model()
     c0 = p.start_com()[:2]

@@ -1,4 +1,4 @@
-"""service.protocol: strict bounded JSON, request checks, error payloads (no Zenoh here)."""
+"""ffplan.service.protocol: strict bounded JSON, request checks, error payloads (no Zenoh here)."""
 from __future__ import annotations
 
 import json
@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
-from planner import errors
-from service import protocol as P
+from ffplan.planner import errors
+from ffplan.service import protocol as P
 from zenoh_util import malformed_requests
 
 PROBLEMS = frozenset({"planar3-reach", "spatial7-reach"})

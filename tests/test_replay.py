@@ -1,4 +1,4 @@
-"""The replay check (planner.replay) and ``ffplan verify`` on plan files made by the test.
+"""The replay check (ffplan.planner.results.replay) and ``ffplan verify`` on plan files made by the test.
 
 Honest plans: a joint trajectory, its base / end-effector motion from simulate.free_floating
 with *more* RK4 steps than the replay uses (so the replay is not a bit-for-bit echo), or the
@@ -14,12 +14,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import replay as rp
-from planner import simulate
-from planner.cli import main
-from planner.errors import PlanFileError
-from planner.plan import Plan
-from planner.robot import REPO_ROOT, attitude_distance, get_robot
+from ffplan.planner.results import replay as rp
+from ffplan.planner.model import simulate
+from ffplan.planner.cli.main import main
+from ffplan.planner.errors import PlanFileError
+from ffplan.planner.results.plan import Plan
+from ffplan.planner.model.robot import DATA_ROOT, attitude_distance, get_robot
 
 SEED = 99
 TOL_HONEST = 1e-6       # an honest plan replays to within this [m, rad] (RK4 40 vs 20 steps)
@@ -281,7 +281,7 @@ def test_console_subprocess(honest, tmp_path):
     _, good = honest["spatial7"]
     bad = _tampered(tmp_path, honest["spatial7"][0], "bad.json", lambda d: d["ee"][-1].__setitem__(0, 9.0))
     for path, want in ((good, 0), (bad, 1)):
-        proc = subprocess.run([sys.executable, "-m", "planner.cli", "verify", str(path)], cwd=REPO_ROOT,
+        proc = subprocess.run([sys.executable, "-m", "ffplan", "verify", str(path)], cwd=DATA_ROOT,
                               capture_output=True, text=True, timeout=120)
         assert proc.returncode == want, proc.stdout + proc.stderr
         assert "Traceback" not in proc.stderr

@@ -10,10 +10,23 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner.cli import main
-from planner.errors import (FrameNotFoundError, InertiaError, RobotError, UnknownRobotError,
-                            UnknownRootJointError, URDFNotFoundError)
-from planner.robot import REPO_ROOT, ROBOTS_DIR, attitude_distance, get_robot, load_robot, robot_catalog
+from ffplan.planner.cli.main import main
+from ffplan.planner.errors import (
+    FrameNotFoundError,
+    InertiaError,
+    RobotError,
+    UnknownRobotError,
+    UnknownRootJointError,
+    URDFNotFoundError,
+)
+from ffplan.planner.model.robot import (
+    DATA_ROOT,
+    ROBOTS_DIR,
+    attitude_distance,
+    get_robot,
+    load_robot,
+    robot_catalog,
+)
 
 DATA = Path(__file__).parent / "data"
 # expected structure of the shipped robots: name -> (n joints, nb base dofs)
@@ -167,7 +180,7 @@ def test_cli_bad_robot_in_process(tmp_path, capsys):
 def test_cli_bad_robot_subprocess(tmp_path):
     """The real process: one stderr line per bad file, exit 2, no traceback."""
     paths = _write_bad_plans(tmp_path)
-    proc = subprocess.run([sys.executable, "-m", "planner.cli", "verify", *paths], cwd=REPO_ROOT,
+    proc = subprocess.run([sys.executable, "-m", "ffplan", "verify", *paths], cwd=DATA_ROOT,
                           capture_output=True, text=True, timeout=120)
     lines = proc.stderr.strip().splitlines()
     print(proc.stderr)

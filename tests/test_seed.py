@@ -1,8 +1,8 @@
 """OMPL seed paths and the straight seed.
 
 Every claim of a seed is re-checked here from its knots alone with independent code:
-the base motion by :func:`planner.simulate.free_floating` (pinocchio, RK4), sigma_min by
-:func:`planner.momentum.sigma_min_jstar`, the PIW by :mod:`planner.singularity` applied to
+the base motion by :func:`ffplan.planner.model.simulate.free_floating` (pinocchio, RK4), sigma_min by
+:func:`ffplan.planner.model.momentum.sigma_min_jstar`, the PIW by :mod:`ffplan.planner.analysis.singularity` applied to
 the replayed end-effector positions in W, obstacle clearance from pinocchio joint placements.
 """
 from __future__ import annotations
@@ -10,10 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import momentum as mo
-from planner.problem import load_problem
-from planner.seed import SeedError, make_seed, ompl_seed, piw_result, straight_seed
-from planner.simulate import free_floating, hermite
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.problem.problem import load_problem
+from ffplan.planner.planning.seed import SeedError, make_seed, ompl_seed, piw_result, straight_seed
+from ffplan.planner.model.simulate import free_floating, hermite
 
 TOL_SEED_EE_M = 1e-3        # OMPL seed: final end effector within this of the goal [m]
 TOL_REPLAY = 1e-7           # seed base/ee vs an independent replay of its knots (RK4 with other
@@ -98,15 +98,15 @@ def reach():
 def test_planar3_reach_seed_reaches_goal(reach):
     s = ompl_seed(reach)
     assert s.status == "ok" and s.rng_seed == reach.solver.seed
-    # in the PIW whenever planner.singularity puts start and goal in one PIW interval
+    # in the PIW whenever ffplan.planner.analysis.singularity puts start and goal in one PIW interval
     err = _verify(reach, s, piw=s.piw_band is not None)
     assert err < TOL_SEED_EE_M
 
 
 def _piw_case(rng):
     """planar3-reach moved so that start and goal radii lie in one PIW interval of the current
-    planner.singularity analysis (inside the joint limits), with a goal 90 deg round the CM."""
-    from planner.robot import get_robot
+    ffplan.planner.analysis.singularity analysis (inside the joint limits), with a goal 90 deg round the CM."""
+    from ffplan.planner.model.robot import get_robot
     r = get_robot("planar3")
     ws = piw_result(r, True)
     lo, hi = max(ws.piw_intervals, key=lambda iv: iv[1] - iv[0])

@@ -1,9 +1,9 @@
-"""service.server: the ffplan keys over real Zenoh sessions on 127.0.0.1.
+"""ffplan.service.server: the ffplan keys over real Zenoh sessions on 127.0.0.1.
 
-In-process nodes (:class:`service.server.PlanNode`) with the scripted solve
+In-process nodes (:class:`ffplan.service.server.PlanNode`) with the scripted solve
 function (``tests/svc_fake_solver.py``) check the protocol, deadlines and
-BUSY; a node running ``planner.api.plan`` checks that every shipped problem
-comes back as the same plan as an in-process ``planner.api.plan``, replayable
+BUSY; a node running ``ffplan.planner.planning.api.plan`` checks that every shipped problem
+comes back as the same plan as an in-process ``ffplan.planner.planning.api.plan``, replayable
 from the JSON alone; an ``ffplan serve`` child process checks SIGTERM.
 """
 from __future__ import annotations
@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from planner.problem import list_problems
-from service import protocol as P
-from service.server import PlanNode, build_config
+from ffplan.planner.problem.problem import list_problems
+from ffplan.service import protocol as P
+from ffplan.service.server import PlanNode, build_config
 from zenoh_util import (FAKE_TARGET, ServeProcess, client_config, free_port, malformed_requests, node_config,
                         wait_until)
 
@@ -86,7 +86,7 @@ def fake_node():
 
 @pytest.fixture(scope="module")
 def real_node():
-    pytest.importorskip("planner.api", reason="planner.api (the planner) has not landed yet")
+    pytest.importorskip("ffplan.planner.planning.api", reason="ffplan.planner.planning.api (the planner) has not landed yet")
     h = NodeHarness("t-real", workers=2, queue=8, timeout_default=120.0, timeout_max=300.0)
     yield h
     h.close()
@@ -266,11 +266,11 @@ def test_build_config_defaults_and_scouting(tmp_path):
     bare = tmp_path / "bare.json5"
     bare.write_text('{ mode: "peer" }')          # no listen endpoints: loopback default, not every interface
     assert json.loads(build_config(config_file=bare).get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
-    from service.client import client_config as cc
+    from ffplan.service.client import client_config as cc
     assert json.loads(cc(config_file=bare).get_json("listen/endpoints")) == []
     assert json.loads(cc(config_file=bare).get_json("scouting/multicast/enabled")) is False
     assert json.loads(cc(connect="tcp/127.0.0.1:9").get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
-    from planner.errors import InvalidRequestError
+    from ffplan.planner.errors import InvalidRequestError
     with pytest.raises(InvalidRequestError):
         build_config(config_file=tmp_path / "missing.json5")
     with pytest.raises(InvalidRequestError):
@@ -308,9 +308,9 @@ def test_every_shipped_problem_matches_the_in_process_plan(real_node, tmp_path):
     The service requests go one at a time from a thread while this process plans the same problems
     (two solvers on the two cores), so the file stays fast.
     """
-    from planner.api import plan as plan_in_process
-    from planner.plan import Plan
-    from planner.replay import replay
+    from ffplan.planner.planning.api import plan as plan_in_process
+    from ffplan.planner.results.plan import Plan
+    from ffplan.planner.results.replay import replay
     names = [n for n, _ in list_problems()]
     assert len(names) >= 8
     served: dict = {}

@@ -1,4 +1,4 @@
-"""Ground truth for planner.simulate.
+"""Ground truth for ffplan.planner.model.simulate.
 
 (a) analytic planar two-body system: the base attitude is a function of the joint angle
     alone, theta(q) = theta0 + int f(q) dq, with f from angular momentum about the CM
@@ -17,9 +17,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import momentum as mo
-from planner import simulate
-from planner.robot import attitude_distance, load_robot
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model import simulate
+from ffplan.planner.model.robot import attitude_distance, load_robot
 from conftest import ROBOT_NAMES
 
 SEED = 4242

@@ -6,13 +6,22 @@ import re
 import numpy as np
 import pytest
 
-from planner import momentum as mo
-from planner.errors import InvalidRequestError
-from planner.robot import get_robot, load_robot
-from planner.singularity import (PIWPath, analyze_workspace, find_root, joint_box, merge_intervals,
-                                 piw_path, resolved_rate, sigma_min, singular_set,
-                                 subtract_intervals)
-from planner.vm import VirtualManipulator
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.model.robot import get_robot, load_robot
+from ffplan.planner.analysis.singularity import (
+    PIWPath,
+    analyze_workspace,
+    find_root,
+    joint_box,
+    merge_intervals,
+    piw_path,
+    resolved_rate,
+    sigma_min,
+    singular_set,
+    subtract_intervals,
+)
+from ffplan.planner.analysis.vm import VirtualManipulator
 
 TOL_SINGULAR = 1e-10      # sigma_min(J*) at a refined singular point [m/rad]
 TOL_FIXED_Q2 = 1e-9       # |sin q2| on the fixed-base singular set of planar2 [-]
@@ -280,14 +289,14 @@ RADII_PER_INTERVAL = 7    # radii checked per PDW / PIW interval (ends included)
 
 
 class _Refiner:
-    """Independent of planner.singularity's searches: seeds on a grid (or random samples) of the
+    """Independent of ffplan.planner.analysis.singularity's searches: seeds on a grid (or random samples) of the
     limits box evaluated with the CasADi twin's J* and R = |p_E - c| (tests/test_twin.py checks the
     twin against pinocchio), then Ipopt: min det(J* J*^T) s.t. R(q) = R*, q in the limits.  The
-    result is judged by pinocchio's sigma_min(J*) (planner.momentum) and the VM radius."""
+    result is judged by pinocchio's sigma_min(J*) (ffplan.planner.model.momentum) and the VM radius."""
 
     def __init__(self, robot):
         import casadi as ca
-        from planner.twin import get_twin
+        from ffplan.planner.model.twin import get_twin
         self.robot, tw = robot, get_twin(robot)
         self.lo, self.hi = joint_box(robot, "limits")
         n = robot.n
@@ -358,7 +367,7 @@ def test_planning_piw_singular_points_inside_the_limits_and_no_spurious_shells(n
     """Issue 3: with joint_range="limits" no singular point lies outside the URDF limits (planar3
     had 19 of 424 at |q| up to 13 rad, giving false PDW shells at 0.497, 0.508, 0.612 m ...), and
     the planning PIW's shells are confirmed by an independent refinement inside the limits."""
-    from planner.singularity import PLANNING_MARGIN_M, planning_piw
+    from ffplan.planner.analysis.singularity import PLANNING_MARGIN_M, planning_piw
     r = get_robot(name)
     P = planning_piw(r)
     assert P.joint_range == "limits" and P.margin == PLANNING_MARGIN_M
@@ -400,8 +409,8 @@ def test_spatial_sweep_inside_the_limits_finds_the_small_radii():
 
 _CHILD = r"""
 import json, sys, time
-import planner.singularity as sg
-from planner.robot import get_robot
+import ffplan.planner.analysis.singularity as sg
+from ffplan.planner.model.robot import get_robot
 calls = []
 _orig = sg._analyze
 def _counted(*a, **k):
@@ -462,7 +471,7 @@ def _corruptions(text):
 def test_corrupt_or_stale_cache_file_is_recomputed(tmp_path, monkeypatch, caplog):
     import json
     import logging
-    import planner.singularity as sg
+    import ffplan.planner.analysis.singularity as sg
     monkeypatch.setenv("FFPLAN_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(sg, "_CACHE", {})
     calls = []
@@ -476,7 +485,7 @@ def test_corrupt_or_stale_cache_file_is_recomputed(tmp_path, monkeypatch, caplog
     sg._CACHE.clear()
     assert analyze_workspace(r, MARGIN, n_grid=24).piw_intervals == ref.piw_intervals
     assert len(calls) == 1                              # a hit
-    caplog.set_level(logging.DEBUG, logger="planner.singularity")
+    caplog.set_level(logging.DEBUG, logger="ffplan.planner.analysis.singularity")
     for what, bad in _corruptions(good).items():
         path.write_text(bad)
         sg._CACHE.clear()
@@ -493,7 +502,7 @@ def test_corrupt_or_stale_cache_file_is_recomputed(tmp_path, monkeypatch, caplog
 
 def test_cache_key_is_the_urdf_content_and_an_unwritable_cache_is_skipped(tmp_path, monkeypatch):
     import shutil
-    import planner.singularity as sg
+    import ffplan.planner.analysis.singularity as sg
     monkeypatch.setenv("FFPLAN_CACHE_DIR", str(tmp_path / "c"))
     monkeypatch.setattr(sg, "_CACHE", {})
     calls = []

@@ -1,4 +1,4 @@
-"""planner.solve: Ipopt options, status mapping, typed errors, wall-time budget (small NLPs)."""
+"""ffplan.planner.ocp.solve: Ipopt options, status mapping, typed errors, wall-time budget (small NLPs)."""
 from __future__ import annotations
 
 import math
@@ -7,8 +7,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from planner import solve
-from planner.errors import InfeasibleError, PlanTimeoutError, SolverFailedError
+from ffplan.planner.ocp import solve
+from ffplan.planner.errors import InfeasibleError, PlanTimeoutError, SolverFailedError
 
 # Every ApplicationReturnStatus of Ipopt 3.14 as CasADi reports it, plus CasADi's fallback.
 IPOPT_STATUSES = [

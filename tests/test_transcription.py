@@ -1,4 +1,4 @@
-"""planner.transcription.gauss: exactness of the joints, accuracy of the attitude quadrature /
+"""ffplan.planner.ocp.gauss: exactness of the joints, accuracy of the attitude quadrature /
 Magnus steps against pinocchio, fuel quadrature, the NLP's residuals at consistent points."""
 from __future__ import annotations
 
@@ -8,11 +8,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from planner import api, simulate
-from planner.ocp import WEIGHT_KEYS, build_ocp, get_blocks
-from planner.problem import load_problem
-from planner.robot import attitude_distance
-from planner.transcription import gauss
+from ffplan.planner.planning import api
+from ffplan.planner.model import simulate
+from ffplan.planner.ocp.structure import WEIGHT_KEYS, build_ocp, get_blocks
+from ffplan.planner.problem.problem import load_problem
+from ffplan.planner.model.robot import attitude_distance
+from ffplan.planner.ocp import gauss
 
 TOL_EXACT = 1e-12          # double integrator vs cubic Hermite [rad]
 TOL_PLANAR_ATT = 1e-8      # planar3, N = 20, 3 Gauss nodes vs fine RK4 [rad]

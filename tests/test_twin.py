@@ -10,9 +10,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planner import momentum as mo
-from planner.robot import get_robot
-from planner.twin import get_twin
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.robot import get_robot
+from ffplan.planner.model.twin import get_twin
 
 TOL_TWIN = 1e-9
 N_CONFIGS = 100
@@ -80,9 +80,9 @@ def test_twin_is_symbolic_and_cached():
 
 
 def test_unsupported_joint_is_a_typed_error(tmp_path):
-    from planner.errors import RobotError
-    from planner.robot import load_robot
-    from planner.twin import Twin
+    from ffplan.planner.errors import RobotError
+    from ffplan.planner.model.robot import load_robot
+    from ffplan.planner.model.twin import Twin
     urdf = tmp_path / "ball.urdf"
     urdf.write_text("""<?xml version="1.0"?><robot name="b">
 <link name="base"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>

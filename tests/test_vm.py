@@ -4,11 +4,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner import momentum as mo
-from planner import simulate
-from planner.errors import RobotError
-from planner.robot import get_robot, load_robot
-from planner.vm import VirtualManipulator
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model import simulate
+from ffplan.planner.errors import RobotError
+from ffplan.planner.model.robot import get_robot, load_robot
+from ffplan.planner.analysis.vm import VirtualManipulator
 
 TOL_KIN = 1e-12     # VM end point vs pinocchio forward kinematics + CM, same configuration [m]
 TOL_VM = 1e-9       # VM end point (VG = CM at t = 0) vs simulated free-floating end effector [m]

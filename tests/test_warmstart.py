@@ -1,13 +1,13 @@
-"""planner.warmstart: the solution library (nearest lookup, eviction, keys) and its use by plan()."""
+"""ffplan.planner.planning.warmstart: the solution library (nearest lookup, eviction, keys) and its use by plan()."""
 from __future__ import annotations
 
 import threading
 
 import numpy as np
 
-from planner import api
-from planner.problem import load_problem
-from planner.warmstart import LIBRARY, SolutionLibrary, features
+from ffplan.planner.planning import api
+from ffplan.planner.problem.problem import load_problem
+from ffplan.planner.planning.warmstart import LIBRARY, SolutionLibrary, features
 
 
 def _entry(lib, key, f, tag):
@@ -99,7 +99,7 @@ def test_plan_uses_the_library_and_saves_iterations():
 
 
 def test_far_neighbour_is_not_used():
-    from planner.warmstart import max_distance
+    from ffplan.planner.planning.warmstart import max_distance
     LIBRARY.clear()
     a = api.plan("planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}, time_budget_s=BUDGET_S)
     assert a.solved

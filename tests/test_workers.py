@@ -1,8 +1,8 @@
-"""service.workers: worker processes, deadlines (kill + replace), bounded queue, shutdown.
+"""ffplan.service.workers: worker processes, deadlines (kill + replace), bounded queue, shutdown.
 
 Most tests drive the pool with the scripted solve function of
 ``tests/svc_fake_solver.py`` (hangs, crashes, typed errors on demand); the
-last one runs a real plan through ``planner.api.plan`` in a worker.
+last one runs a real plan through ``ffplan.planner.planning.api.plan`` in a worker.
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ import time
 
 import pytest
 
-from planner import errors
-from service.workers import TaskResult, WorkerPool
+from ffplan.planner import errors
+from ffplan.service.workers import TaskResult, WorkerPool
 from zenoh_util import FAKE_TARGET, REPO, child_env, wait_until
 
 DEADLINE_SLACK_S = 1.0     # [s] a TIMEOUT must arrive within the deadline plus this
@@ -204,7 +204,7 @@ def test_workers_die_with_their_parent(tmp_path):
     script = tmp_path / "parent.py"
     script.write_text(
         "import sys, time, threading\n"
-        "from service.workers import WorkerPool\n"
+        "from ffplan.service.workers import WorkerPool\n"
         "if __name__ == '__main__':\n"
         f"    p = WorkerPool(1, target={FAKE_TARGET!r})\n"
         "    assert p.start(wait_ready_s=60)\n"
@@ -246,12 +246,12 @@ def test_bad_targets():
 
 
 def test_real_plan_in_a_worker(make_pool):
-    pytest.importorskip("planner.api", reason="planner.api (the planner) has not landed yet")
+    pytest.importorskip("ffplan.planner.planning.api", reason="ffplan.planner.planning.api (the planner) has not landed yet")
     import json
 
-    from planner.plan import Plan
-    from planner.replay import replay
-    pool, col = make_pool(1, target="planner.api:plan"), Collector()
+    from ffplan.planner.results.plan import Plan
+    from ffplan.planner.results.replay import replay
+    pool, col = make_pool(1, target="ffplan.planner.planning.api:plan"), Collector()
     submit(pool, col, "real", timeout_s=120.0)
     r = col.wait("real", 130)
     assert r.ok, r.error

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.errors import InvalidRequestError
-from planner.robot import get_robot
-from planner.singularity import analyze_workspace
-from planner.workspace import planar_workspaces, spatial_workspaces
+from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.model.robot import get_robot
+from ffplan.planner.analysis.singularity import analyze_workspace
+from ffplan.planner.analysis.workspace import planar_workspaces, spatial_workspaces
 
 RES = 0.05            # test grid resolution [m] (the docs figures use 0.02 m)
 N_SAMPLES = 60_000    # joint samples for the test grids

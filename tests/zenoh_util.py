@@ -88,7 +88,7 @@ def child_env() -> dict:
 
 
 class ServeProcess:
-    """``python -m planner.cli serve ...`` as a child process in its own process group.
+    """``python -m ffplan.planner.cli.main serve ...`` as a child process in its own process group.
 
     Args:
         port: listen port on 127.0.0.1.
@@ -99,7 +99,7 @@ class ServeProcess:
     def __init__(self, port: int, *args: str, node_id: str | None = None, verbose: bool = False):
         self.port = port
         self.node_id = node_id
-        cmd = [sys.executable, "-m", "planner.cli"] + (["-v"] if verbose else []) + \
+        cmd = [sys.executable, "-m", "ffplan"] + (["-v"] if verbose else []) + \
               ["serve", "--listen", endpoint(port)] + list(args)
         if node_id:
             cmd += ["--node-id", node_id]

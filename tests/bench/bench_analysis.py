@@ -9,9 +9,9 @@ import time
 
 import numpy as np
 
-from planner.robot import get_robot
-from planner.singularity import _CACHE, analyze_workspace
-from planner.vm import VirtualManipulator
+from ffplan.planner.model.robot import get_robot
+from ffplan.planner.analysis.singularity import _CACHE, analyze_workspace
+from ffplan.planner.analysis.vm import VirtualManipulator
 
 
 def main(argv=None) -> int:

@@ -5,7 +5,7 @@
 In one run, on the same problem files (spatial6-reach, spatial7-reach), it
 prints for each planner the solve time and the end-effector residual at the
 goal *after replay* (ours: the plan's knots re-integrated with pinocchio,
-:func:`planner.simulate.free_floating`; crocoddyl's: its torques re-integrated
+:func:`ffplan.planner.model.simulate.free_floating`; crocoddyl's: its torques re-integrated
 with ``pin.aba`` and RK4, see ``peer_crocoddyl.py``).
 
 The peer runs in its own environment (crocoddyl 3.2.1 needs pin 4.0.0, DESIGN
@@ -37,10 +37,10 @@ PROBLEMS = ["spatial6-reach", "spatial7-reach"]
 
 
 def ours(name: str, repeats: int) -> dict:
-    from planner import api
-    from planner.problem import load_problem
-    from planner.robot import get_robot
-    from planner.simulate import free_floating
+    from ffplan.planner.planning import api
+    from ffplan.planner.problem.problem import load_problem
+    from ffplan.planner.model.robot import get_robot
+    from ffplan.planner.model.simulate import free_floating
     pr = load_problem(name)
     t0 = time.perf_counter()
     p = api.plan(name, warm_start=False)
@@ -51,21 +51,21 @@ def ours(name: str, repeats: int) -> dict:
     robot = get_robot(pr.robot)
     ff = free_floating(robot, p.t, p.q, p.qd, p.base[0], substeps=40)
     res = float(np.linalg.norm(ff.ee[-1] - np.asarray(pr.goal.ee_position)))
-    return {"planner": "ffplan OCP (CasADi + Ipopt)", "status": p.status, "cold_s": cold,
+    return {"ffplan.planner": "ffplan OCP (CasADi + Ipopt)", "status": p.status, "cold_s": cold,
             "solve_s": float(np.median(solves)), "iterations": p.metrics["ipopt_iterations"],
             "ee_residual_replayed_m": res}
 
 
 def peer(name: str, python: str | None) -> dict:
     if not python or not Path(python).exists():
-        return {"planner": "crocoddyl FDDP", "status": "not run: no peer environment "
+        return {"ffplan.planner": "crocoddyl FDDP", "status": "not run: no peer environment "
                 "(bash tests/bench/setup_peer.sh)"}
     out = subprocess.run([python, str(HERE / "peer_crocoddyl.py"), name, "--json"], capture_output=True,
                          text=True, timeout=600, cwd=REPO)
     if out.returncode != 0:
-        return {"planner": "crocoddyl FDDP", "status": f"failed: {out.stderr.strip()[-300:]}"}
+        return {"ffplan.planner": "crocoddyl FDDP", "status": f"failed: {out.stderr.strip()[-300:]}"}
     r = json.loads(out.stdout)[0]
-    r["planner"] = r.pop("solver")
+    r["ffplan.planner"] = r.pop("solver")
     r["status"] = "converged" if r.get("converged") else "maxiter"
     r["cold_s"] = r["build_s"] + r["solve_s"]
     return r
@@ -83,13 +83,13 @@ def main(argv=None) -> list[dict]:
         for r in (ours(name, 1 if args.quick else 3), peer(name, args.peer_python)):
             r["problem"] = name
             rows.append(r)
-    print(f"{'problem':15s} {'planner':30s} {'status':10s} {'solve [ms]':>10s} {'cold [s]':>9s} "
+    print(f"{'problem':15s} {'ffplan.planner':30s} {'status':10s} {'solve [ms]':>10s} {'cold [s]':>9s} "
           f"{'iter':>5s} {'replayed ee residual [m]':>25s}")
     for r in rows:
         if "solve_s" not in r:
-            print(f"{r['problem']:15s} {r['planner']:30s} {r['status']}")
+            print(f"{r['problem']:15s} {r['ffplan.planner']:30s} {r['status']}")
             continue
-        print(f"{r['problem']:15s} {r['planner']:30s} {r['status']:10s} {r['solve_s'] * 1e3:10.0f} "
+        print(f"{r['problem']:15s} {r['ffplan.planner']:30s} {r['status']:10s} {r['solve_s'] * 1e3:10.0f} "
               f"{r['cold_s']:9.2f} {r['iterations']:5d} {r['ee_residual_replayed_m']:25.2e}")
     return rows
 

@@ -19,8 +19,8 @@ import time
 _CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
-import planner.singularity as sg
-from planner.robot import get_robot
+import ffplan.planner.analysis.singularity as sg
+from ffplan.planner.model.robot import get_robot
 r = get_robot(sys.argv[1])
 lim = sys.argv[2] == "limits"
 t = time.perf_counter()

@@ -13,7 +13,7 @@ For planar3-reach and spatial7-reach (both restore the base attitude) it prints
 
 ``--hessian casadi interval`` compares CasADi's MX derivatives with the
 interval-assembled ones and ``--jit off on`` the VM with compiled interval
-derivatives (:mod:`planner.transcription.compiled`) in one run.
+derivatives (:mod:`ffplan.planner.ocp.compiled`) in one run.
 
 Targets (issue 4): planar3-reach <= 30 ms, spatial7-reach <= 1 s with the NLP
 built, replay error <= 1e-6.  Times are wall-clock on whatever the machine is
@@ -32,14 +32,14 @@ import numpy as np
 def _goals(name: str, k: int, rng):
     """Seeded random goals: planar3 in the start's PIW interval; spatial7 the end effector of
     a perturbed start configuration (reachable by construction)."""
-    from planner import momentum as mo
-    from planner.problem import load_problem
+    from ffplan.planner.model import momentum as mo
+    from ffplan.planner.problem.problem import load_problem
     pr = load_problem(name)
     robot = pr.robot_model()
     c0 = pr.start_com()
     out = []
     if robot.planar:
-        from planner.seed import piw_result
+        from ffplan.planner.planning.seed import piw_result
         res = piw_result(robot, pr.limits.joint)
         k0 = res.piw_component(mo.ee_cm_distance(robot, pr.start.q))
         lo, hi = res.piw_intervals[k0]
@@ -56,8 +56,8 @@ def _goals(name: str, k: int, rng):
 
 
 def _run(name, goals, *, guess="ompl", warm=False):
-    from planner import api
-    from planner.replay import replay
+    from ffplan.planner.planning import api
+    from ffplan.planner.results.replay import replay
     rows = []
     for g in goals:
         ov = {"goal": {"ee_position": np.asarray(g).tolist()}, "solver": {"initial_guess": guess}}
@@ -85,9 +85,9 @@ def _stats(rows):
 
 
 def bench(name: str, k: int, seed: int = 0) -> dict:
-    from planner import api
-    from planner.problem import load_problem
-    from planner.warmstart import LIBRARY
+    from ffplan.planner.planning import api
+    from ffplan.planner.problem.problem import load_problem
+    from ffplan.planner.planning.warmstart import LIBRARY
     rng = np.random.default_rng(seed)
     goals = _goals(name, k, rng)
     api.clear_cache()
@@ -143,13 +143,13 @@ def main(argv=None) -> int:
                          "'interval' (assembled from interval blocks, the default) and/or 'casadi' "
                          "(CasADi's MX ones); several: compared in one run")
     ap.add_argument("--jit", nargs="*", default=None, choices=["off", "on"],
-                    help="compiled interval derivatives (planner.transcription.compiled): 'off' "
+                    help="compiled interval derivatives (ffplan.planner.ocp.compiled): 'off' "
                          "(CasADi's VM; default unless FFPLAN_JIT=1) and/or 'on' (compiled once, "
                          "cached on disk: the first 'on' build includes the compile time)")
     args = ap.parse_args(argv)
     import logging
     logging.basicConfig(level=logging.ERROR)
-    from planner.transcription import compiled, gauss
+    from ffplan.planner.ocp import compiled, gauss
     k = {"planar3-reach": 3 if args.quick else 20, "spatial7-reach": 1 if args.quick else 6}
     out = []
     jits = args.jit or ["on" if compiled.enabled() else "off"]

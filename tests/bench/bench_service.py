@@ -3,9 +3,9 @@
     python tests/bench/bench_service.py [--quick] [--problem NAME] [--n N] [--m M] [--repeat R]
                                         [--target MODULE:FUNCTION] [--json]
 
-1. **Latency** of a planned-before problem: ``planner.api.plan(problem)`` called in this process
+1. **Latency** of a planned-before problem: ``ffplan.planner.planning.api.plan(problem)`` called in this process
    (after two warm-up calls: the NLP is built and the warm-start library has the problem), against
-   the same request over Zenoh through :class:`service.client.PlanClient` to an ``ffplan serve``
+   the same request over Zenoh through :class:`ffplan.service.client.PlanClient` to an ``ffplan serve``
    child process with one worker (warmed the same way).  Medians of ``--n`` sequential calls.
    The service overhead of a request is its wall time over Zenoh minus the time it spent inside
    the worker (solve + plan JSON encoding, reported by the node in the reply attachment): request
@@ -13,7 +13,7 @@
    difference of the two medians is printed too; on a shared machine it also carries the noise
    of the solve times of two different processes.
 2. **Throughput**: ``--m`` requests of the planned-before problem (or, with ``--random-goals``, random
-   reachable goals from :func:`planner.cases.random_cases`, seeded) submitted at once to a node with 1
+   reachable goals from :func:`ffplan.planner.batch.cases.random_cases`, seeded) submitted at once to a node with 1
    worker and to a node with 2 workers (queue large enough for all, every worker warmed on the problem
    first); plans per second = m / wall time from the first submit to the last answer.  Runs alternate 1, 2, 1, 2, ... with ``--repeat`` so a burst of outside
    load on the shared 2 cores does not land on one setting only; the 1-minute load average before each
@@ -42,7 +42,7 @@ if str(TESTS) not in sys.path:
 
 TARGET_OVERHEAD_MS = 5.0
 TARGET_SPEEDUP = 1.7
-DEFAULT_TARGET = "planner.api:plan"
+DEFAULT_TARGET = "ffplan.planner.planning.api:plan"
 
 
 def _ms(xs):
@@ -50,7 +50,7 @@ def _ms(xs):
 
 
 def in_process_latency(target: str, problem: str, n: int, overrides=None) -> list[float]:
-    from service.workers import resolve_target
+    from ffplan.service.workers import resolve_target
     fn = resolve_target(target)
     for _ in range(2):
         fn(problem, overrides)
@@ -84,7 +84,7 @@ def zenoh_latency(client, problem: str, n: int, overrides=None) -> tuple[list[fl
 
 
 def throughput_run(workers: int, target: str, problem: str, cases, warm_overrides) -> dict:
-    from service.client import PlanClient
+    from ffplan.service.client import PlanClient
     from zenoh_util import client_config
     m = len(cases)
     srv = _node(workers, target, queue=m + 4)
@@ -109,7 +109,7 @@ def throughput_run(workers: int, target: str, problem: str, cases, warm_override
 
 def _plan_many(target: str, cases) -> float:
     """In a fresh process: warm up on the first case, then plan all; returns the wall time [s]."""
-    from service.workers import resolve_target
+    from ffplan.service.workers import resolve_target
     fn = resolve_target(target)
     for _ in range(2):
         fn(cases[0].problem, cases[0].overrides or None)
@@ -157,11 +157,11 @@ def main(argv: list[str] | None = None) -> dict:
     fake = a.target != DEFAULT_TARGET
     # the fake solver burns CPU like a solve; the real planner gets random reachable goals
     ov_latency = None        # the fake solver answers at once: latency = pure service overhead
-    from planner.cases import Case
+    from ffplan.planner.batch.cases import Case
     if fake:
         cases = [Case(problem=a.problem, overrides={"fake": {"spin_s": 0.05}}, id=f"c{i}") for i in range(m)]
     elif a.random_goals:
-        from planner.cases import random_cases
+        from ffplan.planner.batch.cases import random_cases
         cases = random_cases(a.problem, m, a.seed)
     else:
         cases = [Case(problem=a.problem, overrides={}, id=f"c{i}") for i in range(m)]
@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> dict:
           f"load {os.getloadavg()[0]:.2f}", flush=True)
     # --- latency ----------------------------------------------------------------------------
     local = in_process_latency(a.target, a.problem, n, ov_latency)
-    from service.client import PlanClient
+    from ffplan.service.client import PlanClient
     from zenoh_util import client_config
     srv = _node(1, a.target, queue=4)
     try:

@@ -12,9 +12,9 @@ import time
 
 import numpy as np
 
-from planner import momentum as mo
-from planner.robot import get_robot
-from planner.twin import get_twin
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.robot import get_robot
+from ffplan.planner.model.twin import get_twin
 
 
 def main(argv=None) -> dict:

@@ -1,0 +1,117 @@
+"""Warm starts from a library of solved plans (primal and dual).
+
+For every NLP structure (:class:`~ffplan.planner.ocp.structure.OCPStructure`, the solver-cache
+key) the library keeps the last :attr:`SolutionLibrary.max_per_key` solved
+requests: their NLP solution ``x``, the multipliers ``lam_x`` and ``lam_g``
+and the request's *features* — what distinguishes one request of that shape
+from another: start joint angles [rad], start attitude, goal position [m],
+goal attitude, duration [s].  A new request starts from the entry whose
+features are nearest (Euclidean, the units above mixed as they are: a rad and
+a metre weigh alike, which suits arms of ~1-2 m).  The start knot is fixed by
+bounds, so Ipopt moves it onto the new start itself.
+
+DESIGN §6: starting from the nearest solved plan (primal and dual) cut Ipopt
+iterations from 10-16 to 4-6 on a planar reach; the benchmark
+(``tests/bench/bench_plan.py``) reports the speed-up measured here.
+
+A far neighbour is worse than the seed: measured on spatial7-reach (cold from
+the OMPL seed: 18 iterations), a library solution 0.05 away took 9-11
+iterations, 0.2 or 0.4 away 43-52; on planar3-reach (seed: 6) 3-6 at 0.02-0.2.
+:func:`max_distance` is therefore 0.1 for spatial and 0.3 for planar robots
+(feature units as above); beyond it the request starts from its seed.
+
+The library lives in the process (the service's workers each keep their
+own); it is thread-safe.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+MAX_PER_KEY = 64
+MAX_DISTANCE = {"planar": 0.3, "spatial": 0.1}
+
+
+def max_distance(planar: bool) -> float:
+    """Largest feature distance at which a library solution is used (module docstring)."""
+    return MAX_DISTANCE["planar" if planar else "spatial"]
+
+
+@dataclass
+class Entry:
+    """One solved request: features (F,), NLP solution (nx,), multipliers (nx,), (ng,) or None."""
+
+    features: np.ndarray
+    x: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray | None
+    meta: dict = field(default_factory=dict)
+
+
+def features(problem) -> np.ndarray:
+    """Request features of a problem (see the module docstring). Shape (F,)."""
+    parts = [np.asarray(problem.start.q, dtype=float).ravel()]
+    b = np.asarray(problem.start.base, dtype=float)
+    parts.append(b[2:3] if len(b) == 3 else b[3:7])
+    parts.append(np.asarray(problem.goal.ee_position, dtype=float).ravel())
+    if problem.goal.base_attitude is not None:
+        parts.append(np.atleast_1d(np.asarray(problem.goal.base_attitude, dtype=float)))
+    parts.append([float(problem.horizon.duration)])
+    return np.concatenate([np.ravel(p) for p in parts])
+
+
+class SolutionLibrary:
+    """Solved NLP points per structure key, nearest-neighbour lookup (thread-safe)."""
+
+    def __init__(self, max_per_key: int = MAX_PER_KEY):
+        self.max_per_key = int(max_per_key)
+        self._data: dict = {}
+        self._lock = threading.Lock()
+
+    def add(self, key, feats, x, lam_x, lam_g=None, meta: dict | None = None) -> None:
+        """Store a solution under ``key`` (oldest dropped beyond ``max_per_key``)."""
+        e = Entry(np.asarray(feats, dtype=float).copy(), np.asarray(x, dtype=float).copy(),
+                  np.asarray(lam_x, dtype=float).copy(),
+                  None if lam_g is None else np.asarray(lam_g, dtype=float).copy(), dict(meta or {}))
+        with self._lock:
+            d = self._data.setdefault(key, OrderedDict())
+            k = tuple(np.round(e.features, 12))
+            d.pop(k, None)
+            d[k] = e
+            while len(d) > self.max_per_key:
+                d.popitem(last=False)
+
+    def nearest(self, key, feats) -> tuple[Entry, float] | None:
+        """``(entry, distance)`` of the nearest stored request of ``key``, or None."""
+        f = np.asarray(feats, dtype=float)
+        with self._lock:
+            d = self._data.get(key)
+            if not d:
+                return None
+            best, bd = None, np.inf
+            for e in d.values():
+                if e.features.shape != f.shape:
+                    continue
+                dist = float(np.linalg.norm(e.features - f))
+                if dist < bd:
+                    best, bd = e, dist
+        return None if best is None else (best, bd)
+
+    def size(self, key=None) -> int:
+        with self._lock:
+            if key is not None:
+                return len(self._data.get(key, ()))
+            return sum(len(d) for d in self._data.values())
+
+    def clear(self) -> None:
+        with self._lock:
+            self._data.clear()
+
+
+LIBRARY = SolutionLibrary()
