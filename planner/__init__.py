@@ -10,5 +10,6 @@ Layers (each imports only those above it):
 - :mod:`~ffplan.planner.results`: the plan, its replay, fuel.
 
 Beside the core: :mod:`~ffplan.planner.baselines`, :mod:`~ffplan.planner.sim`,
-:mod:`~ffplan.planner.batch`, :mod:`~ffplan.planner.viz`, :mod:`~ffplan.planner.cli`.
+:mod:`~ffplan.planner.batch`, :mod:`~ffplan.planner.pool` (worker processes of batch and the
+service), :mod:`~ffplan.planner.viz`, :mod:`~ffplan.planner.cli`.
 """

@@ -1,7 +1,7 @@
 """One exception base for ffplan, with specific subclasses.
 
 Every error carries a machine-readable ``code`` (the service's error codes,
-DESIGN §4), the offending ``field`` and ``value`` where there is one, what is
+docs/plan-format.md), the offending ``field`` and ``value`` where there is one, what is
 ``allowed`` and a ``hint`` that suggests the fix.
 """
 from __future__ import annotations

@@ -1,16 +1,14 @@
 """Client of the ffplan Zenoh service: discovery, load balancing, fail-over.
 
 Zenoh does not load-balance several queryables on one key, so the client
-does (DESIGN §4):
+does (docs/service.md):
 
 * **discovery** -- a liveliness subscriber on ``ffplan/nodes/*`` (with
   history) keeps the set of live nodes; a node's token disappears when it
   shuts down or its process dies;
-* **choice** -- ``"least-loaded"`` (default: smallest ``(busy + queue) /
-  workers`` from the nodes' ``ffplan/nodes/<id>/health``, refreshed when older
-  than ``health_max_age_s``, combined with this client's own outstanding
-  requests) or ``"p2c"`` (power of two choices: the less loaded of two random
-  nodes);
+* **choice** -- ``"least-loaded"`` (default) or ``"p2c"`` from the nodes'
+  health figures, refreshed when older than ``health_max_age_s``, and this
+  client's own outstanding requests (:mod:`ffplan.service.nodes`);
 * **fail-over** -- a request goes to ``ffplan/nodes/<id>/plan`` of one node.
   When that node's token disappears, or the query completes without a reply,
   the request is re-sent (same request id) to another live node; a node that
@@ -38,107 +36,25 @@ import threading
 import time
 import uuid
 from concurrent.futures import Future
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import zenoh
 
 from ffplan.planner.errors import (
-    BusyError,
     FFPlanError,
     InvalidRequestError,
     PlanTimeoutError,
     ServiceUnavailableError,
 )
-from ffplan.planner.results.plan import Plan
-
 from ffplan.service import protocol
-from ffplan.service.zconfig import config_from_file, set_connect_and_scouting
+from ffplan.service.nodes import DEFAULT_TIMEOUT_S, STRATEGIES, NodeView, fetch_health
+from ffplan.service.requests import PendingRequest, ServiceReply
+from ffplan.service.zconfig import client_config
 
 log = logging.getLogger(__name__)
 
-DEFAULT_CONNECT = "tcp/127.0.0.1:7447"
-STRATEGIES = ("least-loaded", "p2c")
-DEFAULT_TIMEOUT_S = 60.0     # [s] assumed node default when the node's health is not known yet
 REPLY_SLACK_S = 2.0          # [s] a Zenoh query waits timeout_s plus this for the node's answer
 TICK_S = 0.1                 # [s] driver housekeeping period
-
-
-@dataclass
-class ServiceReply:
-    """A plan answered by the service.
-
-    Attributes:
-        plan: the plan JSON (dict, schema ``ffplan/plan@1``).
-        node: id of the node that answered.
-        request_id: the request id (sent with every attempt).
-        attempts: ``[{"node", "outcome"}]`` in order (outcome: ``"plan"``,
-            ``"BUSY"``, ``"node lost"``, ``"no reply"``, an error code).
-        elapsed_s: wall time from submit to answer [s].
-        server: the node's timing ``{"queued_s", "worker_s", "node_s"}`` [s] (reply attachment).
-    """
-
-    plan: dict
-    node: str
-    request_id: str
-    attempts: list = field(default_factory=list)
-    elapsed_s: float = 0.0
-    server: dict = field(default_factory=dict)
-
-    @property
-    def status(self) -> str:
-        return str(self.plan.get("status"))
-
-    def to_plan(self) -> Plan:
-        return Plan.from_dict(self.plan)
-
-
-@dataclass
-class _Req:
-    rid: str
-    payload: bytes
-    timeout_s: float | None
-    future: Future
-    t0: float
-    discover_until: float
-    pinned: str | None = None
-    node: str | None = None
-    attempt: int = 0
-    answered: bool = True          # the current attempt is closed (nothing outstanding)
-    excluded: set = field(default_factory=set)
-    attempts: list = field(default_factory=list)
-    last_error: FFPlanError | None = None
-    guard: float = float("inf")
-
-
-def client_config(*, connect: list[str] | str | None = None, config_file: str | Path | None = None,
-                  mode: str = "peer", scouting: bool = False) -> zenoh.Config:
-    """A Zenoh config for a client session.
-
-    Without a config file: a peer that connects to ``connect`` (default
-    ``tcp/127.0.0.1:7447``), listens nowhere and has multicast scouting off
-    (unless ``scouting``).  With a file (credentials, TLS), the file's settings
-    stay; ``connect`` is added when given; listen endpoints and multicast
-    scouting the file does not set are off.
-    """
-    if isinstance(connect, str):
-        connect = [connect]
-    if config_file is not None:
-        conf = config_from_file(config_file)
-    else:
-        conf = zenoh.Config()
-        conf.insert_json5("mode", json.dumps(mode))
-        conf.insert_json5("listen/endpoints", "[]")
-        if not connect:
-            connect = [DEFAULT_CONNECT]
-    try:
-        if not isinstance(json.loads(conf.get_json("listen/endpoints")), list):
-            conf.insert_json5("listen/endpoints", "[]")     # a client listens nowhere unless the file says so
-        set_connect_and_scouting(conf, connect, scouting)
-    except zenoh.ZError as exc:
-        raise InvalidRequestError(f"invalid endpoint: {exc}", field="--connect", value=connect,
-                                  allowed="e.g. tcp/127.0.0.1:7447") from None
-    return conf
 
 
 class PlanClient:
@@ -172,7 +88,6 @@ class PlanClient:
         self.health_max_age_s = health_max_age_s
         self.discovery_timeout_s = discovery_timeout_s
         self.reply_slack_s = reply_slack_s
-        self._rng = random.Random(seed)
         self._own_session = session is None
         if session is None:
             conf = conf if conf is not None else client_config(connect=connect, config_file=config_file)
@@ -182,12 +97,8 @@ class PlanClient:
                 raise ServiceUnavailableError(f"cannot open a zenoh session: {exc}", field="--connect") from None
         self._session = session
         self._lock = threading.RLock()            # all request state; callbacks and the driver take it
-        self._live_cond = threading.Condition(self._lock)
-        self._live: set[str] = set()
-        self._health: dict[str, dict] = {}
-        self._health_t = -float("inf")
-        self._outstanding: collections.Counter = collections.Counter()
-        self._pending: dict[str, _Req] = {}
+        self._nodes = NodeView(self._lock, strategy, random.Random(seed))
+        self._pending: dict[str, PendingRequest] = {}
         self._where: dict[str, str | None] = {}
         self._events: queue.Queue = queue.Queue()
         self._closed = False
@@ -228,7 +139,7 @@ class PlanClient:
     def nodes(self) -> list[str]:
         """Ids of the nodes whose liveliness token is present (sorted)."""
         with self._lock:
-            return sorted(self._live)
+            return sorted(self._nodes.live)
 
     def in_flight(self) -> dict[str, str | None]:
         """``{request id: node currently asked (None while waiting for a node)}`` of unanswered requests."""
@@ -237,33 +148,13 @@ class PlanClient:
 
     def wait_for_nodes(self, n: int = 1, timeout_s: float = 5.0) -> list[str]:
         """Block until at least ``n`` nodes are live (or the timeout); returns the live ids."""
-        end = time.monotonic() + timeout_s
-        with self._live_cond:
-            while len(self._live) < n:
-                left = end - time.monotonic()
-                if left <= 0:
-                    break
-                self._live_cond.wait(left)
-            return sorted(self._live)
+        return self._nodes.wait_for(n, time.monotonic() + timeout_s, time.monotonic)
 
     def health(self, timeout_s: float = 1.0) -> dict[str, dict]:
         """``{node id: health dict}`` of every node that answers ``ffplan/nodes/*/health``."""
-        out: dict[str, dict] = {}
-        replies = self._session.get(f"{protocol.KEY_NODES}/*/health", target=zenoh.QueryTarget.ALL,
-                                    consolidation=zenoh.ConsolidationMode.NONE, timeout=timeout_s)
-        for r in replies:
-            if r.ok is None:
-                continue
-            node = protocol.node_id_from_key(str(r.ok.key_expr))
-            try:
-                h = json.loads(r.ok.payload.to_bytes())
-            except ValueError:
-                continue
-            if node and isinstance(h, dict):
-                out[node] = h
+        out = fetch_health(self._session, timeout_s)
         with self._lock:
-            self._health.update(out)
-            self._health_t = time.monotonic()
+            self._nodes.record_health(out, time.monotonic())
         return out
 
     def problems(self, timeout_s: float = 2.0) -> list[dict]:
@@ -291,14 +182,14 @@ class PlanClient:
                                               seed=seed, warm_start=warm_start)
         except (TypeError, ValueError) as exc:
             raise InvalidRequestError(f"request is not JSON-serialisable: {exc}", field="overrides") from None
-        if time.monotonic() - self._health_t > self.health_max_age_s and self.nodes():
+        if time.monotonic() - self._nodes.health_t > self.health_max_age_s and self.nodes():
             try:
                 self.health(timeout_s=0.5)
             except zenoh.ZError as exc:
                 log.debug("health refresh failed: %s", exc)
         now = time.monotonic()
         fut: Future = Future()
-        req = _Req(rid=rid, payload=payload, timeout_s=timeout_s, future=fut, t0=now,
+        req = PendingRequest(rid=rid, payload=payload, timeout_s=timeout_s, future=fut, t0=now,
                    discover_until=now + self.discovery_timeout_s, pinned=node)
         t = timeout_s if timeout_s is not None else DEFAULT_TIMEOUT_S
         req.guard = req.discover_until + self.max_attempts * (t + self.reply_slack_s) + 1.0
@@ -333,19 +224,17 @@ class PlanClient:
             return
         alive = sample.kind == zenoh.SampleKind.PUT
         sends = []
-        with self._live_cond:
+        with self._lock:
             if alive:
-                self._live.add(node)
+                self._nodes.join(node)
                 for req in list(self._pending.values()):
                     if req.answered:                       # waiting for a node
                         sends.append(self._dispatch_locked(req))
             else:
-                self._live.discard(node)
-                self._health.pop(node, None)
+                self._nodes.leave(node)
                 for req in list(self._pending.values()):
                     if req.node == node and not req.answered:
                         sends.append(self._failover_locked(req, "node lost"))
-            self._live_cond.notify_all()
         self._post_sends(sends)
 
     def _reply_cb(self, rid: str, attempt: int):
@@ -473,15 +362,13 @@ class PlanClient:
             self._send(nxt)
 
     # --- state helpers (caller holds the lock) -------------------------------------------
-    def _close_attempt(self, req: _Req, outcome: str | None) -> None:
+    def _close_attempt(self, req: PendingRequest, outcome: str | None) -> None:
         if req.node is not None and not req.answered:
             req.attempts.append({"node": req.node, "outcome": outcome})
-            self._outstanding[req.node] -= 1
-            if self._outstanding[req.node] <= 0:
-                del self._outstanding[req.node]
+            self._nodes.release(req.node)
         req.answered = True
 
-    def _failover_locked(self, req: _Req, why: str):
+    def _failover_locked(self, req: PendingRequest, why: str):
         self.stats["failovers"] += 1
         log.info("request %s: node %s %s; failing over", req.rid, req.node, why)
         self._close_attempt(req, why)
@@ -492,7 +379,8 @@ class PlanClient:
             return None
         return self._dispatch_locked(req)
 
-    def _resolve(self, req: _Req, result: ServiceReply | None = None, exc: BaseException | None = None) -> None:
+    def _resolve(self, req: PendingRequest, result: ServiceReply | None = None,
+                 exc: BaseException | None = None) -> None:
         """Resolve a request's future -- the one place it happens, so at most once."""
         if self._pending.pop(req.rid, None) is None:
             return
@@ -509,38 +397,18 @@ class PlanClient:
             self.stats["answered"] += 1
             req.future.set_result(result)
 
-    def _score(self, node: str) -> float:
-        h = self._health.get(node)
-        local = self._outstanding.get(node, 0)
-        if not h:
-            return local + 0.5
-        workers = max(1, int(h.get("workers") or 1))
-        return max(int(h.get("busy", 0)) + int(h.get("queue", 0)), local) / workers
-
-    def _choose(self, req: _Req) -> str | None:
-        if req.pinned is not None:
-            return req.pinned if req.pinned in self._live and req.pinned not in req.excluded else None
-        cands = [n for n in sorted(self._live) if n not in req.excluded
-                 and not (self._health.get(n) or {}).get("draining")]
-        if not cands:
-            return None
-        if self.strategy == "p2c" and len(cands) > 2:
-            cands = self._rng.sample(cands, 2)
-        scores = {n: self._score(n) for n in cands}
-        best = min(scores.values())
-        return self._rng.choice([n for n in cands if scores[n] == best])
-
-    def _dispatch_locked(self, req: _Req):
+    def _dispatch_locked(self, req: PendingRequest):
         """Open the next attempt of ``req`` (returns what :meth:`_send` needs), wait, or fail it."""
         if req.rid not in self._pending:
             return None
         if req.attempt >= self.max_attempts:
             self._resolve(req, exc=req.last_error or ServiceUnavailableError("no node answered"))
             return None
-        node = self._choose(req)
+        node = self._nodes.choose(req.excluded, req.pinned)
         if node is None:
-            waiting_for = (not self._live) if req.pinned is None else \
-                (req.pinned not in self._live and req.pinned not in req.excluded)
+            live = self._nodes.live
+            waiting_for = (not live) if req.pinned is None else \
+                (req.pinned not in live and req.pinned not in req.excluded)
             if waiting_for and time.monotonic() < req.discover_until:
                 return None                       # wait: a liveliness PUT or a tick retries
             if req.last_error is not None:
@@ -554,8 +422,7 @@ class PlanClient:
         req.attempt += 1
         req.node = node
         req.answered = False
-        self._outstanding[node] += 1
+        self._nodes.take(node)
         self._where[req.rid] = node
-        h = self._health.get(node) or {}
-        t = req.timeout_s if req.timeout_s is not None else float(h.get("timeout_default_s", DEFAULT_TIMEOUT_S))
+        t = req.timeout_s if req.timeout_s is not None else self._nodes.timeout_default(node)
         return (req, node, req.attempt, t + self.reply_slack_s)

@@ -13,29 +13,34 @@ plan`` (or the plan JSON with ``--json``) and writes the plan with ``-o``.  Exit
 """
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
 import os
 import sys
+import tomllib
+from pathlib import Path
 
-from ffplan.planner.errors import FFPlanError, InvalidRequestError
+from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.pool import DEFAULT_TARGET
+from ffplan.planner.problem.loading import parse_set
+from ffplan.planner.results.plan import Plan, write_json_atomic
+from ffplan.planner.results.summary import plan_summary
+from ffplan.service import protocol, server
+from ffplan.service.client import PlanClient
+from ffplan.service.zconfig import DEFAULT_LISTEN, build_config
 
 log = logging.getLogger(__name__)
 
 
 def add_parser(subparsers) -> None:
-    from ffplan.service import protocol, server
-    from ffplan.service.workers import DEFAULT_TARGET
-
     s = subparsers.add_parser(
         "serve", help="run a planning node on Zenoh",
         description="Serve plans on Zenoh: keys ffplan/plan, ffplan/problems, ffplan/health, "
                     "ffplan/nodes/<id>/plan|health and the liveliness token ffplan/nodes/<id>. "
                     "Solves run in worker processes; SIGTERM / Ctrl-C answers what is in flight and exits 0.")
     s.add_argument("--listen", action="append", metavar="ENDPOINT",
-                   help=f"Zenoh endpoint to listen on (repeatable; default {server.DEFAULT_LISTEN} "
+                   help=f"Zenoh endpoint to listen on (repeatable; default {DEFAULT_LISTEN} "
                         "unless --config gives one)")
     s.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help="Zenoh endpoint to connect to: another node or a router (repeatable)")
@@ -90,9 +95,7 @@ def add_parser(subparsers) -> None:
 
 # --------------------------------------------------------------------------------------------
 def run_serve(args) -> int:
-    from ffplan.service import server
-
-    conf = server.build_config(listen=args.listen, connect=args.connect, config_file=args.config,
+    conf = build_config(listen=args.listen, connect=args.connect, config_file=args.config,
                                scouting=args.scouting, mode=args.mode)
     level = logging.getLogger().getEffectiveLevel()
 
@@ -112,7 +115,6 @@ def run_serve(args) -> int:
 
 def _problem_arg(text: str):
     """A shipped name stays a name; a .toml / .json file is read and sent inline."""
-    from pathlib import Path
     p = Path(text)
     if text.endswith((".toml", ".json")) or ("/" in text and p.exists()):
         if not p.is_file():
@@ -120,7 +122,6 @@ def _problem_arg(text: str):
         try:
             if text.endswith(".json"):
                 return json.loads(p.read_text())
-            import tomllib
             with open(p, "rb") as f:
                 d = tomllib.load(f)
             d.setdefault("name", p.stem)
@@ -132,11 +133,6 @@ def _problem_arg(text: str):
 
 
 def run_query(args) -> int:
-    from ffplan.planner.results.plan import write_json_atomic
-    from ffplan.planner.problem.problem import parse_set
-
-    from ffplan.service.client import PlanClient
-
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise InvalidRequestError("--timeout must be a positive number of seconds", field="--timeout",
                                   value=args.timeout)
@@ -152,9 +148,7 @@ def run_query(args) -> int:
     if args.json:
         print(json.dumps(plan, allow_nan=False))
     else:
-        from ffplan.planner.cli.plan import summary
-        from ffplan.planner.results.plan import Plan
-        print(summary(Plan.from_dict(plan)))
+        print(plan_summary(Plan.from_dict(plan)))
         hops = " -> ".join(f"{a['node']} ({a['outcome']})" for a in reply.attempts)
         print(f"  served by node {reply.node} in {reply.elapsed_s:.3f} s"
               + (f" (attempts: {hops})" if len(reply.attempts) > 1 else ""))

@@ -1,4 +1,4 @@
-"""The wire protocol of the ffplan Zenoh service (DESIGN §4).
+"""The wire protocol of the ffplan Zenoh service (docs/service.md).
 
 Requests on ``ffplan/plan`` (and ``ffplan/nodes/<id>/plan``) carry one JSON
 object::
@@ -20,13 +20,13 @@ and from arrival to reply at the node).  Anything else comes back as
 
     {"error": {"code": ..., "message": ..., "field"?: ...}, "id"?: "<request id>"}
 
-Parsing is defensive: the payload is size-limited, must be UTF-8, must be
-strict JSON (no ``NaN``/``Infinity``, no numbers that overflow to inf, no
-duplicate keys), nesting depth is limited before the JSON parser runs, every
-key and type is checked.  A string ``problem`` must be the *name* of a shipped
-problem (paths are not accepted from the network) and, by default, a robot in
-an inline problem or in the overrides must be a shipped robot name (no URDF
-paths on the server's filesystem).
+Parsing is defensive: the payload is decoded as strict, bounded JSON
+(:func:`ffplan.service.strictjson.decode_json`: size and nesting limits, no
+``NaN``/``Infinity``, no duplicate keys), then every key and type is checked.
+A string ``problem`` must be the *name* of a shipped problem (paths are not
+accepted from the network) and, by default, a robot in an inline problem or in
+the overrides must be a shipped robot name (no URDF paths on the server's
+filesystem).
 
 Error codes: :data:`ERROR_CODES`.  The error object is
 :meth:`ffplan.planner.errors.FFPlanError.to_dict`.
@@ -52,6 +52,7 @@ from ffplan.planner.errors import (
     UnknownProblemError,
     UnreachableGoalError,
 )
+from ffplan.service.strictjson import MAX_DEPTH, MAX_REQUEST_BYTES, decode_json
 
 SCHEMA_PLAN = "ffplan/plan@1"
 
@@ -89,8 +90,6 @@ def node_id_from_key(key: str) -> str | None:
 
 
 # --- limits -------------------------------------------------------------------------------
-MAX_REQUEST_BYTES = 256 * 1024      # [bytes] a request payload larger than this is rejected
-MAX_DEPTH = 32                      # maximum nesting of JSON arrays / objects in a request
 MAX_ID_LEN = 128
 MAX_NAME_LEN = 128
 MAX_SEED = 2**32 - 1
@@ -101,9 +100,6 @@ REQUEST_KEYS = ("problem", "overrides", "timeout_s", "id", "seed", "warm_start")
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _ID_RE = re.compile(r"^[A-Za-z0-9_.:-]+$")
-# a JSON string literal (escapes included); used to blank strings out before counting brackets
-_STRING_RE = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
-_BRACKET_RE = re.compile(r"[\[\]{}]")
 
 _CODE_CLASSES: dict[str, type[FFPlanError]] = {
     "INVALID_REQUEST": InvalidRequestError, "UNKNOWN_PROBLEM": UnknownProblemError,
@@ -111,92 +107,6 @@ _CODE_CLASSES: dict[str, type[FFPlanError]] = {
     "INFEASIBLE": InfeasibleError, "SOLVER_FAILED": SolverFailedError, "TIMEOUT": PlanTimeoutError,
     "BUSY": BusyError, "UNAVAILABLE": ServiceUnavailableError, "INTERNAL": FFPlanError,
 }
-
-
-# --- strict JSON --------------------------------------------------------------------------
-def _reject_constant(name: str):
-    raise InvalidRequestError(f"{name} is not JSON", field="payload", value=name,
-                              allowed="finite numbers only (strict JSON: no NaN / Infinity)")
-
-
-def _strict_float(text: str) -> float:
-    f = float(text)
-    if not math.isfinite(f):
-        raise InvalidRequestError("number overflows to infinity", field="payload",
-                                  value=text[:40], allowed="finite numbers (|x| < 1.8e308)")
-    return f
-
-
-def _no_duplicates(pairs):
-    d = {}
-    for k, v in pairs:
-        if k in d:
-            raise InvalidRequestError(f"duplicate key {k!r} in a JSON object", field="payload",
-                                      value=k, allowed="each key once")
-        d[k] = v
-    return d
-
-
-def check_depth(text: str, limit: int = MAX_DEPTH) -> int:
-    """Nesting depth of arrays / objects in JSON ``text``, without parsing it.
-
-    String literals are blanked out first, so brackets inside strings do not
-    count.  Raises :class:`InvalidRequestError` as soon as the depth exceeds
-    ``limit`` (linear time; never recurses).
-    """
-    stripped = _STRING_RE.sub('""', text)
-    depth = deepest = 0
-    for m in _BRACKET_RE.finditer(stripped):
-        if m.group() in "[{":
-            depth += 1
-            if depth > limit:
-                raise InvalidRequestError(f"JSON nested deeper than {limit} levels", field="payload",
-                                          value=f"depth > {limit}", allowed=f"at most {limit} levels")
-            deepest = max(deepest, depth)
-        else:
-            depth -= 1
-    return deepest
-
-
-def decode_json(data: bytes | bytearray | str | None, *, max_bytes: int = MAX_REQUEST_BYTES,
-                max_depth: int = MAX_DEPTH) -> Any:
-    """Strict, bounded JSON decoding of a request payload.
-
-    Raises :class:`InvalidRequestError` (field ``payload``) for: no payload,
-    more than ``max_bytes`` bytes, not UTF-8, nesting deeper than
-    ``max_depth``, not JSON, ``NaN``/``Infinity``, numbers overflowing to
-    inf, integers too long to convert, duplicate keys.
-    """
-    if data is None:
-        raise InvalidRequestError("the request has no payload", field="payload",
-                                  allowed='a JSON object {"problem": ...}')
-    n = len(data.encode("utf-8")) if isinstance(data, str) else len(data)
-    if n > max_bytes:
-        raise InvalidRequestError(f"request payload of {n} bytes is too large", field="payload",
-                                  value=n, allowed=f"at most {max_bytes} bytes")
-    if n == 0:
-        raise InvalidRequestError("the request payload is empty", field="payload",
-                                  allowed='a JSON object {"problem": ...}')
-    if isinstance(data, str):
-        text = data
-    else:
-        try:
-            text = bytes(data).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise InvalidRequestError(f"request payload is not UTF-8: {exc.reason} at byte {exc.start}",
-                                      field="payload", allowed="UTF-8 JSON") from None
-    check_depth(text, max_depth)
-    try:
-        return json.loads(text, parse_constant=_reject_constant, parse_float=_strict_float,
-                          object_pairs_hook=_no_duplicates)
-    except InvalidRequestError:
-        raise
-    except json.JSONDecodeError as exc:
-        raise InvalidRequestError(f"request payload is not JSON: {exc.msg} at line {exc.lineno} "
-                                  f"column {exc.colno}", field="payload", allowed="a JSON object") from None
-    except (ValueError, RecursionError) as exc:   # e.g. an integer with more than 4300 digits
-        raise InvalidRequestError(f"request payload cannot be decoded: {exc}", field="payload",
-                                  allowed="a JSON object") from None
 
 
 # --- the plan request ---------------------------------------------------------------------

@@ -1,8 +1,8 @@
-"""``ffplan serve``: a planning node on Zenoh (DESIGN §4).
+"""``ffplan serve``: a planning node on Zenoh (docs/service.md).
 
 A node opens one Zenoh session (an embedded peer listening on
 ``tcp/127.0.0.1:7447`` by default, multicast scouting off), starts a
-:class:`~ffplan.service.workers.WorkerPool` and, once every worker is ready, declares:
+:class:`~ffplan.planner.pool.WorkerPool` and, once every worker is ready, declares:
 
 ==============================  ==========================================================
 ``ffplan/plan``                 plan request -> plan JSON or ``reply_err`` (shared by all nodes:
@@ -18,8 +18,7 @@ The queryable callbacks never solve: a plan callback parses the payload
 (``INVALID_REQUEST``, ``UNKNOWN_PROBLEM``, ``BUSY``) or hands the request to
 the pool; the pool's dispatcher thread replies when the worker is done or the
 deadline passed.  Every query is answered exactly once and then dropped
-(:class:`_Responder`) -- Zenoh sends a query's final reply only when the
-query object is dropped.
+(:class:`ffplan.service.responder.Responder`).
 
 Shutdown (:meth:`PlanNode.close`, SIGTERM / Ctrl-C under :func:`serve`): new
 plan requests get ``BUSY`` ("shutting down"), queued and running solves are
@@ -36,7 +35,6 @@ import os
 import signal
 import threading
 import time
-from pathlib import Path
 from typing import Callable
 
 import zenoh
@@ -44,116 +42,25 @@ import zenoh
 from ffplan import __version__
 from ffplan.planner.errors import BusyError, FFPlanError, InvalidRequestError
 
+from ffplan.planner.pool import DEFAULT_TARGET, TaskResult, WorkerPool
+from ffplan.planner.problem.loading import list_problems
 from ffplan.service import protocol
-from ffplan.service.zconfig import config_from_file, set_connect_and_scouting
-from ffplan.service.workers import DEFAULT_TARGET, TaskResult, WorkerPool
+from ffplan.service.responder import JSON, Responder
 
 log = logging.getLogger(__name__)
 
-DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 DEFAULT_TIMEOUT_S = 60.0        # [s] timeout_s when a request gives none
 DEFAULT_TIMEOUT_MAX_S = 600.0   # [s] largest timeout_s accepted
 DEFAULT_QUEUE = 16
 DEFAULT_GRACE_S = 30.0          # [s] shutdown: how long in-flight solves may still finish
 READY_WAIT_S = 180.0            # [s] how long start() waits for the workers' imports
-JSON = zenoh.Encoding.APPLICATION_JSON
-
-
-def build_config(*, listen: list[str] | None = None, connect: list[str] | None = None,
-                 config_file: str | Path | None = None, scouting: bool = False,
-                 mode: str | None = None) -> zenoh.Config:
-    """A Zenoh config: a JSON5 file (optional) plus command-line overrides.
-
-    Args:
-        listen: endpoints to listen on (None: the file's ``listen.endpoints`` if it sets
-            them, else ``tcp/127.0.0.1:7447``).
-        connect: endpoints to connect to (a router or other nodes).
-        config_file: a full Zenoh JSON5 config (TLS, user/password, access control).
-        scouting: enable multicast scouting.  Without it multicast scouting is
-            switched off unless the config file switches it on explicitly.
-        mode: ``"peer"`` (default), ``"client"`` or ``"router"``.
-    """
-    if config_file is not None:
-        conf = config_from_file(config_file)
-    else:
-        conf = zenoh.Config()
-    try:
-        if mode is not None:
-            conf.insert_json5("mode", json.dumps(mode))
-        if listen is not None:
-            conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-        elif not isinstance(json.loads(conf.get_json("listen/endpoints")), list):
-            # not set (Zenoh's per-mode default would listen on every interface): loopback only
-            conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
-        set_connect_and_scouting(conf, connect, scouting)
-    except zenoh.ZError as exc:
-        raise InvalidRequestError(f"invalid zenoh option: {exc}", field="--listen/--connect",
-                                  allowed="endpoints like tcp/127.0.0.1:7447") from None
-    return conf
-
-
-class _Responder:
-    """Answers one query exactly once (reply or reply_err), then drops it."""
-
-    __slots__ = ("query", "key", "request_id", "_done", "_lock", "_on_answer", "t0")
-
-    def __init__(self, query: zenoh.Query, key: str, on_answer: Callable[[str | None], None]):
-        self.query = query
-        self.key = key
-        self.request_id: str | None = None
-        self._done = False
-        self._lock = threading.Lock()
-        self._on_answer = on_answer
-        self.t0 = time.monotonic()
-
-    def _claim(self) -> bool:
-        with self._lock:
-            if self._done:
-                log.error("query %s answered twice (second answer dropped)", self.key)
-                return False
-            self._done = True
-            return True
-
-    def ok(self, payload: bytes, status: str | None = None, info: dict | None = None) -> None:
-        """Reply with a plan; the attachment is JSON ``{"id", "node", "queued_s", "worker_s", "node_s"}``."""
-        if not self._claim():
-            return
-        self._on_answer(None if status != "failed" else "FAILED_PLAN")   # counted before the client can ask
-        try:
-            att = dict(info or {})
-            att["id"] = self.request_id
-            att["node_s"] = round(time.monotonic() - self.t0, 6)
-            self.query.reply(self.key, payload, encoding=JSON, attachment=json.dumps(att).encode())
-        except zenoh.ZError as exc:
-            log.warning("could not send the reply to %s: %s", self.key, exc)
-        finally:
-            self._drop()
-
-    def err(self, exc: BaseException | dict) -> None:
-        if not self._claim():
-            return
-        obj = protocol.error_object(exc)
-        self._on_answer(obj["code"])
-        try:
-            self.query.reply_err(protocol.error_payload(obj, self.request_id), encoding=JSON)
-        except zenoh.ZError as e:
-            log.warning("could not send the error reply to %s: %s", self.key, e)
-        finally:
-            self._drop()
-
-    def _drop(self) -> None:
-        try:
-            self.query.drop()
-        except zenoh.ZError:
-            pass
-        self.query = None
 
 
 class PlanNode:
     """One planning node: a Zenoh session, a worker pool and the ffplan keys.
 
     Args:
-        conf: the Zenoh config (:func:`build_config`).
+        conf: the Zenoh config (:func:`ffplan.service.zconfig.build_config`).
         node_id: the node's id in ``ffplan/nodes/<id>`` (default: the Zenoh session id).
         workers: worker processes (default ``os.cpu_count()``).
         queue: maximum waiting requests; more get ``BUSY`` at once.
@@ -217,7 +124,6 @@ class PlanNode:
 
     def start(self, ready_timeout_s: float = READY_WAIT_S) -> "PlanNode":
         """Start workers, open the session, wait for the workers, declare the keys."""
-        from ffplan.planner.problem.problem import list_problems  # the node's catalogue, read once
         self._problems = [{"name": n, "description": d} for n, d in list_problems()]
         self._problem_names = frozenset(p["name"] for p in self._problems)
         self.pool.start()
@@ -370,7 +276,7 @@ class PlanNode:
 
     def _on_plan(self, query: zenoh.Query, key: str) -> None:
         """Parse and enqueue (or answer at once). Runs in a Zenoh callback thread: never solves."""
-        r = _Responder(query, key, self._answered)
+        r = Responder(query, key, self._answered)
         try:
             payload = query.payload
             if payload is not None and len(payload) > self.max_request_bytes:
@@ -405,7 +311,7 @@ class PlanNode:
             log.exception("unexpected error handling a plan query")
             r.err(exc)
 
-    def _on_result(self, r: _Responder, req: protocol.PlanRequest, res: TaskResult) -> None:
+    def _on_result(self, r: Responder, req: protocol.PlanRequest, res: TaskResult) -> None:
         """Dispatcher thread: send the worker's answer."""
         with self._lock:
             self._in_flight -= 1

@@ -24,7 +24,7 @@ def robot(request):
 
 @pytest.fixture(scope="session", autouse=True)
 def _piw_cache_dir(tmp_path_factory):
-    """Point the on-disk PIW cache (ffplan.planner.analysis.singularity.cache_dir) at a folder of this session,
+    """Point the on-disk PIW cache (ffplan.planner.cache.cache_dir("piw")) at a folder of this session,
     so that no test reads or writes the user's ~/.cache/ffplan (subprocesses inherit it)."""
     old = os.environ.get("FFPLAN_CACHE_DIR")
     os.environ["FFPLAN_CACHE_DIR"] = str(tmp_path_factory.mktemp("ffplan-cache"))

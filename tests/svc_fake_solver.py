@@ -1,7 +1,7 @@
 """Test scaffolding for the service tests: a solve function with scripted behaviour.
 
 Not a test module (no ``test_`` prefix) and not a planner: the worker pool
-calls :func:`fake_plan` like ``ffplan.planner.planning.api.plan`` so the pool, the server and
+calls :func:`fake_plan` like ``ffplan.planner.planning.session.plan`` so the pool, the server and
 the client can be exercised for deadlines, crashes and load without Ipopt.
 The behaviour is scripted by ``overrides["fake"]``:
 
@@ -10,7 +10,10 @@ The behaviour is scripted by ``overrides["fake"]``:
 * ``{"hang": true}``      never return, ignoring ``time_budget_s`` (like an Ipopt that cannot be interrupted);
 * ``{"crash": code}``     ``os._exit(code)`` mid-solve;
 * ``{"raise": CODE}``     raise the typed error with that code;
-* ``{"boom": true}``      raise a plain ``ZeroDivisionError`` (must become INTERNAL).
+* ``{"boom": true}``      raise a plain ``ZeroDivisionError`` (must become INTERNAL);
+* ``{"raise_first": CODE}`` raise the typed error on the first call of the process only.
+
+:func:`echo` is a *call* task function (``{"call": "svc_fake_solver:echo", "args": ...}``).
 
 The canned plan records what the worker received (problem, time budget, seed,
 pid) in ``extra`` so tests can check what crossed the process boundary.
@@ -26,12 +29,24 @@ from ffplan.planner import errors
 from ffplan.planner.results.plan import Plan
 
 _CODES = {"INFEASIBLE": errors.InfeasibleError, "INVALID_PROBLEM": errors.ProblemError,
-          "UNREACHABLE_GOAL": errors.UnreachableGoalError, "SOLVER_FAILED": errors.SolverFailedError}
+          "UNREACHABLE_GOAL": errors.UnreachableGoalError, "SOLVER_FAILED": errors.SolverFailedError,
+          "TIMEOUT": errors.PlanTimeoutError}
+_calls = {"n": 0}
+
+
+def echo(args):
+    """A call-task function: what it got, and where it ran."""
+    if isinstance(args, dict) and args.get("boom"):
+        return 1 / 0
+    return {"args": args, "pid": os.getpid()}
 
 
 def fake_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, seed=None):
-    """Scripted stand-in for ``ffplan.planner.planning.api.plan`` (see the module docstring)."""
+    """Scripted stand-in for ``ffplan.planner.planning.session.plan`` (see the module docstring)."""
     fake = dict((overrides or {}).get("fake", {}))
+    _calls["n"] += 1
+    if "raise_first" in fake and _calls["n"] == 1:
+        raise _CODES[fake["raise_first"]]("scripted first-call failure", field="fake.raise_first")
     if fake.get("hang"):
         while True:                       # stuck solver: only SIGKILL ends this
             time.sleep(0.05)
@@ -57,4 +72,5 @@ def fake_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, s
                 t=t, q=q, qd=q.copy(), base=np.zeros((3, 3)), ee=np.zeros((3, 2)),
                 metrics={"solve_time_s": 0.0}, verification={"passed": True},
                 extra={"fake": True, "pid": os.getpid(), "time_budget_s": time_budget_s, "seed": seed,
-                       "warm_start": warm_start, "overrides": overrides})
+                       "warm_start": warm_start, "overrides": overrides, "calls": _calls["n"],
+                       "omp_threads": os.environ.get("OMP_NUM_THREADS")})

@@ -1,16 +1,18 @@
-"""Batch planning: worker processes with the real planner, resume after SIGKILL / Ctrl-C, bad lines,
-atomic files, summary figures, progress bar.
+"""``ffplan batch`` end to end: worker processes with the real planner, resume after SIGKILL / Ctrl-C,
+bad lines, crashing and hanging cases, ``--remote`` on a service node.
 
-Every planning test here runs ffplan.planner.planning.api.plan (the real CasADi/Ipopt planner) in at most 2 worker
+Every planning test here runs ffplan.planner.planning.session.plan (the real CasADi/Ipopt planner) in at most 2 worker
 processes; "replays" means ffplan.planner.results.replay.replay (pinocchio) passes on the plan file alone.
 Synchronisation with the batch subprocess is by polling the output folder with a deadline.
 """
 from __future__ import annotations
 
-import io
+import csv
 import json
 import os
+import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -19,9 +21,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ffplan.planner.batch import batch as B
-from ffplan.planner.batch import cases as C
-from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.batch.casefile import write_case_file
+from ffplan.planner.batch.cases import Case, case_id, make_case, merge
+from ffplan.planner.batch.generate import grid_cases, random_cases
+from ffplan.planner.batch.runner import BatchOptions, run_batch_results
+from ffplan.planner.batch.store import ERROR_SCHEMA, ERROR_SUFFIX, PLAN_SUFFIX, error_path, plan_path
+from ffplan.planner.cli.batch import collect_cases
+from ffplan.planner.cli.main import main as cli_main
+from ffplan.planner.model.robot import PROBLEMS_DIR
+from ffplan.planner.planning.session import plan as real_plan
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.replay import replay
 
@@ -84,10 +92,10 @@ def _run_cli(args, timeout=DEADLINE_S, **kw):
     return subprocess.run(FFPLAN + args, capture_output=True, text=True, timeout=timeout, **kw)
 
 
-def _check_outputs(out: Path, cases: list[C.Case]) -> tuple[list[str], list[str]]:
+def _check_outputs(out: Path, cases: list[Case]) -> tuple[list[str], list[str]]:
     """Every case has exactly one output file, every JSON file parses, no temporaries remain."""
-    plans = _ids(_files(out, B.PLAN_SUFFIX), B.PLAN_SUFFIX)
-    errs = _ids(_files(out, B.ERROR_SUFFIX), B.ERROR_SUFFIX)
+    plans = _ids(_files(out, PLAN_SUFFIX), PLAN_SUFFIX)
+    errs = _ids(_files(out, ERROR_SUFFIX), ERROR_SUFFIX)
     assert not set(plans) & set(errs), "a case has both a plan and an error file"
     assert sorted(plans + errs) == sorted(c.id for c in cases)
     for p in out.glob("*.json"):
@@ -97,101 +105,14 @@ def _check_outputs(out: Path, cases: list[C.Case]) -> tuple[list[str], list[str]
 
 
 # ------------------------------------------------------------------------------------------------
-# pure parts: summary figures, progress, atomic files, lock
-# ------------------------------------------------------------------------------------------------
-def _result(i, status="solved", t=None, fuel=None, att=None, code=None):
-    case = C.make_case("planar3-reach", {"goal": {"ee_position": [0.5, 0.01 * i]}})
-    m = {"solve_time_s": t, "fuel": fuel, "base_attitude_change_rad": att}
-    err = None if status == "solved" else {"code": code, "message": "x"}
-    return B.CaseResult(case, status, error=err, metrics=m, wall_s=t)
-
-
-def test_summary_figures_match_numpy():
-    rng = np.random.default_rng(SEED)
-    t = rng.uniform(0.01, 0.5, 37)
-    fuel = rng.uniform(0.1, 2.0, 37)
-    att = rng.uniform(0, 1e-3, 37)
-    rs = [_result(i, t=t[i], fuel=fuel[i], att=att[i]) for i in range(37)]
-    rs += [_result(100 + i, "failed", code=c) for i, c in enumerate(["INFEASIBLE", "TIMEOUT", "INFEASIBLE"])]
-    rs[3].resumed = True
-    s = B.summarize(rs, elapsed_s=2.0)
-    assert s["counts"] == {"cases": 40, "solved": 37, "failed": 3, "resumed": 1, "planned": 39, "input_errors": 0}
-    assert s["errors"] == {"INFEASIBLE": 2, "TIMEOUT": 1}
-    for key, x in (("solve_time_s", t), ("fuel", fuel), ("base_attitude_change_rad", att)):
-        assert s[key]["n"] == 37
-        assert s[key]["median"] == pytest.approx(np.median(x), rel=1e-12)
-        assert s[key]["p95"] == pytest.approx(np.percentile(x, 95), rel=1e-12)
-        assert s[key]["max"] == pytest.approx(np.max(x), rel=1e-12)
-    assert s["throughput_cases_per_s"] == pytest.approx(39 / 2.0)
-    text = B.format_summary(s)
-    assert "37 solved, 3 failed" in text and "INFEASIBLE 2" in text and "fuel" in text
-    json.dumps(s, allow_nan=False)
-
-
-def test_progress_bar_tty_and_plain():
-    buf = io.StringIO()
-    p = B.Progress(4, stream=buf, tty=True)
-    p.update(resumed=1)
-    p._last = 0.0
-    p.update(solved=1)
-    p._last = 0.0
-    p.update(failed=1)
-    assert "\r" in buf.getvalue()
-    line = p.line()
-    assert "3/4" in line and "solved 2" in line and "failed 1" in line and "resumed 1" in line and "ETA" in line
-    eta = p.eta_s()
-    assert eta is not None and eta >= 0
-    p.close()
-    assert buf.getvalue().endswith("\n") and "batch done: 3/4" in buf.getvalue()
-    plain = io.StringIO()
-    q = B.Progress(3, stream=plain, tty=False)
-    for _ in range(3):
-        q.update(solved=1)
-    assert plain.getvalue() == ""                      # quiet when not a TTY ...
-    q.close()
-    assert plain.getvalue().count("\n") == 1 and "solved 3" in plain.getvalue()   # ... except a final line
-    off = io.StringIO()
-    B.Progress(1, stream=off, enabled=False).close()
-    assert off.getvalue() == ""
-
-
-def test_atomic_text_and_lock(tmp_path):
-    B.write_text_atomic(tmp_path / "a.csv", "x,y\n")
-    assert (tmp_path / "a.csv").read_text() == "x,y\n"
-    assert not list(tmp_path.glob(".*.tmp"))
-    (tmp_path / ".stale.json.abc.tmp").write_text("{")
-    with B.DirLock(tmp_path):
-        with pytest.raises(InvalidRequestError) as ei:
-            with B.DirLock(tmp_path):
-                pass
-        assert ei.value.field == "out"
-        assert B.remove_stale_temporaries(tmp_path) == 1
-    with B.DirLock(tmp_path):                          # released
-        pass
-
-
-def test_bad_options(tmp_path):
-    case = C.make_case("planar3-reach")
-    with pytest.raises(InvalidRequestError):
-        B.run_batch([case], B.BatchOptions(out=tmp_path, workers=-1))
-    with pytest.raises(InvalidRequestError):
-        B.run_batch([case], B.BatchOptions(out=tmp_path, timeout_s=0.0))
-    with pytest.raises(InvalidRequestError):
-        B.import_function("ffplan.planner.planning.api")
-    with pytest.raises(InvalidRequestError):
-        B.import_function("planner.nope:plan")
-
-
-# ------------------------------------------------------------------------------------------------
 # the real planner
 # ------------------------------------------------------------------------------------------------
 def flaky_plan(problem, overrides=None, **kw):
     """The real planner, except for cases marked ``{"_test": "crash" | "hang"}`` (robustness tests).
 
     ``crash`` kills the worker process mid-case (like a segfault); ``hang`` never returns (like an
-    Ipopt call that ignores its budget).  Everything else goes to ffplan.planner.planning.api.plan unchanged.
+    Ipopt call that ignores its budget).  Everything else goes to ffplan.planner.planning.session.plan unchanged.
     """
-    from ffplan.planner.planning.api import plan
     o = dict(overrides or {})
     mark = o.pop("_test", None)
     if mark == "crash":
@@ -199,7 +120,7 @@ def flaky_plan(problem, overrides=None, **kw):
     if mark == "hang":
         while True:
             time.sleep(1.0)
-    return plan(problem, o or None, **kw)
+    return real_plan(problem, o or None, **kw)
 
 
 BROKEN = {  # line number in the main case file -> (line text, expected code, words of the reason)
@@ -218,7 +139,7 @@ def main_batch(tmp_path_factory):
     """The issue's batch: 50 random planar3-reach goals, 2 workers, via the CLI (``--json``), in a case
     file that also holds the broken lines of :data:`BROKEN`."""
     root = tmp_path_factory.mktemp("main")
-    cases = C.random_cases("planar3-reach", N_MAIN, SEED)
+    cases = random_cases("planar3-reach", N_MAIN, SEED)
     good = iter(json.dumps(c.to_line()) for c in cases)
     lines = []
     while len(lines) < N_MAIN + len(BROKEN):
@@ -247,9 +168,9 @@ def test_batch_of_50_counts_match_files_and_every_plan_replays(main_batch):
     assert sum(s["errors"].values()) == len(errs)
     assert c["solved"] >= 1
     worst = 0.0
-    for p in _files(out, B.PLAN_SUFFIX):
+    for p in _files(out, PLAN_SUFFIX):
         plan = Plan.load(p)
-        cid = p.name[: -len(B.PLAN_SUFFIX)]
+        cid = p.name[: -len(PLAN_SUFFIX)]
         assert plan.status == "solved" and plan.extra["batch"]["case_id"] == cid
         rep = replay(plan)                                             # pinocchio, from the file alone
         assert rep.passed, (p.name, rep.reasons)
@@ -258,12 +179,11 @@ def test_batch_of_50_counts_match_files_and_every_plan_replays(main_batch):
         assert np.linalg.norm(np.asarray(plan.ee)[-1] - goal) < 1e-3   # the plan reaches its case's goal
     print(f"replayed {len(plans)} plans, worst end-effector deviation {worst:.2e} m; failed {len(errs)}: "
           f"{s['errors']}")
-    for p in _files(out, B.ERROR_SUFFIX):
+    for p in _files(out, ERROR_SUFFIX):
         e = json.loads(p.read_text())
-        assert e["schema"] == B.ERROR_SCHEMA and e["status"] == "failed" and e["error"]["code"]
+        assert e["schema"] == ERROR_SCHEMA and e["status"] == "failed" and e["error"]["code"]
     # summary files agree with the printed JSON and with the folder
     assert json.loads((out / "summary.json").read_text())["counts"] == c
-    import csv
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert len(rows) == N_MAIN
     assert sorted(r["id"] for r in rows if r["status"] == "solved") == sorted(plans)
@@ -288,17 +208,17 @@ def test_case_file_with_broken_lines_reports_each_and_plans_the_rest(main_batch)
 
 
 def _outputs(out: Path) -> int:
-    return len(list(out.glob("*" + B.PLAN_SUFFIX))) + len(list(out.glob("*" + B.ERROR_SUFFIX)))
+    return len(list(out.glob("*" + PLAN_SUFFIX))) + len(list(out.glob("*" + ERROR_SUFFIX)))
 
 
 def test_sigkill_then_ctrl_c_then_rerun_finishes_each_case_once(main_batch, tmp_path):
     """SIGKILL half-way, rerun and Ctrl-C it, corrupt two plan files, rerun: every case exactly once."""
-    solved = [c for c in main_batch["cases"] if B.plan_path(main_batch["out"], c.id).exists()]
+    solved = [c for c in main_batch["cases"] if plan_path(main_batch["out"], c.id).exists()]
     cases = solved[:16]                                                # cases the planner solves
     n = len(cases)
     assert n >= 8
     cf = tmp_path / "kill.jsonl"
-    C.write_case_file(cf, cases)
+    write_case_file(cf, cases)
     out = tmp_path / "out"
     cmd = FFPLAN + ["batch", str(cf), "--out", str(out), "--workers", str(WORKERS), "--json"]
 
@@ -323,7 +243,7 @@ def test_sigkill_then_ctrl_c_then_rerun_finishes_each_case_once(main_batch, tmp_
     assert not (out / "summary.json").exists()                        # it never got that far
 
     # 2. rerun, Ctrl-C it once it has written something new
-    plans1 = {p.name: p.read_bytes() for p in _files(out, B.PLAN_SUFFIX)}
+    plans1 = {p.name: p.read_bytes() for p in _files(out, PLAN_SUFFIX)}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         _wait_for(lambda: _outputs(out) > k1, "a new case written", proc=proc)
@@ -347,7 +267,7 @@ def test_sigkill_then_ctrl_c_then_rerun_finishes_each_case_once(main_batch, tmp_
         json.loads(p.read_text())
 
     # 3. corrupt two finished plans: they must be planned again, the others skipped untouched
-    done = _files(out, B.PLAN_SUFFIX)
+    done = _files(out, PLAN_SUFFIX)
     done[0].write_text('{"schema": "ffplan/plan@1", "status": "sol')   # as a non-atomic writer would leave it
     d = json.loads(done[1].read_text())
     d["q"][len(d["q"]) // 2][0] += 0.05                               # the replay no longer matches
@@ -368,15 +288,15 @@ def test_sigkill_then_ctrl_c_then_rerun_finishes_each_case_once(main_batch, tmp_
 
 
 def test_one_crashing_and_one_hanging_case_do_not_stop_the_batch(main_batch, tmp_path):
-    solved = [c for c in main_batch["cases"] if B.plan_path(main_batch["out"], c.id).exists()]
+    solved = [c for c in main_batch["cases"] if plan_path(main_batch["out"], c.id).exists()]
     good = solved[-3:]
-    crash = C.make_case("planar3-reach", {**good[0].overrides, "_test": "crash"})
-    hang = C.make_case("planar3-reach", {**good[1].overrides, "_test": "hang"}, timeout_s=1.0)
+    crash = make_case("planar3-reach", {**good[0].overrides, "_test": "crash"})
+    hang = make_case("planar3-reach", {**good[1].overrides, "_test": "hang"}, timeout_s=1.0)
     cases = [crash, good[0], hang, good[1], good[2]]
-    opts = B.BatchOptions(out=tmp_path, workers=WORKERS, solver=f"{__name__}:flaky_plan", kill_grace_s=0.5,
+    opts = BatchOptions(out=tmp_path, workers=WORKERS, solver=f"{__name__}:flaky_plan", kill_grace_s=0.5,
                           progress=False, warm_start=False)
     t0 = time.perf_counter()
-    s, results = B.run_batch_results(cases, opts)
+    s, results = run_batch_results(cases, opts)
     print(f"\ncrash + hang batch: {time.perf_counter() - t0:.1f} s, {s['counts']}, {s['errors']}")
     by = {r.case.id: r for r in results}
     assert by[crash.id].status == "failed" and by[crash.id].error["code"] == "INTERNAL"
@@ -385,25 +305,22 @@ def test_one_crashing_and_one_hanging_case_do_not_stop_the_batch(main_batch, tmp
     for g in good:
         assert by[g.id].status == "solved", by[g.id].error
         assert by[g.id].metrics.get("guess") != "warm"                 # warm_start=False reached the planner
-        assert replay(Plan.load(B.plan_path(tmp_path, g.id))).passed
+        assert replay(Plan.load(plan_path(tmp_path, g.id))).passed
     _check_outputs(tmp_path, cases)
 
 
 def test_inputs_names_files_case_files_and_set(tmp_path):
     """What cases a command line makes (no planning): names, files, case files, --set, duplicates."""
-    import shutil
-    from ffplan.planner.cli.batch import collect_cases
-    from ffplan.planner.problem.problem import PROBLEMS_DIR
     pf = tmp_path / "mine.toml"
     shutil.copy(PROBLEMS_DIR / "planar3-reach.toml", pf)
     cf = tmp_path / "c.jsonl"
-    grid = C.grid_cases("planar3-reach", "goal.ee_position", [[0.5, 0.3], [0.6, 0.3]])
-    C.write_case_file(cf, grid)
+    grid = grid_cases("planar3-reach", "goal.ee_position", [[0.5, 0.3], [0.6, 0.3]])
+    write_case_file(cf, grid)
     over = {"horizon": {"duration": 2.5}}
     cases, errors = collect_cases(["planar3-reach", str(pf), str(cf)], over)
     assert not errors
-    assert [c.id for c in cases] == [C.case_id("planar3-reach", over), C.case_id(str(pf), over)] + [
-        C.case_id("planar3-reach", C.merge(g.overrides, over)) for g in grid]
+    assert [c.id for c in cases] == [case_id("planar3-reach", over), case_id(str(pf), over)] + [
+        case_id("planar3-reach", merge(g.overrides, over)) for g in grid]
     assert cases[1].problem == str(pf.resolve())
     r = _run_cli(["batch", "planar3-nope", "--out", str(tmp_path / "o")])
     assert r.returncode == 2 and "UNKNOWN_PROBLEM" in r.stderr and "Traceback" not in r.stderr
@@ -417,8 +334,27 @@ def test_inputs_names_files_case_files_and_set(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
 
 
+def test_cli_cases_random_and_grid(tmp_path, capsys):
+    out = tmp_path / "r.jsonl"
+    assert cli_main(["cases", "random", "--problem", "planar3-reach", "--n", "4", "--seed", "3", "-o", str(out)]) == 0
+    lines = out.read_text().splitlines()
+    assert len(lines) == 4
+    assert [json.loads(x)["id"] for x in lines] == [c.id for c in random_cases("planar3-reach", 4, 3)]
+    assert cli_main(["cases", "grid", "--problem", "planar3-reach", "--key", "goal.ee_position",
+                     "--values", "[[0.5,0.3],[0.6,0.3]]", "--set", "horizon.intervals=30"]) == 0
+    got = [json.loads(x) for x in capsys.readouterr().out.splitlines()]
+    assert [g["overrides"] for g in got] == [{"horizon": {"intervals": 30}, "goal": {"ee_position": [0.5, 0.3]}},
+                                              {"horizon": {"intervals": 30}, "goal": {"ee_position": [0.6, 0.3]}}]
+    assert cli_main(["cases", "grid", "--problem", "planar3-reach", "--key", "goal.ee_position",
+                     "--values", "[[0.5,0.3"]) == 2
+    err = capsys.readouterr().err
+    assert "INVALID_REQUEST" in err and "not JSON" in err
+    assert cli_main(["cases", "random", "--problem", "planar3-reach", "--n", "0"]) == 2
+    assert cli_main(["cases", "random", "--problem", "nope", "--n", "2"]) == 2
+    assert "UNKNOWN_PROBLEM" in capsys.readouterr().err
+
+
 def _free_port() -> int:
-    import socket
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -426,11 +362,11 @@ def _free_port() -> int:
 
 def test_remote_batch_on_a_service_node(main_batch, tmp_path):
     """``--remote``: the same cases planned by an ``ffplan serve`` node (1 worker) over Zenoh."""
-    solved = [c for c in main_batch["cases"] if B.plan_path(main_batch["out"], c.id).exists()]
-    failed = [c for c in main_batch["cases"] if B.error_path(main_batch["out"], c.id).exists()]
+    solved = [c for c in main_batch["cases"] if plan_path(main_batch["out"], c.id).exists()]
+    failed = [c for c in main_batch["cases"] if error_path(main_batch["out"], c.id).exists()]
     cases = solved[:3] + failed[:1]
     cf = tmp_path / "remote.jsonl"
-    C.write_case_file(cf, cases)
+    write_case_file(cf, cases)
     ep = f"tcp/127.0.0.1:{_free_port()}"
     r = _run_cli(["batch", str(cf), "--out", str(tmp_path / "none"), "--remote", ep, "--discovery-timeout", "0.5"])
     assert r.returncode == 2 and "UNAVAILABLE" in r.stderr and "Traceback" not in r.stderr
@@ -446,7 +382,7 @@ def test_remote_batch_on_a_service_node(main_batch, tmp_path):
         plans, errs = _check_outputs(out, cases)
         assert s["remote"] == ep and s["counts"]["solved"] == len(plans) and s["counts"]["failed"] == len(errs)
         assert {c.id for c in solved[:3]} <= set(plans)          # what solved locally solves on the node
-        for p in _files(out, B.PLAN_SUFFIX):
+        for p in _files(out, PLAN_SUFFIX):
             assert replay(Plan.load(p)).passed
         r2 = _run_cli(["batch", str(cf), "--out", str(out), "--remote", ep, "--json"])
         assert json.loads(r2.stdout)["counts"]["resumed"] == len(plans)

@@ -3,8 +3,7 @@
 Nodes are real ``ffplan serve`` child processes on 127.0.0.1 (own process
 groups, always killed by the fixtures).  The scripted solve function
 (``tests/svc_fake_solver.py``) makes solves last long enough to kill a node
-mid-request; with ``fake.real`` it calls ``ffplan.planner.planning.api.plan`` after the delay,
-so the load test serves real plans once the planner is there.
+mid-request; the load test and the ``ffplan query`` vs ``ffplan plan`` test run the real planner.
 """
 from __future__ import annotations
 
@@ -14,10 +13,11 @@ import sys
 import time
 from concurrent.futures import wait as futures_wait
 
+import numpy as np
 import pytest
-import zenoh
 
 from ffplan.planner import errors
+from ffplan.planner.results.plan import Plan
 from ffplan.service import protocol as P
 from ffplan.service.client import PlanClient, ServiceReply
 from zenoh_util import (FAKE_TARGET, REPO, ServeProcess, child_env, client_config, endpoint, free_port,
@@ -27,14 +27,6 @@ RSS_TOL = 0.10             # memory after the load run within 10 % of before
 N_LOAD = 100               # concurrent requests in the load test
 LOAD_DEADLINE_S = 240.0    # [s] every one of them answered by then
 CLI_TIMEOUT_S = 60.0
-
-
-def have_planner() -> bool:
-    try:
-        import ffplan.planner.planning.api  # was ffplan.planner.planning.api  # noqa: F401
-        return True
-    except ImportError:
-        return False
 
 
 @pytest.fixture
@@ -185,17 +177,14 @@ def test_failover_when_a_node_is_killed_mid_request(servers, endpoints):
 
 # --- load ---------------------------------------------------------------------------------------
 def test_load_100_concurrent_against_2_workers(servers):
-    real = have_planner()
-    target = [] if real else ["--target", FAKE_TARGET]
-    srv = servers("--workers", "2", "--queue", "8", *target, node_id="l-1")
+    srv = servers("--workers", "2", "--queue", "8", node_id="l-1")
     srv.wait_ready()
-    ov = None if real else {"fake": {"sleep_s": 0.02}}
     with PlanClient(client_config([srv.port]), seed=6, health_max_age_s=0.0) as c:
         c.wait_for_nodes(1, timeout_s=15)
 
         def burst():
             t0 = time.monotonic()
-            futs = [c.submit("planar3-reach", ov, timeout_s=120) for _ in range(N_LOAD)]
+            futs = [c.submit("planar3-reach", timeout_s=120) for _ in range(N_LOAD)]
             done, not_done = futures_wait(futs, timeout=LOAD_DEADLINE_S)
             assert not not_done, f"{len(not_done)} requests hang"
             plans = busy = 0
@@ -216,7 +205,7 @@ def test_load_100_concurrent_against_2_workers(servers):
         assert plans + busy == N_LOAD and plans >= 10     # 2 running + 8 queued at least
         h = c.health()["l-1"]
         assert h["busy"] == 0 and h["queue"] == 0 and h["restarts"] == 0
-        print(f"\nload ({'ffplan.planner.planning.api' if real else 'fake solver'}): {N_LOAD} concurrent -> {plans} plans, "
+        print(f"\nload (the real planner): {N_LOAD} concurrent -> {plans} plans, "
               f"{busy} BUSY in {dt:.2f} s (warm-up {warm[0]} plans / {warm[1]} BUSY); "
               f"RSS server+workers {rss0 / 1024:.1f} MB before, {rss1 / 1024:.1f} MB after "
               f"({100 * (rss1 - rss0) / rss0:+.1f} %)")
@@ -259,7 +248,6 @@ def test_ffplan_query_cli(pair, tmp_path):
     r = run_cli("query", "planar3-reach", "--connect", endpoint(a.port), "-o", str(out), "--timeout", "10")
     assert r.returncode == 0, r.stderr
     assert "planar3-reach: SOLVED" in r.stdout and "served by node c-" in r.stdout
-    from ffplan.planner.results.plan import Plan
     assert Plan.load(out).problem == "planar3-reach"
     r = run_cli("query", "planar3-reach", "--connect", endpoint(a.port), "--json", "--set", "fake.sleep_s=0.01")
     assert r.returncode == 0, r.stderr
@@ -274,11 +262,6 @@ def test_ffplan_query_cli(pair, tmp_path):
 
 
 def test_ffplan_query_writes_the_plan_ffplan_plan_writes(servers, tmp_path):
-    if not have_planner():
-        pytest.skip("ffplan.planner.planning.api (the planner) has not landed yet")
-    import numpy as np
-
-    from ffplan.planner.results.plan import Plan
     srv = servers("--workers", "1", node_id="q-real")
     srv.wait_ready()
     q, p = tmp_path / "query.json", tmp_path / "plan.json"

@@ -30,27 +30,19 @@ ANGULAR_FRACTION_MAX = 0.1
 OCP_OVER_EDM_GOAL = 0.5   # the brief's goal: OCP fuel at most half the EDM's (printed, asserted <= 1)
 
 
-def _has_api():
-    try:
-        import ffplan.planner.planning.api  # was ffplan.planner.planning.api  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 @pytest.fixture(scope="module")
 def paper_res():
-    return cmp.compare("planar3-edm", PAPER_LIKE_GOAL, run_ocp=_has_api())
+    return cmp.compare("planar3-edm", PAPER_LIKE_GOAL, run_ocp=True)
 
 
 @pytest.fixture(scope="module")
 def shipped_res():
-    return cmp.compare("planar3-edm", {"goal": {"ee_position": [1.30, 0.90]}}, run_ocp=_has_api())
+    return cmp.compare("planar3-edm", {"goal": {"ee_position": [1.30, 0.90]}}, run_ocp=True)
 
 
 @pytest.fixture(scope="module")
 def spatial_res():
-    return cmp.compare("spatial7-fuel", run_ocp=_has_api())
+    return cmp.compare("spatial7-fuel", run_ocp=True)
 
 
 def test_table_and_ratio_printed(paper_res):
@@ -74,7 +66,6 @@ def test_paper_claims_on_planar3_edm(paper_res):
 
 @pytest.mark.parametrize("which", ["paper_res", "shipped_res"])
 def test_ocp_beats_edm(which, request):
-    pytest.importorskip("ffplan.planner.planning.api", reason="ffplan.planner.planning.api (the OCP planner) is not in the tree yet")
     res = request.getfixturevalue(which)
     ocp, edm, arb = res.row("ocp"), res.row("edm"), res.row("arbitrary")
     assert ocp.status == "solved", ocp.message
@@ -125,10 +116,9 @@ def test_spatial7_fuel_comparison(spatial_res):
         assert row.ok, row.message
         assert row.ee_error_m < 1e-6
     assert res.row("arbitrary").ff_attitude_change_rad > res.row("edm").ff_attitude_change_rad
-    if _has_api():
-        ocp = res.row("ocp")
-        assert ocp.status == "solved", ocp.message
-        assert ocp.fuel <= res.row("arbitrary").fuel
+    ocp = res.row("ocp")
+    assert ocp.status == "solved", ocp.message
+    assert ocp.fuel <= res.row("arbitrary").fuel
 
 
 def test_json_is_complete(paper_res):
@@ -154,7 +144,7 @@ def test_cli_json_plot_and_verify(tmp_path, capsys):
     code = main(["verify", *d["plan_files"].values()])
     assert code == 0
     p = Plan.load(d["plan_files"]["edm"])
-    assert len(p.t) == 61 and p.extra["ffplan.planner"] == "edm"
+    assert len(p.t) == 61 and p.extra["planner"] == "edm"
 
 
 def test_cli_errors(capsys):

@@ -6,9 +6,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ffplan.planner.ocp.structure import build_ocp, get_blocks
-from ffplan.planner.problem.problem import load_problem
-from ffplan.planner.ocp import compiled, gauss
+from ffplan.planner.ocp.blocks import get_blocks
+from ffplan.planner.ocp.structure import build_ocp
+from ffplan.planner.problem.loading import load_problem
+from ffplan.planner.ocp import compiled, gauss, solve
 
 TOL_COMPILED = 1e-12       # compiled C vs CasADi's VM, same instructions (relative)
 
@@ -88,7 +89,6 @@ def test_compiled_transcription_has_the_vm_derivatives(jit_dir):
     ga, gb = np.asarray(ga).ravel(), np.asarray(gb).ravel()
     assert np.abs(ga).max() > 0 and np.abs(ga - gb).max() <= TOL_COMPILED * np.abs(ga).max()
     # and a solve with the compiled derivatives converges where the VM's does, to the same point
-    from ffplan.planner.ocp import solve
     lbx, ubx, lbg, ubg = vm.bounds(ocp)
     x0 = np.zeros(vm.nx)
     x0[vm.idx["q"]] = np.asarray(pr.start.q)

@@ -11,6 +11,7 @@ import pinocchio as pin
 import pytest
 
 from ffplan.planner.sim import control as ctl
+from ffplan.planner.sim.frames import FrameKinematics
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.robot import get_robot
 
@@ -71,26 +72,6 @@ def test_computed_torque_feedback_terms():
     a = pin.aba(robot.model, robot.model.createData(), qf, v, np.concatenate([np.zeros(robot.nb), tau]))
     want = a_d[3:] + np.array([20, 14, 10]) * (v_d[3:] - qd) + np.array([100, 50, 25]) * (qf_d[4:] - q)
     assert np.max(np.abs(a[3:] - want)) < TOL_DYN
-
-
-@pytest.mark.parametrize("name", ROBOTS)
-def test_free_floating_drift_is_jstar_dot_qd(name):
-    """ee acceleration under aba = J* qdd + drift (drift = Jd* qd from the controller's helper)."""
-    robot = get_robot(name)
-    rng = np.random.default_rng(SEED + 2)
-    kin = ctl._Kin(robot)
-    worst = 0.0
-    for _ in range(5):
-        qf, v, base, q, qd = _state(robot, rng)
-        tau = rng.normal(size=robot.n)
-        a = pin.aba(robot.model, robot.model.createData(), qf, v, np.concatenate([np.zeros(robot.nb), tau]))
-        acc = _ee_classical_acc(robot, qf, v, a)
-        drift, _ = ctl.free_floating_drift(robot, kin, qf, q, qd)
-        Js = mo.generalized_jacobian(robot, q, base, rows="full")
-        rows = [0, 1, 5] if robot.planar else list(range(6))
-        pred = Js @ a[robot.nb:] + drift[rows]
-        worst = max(worst, float(np.max(np.abs(acc[rows] - pred))))
-    assert worst < TOL_DYN
 
 
 @pytest.mark.parametrize("name", ("planar3", "spatial7"))
@@ -180,7 +161,7 @@ def test_transposed_jacobian_gives_no_torque_at_a_dynamic_singularity():
 
 
 def _z(c, robot, qf):
-    kin = ctl._Kin(robot)
+    kin = FrameKinematics(robot)
     pose, _, _ = c.task(kin, qf, np.zeros(robot.model.nv))
     return pose
 
@@ -219,9 +200,9 @@ def test_coordinated_law_linearises_task_dynamics(name):
     c = ctl.Coordinated(robot, _const_ref(qf_r, v_r, a_r), kp=kp, kd=kd)
     tau, w = c(0.0, qf, v)
     a = pin.aba(robot.model, robot.model.createData(), qf, v, np.concatenate([w, tau]))
-    _, Jz, zdd = c.task(ctl._Kin(robot), qf, v, a)
-    pose_r, Jz_r, zdd_r = c.task(ctl._Kin(robot), qf_r, v_r, a_r)
-    e = c.error(pose_r, c.task(ctl._Kin(robot), qf, v)[0])
+    _, Jz, zdd = c.task(FrameKinematics(robot), qf, v, a)
+    pose_r, Jz_r, zdd_r = c.task(FrameKinematics(robot), qf_r, v_r, a_r)
+    e = c.error(pose_r, c.task(FrameKinematics(robot), qf, v)[0])
     want = zdd_r + kd * (Jz_r @ v_r - Jz @ v) + kp * e
     err = float(np.max(np.abs(zdd - want)))
     print(f"{name}: dim z = {c.nz}, nv = {robot.model.nv}, |z-ddot - ref| {err:.2e}")
@@ -240,19 +221,3 @@ def test_coordinated_eq18_on_the_reference_is_inverse_dynamics(name):
     tau, w = c(0.0, qf, v)
     want = pin.rnea(robot.model, robot.model.createData(), qf, v, a_d)
     assert np.max(np.abs(np.concatenate([w, tau]) - want)) < TOL_DYN * max(1.0, np.max(np.abs(want)))
-
-
-def test_perturbed_robot_scales_mass_properties_only():
-    robot = get_robot("planar3")
-    pr, f = ctl.perturbed_robot(robot, 0.05, np.random.default_rng(3))
-    assert set(np.round(f, 12)) <= {0.95, 1.05}
-    for j in range(1, robot.model.njoints):
-        assert pr.model.inertias[j].mass == pytest.approx(robot.model.inertias[j].mass * f[j - 1], rel=1e-12)
-        assert np.allclose(pr.model.inertias[j].inertia, robot.model.inertias[j].inertia * f[j - 1])
-    assert robot.model.inertias[1].mass == 30.0            # the original is untouched
-    rng = np.random.default_rng(4)
-    q, base = robot.random_q(rng), robot.random_base(rng)
-    assert np.allclose(pr.ee_position(base, q), robot.ee_position(base, q), atol=TOL_KIN)
-    assert not np.allclose(mo.reduced_inertia(pr, q), mo.reduced_inertia(robot, q))
-    _, f2 = ctl.perturbed_robot(robot, 0.05, np.random.default_rng(3))
-    assert np.array_equal(f, f2)

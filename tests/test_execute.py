@@ -12,9 +12,7 @@ What the issue asks to show, each with the numbers printed:
   at a dynamic singularity (Fig. 13) while tracking the planner's plan
   reaches it.
 
-Plans come from the planner (ffplan.planner.planning.api.plan) when it is there and solves;
-otherwise from the planner's own seed path (ffplan.planner.planning.seed.make_seed: OMPL +
-free-floating resolved rate, dynamically consistent) — the test prints which.
+Plans come from the planner (ffplan.planner.planning.session.plan); a failed solve fails the test.
 Ground truth: pinocchio (aba, RK4) and ffplan.planner.model.simulate.
 """
 from __future__ import annotations
@@ -22,20 +20,19 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
-from ffplan.planner.sim import control as ctl
 from ffplan.planner.sim import execute as ex
+from ffplan.planner.sim.joint_plans import joint_plan, quintic_knots
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model import simulate as sim
 from ffplan.planner.cli.main import main as cli_main
 from ffplan.planner.errors import InvalidRequestError, PlanFileError
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.model.robot import get_robot
+from ffplan.planner.planning.session import plan as plan_problem
+from ffplan.planner.problem.loading import load_problem
 
-TOL_SAME = 1e-12          # two integrations of the same ODE with the same scheme [rad, rad/s]
-TOL_REF_BASE = 1e-6       # reference base (RK4 at dt) vs simulate.free_floating at the knots [m, rad]
 TOL_END_M = 1e-3          # computed torque, perfect model: final ee vs plan end [m]
 TOL_END_RAD = 1e-3        # ... final base attitude vs plan end [rad]
 BOUND_5PCT_M = 1e-2       # 5 % mass error: tracking error must stay below this [m]
@@ -52,107 +49,24 @@ TJ_DT = 2e-3              # ... at this step [s] (regulation to rest, not precis
 
 
 def _planned(name: str):
-    """(plan, source): the OCP plan when ffplan.planner.planning.api solves, else the planner's seed path."""
-    from ffplan.planner.problem.problem import load_problem
-    try:
-        from ffplan.planner.planning.api import plan as api_plan
-    except ModuleNotFoundError as exc:
-        if exc.name != "ffplan.planner.planning.api":
-            raise
-        api_plan = None
-    why = "ffplan.planner.planning.api not available"
-    if api_plan is not None:
-        p = api_plan(name, seed=0, time_budget_s=PLAN_BUDGET_S)
-        if p.status == "solved":
-            return p, "OCP (ffplan.planner.planning.api.plan)"
-        why = f"ffplan.planner.planning.api.plan status {p.status}: {p.error}"
-    from ffplan.planner.planning import seed as sd
-    prob = load_problem(name)
-    s = sd.make_seed(prob)
-    robot = prob.robot_model() if callable(prob.robot_model) else prob.robot_model
-    p = ex.joint_plan(robot, s.t, s.q, s.qd, mode=prob.mode, base0=s.base[0], problem=name,
-                      goal={"ee_position": [float(x) for x in prob.goal.ee_position]})
-    return p, f"seed path ({s.planner_name}; {why})"
+    """The planner's plan of a shipped problem; a plan that fails its solve fails the test."""
+    p = plan_problem(name, seed=0, time_budget_s=PLAN_BUDGET_S)
+    assert p.status == "solved", f"{name}: plan status {p.status}: {p.error}"
+    return p
 
 
 @pytest.fixture(scope="module")
 def reach_plan():
-    p, src = _planned("planar3-reach")
-    print(f"\nplanar3-reach plan from {src}: T = {p.t[-1]:.3g} s, {len(p.t) - 1} intervals")
+    p = _planned("planar3-reach")
+    print(f"\nplanar3-reach plan: T = {p.t[-1]:.3g} s, {len(p.t) - 1} intervals")
     return p
 
 
 @pytest.fixture(scope="module")
 def quintic_plan():
     robot = get_robot("planar3")
-    t, q, qd = ex.quintic_knots([0.3, 0.8, 0.6], [-0.4, 1.4, -0.5], 2.0, 20)
-    return ex.joint_plan(robot, t, q, qd)
-
-
-# ----------------------------------------------------------------------------- the simulator itself
-class _PD:
-    """A plain joint PD law used to compare integrators (no model inside)."""
-
-    free_flying = False
-
-    def __init__(self, robot, q_goal):
-        self.robot, self.q_goal = robot, np.asarray(q_goal)
-
-    def __call__(self, t, qf, v):
-        return 8.0 * (self.q_goal - qf[self.robot.nbq:]) - 3.0 * v[self.robot.nb:] + np.sin(3 * t)
-
-
-@pytest.mark.parametrize("name", ("planar3", "spatial7"))
-def test_closed_loop_matches_simulate_torque_driven(name):
-    """closed_loop and ffplan.planner.model.simulate.torque_driven integrate the same ODE with the same RK4 / ZOH."""
-    robot = get_robot(name)
-    rng = np.random.default_rng(SEED)
-    q0 = robot.random_q(rng)
-    qf0 = robot.qfull(robot.random_base(rng), q0)
-    qd0 = rng.uniform(-0.2, 0.2, robot.n)
-    v0 = np.concatenate([mo.base_rate_map(robot, q0) @ qd0, qd0])
-    law = _PD(robot, robot.random_q(rng))
-    a = ex.closed_loop(robot, law, qf0, v0, T=0.3, dt=2e-3)
-    b = sim.torque_driven(robot, qf0, v0, law, T=0.3, dt=2e-3)
-    dq = max(np.max(np.abs(pin.difference(robot.model, x, y))) for x, y in zip(a.qfull, b.qfull))
-    assert a.qfull.shape == b.qfull.shape and not a.diverged
-    assert dq < TOL_SAME and np.max(np.abs(a.v - b.v)) < TOL_SAME
-
-
-def test_closed_loop_conserves_momentum_free_floating():
-    """Base unactuated: the system momentum stays at its (zero) start value under any joint torques."""
-    robot = get_robot("planar3")
-    rng = np.random.default_rng(SEED + 1)
-    q0 = robot.random_q(rng)
-    qf0 = robot.qfull(robot.identity_base(), q0)
-    law = _PD(robot, robot.random_q(rng))
-    tr = ex.closed_loop(robot, law, qf0, np.zeros(robot.model.nv), T=1.0, dt=1e-3)
-    h = [mo.momentum(robot, *robot.split(x), v) for x, v in zip(tr.qfull[::50], tr.v[::50])]
-    assert np.max(np.abs(h)) < 1e-9
-
-
-def test_saturation_clips_applied_torque():
-    robot = get_robot("planar3")
-    law = _PD(robot, [2.0, -2.0, 2.0])
-    lim = np.array([1.0, 0.5, 0.25])
-    tr = ex.closed_loop(robot, law, robot.qfull(robot.identity_base(), np.zeros(3)), np.zeros(6), T=0.2,
-                        dt=1e-3, tau_limit=lim)
-    assert np.all(np.abs(tr.tau) <= lim + 1e-15)
-    assert np.any(np.abs(tr.tau_cmd) > lim)            # the law asked for more
-
-
-def test_reference_base_matches_free_floating_replay(quintic_plan):
-    """PlanReference: base = simulate.free_floating at the knots, no jets needed, tau = H* qdd + c*."""
-    robot = get_robot("planar3")
-    ref = ex.PlanReference(robot, quintic_plan, 1e-3, 2.0)
-    idx = [int(round(t / 1e-3)) for t in quintic_plan.t]
-    dev = np.max(np.abs(ref.base[idx] - quintic_plan.base))
-    assert dev < TOL_REF_BASE
-    assert np.max(np.abs(ref.wrench)) < 1e-9 * max(1.0, np.max(np.abs(ref.tau)))
-    for i in (0, 700, 1333, 2000):
-        q, qd, qdd = ref.qfull[i][4:], ref.v[i][3:], ref.a[i][3:]
-        want = mo.reduced_inertia(robot, q) @ qdd + mo.reduced_bias(robot, q, qd)
-        assert np.max(np.abs(ref.tau[i] - want)) < 1e-9
+    t, q, qd = quintic_knots([0.3, 0.8, 0.6], [-0.4, 1.4, -0.5], 2.0, 20)
+    return joint_plan(robot, t, q, qd)
 
 
 # ----------------------------------------------------------------------------- computed torque
@@ -216,8 +130,8 @@ def test_coordinated_converges_exponentially_at_the_gains_rate():
     is flown in the next test.
     """
     robot = get_robot("planar3")
-    t, q, qd = ex.quintic_knots([0.6, 1.2, 0.9], [0.2, 0.9, 0.4], 2.0, 20)
-    plan = ex.joint_plan(robot, t, q, qd, mode="free-flying", problem="planar3-free-flying-quintic")
+    t, q, qd = quintic_knots([0.6, 1.2, 0.9], [0.2, 0.9, 0.4], 2.0, 20)
+    plan = joint_plan(robot, t, q, qd, mode="free-flying", problem="planar3-free-flying-quintic")
     kp, kd = 16.0, 10.0
     lam1 = (kd - np.sqrt(kd ** 2 - 4 * kp)) / 2          # slow root of s^2 + kd s + kp: 2 /s
     lam2 = (kd + np.sqrt(kd ** 2 - 4 * kp)) / 2          # fast root: 8 /s
@@ -251,12 +165,12 @@ def test_coordinated_converges_exponentially_at_the_gains_rate():
 
 def test_coordinated_flies_the_planners_free_flying_plan():
     """planar3-edm (minimum fuel): eq. 18 tracks the plan, the jets spend what the plan says."""
-    plan, src = _planned("planar3-edm")
+    plan = _planned("planar3-edm")
     assert plan.mode == "free-flying"
     res = ex.execute(plan, "coordinated")
     m = res.metrics
     claimed = m["plan_fuel_claimed"]
-    print(f"\ncoordinated on planar3-edm ({src}): final ee error {m['final_ee_error_m']:.2e} m, spacecraft "
+    print(f"\ncoordinated on planar3-edm: final ee error {m['final_ee_error_m']:.2e} m, spacecraft "
           f"attitude {m['final_attitude_error_rad']:.2e} rad; fuel {m['fuel']:.4g} vs the plan's inverse "
           f"dynamics {m['plan_fuel_id']:.4g} (claimed {claimed}); max |tau| {m['max_abs_tau']:.3g} N m "
           f"(plan {m['plan_max_abs_tau']:.3g}); damped (near-singular J_z) steps: "
@@ -270,8 +184,8 @@ def test_coordinated_flies_the_planners_free_flying_plan():
 
 def test_coordinated_respects_jet_limits():
     robot = get_robot("planar3")
-    t, q, qd = ex.quintic_knots([0.6, 1.2, 0.9], [0.2, 0.9, 0.4], 2.0, 20)
-    plan = ex.joint_plan(robot, t, q, qd, mode="free-flying")
+    t, q, qd = quintic_knots([0.6, 1.2, 0.9], [0.2, 0.9, 0.4], 2.0, 20)
+    plan = joint_plan(robot, t, q, qd, mode="free-flying")
     free = ex.execute(plan, "coordinated").metrics
     res = ex.execute(plan, "coordinated", thrust_limit=1.0, jet_torque_limit=1.0)
     assert np.all(np.abs(res.wrench) <= 1.0 + 1e-15)
@@ -281,24 +195,23 @@ def test_coordinated_respects_jet_limits():
 
 # ----------------------------------------------------------------------------- Fig. 13
 def test_transposed_jacobian_stalls_on_planar2_pdw_while_the_plan_reaches_the_goal():
-    from ffplan.planner.problem.problem import load_problem
     prob = load_problem("planar2-pdw")
     robot = get_robot("planar2")
     goal = np.asarray(prob.goal.ee_position, dtype=float)
     q0 = np.asarray(prob.start.q, dtype=float)
-    plan, src = _planned("planar2-pdw")
+    plan = _planned("planar2-pdw")
     assert np.allclose(plan.q[0], q0)
     tj = ex.execute(plan, "transposed-jacobian", settle=TJ_RUN_S - plan.t[-1], dt=TJ_DT)
     ct = ex.execute(plan, "computed-torque")
     mt, mc = tj.metrics, ct.metrics
-    s_end = mo.sigma_min_jstar(robot, tj.q[-1])
+    s_end = mo.sigma_min(robot, tj.q[-1])
     print(f"\nplanar2-pdw goal {goal.tolist()} (start ee {np.round(plan.ee[0], 4).tolist()}, "
-          f"sigma_min(J*) {mo.sigma_min_jstar(robot, q0):.3f})")
+          f"sigma_min(J*) {mo.sigma_min(robot, q0):.3f})")
     print(f"  transposed Jacobian (eq. 24, kp 50, kd 20): ends at {np.round(tj.ee[-1], 4).tolist()}, "
           f"{mt['final_goal_error_m']:.3f} m from the goal, moved {mt['ee_drift_last_1s_m']:.2e} m in the "
           f"last 1 s, q = {np.round(tj.q[-1], 3).tolist()}, sigma_min(J*) = {s_end:.2e}, base theta "
           f"{tj.base[-1][2]:.3f} rad; joint-limit excursion {mt['max_joint_limit_violation_rad']:.3f} rad")
-    print(f"  computed torque tracking the plan ({src}): ends at {np.round(ct.ee[-1], 4).tolist()}, "
+    print(f"  computed torque tracking the plan: ends at {np.round(ct.ee[-1], 4).tolist()}, "
           f"{mc['final_goal_error_m']:.2e} m from the goal (plan's own end {np.linalg.norm(plan.ee[-1] - goal):.2e} m),"
           f" base theta {ct.base[-1][2]:.3f} rad")
     assert mt["final_goal_error_m"] > STALL_MIN_ERR_M
@@ -317,10 +230,10 @@ def test_inverse_jacobian_laws_suffer_at_a_dynamic_singularity():
     the path; computed torque with H* (which is never singular) tracks it.
     """
     robot = get_robot("planar2")
-    t, q, qd = ex.quintic_knots([1.0, 0.9], [1.0, -0.2], 2.0, 20)
-    plan = ex.joint_plan(robot, t, q, qd)
+    t, q, qd = quintic_knots([1.0, 0.9], [1.0, -0.2], 2.0, 20)
+    plan = joint_plan(robot, t, q, qd)
     qq = sim.hermite(t, q, qd, np.linspace(0, 2, 401))[0]
-    smin = min(mo.sigma_min_jstar(robot, x) for x in qq)
+    smin = min(mo.sigma_min(robot, x) for x in qq)
     ct = ex.execute(plan, "computed-torque").metrics
     ra = ex.execute(plan, "resolved-acceleration", gains={"damping": 0.0}).metrics
     rr = ex.execute(plan, "resolved-rate", gains={"damping": 0.0}).metrics
@@ -347,7 +260,7 @@ def test_execute_rejects_bad_requests(quintic_plan):
     with pytest.raises(InvalidRequestError) as e:
         ex.execute(quintic_plan, gains={"kq": 1.0})
     assert e.value.field == "gains"
-    ff = ex.joint_plan(get_robot("planar3"), quintic_plan.t, quintic_plan.q, quintic_plan.qd, mode="free-flying")
+    ff = joint_plan(get_robot("planar3"), quintic_plan.t, quintic_plan.q, quintic_plan.qd, mode="free-flying")
     with pytest.raises(InvalidRequestError) as e:
         ex.execute(ff, "computed-torque")
     assert e.value.allowed == "coordinated"
@@ -359,9 +272,9 @@ def test_execute_rejects_bad_requests(quintic_plan):
 
 def test_cli_simulate_json_plot_and_errors(tmp_path, capsys):
     robot = get_robot("planar2")
-    t, q, qd = ex.quintic_knots([0.3, 1.0], [0.9, 0.5], 1.0, 10)
+    t, q, qd = quintic_knots([0.3, 1.0], [0.9, 0.5], 1.0, 10)
     path = tmp_path / "p.json"
-    ex.joint_plan(robot, t, q, qd).save(path)
+    joint_plan(robot, t, q, qd).save(path)
     png = tmp_path / "run.png"
     out = tmp_path / "run.json"
     rc = cli_main(["simulate", str(path), "--model-error", "0.05", "--json", "--plot", str(png),

@@ -12,7 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ffplan.planner.baselines import baseline as bl
+from ffplan.planner.baselines.edm_path import edm_path
+from ffplan.planner.baselines.straight_path import ik, straight_path
+from ffplan.planner.baselines.task import task_from_problem
+from ffplan.planner.baselines.time_law import half_sine
 from ffplan.planner.results import fuel as fu
 from ffplan.planner.model import simulate
 from ffplan.planner.errors import UnreachableGoalError
@@ -99,10 +102,10 @@ def test_bound_holds_for_random_rest_to_rest_motions(name):
 
 @pytest.mark.parametrize("problem", ["planar3-edm", "spatial7-fuel"])
 def test_lower_bound_minimises_over_the_ik_locus(problem):
-    task = bl.task_from_problem(problem)
+    task = task_from_problem(problem)
     r = task.robot
     lb = fu.fuel_lower_bound(r, task.q0, task.goal_local, task.T, starts=8, seed=1)
-    assert np.linalg.norm(bl.ee_local(r, lb.q_final) - task.goal_local) < TOL_LOCUS
+    assert np.linalg.norm(r.ee_local(lb.q_final) - task.goal_local) < TOL_LOCUS
     assert np.all(lb.q_final >= r.lower - 1e-9) and np.all(lb.q_final <= r.upper + 1e-9)
     assert lb.value == pytest.approx(fu.path_end_bound(r, task.q0, lb.q_final, task.T), rel=1e-9)
     assert lb.value_l2 <= lb.value + 1e-12
@@ -111,7 +114,7 @@ def test_lower_bound_minimises_over_the_ik_locus(problem):
     others = []
     for _ in range(30):
         try:
-            qf = bl.ik(r, task.goal_local, r.random_q(rng, 0.2))
+            qf = ik(r, task.goal_local, r.random_q(rng, 0.2))
         except UnreachableGoalError:      # an IK start that does not converge is skipped
             continue
         if np.all(qf >= r.lower) and np.all(qf <= r.upper):
@@ -124,20 +127,20 @@ def test_lower_bound_minimises_over_the_ik_locus(problem):
 
 def test_extra_starts_are_candidates():
     """An end configuration passed in extra_starts bounds the reported minimum from above."""
-    task = bl.task_from_problem("planar3-edm")
+    task = task_from_problem("planar3-edm")
     r = task.robot
-    qf = bl.ik(r, task.goal_local, task.q0)
+    qf = ik(r, task.goal_local, task.q0)
     lb = fu.fuel_lower_bound(r, task.q0, task.goal_local, task.T, starts=0, extra_starts=[qf])
     assert lb.value <= fu.path_end_bound(r, task.q0, qf, task.T) + 1e-12
 
 
 def test_free_floating_attitude_of_a_null_space_motion_is_zero():
     """fuel_report's free-floating attitude: ~0 along an in-null(z2) path, not for a generic one."""
-    task = bl.task_from_problem("planar3-edm", {"goal": {"ee_position": [0.69, 0.88]}})
-    path = bl.edm_path(task, method="resolved-rate")
-    t, q, qd = bl.half_sine(path, task.T, 100)
+    task = task_from_problem("planar3-edm", {"goal": {"ee_position": [0.69, 0.88]}})
+    path = edm_path(task, method="resolved-rate")
+    t, q, qd = half_sine(path, task.T, 100)
     rep = fu.fuel_report(task.robot, t, q, qd, task.base0, goal=task.goal)
-    t2, q2, qd2 = bl.half_sine(bl.straight_path(task), task.T, 100)
+    t2, q2, qd2 = half_sine(straight_path(task), task.T, 100)
     rep2 = fu.fuel_report(task.robot, t2, q2, qd2, task.base0, goal=task.goal)
     print(f"\nattitude change: null-space path {rep.ff_attitude_max_rad:.2e} rad, straight {rep2.ff_attitude_max_rad:.3e}")
     assert rep.ff_attitude_max_rad < 1e-6

@@ -11,7 +11,7 @@ Every quantity is checked against something computed another way with pinocchio:
   d/dt (Z qd) (finite differences of Z);
 * the jet wrench against the time derivative of the system momentum B(q) qd (Newton-Euler
   for the whole system with the base held), and against pin.aba (it holds the base still);
-* sigma_min(J*) against the singular values of the finite-difference J*;
+* sigma_min(J*) (:func:`ffplan.planner.model.momentum.sigma_min`) against the singular values of the finite-difference J*;
 * R(q) = |p_E - c| against the distance computed in W for random base poses.
 
 Errors are relative to max(1, max |reference|) unless said otherwise ("scaled").
@@ -36,6 +36,7 @@ TOL_ABA_BASE = 1e-7   # aba base rows vs Z qdd + dZ/dt qd (finite-difference dZ/
 TOL_JET = 1e-7        # jet wrench vs d/dt (B qd) by finite differences (scaled)
 TOL_JET_ABA = 1e-9    # aba with the jet wrench: base acceleration 0, joints qdd (scaled)
 TOL_SIGMA = 1e-8      # sigma_min vs svd of the FD J*, relative to sigma_max
+TOL_EXACT = 1e-12     # two evaluations of the same quantity [m, m/rad]
 TOL_R = 1e-12         # R(q) in W vs momentum.ee_cm_distance [m]
 H_FD = 1e-3           # finite-difference step [rad] (Richardson with h and h/2)
 H_T = 1e-3            # finite-difference time step [s] for d/dt quantities
@@ -151,7 +152,7 @@ def test_jstar_z_sigma_vs_free_floating_finite_differences(robots, name):
         rows = mo.singularity_rows(r)
         J_rows = J_fd[:ne] if rows == "position" else J_fd
         s_fd = np.linalg.svd(J_rows, compute_uv=False)
-        worst_s = max(worst_s, abs(mo.sigma_min_jstar(r, q) - s_fd[-1]) / s_fd[0])
+        worst_s = max(worst_s, abs(mo.sigma_min(r, q) - s_fd[-1]) / s_fd[0])
         # fixed-base Jacobian: kinematics only, base held at base0
         Jq = mo.fixed_base_jacobian(r, q)
         est = [np.array([(r.ee_position(base0, q + h * ei) - r.ee_position(base0, q - h * ei)) / (2 * h)
@@ -244,3 +245,26 @@ def test_ee_cm_distance_independent_of_base(robots, name):
     _record(name, "R(q)", worst)
     assert worst < TOL_R
     assert np.std(values) > 1e-2, "R(q) varies with q (the test is not vacuous)"
+
+
+@pytest.mark.parametrize("name", ROBOT_NAMES)
+def test_base_rate_map_is_the_mass_matrix_solve_and_task_jacobians(robots, name):
+    """Z from crba's upper triangle equals -A^-1 B of the symmetrised M exactly; the task
+    Jacobian is J* or the base-held J_q (turned with the base), and sigma_min is theirs."""
+    r = robots[name]
+    for rng, q, _ in _configs(r, seed_offset=7):
+        A, B, _ = mo.blocks(r, q)
+        assert np.array_equal(mo.base_rate_map(r, q), -np.linalg.solve(A, B))
+        base = r.random_base(rng)
+        assert np.array_equal(mo.task_jacobian(r, q, base), mo.generalized_jacobian(r, q, base))
+        Jq = mo.task_jacobian(r, q, base, free_floating=False)
+        Rb = r.base_rotation(base)[: r.ee_dim, : r.ee_dim]
+        assert np.allclose(Jq, Rb @ mo.fixed_base_jacobian(r, q), atol=TOL_EXACT)
+        rows = mo.singularity_rows(r)
+        assert mo.sigma_min(r, q) == float(np.linalg.svd(mo.generalized_jacobian(r, q, rows=rows),
+                                                          compute_uv=False)[-1])
+        assert mo.sigma_min(r, q, free_floating=False) == float(np.linalg.svd(
+            mo.fixed_base_jacobian(r, q, rows=rows), compute_uv=False)[-1])
+        v = mo.ee_cm_vector(r, q)
+        d = r.ee_local(q) - r.com(r.identity_base(), q)[: r.ee_dim]
+        assert v.shape == (r.ee_dim,) and np.allclose(v, d, atol=TOL_EXACT)

@@ -1,161 +1,19 @@
-"""ffplan.planner.ocp.structure: the symbolic building blocks against pinocchio, the structure and parameters."""
+"""ffplan.planner.ocp.structure: the structure, the time horizon and the parameters of a request."""
 from __future__ import annotations
 
-import casadi as ca
+import math
+
 import numpy as np
-import pinocchio as pin
-import pytest
 
-from ffplan.planner.model import momentum as mo
+from ffplan.planner.costs import WEIGHT_KEYS
 from ffplan.planner.ocp.structure import (
-    WEIGHT_KEYS,
     OCPStructure,
+    TimeHorizon,
     build_ocp,
-    gauss_legendre,
-    get_blocks,
     param_layout,
-    quat_exp,
-    quat_mul,
+    structure_of,
 )
-from ffplan.planner.problem.problem import load_problem
-from ffplan.planner.model.robot import get_robot
-
-TOL_TWIN = 1e-9            # symbolic blocks vs pinocchio (both double precision)
-TOL_QUAT = 1e-14
-ROBOTS = ["planar2", "planar3", "spatial6", "spatial7"]
-
-
-def _dm(x):
-    return np.asarray(x, dtype=float).squeeze()
-
-
-@pytest.mark.parametrize("name", ROBOTS)
-def test_base_rate_and_momentum_match_pinocchio(name):
-    robot = get_robot(name)
-    b = get_blocks(robot)
-    rng = np.random.default_rng(1)
-    for _ in range(5):
-        q = robot.random_q(rng)
-        qd = rng.normal(size=robot.n)
-        om = np.atleast_1d(_dm(b.omega(q, qd)))
-        assert np.allclose(om, mo.edm_matrix(robot, q) @ qd, atol=TOL_TWIN, rtol=0)
-        assert np.allclose(_dm(b.z2(q)), mo.edm_matrix(robot, q).squeeze(), atol=TOL_TWIN)
-        vb = mo.base_rate_map(robot, q) @ qd
-        assert np.allclose(_dm(b.base_twist(q, qd)), vb, atol=TOL_TWIN)
-        # zero generalised momentum at the right base twist, not at another
-        assert np.abs(_dm(b.momentum_b(q, vb, qd))).max() < 1e-9
-        assert np.abs(_dm(b.momentum_b(q, vb + 0.1, qd))).max() > 1e-3
-
-
-@pytest.mark.parametrize("name", ROBOTS)
-def test_vm_form_of_jstar_matches_pinocchio(name):
-    robot = get_robot(name)
-    b = get_blocks(robot)
-    rng = np.random.default_rng(2)
-    for _ in range(5):
-        q = robot.random_q(rng)
-        J = np.atleast_2d(_dm(b.jstar(q)))
-        ref = mo.generalized_jacobian(robot, q, rows=b.rows)
-        assert np.allclose(J, ref, atol=TOL_TWIN), np.abs(J - ref).max()
-        Jf = np.atleast_2d(_dm(b.jstar_full(q)))
-        assert np.allclose(Jf, mo.generalized_jacobian(robot, q, rows="full"), atol=TOL_TWIN)
-        r = _dm(b.r_local(q))
-        Rq = mo.ee_cm_distance(robot, q)
-        assert abs(np.linalg.norm(r) - Rq) < TOL_TWIN
-
-
-@pytest.mark.parametrize("name", ["planar3", "spatial7"])
-def test_sigma_constraint_sign(name):
-    """planar (2 rows): both values >= 0 exactly when sigma_min >= eps; spatial: det sign."""
-    robot = get_robot(name)
-    b = get_blocks(robot)
-    rng = np.random.default_rng(3)
-    for _ in range(10):
-        q = robot.random_q(rng)
-        s = np.linalg.svd(mo.generalized_jacobian(robot, q, rows=b.rows), compute_uv=False)
-        for eps, inside in ((0.9 * s[-1], True), (1.1 * s[-1], False)):
-            v = np.atleast_1d(_dm(b.sigma_con(q, eps)))
-            if robot.planar:
-                assert bool(np.all(v >= 0)) == inside
-            elif inside:
-                assert v[0] > 0
-            elif len(s) > 1 and 1.1 * s[-1] < s[-2]:
-                assert v[0] < 0          # exactly one eigenvalue below eps^2
-
-
-@pytest.mark.parametrize("name", ["planar3", "spatial6"])
-def test_torques_and_wrench_match_pinocchio(name):
-    robot = get_robot(name)
-    b = get_blocks(robot)
-    rng = np.random.default_rng(4)
-    model, data = robot.model, robot.data
-    for _ in range(4):
-        q = robot.random_q(rng)
-        qd, qdd = rng.normal(size=robot.n), rng.normal(size=robot.n)
-        tau = mo.reduced_inertia(robot, q) @ qdd + mo.reduced_bias(robot, q, qd)
-        assert np.allclose(_dm(b.torque_ff(q, qd, qdd)), tau, atol=1e-8)
-        # the free-floating torque is what pin.aba turns into these accelerations, base free
-        qf = robot.qfull(robot.identity_base(), q)
-        v = np.concatenate([mo.base_rate_map(robot, q) @ qd, qd])
-        a = pin.aba(model, data, qf, v, np.concatenate([np.zeros(robot.nb), tau]))
-        assert np.allclose(a[robot.nb:], qdd, atol=1e-7)
-        z = np.zeros(robot.nb)
-        full = pin.rnea(model, data, qf, np.concatenate([z, qd]), np.concatenate([z, qdd]))
-        assert np.allclose(_dm(b.torque_fixed(q, qd, qdd)), full[robot.nb:], atol=TOL_TWIN)
-        assert np.allclose(_dm(b.wrench(q, qd, qdd)), mo.jet_wrench(robot, q, qd, qdd), atol=TOL_TWIN)
-
-
-@pytest.mark.parametrize("name", ["planar3", "spatial7"])
-def test_link_points_are_on_the_arm(name):
-    robot = get_robot(name)
-    b = get_blocks(robot)
-    q = robot.random_q(np.random.default_rng(5))
-    P = np.asarray(b.points_local(q))
-    qf = robot.qfull(robot.identity_base(), q)
-    pin.framesForwardKinematics(robot.model, robot.data, qf)
-    ee = robot.data.oMf[robot.ee_id].translation
-    joints = [robot.data.oMi[j].translation for j in range(2, robot.model.njoints)]
-    for pt in joints + [ee]:
-        assert np.min(np.linalg.norm(P.T - pt, axis=1)) < TOL_TWIN
-    assert P.shape[1] == b.n_points >= len(joints) + 1
-    # the twin's public joint origins / placements at a random base pose, against pinocchio
-    rng = np.random.default_rng(6)
-    base = robot.random_base(rng)
-    pin.forwardKinematics(robot.model, robot.data, robot.qfull(base, q))
-    O = np.asarray(b.twin.joint_origins(base, q))
-    ref = np.array([robot.data.oMi[j].translation for j in range(2, robot.model.njoints)]).T
-    assert O.shape == (3, robot.n) and np.abs(O - ref).max() < TOL_TWIN
-    R, p = b.twin.joint_placements(base, q)[robot.model.njoints - 1]
-    assert np.abs(np.asarray(R) - robot.data.oMi[robot.model.njoints - 1].rotation).max() < TOL_TWIN
-    assert np.abs(np.asarray(p).ravel() - ref[:, -1]).max() < TOL_TWIN
-
-
-def test_quaternion_exp_and_product():
-    rng = np.random.default_rng(6)
-    for _ in range(20):
-        w = rng.normal(size=3) * rng.uniform(0, 0.5)
-        th = np.linalg.norm(w)
-        ref = np.r_[np.sin(th / 2) * w / th, np.cos(th / 2)]
-        assert np.allclose(_dm(quat_exp(ca.DM(w))), ref, atol=TOL_QUAT)
-    assert np.allclose(_dm(quat_exp(ca.DM.zeros(3))), [0, 0, 0, 1])
-    # derivative at zero is finite (no |omega| in the expression)
-    x = ca.SX.sym("x", 3)
-    J = ca.Function("J", [x], [ca.jacobian(quat_exp(x), x)])(ca.DM.zeros(3))
-    assert np.all(np.isfinite(np.asarray(J)))
-    # product against pinocchio's quaternion composition (xyzw)
-    a, c = rng.normal(size=4), rng.normal(size=4)
-    a, c = a / np.linalg.norm(a), c / np.linalg.norm(c)
-    ref = (pin.Quaternion(a) * pin.Quaternion(c)).coeffs()
-    assert np.allclose(_dm(quat_mul(ca.DM(a), ca.DM(c))), ref, atol=TOL_QUAT)
-
-
-def test_gauss_legendre_is_exact_to_degree_2m_minus_1():
-    for m in (1, 2, 3, 4):
-        x, w = gauss_legendre(m)
-        assert abs(w.sum() - 1) < 1e-15
-        for deg in range(2 * m):
-            assert abs(np.dot(w, x ** deg) - 1 / (deg + 1)) < 1e-14
-        assert abs(np.dot(w, x ** (2 * m)) - 1 / (2 * m + 1)) > 1e-6
+from ffplan.planner.problem.loading import load_problem
 
 
 def test_structure_from_problems():
@@ -198,3 +56,27 @@ def test_parameter_layout_and_weights():
     assert w[WEIGHT_KEYS.index("effort")] == pr.objective.weights["effort"]
     assert np.allclose(o.p[lay["c0"]], pr.start_com())
     assert o.T_bounds[0] > 0 and o.T_bounds[1] == pr.horizon.max_duration
+
+
+def test_time_horizon_fixed_and_free():
+    fixed = build_ocp(load_problem("planar3-reach"), sigma=False)
+    T = load_problem("planar3-reach").horizon.duration
+    assert not fixed.time.free and fixed.time.bounds == (T, T) and fixed.time.n_vars == 0
+    pr = load_problem("planar3-time")
+    free = build_ocp(pr, sigma=False)
+    assert free.time.free and free.time.n_vars == 1 and free.time.N == free.structure.N
+    assert free.T_bounds == free.time.bounds
+    assert free.time.lower > 0 and free.time.upper == pr.horizon.max_duration
+    # the structure's horizon has the shape, not the numbers (it is a cache key's part)
+    st = free.structure.time
+    assert st.free and st.N == free.structure.N and math.isnan(st.duration)
+    x, p = np.arange(5.0), np.arange(3.0)
+    assert TimeHorizon(N=4, free=True).final_time(x, p, {"T": slice(1, 2)}) == 4.0
+    assert TimeHorizon(N=4, free=False).final_time(x, p, {"T": slice(1, 2)})[0] == 1.0
+
+
+def test_structure_of_is_build_ocps_structure():
+    pr = load_problem("spatial7-reach")
+    assert structure_of(pr, sigma=False) == build_ocp(pr, sigma=False).structure
+    assert structure_of(pr, nodes=2, substeps=3).nodes == 2
+    assert structure_of(pr, nodes=2, substeps=3).substeps == 3

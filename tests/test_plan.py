@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from ffplan.planner.errors import PlanFileError
-from ffplan.planner.results.plan import METRIC_KEYS, REQUIRED, SCHEMA, Plan, write_json_atomic
+from ffplan.planner.results.plan import METRIC_KEYS, REQUIRED, SCHEMA, Plan, json_safe, write_json_atomic
 
 SEED = 7
 N, NJ = 12, 3             # knots - 1, joints
@@ -182,3 +182,32 @@ def test_load_errors(tmp_path):
     with pytest.raises(PlanFileError) as ei:
         Plan.load(p)
     assert ei.value.field == "path" and "not JSON" in str(ei.value)
+
+
+def test_load_validate_checks_the_schema(tmp_path):
+    """``Plan.load(path, validate=True)`` adds the JSON Schema to from_dict's checks."""
+    d = _good()
+    d["verification"] = {"max_ee_dev_m": 1e-10, "max_attitude_dev_rad": 1e-10, "passed": True}
+    p = tmp_path / "p.json"
+    p.write_text(json.dumps(d))
+    assert Plan.load(p, validate=True).solved
+    d["metrics"]["ipopt_status"] = 3                       # from_dict does not look at metric types
+    p.write_text(json.dumps(d))
+    assert Plan.load(p).metrics["ipopt_status"] == 3
+    with pytest.raises(PlanFileError) as ei:
+        Plan.load(p, validate=True)
+    assert ei.value.field == "metrics.ipopt_status" and "ffplan/plan@1" in str(ei.value)
+
+
+def test_load_rejects_non_utf8(tmp_path):
+    p = tmp_path / "bin.json"
+    p.write_bytes(b"\xff\xfe{}")
+    with pytest.raises(PlanFileError) as ei:
+        Plan.load(p)
+    assert ei.value.field == "path" and "UTF-8" in str(ei.value)
+
+
+def test_json_safe():
+    x = json_safe({"a": np.arange(3), 1: np.float32(np.inf), "b": (np.int64(2), np.bool_(False))})
+    assert x == {"a": [0, 1, 2], "1": None, "b": [2, False]}
+    json.dumps(x, allow_nan=False)

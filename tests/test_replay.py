@@ -25,6 +25,7 @@ SEED = 99
 TOL_HONEST = 1e-6       # an honest plan replays to within this [m, rad] (RK4 40 vs 20 steps)
 TOL_FUEL_HONEST = 1e-3  # and its fuel to this (relative; Simpson 64 vs 20 samples)
 TAMPER_RAD = 0.01       # attitude tamper [rad]
+NOT_REPLAYED = {"max_ee_dev_m": None, "max_attitude_dev_rad": None, "passed": False}   # a plan's claim before replay
 
 
 def _trajectory(robot, rng, N=16, T=2.0):
@@ -53,7 +54,7 @@ def _plan(robot, mode="free-floating", seed=SEED) -> Plan:
     return Plan(problem="test", status="solved",
                 robot={"urdf": robot.relpath(), "root": robot.root, "ee_frame": robot.ee_frame},
                 mode=mode, goal={"ee_position": ee[-1].tolist()}, joint_names=robot.joint_names,
-                t=t, q=q, qd=qd, base=base, ee=ee, metrics=metrics)
+                t=t, q=q, qd=qd, base=base, ee=ee, metrics=metrics, verification=dict(NOT_REPLAYED))
 
 
 @pytest.fixture(scope="module")
@@ -220,13 +221,19 @@ def test_invalid_files_exit_2(honest, capsys, tmp_path):
     assert code == 2 and "field: q" in err
     code, _, err = _verify(capsys, _tampered(tmp_path, plan, "mode.json", lambda d: d.update(mode="hover")))
     assert code == 2 and "field: mode" in err
-    code, _, err = _verify(capsys, _tampered(tmp_path, plan, "nan.json",
-                                             lambda d: d["q"][3].__setitem__(1, None)))
-    assert code == 2 and "field: q" in err and "non-finite" in err
+    nan = _tampered(tmp_path, plan, "nan.json", lambda d: d["q"][3].__setitem__(1, None))
+    code, _, err = _verify(capsys, nan)              # the schema: a solved plan has numbers only
+    assert code == 2 and "field: q[3][1]" in err and "ffplan/plan@1" in err
+    with pytest.raises(PlanFileError) as ei:          # the replay on its own says the same
+        rp.replay(Plan.load(nan))
+    assert ei.value.field == "q" and "non-finite" in str(ei.value)
     code, _, err = _verify(capsys, _tampered(tmp_path, plan, "t.json", lambda d: d["t"].reverse()))
     assert code == 2 and "field: t" in err
     code, _, err = _verify(capsys, _tampered(tmp_path, plan, "robot.json", lambda d: d["robot"].pop("ee_frame")))
     assert code == 2 and "field: robot.ee_frame" in err
+    code, _, err = _verify(capsys, _tampered(tmp_path, plan, "metric.json",
+                                             lambda d: d["metrics"].update(ipopt_iterations="many")))
+    assert code == 2 and "field: metrics.ipopt_iterations" in err and len(err.strip().splitlines()) == 1
     # bad option values
     assert _verify(capsys, good, "--att-tol", "-1")[0] == 2
 

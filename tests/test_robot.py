@@ -25,7 +25,10 @@ from ffplan.planner.model.robot import (
     attitude_distance,
     get_robot,
     load_robot,
+    normalize_base,
+    normalize_quaternion,
     robot_catalog,
+    wrap_angle,
 )
 
 DATA = Path(__file__).parent / "data"
@@ -189,3 +192,16 @@ def test_cli_bad_robot_subprocess(tmp_path):
     assert len(lines) == len(BAD_CASES)
     for line, path, (label, *_, words) in zip(lines, paths, BAD_CASES):
         assert path in line and words in line, (label, line)
+
+
+def test_pose_helpers(robots):
+    """Quaternion / base normalisation, angle wrapping, the end effector in the base frame."""
+    assert np.allclose(normalize_quaternion([0, 0, 0, 2.0]), [0, 0, 0, 1])
+    assert np.allclose(wrap_angle([np.pi, -np.pi, 3 * np.pi / 2, 0.1]), [-np.pi, -np.pi, -np.pi / 2, 0.1])
+    r7, r3 = robots["spatial7"], robots["planar3"]
+    b = normalize_base(r7, [1.0, 2, 3, 0, 0, 3.0, 4.0])
+    assert np.allclose(b, [1, 2, 3, 0, 0, 0.6, 0.8])
+    p = np.array([1.0, 2.0, 7.0])
+    assert np.array_equal(normalize_base(r3, p), p) and normalize_base(r3, p) is not p
+    q = r3.random_q(np.random.default_rng(0))
+    assert np.array_equal(r3.ee_local(q), r3.ee_position(r3.identity_base(), q))

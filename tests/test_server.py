@@ -2,8 +2,8 @@
 
 In-process nodes (:class:`ffplan.service.server.PlanNode`) with the scripted solve
 function (``tests/svc_fake_solver.py``) check the protocol, deadlines and
-BUSY; a node running ``ffplan.planner.planning.api.plan`` checks that every shipped problem
-comes back as the same plan as an in-process ``ffplan.planner.planning.api.plan``, replayable
+BUSY; a node running ``ffplan.planner.planning.session.plan`` checks that every shipped problem
+comes back as the same plan as an in-process ``ffplan.planner.planning.session.plan``, replayable
 from the JSON alone; an ``ffplan serve`` child process checks SIGTERM.
 """
 from __future__ import annotations
@@ -18,9 +18,15 @@ import numpy as np
 import pytest
 import zenoh
 
-from ffplan.planner.problem.problem import list_problems
+from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.planning.session import plan as plan_in_process
+from ffplan.planner.problem.loading import list_problems
+from ffplan.planner.results.plan import Plan
+from ffplan.planner.results.replay import replay
 from ffplan.service import protocol as P
-from ffplan.service.server import PlanNode, build_config
+from ffplan.service.server import PlanNode
+from ffplan.service.zconfig import build_config
+from test_pool import pid_gone
 from zenoh_util import (FAKE_TARGET, ServeProcess, client_config, free_port, malformed_requests, node_config,
                         wait_until)
 
@@ -86,7 +92,6 @@ def fake_node():
 
 @pytest.fixture(scope="module")
 def real_node():
-    pytest.importorskip("ffplan.planner.planning.api", reason="ffplan.planner.planning.api (the planner) has not landed yet")
     h = NodeHarness("t-real", workers=2, queue=8, timeout_default=120.0, timeout_max=300.0)
     yield h
     h.close()
@@ -244,35 +249,13 @@ def test_signal_answers_in_flight_then_exits_zero(sig):
             assert rc == 0, "".join(srv.stderr)
             wait_until(lambda: not [r for r in s.liveliness().get("ffplan/nodes/t-term", timeout=1) if r.ok], 5,
                        what="the token to disappear")
-        from test_workers import pid_gone
         assert all(pid_gone(p) for p in workers)
         assert any("stopped" in line for line in srv.stdout)
     finally:
         srv.stop()
 
 
-def test_build_config_defaults_and_scouting(tmp_path):
-    c = build_config()
-    assert json.loads(c.get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
-    assert json.loads(c.get_json("scouting/multicast/enabled")) is False
-    assert json.loads(build_config(scouting=True).get_json("scouting/multicast/enabled")) is True
-    f = tmp_path / "z.json5"
-    f.write_text('{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:0"] }, scouting: { multicast: { enabled: true } } }')
-    c = build_config(config_file=f)
-    assert json.loads(c.get_json("listen/endpoints")) == ["tcp/127.0.0.1:0"]       # the file's, not the default
-    assert json.loads(c.get_json("scouting/multicast/enabled")) is True             # the file decides
-    c = build_config(config_file=f, connect=["tcp/127.0.0.1:9"])
-    assert json.loads(c.get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
-    bare = tmp_path / "bare.json5"
-    bare.write_text('{ mode: "peer" }')          # no listen endpoints: loopback default, not every interface
-    assert json.loads(build_config(config_file=bare).get_json("listen/endpoints")) == ["tcp/127.0.0.1:7447"]
-    from ffplan.service.client import client_config as cc
-    assert json.loads(cc(config_file=bare).get_json("listen/endpoints")) == []
-    assert json.loads(cc(config_file=bare).get_json("scouting/multicast/enabled")) is False
-    assert json.loads(cc(connect="tcp/127.0.0.1:9").get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
-    from ffplan.planner.errors import InvalidRequestError
-    with pytest.raises(InvalidRequestError):
-        build_config(config_file=tmp_path / "missing.json5")
+def test_bad_node_options():
     with pytest.raises(InvalidRequestError):
         PlanNode(build_config(), node_id="bad/id", target=FAKE_TARGET)
     with pytest.raises(InvalidRequestError):
@@ -308,9 +291,6 @@ def test_every_shipped_problem_matches_the_in_process_plan(real_node, tmp_path):
     The service requests go one at a time from a thread while this process plans the same problems
     (two solvers on the two cores), so the file stays fast.
     """
-    from ffplan.planner.planning.api import plan as plan_in_process
-    from ffplan.planner.results.plan import Plan
-    from ffplan.planner.results.replay import replay
     names = [n for n, _ in list_problems()]
     assert len(names) >= 8
     served: dict = {}

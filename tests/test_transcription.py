@@ -1,167 +1,14 @@
-"""ffplan.planner.ocp.gauss: exactness of the joints, accuracy of the attitude quadrature /
-Magnus steps against pinocchio, fuel quadrature, the NLP's residuals at consistent points."""
+"""ffplan.planner.ocp.transcription: the NLP's index maps, pack / unpack, bounds from the terms,
+the equality mask and the nlpsol options."""
 from __future__ import annotations
-
-import dataclasses
 
 import casadi as ca
 import numpy as np
-import pytest
 
-from ffplan.planner.planning import api
-from ffplan.planner.model import simulate
-from ffplan.planner.ocp.structure import WEIGHT_KEYS, build_ocp, get_blocks
-from ffplan.planner.problem.problem import load_problem
-from ffplan.planner.model.robot import attitude_distance
 from ffplan.planner.ocp import gauss
-
-TOL_EXACT = 1e-12          # double integrator vs cubic Hermite [rad]
-TOL_PLANAR_ATT = 1e-8      # planar3, N = 20, 3 Gauss nodes vs fine RK4 [rad]
-TOL_SPATIAL_ATT = 1e-6     # spatial7, default Magnus steps vs fine RK4 [rad]
-FUEL_REL = 0.02            # Gauss fuel vs Simpson fuel (the replay's tolerance)
-REF_SUBSTEPS = 100         # RK4 steps per interval of the reference integration
-
-
-def _trajectory(robot, q0, T, N, rng, amp=0.8):
-    """An exact double-integrator trajectory, rest to rest, smooth accelerations."""
-    h = T / N
-    tk = np.linspace(0, T, N + 1)
-    w = rng.uniform(0.5, 1.5, size=robot.n)
-    ph = rng.uniform(0, np.pi, size=robot.n)
-    tm = tk[:-1] + h / 2
-    u = amp * np.sin(2 * np.pi * np.outer(tm / T, w) + ph)
-    u -= u.mean(axis=0)                         # sum u = 0: qd_N = 0
-    q, qd = [np.asarray(q0, float)], [np.zeros(robot.n)]
-    for k in range(N):
-        q.append(q[-1] + h * qd[-1] + 0.5 * h * h * u[k])
-        qd.append(qd[-1] + h * u[k])
-    return tk, np.array(q), np.array(qd), u
-
-
-def _attitudes(tr, q, qd, u, h, att0):
-    att = [np.atleast_1d(np.asarray(att0, float))]
-    for k in range(len(u)):
-        att.append(np.asarray(tr.step_att(q[k], qd[k], u[k], h, att[-1])).ravel())
-    return np.array(att)
-
-
-def test_double_integrator_is_the_cubic_hermite():
-    robot = load_problem("planar3-reach").robot_model()
-    rng = np.random.default_rng(0)
-    tk, q, qd, u = _trajectory(robot, robot.random_q(rng), 2.0, 20, rng)
-    h = tk[1] - tk[0]
-    for k in (0, 7, 19):
-        for s in (0.1, 0.5, 0.9):
-            tau = s * h
-            qq, vv, aa = simulate.hermite(tk, q, qd, tk[k] + tau)
-            assert np.allclose(qq, q[k] + qd[k] * tau + 0.5 * u[k] * tau ** 2, atol=TOL_EXACT)
-            assert np.allclose(vv, qd[k] + u[k] * tau, atol=TOL_EXACT)
-            assert np.allclose(aa, u[k], atol=1e-9)
-
-
-def _table(rows):
-    for r in rows:
-        print("  " + "  ".join(f"{x}" for x in r))
-
-
-def test_planar_attitude_quadrature_vs_pinocchio():
-    pr = load_problem("planar3-reach")
-    robot = pr.robot_model()
-    q0 = np.asarray(pr.start.q)
-    rows, err = [("N", "nodes", "max attitude error [rad]")], {}
-    for N in (10, 20, 40):
-        tk, q, qd, u = _trajectory(robot, q0, 2.0, N, np.random.default_rng(1))
-        ref = simulate.free_floating(robot, tk, q, qd, pr.start.base, substeps=REF_SUBSTEPS)
-        for nodes in (2, 3):
-            ocp = build_ocp(pr, nodes=nodes, sigma=False)
-            s = dataclasses.replace(ocp.structure, N=N)
-            tr_step = gauss._interval_functions(s, get_blocks(robot))[0]
-            att = [np.array([pr.start.base[2]])]
-            for k in range(N):
-                att.append(np.asarray(tr_step(q[k], qd[k], u[k], tk[1], att[-1])).ravel())
-            e = float(np.max(np.abs(np.array(att)[:, 0] - ref.base[:, 2])))
-            err[(N, nodes)] = e
-            rows.append((N, nodes, f"{e:.2e}"))
-    print("\nplanar3 attitude: Gauss-Legendre quadrature vs pinocchio RK4")
-    _table(rows)
-    assert err[(20, 3)] <= TOL_PLANAR_ATT
-    assert err[(40, 3)] < err[(10, 3)]
-    assert err[(20, 2)] > err[(20, 3)]              # more nodes, more accurate
-
-
-def test_spatial_magnus_vs_pinocchio():
-    pr = load_problem("spatial7-reach")
-    robot = pr.robot_model()
-    q0 = np.asarray(pr.start.q)
-    base0 = np.asarray(pr.start.base)
-    ocp = build_ocp(pr, sigma=False)
-    N0, sub0 = ocp.structure.N, ocp.structure.substeps
-    rows, err = [("N", "substeps", "max attitude error [rad]")], {}
-    for N, sub in ((N0 // 2, sub0), (N0, sub0), (N0, 2 * sub0)):
-        tk, q, qd, u = _trajectory(robot, q0, pr.horizon.duration, N, np.random.default_rng(2), 0.4)
-        ref = simulate.free_floating(robot, tk, q, qd, base0, substeps=REF_SUBSTEPS // 2)
-        s = dataclasses.replace(ocp.structure, N=N, substeps=sub)
-        step = gauss._interval_functions(s, get_blocks(robot))[0]
-        att = [base0[3:7]]
-        for k in range(N):
-            att.append(np.asarray(step(q[k], qd[k], u[k], tk[1], att[-1])).ravel())
-        e = max(attitude_distance(robot, np.r_[0, 0, 0, a], b) for a, b in zip(att, ref.base))
-        nq = max(abs(np.linalg.norm(a) - 1) for a in att)
-        err[(N, sub)] = e
-        rows.append((N, sub, f"{e:.2e}", f"|quat| - 1 <= {nq:.1e}"))
-    print("\nspatial7 attitude: 4th-order Gauss Magnus vs pinocchio RK4")
-    _table(rows)
-    assert err[(N0, sub0)] <= TOL_SPATIAL_ATT
-    # 4th order: halving the step divides the error by ~16 (at least 8 here)
-    assert err[(N0 // 2, sub0)] / err[(N0, sub0)] >= 8 or err[(N0, sub0)] < 1e-10
-
-
-def test_fuel_quadrature_vs_simpson():
-    pr = load_problem("planar3-edm")
-    robot = pr.robot_model()
-    ocp = build_ocp(pr, sigma=False)
-    tr = gauss.transcribe(ocp.structure, get_blocks(robot))
-    rng = np.random.default_rng(3)
-    tk, q, qd, u = _trajectory(robot, pr.start.q, pr.horizon.duration, ocp.structure.N, rng)
-    sol = {"q": q, "qd": qd, "u": u}
-    claim = api._fuel_claim(ocp, tr, sol, pr.horizon.duration)
-    ref = simulate.free_flying(robot, tk, q, qd, pr.start.base, samples_per_interval=64)
-    rel = abs(claim["fuel"] - ref.fuel) / ref.fuel
-    print(f"\nplanar3-edm fuel on a random trajectory: Gauss {claim['fuel']:.6f}, Simpson "
-          f"{ref.fuel:.6f} (rel {rel:.1e}); linear {claim['fuel_linear']:.4f} / {ref.fuel_linear:.4f}")
-    assert rel <= FUEL_REL
-
-
-@pytest.mark.parametrize("name", ["planar3-reach", "spatial7-reach", "planar3-edm"])
-def test_nlp_residuals_vanish_at_a_consistent_point(name):
-    """At an exact double-integrator trajectory with the transcription's own attitude, every
-    equality except the goals is zero, and the ee-goal residual is pinocchio's ee - goal."""
-    pr = load_problem(name)
-    robot = pr.robot_model()
-    ocp = build_ocp(pr, sigma=False)
-    s = ocp.structure
-    tr = gauss.transcribe(s, get_blocks(robot))
-    rng = np.random.default_rng(4)
-    tk, q, qd, u = _trajectory(robot, pr.start.q, pr.horizon.duration, s.N, rng, 0.3)
-    guess = api.guess_from_trajectory(ocp, tr, tk, q, qd)
-    assert np.allclose(guess["u"], u, atol=1e-9)
-    x = tr.pack(guess)
-    G = np.asarray(ca.Function("g", [tr.x, tr.p], [tr.g])(x, ocp.p)).ravel()
-    for grp in ("dyn_q", "dyn_qd", "attitude", "fuel"):
-        if grp in tr.gidx:
-            v = G[tr.gidx[grp]]
-            if grp == "fuel":
-                assert v.min() >= -1e-9              # slacks = |w|
-            else:
-                assert np.abs(v).max() < 1e-9, (grp, np.abs(v).max())
-    sol = tr.unpack(x)
-    _, _, _, base, ee = api.trajectory(ocp, sol, pr.horizon.duration)
-    assert np.allclose(G[tr.gidx["goal_ee"]], ee[-1] - pr.goal.ee_position, atol=1e-9)
-    # the base the CM relation gives is what pinocchio's free-floating replay gives
-    if s.free_floating:
-        ref = simulate.free_floating(robot, tk, q, qd, pr.start.base, substeps=40)
-        nl = 2 if robot.planar else 3
-        assert np.abs(ref.base[:, :nl] - base[:, :nl]).max() < 1e-6
+from ffplan.planner.ocp.blocks import get_blocks
+from ffplan.planner.ocp.structure import build_ocp
+from ffplan.planner.problem.loading import load_problem
 
 
 def test_pack_unpack_and_bounds():
@@ -187,65 +34,47 @@ def test_pack_unpack_and_bounds():
     assert len(lbg) == tr.ng and len(lbx) == tr.nx
 
 
-TOL_HESS = 1e-10           # interval-assembled Hessian vs CasADi's own (relative to max |H|)
+def _transcribe(name, **kw):
+    ocp = build_ocp(load_problem(name), sigma=kw.pop("sigma", False), **kw)
+    return ocp, gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
 
 
-@pytest.mark.parametrize("name,sigma", [("planar3-reach", False), ("planar3-time", False),
-                                        ("planar3-edm", False), ("planar3-obstacle", False),
-                                        ("spatial7-reach", False), ("spatial7-reach", True)])
-def test_interval_hessian_is_the_lagrangian_hessian(name, sigma):
-    """The NLP's Hessian of the Lagrangian assembled from per-interval blocks (with the
-    chain rule through the base rate at its nodes) equals CasADi's MX Hessian of
-    ``lam_f f + lam_g . g`` entry by entry at a random point, and has its sparsity."""
-    pr = load_problem(name)
-    ocp = build_ocp(pr, sigma=sigma)
-    tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
-    assert tr.solver_options().get("hess_lag") is tr.hess_lag
-    lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", tr.ng)
-    ref = ca.Function("ref", [tr.x, tr.p, lf, lg],
-                      [ca.triu(ca.hessian(lf * tr.f + ca.dot(lg, tr.g), tr.x)[0])])
-    rng = np.random.default_rng(7)
+def test_inequality_groups_and_their_bounds():
+    ocp, tr = _transcribe("planar3-edm")
+    lbx, ubx, lbg, ubg = tr.bounds(ocp)
+    eq = np.array(tr.equality_mask())
+    f = tr.gidx["fuel"]
+    assert not eq[f].any() and np.all(lbg[f] == 0) and np.all(np.isinf(ubg[f]))
+    assert np.all(lbx[tr.idx["s"]] == 0) and np.all(np.isinf(ubx[tr.idx["s"]]))
+    for grp in ("dyn_q", "dyn_qd", "goal_ee"):
+        assert eq[tr.gidx[grp]].all() and np.all(lbg[tr.gidx[grp]] == ubg[tr.gidx[grp]])
+    assert sorted(np.concatenate(list(tr.gidx.values()))) == list(range(tr.ng))   # a partition of g
+    ocp, tr = _transcribe("planar3-obstacle")
+    lbx, ubx, lbg, ubg = tr.bounds(ocp)
+    ob = tr.gidx["obstacles"]
+    assert np.all(lbg[ob] == 0) and np.all(np.isinf(ubg[ob]))
+    assert not np.array(tr.equality_mask())[ob].any()
+
+
+def test_objective_is_the_weighted_cost_terms():
+    ocp, tr = _transcribe("planar3-time")
+    assert tr.cost_names == ("effort", "rate", "attitude")
+    rng = np.random.default_rng(5)
     x = rng.normal(scale=0.3, size=tr.nx)
-    if tr.idx["T"].size:
-        x[tr.idx["T"]] = 1.7
-    lam = rng.normal(size=tr.ng)
-    A = np.asarray(ca.DM(ref(x, ocp.p, 0.7, lam)).full())
-    B = np.asarray(ca.DM(tr.hess_lag(x, ocp.p, 0.7, lam)).full())
-    scale = np.abs(A).max()
-    assert scale > 0
-    assert np.abs(A - B).max() <= TOL_HESS * scale, np.abs(A - B).max()
-    # no structural entry of the reference is missing
-    assert ref.sparsity_out(0).is_subset(tr.hess_lag.sparsity_out(0))
-
-
-@pytest.mark.parametrize("name", ["planar3-time", "planar3-edm", "planar3-obstacle", "spatial7-reach"])
-def test_interval_jacobian_is_the_constraint_jacobian(name):
-    """The constraint Jacobian assembled from per-interval blocks equals CasADi's MX Jacobian of g
-    (and its g the NLP's g) at a random point."""
-    pr = load_problem(name)
-    ocp = build_ocp(pr, sigma=False)
-    tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
-    assert tr.solver_options().get("jac_g") is tr.jac_g
-    ref = ca.Function("ref", [tr.x, tr.p], [tr.g, ca.jacobian(tr.g, tr.x)])
-    rng = np.random.default_rng(8)
-    x = rng.normal(scale=0.3, size=tr.nx)
-    if tr.idx["T"].size:
-        x[tr.idx["T"]] = 1.7
-    g1, A = ref(x, ocp.p)
-    g2, B = tr.jac_g(x, ocp.p)
-    assert np.abs(np.asarray(g1 - g2)).max() <= TOL_HESS
-    A, B = ca.DM(A).full(), ca.DM(B).full()
-    assert np.abs(A).max() > 0
-    assert np.abs(A - B).max() <= TOL_HESS * np.abs(A).max()
-    assert ref.sparsity_out(1).is_subset(tr.jac_g.sparsity_out(1))
-    # the objective's gradient, with every cost weight non-zero
-    assert tr.solver_options().get("grad_f") is tr.grad_f
+    x[tr.idx["T"]] = 1.3
     p = np.array(ocp.p, dtype=float)
-    p[ocp.layout["w"]] = rng.uniform(0.5, 2.0, size=len(WEIGHT_KEYS))
-    reff = ca.Function("reff", [tr.x, tr.p], [tr.f, ca.gradient(tr.f, tr.x)])
-    f1, d1 = reff(x, p)
-    f2, d2 = tr.grad_f(x, p)
-    assert abs(float(f1 - f2)) <= TOL_HESS * max(1.0, abs(float(f1)))
-    d1 = np.asarray(d1).ravel()
-    assert np.abs(d1).max() > 0
-    assert np.abs(d1 - np.asarray(d2).ravel()).max() <= TOL_HESS * np.abs(d1).max()
+    w = dict(zip(("effort", "fuel", "attitude", "time", "rate"), rng.uniform(0.5, 2.0, 5)))
+    p[ocp.layout["w"]] = [w[k] for k in ("effort", "fuel", "attitude", "time", "rate")]
+    f = float(ca.Function("f", [tr.x, tr.p], [tr.f])(x, p))
+    c = np.asarray(tr.cost_terms(x, p)).ravel()
+    expect = sum(w[k] * c[i] for i, k in enumerate(tr.cost_names)) + w["time"] * 1.3
+    assert abs(f - expect) < 1e-12 * max(1.0, abs(f))
+
+
+def test_solver_options_follow_the_derivatives_choice():
+    _, tr = _transcribe("planar3-reach")
+    assert set(tr.solver_options()) == {"hess_lag", "jac_g", "grad_f"}
+    tr.derivatives = {"hessian": "casadi", "jacobian": "interval"}
+    assert set(tr.solver_options()) == {"jac_g", "grad_f"}
+    tr.derivatives = {"hessian": "casadi", "jacobian": "casadi"}
+    assert tr.solver_options() == {}

@@ -1,4 +1,4 @@
-"""The CasADi twin against pinocchio (the twin's licence, DESIGN §2).
+"""The CasADi twin against pinocchio (the twin's licence, docs/physics.md).
 
 On 100 seeded random configurations (and base poses, and velocities) of every
 shipped robot, each twin quantity agrees with pinocchio's numeric one.

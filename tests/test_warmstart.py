@@ -1,13 +1,14 @@
-"""ffplan.planner.planning.warmstart: the solution library (nearest lookup, eviction, keys) and its use by plan()."""
+"""ffplan.planner.planning.warmstart: the solution library (nearest lookup, eviction, keys) and its
+use by a planning session."""
 from __future__ import annotations
 
 import threading
 
 import numpy as np
 
-from ffplan.planner.planning import api
-from ffplan.planner.problem.problem import load_problem
-from ffplan.planner.planning.warmstart import LIBRARY, SolutionLibrary, features
+from ffplan.planner.planning.session import Planner
+from ffplan.planner.planning.warmstart import SolutionLibrary, features, max_distance
+from ffplan.planner.problem.loading import load_problem
 
 
 def _entry(lib, key, f, tag):
@@ -76,14 +77,17 @@ def test_features_distinguish_requests():
 
 
 BUDGET_S = 120.0   # generous: the OMPL seed alone can take ~10 s on a loaded 2-core machine
+PLANNER = Planner()   # one session for the planning tests below (each empties its library first)
 
 
 def test_plan_uses_the_library_and_saves_iterations():
-    LIBRARY.clear()
-    cold = api.plan("planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}, warm_start=False,
-                    time_budget_s=BUDGET_S)
+    planner = PLANNER
+    lib = planner.library
+    lib.clear()
+    cold = planner.plan("planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}, warm_start=False,
+                        time_budget_s=BUDGET_S)
     assert cold.solved and cold.metrics["guess"] == "seed"
-    warm = api.plan("planar3-reach", {"goal": {"ee_position": [0.44, 0.31]}}, time_budget_s=BUDGET_S)
+    warm = planner.plan("planar3-reach", {"goal": {"ee_position": [0.44, 0.31]}}, time_budget_s=BUDGET_S)
     assert warm.solved, warm.error
     assert warm.metrics["guess"] == "warm" and warm.metrics["warm_started"]
     print(f"cold (seed) {cold.metrics['ipopt_iterations']} iterations "
@@ -91,23 +95,23 @@ def test_plan_uses_the_library_and_saves_iterations():
           f"iterations {warm.metrics['solve_time_s'] * 1e3:.1f} ms")
     assert warm.metrics["ipopt_iterations"] <= cold.metrics["ipopt_iterations"]
     # a solved plan is added to the library; warm_start=False neither reads nor is hurt by it
-    n = LIBRARY.size()
+    n = lib.size()
     assert n >= 2
-    again = api.plan("planar3-reach", {"goal": {"ee_position": [0.44, 0.31]}}, warm_start=False,
-                     time_budget_s=BUDGET_S)
+    again = planner.plan("planar3-reach", {"goal": {"ee_position": [0.44, 0.31]}}, warm_start=False,
+                         time_budget_s=BUDGET_S)
     assert again.metrics["guess"] == "seed" and again.solved
 
 
 def test_far_neighbour_is_not_used():
-    from ffplan.planner.planning.warmstart import max_distance
-    LIBRARY.clear()
-    a = api.plan("planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}, time_budget_s=BUDGET_S)
+    planner = PLANNER
+    planner.library.clear()
+    a = planner.plan("planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}, time_budget_s=BUDGET_S)
     assert a.solved
     far = [-0.30, -0.35]
     pr = load_problem("planar3-reach", {"goal": {"ee_position": far}})
     d = float(np.linalg.norm(features(pr) - features(load_problem(
         "planar3-reach", {"goal": {"ee_position": [0.42, 0.33]}}))))
     assert d > max_distance(True)
-    b = api.plan("planar3-reach", {"goal": {"ee_position": far}}, time_budget_s=BUDGET_S)
+    b = planner.plan("planar3-reach", {"goal": {"ee_position": far}}, time_budget_s=BUDGET_S)
     assert b.metrics["guess"] == "seed"
     assert abs(b.extra["library_nearest_distance"] - d) < 1e-9

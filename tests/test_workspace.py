@@ -7,7 +7,7 @@ import pytest
 
 from ffplan.planner.errors import InvalidRequestError
 from ffplan.planner.model.robot import get_robot
-from ffplan.planner.analysis.singularity import analyze_workspace
+from ffplan.planner.analysis.piw import analyze_workspace
 from ffplan.planner.analysis.workspace import planar_workspaces, spatial_workspaces
 
 RES = 0.05            # test grid resolution [m] (the docs figures use 0.02 m)

@@ -88,7 +88,7 @@ def child_env() -> dict:
 
 
 class ServeProcess:
-    """``python -m ffplan.planner.cli.main serve ...`` as a child process in its own process group.
+    """``python -m ffplan serve ...`` as a child process in its own process group.
 
     Args:
         port: listen port on 127.0.0.1.

@@ -59,7 +59,7 @@ def _joint_kind(jm):
                      allowed="revolute (bounded) or prismatic manipulator joints")
 
 
-def _rodrigues(axis, angle):
+def rodrigues(axis, angle):
     """Rotation matrices about a fixed unit ``axis`` by ``angle`` [rad]. Shape (K, 3, 3)."""
     angle = np.asarray(angle, dtype=float).reshape(-1)
     kx = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
@@ -189,7 +189,7 @@ class VirtualManipulator:
     def _base_rot(self, base_attitude, K):
         if self.planar:
             th = np.broadcast_to(np.asarray(base_attitude, dtype=float).reshape(-1), (K,))
-            return _rodrigues(_AXES["Z"], th)
+            return rodrigues(_AXES["Z"], th)
         Rb = quat_to_rot(base_attitude)
         return np.broadcast_to(Rb, (K, 3, 3)) if len(Rb) == 1 else Rb
 
@@ -222,7 +222,7 @@ class VirtualManipulator:
             rot = rot @ self.placement_rot[i]
             vec = np.broadcast_to(self.V[i + 1], (K, 3))
             if self.joint_kind[i] == "revolute":
-                rot = rot @ _rodrigues(self.joint_axis[i], Q[:, i])
+                rot = rot @ rodrigues(self.joint_axis[i], Q[:, i])
             else:
                 vec = vec + self.prismatic_ratio[i] * Q[:, i, None] * self.joint_axis[i]
             p = p + np.einsum("kab,kb->ka", rot, vec)
@@ -252,7 +252,7 @@ class VirtualManipulator:
             p = p + np.einsum("kab,b->ka", rot, self.joint_trans[i])
             rot = rot @ self.placement_rot[i]
             if self.joint_kind[i] == "revolute":
-                rot = rot @ _rodrigues(self.joint_axis[i], Q[:, i])
+                rot = rot @ rodrigues(self.joint_axis[i], Q[:, i])
             else:
                 p = p + np.einsum("kab,b->ka", rot, self.joint_axis[i]) * Q[:, i, None]
         p = p + np.einsum("kab,b->ka", rot, self.ee_trans)

@@ -30,7 +30,7 @@ import numpy as np
 
 from ffplan.planner.errors import InvalidRequestError
 from ffplan.planner.model.robot import Robot
-from ffplan.planner.analysis.vm import VirtualManipulator, _rodrigues
+from ffplan.planner.analysis.vm import VirtualManipulator, rodrigues
 
 log = logging.getLogger(__name__)
 
@@ -184,7 +184,7 @@ def planar_workspaces(robot: Robot, q0=None, base0=None, resolution: float = 0.0
     free = cons.reshape(-1).copy()
     for th in np.linspace(0, 2 * np.pi, n_attitudes, endpoint=False)[1:]:
         # p is reachable at attitude theta0 + th iff Rot(-th) (p - c) + c is reachable at theta0
-        R = _rodrigues(np.array([0, 0, 1.0]), -th)[0, :2, :2]
+        R = rodrigues(np.array([0, 0, 1.0]), -th)[0, :2, :2]
         free &= cgrid.contains((centres - c[:2]) @ R.T + c[:2])
     return PlanarWorkspaces(robot_name=robot.name, com=c.copy(), base0=b0, resolution=resolution,
                             n_samples=len(Q), n_attitudes=n_attitudes,

@@ -7,7 +7,7 @@ holding the base (free-flying):
   (:func:`ffplan.planner.baselines.baseline.arbitrary_plan`), half-sine time law;
 * ``edm`` — the EDM minimum-disturbance path (:func:`ffplan.planner.baselines.baseline.edm_plan`),
   same time law;
-* ``ocp`` — the optimal-control plan (:func:`ffplan.planner.planning.api.plan`).
+* ``ocp`` — the optimal-control plan (:func:`ffplan.planner.planning.session.plan`).
 
 Every path's fuel ``∫||w_base||₁ dt`` (split linear / angular), the attitude
 change it would cause free-floating, its end-effector error and compute time
@@ -26,9 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from ffplan.planner.baselines import baseline as bl
-from ffplan.planner.results import fuel as fu
+from ffplan.planner.baselines.task import BaselineTask, task_from_problem
 from ffplan.planner.errors import FFPlanError
-from ffplan.planner.results.plan import Plan, _clean
+from ffplan.planner.planning import session
+from ffplan.planner.results import fuel as fu
+from ffplan.planner.results.plan import Plan, json_safe
 
 log = logging.getLogger(__name__)
 
@@ -44,8 +46,8 @@ class Row:
 
     Attributes:
         name: ``"arbitrary"``, ``"edm"`` or ``"ocp"``.
-        status: ``"solved"``, ``"failed"`` or ``"unavailable"`` (planner missing).
-        plan: the plan (None when unavailable).
+        status: ``"solved"``, ``"failed"`` or ``"unavailable"`` (not run).
+        plan: the plan (None when unavailable or when the planner raised).
         fuel, fuel_linear, fuel_angular: [N s + N m s], [N s], [N m s] (nan without a trajectory).
         ff_attitude_change_rad: free-floating attitude change at the end [rad].
         ee_error_m: end-effector error at T with the base held [m].
@@ -80,7 +82,7 @@ class Row:
              "replay_passed": self.replay_passed, "message": self.message}
         if self.plan is not None:
             d["planner_info"] = {k: v for k, v in self.plan.extra.items()
-                                 if k in ("ffplan.planner", "method", "fallback", "note", "time_law", "knots",
+                                 if k in ("planner", "method", "fallback", "note", "time_law", "knots",
                                           "joint_limits_ok", "redundant")}
         return d
 
@@ -94,7 +96,7 @@ class CompareResult:
     T: float
     rows: list
     lower_bound: fu.LowerBound | None
-    task: bl.BaselineTask = field(repr=False)
+    task: BaselineTask = field(repr=False)
 
     def row(self, name: str) -> Row:
         for r in self.rows:
@@ -116,14 +118,14 @@ class CompareResult:
 
     def to_dict(self) -> dict:
         """JSON-safe (non-finite numbers become None)."""
-        return _clean({"problem": self.problem, "robot": self.robot, "T_s": self.T, "mode": "free-flying",
+        return json_safe({"problem": self.problem, "robot": self.robot, "T_s": self.T, "mode": "free-flying",
                 "fuel_units": "N s (force) + N m s (torque): integral of |w_base|_1 dt",
                 "rows": [r.to_dict() for r in self.rows],
                 "lower_bound": None if self.lower_bound is None else self.lower_bound.to_dict(),
                 "ratios": self.ratios(), "paper_fuel": dict(PAPER_FUEL)})
 
 
-def _row_from_plan(name: str, plan: Plan, task: bl.BaselineTask, dt: float) -> Row:
+def _row_from_plan(name: str, plan: Plan, task: BaselineTask, dt: float) -> Row:
     """Recompute the row's numbers from the plan's knots (never trust a planner's own claims)."""
     if plan.status != "solved" or len(plan.t) < 2:
         msg = (plan.error or {}).get("message", "") if isinstance(plan.error, dict) else ""
@@ -142,17 +144,13 @@ def _row_from_plan(name: str, plan: Plan, task: bl.BaselineTask, dt: float) -> R
                replay_passed=ver.get("passed"), wrench_t=rep.t, wrench=rep.wrench, message=msg)
 
 
-def _run_ocp(spec, overrides, time_budget_s, seed):
-    try:
-        from ffplan.planner.planning import api
-    except ImportError as exc:
-        return None, f"OCP planner not available ({exc})"
+def _run_ocp(spec, overrides, time_budget_s, seed) -> Plan:
     kw = {}
     if time_budget_s is not None:
         kw["time_budget_s"] = time_budget_s
     if seed is not None:
         kw["seed"] = seed
-    return api.plan(spec, overrides, **kw), ""
+    return session.plan(spec, overrides, **kw)
 
 
 def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOTS, run_ocp: bool = True,
@@ -161,12 +159,12 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
     """Run the arbitrary, EDM and OCP planners on one problem and account their fuel.
 
     Args:
-        spec: problem name, path, dict or :class:`ffplan.planner.problem.problem.Problem`.
+        spec: problem name, path, dict or :class:`ffplan.planner.problem.spec.Problem`.
         overrides: deep-merged into the problem.
         knots: knot intervals N of the baseline plans (their cubic Hermite
             replay must follow the timed path; default 100).
-        run_ocp: also run :func:`ffplan.planner.planning.api.plan` (row "unavailable" if the module is missing).
-        edm_method: :func:`ffplan.planner.baselines.baseline.edm_path` method.
+        run_ocp: also run :func:`ffplan.planner.planning.session.plan` (else the row is "unavailable").
+        edm_method: :func:`ffplan.planner.baselines.edm_path.edm_path` method.
         time_budget_s, seed: passed to the OCP.
         bound_starts: random starts of the lower-bound NLP.
 
@@ -174,7 +172,7 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
         FFPlanError subclasses for an invalid problem (a planner that fails
         gives a ``failed`` row instead).
     """
-    task = bl.task_from_problem(spec, overrides)
+    task = task_from_problem(spec, overrides)
     rows = []
     for name, fn in (("arbitrary", lambda: bl.arbitrary_plan(task, knots)),
                      ("edm", lambda: bl.edm_plan(task, knots, method=edm_method))):
@@ -189,16 +187,12 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
     if run_ocp:
         t0 = time.perf_counter()
         try:
-            plan, why = _run_ocp(spec, overrides, time_budget_s, seed)
+            plan = _run_ocp(spec, overrides, time_budget_s, seed)
         except FFPlanError as exc:
             rows.append(Row("ocp", "failed", compute_time_s=time.perf_counter() - t0,
                             message=f"{exc.code}: {exc}"))
         else:
-            dt = time.perf_counter() - t0
-            if plan is None:
-                rows.append(Row("ocp", "unavailable", message=why))
-            else:
-                rows.append(_row_from_plan("ocp", plan, task, dt))
+            rows.append(_row_from_plan("ocp", plan, task, time.perf_counter() - t0))
     else:
         rows.append(Row("ocp", "unavailable", message="not run (--no-ocp)"))
     ends = [np.asarray(r.plan.q)[-1] for r in rows if r.ok]

@@ -94,7 +94,7 @@ def run(args) -> int:
             print(f"wrote {args.output}")
         return 0
     from ffplan.planner.viz.figures import QUALITY
-    from ffplan.planner.analysis.singularity import analyze_workspace
+    from ffplan.planner.analysis.piw import analyze_workspace
     Qy = QUALITY[args.quality]
     piw = analyze_workspace(robot, margin=args.margin, joint_range=args.joint_range,
                             n_grid=Qy["n_grid"], n_samples=Qy["sing_samples"],

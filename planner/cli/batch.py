@@ -21,9 +21,15 @@ import signal
 import sys
 from pathlib import Path
 
-from ffplan.planner.batch import batch as B
-from ffplan.planner.batch import cases as C
-from ffplan.planner.errors import FFPlanError, InvalidRequestError
+from ffplan.planner.batch.casefile import LineError, read_case_file, write_case_file
+from ffplan.planner.batch.cases import Case, is_problem_path, make_case, merge
+from ffplan.planner.batch.generate import grid_cases, random_cases
+from ffplan.planner.batch.report import format_summary
+from ffplan.planner.batch.runner import DEFAULT_SOLVER, KILL_GRACE_S, BatchOptions
+from ffplan.planner.batch.runner import run_batch as run_cases
+from ffplan.planner.errors import FFPlanError, InvalidRequestError, ServiceUnavailableError
+from ffplan.planner.problem.loading import load_problem, parse_set
+from ffplan.service.client import PlanClient
 
 log = logging.getLogger(__name__)
 
@@ -71,42 +77,25 @@ def add_parser(sub) -> None:
                    help="with --remote: wait this long for a first live node [s] (default 5)")
     b.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="time budget per case [s]; a worker still busy S + grace later is killed")
-    b.add_argument("--kill-grace", type=float, default=B.KILL_GRACE_S, help=argparse.SUPPRESS)
+    b.add_argument("--kill-grace", type=float, default=KILL_GRACE_S, help=argparse.SUPPRESS)
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every case")
     b.add_argument("--json", action="store_true", help="print the summary as JSON (stdout)")
     b.add_argument("--no-resume", action="store_true", help="plan every case again")
     b.add_argument("--no-warm-start", action="store_true",
                    help="every case from its own seed (outcome independent of the order of the cases)")
     b.add_argument("--no-progress", action="store_true", help="no progress output on stderr")
-    b.add_argument("--solver", default=B.DEFAULT_SOLVER, help=argparse.SUPPRESS)   # tests: module:function
+    b.add_argument("--solver", default=DEFAULT_SOLVER, help=argparse.SUPPRESS)   # tests: module:function
     b.set_defaults(func=run_batch)
 
 
 # --------------------------------------------------------------------------------------------------
 def _parse_set(items: list[str]) -> dict:
-    if not items:
-        return {}
-    try:
-        from ffplan.planner.problem.problem import parse_set
-    except ImportError:
-        parse_set = None
-    if parse_set is not None:
-        return parse_set(items)
-    out: dict = {}
-    for it in items:
-        k, sep, v = it.partition("=")
-        if not sep:
-            raise InvalidRequestError("--set needs KEY=VALUE", field="set", value=it)
-        try:
-            val = json.loads(v)
-        except json.JSONDecodeError:
-            val = v
-        out = C.merge(out, C.nested(k.strip(), val))
-    return out
+    """``--set KEY=VALUE`` items -> overrides (``{}`` when none)."""
+    return parse_set(items) if items else {}
 
 
 def _emit_cases(cases, output: str | None) -> int:
-    text = C.write_case_file(output, cases)
+    text = write_case_file(output, cases)
     if output:
         print(f"wrote {len(cases)} cases to {output}", file=sys.stderr)
     else:
@@ -117,7 +106,7 @@ def _emit_cases(cases, output: str | None) -> int:
 def run_cases_random(args) -> int:
     if args.n < 1:
         raise InvalidRequestError("--n must be at least 1", field="n", value=args.n, allowed=">= 1")
-    cases = C.random_cases(args.problem, args.n, args.seed, in_piw=args.in_piw, min_distance=args.min_distance)
+    cases = random_cases(args.problem, args.n, args.seed, in_piw=args.in_piw, min_distance=args.min_distance)
     return _emit_cases(cases, args.output)
 
 
@@ -132,26 +121,20 @@ def run_cases_grid(args) -> int:
         except json.JSONDecodeError as exc:
             raise InvalidRequestError(f"--values for {k} is not JSON: {exc}", field="values", value=v,
                                       allowed="a JSON list, e.g. '[[1,0],[1.2,0]]'") from exc
-    cases = C.grid_cases(args.problem, args.key, vals, base_overrides=_parse_set(args.set))
+    cases = grid_cases(args.problem, args.key, vals, base_overrides=_parse_set(args.set))
     return _emit_cases(cases, args.output)
 
 
 # --------------------------------------------------------------------------------------------------
-def _validator():
-    """Case -> None, raising the typed error of a case whose problem does not load (None if no loader)."""
+def validate_case(case: Case) -> None:
+    """Load ``case``'s problem with its overrides: a line error (:data:`LINE_ERROR_CODES`) is raised;
+    other errors at load are left to the planner (they become the case's answer)."""
     try:
-        from ffplan.planner.problem.problem import load_problem
-    except ImportError:
-        return None
-
-    def validate(case: C.Case) -> None:
-        try:
-            load_problem(case.problem, case.overrides or None)
-        except FFPlanError as exc:
-            if exc.code in LINE_ERROR_CODES:
-                raise
-            log.debug("case %s: %s at load; left to the planner", case.id, exc.code)
-    return validate
+        load_problem(case.problem, case.overrides or None)
+    except FFPlanError as exc:
+        if exc.code in LINE_ERROR_CODES:
+            raise
+        log.debug("case %s: %s at load; left to the planner", case.id, exc.code)
 
 
 def collect_cases(inputs: list[str], set_overrides: dict | None = None):
@@ -160,27 +143,41 @@ def collect_cases(inputs: list[str], set_overrides: dict | None = None):
     Raises:
         FFPlanError: a problem name / file given on the command line that does not load.
     """
-    validate = _validator()
-    cases: list[C.Case] = []
-    errors: list[C.LineError] = []
+    cases: list[Case] = []
+    errors: list[LineError] = []
     for i, inp in enumerate(inputs, start=1):
         p = Path(inp)
         if p.suffix in CASE_FILE_SUFFIXES:
-            cs, es = C.read_case_file(p, validate)
+            cs, es = read_case_file(p, validate_case)
             if set_overrides:
-                cs = [C.make_case(c.problem, C.merge(c.overrides, set_overrides), source=c.source, label=c.label,
-                                  meta=c.meta) for c in cs]
+                cs = [make_case(c.problem, merge(c.overrides, set_overrides), source=c.source, label=c.label,
+                                meta=c.meta, timeout_s=c.timeout_s) for c in cs]
             cases += cs
             errors += es
             continue
-        if C.is_problem_path(inp) and not p.is_file():
+        if is_problem_path(inp) and not p.is_file():
             raise InvalidRequestError(f"input not found: {inp}", field="input", value=inp,
                                       allowed="a case file (.jsonl), a problem file or a problem name")
-        case = C.make_case(inp, set_overrides or {}, source=f"argv:{i}")
-        if validate is not None:
-            validate(case)
+        case = make_case(inp, set_overrides or {}, source=f"argv:{i}")
+        validate_case(case)
         cases.append(case)
     return cases, errors
+
+
+def open_remote_client(endpoint: str, discovery_timeout_s: float = 5.0) -> PlanClient:
+    """A :class:`ffplan.service.client.PlanClient` connected to ``endpoint`` with at least one live
+    node: what ``ffplan batch --remote`` plans with (the ``connect`` of
+    :func:`ffplan.planner.batch.runner.run_batch`).
+
+    Raises:
+        ServiceUnavailableError: no planning node is live at ``endpoint`` within the discovery time.
+    """
+    client = PlanClient(connect=endpoint, discovery_timeout_s=discovery_timeout_s)
+    if not client.wait_for_nodes(1, timeout_s=discovery_timeout_s):
+        client.close()
+        raise ServiceUnavailableError(f"no ffplan node is live at {endpoint}", field="remote", value=endpoint,
+                                      hint="start one with `ffplan serve --listen ENDPOINT`")
+    return client
 
 
 def _sigterm(signum, frame):
@@ -198,17 +195,17 @@ def run_batch(args) -> int:
                                   hint="every input line was bad" if errors else None)
     old = signal.signal(signal.SIGTERM, _sigterm)
     try:
-        opts = B.BatchOptions(out=Path(args.out), workers=args.workers, timeout_s=args.timeout, remote=args.remote,
-                              solver=args.solver, resume=not args.no_resume, kill_grace_s=args.kill_grace,
-                              progress=not args.no_progress, discovery_timeout_s=args.discovery_timeout,
-                              warm_start=not args.no_warm_start)
-        summary = B.run_batch(cases, opts, input_errors=errors)
+        opts = BatchOptions(out=Path(args.out), workers=args.workers, timeout_s=args.timeout, remote=args.remote,
+                            solver=args.solver, resume=not args.no_resume, kill_grace_s=args.kill_grace,
+                            progress=not args.no_progress, discovery_timeout_s=args.discovery_timeout,
+                            warm_start=not args.no_warm_start)
+        summary = run_cases(cases, opts, input_errors=errors, connect=open_remote_client)
     finally:
         signal.signal(signal.SIGTERM, old)
     if args.json:
         print(json.dumps(summary, indent=1, allow_nan=False))
     else:
-        print(B.format_summary(summary))
+        print(format_summary(summary))
         print(f"summary: {Path(args.out) / 'summary.csv'}")
     if summary["interrupted"]:
         return 130

@@ -12,8 +12,15 @@ as a plan JSON (``ffplan/plan@1``) into ``--out`` (default
 ``compare-<problem>``) so it can be replayed with ``ffplan verify``.
 ``--plot`` draws the paths in the workspace and their wrenches over time.
 
-Exit code 0 when every planner produced a path, 1 when one failed, 2 for
-invalid input.
+``--goals N [--seed S] [--workers W]`` runs the comparison as a study over N seeded goals in
+reach of the start (:mod:`ffplan.planner.baselines.study`): a line per goal and the
+distribution of EDM / arbitrary, OCP / EDM and OCP / bound (median, quartiles), progress on
+stderr; ``--json`` prints ``rows`` and ``summary``; ``--plot`` draws the paired distributions;
+``--out`` writes every path's plan JSON.  ``--lever-arm`` [m] weights the torque part of the
+fuel (torque / lever arm) for all three paths.
+
+Exit code 0 when every planner produced a path (a study: when it ran to the end), 1 when one
+failed, 2 for invalid input.
 """
 from __future__ import annotations
 
@@ -41,6 +48,16 @@ def add_parser(subparsers) -> None:
                    help="EDM path construction (default auto: resolved-rate, else shortest)")
     p.add_argument("--no-ocp", action="store_true", help="skip the OCP planner")
     p.add_argument("--time-budget", type=float, default=None, metavar="S", help="OCP wall-time budget [s]")
+    p.add_argument("--goals", type=int, default=None, metavar="N",
+                   help="a study over N seeded goals in reach of the start instead of the problem's goal")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the goal draw (--goals; default 0)")
+    p.add_argument("--workers", type=int, default=1, metavar="W",
+                   help="worker processes of the study (--goals; default 1: in this process)")
+    p.add_argument("--spread", type=float, default=None, metavar="RAD",
+                   help="draw the study's goals from configurations within start ± RAD (default: the whole "
+                        "joint range)")
+    p.add_argument("--lever-arm", type=float, default=1.0, metavar="M",
+                   help="torque weighting of the study's fuel: torque / lever arm [m] (default 1)")
     p.set_defaults(func=run)
 
 
@@ -48,12 +65,14 @@ def run(args) -> int:
     from ffplan.planner.baselines import baseline as bl
     from ffplan.planner.baselines import compare as cmp
     from ffplan.planner.errors import InvalidRequestError
-    from ffplan.planner.problem.problem import parse_set
+    from ffplan.planner.problem.loading import parse_set
 
     overrides = parse_set(args.sets) if args.sets else None
     knots = bl.DEFAULT_KNOTS if args.knots is None else args.knots
     if knots < 2:
         raise InvalidRequestError("--knots must be >= 2", field="--knots", value=knots, allowed=">= 2")
+    if args.goals is not None:
+        return run_study(args, overrides)
     res = cmp.compare(args.problem, overrides, knots=knots, run_ocp=not args.no_ocp,
                       edm_method=args.edm_method, time_budget_s=args.time_budget)
     out_dir = args.out or (f"compare-{res.problem}" if args.json else None)
@@ -77,4 +96,43 @@ def run(args) -> int:
     if failed:
         print(f"ffplan compare: {', '.join(failed)} failed", file=sys.stderr)
         return 1
+    return 0
+
+
+def run_study(args, overrides) -> int:
+    """``--goals N``: the study (:func:`ffplan.planner.baselines.study.run_study`)."""
+    from ffplan.planner.baselines import study as st
+    from ffplan.planner.errors import InvalidRequestError
+
+    for flag, v, lo in (("--goals", args.goals, 1), ("--workers", args.workers, 1)):
+        if v < lo:
+            raise InvalidRequestError(f"{flag} must be >= {lo}", field=flag, value=v, allowed=f">= {lo}")
+    if not args.lever_arm > 0:
+        raise InvalidRequestError("--lever-arm must be positive", field="--lever-arm", value=args.lever_arm,
+                                  allowed="> 0 m")
+    if args.spread is not None and not args.spread > 0:
+        raise InvalidRequestError("--spread must be positive", field="--spread", value=args.spread,
+                                  allowed="> 0 rad")
+    opts = st.StudyOptions(goals=args.goals, seed=args.seed, workers=args.workers, lever_arm_m=args.lever_arm,
+                           spread_rad=args.spread,
+                           edm_method=args.edm_method, time_budget_s=args.time_budget, out=args.out,
+                           run_ocp=not args.no_ocp, **({} if args.knots is None else {"knots": args.knots}))
+
+    def progress(row, done, total):
+        f = row["fuel"]
+        print(f"[{done}/{total}] goal {row['index']}: arbitrary {st.fmt_number(f['arbitrary'])}, edm "
+              f"{st.fmt_number(f['edm'])}, ocp {st.fmt_number(f['ocp'])}  ({row['wall_s']:.1f} s)", file=sys.stderr, flush=True)
+
+    res = st.run_study(args.problem, opts, overrides, on_row=progress)
+    if args.plot:
+        from ffplan.planner.viz.figures_compare import plot_study
+        plot_study(res, args.plot)
+        res["figure"] = args.plot
+    if args.json:
+        print(json.dumps(res, indent=2, allow_nan=False))
+    else:
+        print(st.format_study(res))
+        if args.plot:
+            print(f"wrote {args.plot}")
+    print(f"ffplan compare: {res['goals']} goals in {res['wall_s']:.0f} s", file=sys.stderr)
     return 0

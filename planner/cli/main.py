@@ -27,6 +27,9 @@ COMMANDS = [
     ("ffplan.planner.cli.batch", "batch / cases"),
     ("ffplan.planner.cli.simulate", "simulate"),
     ("ffplan.planner.cli.problems", "problems"),
+    ("ffplan.planner.cli.export", "export"),
+    ("ffplan.planner.cli.animate", "animate"),
+    ("ffplan.planner.cli.view", "view"),
     ("ffplan.service.commands", "serve / query"),
 ]
 

@@ -9,10 +9,9 @@
 from __future__ import annotations
 
 import json
-import sys
 
 from ffplan.planner.errors import FFPlanError
-from ffplan.planner.problem.problem import list_problems, load_problem, parse_set
+from ffplan.planner.problem.loading import list_problems, load_problem, parse_set
 
 
 def add_parser(sub) -> None:
@@ -55,7 +54,3 @@ def run(args) -> int:
                 print(f"{e['name']:<{w}}  {e['robot']:<9} {e['mode']:<14} {e['objective']:<9} "
                       f"{e['description']}")
     return 1 if any("error" in e for e in entries) else 0
-
-
-if __name__ == "__main__":      # pragma: no cover
-    sys.exit(0)

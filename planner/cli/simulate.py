@@ -17,7 +17,7 @@ import sys
 
 from ffplan.planner.sim import control as ctl
 from ffplan.planner.errors import InvalidRequestError
-from ffplan.planner.results.plan import Plan, _clean
+from ffplan.planner.results.plan import Plan, json_safe
 
 
 def add_parser(subparsers) -> None:
@@ -132,7 +132,7 @@ def run(args) -> int:
         from ffplan.planner.viz.figures import plot_execution
         plot_execution(res, plan, args.plot)
     if args.json:
-        print(json.dumps(_clean(res.to_dict()), allow_nan=False))
+        print(json.dumps(json_safe(res.to_dict()), allow_nan=False))
     else:
         print(_text(args.plan, res))
         if args.plot:

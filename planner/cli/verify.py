@@ -1,8 +1,10 @@
 """``ffplan verify PLAN.json [PLAN.json ...]``: replay plans with pinocchio and report deviations.
 
-Exit code: 0 when every plan is within tolerance, 1 when some plan exceeds a
-tolerance (the report says which), 2 when some file is unreadable or not a
-valid plan (the message names the field).  With several files the largest
+Each file is first checked against the JSON Schema of the format
+(docs/schema/plan.schema.json, :mod:`ffplan.planner.results.schema`), then
+replayed.  Exit code: 0 when every plan is within tolerance, 1 when some plan
+exceeds a tolerance (the report says which), 2 when some file is unreadable or
+not a valid plan (one line naming the field).  With several files the largest
 code wins.
 """
 from __future__ import annotations
@@ -19,8 +21,9 @@ from ffplan.planner.results import replay as rp
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "verify", help="replay plan files with pinocchio and check their claims",
-        description="Re-integrate each plan's joint trajectory (cubic Hermite through the knots) with "
-                    "pinocchio and compare base attitude, end effector and fuel with what the plan claims. "
+        description="Check each plan file against the ffplan/plan@1 JSON Schema, re-integrate its joint "
+                    "trajectory (cubic Hermite through the knots) with pinocchio and compare base attitude, "
+                    "end effector and fuel with what the plan claims. "
                     "Exit 0: all within tolerance; 1: a tolerance exceeded; 2: invalid plan file.")
     p.add_argument("plans", nargs="+", metavar="PLAN", help="plan JSON file(s) (schema ffplan/plan@1)")
     p.add_argument("--json", action="store_true", help="one JSON object per plan on stdout (JSON lines)")
@@ -66,7 +69,7 @@ def run(args) -> int:
     worst = 0
     for path in args.plans:
         try:
-            plan = Plan.load(path)
+            plan = Plan.load(path, validate=True)
             rep = rp.replay(plan, ee_tol=args.ee_tol, att_tol=args.att_tol, fuel_rel_tol=args.fuel_tol,
                             substeps=args.substeps)
         except FFPlanError as exc:

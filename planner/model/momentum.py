@@ -1,4 +1,4 @@
-"""Numeric free-floating / free-flying quantities with pinocchio (DESIGN §2).
+"""Numeric free-floating / free-flying quantities with pinocchio (docs/physics.md).
 
 All functions take a :class:`~ffplan.planner.model.robot.Robot` and either the joint angles
 ``q`` (quantities that depend on the configuration only, evaluated with the
@@ -37,9 +37,18 @@ def base_rate_map(robot: Robot, q) -> np.ndarray:
     """Z = -A^-1 B: base twist (LOCAL frame) from joint rates, eq. 7-8. Shape (nb, n).
 
     Planar rows: ``[vx, vy, omega_z]``; spatial rows: ``[v (3), omega (3)]``.
+    Only the blocks needed are read from crba's upper triangle (the seeds and the
+    simulations evaluate Z at every integration stage).
     """
-    A, B, _ = blocks(robot, q)
-    return -np.linalg.solve(A, B)
+    M = pin.crba(robot.model, robot.data, _qf(robot, q))
+    nb = robot.nb
+    A = M[:nb, :nb].copy()
+    lower = _TRIL[nb]
+    A[lower] = A.T[lower]
+    return -np.linalg.solve(A, M[:nb, nb:])
+
+
+_TRIL = {3: np.tril_indices(3, -1), 6: np.tril_indices(6, -1)}
 
 
 def base_rate_map_centroidal(robot: Robot, q) -> np.ndarray:
@@ -63,6 +72,13 @@ def _frame_jacobian(robot: Robot, q, base):
     return pin.getFrameJacobian(robot.model, robot.data, robot.ee_id, pin.LOCAL_WORLD_ALIGNED)
 
 
+def _rows(robot: Robot, J: np.ndarray, rows: str) -> np.ndarray:
+    """Rows of a 6-row LOCAL_WORLD_ALIGNED Jacobian (see :func:`generalized_jacobian`)."""
+    if robot.planar:
+        return J[[0, 1]] if rows == "position" else J[[0, 1, 5]]
+    return J[:3] if rows == "position" else J
+
+
 def generalized_jacobian(robot: Robot, q, base=None, rows: str = "position") -> np.ndarray:
     """J* = J_q + J_b Z (eq. 20-21), end-effector velocity in W from joint rates.
 
@@ -71,18 +87,24 @@ def generalized_jacobian(robot: Robot, q, base=None, rows: str = "position") -> 
     With ``base=None`` the base is at the origin of W (the paper's ^0 J*).
     """
     J = _frame_jacobian(robot, q, base)
-    Js = J[:, robot.nb:] + J[:, : robot.nb] @ base_rate_map(robot, q)
-    if robot.planar:
-        return Js[[0, 1]] if rows == "position" else Js[[0, 1, 5]]
-    return Js[:3] if rows == "position" else Js
+    return _rows(robot, J[:, robot.nb:] + J[:, : robot.nb] @ base_rate_map(robot, q), rows)
 
 
-def fixed_base_jacobian(robot: Robot, q, rows: str = "position") -> np.ndarray:
-    """The ordinary (fixed-spacecraft) Jacobian J_q, same row convention as J*."""
-    J = _frame_jacobian(robot, q, None)[:, robot.nb:]
-    if robot.planar:
-        return J[[0, 1]] if rows == "position" else J[[0, 1, 5]]
-    return J[:3] if rows == "position" else J
+def fixed_base_jacobian(robot: Robot, q, rows: str = "position", base=None) -> np.ndarray:
+    """The ordinary (fixed-spacecraft) Jacobian J_q, same row convention as J*.
+
+    ``base``: the held base pose (default the origin of W); J_q in W turns with it.
+    """
+    return _rows(robot, _frame_jacobian(robot, q, base)[:, robot.nb:], rows)
+
+
+def task_jacobian(robot: Robot, q, base=None, *, free_floating: bool = True,
+                  rows: str = "position") -> np.ndarray:
+    """The end-effector Jacobian of a motion mode: J* (free-floating, the base moves by
+    momentum) or J_q (free-flying, the jets hold the base). Shape as :func:`generalized_jacobian`."""
+    if free_floating:
+        return generalized_jacobian(robot, q, base, rows)
+    return fixed_base_jacobian(robot, q, rows, base)
 
 
 def singularity_rows(robot: Robot) -> str:
@@ -93,10 +115,15 @@ def singularity_rows(robot: Robot) -> str:
     return "position" if robot.planar or robot.n < 6 else "full"
 
 
-def sigma_min_jstar(robot: Robot, q, rows: str | None = None) -> float:
-    """Smallest singular value of J* (dynamic singularity when 0), eq. 23 [m/rad]."""
-    Js = generalized_jacobian(robot, q, rows=rows or singularity_rows(robot))
-    return float(np.linalg.svd(Js, compute_uv=False)[-1])
+def sigma_min(robot: Robot, q, *, free_floating: bool = True, rows: str | None = None) -> float:
+    """Smallest singular value of the Jacobian whose rank loss matters [m/rad for position rows].
+
+    Free-floating: J* (a dynamic singularity when 0, eq. 23); free-flying: the
+    fixed-base J_q.  ``rows`` default :func:`singularity_rows`; base at the origin of W
+    (the singular values do not depend on the base pose).
+    """
+    J = task_jacobian(robot, q, free_floating=free_floating, rows=rows or singularity_rows(robot))
+    return float(np.linalg.svd(J, compute_uv=False)[-1])
 
 
 def reduced_inertia(robot: Robot, q) -> np.ndarray:
@@ -115,14 +142,18 @@ def reduced_bias(robot: Robot, q, qd) -> np.ndarray:
     return h[nb:] - B.T @ np.linalg.solve(A, h[:nb])
 
 
-def ee_cm_distance(robot: Robot, q) -> float:
-    """R(q) = |p_E - c|, independent of the base pose (Sec. VI-F) [m]."""
+def ee_cm_vector(robot: Robot, q) -> np.ndarray:
+    """``p_E - c`` in the base frame (base at the origin of W) [m]. Shape (2,) planar or (3,)."""
     qf = _qf(robot, q)
     c = pin.centerOfMass(robot.model, robot.data, qf)
     pin.framesForwardKinematics(robot.model, robot.data, qf)
-    p = robot.data.oMf[robot.ee_id].translation
-    d = p - c
-    return float(np.linalg.norm(d[:2] if robot.planar else d))
+    d = robot.data.oMf[robot.ee_id].translation - c
+    return d[: robot.ee_dim].copy()
+
+
+def ee_cm_distance(robot: Robot, q) -> float:
+    """R(q) = |p_E - c|, independent of the base pose (Sec. VI-F) [m]."""
+    return float(np.linalg.norm(ee_cm_vector(robot, q)))
 
 
 def jet_wrench(robot: Robot, q, qd, qdd) -> np.ndarray:

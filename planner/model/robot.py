@@ -85,8 +85,7 @@ class Robot:
         q = np.asarray(q, dtype=float)
         if self.planar:
             return np.concatenate([[base[0], base[1], np.cos(base[2]), np.sin(base[2])], q])
-        quat = base[3:7] / np.linalg.norm(base[3:7])
-        return np.concatenate([base[:3], quat, q])
+        return np.concatenate([base[:3], normalize_quaternion(base[3:7]), q])
 
     def split(self, qfull):
         """Inverse of :meth:`qfull`: ``(base, q)``."""
@@ -112,8 +111,7 @@ class Robot:
         """A random base pose (position in a 1 m cube, uniform attitude)."""
         if self.planar:
             return np.array([*rng.uniform(-0.5, 0.5, 2), rng.uniform(-np.pi, np.pi)])
-        quat = rng.normal(size=4)
-        quat /= np.linalg.norm(quat)
+        quat = normalize_quaternion(rng.normal(size=4))       # attitude drawn before the position
         return np.concatenate([rng.uniform(-0.5, 0.5, 3), quat])
 
     def ee_position(self, base, q) -> np.ndarray:
@@ -121,6 +119,10 @@ class Robot:
         qf = self.qfull(base, q)
         pin.framesForwardKinematics(self.model, self.data, qf)
         return self.data.oMf[self.ee_id].translation[: self.ee_dim].copy()
+
+    def ee_local(self, q) -> np.ndarray:
+        """End-effector position in the base frame (the base at the origin of W) [m]. Shape (2|3,)."""
+        return self.ee_position(self.identity_base(), q)
 
     def com(self, base, q) -> np.ndarray:
         """System centre of mass in W [m]. Shape (3,)."""
@@ -139,15 +141,35 @@ class Robot:
             return str(self.urdf_path.resolve())
 
 
+def wrap_angle(a):
+    """Angle(s) wrapped to [-pi, pi) [rad] (scalar or array)."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def normalize_quaternion(quat) -> np.ndarray:
+    """``quat / |quat|`` (any layout; here pinocchio's xyzw). Shape (4,)."""
+    quat = np.asarray(quat, dtype=float)
+    return quat / np.linalg.norm(quat)
+
+
+def normalize_base(robot: Robot, base) -> np.ndarray:
+    """A copy of the base pose with its quaternion of unit norm (planar poses unchanged).
+
+    Integrators call it after every stage: the quaternion rate of
+    :func:`ffplan.planner.model.simulate.base_pose_rate` keeps the norm only to first order.
+    """
+    base = np.array(base, dtype=float)
+    if not robot.planar:
+        base[3:7] /= np.linalg.norm(base[3:7])
+    return base
+
+
 def attitude_distance(robot: Robot, base_a, base_b) -> float:
     """Angle between two base attitudes [rad] (planar: wrapped difference of theta)."""
     if robot.planar:
-        d = float(base_a[2] - base_b[2])
-        return abs((d + np.pi) % (2 * np.pi) - np.pi)
-    qa = np.asarray(base_a[3:7], dtype=float)
-    qb = np.asarray(base_b[3:7], dtype=float)
-    qa = qa / np.linalg.norm(qa)
-    qb = qb / np.linalg.norm(qb)
+        return abs(float(wrap_angle(float(base_a[2]) - float(base_b[2]))))
+    qa = normalize_quaternion(base_a[3:7])
+    qb = normalize_quaternion(base_b[3:7])
     if np.dot(qa, qb) < 0:
         qb = -qb
     # 4 atan2(|qa - qb|, |qa + qb|) = 2 arccos|qa . qb|, without arccos' loss of precision near 0

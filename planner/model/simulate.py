@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.model import momentum as mo
-from ffplan.planner.model.robot import Robot
+from ffplan.planner.model.robot import Robot, normalize_base
 
 log = logging.getLogger(__name__)
 
@@ -80,11 +80,31 @@ def base_pose_rate(robot: Robot, base, vb) -> np.ndarray:
     return np.concatenate([R @ vb[:3], dq])
 
 
-def _normalize(robot, base):
-    if not robot.planar:
-        base = base.copy()
-        base[3:7] /= np.linalg.norm(base[3:7])
-    return base
+def integrate_base(robot: Robot, base0, h, vb, vb_mid) -> np.ndarray:
+    """Classical RK4 of the base pose driven by a known LOCAL base twist.
+
+    Args:
+        base0: start pose. Shape (3,) or (7,).
+        h: step sizes [s], scalar or shape (K-1,).
+        vb: twist at the K nodes, shape (K, nb); vb_mid: at the step midpoints, shape (K-1, nb)
+            (k2 and k3 of a step share the midpoint, k4 of a step is k1 of the next).
+
+    Returns:
+        Base poses at the nodes, shape (K, 3|7) (quaternion renormalised at every stage).
+    """
+    h = np.broadcast_to(np.asarray(h, dtype=float), (len(vb) - 1,))
+    bases = np.empty((len(vb), robot.pose_dim))
+    b = np.asarray(base0, dtype=float).copy()
+    bases[0] = b
+    for i in range(len(vb) - 1):
+        hi = h[i]
+        k1 = base_pose_rate(robot, b, vb[i])
+        k2 = base_pose_rate(robot, normalize_base(robot, b + hi / 2 * k1), vb_mid[i])
+        k3 = base_pose_rate(robot, normalize_base(robot, b + hi / 2 * k2), vb_mid[i])
+        k4 = base_pose_rate(robot, normalize_base(robot, b + hi * k3), vb[i + 1])
+        b = normalize_base(robot, b + hi / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+        bases[i + 1] = b
+    return bases
 
 
 def free_floating(robot: Robot, t_knots, q, qd, base0, substeps: int = 20,
@@ -120,17 +140,7 @@ def free_floating(robot: Robot, t_knots, q, qd, base0, substeps: int = 20,
     vb_grid = twist_at(grid)
     vb_mid = twist_at(grid[:-1] + (grid[1:] - grid[:-1]) / 2)
 
-    bases = np.empty((len(grid), robot.pose_dim))
-    b = np.asarray(base0, dtype=float).copy()
-    bases[0] = b
-    for i in range(len(grid) - 1):
-        h = grid[i + 1] - grid[i]
-        k1 = base_pose_rate(robot, b, vb_grid[i])
-        k2 = base_pose_rate(robot, _normalize(robot, b + h / 2 * k1), vb_mid[i])
-        k3 = base_pose_rate(robot, _normalize(robot, b + h / 2 * k2), vb_mid[i])
-        k4 = base_pose_rate(robot, _normalize(robot, b + h * k3), vb_grid[i + 1])
-        b = _normalize(robot, b + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
-        bases[i + 1] = b
+    bases = integrate_base(robot, base0, np.diff(grid), vb_grid, vb_mid)
     if t_out is None:
         idx = np.arange(0, len(grid), substeps)
     else:
@@ -178,7 +188,7 @@ def free_flying(robot: Robot, t_knots, q, qd, base0, samples_per_interval: int =
     per = m + 1
     for i in range(n_int):
         a, b = tk[i], tk[i + 1]
-        _, _, acc_a = hermite(tk, q, qd, a + 1e-12 * (b - a) + 0 * a)
+        _, _, acc_a = hermite(tk, q, qd, a + 1e-12 * (b - a))
         _, _, acc_b = hermite(tk, q, qd, b - 1e-12 * (b - a))
         qqdd[i * per] = acc_a
         qqdd[i * per + per - 1] = acc_b

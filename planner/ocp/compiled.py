@@ -4,23 +4,17 @@ The NLP's cost is the evaluation of a few SX functions of *one* interval (the
 Hessian block of the Lagrangian, the constraint Jacobian block; see
 :mod:`ffplan.planner.ocp.gauss`), mapped over the intervals.  CasADi's SX
 virtual machine evaluates them; generated C code compiled by the system's C
-compiler evaluates the same instructions faster.  Compiling the whole NLP was
-measured too slow per request (DESIGN §6: ~10 min); one interval function
-compiles in seconds to tens of seconds, once per machine: the shared library is
-kept under :func:`cache_dir` named by a hash of the generated C source, the
-compiler and its flags, so a changed expression compiles anew and an unchanged
-one is loaded.
+compiler evaluates the same instructions faster.  Compiling the whole NLP
+takes far too long per request; one interval function compiles in seconds to
+tens of seconds, once per machine: the shared library is kept under
+:func:`cache_dir` named by a hash of the generated C source, the compiler and
+its flags, so a changed expression compiles anew and an unchanged one is loaded.
 
 What is compiled: the interval function (with its adjoint ``adj1_``, which
 nlpsol's ``lam_p`` gradient uses) and the interval Hessian, Jacobian and
-gradient blocks.  Measured (``tests/bench/bench_plan.py --hessian casadi
-interval --jit off on``, one run, loaded 2-core machine, 6 / 20 seeded goals):
-spatial7-reach median solve with the NLP built 437 ms (VM) -> 162 ms
-(compiled), 24 iterations either way; the first cold build 0.67 -> 4.65 s
-(``cc -O0`` on 2 MB of C for the Hessian block: 3.9 s in all; from the cache
-later: ~0.4 s more than the VM for code generation and hashing); planar3-reach
-9.5 -> 6.7 ms (compile 0.5 s).  ``-O1`` took 103 s for the same Hessian source
-(gcc on one 89 k-statement function) for about 1.5x more speed: not used.
+gradient blocks (:mod:`ffplan.planner.ocp.gauss`).  The flags are ``-O0``:
+higher optimisation levels make gcc take minutes on one large interval
+Hessian function for a modest speed-up.
 
 Opt-in: ``FFPLAN_JIT=1`` in the environment (or :func:`set_mode`);
 ``FFPLAN_JIT=auto`` compiles when a C compiler is on the PATH.  The mode
@@ -41,11 +35,15 @@ import time
 
 import casadi as ca
 
+from ffplan.planner.cache import cache_dir as cache_folder
 from ffplan.planner.errors import SolverFailedError
+
+__all__ = ["JitError", "set_mode", "enabled", "cache_dir", "compiler", "compile_function",
+           "generate_source", "library_path", "build_library", "DEFAULT_FLAGS"]
 
 log = logging.getLogger(__name__)
 
-DEFAULT_FLAGS = ("-O0", "-fPIC", "-shared")   # -O1: 2 MB of C took 103 s (loaded), -O0 3 s
+DEFAULT_FLAGS = ("-O0", "-fPIC", "-shared")   # -O0: see the module docstring
 _MODE = {"jit": None}            # None: from the environment
 
 
@@ -76,9 +74,7 @@ def enabled() -> bool:
 def cache_dir() -> str:
     """Directory of compiled libraries: ``FFPLAN_JIT_DIR``, else ``$FFPLAN_CACHE_DIR/jit`` (the
     project's cache folder, as the PIW cache), else ``~/.cache/ffplan/jit``."""
-    base = os.environ.get("FFPLAN_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache",
-                                                              "ffplan")
-    d = os.environ.get("FFPLAN_JIT_DIR") or os.path.join(base, "jit")
+    d = str(cache_folder("jit"))
     os.makedirs(d, exist_ok=True)
     return d
 
@@ -93,6 +89,39 @@ def compiler() -> str | None:
         if p:
             return p
     return None
+
+
+def generate_source(f: ca.Function, folder: str, with_reverse: bool = False) -> str:
+    """Write the C source of ``f`` (and of ``f.reverse(1)``) into ``folder``; its path."""
+    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    cg.add(f)
+    if with_reverse:
+        cg.add(f.reverse(1))
+    cg.generate(folder + os.sep)
+    return os.path.join(folder, f"{f.name()}.c")
+
+
+def library_path(name: str, code: bytes, cc: str, flags) -> str:
+    """The cached library of a C source: named by a hash of the source, compiler and flags."""
+    key = hashlib.sha256(code + repr((os.path.basename(cc), tuple(flags),
+                                      ca.__version__)).encode()).hexdigest()[:20]
+    return os.path.join(cache_dir(), f"{name}-{key}.so")
+
+
+def build_library(src: str, lib: str, cc: str, flags) -> None:
+    """Compile ``src`` into the shared library ``lib`` (written atomically).
+
+    Raises:
+        JitError: the compiler failed.
+    """
+    out = f"{lib}.{os.getpid()}.tmp"       # same directory: an atomic rename
+    log.info("compiling %s (%d kB of C) with %s %s", os.path.basename(src),
+             os.path.getsize(src) // 1024, cc, " ".join(flags))
+    r = subprocess.run([cc, *flags, src, "-o", out, "-lm"], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise JitError(f"compiling {os.path.basename(src)} failed: {r.stderr.strip()[:300]}",
+                       field="FFPLAN_JIT", value="1", allowed="FFPLAN_JIT=0")
+    os.replace(out, lib)
 
 
 def compile_function(f: ca.Function, flags=DEFAULT_FLAGS,
@@ -113,29 +142,13 @@ def compile_function(f: ca.Function, flags=DEFAULT_FLAGS,
                        allowed="a C compiler on the PATH, or FFPLAN_JIT=0")
     name = f.name()
     with tempfile.TemporaryDirectory(prefix="ffplan-jit-") as tmp:
-        cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        cg.add(f)
-        if with_reverse:
-            cg.add(f.reverse(1))
-        cg.generate(tmp + os.sep)
-        src = os.path.join(tmp, f"{name}.c")
+        src = generate_source(f, tmp, with_reverse)
         with open(src, "rb") as fh:
-            code = fh.read()
-        key = hashlib.sha256(code + repr((os.path.basename(cc), tuple(flags),
-                                          ca.__version__)).encode()).hexdigest()[:20]
-        lib = os.path.join(cache_dir(), f"{name}-{key}.so")
+            lib = library_path(name, fh.read(), cc, flags)
         t0 = time.perf_counter()
-        compiled_now = False
-        if not os.path.exists(lib):
-            out = f"{lib}.{os.getpid()}.tmp"       # same directory: an atomic rename
-            log.info("compiling %s (%d kB of C) with %s %s", name, len(code) // 1024, cc,
-                     " ".join(flags))
-            r = subprocess.run([cc, *flags, src, "-o", out, "-lm"], capture_output=True, text=True)
-            if r.returncode != 0:
-                raise JitError(f"compiling {name} failed: {r.stderr.strip()[:300]}",
-                               field="FFPLAN_JIT", value="1", allowed="FFPLAN_JIT=0")
-            os.replace(out, lib)
-            compiled_now = True
+        compiled_now = not os.path.exists(lib)
+        if compiled_now:
+            build_library(src, lib, cc, flags)
         dt = time.perf_counter() - t0
     ext = ca.external(name, lib)
     log.info("%s: compiled library %s (%s, %.1f s)", name, lib,

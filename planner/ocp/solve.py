@@ -1,28 +1,27 @@
 """Ipopt on a transcribed OCP: solver construction (cached), wall-time budget, status mapping.
 
-Options (DESIGN §6, measured on prototypes of these NLPs):
+Options (chosen on these NLPs):
 
-* ``ipopt.mumps_scaling = 0``: with MUMPS' default scaling inertia correction
-  failed in 105 of 116 factorisations of a collocation NLP; without it the
-  solve was 15x faster.
-* exact Hessian (L-BFGS doubled the iterations); ``print_time 0``,
+* ``ipopt.mumps_scaling = 0``: with MUMPS' default scaling the inertia
+  correction fails in most factorisations of these NLPs, and the solve is
+  many times slower.
+* exact Hessian (L-BFGS needs about twice the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).
 * Two solvers per structure, built together: a *cold* one (Ipopt's own
   initial multipliers: bound multipliers 1, constraint multipliers by least
   squares) for a seed, and a *warm* one (``ipopt.warm_start_init_point =
   yes``, tiny bound pushes) that starts from the multipliers of the nearest
   solved plan (:mod:`ffplan.planner.planning.warmstart`).  Options are fixed when CasADi
-  builds a solver, and one solver cannot do both well: with warm-start
-  options and zero multipliers a seeded spatial7-reach took 40 iterations,
-  with Ipopt's own initialisation 18.
-* fatrop (in the casadi wheel, ``casadi.has_nlpsol('fatrop')``, ~0.1 ms an
-  iteration of its own against Ipopt's ~0.8 ms) is available through
+  builds a solver, and one solver cannot do both well: warm-start options
+  with zero multipliers need about twice the iterations of Ipopt's own
+  initialisation from a seed.
+* fatrop (in the casadi wheel, ``casadi.has_nlpsol('fatrop')``, cheaper
+  iterations of its own than Ipopt's) is available through
   ``solver.nlpsol = "fatrop"`` in a problem (structure detection "auto" with
   the transcription's equality mask; its integer status is mapped through
   ``stats()["success"]``).  Ipopt is the default: here the function
-  evaluations, not the solver, dominate, and fatrop measured no faster
-  (planar3-reach 6 iterations / 23 ms, spatial7-reach 32 / 1.8 s) and failed
-  on the fuel problem (planar3-edm, 671 iterations).
+  evaluations, not the solver, dominate, so fatrop is no faster, and it
+  fails on the fuel problem (planar3-edm).
 
 Wall-time budget.  CasADi fixes Ipopt's options when a solver is built, but
 the budget is per request, so the deadline is enforced by an iteration
@@ -47,12 +46,15 @@ import numpy as np
 
 from ffplan.planner.errors import FFPlanError, InfeasibleError, PlanTimeoutError, SolverFailedError
 
+__all__ = ["Solver", "SolveResult", "DeadlineCallback", "build", "run", "ipopt_options",
+           "map_status", "error_for", "STATUS_MAP", "CONVERGED", "WALL_TIME_CEILING_S"]
+
 log = logging.getLogger(__name__)
 
 WALL_TIME_CEILING_S = 600.0
 CONVERGED = "converged"
 
-# Ipopt return_status -> outcome: "converged" or an error code of DESIGN §4.
+# Ipopt return_status -> outcome: "converged" or an error code (docs/plan-format.md).
 STATUS_MAP: dict[str, str] = {
     "Solve_Succeeded": CONVERGED,
     "Solved_To_Acceptable_Level": CONVERGED,      # Ipopt's acceptable tolerances; the replay decides
@@ -112,7 +114,7 @@ def error_for(code: str, return_status: str, detail: str = "") -> FFPlanError:
     return ERROR_TYPES.get(code, SolverFailedError)(msg, field="ipopt_status", value=return_status)
 
 
-class _Deadline(ca.Callback):
+class DeadlineCallback(ca.Callback):
     """Ipopt iteration callback: returns 1 (stop) once ``time.perf_counter() > deadline``."""
 
     def __init__(self, nx: int, ng: int, np_: int):
@@ -158,7 +160,7 @@ class Solver:
     """A built NLP solver for one structure (reusable for every request of that shape)."""
 
     nlpsol: ca.Function
-    callback: _Deadline
+    callback: DeadlineCallback
     nx: int
     ng: int
     np: int
@@ -227,7 +229,7 @@ def build(x, p, f, g, *, plugin: str = "ipopt", tol: float = 1e-8, max_iter: int
     """Construct an ``nlpsol`` for an NLP (SX expressions in ``x``, ``p``)."""
     t0 = time.perf_counter()
     nx, ng, np_ = int(x.numel()), int(g.numel()), int(p.numel())
-    cb = _Deadline(nx, ng, np_)
+    cb = DeadlineCallback(nx, ng, np_)
     if plugin == "ipopt":
         opts = ipopt_options(tol, max_iter, warm)
     elif plugin == "fatrop":
@@ -247,6 +249,29 @@ def build(x, p, f, g, *, plugin: str = "ipopt", tol: float = 1e-8, max_iter: int
                   options=opts)
 
 
+def _call(solver: Solver, args: dict):
+    """``(result or None, stats, return_status, detail)`` of one nlpsol call."""
+    try:
+        r = solver.nlpsol(**args)
+    except RuntimeError as exc:          # e.g. a NaN in a function evaluation
+        detail = str(exc).splitlines()[0][:200] if str(exc) else ""
+        return None, {}, "NonIpopt_Exception_Thrown", detail
+    stats = solver.nlpsol.stats()
+    rs = str(stats.get("return_status", "Unknown"))
+    if solver.plugin != "ipopt":          # fatrop reports an integer code: map through success
+        rs = "Solve_Succeeded" if stats.get("success") else f"Unknown ({solver.plugin} {rs})"
+    return r, stats, rs, ""
+
+
+def _arrays(solver: Solver, x0, r) -> tuple:
+    """``(x, lam_x, lam_g, f, g)`` of a result (the start and NaNs when the call failed)."""
+    if r is None:
+        return (np.asarray(x0, dtype=float), np.zeros(solver.nx), np.zeros(solver.ng), math.nan,
+                np.full(solver.ng, math.nan))
+    return (np.asarray(r["x"]).ravel(), np.asarray(r["lam_x"]).ravel(),
+            np.asarray(r["lam_g"]).ravel(), float(r["f"]), np.asarray(r["g"]).ravel())
+
+
 def run(solver: Solver, x0, p, lbx, ubx, lbg, ubg, *, lam_x0=None, lam_g0=None,
         time_budget_s: float | None = None) -> SolveResult:
     """Solve once from ``x0`` (and multipliers), honouring a wall-time budget [s]."""
@@ -258,47 +283,20 @@ def run(solver: Solver, x0, p, lbx, ubx, lbg, ubg, *, lam_x0=None, lam_g0=None,
     args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
                 lam_x0=np.zeros(solver.nx) if lam_x0 is None else lam_x0,
                 lam_g0=np.zeros(solver.ng) if lam_g0 is None else lam_g0)
-    detail = ""
-    try:
-        r = solver.nlpsol(**args)
-        stats = solver.nlpsol.stats()
-        rs = str(stats.get("return_status", "Unknown"))
-        if solver.plugin != "ipopt":      # fatrop reports an integer code: map through success
-            rs = "Solve_Succeeded" if stats.get("success") else f"Unknown ({solver.plugin} {rs})"
-    except RuntimeError as exc:          # e.g. a NaN in a function evaluation
-        stats = {}
-        rs = "NonIpopt_Exception_Thrown"
-        detail = str(exc).splitlines()[0][:200] if str(exc) else ""
-        r = None
+    r, stats, rs, detail = _call(solver, args)
     dt = time.perf_counter() - t0
     solver.solves += 1
-    if cb.hit:
-        rs_eff = rs
-        status = "TIMEOUT"
-    else:
-        rs_eff = rs
-        status = map_status(rs, deadline_hit=False)
+    status = "TIMEOUT" if cb.hit else map_status(rs, deadline_hit=False)
     if status != CONVERGED and time_budget_s is not None and dt > time_budget_s and status != "TIMEOUT":
         # Ipopt failed *and* the budget is gone: report the more useful of the two
         detail = detail or f"after {dt:.3g} s of a {time_budget_s:.3g} s budget"
-    if r is None:
-        x = np.asarray(x0, dtype=float)
-        lx = np.zeros(solver.nx)
-        lg = np.zeros(solver.ng)
-        fv = math.nan
-        gv = np.full(solver.ng, math.nan)
-    else:
-        x = np.asarray(r["x"]).ravel()
-        lx = np.asarray(r["lam_x"]).ravel()
-        lg = np.asarray(r["lam_g"]).ravel()
-        fv = float(r["f"])
-        gv = np.asarray(r["g"]).ravel()
+    x, lx, lg, fv, gv = _arrays(solver, x0, r)
     iters = int(stats.get("iter_count", cb.iterations))
     err = None
     if status != CONVERGED:
         if status == "TIMEOUT":
             detail = detail or f"{dt:.3g} s elapsed, budget {time_budget_s} s, {iters} iterations"
-        err = error_for(status, rs_eff, detail)
-    return SolveResult(x=x, lam_x=lx, lam_g=lg, f=fv, g=gv, return_status=rs_eff, status=status,
+        err = error_for(status, rs, detail)
+    return SolveResult(x=x, lam_x=lx, lam_g=lg, f=fv, g=gv, return_status=rs, status=status,
                        iterations=iters, solve_time_s=dt, error=err,
                        stats={k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))})

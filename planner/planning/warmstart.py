@@ -10,17 +10,15 @@ features are nearest (Euclidean, the units above mixed as they are: a rad and
 a metre weigh alike, which suits arms of ~1-2 m).  The start knot is fixed by
 bounds, so Ipopt moves it onto the new start itself.
 
-DESIGN §6: starting from the nearest solved plan (primal and dual) cut Ipopt
-iterations from 10-16 to 4-6 on a planar reach; the benchmark
-(``tests/bench/bench_plan.py``) reports the speed-up measured here.
+Starting from the nearest solved plan (primal and dual) saves Ipopt iterations
+over a seed, but only when the neighbour is near: a far one takes more iterations
+than the seed itself, more so for spatial robots.  :func:`max_distance` is
+therefore 0.1 for spatial and 0.3 for planar robots (feature units as above);
+beyond it the request starts from its seed.  ``tests/bench/bench_plan.py``
+measures the speed-up (figures in docs/benchmarks.md).
 
-A far neighbour is worse than the seed: measured on spatial7-reach (cold from
-the OMPL seed: 18 iterations), a library solution 0.05 away took 9-11
-iterations, 0.2 or 0.4 away 43-52; on planar3-reach (seed: 6) 3-6 at 0.02-0.2.
-:func:`max_distance` is therefore 0.1 for spatial and 0.3 for planar robots
-(feature units as above); beyond it the request starts from its seed.
-
-The library lives in the process (the service's workers each keep their
+A library belongs to a planning session
+(:class:`ffplan.planner.planning.session.Planner`; the service's workers each keep their
 own); it is thread-safe.
 """
 from __future__ import annotations
@@ -31,6 +29,8 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
+
+__all__ = ["MAX_PER_KEY", "MAX_DISTANCE", "max_distance", "Entry", "features", "SolutionLibrary"]
 
 log = logging.getLogger(__name__)
 
@@ -104,14 +104,14 @@ class SolutionLibrary:
         return None if best is None else (best, bd)
 
     def size(self, key=None) -> int:
+        """Number of stored solutions (of ``key``, or of every key)."""
         with self._lock:
             if key is not None:
                 return len(self._data.get(key, ()))
             return sum(len(d) for d in self._data.values())
 
     def clear(self) -> None:
+        """Forget every stored solution."""
         with self._lock:
             self._data.clear()
 
-
-LIBRARY = SolutionLibrary()

@@ -45,10 +45,14 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
+from ffplan.planner.errors import UnreachableGoalError
 from ffplan.planner.model import simulate
 from ffplan.planner.model.robot import Robot, attitude_distance
+from ffplan.planner.model.twin import get_twin
+from ffplan.planner.results.replay import robot_for_plan
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +115,6 @@ def fuel_report(robot: Robot, t, q, qd, base0, goal=None, substeps: int = 16) ->
 def fuel_report_plan(plan, robot: Robot | None = None, goal=None, substeps: int = 16) -> FuelReport:
     """:func:`fuel_report` of a :class:`~ffplan.planner.results.plan.Plan`, base held at ``plan.base[0]``."""
     if robot is None:
-        from ffplan.planner.results.replay import robot_for_plan
         robot = robot_for_plan(plan)
     if goal is None and isinstance(plan.goal, dict) and plan.goal.get("ee_position") is not None:
         goal = plan.goal["ee_position"]
@@ -168,8 +171,6 @@ def _build_nlp(robot: Robot):
     cache = robot.__dict__.setdefault("_fuel_bound_nlp", {})
     if "solver" in cache:
         return cache["solver"]
-    import casadi as ca
-    from ffplan.planner.model.twin import get_twin
     tw = get_twin(robot)
     n, k = robot.n, _ncomp(robot)
     q = ca.SX.sym("q", n)
@@ -196,7 +197,6 @@ def fuel_lower_bound(robot: Robot, q0, goal_local, T: float, *, starts: int = DE
         starts: seeded random NLP starts (plus ``q0`` and every ``extra_starts``).
         extra_starts: end configurations to try (and to evaluate directly when on the locus). Shape (n,) each.
     """
-    from ffplan.planner.baselines.baseline import ee_local
     q0 = np.asarray(q0, dtype=float)
     F = np.asarray(goal_local, dtype=float)
     k = _ncomp(robot)
@@ -213,7 +213,7 @@ def fuel_lower_bound(robot: Robot, q0, goal_local, T: float, *, starts: int = DE
     best = (np.inf, None, "none")
     conv = 0
     for e in extra:          # supplied ends on the locus: their own bound is a candidate
-        if np.linalg.norm(ee_local(robot, e) - F) < LOCUS_TOL_M:
+        if np.linalg.norm(robot.ee_local(e) - F) < LOCUS_TOL_M:
             v = float(np.sum(np.abs(_arm_com_local(robot, e)[:k] - c0)))
             if v < best[0]:
                 best = (v, e.copy(), "extra_start")
@@ -226,7 +226,7 @@ def fuel_lower_bound(robot: Robot, q0, goal_local, T: float, *, starts: int = DE
         qs = x[: robot.n]
         if not solver.stats().get("success", False):
             continue
-        if np.linalg.norm(ee_local(robot, qs) - F) > LOCUS_TOL_M:
+        if np.linalg.norm(robot.ee_local(qs) - F) > LOCUS_TOL_M:
             continue
         if np.any(qs < robot.lower - 1e-8) or np.any(qs > robot.upper + 1e-8):
             continue
@@ -235,7 +235,6 @@ def fuel_lower_bound(robot: Robot, q0, goal_local, T: float, *, starts: int = DE
         if v < best[0]:
             best = (v, qs.copy(), "nlp")
     if best[1] is None:
-        from ffplan.planner.errors import UnreachableGoalError
         raise UnreachableGoalError("no configuration reaching the goal was found for the fuel lower bound",
                                    field="goal.ee_position", value=F.tolist())
     dc = _arm_com_local(robot, best[1])[:k] - c0

@@ -1,7 +1,10 @@
-"""The plan result and its JSON (schema ``ffplan/plan@1``, DESIGN §4).
+"""The plan result and its JSON (schema ``ffplan/plan@1``, described in docs/plan-format.md).
 
 A :class:`Plan` is what every planner (OCP, EDM baseline, straight line)
 returns and what ``ffplan verify`` / the service / batch read and write.
+:meth:`Plan.save` and :meth:`Plan.load` are the file pair (atomic write; typed
+errors naming the field on read); the JSON Schema of the format is checked by
+``Plan.load(path, validate=True)`` (:mod:`ffplan.planner.results.schema`).
 """
 from __future__ import annotations
 
@@ -16,6 +19,9 @@ from typing import Any
 import numpy as np
 
 from ffplan.planner.errors import PlanFileError
+from ffplan.planner.results import export
+from ffplan.planner.results.sampling import PlanSamples, sample_plan
+from ffplan.planner.results.schema import check_plan_json
 
 SCHEMA = "ffplan/plan@1"
 STATUSES = ("solved", "failed")
@@ -25,14 +31,15 @@ METRIC_KEYS = ("ee_error_m", "base_attitude_change_rad", "fuel", "effort", "min_
                "solve_time_s", "ipopt_iterations", "ipopt_status")
 
 
-def _clean(x):
-    """JSON-safe copy: numpy to lists/floats, non-finite floats to None."""
+def json_safe(x: Any) -> Any:
+    """A JSON-safe copy of ``x``: numpy arrays to lists, numpy scalars to Python numbers,
+    non-finite floats to None, paths to strings (what the plan JSON and the CLI write)."""
     if isinstance(x, dict):
-        return {str(k): _clean(v) for k, v in x.items()}
+        return {str(k): json_safe(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_clean(v) for v in x]
+        return [json_safe(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _clean(x.tolist())
+        return json_safe(x.tolist())
     if isinstance(x, (np.floating, float)):
         f = float(x)
         return f if math.isfinite(f) else None
@@ -63,7 +70,7 @@ class Plan:
         metrics: see :data:`METRIC_KEYS` (plus any extra figures).
         verification: ``{"max_ee_dev_m", "max_attitude_dev_rad", "passed", ...}``.
         error: ``{"code", "message", "field"?}`` when failed; an INFEASIBLE fixed-duration plan
-            may add ``"suggested_duration_s"`` [s] (see :func:`ffplan.planner.planning.api.plan`).
+            may add ``"suggested_duration_s"`` [s] (see :func:`ffplan.planner.planning.session.plan`).
         extra: anything else worth keeping (seed, timings, planner name).
     """
 
@@ -87,6 +94,23 @@ class Plan:
     def solved(self) -> bool:
         return self.status == "solved"
 
+    def sample(self, t) -> PlanSamples:
+        """The plan at times ``t`` [s] (shape (K,)): q, qd, qdd, torques, base pose, end effector, CM.
+
+        Returns a :class:`ffplan.planner.results.sampling.PlanSamples` (shapes in its docstring);
+        see :func:`ffplan.planner.results.sampling.sample_plan`.
+        """
+        return sample_plan(self, t)
+
+    def to_csv(self, path: str | Path, rate_hz: float = 100.0) -> Path:
+        """Write the plan sampled at ``rate_hz`` [Hz] as CSV (:mod:`ffplan.planner.results.export`)."""
+        return export.write_csv(self, path, rate_hz)
+
+    def to_joint_trajectory(self, rate_hz: float = 100.0) -> dict:
+        """The plan sampled at ``rate_hz`` [Hz] as a ROS ``trajectory_msgs/JointTrajectory`` dict
+        (:func:`ffplan.planner.results.export.joint_trajectory`)."""
+        return export.joint_trajectory(self, rate_hz)
+
     def to_dict(self) -> dict[str, Any]:
         d = {
             "schema": SCHEMA, "problem": self.problem, "status": self.status, "robot": self.robot,
@@ -99,7 +123,7 @@ class Plan:
             d["error"] = self.error
         if self.extra:
             d["extra"] = self.extra
-        return _clean(d)
+        return json_safe(d)
 
     def to_json(self, indent: int | None = None) -> str:
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
@@ -147,21 +171,43 @@ class Plan:
                    **arr)
 
     def save(self, path: str | Path) -> Path:
-        """Write atomically (temporary file in the same folder, then rename)."""
+        """Write the plan JSON to ``path`` atomically (temporary file in the same folder, fsync,
+        rename; missing folders are created) and return the path.  Read it back with :meth:`load`."""
         return write_json_atomic(path, self.to_dict())
 
     @classmethod
-    def load(cls, path: str | Path) -> "Plan":
-        p = Path(path)
-        try:
-            text = p.read_text()
-        except OSError as exc:
-            raise PlanFileError(f"cannot read plan file {p}: {exc.strerror}", field="path", value=str(p)) from exc
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise PlanFileError(f"plan file {p} is not JSON: {exc}", field="path", value=str(p)) from exc
-        return cls.from_dict(d)
+    def load(cls, path: str | Path, *, validate: bool = False) -> "Plan":
+        """Read a plan file written by :meth:`save` (or by ``ffplan plan -o`` / the service).
+
+        Args:
+            path: the plan JSON file.
+            validate: also check the file against the JSON Schema (docs/schema/plan.schema.json),
+                after the checks of :meth:`from_dict`, as ``ffplan verify`` does.
+
+        Raises:
+            PlanFileError: unreadable file, not JSON, not a valid ``ffplan/plan@1`` plan (the
+                error names the field).
+        """
+        d = read_plan_json(path)
+        plan = cls.from_dict(d)
+        if validate:
+            check_plan_json(d)
+        return plan
+
+
+def read_plan_json(path: str | Path) -> Any:
+    """The decoded JSON of a plan file; :class:`PlanFileError` (field ``path``) when it cannot be read."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise PlanFileError(f"cannot read plan file {p}: {exc.strerror}", field="path", value=str(p)) from exc
+    except UnicodeDecodeError as exc:
+        raise PlanFileError(f"plan file {p} is not UTF-8 text: {exc.reason}", field="path", value=str(p)) from exc
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise PlanFileError(f"plan file {p} is not JSON: {exc}", field="path", value=str(p)) from exc
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
@@ -187,4 +233,4 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
 
 def write_json_atomic(path: str | Path, obj: Any, indent: int | None = None) -> Path:
     """Write ``obj`` as JSON to ``path`` atomically (:func:`write_text_atomic`)."""
-    return write_text_atomic(path, json.dumps(_clean(obj), indent=indent, allow_nan=False))
+    return write_text_atomic(path, json.dumps(json_safe(obj), indent=indent, allow_nan=False))

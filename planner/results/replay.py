@@ -1,4 +1,4 @@
-"""Independent replay check of a plan (DESIGN §3, "Replay check").
+"""Independent replay check of a plan (docs/plan-format.md, "verification").
 
 A plan JSON claims a joint trajectory (knots ``t, q, qd``; cubic Hermite in
 between), and the base motion and end-effector path that trajectory causes.

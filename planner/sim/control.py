@@ -8,7 +8,8 @@ shape (n,)); the free-flying :class:`Coordinated` controller returns
 spatial ``[f (3); n (3)]`` [N, N m]).  ``qfull`` and ``v`` are the *measured*
 pinocchio state (configuration, ``v = [base twist LOCAL; qd]``); the
 controller's own model is the :class:`~ffplan.planner.model.robot.Robot` it was built with,
-which may differ from the plant's (model error, :func:`perturbed_robot`).
+which may differ from the plant's (model error,
+:func:`ffplan.planner.sim.model_error.perturbed_robot`).
 
 * :class:`ComputedTorque` — joint space, Sec. VI-G:
   ``tau = H*(q) (qdd_d + Kd (qd_d - qd) + Kp (q_d - q)) + c*(q, qd)`` with the
@@ -48,11 +49,22 @@ import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.resolved_rate import damped_pinv, tracking_rate
 from ffplan.planner.model.robot import Robot
+from ffplan.planner.sim.frames import (
+    FrameKinematics,
+    base_rows,
+    ee_rows,
+    free_floating_drift,
+    pose_error,
+    split_state,
+)
 
 log = logging.getLogger(__name__)
 
-LWA = pin.LOCAL_WORLD_ALIGNED
+__all__ = ["CONTROLLERS", "Reference", "ComputedTorque", "ResolvedRate", "ResolvedAcceleration",
+           "TransposedJacobian", "Coordinated"]
+
 Reference = Callable[[float], tuple]   # t -> (qfull_d (nq,), v_d (nv,), a_d (nv,))
 
 CONTROLLERS = ("computed-torque", "resolved-rate", "resolved-acceleration", "transposed-jacobian",
@@ -65,142 +77,6 @@ def _vec(x, n: int) -> np.ndarray:
     return np.full(n, float(a)) if a.ndim == 0 else a.reshape(n)
 
 
-def perturbed_robot(robot: Robot, fraction: float, rng: np.random.Generator | None = None,
-                    signs=None) -> tuple[Robot, np.ndarray]:
-    """A copy of ``robot`` whose mass properties are off by ``fraction``.
-
-    Every body's mass and rotational inertia (about its own CM) are scaled by
-    ``1 + fraction * s_j`` with ``s_j = +-1`` (``signs``, or random signs from
-    ``rng``); the kinematics (link lengths, CM levers) are unchanged.  The
-    plant keeps ``robot``; the controller gets the copy.
-
-    Returns:
-        ``(robot_copy, factors)`` with factors shape (number of bodies,).
-    """
-    model = pin.Model(robot.model)
-    nbodies = model.njoints - 1
-    if signs is None:
-        rng = rng if rng is not None else np.random.default_rng(0)
-        signs = rng.choice([-1.0, 1.0], size=nbodies)
-    signs = np.asarray(signs, dtype=float).reshape(nbodies)
-    factors = 1.0 + fraction * signs
-    for j in range(1, model.njoints):
-        inert = model.inertias[j]
-        k = float(factors[j - 1])
-        model.inertias[j] = pin.Inertia(inert.mass * k, inert.lever.copy(), inert.inertia * k)
-    return Robot(name=f"{robot.name}~{fraction:g}", urdf_path=robot.urdf_path, root=robot.root,
-                 ee_frame=robot.ee_frame, model=model), factors
-
-
-# ----------------------------------------------------------------------------- kinematics helpers
-def ee_rows(robot: Robot, orientation: bool | None = None) -> list[int]:
-    """Rows of a 6-D LOCAL_WORLD_ALIGNED twist used for the end effector.
-
-    Default orientation: planar n >= 3 (theta_E), spatial n >= 6 (rotation).
-    """
-    if orientation is None:
-        orientation = robot.n >= (3 if robot.planar else 6)
-    if robot.planar:
-        return [0, 1, 5] if orientation else [0, 1]
-    return [0, 1, 2, 3, 4, 5] if orientation else [0, 1, 2]
-
-
-def base_rows(robot: Robot) -> list[int]:
-    """Rows of a 6-D twist for the spacecraft: planar ``[x, y, theta]``, spatial all six."""
-    return [0, 1, 5] if robot.planar else [0, 1, 2, 3, 4, 5]
-
-
-class _Kin:
-    """Frame kinematics of the end effector and the base on a private pinocchio Data."""
-
-    def __init__(self, robot: Robot):
-        self.robot = robot
-        self.model = robot.model
-        self.data = robot.model.createData()
-
-    def update(self, qfull, v=None, a=None):
-        m, d = self.model, self.data
-        pin.computeJointJacobians(m, d, qfull)
-        if v is None:
-            pin.forwardKinematics(m, d, qfull)
-        else:
-            pin.forwardKinematics(m, d, qfull, v, np.zeros(m.nv) if a is None else a)
-        pin.updateFramePlacements(m, d)
-
-    def ee_pose(self):
-        M = self.data.oMf[self.robot.ee_id]
-        return M.translation.copy(), M.rotation.copy()
-
-    def base_pose(self):
-        M = self.data.oMi[1]
-        return M.translation.copy(), M.rotation.copy()
-
-    def ee_jacobian(self):
-        return pin.getFrameJacobian(self.model, self.data, self.robot.ee_id, LWA)
-
-    def base_jacobian(self):
-        return pin.getJointJacobian(self.model, self.data, 1, LWA)
-
-    def ee_acc(self):
-        """Classical acceleration of the ee frame, [a_lin; alpha] (J a + Jd v). Shape (6,)."""
-        return pin.getFrameClassicalAcceleration(self.model, self.data, self.robot.ee_id, LWA).vector.copy()
-
-    def base_acc(self):
-        return pin.getClassicalAcceleration(self.model, self.data, 1, LWA).vector.copy()
-
-    def ee_vel(self):
-        return pin.getFrameVelocity(self.model, self.data, self.robot.ee_id, LWA).vector.copy()
-
-
-def _angle(R) -> float:
-    return float(np.arctan2(R[1, 0], R[0, 0]))
-
-
-def _wrap(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
-
-
-def _pose_error(robot: Robot, p_d, R_d, p, R, rows) -> np.ndarray:
-    """Error ``desired - actual`` in the 6-D row layout, restricted to ``rows``."""
-    e = np.zeros(6)
-    e[:3] = p_d - p
-    if robot.planar:
-        e[5] = _wrap(_angle(R_d) - _angle(R))
-    else:
-        e[3:] = pin.log3(R_d @ R.T)
-    return e[rows]
-
-
-def _damped_pinv(J: np.ndarray, damping: float) -> np.ndarray:
-    """J^T (J J^T + damping^2 I)^-1 (plain pseudo-inverse for damping = 0)."""
-    if damping <= 0:
-        return np.linalg.pinv(J)
-    m = J.shape[0]
-    return J.T @ np.linalg.solve(J @ J.T + damping ** 2 * np.eye(m), np.eye(m))
-
-
-def _split(robot: Robot, qfull, v):
-    nb = robot.nb
-    return np.asarray(qfull)[robot.nbq:], np.asarray(v)[nb:]
-
-
-def free_floating_drift(robot: Robot, kin: _Kin, qfull, q, qd) -> tuple[np.ndarray, np.ndarray]:
-    """End-effector acceleration at zero joint acceleration under zero momentum (Jd* qd).
-
-    With ``v = [Z qd; qd]`` and the base rows of ``M dv + h = 0`` at ``qdd = 0``,
-    the base acceleration is ``-A^-1 h_b``; the ee's classical acceleration at
-    that ``dv`` is ``Jd* qd``.  Returns ``(drift (6,), v (nv,))``.
-    """
-    A, B, _ = mo.blocks(robot, q)
-    Z = -np.linalg.solve(A, B)
-    v = np.concatenate([Z @ qd, qd])
-    h = pin.rnea(robot.model, robot.data, np.asarray(qfull), v, np.zeros(robot.model.nv))
-    a = np.concatenate([-np.linalg.solve(A, h[: robot.nb]), np.zeros(robot.n)])
-    kin.update(qfull, v, a)
-    return kin.ee_acc(), v
-
-
-# ----------------------------------------------------------------------------- free-floating
 class ComputedTorque:
     """Free-floating joint-space computed torque with H*, c* (Sec. VI-G, eq. 22).
 
@@ -224,9 +100,9 @@ class ComputedTorque:
         return mo.reduced_inertia(self.robot, q) @ qdd_cmd + mo.reduced_bias(self.robot, q, qd)
 
     def __call__(self, t, qfull, v) -> np.ndarray:
-        q, qd = _split(self.robot, qfull, v)
+        q, qd = split_state(self.robot, qfull, v)
         qf_d, v_d, a_d = self.reference(t)
-        q_d, qd_d = _split(self.robot, qf_d, v_d)
+        q_d, qd_d = split_state(self.robot, qf_d, v_d)
         u = a_d[self.robot.nb:] + self.kd * (qd_d - qd) + self.kp * (q_d - q)
         return self.torque(q, qd, u)
 
@@ -241,8 +117,8 @@ class _EndPoint:
         self.robot, self.reference = robot, reference
         self.rows = ee_rows(robot, orientation)
         self.damping = float(damping)
-        self.kin = _Kin(robot)
-        self.kin_d = _Kin(robot)
+        self.kin = FrameKinematics(robot)
+        self.kin_d = FrameKinematics(robot)
 
     def jstar(self, qfull, q) -> np.ndarray:
         """J*(base, q) = J_q + J_b Z for the chosen rows, base attitude from ``qfull``. Shape (m, n)."""
@@ -281,15 +157,14 @@ class ResolvedRate(_EndPoint):
         self._ct = ComputedTorque(robot, reference)
 
     def __call__(self, t, qfull, v):
-        q, qd = _split(self.robot, qfull, v)
+        q, qd = split_state(self.robot, qfull, v)
         p_d, R_d, xd_d, _, qf_d, v_d, a_d = self.desired(t)
         p, R, _ = self.measured(qfull, v)
-        e = _pose_error(self.robot, p_d, R_d, p, R, self.rows)
+        e = pose_error(self.robot, p_d, R_d, p, R, self.rows)
         J = self.jstar(qfull, q)
-        Jp = _damped_pinv(J, self.damping)
         q_d = qf_d[self.robot.nbq:]
-        N = np.eye(self.robot.n) - Jp @ J
-        qd_ref = Jp @ (xd_d + self.kx * e) + N @ (v_d[self.robot.nb:] + self.kn * (q_d - q))
+        qd_ref = tracking_rate(J, xd_d, e, self.kx, damping=self.damping,
+                               null_rate=v_d[self.robot.nb:] + self.kn * (q_d - q))
         u = a_d[self.robot.nb:] + self.kv * (qd_ref - qd)
         return self._ct.torque(q, qd, u)
 
@@ -310,13 +185,13 @@ class ResolvedAcceleration(_EndPoint):
         self._ct = ComputedTorque(robot, reference)
 
     def __call__(self, t, qfull, v):
-        q, qd = _split(self.robot, qfull, v)
+        q, qd = split_state(self.robot, qfull, v)
         p_d, R_d, xd_d, xdd_d, qf_d, v_d, a_d = self.desired(t)
         p, R, xd = self.measured(qfull, v)
-        e = _pose_error(self.robot, p_d, R_d, p, R, self.rows)
+        e = pose_error(self.robot, p_d, R_d, p, R, self.rows)
         drift, _ = free_floating_drift(self.robot, self.kin, qfull, q, qd)
         J = self.jstar(qfull, q)
-        Jp = _damped_pinv(J, self.damping)
+        Jp = damped_pinv(J, self.damping)
         N = np.eye(self.robot.n) - Jp @ J
         nb, nbq = self.robot.nb, self.robot.nbq
         post = a_d[nb:] + self.kdn * (v_d[nb:] - qd) + self.kpn * (qf_d[nbq:] - q)
@@ -346,13 +221,13 @@ class TransposedJacobian:
         self.target = target
         self.kp, self.kd = float(kp), float(kd)
         self.rows = ee_rows(robot, orientation=False)
-        self.kin = _Kin(robot)
+        self.kin = FrameKinematics(robot)
 
     def x_des(self, t) -> np.ndarray:
         return np.asarray(self.target(t) if callable(self.target) else self.target, dtype=float)
 
     def __call__(self, t, qfull, v):
-        q, _ = _split(self.robot, qfull, v)
+        q, _ = split_state(self.robot, qfull, v)
         self.kin.update(qfull, v)
         p, _ = self.kin.ee_pose()
         x = p[: self.robot.ee_dim]
@@ -408,15 +283,15 @@ class Coordinated:
         self.nz = len(self.erows) + len(self.brows)
         self.kp, self.kd = _vec(kp, self.nz), _vec(kd, self.nz)
         self.kpn, self.kdn = float(kpn), float(kdn)
-        self.kin = _Kin(robot)
-        self.kin_d = _Kin(robot)
+        self.kin = FrameKinematics(robot)
+        self.kin_d = FrameKinematics(robot)
         self.data = robot.model.createData()
         self.last_error = np.zeros(self.nz)
         self.sigma_damp, self.damping = float(sigma_damp), float(damping)
         self.last_sigma = self.min_sigma = float("inf")
         self.damped_calls = 0
 
-    def task(self, kin: _Kin, qfull, v, a=None):
+    def task(self, kin: FrameKinematics, qfull, v, a=None):
         """Task pose (positions, rotations), ż and (J̇_z v or z̈) from frame kinematics."""
         kin.update(qfull, v, a)
         pe, Re = kin.ee_pose()
@@ -429,8 +304,8 @@ class Coordinated:
     def error(self, pose_d, pose) -> np.ndarray:
         """``z_des - z``. Shape (dim z,)."""
         (pe_d, Re_d, pb_d, Rb_d), (pe, Re, pb, Rb) = pose_d, pose
-        return np.concatenate([_pose_error(self.robot, pe_d, Re_d, pe, Re, self.erows),
-                               _pose_error(self.robot, pb_d, Rb_d, pb, Rb, self.brows)])
+        return np.concatenate([pose_error(self.robot, pe_d, Re_d, pe, Re, self.erows),
+                               pose_error(self.robot, pb_d, Rb_d, pb, Rb, self.brows)])
 
     def __call__(self, t, qfull, v):
         qfull, v = np.asarray(qfull, dtype=float), np.asarray(v, dtype=float)

@@ -5,15 +5,16 @@ controllers of :mod:`ffplan.planner.sim.control` on the full rigid-body dynamics
 
     M(qfull) dv + h(qfull, v) = [w_base; tau]
 
-integrated by :func:`ffplan.planner.model.simulate.torque_driven` (``pin.aba``, classical
+integrated by :func:`ffplan.planner.sim.closed_loop.closed_loop` (``pin.aba``, classical
 RK4 in tangent coordinates of the configuration manifold) at a fixed step ``dt``;
 the controller is sampled at the start of every step and its output held over
-the step (zero-order hold, as a digital controller).  The base is unactuated
+the step (zero-order hold, as a digital controller), tracking the plan's
+:class:`~ffplan.planner.sim.reference.PlanReference`.  The base is unactuated
 (``w_base = 0``) for free-floating controllers; the coordinated controller
 drives it with jets.
 
 Options: model error (the controller's model has every body's mass and
-inertia off by a fraction, :func:`ffplan.planner.sim.control.perturbed_robot`; the plant
+inertia off by a fraction, :func:`ffplan.planner.sim.model_error.perturbed_robot`; the plant
 keeps the true model) and actuator saturation (joint torques clipped to the
 URDF effort limits; jet force / torque clipped per axis to given limits).
 
@@ -33,263 +34,25 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ffplan.planner.sim import control as ctl
-from ffplan.planner.model import momentum as mo
 from ffplan.planner.errors import InvalidRequestError, PlanFileError
+from ffplan.planner.model.robot import Robot, attitude_distance
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.replay import robot_for_plan
-from ffplan.planner.model.robot import Robot, attitude_distance
-from ffplan.planner.model import simulate as sim
-from ffplan.planner.model.simulate import base_pose_rate, free_floating, hermite
+from ffplan.planner.sim import control as ctl
+from ffplan.planner.sim.closed_loop import DT, LoopTrace, closed_loop
+from ffplan.planner.sim.model_error import perturbed_robot
+from ffplan.planner.sim.reference import PlanReference
 
 log = logging.getLogger(__name__)
 
-DT = 1e-3                    # default integration / control step [s]
-DIVERGE_SPEED = 1e3          # |v|_inf above this [rad/s, m/s] stops the run as diverged
+__all__ = ["TJ_SETTLE_S", "FREE_FLOATING_CONTROLLERS", "GAINS", "ExecutionResult", "make_controller",
+           "default_target", "execute"]
+
 TJ_SETTLE_S = 15.0           # extra time after the plan for the (regulating) transposed-Jacobian law [s]
 FREE_FLOATING_CONTROLLERS = ("computed-torque", "resolved-rate", "resolved-acceleration",
                              "transposed-jacobian")
 
 
-
-# ----------------------------------------------------------------------------- test plans
-def joint_plan(robot: Robot, t, q, qd, *, mode: str = "free-floating", base0=None,
-               problem: str = "joint-trajectory", goal: dict | None = None) -> Plan:
-    """A :class:`Plan` from a joint trajectory (for tests and demos, not an optimal plan).
-
-    Base and end effector come from :func:`ffplan.planner.model.simulate.free_floating`
-    (free-floating) or from the held base (free-flying).
-
-    Args:
-        t: knot times [s], shape (N+1,); q, qd: joint knots [rad], [rad/s], shape (N+1, n).
-        base0: start base pose (default the identity).
-    """
-    t, q, qd = (np.asarray(a, dtype=float) for a in (t, q, qd))
-    base0 = robot.identity_base() if base0 is None else np.asarray(base0, dtype=float)
-    if mode == "free-floating":
-        ff = free_floating(robot, t, q, qd, base0, substeps=40)
-        base, ee = ff.base, ff.ee
-    else:
-        base = np.repeat(base0[None], len(t), axis=0)
-        ee = np.array([robot.ee_position(base0, qk) for qk in q])
-    goal = goal if goal is not None else {"ee_position": ee[-1].tolist()}
-    return Plan(problem=problem, status="solved",
-                robot={"urdf": robot.relpath(), "root": robot.root, "ee_frame": robot.ee_frame},
-                mode=mode, goal=goal, joint_names=list(robot.joint_names), t=t, q=q, qd=qd,
-                base=base, ee=ee, metrics={}, verification={"passed": True},
-                extra={"ffplan.planner": "execute.joint_plan"})
-
-
-def quintic_knots(q0, q1, T: float, N: int):
-    """Rest-to-rest quintic joint trajectory from ``q0`` to ``q1`` in ``T`` [s], N intervals.
-
-    Returns ``(t (N+1,), q (N+1, n), qd (N+1, n))``.
-    """
-    q0, q1 = np.asarray(q0, dtype=float), np.asarray(q1, dtype=float)
-    t = np.linspace(0.0, T, N + 1)
-    s = t / T
-    p = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
-    dp = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T
-    return t, q0 + p[:, None] * (q1 - q0), dp[:, None] * (q1 - q0)
-
-
-# ----------------------------------------------------------------------------- reference
-class PlanReference:
-    """The plan's desired full state on the control grid: ``ref(t) -> (qfull_d, v_d, a_d)``.
-
-    Joints: the plan's cubic Hermite interpolant (held at the last knot, at
-    rest, after the plan ends).  Base: free-floating — the zero-momentum base
-    motion, ``v_b = Z(q) qd`` integrated with RK4 at step ``dt`` from
-    ``plan.base[0]``, ``dv_b = -A^-1 (B qdd + h_b)``; free-flying — held at
-    ``plan.base[0]`` (``v_b = dv_b = 0``).  Computed with the true robot.
-
-    Attributes (grid ``t_i = i dt``, i = 0..K-1): ``t`` (K,), ``qfull`` (K, nq),
-    ``v`` (K, nv), ``a`` (K, nv), ``base`` (K, 3|7), ``ee`` (K, 2|3),
-    ``tau`` (K, n) and ``wrench`` (K, nb): the inverse dynamics
-    ``M a + h = [wrench; tau]`` of the reference (for free-floating plans the
-    wrench is ~0: the plan is dynamically consistent).
-    """
-
-    def __init__(self, robot: Robot, plan: Plan, dt: float, duration: float):
-        self.robot, self.dt = robot, float(dt)
-        tk = np.asarray(plan.t, dtype=float)
-        Q, Qd = np.asarray(plan.q, dtype=float), np.asarray(plan.qd, dtype=float)
-        K = int(round(duration / dt)) + 1
-        self.t = np.arange(K) * dt
-        self.T_plan = float(tk[-1] - tk[0])
-        n, nb = robot.n, robot.nb
-        tt = self.t + tk[0]
-
-        def joints(times):
-            q, qd, qdd = hermite(tk, Q, Qd, times)
-            after = times > tk[-1] + 1e-12
-            qd[after] = 0.0
-            qdd[after] = 0.0
-            return q, qd, qdd
-
-        q, qd, qdd = joints(tt)
-        base0 = np.asarray(plan.base[0], dtype=float)
-        base = np.empty((K, robot.pose_dim))
-        vb = np.zeros((K, nb))
-        ab = np.zeros((K, nb))
-        if plan.mode == "free-floating":
-            qm, qdm, _ = joints(tt + dt / 2)
-            Zq = np.array([mo.base_rate_map(robot, q[i]) @ qd[i] for i in range(K)])
-            Zqm = np.array([mo.base_rate_map(robot, qm[i]) @ qdm[i] for i in range(K)])
-            b = base0.copy()
-            base[0] = b
-            for i in range(K - 1):
-                k1 = base_pose_rate(robot, b, Zq[i])
-                k2 = base_pose_rate(robot, _norm(robot, b + dt / 2 * k1), Zqm[i])
-                k3 = base_pose_rate(robot, _norm(robot, b + dt / 2 * k2), Zqm[i])
-                k4 = base_pose_rate(robot, _norm(robot, b + dt * k3), Zq[i + 1])
-                b = _norm(robot, b + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
-                base[i + 1] = b
-            vb = Zq
-        else:
-            base[:] = base0
-        self.base = base
-        self.qfull = np.array([robot.qfull(base[i], q[i]) for i in range(K)])
-        self.v = np.hstack([vb, qd])
-        data = robot.model.createData()
-        tau = np.empty((K, n))
-        wrench = np.empty((K, nb))
-        for i in range(K):
-            M = pin.crba(robot.model, data, self.qfull[i])
-            M = np.triu(M) + np.triu(M, 1).T
-            h = pin.rnea(robot.model, data, self.qfull[i], self.v[i], np.zeros(robot.model.nv))
-            if plan.mode == "free-floating":
-                ab[i] = -np.linalg.solve(M[:nb, :nb], M[:nb, nb:] @ qdd[i] + h[:nb])
-            a = np.concatenate([ab[i], qdd[i]])
-            u = M @ a + h
-            tau[i], wrench[i] = u[nb:], u[:nb]
-        self.a = np.hstack([ab, qdd])
-        self.tau, self.wrench = tau, wrench
-        self.ee = np.array([robot.ee_position(base[i], q[i]) for i in range(K)])
-
-    def index(self, t: float) -> int:
-        return int(min(max(round(t / self.dt), 0), len(self.t) - 1))
-
-    def __call__(self, t: float):
-        i = self.index(t)
-        if abs(t - self.t[i]) > 1e-9 and 0 < t < self.t[-1]:
-            # between grid points: linear interpolation (controllers here run on the grid)
-            j = min(int(t // self.dt), len(self.t) - 2)
-            s = (t - self.t[j]) / self.dt
-            qf = pin.interpolate(self.robot.model, self.qfull[j], self.qfull[j + 1], s)
-            return qf, (1 - s) * self.v[j] + s * self.v[j + 1], (1 - s) * self.a[j] + s * self.a[j + 1]
-        return self.qfull[i], self.v[i], self.a[i]
-
-
-def _norm(robot, b):
-    if not robot.planar:
-        b = b.copy()
-        b[3:7] /= np.linalg.norm(b[3:7])
-    return b
-
-
-# ----------------------------------------------------------------------------- closed loop
-@dataclass
-class LoopTrace:
-    """Raw closed-loop trajectory of :func:`closed_loop` (grid ``t_i = i dt``, K samples)."""
-
-    t: np.ndarray          # (K,) [s]
-    qfull: np.ndarray      # (K, nq)
-    v: np.ndarray          # (K, nv)
-    tau: np.ndarray        # (K, n) applied (saturated) joint torques [N m], held over [t_i, t_i+dt)
-    wrench: np.ndarray     # (K, nb) applied base wrench, base frame [N, N m]
-    tau_cmd: np.ndarray    # (K, n) commanded (before saturation)
-    wrench_cmd: np.ndarray  # (K, nb)
-    task_error: np.ndarray | None   # (K, m) controller's error, when it reports one (coordinated)
-    diverged: bool
-    steps: int
-
-
-class _Diverged(Exception):
-    pass
-
-
-def closed_loop(robot: Robot, controller, qfull0, v0, T: float, dt: float = DT,
-                tau_limit=None, wrench_limit=None) -> LoopTrace:
-    """Integrate the plant ``robot`` under ``controller``: :func:`ffplan.planner.model.simulate.torque_driven`.
-
-    The integrator is the foundation's (``pin.aba``, RK4 in tangent
-    coordinates, zero-order hold over each step); this wraps the controller,
-    saturates its output and records what was commanded and applied.
-
-    Args:
-        robot: the plant (true model).
-        controller: free-floating ``ctrl(t, qfull, v) -> tau`` or free-flying
-            (``controller.free_flying``) ``-> (tau, wrench)``.
-        qfull0, v0: initial state, shapes (nq,), (nv,).
-        T: duration [s]; dt: step [s].
-        tau_limit: joint torque limits [N m], shape (n,) (None: no saturation).
-        wrench_limit: per-axis base wrench limits, shape (nb,) (None: no saturation).
-
-    Stops early (``diverged = True``) when the state or the command becomes
-    non-finite, ``|v|_inf > DIVERGE_SPEED`` or the controller raises
-    ``LinAlgError``; the trace then ends at the last good state.
-    """
-    nb, n = robot.nb, robot.n
-    flying = getattr(controller, "free_flying", False)
-    has_err = hasattr(controller, "last_error")
-    rec = {"q": [], "v": [], "tau": [], "w": [], "tau_c": [], "w_c": [], "e": []}
-    pending = {}
-
-    def control(t, qf, v):
-        if not (np.all(np.isfinite(qf)) and np.all(np.isfinite(v))) or np.max(np.abs(v)) > DIVERGE_SPEED:
-            log.warning("simulation diverged at t = %.4g s", t)
-            raise _Diverged
-        try:
-            out = controller(t, qf, v)
-        except np.linalg.LinAlgError as exc:       # an inverse-Jacobian law at a singularity
-            log.warning("controller failed at t = %.4g s: %s", t, exc)
-            raise _Diverged from exc
-        if flying:
-            tau_c, w_c = (np.asarray(x, dtype=float) for x in out)
-        else:
-            tau_c, w_c = np.asarray(out, dtype=float), np.zeros(nb)
-        if not (np.all(np.isfinite(tau_c)) and np.all(np.isfinite(w_c))):
-            log.warning("controller output not finite at t = %.4g s", t)
-            raise _Diverged
-        tau = tau_c if tau_limit is None else np.clip(tau_c, -tau_limit, tau_limit)
-        w = w_c if wrench_limit is None else np.clip(w_c, -wrench_limit, wrench_limit)
-        for k, x in (("q", qf), ("v", v), ("tau", tau), ("w", w), ("tau_c", tau_c), ("w_c", w_c)):
-            rec[k].append(np.array(x, dtype=float))
-        if has_err:
-            rec["e"].append(np.array(controller.last_error, dtype=float))
-        return tau, w
-
-    def tau_fn(t, qf, v):
-        tau, w = control(t, qf, v)
-        pending["w"] = w
-        return tau
-
-    def wrench_fn(t, qf, v):
-        return pending["w"]
-
-    diverged = False
-    try:
-        res = sim.torque_driven(robot, qfull0, v0, tau_fn, T, dt, base_wrench_fn=wrench_fn, model=robot.model)
-        try:                                       # the command at the final state (for the record)
-            control(res.t[-1], res.qfull[-1], res.v[-1])
-        except _Diverged:
-            diverged = True
-    except _Diverged:
-        diverged = True
-    K = len(rec["q"])
-    if K == 0:                                     # diverged before the first command
-        rec["q"], rec["v"] = [np.asarray(qfull0, dtype=float)], [np.asarray(v0, dtype=float)]
-        for k, m in (("tau", n), ("w", nb), ("tau_c", n), ("w_c", nb)):
-            rec[k] = [np.zeros(m)]
-        K = 1
-    E = np.array(rec["e"][:K]) if has_err and rec["e"] else None
-    return LoopTrace(t=np.arange(K) * dt, qfull=np.array(rec["q"]), v=np.array(rec["v"]),
-                     tau=np.array(rec["tau"]), wrench=np.array(rec["w"]), tau_cmd=np.array(rec["tau_c"]),
-                     wrench_cmd=np.array(rec["w_c"]), task_error=E, diverged=diverged, steps=K - 1)
-
-
-# ----------------------------------------------------------------------------- execution
 @dataclass
 class ExecutionResult:
     """What :func:`execute` reports. Arrays on the control grid (K samples).
@@ -371,6 +134,155 @@ def default_target(plan: Plan) -> np.ndarray:
     return np.asarray(plan.ee[-1], dtype=float)
 
 
+def _check_plan(plan: Plan) -> None:
+    """Typed errors for a plan that cannot be flown."""
+    if plan.status != "solved":
+        raise PlanFileError(f"plan status is {plan.status!r}: nothing to execute", field="status",
+                            value=plan.status, allowed="solved")
+    if plan.mode not in ("free-floating", "free-flying"):
+        raise PlanFileError(f"unknown plan mode {plan.mode!r}", field="mode", value=plan.mode,
+                            allowed="free-floating | free-flying")
+    if len(plan.t) < 2:
+        raise PlanFileError("plan has fewer than two knots", field="t", value=len(plan.t))
+
+
+def _check_options(plan: Plan, name: str, model_error, dt) -> None:
+    """Typed errors for a controller or option that does not fit the plan."""
+    if name not in ctl.CONTROLLERS:
+        raise InvalidRequestError(f"unknown controller {name!r}", field="controller", value=name,
+                                  allowed=" | ".join(ctl.CONTROLLERS))
+    if plan.mode == "free-flying" and name != "coordinated":
+        raise InvalidRequestError(f"controller {name!r} is for free-floating plans; this plan is free-flying",
+                                  field="controller", value=name, allowed="coordinated")
+    if not (isinstance(model_error, (int, float)) and 0 <= model_error < 1):
+        raise InvalidRequestError("model error must be a fraction in [0, 1)", field="model_error",
+                                  value=model_error, allowed="0 <= model_error < 1")
+    if not dt > 0:
+        raise InvalidRequestError("step must be positive", field="dt", value=dt, allowed="> 0 s")
+    if plan.mode == "free-flying":
+        b = np.asarray(plan.base, dtype=float)
+        if np.max(np.abs(b - b[0])) > 1e-9:
+            raise InvalidRequestError("free-flying plan with a moving base is not supported", field="base",
+                                      allowed="base held at plan.base[0]")
+
+
+def _jet_limits(robot: Robot, thrust_limit, jet_torque_limit):
+    """Per-axis base wrench limits, shape (nb,), or None when neither is given."""
+    if thrust_limit is None and jet_torque_limit is None:
+        return None
+    nlin = 2 if robot.planar else 3
+    f = np.inf if thrust_limit is None else float(thrust_limit)
+    m = np.inf if jet_torque_limit is None else float(jet_torque_limit)
+    return np.array([f] * nlin + [m] * (robot.nb - nlin))
+
+
+def _start_state(robot: Robot, ref: PlanReference, initial_offset):
+    """The plant's start: the plan's, plus the optional offset ``(dq_full (nv,), dv (nv,))``."""
+    qf0, v0 = ref.qfull[0].copy(), ref.v[0].copy()
+    if initial_offset is not None:
+        dq, dv = (np.asarray(x, dtype=float) for x in initial_offset)
+        qf0 = pin.integrate(robot.model, qf0, dq)
+        v0 = v0 + dv
+    return qf0, v0
+
+
+def _num(x):
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else None
+
+
+@dataclass
+class _Run:
+    """What the metrics are computed from: the plant, the plan, its reference and the trace."""
+
+    robot: Robot
+    plan: Plan
+    ref: PlanReference
+    trace: LoopTrace
+    ctrl: object
+    target: np.ndarray
+    saturate: bool
+    wrench_limit: np.ndarray | None
+
+    def __post_init__(self):
+        bases, qs = zip(*(self.robot.split(x) for x in self.trace.qfull))
+        self.bases, self.qs = np.array(bases), np.array(qs)
+        self.K = len(self.trace.t)
+        self.ee = np.array([self.robot.ee_position(self.bases[i], self.qs[i]) for i in range(self.K)])
+        self.qd = self.trace.v[:, self.robot.nb:]
+        self.T_plan = float(self.plan.t[-1] - self.plan.t[0])
+
+
+def _end_metrics(r: _Run) -> dict:
+    """The end of the run against the plan's end and the target."""
+    robot, tr, plan = r.robot, r.trace, r.plan
+    d_end = robot.model.createData()
+    pin.forwardKinematics(robot.model, d_end, tr.qfull[-1], tr.v[-1])
+    pin.updateFramePlacements(robot.model, d_end)
+    ee_speed = pin.getFrameVelocity(robot.model, d_end, robot.ee_id, pin.LOCAL_WORLD_ALIGNED).linear[: robot.ee_dim]
+    last1 = max(0, r.K - 1 - int(round(1.0 / r.ref.dt)))
+    return {
+        "final_ee_error_m": float(np.linalg.norm(r.ee[-1] - np.asarray(plan.ee[-1]))),
+        "final_goal_error_m": float(np.linalg.norm(r.ee[-1] - r.target)),
+        "final_attitude_error_rad": float(attitude_distance(robot, r.bases[-1], plan.base[-1])),
+        "final_joint_error_rad": float(np.max(np.abs(r.qs[-1] - np.asarray(plan.q[-1])))),
+        "final_speed": float(np.max(np.abs(r.qd[-1]))),
+        "final_ee_speed": float(np.linalg.norm(ee_speed)),
+        "ee_drift_last_1s_m": float(np.max(np.linalg.norm(r.ee[last1:] - r.ee[-1], axis=1))),
+        "max_joint_limit_violation_rad": float(max(0.0, np.max(r.qs - robot.upper), np.max(robot.lower - r.qs))),
+    }
+
+
+def _tracking_metrics(r: _Run) -> dict:
+    """Errors against the plan at the same times, over the plan's duration, and at its knots."""
+    robot, plan, dt = r.robot, r.plan, r.ref.dt
+    in_plan = r.trace.t <= r.T_plan + 1e-9
+    ee_err = np.linalg.norm(r.ee - r.ref.ee[: r.K], axis=1)
+    att_err = np.array([attitude_distance(robot, r.bases[i], r.ref.base[i]) for i in range(r.K)])
+    knot_idx = [int(round((tk - plan.t[0]) / dt)) for tk in plan.t]
+    knot_dev = [float(np.linalg.norm(r.ee[i] - np.asarray(plan.ee[k]))) for k, i in enumerate(knot_idx)
+                if i < r.K]
+    return {"max_ee_tracking_error_m": float(np.max(ee_err[in_plan])),
+            "max_attitude_tracking_error_rad": float(np.max(att_err[in_plan])),
+            "max_ee_dev_knots_m": float(max(knot_dev)) if knot_dev else None}
+
+
+def _effort_metrics(r: _Run) -> dict:
+    """Joint effort and jet fuel of the run against the plan's inverse dynamics and its claims."""
+    tr, ref, dt, robot = r.trace, r.ref, r.ref.dt, r.robot
+    n_plan = int(round(r.T_plan / dt))
+    steps = slice(0, max(r.K - 1, 1))           # ZOH: torque i acts over [t_i, t_i + dt)
+    nlin = 2 if robot.planar else 3
+    claimed = r.plan.metrics if isinstance(r.plan.metrics, dict) else {}
+    lim = robot.effort_limit
+    sat_tau = np.any(np.abs(tr.tau_cmd) > lim * (1 + 1e-12), axis=1) if r.saturate else np.zeros(r.K, bool)
+    sat_w = (np.any(np.abs(tr.wrench_cmd) > r.wrench_limit * (1 + 1e-12), axis=1)
+             if r.wrench_limit is not None else np.zeros(r.K, bool))
+    return {
+        "effort_tau": float(np.sum(tr.tau[steps] ** 2) * dt),
+        "plan_effort_tau": float(np.sum(ref.tau[:n_plan] ** 2) * dt),
+        "effort_qdd": float(np.sum((np.diff(r.qd, axis=0) / dt) ** 2) * dt) if r.K > 1 else 0.0,
+        "plan_effort_qdd": float(np.sum(ref.a[:n_plan, robot.nb:] ** 2) * dt),
+        "plan_effort_claimed": _num(claimed.get("effort")),
+        "max_abs_tau": float(np.max(np.abs(tr.tau))),
+        "plan_max_abs_tau": float(np.max(np.abs(ref.tau))),
+        "fuel": float(np.sum(np.abs(tr.wrench[steps])) * dt),
+        "fuel_linear": float(np.sum(np.abs(tr.wrench[steps, :nlin])) * dt),
+        "fuel_angular": float(np.sum(np.abs(tr.wrench[steps, nlin:])) * dt),
+        "plan_fuel_id": float(np.sum(np.abs(ref.wrench[:n_plan])) * dt),
+        "plan_fuel_claimed": _num(claimed.get("fuel")),
+        "saturated_fraction": float(np.mean(sat_tau | sat_w)),
+    }
+
+
+def _metrics(r: _Run, wall: float) -> dict:
+    return {**_end_metrics(r), **_tracking_metrics(r), **_effort_metrics(r),
+            "diverged": bool(r.trace.diverged),
+            "damped_fraction": float(getattr(r.ctrl, "damped_calls", 0) / max(r.K, 1)),
+            "min_sigma_jz": float(getattr(r.ctrl, "min_sigma", float("nan"))),
+            "simulated_s": float(r.trace.t[-1]),
+            "wall_time_s": float(wall)}
+
+
 def execute(plan: Plan, controller: str | None = None, *, model_error: float = 0.0, seed: int = 0,
             dt: float = DT, settle: float | None = None, saturate: bool = True,
             thrust_limit: float | None = None, jet_torque_limit: float | None = None,
@@ -417,127 +329,38 @@ def execute(plan: Plan, controller: str | None = None, *, model_error: float = 0
         wrench) and ``plan_fuel_claimed`` (plan.metrics.fuel), ``plan_effort_claimed``,
         ``saturated_fraction``, ``diverged``, ``wall_time_s``.
     """
-    if plan.status != "solved":
-        raise PlanFileError(f"plan status is {plan.status!r}: nothing to execute", field="status",
-                            value=plan.status, allowed="solved")
-    if plan.mode not in ("free-floating", "free-flying"):
-        raise PlanFileError(f"unknown plan mode {plan.mode!r}", field="mode", value=plan.mode,
-                            allowed="free-floating | free-flying")
-    if len(plan.t) < 2:
-        raise PlanFileError("plan has fewer than two knots", field="t", value=len(plan.t))
+    _check_plan(plan)
     true = robot or robot_for_plan(plan)
     name = controller or ("computed-torque" if plan.mode == "free-floating" else "coordinated")
-    if name not in ctl.CONTROLLERS:
-        raise InvalidRequestError(f"unknown controller {name!r}", field="controller", value=name,
-                                  allowed=" | ".join(ctl.CONTROLLERS))
-    if plan.mode == "free-flying" and name != "coordinated":
-        raise InvalidRequestError(f"controller {name!r} is for free-floating plans; this plan is free-flying",
-                                  field="controller", value=name, allowed="coordinated")
-    if not (isinstance(model_error, (int, float)) and 0 <= model_error < 1):
-        raise InvalidRequestError("model error must be a fraction in [0, 1)", field="model_error",
-                                  value=model_error, allowed="0 <= model_error < 1")
-    if not dt > 0:
-        raise InvalidRequestError("step must be positive", field="dt", value=dt, allowed="> 0 s")
-    if plan.mode == "free-flying":
-        b = np.asarray(plan.base, dtype=float)
-        if np.max(np.abs(b - b[0])) > 1e-9:
-            raise InvalidRequestError("free-flying plan with a moving base is not supported", field="base",
-                                      allowed="base held at plan.base[0]")
+    _check_options(plan, name, model_error, dt)
     if settle is None:
         settle = TJ_SETTLE_S if name == "transposed-jacobian" else 0.0
-    T_plan = float(plan.t[-1] - plan.t[0])
-    duration = T_plan + float(settle)
+    duration = float(plan.t[-1] - plan.t[0]) + float(settle)
 
     wall = time.perf_counter()
     ref = PlanReference(true, plan, dt, duration)
     if model_error > 0:
-        ctrl_robot, factors = ctl.perturbed_robot(true, model_error, np.random.default_rng(seed))
+        ctrl_robot, factors = perturbed_robot(true, model_error, np.random.default_rng(seed))
     else:
         ctrl_robot, factors = true, np.ones(true.model.njoints - 1)
     tgt = None
     if name == "transposed-jacobian":
         tgt = np.asarray(target, dtype=float) if target is not None else default_target(plan)
     ctrl = make_controller(name, ctrl_robot, ref, plan, gains, target=tgt)
-
-    qf0, v0 = ref.qfull[0].copy(), ref.v[0].copy()
-    if initial_offset is not None:
-        dq, dv = (np.asarray(x, dtype=float) for x in initial_offset)
-        qf0 = pin.integrate(true.model, qf0, dq)
-        v0 = v0 + dv
-    tau_lim = true.effort_limit if saturate else None
-    wlim = None
-    if thrust_limit is not None or jet_torque_limit is not None:
-        nlin = 2 if true.planar else 3
-        f = np.inf if thrust_limit is None else float(thrust_limit)
-        m = np.inf if jet_torque_limit is None else float(jet_torque_limit)
-        wlim = np.array([f] * nlin + [m] * (true.nb - nlin))
-    tr = closed_loop(true, ctrl, qf0, v0, duration, dt, tau_limit=tau_lim, wrench_limit=wlim)
+    qf0, v0 = _start_state(true, ref, initial_offset)
+    wlim = _jet_limits(true, thrust_limit, jet_torque_limit)
+    tr = closed_loop(true, ctrl, qf0, v0, duration, dt, tau_limit=true.effort_limit if saturate else None,
+                     wrench_limit=wlim)
     wall = time.perf_counter() - wall
 
-    K = len(tr.t)
-    bases, qs = zip(*(true.split(x) for x in tr.qfull))
-    bases, qs = np.array(bases), np.array(qs)
-    ee = np.array([true.ee_position(bases[i], qs[i]) for i in range(K)])
-    qd = tr.v[:, true.nb:]
-    ee_ref, base_ref = ref.ee[:K], ref.base[:K]
-    in_plan = tr.t <= T_plan + 1e-9
-    ee_err = np.linalg.norm(ee - ee_ref, axis=1)
-    att_err = np.array([attitude_distance(true, bases[i], base_ref[i]) for i in range(K)])
-    knot_idx = [int(round((tk - plan.t[0]) / dt)) for tk in plan.t]
-    knot_dev = [float(np.linalg.norm(ee[i] - np.asarray(plan.ee[k]))) for k, i in enumerate(knot_idx) if i < K]
-    target_x = tgt if tgt is not None else default_target(plan)
-    lim = true.effort_limit
-    sat_tau = np.any(np.abs(tr.tau_cmd) > lim * (1 + 1e-12), axis=1) if saturate else np.zeros(K, bool)
-    sat_w = (np.any(np.abs(tr.wrench_cmd) > wlim * (1 + 1e-12), axis=1) if wlim is not None
-             else np.zeros(K, bool))
-    steps = slice(0, max(K - 1, 1))           # ZOH: torque i acts over [t_i, t_i + dt)
-    nlin = 2 if true.planar else 3
-    claimed = plan.metrics if isinstance(plan.metrics, dict) else {}
-
-    def _num(x):
-        return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else None
-
-    d_end = true.model.createData()
-    pin.forwardKinematics(true.model, d_end, tr.qfull[-1], tr.v[-1])
-    pin.updateFramePlacements(true.model, d_end)
-    ee_speed = pin.getFrameVelocity(true.model, d_end, true.ee_id, pin.LOCAL_WORLD_ALIGNED).linear[: true.ee_dim]
-    last1 = max(0, K - 1 - int(round(1.0 / dt)))
-    metrics = {
-        "final_ee_error_m": float(np.linalg.norm(ee[-1] - np.asarray(plan.ee[-1]))),
-        "final_goal_error_m": float(np.linalg.norm(ee[-1] - target_x)),
-        "final_attitude_error_rad": float(attitude_distance(true, bases[-1], plan.base[-1])),
-        "final_joint_error_rad": float(np.max(np.abs(qs[-1] - np.asarray(plan.q[-1])))),
-        "final_speed": float(np.max(np.abs(qd[-1]))),
-        "final_ee_speed": float(np.linalg.norm(ee_speed)),
-        "ee_drift_last_1s_m": float(np.max(np.linalg.norm(ee[last1:] - ee[-1], axis=1))),
-        "max_joint_limit_violation_rad": float(max(0.0, np.max(qs - true.upper), np.max(true.lower - qs))),
-        "max_ee_tracking_error_m": float(np.max(ee_err[in_plan])),
-        "max_attitude_tracking_error_rad": float(np.max(att_err[in_plan])),
-        "max_ee_dev_knots_m": float(max(knot_dev)) if knot_dev else None,
-        "effort_tau": float(np.sum(tr.tau[steps] ** 2) * dt),
-        "plan_effort_tau": float(np.sum(ref.tau[: int(round(T_plan / dt))] ** 2) * dt),
-        "effort_qdd": float(np.sum((np.diff(qd, axis=0) / dt) ** 2) * dt) if K > 1 else 0.0,
-        "plan_effort_qdd": float(np.sum(ref.a[: int(round(T_plan / dt)), true.nb:] ** 2) * dt),
-        "plan_effort_claimed": _num(claimed.get("effort")),
-        "max_abs_tau": float(np.max(np.abs(tr.tau))),
-        "plan_max_abs_tau": float(np.max(np.abs(ref.tau))),
-        "fuel": float(np.sum(np.abs(tr.wrench[steps])) * dt),
-        "fuel_linear": float(np.sum(np.abs(tr.wrench[steps, :nlin])) * dt),
-        "fuel_angular": float(np.sum(np.abs(tr.wrench[steps, nlin:])) * dt),
-        "plan_fuel_id": float(np.sum(np.abs(ref.wrench[: int(round(T_plan / dt))])) * dt),
-        "plan_fuel_claimed": _num(claimed.get("fuel")),
-        "saturated_fraction": float(np.mean(sat_tau | sat_w)),
-        "diverged": bool(tr.diverged),
-        "damped_fraction": float(getattr(ctrl, "damped_calls", 0) / max(K, 1)),
-        "min_sigma_jz": float(getattr(ctrl, "min_sigma", float("nan"))),
-        "simulated_s": float(tr.t[-1]),
-        "wall_time_s": float(wall),
-    }
+    run = _Run(true, plan, ref, tr, ctrl, tgt if tgt is not None else default_target(plan), saturate, wlim)
+    metrics = _metrics(run, wall)
     log.info("execute %s with %s: final ee error %.3g m, attitude %.3g rad", plan.problem, name,
              metrics["final_ee_error_m"], metrics["final_attitude_error_rad"])
+    K = run.K
     return ExecutionResult(controller=name, mode=plan.mode, problem=plan.problem,
                            model_error=float(model_error), dt=float(dt), duration=float(duration),
-                           t=tr.t, q=qs, qd=qd, base=bases, ee=ee, tau=tr.tau, wrench=tr.wrench,
-                           ee_ref=ee_ref, base_ref=base_ref, tau_ref=ref.tau[:K], task_error=tr.task_error,
-                           target=None if tgt is None else tgt.tolist(), model_factors=list(factors),
-                           metrics=metrics)
+                           t=tr.t, q=run.qs, qd=run.qd, base=run.bases, ee=run.ee, tau=tr.tau,
+                           wrench=tr.wrench, ee_ref=ref.ee[:K], base_ref=ref.base[:K], tau_ref=ref.tau[:K],
+                           task_error=tr.task_error, target=None if tgt is None else tgt.tolist(),
+                           model_factors=list(factors), metrics=metrics)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ffplan.planner.errors import InvalidRequestError
-from ffplan.planner.model.robot import Robot
+from ffplan.planner.model.robot import Robot, normalize_quaternion
 
 log = logging.getLogger(__name__)
 
@@ -43,7 +43,7 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None, s
         path: output file (PNG).
         labels: legend names (default: the controller names).
         shells: optional radius intervals [(R_lo, R_hi), ...] [m] about ``center``
-            (e.g. the PDW of :func:`ffplan.planner.analysis.singularity.analyze_workspace`), drawn
+            (e.g. the PDW of :func:`ffplan.planner.analysis.piw.analyze_workspace`), drawn
             as shaded annuli in panel (a).
         center: the shells' centre in W (e.g. the system CM), shape (2|3,).
 
@@ -184,11 +184,11 @@ def _robot_drawing(ax, robot: Robot, base0, q0, label=True):
     pts = [b[:2].copy()]
     rot = robot.base_rotation(b)
     p = np.array([b[0], b[1], 0.0])
-    from ffplan.planner.analysis.vm import _rodrigues
+    from ffplan.planner.analysis.vm import rodrigues
     for i in range(robot.n):
         p = p + rot @ vm.joint_trans[i]
         pts.append(p[:2].copy())
-        rot = rot @ vm.placement_rot[i] @ _rodrigues(vm.joint_axis[i], q0[i])[0]
+        rot = rot @ vm.placement_rot[i] @ rodrigues(vm.joint_axis[i], q0[i])[0]
     pts.append(robot.ee_position(b, q0))
     pts = np.array(pts)
     half = 0.5 * max(np.linalg.norm(vm.joint_trans[0][:2]), 0.2)
@@ -340,7 +340,7 @@ def fig_piw(robot: Robot, out, quality: str = "fine", margin: float = 0.05,
             joint_range: str = "full", q0=None) -> dict:
     """Annuli about the CM: reachable radii, PDW (red) and PIW (green), with the robot at start."""
     from matplotlib.patches import Annulus, Circle, Patch
-    from ffplan.planner.analysis.singularity import analyze_workspace
+    from ffplan.planner.analysis.piw import analyze_workspace
     Qy = _quality(quality)
     plt = _plt()
     piw = analyze_workspace(robot, margin=margin, joint_range=joint_range, n_grid=Qy["n_grid"],
@@ -391,12 +391,13 @@ def fig_piw(robot: Robot, out, quality: str = "fine", margin: float = 0.05,
 def fig_singularity(robot: Robot, out, quality: str = "fine", joint_range: str = "full") -> dict:
     """planar2: heat map of sigma_min(J*) with the dynamic and fixed-base singular curves;
     planar3: the singular curves in joint space; spatial: sigma_min(J*) against R(q)."""
-    from ffplan.planner.analysis import singularity as sg
+    from ffplan.planner.analysis import jacobians, piw as piw_mod, singularity as sg
+    from ffplan.planner.model import momentum as mo
     from ffplan.planner.analysis.vm import VirtualManipulator
     Qy = _quality(quality)
     plt = _plt()
     if robot.planar and robot.n == 2:
-        G = sg.jacobian_grid(robot, n_grid=Qy["n_grid"], joint_range=joint_range)
+        G = jacobians.jacobian_grid(robot, n_grid=Qy["n_grid"], joint_range=joint_range)
         S = sg.singular_set(robot, "dynamic", n_grid=Qy["n_grid"], joint_range=joint_range)
         F = sg.singular_set(robot, "fixed-base", n_grid=Qy["n_grid"], joint_range=joint_range)
         fig, ax = plt.subplots(figsize=(7.4, 6))
@@ -458,12 +459,12 @@ def fig_singularity(robot: Robot, out, quality: str = "fine", joint_range: str =
         return {"figure": "singularity", "robot": robot.name, "curves": int(len(np.unique(S.component))),
                 "points": int(len(S.q)), "radius_intervals_m": [list(x) for x in S.radius_intervals()]}
     rng = np.random.default_rng(0)
-    lo, hi = sg.joint_box(robot, joint_range)
+    lo, hi = jacobians.joint_box(robot, joint_range)
     Q = rng.uniform(lo, hi, size=(Qy["sing_samples"], robot.n))
-    sig = np.array([sg.sigma_min(robot, q) for q in Q])
+    sig = np.array([mo.sigma_min(robot, q) for q in Q])
     R = VirtualManipulator.from_robot(robot).radius(Q)
-    piw = sg.analyze_workspace(robot, joint_range=joint_range, n_samples=Qy["sing_samples"],
-                               n_refine=max(Qy["sing_refine"] // 10, 4))
+    piw = piw_mod.analyze_workspace(robot, joint_range=joint_range, n_samples=Qy["sing_samples"],
+                                    n_refine=max(Qy["sing_refine"] // 10, 4))
     fig, ax = plt.subplots(figsize=(8, 5))
     for a, b in piw.pdw_intervals:
         ax.axvspan(a, b, color="#fc9272", alpha=0.4, lw=0)
@@ -524,7 +525,7 @@ def plot_plan(plan, path, title: str | None = None):
             b.plot(t, base[:, 2], ".-")
             b.set_ylabel("base attitude theta [rad]")
         else:
-            q0 = base[0, 3:7] / np.linalg.norm(base[0, 3:7])
+            q0 = normalize_quaternion(base[0, 3:7])
             ang = [2 * np.arccos(min(1.0, abs(float(np.dot(q0, qk / np.linalg.norm(qk))))))
                    for qk in base[:, 3:7]]
             b.plot(t, ang, ".-")

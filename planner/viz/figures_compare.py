@@ -114,3 +114,71 @@ def plot_compare(result, path, instants: int = 5, title: str | None = None):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_study(study: dict, path, title: str | None = None):
+    """Figure of :func:`ffplan.planner.baselines.study.run_study`: the paired distributions.
+
+    Left: each goal's arbitrary, EDM and OCP fuel [N s] joined by a line (log scale; a missing
+    path, failed or flagged for the limits, leaves a gap).  Middle: EDM / arbitrary and OCP / EDM
+    per goal (log scale) with their medians and quartiles and the paper's 0.273.  Right: each
+    goal's ratios against its radius from the system CM.
+
+    Args:
+        study: the study dict.
+        path: output file (PNG).
+
+    Returns:
+        the path written.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    rows = study["rows"]
+    names = ("arbitrary", "edm", "ocp")
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4.8))
+    ax = axs[0]
+    for r in rows:
+        y = [r["fuel"][k] if r["fuel"][k] is not None else np.nan for k in names]
+        ax.plot(range(3), y, "-o", color="0.6", lw=0.8, ms=3)
+    for i, k in enumerate(names):
+        q = study["summary"]["fuel"][k]
+        if q["median"] is not None:
+            ax.plot([i - 0.2, i + 0.2], [q["median"]] * 2, "r-", lw=2.5)
+    ax.set_xticks(range(3), [f"{k}\n{study['summary']['exists'][k]:.0%} exist" for k in names])
+    ax.set_yscale("log")
+    ax.set_ylabel("fuel [N s]")
+    ax.set_title("fuel per goal (paired; red: median)", fontsize=9)
+    bx = axs[1]
+    ratios = ("edm_over_arbitrary", "ocp_over_edm", "ocp_over_bound")
+    rng = np.random.default_rng(0)
+    for i, k in enumerate(ratios):
+        v = np.array([r["ratios"][k] for r in rows if r["ratios"][k] is not None], dtype=float)
+        if v.size:
+            bx.plot(i + rng.uniform(-0.12, 0.12, v.size), v, "o", ms=3.5, alpha=0.7)
+            q = study["summary"][k]
+            bx.errorbar([i + 0.25], [q["median"]], yerr=[[q["median"] - q["q1"]], [q["q3"] - q["median"]]],
+                        fmt="rs", capsize=4)
+    bx.axhline(0.160 / 0.587, color="k", ls=":", lw=1, label="paper EDM / arbitrary 0.273")
+    bx.axhline(1.0, color="0.5", lw=0.8)
+    bx.set_xticks(range(3), [f"{k}\nn = {study['summary'][k]['n']}" for k in ratios], fontsize=8)
+    bx.set_yscale("log")
+    bx.legend(fontsize=7)
+    bx.set_title("ratios per goal (red: median and quartiles)", fontsize=9)
+    cx = axs[2]
+    for k, m in zip(ratios, "o^s"):
+        pts = [(r["radius_m"], r["ratios"][k]) for r in rows if r["ratios"][k] is not None]
+        if pts:
+            cx.plot(*np.array(pts).T, m, ms=4, label=k)
+    cx.set_yscale("log")
+    cx.set_xlabel("goal radius from the system CM [m]")
+    cx.legend(fontsize=7)
+    cx.set_title("ratios against the goal's radius", fontsize=9)
+    fig.suptitle(title or f"{study['problem']}: {study['goals']} goals (seed {study['seed']}), T = {study['T_s']:g} s, "
+                 f"lever arm {study['lever_arm_m']:g} m", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -10,7 +10,8 @@ import time
 import numpy as np
 
 from ffplan.planner.model.robot import get_robot
-from ffplan.planner.analysis.singularity import _CACHE, analyze_workspace
+from ffplan.planner.analysis.piw import analyze_workspace
+from ffplan.planner.analysis.piw_cache import default_cache
 from ffplan.planner.analysis.vm import VirtualManipulator
 
 
@@ -20,7 +21,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     r = get_robot("planar2")
     n_grid = 40 if a.quick else 121
-    _CACHE.clear()
+    default_cache().clear()
     t = time.perf_counter()
     piw = analyze_workspace(r, n_grid=n_grid, disk_cache=False)      # computed, not read from disk
     t_an = time.perf_counter() - t

@@ -2,8 +2,8 @@
 
     python tests/bench/bench_batch.py [--quick] [--n N] [--problem NAME] [--seed S] [--repeat R]
 
-Each run is a fresh :func:`ffplan.planner.batch.batch.run_batch` into an empty folder (no resume) with the real
-planner (``ffplan.planner.planning.api.plan``) in spawn-context worker processes.  Reported per run:
+Each run is a fresh :func:`ffplan.planner.batch.runner.run_batch` into an empty folder (no resume) with the real
+planner (``ffplan.planner.planning.session.plan``) in spawn-context worker processes.  Reported per run:
 
 * end-to-end throughput = cases / wall time of the whole batch, worker start-up (imports, NLP
   builds) included — what a user waits for;
@@ -30,6 +30,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from ffplan.planner.batch.generate import random_cases
+from ffplan.planner.batch.runner import BatchOptions, run_batch_results
+
 TARGET_SPEEDUP = 1.7
 
 
@@ -43,7 +46,6 @@ def _steady(results, workers: int) -> float | None:
 
 
 def run_once(cases, workers: int, root: Path, solver: str) -> dict:
-    from ffplan.planner.batch.batch import BatchOptions, run_batch_results
     out = Path(tempfile.mkdtemp(prefix=f"w{workers}-", dir=root))
     load = os.getloadavg()[0]
     ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -68,13 +70,12 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--problem", default="planar3-reach")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=None, help="repetitions per setting (default 2, quick 1)")
-    ap.add_argument("--solver", default="ffplan.planner.planning.api:plan", help="module:function (default the real planner)")
+    ap.add_argument("--solver", default="ffplan.planner.planning.session:plan", help="module:function (default the real planner)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON too")
     a = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     n = a.n or (8 if a.quick else 60)
     reps = a.repeat or (1 if a.quick else 2)
-    from ffplan.planner.batch.cases import random_cases
     cases = random_cases(a.problem, n, a.seed)
     runs = []
     with tempfile.TemporaryDirectory(prefix="bench_batch-") as td:

@@ -8,8 +8,8 @@ goal *after replay* (ours: the plan's knots re-integrated with pinocchio,
 :func:`ffplan.planner.model.simulate.free_floating`; crocoddyl's: its torques re-integrated
 with ``pin.aba`` and RK4, see ``peer_crocoddyl.py``).
 
-The peer runs in its own environment (crocoddyl 3.2.1 needs pin 4.0.0, DESIGN
-§6): ``bash tests/bench/setup_peer.sh`` makes ``.venv-peer``; or point
+The peer runs in its own environment (crocoddyl 3.2.1 needs pin 4.0.0,
+docs/benchmarks.md): ``bash tests/bench/setup_peer.sh`` makes ``.venv-peer``; or point
 ``--peer-python`` / ``FFPLAN_PEER_PYTHON`` at another interpreter.  Without
 one the peer rows say so and the run still reports ours.
 
@@ -37,35 +37,35 @@ PROBLEMS = ["spatial6-reach", "spatial7-reach"]
 
 
 def ours(name: str, repeats: int) -> dict:
-    from ffplan.planner.planning import api
-    from ffplan.planner.problem.problem import load_problem
+    from ffplan.planner.planning import session
+    from ffplan.planner.problem.loading import load_problem
     from ffplan.planner.model.robot import get_robot
     from ffplan.planner.model.simulate import free_floating
     pr = load_problem(name)
     t0 = time.perf_counter()
-    p = api.plan(name, warm_start=False)
+    p = session.plan(name, warm_start=False)
     cold = time.perf_counter() - t0
     solves = [p.metrics["solve_time_s"]]
     for _ in range(repeats - 1):           # NLP built: the same problem again, no library warm start
-        solves.append(api.plan(name, warm_start=False).metrics["solve_time_s"])
+        solves.append(session.plan(name, warm_start=False).metrics["solve_time_s"])
     robot = get_robot(pr.robot)
     ff = free_floating(robot, p.t, p.q, p.qd, p.base[0], substeps=40)
     res = float(np.linalg.norm(ff.ee[-1] - np.asarray(pr.goal.ee_position)))
-    return {"ffplan.planner": "ffplan OCP (CasADi + Ipopt)", "status": p.status, "cold_s": cold,
+    return {"planner": "ffplan OCP (CasADi + Ipopt)", "status": p.status, "cold_s": cold,
             "solve_s": float(np.median(solves)), "iterations": p.metrics["ipopt_iterations"],
             "ee_residual_replayed_m": res}
 
 
 def peer(name: str, python: str | None) -> dict:
     if not python or not Path(python).exists():
-        return {"ffplan.planner": "crocoddyl FDDP", "status": "not run: no peer environment "
+        return {"planner": "crocoddyl FDDP", "status": "not run: no peer environment "
                 "(bash tests/bench/setup_peer.sh)"}
     out = subprocess.run([python, str(HERE / "peer_crocoddyl.py"), name, "--json"], capture_output=True,
                          text=True, timeout=600, cwd=REPO)
     if out.returncode != 0:
-        return {"ffplan.planner": "crocoddyl FDDP", "status": f"failed: {out.stderr.strip()[-300:]}"}
+        return {"planner": "crocoddyl FDDP", "status": f"failed: {out.stderr.strip()[-300:]}"}
     r = json.loads(out.stdout)[0]
-    r["ffplan.planner"] = r.pop("solver")
+    r["planner"] = r.pop("solver")
     r["status"] = "converged" if r.get("converged") else "maxiter"
     r["cold_s"] = r["build_s"] + r["solve_s"]
     return r
@@ -83,13 +83,13 @@ def main(argv=None) -> list[dict]:
         for r in (ours(name, 1 if args.quick else 3), peer(name, args.peer_python)):
             r["problem"] = name
             rows.append(r)
-    print(f"{'problem':15s} {'ffplan.planner':30s} {'status':10s} {'solve [ms]':>10s} {'cold [s]':>9s} "
+    print(f"{'problem':15s} {'planner':30s} {'status':10s} {'solve [ms]':>10s} {'cold [s]':>9s} "
           f"{'iter':>5s} {'replayed ee residual [m]':>25s}")
     for r in rows:
         if "solve_s" not in r:
-            print(f"{r['problem']:15s} {r['ffplan.planner']:30s} {r['status']}")
+            print(f"{r['problem']:15s} {r['planner']:30s} {r['status']}")
             continue
-        print(f"{r['problem']:15s} {r['ffplan.planner']:30s} {r['status']:10s} {r['solve_s'] * 1e3:10.0f} "
+        print(f"{r['problem']:15s} {r['planner']:30s} {r['status']:10s} {r['solve_s'] * 1e3:10.0f} "
               f"{r['cold_s']:9.2f} {r['iterations']:5d} {r['ee_residual_replayed_m']:25.2e}")
     return rows
 

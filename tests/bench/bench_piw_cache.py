@@ -19,7 +19,7 @@ import time
 _CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
-import ffplan.planner.analysis.singularity as sg
+import ffplan.planner.analysis.piw as sg
 from ffplan.planner.model.robot import get_robot
 r = get_robot(sys.argv[1])
 lim = sys.argv[2] == "limits"

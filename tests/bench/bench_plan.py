@@ -33,13 +33,13 @@ def _goals(name: str, k: int, rng):
     """Seeded random goals: planar3 in the start's PIW interval; spatial7 the end effector of
     a perturbed start configuration (reachable by construction)."""
     from ffplan.planner.model import momentum as mo
-    from ffplan.planner.problem.problem import load_problem
+    from ffplan.planner.problem.loading import load_problem
     pr = load_problem(name)
     robot = pr.robot_model()
     c0 = pr.start_com()
     out = []
     if robot.planar:
-        from ffplan.planner.planning.seed import piw_result
+        from ffplan.planner.analysis.piw import planning_piw as piw_result
         res = piw_result(robot, pr.limits.joint)
         k0 = res.piw_component(mo.ee_cm_distance(robot, pr.start.q))
         lo, hi = res.piw_intervals[k0]
@@ -56,13 +56,13 @@ def _goals(name: str, k: int, rng):
 
 
 def _run(name, goals, *, guess="ompl", warm=False):
-    from ffplan.planner.planning import api
+    from ffplan.planner.planning.session import Planner
     from ffplan.planner.results.replay import replay
     rows = []
     for g in goals:
         ov = {"goal": {"ee_position": np.asarray(g).tolist()}, "solver": {"initial_guess": guess}}
         t0 = time.perf_counter()
-        p = api.plan(name, ov, time_budget_s=300.0, warm_start=warm)
+        p = Planner.default().plan(name, ov, time_budget_s=300.0, warm_start=warm)
         wall = time.perf_counter() - t0
         ok = p.solved
         ee = att = np.nan
@@ -85,17 +85,16 @@ def _stats(rows):
 
 
 def bench(name: str, k: int, seed: int = 0) -> dict:
-    from ffplan.planner.planning import api
-    from ffplan.planner.problem.problem import load_problem
-    from ffplan.planner.planning.warmstart import LIBRARY
+    from ffplan.planner.planning.session import Planner
+    from ffplan.planner.problem.loading import load_problem
     rng = np.random.default_rng(seed)
     goals = _goals(name, k, rng)
-    api.clear_cache()
-    LIBRARY.clear()
-    n0 = api.BUILD_COUNT["n"]
+    Planner.default().builds.clear()
+    Planner.default().library.clear()
+    n0 = Planner.default().builds.count
     # cold: build + solve of the problem as shipped (OMPL seed)
     t0 = time.perf_counter()
-    p = api.plan(name, time_budget_s=300.0, warm_start=False)
+    p = Planner.default().plan(name, time_budget_s=300.0, warm_start=False)
     cold_wall = time.perf_counter() - t0
     build = p.extra["build_time_s"]
     cold = {"build_s": build, "solve_s": p.metrics["solve_time_s"], "it": p.metrics["ipopt_iterations"],
@@ -104,10 +103,10 @@ def bench(name: str, k: int, seed: int = 0) -> dict:
     ompl = _stats(_run(name, goals, guess="ompl"))
     straight = _stats(_run(name, goals, guess="straight"))
     # warm: fill the library with the OMPL-seeded solutions of other goals, then re-plan
-    LIBRARY.clear()
+    Planner.default().library.clear()
     _run(name, _goals(name, max(2, k // 2), np.random.default_rng(seed + 100)), guess="ompl")
     warm = _stats(_run(name, goals, guess="ompl", warm=True))
-    builds = api.BUILD_COUNT["n"] - n0
+    builds = Planner.default().builds.count - n0
     s = load_problem(name)
     return {"name": name, "N": s.horizon.intervals, "cold": cold, "ompl": ompl, "straight": straight,
             "warm": warm, "builds": builds}

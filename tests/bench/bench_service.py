@@ -3,7 +3,7 @@
     python tests/bench/bench_service.py [--quick] [--problem NAME] [--n N] [--m M] [--repeat R]
                                         [--target MODULE:FUNCTION] [--json]
 
-1. **Latency** of a planned-before problem: ``ffplan.planner.planning.api.plan(problem)`` called in this process
+1. **Latency** of a planned-before problem: ``ffplan.planner.planning.session.plan(problem)`` called in this process
    (after two warm-up calls: the NLP is built and the warm-start library has the problem), against
    the same request over Zenoh through :class:`ffplan.service.client.PlanClient` to an ``ffplan serve``
    child process with one worker (warmed the same way).  Medians of ``--n`` sequential calls.
@@ -13,7 +13,7 @@
    difference of the two medians is printed too; on a shared machine it also carries the noise
    of the solve times of two different processes.
 2. **Throughput**: ``--m`` requests of the planned-before problem (or, with ``--random-goals``, random
-   reachable goals from :func:`ffplan.planner.batch.cases.random_cases`, seeded) submitted at once to a node with 1
+   reachable goals from :func:`ffplan.planner.batch.generate.random_cases`, seeded) submitted at once to a node with 1
    worker and to a node with 2 workers (queue large enough for all, every worker warmed on the problem
    first); plans per second = m / wall time from the first submit to the last answer.  Runs alternate 1, 2, 1, 2, ... with ``--repeat`` so a burst of outside
    load on the shared 2 cores does not land on one setting only; the 1-minute load average before each
@@ -29,10 +29,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import multiprocessing as mp
 import os
 import statistics
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import wait as futures_wait
 from pathlib import Path
 
@@ -40,9 +42,15 @@ TESTS = Path(__file__).resolve().parents[1]
 if str(TESTS) not in sys.path:
     sys.path.insert(0, str(TESTS))
 
+from ffplan.planner.batch.cases import Case  # noqa: E402  (after the tests folder is importable)
+from ffplan.planner.batch.generate import random_cases  # noqa: E402
+from ffplan.planner.pool import resolve_target  # noqa: E402
+from ffplan.service.client import PlanClient  # noqa: E402
+from zenoh_util import ServeProcess, client_config, free_port  # noqa: E402
+
 TARGET_OVERHEAD_MS = 5.0
 TARGET_SPEEDUP = 1.7
-DEFAULT_TARGET = "ffplan.planner.planning.api:plan"
+DEFAULT_TARGET = "ffplan.planner.planning.session:plan"
 
 
 def _ms(xs):
@@ -50,7 +58,6 @@ def _ms(xs):
 
 
 def in_process_latency(target: str, problem: str, n: int, overrides=None) -> list[float]:
-    from ffplan.service.workers import resolve_target
     fn = resolve_target(target)
     for _ in range(2):
         fn(problem, overrides)
@@ -64,7 +71,6 @@ def in_process_latency(target: str, problem: str, n: int, overrides=None) -> lis
 
 
 def _node(workers: int, target: str, queue: int):
-    from zenoh_util import ServeProcess, free_port
     srv = ServeProcess(free_port(), "--workers", str(workers), "--queue", str(queue), "--target", target)
     srv.wait_ready(180)
     return srv
@@ -84,8 +90,6 @@ def zenoh_latency(client, problem: str, n: int, overrides=None) -> tuple[list[fl
 
 
 def throughput_run(workers: int, target: str, problem: str, cases, warm_overrides) -> dict:
-    from ffplan.service.client import PlanClient
-    from zenoh_util import client_config
     m = len(cases)
     srv = _node(workers, target, queue=m + 4)
     try:
@@ -109,7 +113,6 @@ def throughput_run(workers: int, target: str, problem: str, cases, warm_override
 
 def _plan_many(target: str, cases) -> float:
     """In a fresh process: warm up on the first case, then plan all; returns the wall time [s]."""
-    from ffplan.service.workers import resolve_target
     fn = resolve_target(target)
     for _ in range(2):
         fn(cases[0].problem, cases[0].overrides or None)
@@ -125,8 +128,6 @@ def machine_baseline(target: str, cases) -> dict:
     The ratio is what the machine gives two CPU-bound processes right now (other people's load
     included); the service's 1-vs-2-worker ratio is to be read against it.
     """
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor
     ctx = mp.get_context("spawn")
     with ProcessPoolExecutor(1, mp_context=ctx) as ex:
         t1 = ex.submit(_plan_many, target, cases).result()
@@ -157,11 +158,9 @@ def main(argv: list[str] | None = None) -> dict:
     fake = a.target != DEFAULT_TARGET
     # the fake solver burns CPU like a solve; the real planner gets random reachable goals
     ov_latency = None        # the fake solver answers at once: latency = pure service overhead
-    from ffplan.planner.batch.cases import Case
     if fake:
         cases = [Case(problem=a.problem, overrides={"fake": {"spin_s": 0.05}}, id=f"c{i}") for i in range(m)]
     elif a.random_goals:
-        from ffplan.planner.batch.cases import random_cases
         cases = random_cases(a.problem, m, a.seed)
     else:
         cases = [Case(problem=a.problem, overrides={}, id=f"c{i}") for i in range(m)]
@@ -170,8 +169,6 @@ def main(argv: list[str] | None = None) -> dict:
           f"load {os.getloadavg()[0]:.2f}", flush=True)
     # --- latency ----------------------------------------------------------------------------
     local = in_process_latency(a.target, a.problem, n, ov_latency)
-    from ffplan.service.client import PlanClient
-    from zenoh_util import client_config
     srv = _node(1, a.target, queue=4)
     try:
         with PlanClient(client_config([srv.port]), seed=0) as c:

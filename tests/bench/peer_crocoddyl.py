@@ -1,7 +1,7 @@
 """Peer benchmark: crocoddyl's FDDP on ffplan's free-floating spatial reach problems.
 
 Runs in its OWN environment (the PyPI crocoddyl 3.2.1 wheel is binary-
-incompatible with pin 4.1.0; it works beside pin 4.0.0, DESIGN §6)::
+incompatible with pin 4.1.0; it works beside pin 4.0.0; docs/benchmarks.md)::
 
     bash tests/bench/setup_peer.sh          # makes .venv-peer with crocoddyl 3.2.1 + pin 4.0.0
     .venv-peer/bin/python tests/bench/peer_crocoddyl.py spatial7-reach [--json]

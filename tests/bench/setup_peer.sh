@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Environment for the crocoddyl peer benchmark (separate: crocoddyl 3.2.1 needs pin 4.0.0, DESIGN §6).
+# Environment for the crocoddyl peer benchmark (separate: crocoddyl 3.2.1 needs pin 4.0.0; docs/benchmarks.md).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 python3 -m venv .venv-peer

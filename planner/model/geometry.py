@@ -1,0 +1,59 @@
+"""Clearance geometry of the arm: its segments in W and their distance to obstacles.
+
+The arm is modelled as the segments between consecutive joint origins and the
+end effector (pinocchio frame placements).  Obstacles are any objects with
+``type`` (``"sphere"`` or another shape), ``center`` and ``radius`` (spheres) and
+a signed ``distance(point)`` [m] (the problem's obstacles,
+:class:`ffplan.planner.problem.spec.Obstacle`).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from ffplan.planner.model.robot import Robot
+
+__all__ = ["mount_point", "arm_segments", "segment_distance", "min_clearance"]
+
+
+def mount_point(robot: Robot, base) -> np.ndarray:
+    """Origin of the first arm joint (the arm mount) in W [m]. Shape (2|3,)."""
+    pin.forwardKinematics(robot.model, robot.data, robot.qfull(base, np.zeros(robot.n)))
+    return robot.data.oMi[2].translation[: robot.ee_dim].copy()
+
+
+def arm_segments(robot: Robot, base, q) -> np.ndarray:
+    """The arm as segments between consecutive joint origins and the end effector, in W [m].
+    Shape (n, 2, 2|3)."""
+    pin.framesForwardKinematics(robot.model, robot.data, robot.qfull(base, q))
+    d = robot.ee_dim
+    P = [robot.data.oMi[j].translation[:d].copy() for j in range(2, robot.model.njoints)]
+    P.append(robot.data.oMf[robot.ee_id].translation[:d].copy())
+    return np.array([[a, b] for a, b in zip(P[:-1], P[1:])])
+
+
+def segment_distance(obstacle, a, b, step: float = 0.005) -> float:
+    """Signed distance from the segment [a, b] to an obstacle [m] (< 0: they intersect).
+
+    Spheres: exact (closest point of the segment to the centre).  Other shapes: the minimum
+    over points of the segment ``step`` apart [m] of the obstacle's signed distance, exact to ``step``.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    ab = b - a
+    L2 = float(ab @ ab)
+    if obstacle.type == "sphere":
+        s = 0.0 if L2 == 0 else min(1.0, max(0.0, float((obstacle.center - a) @ ab) / L2))
+        return float(np.linalg.norm(a + s * ab - obstacle.center) - obstacle.radius)
+    k = max(2, int(math.ceil(math.sqrt(L2) / step)) + 1)
+    return float(min(obstacle.distance(a + s * ab) for s in np.linspace(0, 1, k)))
+
+
+def min_clearance(obstacles, robot: Robot, base, q) -> float:
+    """Smallest signed distance of the arm's segments to ``obstacles`` [m] (inf without obstacles)."""
+    if not obstacles:
+        return float("inf")
+    S = arm_segments(robot, base, q)
+    return float(min(segment_distance(o, a, b) for o in obstacles for a, b in S))

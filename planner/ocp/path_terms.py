@@ -1,0 +1,170 @@
+"""Path constraints on every interval: fuel slacks, torque limits, singularity margin, PIW band,
+obstacle clearance.
+
+Knot constraints are taken at the interval's end knot ``k+1`` (the start knot is
+fixed and checked when the problem is loaded).  Registered in
+:data:`ffplan.planner.ocp.terms.CONSTRAINT_REGISTRY`.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ffplan.planner.ocp import segment_distance as sd
+from ffplan.planner.ocp.quaternion import attitude_rot
+from ffplan.planner.ocp.term import Constraint
+
+__all__ = ["FuelSlack", "TorqueLimits", "SigmaMargin", "PIWBand", "ObstacleClearance",
+           "world_points", "to_world", "attitude_at", "SMOOTH_M"]
+
+SMOOTH_M = 1e-4   # smoothing of the obstacle distance at 0 [m]: overstates it by <= SMOOTH_M^2 / 2d
+
+
+class FuelSlack(Constraint):
+    """``s_j - w_j >= 0`` and ``s_j + w_j >= 0`` at the Gauss nodes: the slacks bound the
+    jet wrench ``|w|`` [N, N m] (free-flying with fuel)."""
+
+    name = "fuel"
+    equality = False
+
+    def active(self, s):
+        return s.fuel
+
+    def expr(self, ctx):
+        rows = []
+        for j, c in enumerate(map(float, ctx.gauss_nodes)):
+            wj = ctx.blocks.wrench(*ctx.at(c * ctx.h), ctx.u)
+            rows.append(ca.vertcat(ctx.slacks[:, j] - wj, ctx.slacks[:, j] + wj))
+        return ca.vertcat(*rows)
+
+
+class TorqueLimits(Constraint):
+    """``|tau| <= tau_max`` [N m] at both knots of the interval, with the interval's
+    acceleration (free-floating: ``H* qdd + c*``; free-flying: base held)."""
+
+    name = "torque"
+    equality = False
+
+    def active(self, s):
+        return s.torque
+
+    def expr(self, ctx):
+        b = ctx.blocks
+        tau = b.torque_ff if ctx.s.free_floating else b.torque_fixed
+        return ca.vertcat(tau(ctx.q, ctx.qd, ctx.u), tau(ctx.q1, ctx.qd1, ctx.u))
+
+    def bounds(self, ocp, rows):
+        n = ocp.robot.n
+        tmax = np.broadcast_to(np.asarray(ocp.problem.limits.torque, dtype=float), (n,))
+        tt = np.tile(tmax, rows // n)
+        return -tt, tt
+
+
+class SigmaMargin(Constraint):
+    """``sigma_min(J*) >= eps`` at the end knot (``Blocks.sigma_con``; free-flying:
+    ``Blocks.sigma_con_fixed``, the fixed-base Jacobian's), values >= 0."""
+
+    name = "sigma"
+    equality = False
+
+    def active(self, s):
+        return s.sigma
+
+    def expr(self, ctx):
+        b = ctx.blocks
+        sig = b.sigma_con if ctx.s.free_floating else b.sigma_con_fixed
+        return sig(ctx.q1, ctx.p[ctx.lay["eps"]])
+
+
+class PIWBand(Constraint):
+    """``R_lo^2 <= |p_E - c|^2 <= R_hi^2`` [m^2] at the end knot: the end effector stays in
+    the PIW radius band of the start and goal."""
+
+    name = "piw"
+    equality = False
+
+    def active(self, s):
+        return s.piw
+
+    def expr(self, ctx):
+        return ca.sumsqr(ctx.blocks.r_local(ctx.q1))
+
+    def bounds(self, ocp, rows):
+        lo, hi = ocp.piw_band
+        return np.full(rows, lo ** 2), np.full(rows, hi ** 2)
+
+
+def to_world(ctx, P, q, att):
+    """Points ``P`` given in base axes with the base at the origin (3, K), as functions of the
+    joints ``q``, placed in W [m]: the CM relation (free-floating) or the held base.
+    Shape (2|3, K)."""
+    s, b = ctx.s, ctx.blocks
+    k = P.shape[1]
+    if s.free_floating:
+        rel = P - ca.repmat(b.c_local(q), 1, k)
+        if s.planar:
+            return ca.repmat(ctx.c0[:2], 1, k) + attitude_rot(True, att) @ rel[:2, :]
+        return ca.repmat(ctx.c0, 1, k) + attitude_rot(False, att) @ rel
+    if s.planar:
+        return ca.repmat(ctx.base0[:2], 1, k) + ctx.base_rot0 @ P[:2, :]
+    return ca.repmat(ctx.base0[:3], 1, k) + ctx.base_rot0 @ P
+
+
+def world_points(ctx, q, att):
+    """Sampled link points in W [m] (:func:`to_world` of ``Blocks.points_local``).
+    Shape (2|3, P)."""
+    return to_world(ctx, ctx.blocks.points_local(q), q, att)
+
+
+def attitude_at(ctx, f: float):
+    """The base attitude a fraction ``f`` into the interval: linear between the knots (planar),
+    normalised linear (quaternion), None without one.  The attitude changes slowly over an
+    interval; the clearance margin covers the difference."""
+    A = ctx.s.att_dim
+    if A == 0:
+        return None
+    a = (1.0 - f) * ctx.att + f * ctx.att1
+    return a / ca.norm_2(a) if A == 4 else a
+
+
+class ObstacleClearance(Constraint):
+    """Every link segment outside every obstacle by the clearance margin, at the interval's
+    Gauss nodes and its end knot (the start knot is fixed and checked at load).
+
+    The distance is exact along the whole segment (:mod:`ffplan.planner.ocp.segment_distance`):
+    sphere (a disc in the plane) ``|seg - c|^2 - (r + m)^2 >= 0``, axis-aligned box
+    ``dist(seg, box)^2 - m^2 >= 0``.  The joints at the nodes are exact (the interval's
+    double integrator), the attitude is interpolated (:func:`attitude_at`).  Rows per
+    interval: obstacles x segments x (nodes + 1).
+    """
+
+    name = "obstacles"
+    equality = False
+
+    def active(self, s):
+        return bool(s.obstacles)
+
+    def expr(self, ctx):
+        s, d = ctx.s, ctx.s.ee_dim
+        fracs = [float(c) for c in ctx.gauss_nodes] + [1.0]
+        ends = []
+        for f in fracs:
+            qq = ctx.q1 if f == 1.0 else ctx.at(f * ctx.h)[0]
+            ends.append(to_world(ctx, ctx.blocks.segments_local(qq), qq, attitude_at(ctx, f)))
+        vals = []
+        for i, typ in enumerate(s.obstacles):
+            ob = ctx.p[ctx.lay[f"obs{i}"]]
+            oc, osz, omg = ob[0:d], ob[3:3 + d], ob[6]
+            for E in ends:
+                for j in range(E.shape[1] // 2):
+                    vals.append(self.clearance(typ, E[:, 2 * j], E[:, 2 * j + 1], oc, osz, omg))
+        return ca.vertcat(*vals)
+
+    @staticmethod
+    def clearance(typ: str, a, b, centre, size, margin):
+        """Clearance value [m] (>= 0: clear by ``margin``) of the segment ``[a, b]``: the smoothed
+        distance ``sqrt(d^2 + SMOOTH_M^2)`` less the radius and margin.  A distance, not its
+        square, so the push off an obstacle does not vanish as a link nears its centre."""
+        if typ == "sphere":
+            return ca.sqrt(sd.point_sq(a, b, centre) + SMOOTH_M ** 2) - (size[0] + margin)
+        return ca.sqrt(sd.box_sq(a, b, centre, size) + SMOOTH_M ** 2) - margin

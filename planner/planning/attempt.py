@@ -1,0 +1,136 @@
+"""Solving: the "attempt" step of the plan pipeline.
+
+:func:`attempt` runs Ipopt from each initial guess in turn
+(:func:`ffplan.planner.planning.guess.candidates`) within the request's wall-time budget and
+stops at the first that converges (or times out).  :func:`add_sigma_margin` then applies the
+singularity margin lazily: the margin constraint (``sigma_min(J*) >= eps`` at the knots,
+:mod:`ffplan.planner.ocp.structure`) is costly (spatial: a 6x6 determinant of ``J* J*^T``
+whose Hessian is larger than the dynamics'), and for most requests it is inactive.  The OCP is
+therefore solved without it first; only when the solution's ``sigma_min`` at some knot is
+below the margin is the structure with the constraint built (once, cached) and solved from
+that solution.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ffplan.planner.analysis.piw_cache import PIWCache
+from ffplan.planner.errors import FFPlanError, PlanTimeoutError, SolverFailedError
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.ocp import gauss
+from ffplan.planner.ocp import solve as solve_mod
+from ffplan.planner.ocp.structure import OCP, build_ocp
+from ffplan.planner.planning.builds import BuildCache, Built
+from ffplan.planner.planning.guess import candidates, start_point
+from ffplan.planner.planning.request import Request
+from ffplan.planner.planning.warmstart import SolutionLibrary
+
+__all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin"]
+
+SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
+
+
+@dataclass
+class Outcome:
+    """What the solves gave: the last Ipopt ``result`` (None: none was run), the guess it
+    started from, the OCP / transcription it belongs to, and the totals over all attempts
+    (Ipopt iterations, solve time [s])."""
+
+    ocp: OCP
+    transcription: gauss.Transcription
+    result: solve_mod.SolveResult | None = None
+    guess: str | None = None
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    sigma_resolved: bool = False
+
+    def record(self, r: solve_mod.SolveResult, extra: dict, info: dict) -> None:
+        """Count one Ipopt run and log it in ``extra["attempts"]``."""
+        self.iterations += r.iterations
+        self.solve_time_s += r.solve_time_s
+        info.update(status=r.return_status, iterations=r.iterations, time_s=r.solve_time_s)
+        extra["attempts"].append(info)
+        self.result = r
+
+    def solver_metrics(self) -> dict:
+        """The solver figures of the plan's metrics."""
+        return {"solve_time_s": self.solve_time_s, "ipopt_iterations": self.iterations,
+                "ipopt_status": None if self.result is None else self.result.return_status,
+                "guess": self.guess}
+
+
+def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feats,
+            extra: dict, piw: PIWCache | None = None) -> Outcome:
+    """Ipopt from each initial guess until one converges or times out (module docstring;
+    ``piw``: the PIW cache of the seeds, default the process's)."""
+    tr = built.transcription
+    lbx, ubx, lbg, ubg = tr.bounds(ocp)
+    out = Outcome(ocp=ocp, transcription=tr)
+    seeds: list = []
+    for c in candidates(req, ocp.structure, feats, library, extra):
+        if req.remaining() <= 0:
+            break
+        sp = start_point(c, req, ocp, tr, extra, seeds, piw)
+        if sp is None:
+            continue
+        remaining = req.remaining()
+        if remaining <= 0:
+            break
+        sv = built.warm_solver if c.kind == "warm" else built.solver
+        r = solve_mod.run(sv, sp.x0, ocp.p, lbx, ubx, lbg, ubg, lam_x0=sp.lam_x0,
+                          lam_g0=sp.lam_g0, time_budget_s=remaining)
+        out.record(r, extra, sp.info)
+        out.guess = c.kind
+        if r.converged or r.status == "TIMEOUT":
+            break
+    return out
+
+
+def no_start_error(req: Request, extra: dict) -> FFPlanError:
+    """Why no Ipopt run started: the budget ran out, or no initial guess could be made."""
+    if req.remaining() <= 0:
+        return PlanTimeoutError(f"the wall-time budget of {req.budget_s:g} s ran out before Ipopt "
+                                "started", field="time_budget_s", value=req.budget_s)
+    return SolverFailedError(f"no initial guess: {'; '.join(extra.get('seed_errors', ['?']))}",
+                             field="solver.initial_guess", value=req.problem.solver.initial_guess)
+
+
+def sigma_knots(ocp: OCP, q) -> np.ndarray:
+    """``sigma_min`` of the motion mode's Jacobian at each knot [m/rad]. Shape (N+1,)."""
+    ff = ocp.structure.free_floating
+    return np.array([mo.sigma_min(ocp.robot, qk, free_floating=ff) for qk in q])
+
+
+def _timed_out(r: solve_mod.SolveResult) -> solve_mod.SolveResult:
+    """``r`` marked TIMEOUT: no time was left to add the singularity margin."""
+    return solve_mod.SolveResult(
+        r.x, r.lam_x, r.lam_g, r.f, r.g, "Maximum_WallTime_Exceeded", "TIMEOUT", r.iterations,
+        r.solve_time_s, solve_mod.error_for("TIMEOUT", "Maximum_WallTime_Exceeded",
+                                            "no time left to add the singularity margin"))
+
+
+def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict,
+                     piw: PIWCache | None = None) -> Outcome:
+    """Re-solve with the margin constraint when the converged solution violates it (in place;
+    ``piw``: the PIW cache of the OCP's PIW band, default the process's)."""
+    margin = req.problem.solver.sigma_margin
+    r = out.result
+    if not (r.converged and margin > 0):
+        return out
+    sig = sigma_knots(out.ocp, out.transcription.unpack(r.x)["q"])
+    if sig.min() >= margin - SIGMA_SLACK:
+        return out
+    ocp2 = build_ocp(req.problem, sigma=True, piw_cache=piw)
+    b2, fresh2 = builds.get(ocp2)
+    bounds = b2.transcription.bounds(ocp2)
+    remaining = req.remaining()
+    extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "built_now": fresh2}
+    if remaining <= 0:
+        out.result = _timed_out(r)
+        return out
+    r2 = solve_mod.run(b2.solver, r.x, ocp2.p, *bounds, time_budget_s=remaining)
+    out.record(r2, extra, {"kind": "sigma"})
+    out.ocp, out.transcription, out.sigma_resolved = ocp2, b2.transcription, True
+    return out

@@ -1,0 +1,96 @@
+"""Built NLPs, cached by structure: the "build" step of the plan pipeline.
+
+Transcribing an OCP structure and building its CasADi solvers costs seconds; the
+result depends only on the :class:`~ffplan.planner.ocp.structure.OCPStructure` (the
+request's numbers are NLP parameters and bounds), so a :class:`BuildCache` keeps one
+:class:`Built` per structure and a second request of the same shape reuses it.  Each
+built NLP has two solvers: a cold one (Ipopt's own multiplier initialisation, for seeds)
+and a warm one (warm-start options, for library solutions with their multipliers).
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+
+from ffplan.planner.ocp import gauss
+from ffplan.planner.ocp import solve as solve_mod
+from ffplan.planner.ocp.blocks import BlocksCache, get_blocks
+from ffplan.planner.ocp.structure import OCP, OCPStructure
+
+__all__ = ["SCHEMES", "Built", "build_nlp", "BuildCache"]
+
+log = logging.getLogger(__name__)
+
+SCHEMES = {gauss.NAME: gauss}
+
+
+@dataclass
+class Built:
+    """A transcribed and built NLP of one structure."""
+
+    structure: OCPStructure
+    transcription: gauss.Transcription
+    solver: solve_mod.Solver          # cold: Ipopt's own multiplier initialisation (seeds)
+    warm_solver: solve_mod.Solver     # warm-start options (library solutions, primal + dual)
+    transcribe_time_s: float
+    build_time_s: float
+
+    @property
+    def total_time_s(self) -> float:
+        """Transcription plus solver build time [s]."""
+        return self.transcribe_time_s + self.build_time_s
+
+
+def build_nlp(ocp: OCP, blocks: BlocksCache | None = None) -> Built:
+    """Transcribe ``ocp.structure`` and build its cold and warm solvers (``blocks``: the
+    cache of the robot's symbolic blocks, default :data:`ffplan.planner.ocp.blocks.DEFAULT_BLOCKS_CACHE`)."""
+    s = ocp.structure
+    t0 = time.perf_counter()
+    tr = SCHEMES[s.scheme].transcribe(s, get_blocks(ocp.robot, blocks))
+    t1 = time.perf_counter()
+    eq = tr.equality_mask()
+    xo = tr.solver_options()
+    common = dict(plugin=s.nlpsol, tol=s.tol, max_iter=s.max_iter, equality=eq, extra_options=xo)
+    cold = solve_mod.build(tr.x, tr.p, tr.f, tr.g, **common)
+    warm = solve_mod.build(tr.x, tr.p, tr.f, tr.g, warm=True, **common)
+    return Built(s, tr, cold, warm, t1 - t0, time.perf_counter() - t1)
+
+
+class BuildCache:
+    """Built NLPs by structure (thread-safe; a build holds the lock, so one structure is
+    never built twice).  :attr:`count` counts the builds done."""
+
+    def __init__(self, blocks: BlocksCache | None = None):
+        self.blocks = blocks
+        self.count = 0
+        self._built: dict[OCPStructure, Built] = {}
+        self._lock = threading.Lock()
+
+    def get(self, ocp: OCP) -> tuple[Built, bool]:
+        """The built NLP of ``ocp.structure`` and whether it was built now."""
+        s = ocp.structure
+        with self._lock:
+            b = self._built.get(s)
+            if b is not None:
+                return b, False
+            b = build_nlp(ocp, self.blocks)
+            self._built[s] = b
+            self.count += 1
+        log.info("built NLP %s: nx %d, ng %d, %.2f s", s.robot_key[0], b.transcription.nx,
+                 b.transcription.ng, b.total_time_s)
+        return b, True
+
+    def __contains__(self, structure: OCPStructure) -> bool:
+        with self._lock:
+            return structure in self._built
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._built)
+
+    def clear(self) -> None:
+        """Forget the built solvers (the build count is kept)."""
+        with self._lock:
+            self._built.clear()

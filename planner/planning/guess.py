@@ -1,0 +1,175 @@
+"""Initial guesses of the NLP: the "seed or warm start" step of the plan pipeline.
+
+The guesses are tried in order (:func:`candidates`) until Ipopt converges:
+
+1. ``"warm"`` — the nearest solved request of the same structure in the solution
+   library (primal and dual, :mod:`ffplan.planner.planning.warmstart`), when it is
+   within :func:`~ffplan.planner.planning.warmstart.max_distance`;
+2. ``"seed"`` — the caller's :class:`~ffplan.planner.planning.seed.Seed`, else
+   :func:`~ffplan.planner.planning.seed.make_seed` (OMPL inside the PIW or the straight line);
+3. ``"straight"`` — the straight joint line, a second chance from another guess (unless the
+   caller gave the seed, the problem asks for the straight line, or the seed was it).
+
+A joint trajectory becomes an NLP point by :func:`guess_from_trajectory`.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ffplan.planner.analysis.piw_cache import PIWCache
+from ffplan.planner.errors import FFPlanError
+from ffplan.planner.model.simulate import hermite
+from ffplan.planner.ocp import gauss
+from ffplan.planner.ocp.structure import OCP
+from ffplan.planner.planning.request import Request
+from ffplan.planner.planning.seed import Seed, make_seed, straight_seed
+from ffplan.planner.planning.warmstart import Entry, SolutionLibrary, max_distance
+from ffplan.planner.results.plan import Plan
+
+__all__ = ["Candidate", "StartPoint", "candidates", "start_point", "guess_from_trajectory",
+           "seed_from_plan"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Candidate:
+    """One initial guess to try: ``kind`` "warm" (with its library ``entry`` and feature
+    ``distance``), "seed" or "straight"."""
+
+    kind: str
+    entry: Entry | None = None
+    distance: float | None = None
+
+
+@dataclass
+class StartPoint:
+    """An NLP start: primal ``x0`` (nx,), multipliers (None: Ipopt's own) and the attempt info."""
+
+    x0: np.ndarray
+    lam_x0: np.ndarray | None
+    lam_g0: np.ndarray | None
+    info: dict
+
+
+def candidates(req: Request, key, feats, library: SolutionLibrary, extra: dict) -> list[Candidate]:
+    """The guesses to try for ``req``, in order (module docstring).  A library neighbour
+    too far to be used is reported in ``extra["library_nearest_distance"]``."""
+    out = []
+    if req.warm_start and req.problem.solver.warm_start:
+        hit = library.nearest(key, feats)
+        if hit is not None and hit[1] <= max_distance(req.robot.planar):
+            out.append(Candidate("warm", *hit))
+        elif hit is not None:
+            extra["library_nearest_distance"] = hit[1]
+    out.append(Candidate("seed"))
+    if req.given_seed is None and req.problem.solver.initial_guess != "straight":
+        out.append(Candidate("straight"))
+    return out
+
+
+def _seed_for(kind: str, req: Request, previous: Seed | None, piw: PIWCache | None) -> Seed | None:
+    """The seed of a "seed" / "straight" candidate (None: the straight line was the seed)."""
+    if kind == "seed":
+        return req.given_seed or make_seed(req.problem, piw_cache=piw)
+    if previous is not None and previous.planner_name == "straight":
+        return None
+    return straight_seed(req.problem, piw_cache=piw)
+
+
+def start_point(c: Candidate, req: Request, ocp: OCP, tr: gauss.Transcription, extra: dict,
+                seeds: list, piw: PIWCache | None = None) -> StartPoint | None:
+    """The NLP start of candidate ``c``, or None when it has none (a seed that failed, logged in
+    ``extra["seed_errors"]``, or a straight line already tried).  ``seeds``: the seeds made so
+    far in this request (appended to; each is reported in ``extra["seeds"]``); ``piw``: the PIW
+    cache the seeds use (default the process's)."""
+    if c.kind == "warm":
+        e = c.entry
+        return StartPoint(e.x, e.lam_x, e.lam_g, {"kind": "warm", "distance": c.distance})
+    try:
+        s = _seed_for(c.kind, req, seeds[-1] if seeds else None, piw)
+    except FFPlanError as exc:
+        log.warning("no %s seed: %s", c.kind, exc)
+        extra.setdefault("seed_errors", []).append(str(exc))
+        return None
+    if s is None:
+        return None
+    seeds.append(s)
+    extra.setdefault("seeds", []).append(
+        {"planner": s.planner_name, "status": s.status, "rng_seed": s.rng_seed,
+         "message": s.message, "time_s": s.plan_time_s})
+    extra["seed"] = extra["seeds"][-1]
+    x0 = tr.pack(guess_from_trajectory(ocp, tr, s.t, s.q, s.qd))
+    return StartPoint(x0, None, None, {"kind": c.kind})
+
+
+def _node_guess(s, tr, qq, qqd, u, h) -> np.ndarray:
+    """Joint states at the Gauss nodes of each interval (double integrator). Shape (N, ...)."""
+    fr = gauss.node_fractions(s)
+    qn = []
+    for k in range(s.N):
+        cols = [np.concatenate([qq[k] + qqd[k] * f * h + 0.5 * u[k] * (f * h) ** 2,
+                                qqd[k] + u[k] * f * h]) for f in fr]
+        qn.append(np.concatenate(cols))
+    return np.array(qn)
+
+
+def _twist_guess(s, tr, qq, qqd, u, h) -> tuple[np.ndarray, np.ndarray]:
+    """Node base twists and jet-wrench slacks from the transcription's own node values."""
+    vb, sl = [], []
+    ang = slice(2, 3) if s.planar else slice(3, 6)
+    for k in range(s.N):
+        V, W = tr.node_values(qq[k], qqd[k], u[k], h)
+        V = np.asarray(V)
+        vb.append((V if s.base_rate == "algebraic" else V[ang]).T.ravel())
+        sl.append(np.abs(np.asarray(W)).T.ravel())
+    return np.array(vb), np.array(sl)
+
+
+def guess_from_trajectory(ocp: OCP, tr: gauss.Transcription, t, q, qd, T: float | None = None) -> dict:
+    """NLP initial point from a joint trajectory at (any) knots.
+
+    The trajectory ``t`` [s] shape (K,), ``q`` [rad], ``qd`` [rad/s] shape (K, n) is
+    resampled to the OCP's N+1 knots over ``T`` [s] (default the duration; cubic Hermite),
+    the controls are ``u_k = (qd_{k+1} - qd_k) / h``; the attitude, the node base twists and
+    the fuel slacks follow from the transcription's own discretisation, so the guess is
+    consistent except where the trajectory's joints are not an exact double integrator.
+    Returns the variables by name (``tr.pack`` makes the NLP vector).
+    """
+    s = ocp.structure
+    T = float(T if T is not None else ocp.duration)
+    N = s.N
+    h = T / N
+    t = np.asarray(t, dtype=float)
+    tk = np.linspace(0, T, N + 1)
+    qq, qqd, _ = hermite(t * (T / t[-1]), q, np.asarray(qd, dtype=float) * (t[-1] / T), tk)
+    qqd[0] = 0.0
+    qqd[-1] = 0.0
+    qq[0] = np.asarray(ocp.problem.start.q, dtype=float)
+    u = np.diff(qqd, axis=0) / h
+    guess = {"q": qq, "qd": qqd, "u": u, "T": [T]}
+    if s.att_dim:
+        att = [np.atleast_1d(np.asarray(ocp.att0, dtype=float))]
+        for k in range(N):
+            att.append(np.asarray(tr.step_att(qq[k], qqd[k], u[k], h, att[-1])).ravel())
+        guess["att"] = np.array(att)
+    if s.free_floating and s.node_vars:
+        guess["qn"] = _node_guess(s, tr, qq, qqd, u, h)
+    explicit_twists = s.free_floating and s.base_rate in ("algebraic", "explicit")
+    if s.fuel or explicit_twists:
+        vb, sl = _twist_guess(s, tr, qq, qqd, u, h)
+        if s.fuel:
+            guess["s"] = sl
+        if explicit_twists:
+            guess["vb"] = vb
+    return guess
+
+
+def seed_from_plan(p: Plan, name: str) -> Seed:
+    """A solved plan's knots as a :class:`Seed` (the initial guess of another request)."""
+    return Seed(t=np.asarray(p.t), q=np.asarray(p.q), qd=np.asarray(p.qd), base=np.asarray(p.base),
+                ee=np.asarray(p.ee), rng_seed=None, planner_name=name, path_length=0.0, status="ok",
+                message=f"initial guess from the {name}")

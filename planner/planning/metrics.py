@@ -1,0 +1,85 @@
+"""The figures of a plan: end-effector and attitude errors at the goal, effort, fuel,
+singularity margin, obstacle clearance (``plan.metrics``, plan JSON ``ffplan/plan@1``).
+
+Computed from the plan arrays with pinocchio (not from the NLP's own expressions), so they
+are what :mod:`ffplan.planner.planning.verify` checks.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pinocchio as pin
+
+from ffplan.planner.model.geometry import min_clearance
+from ffplan.planner.model.robot import attitude_distance, normalize_base
+from ffplan.planner.model.simulate import hermite
+from ffplan.planner.planning.attempt import Outcome, sigma_knots
+from ffplan.planner.planning.trajectory import fuel_claim
+from ffplan.planner.problem.spec import Problem
+
+__all__ = ["plan_metrics", "goal_attitude_error", "ee_orientation_error", "clearance"]
+
+
+def goal_attitude_error(problem: Problem, robot, base) -> float:
+    """Final base attitude's distance from ``goal.base_attitude`` [rad]."""
+    gb = base[0].copy()
+    if robot.planar:
+        gb[2] = float(problem.goal.base_attitude)
+    else:
+        gb[3:7] = np.asarray(problem.goal.base_attitude, dtype=float)
+    return float(attitude_distance(robot, base[-1], gb))
+
+
+def ee_orientation_error(problem: Problem, robot, base, q) -> float:
+    """Final end-effector rotation's angle from ``goal.ee_orientation`` [rad] (pinocchio)."""
+    pin.framesForwardKinematics(robot.model, robot.data, robot.qfull(base[-1], q[-1]))
+    Rg = pin.Quaternion(np.asarray(problem.goal.ee_orientation, dtype=float)).toRotationMatrix()
+    Re = robot.data.oMf[robot.ee_id].rotation
+    return float(np.linalg.norm(pin.log3(Rg.T @ Re)))
+
+
+def clearance(problem: Problem, robot, t, q, qd, base) -> float:
+    """Smallest arm-segment obstacle distance at the knots and interval midpoints [m]
+    (inf without obstacles)."""
+    obs = problem.obstacles
+    if not obs:
+        return math.inf
+    best = min(min_clearance(obs, robot, base[k], q[k]) for k in range(len(t)))
+    tm = 0.5 * (t[:-1] + t[1:])
+    qm, _, _ = hermite(t, q, qd, tm)
+    for k in range(len(tm)):
+        b = normalize_base(robot, 0.5 * (base[k] + base[k + 1]))
+        best = min(best, min_clearance(obs, robot, b, qm[k]))
+    return float(best)
+
+
+def plan_metrics(problem: Problem, out: Outcome, sol: dict, T: float, arrays) -> dict:
+    """``plan.metrics`` of a solved NLP: ``out`` the solves, ``sol`` the unpacked solution,
+    ``T`` the duration [s], ``arrays`` the plan's ``(t, q, qd, base, ee)``."""
+    ocp, robot = out.ocp, out.ocp.robot
+    t, q, qd, base, ee = arrays
+    m = out.solver_metrics()
+    m.update(
+        ee_error_m=float(np.linalg.norm(ee[-1] - np.asarray(problem.goal.ee_position, dtype=float))),
+        base_attitude_change_rad=float(attitude_distance(robot, base[-1], base[0])),
+        effort=float(np.sum(sol["u"] ** 2) * (T / ocp.structure.N)),
+        duration_s=T,
+        objective=float(out.result.f),
+        warm_started=out.guess == "warm",
+    )
+    if not ocp.structure.free_floating:
+        m.update(fuel_claim(ocp, out.transcription, sol, T))
+    else:
+        m["fuel"] = None
+    m["min_sigma_jstar"] = float(sigma_knots(ocp, q).min())
+    m["min_sigma_kind"] = "J*" if ocp.structure.free_floating else "fixed-base J"
+    if problem.goal.base_attitude is not None:
+        m["base_attitude_goal_error_rad"] = goal_attitude_error(problem, robot, base)
+    if problem.goal.ee_orientation is not None:
+        m["ee_orientation_error_rad"] = ee_orientation_error(problem, robot, base, q)
+    if problem.obstacles:
+        m["min_obstacle_clearance_m"] = clearance(problem, robot, t, q, qd, base)
+    if ocp.piw_band is not None:
+        m["piw_band_m"] = list(ocp.piw_band)
+    return m

@@ -1,0 +1,136 @@
+"""The link-obstacle seed: a joint-space path that keeps every whole link clear of the obstacles.
+
+The workspace seed (:mod:`ffplan.planner.planning.ompl_seed`) plans the end effector's path
+and keeps the links away with null-space motion; an obstacle on a link's sweep (a disc the
+elbow has to pass) can need the arm to change its homotopy class, which one degree of
+redundancy cannot find.  This seed plans in joint space instead:
+
+1. goal configurations: inverse kinematics (:func:`ffplan.planner.planning.seed.ik_goal`)
+   from seeded random starts, the distinct solutions whose links clear the obstacles,
+   nearest to the start first (:func:`goal_configurations`);
+2. an OMPL ``RRTConnect`` path from ``q0`` to one of them through states within the limits,
+   above the singularity margin and with every link segment at least
+   :data:`SEED_CLEARANCE_M` from every obstacle.  The base pose of a state is the one that
+   keeps the CM at ``c0`` with the start attitude: the attitude drifts along the path
+   (free-floating), which the clearance above the OCP's margin absorbs;
+3. minimum-jerk timing over the horizon and the shared replay and checks
+   (:func:`~ffplan.planner.planning.seed_trajectory.check_samples`).
+
+Its end effector ends near, not on, the goal (the attitude drift); the OCP closes the gap.
+"""
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.geometry import min_clearance
+from ffplan.planner.planning.ompl_planner import rrt_connect, set_ompl_seed
+from ffplan.planner.planning.seed import ik_goal
+from ffplan.planner.planning.seed_trajectory import (
+    Seed,
+    SeedError,
+    check_samples,
+    rate_ratio,
+    replay_knots,
+    seed_margin,
+    time_joint_path,
+)
+from ffplan.planner.problem.spec import Problem
+
+__all__ = ["SEED_CLEARANCE_M", "GOAL_TRIES", "DISTINCT_RAD", "PLAN_TIME_S", "state_base",
+           "goal_configurations", "obstacle_seed"]
+
+log = logging.getLogger(__name__)
+
+SEED_CLEARANCE_M = 0.1    # link-obstacle clearance of the seed's states [m] (the OCP margin + attitude drift)
+GOAL_TRIES = 12           # random IK starts for goal configurations
+DISTINCT_RAD = 0.3        # goal configurations closer than this (max-norm) [rad] are the same
+PLAN_TIME_S = 1.0         # OMPL time per goal configuration [s]
+
+
+def state_base(problem: Problem, robot, q) -> np.ndarray:
+    """The base pose that keeps the CM at the start's with the start attitude. Shape (3|7,)."""
+    base = np.array(problem.start.base, dtype=float)
+    k = 2 if robot.planar else 3
+    origin = base.copy()
+    origin[:k] = 0.0
+    base[:k] = problem.start_com()[:k] - robot.com(origin, q)[:k]
+    return base
+
+
+def _valid(problem: Problem, robot, clearance_m: float):
+    lo, hi = problem.limits.lower, problem.limits.upper
+    margin = seed_margin(problem)
+    ff = problem.free_floating
+
+    def valid(q) -> bool:
+        if np.any(q < lo) or np.any(q > hi):
+            return False
+        base = state_base(problem, robot, q) if ff else np.array(problem.start.base, dtype=float)
+        if min_clearance(problem.obstacles, robot, base, q) < clearance_m:
+            return False
+        return mo.sigma_min(robot, q, free_floating=ff) >= margin
+
+    return valid
+
+
+def goal_configurations(problem: Problem, valid, rng: np.random.Generator) -> list[np.ndarray]:
+    """Distinct valid IK solutions of the goal, nearest to the start first."""
+    robot = problem.robot_model()
+    q0 = np.array(problem.start.q, dtype=float)
+    lo, hi = np.maximum(robot.lower, -np.pi), np.minimum(robot.upper, np.pi)
+    out = []
+    for r in range(GOAL_TRIES):
+        try:
+            q, _ = ik_goal(problem, q_init=q0 if r == 0 else rng.uniform(lo, hi), rng=rng, restarts=0)
+        except SeedError:
+            continue
+        if valid(q) and all(np.max(np.abs(q - o)) > DISTINCT_RAD for o in out):
+            out.append(q)
+    return sorted(out, key=lambda q: float(np.linalg.norm(q - q0)))
+
+
+def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
+                  time_limit_s: float = PLAN_TIME_S) -> Seed:
+    """A joint-space seed around the obstacles (module docstring).
+
+    Raises:
+        SeedError: no valid goal configuration, or no path to any within ``time_limit_s`` each.
+    """
+    t0 = time.perf_counter()
+    robot = problem.robot_model()
+    rng = np.random.default_rng(problem.solver.seed)
+    set_ompl_seed(int(problem.solver.seed))
+    valid = _valid(problem, robot, clearance_m)
+    q0 = np.array(problem.start.q, dtype=float)
+    if not valid(q0):
+        raise SeedError("the start configuration is not clear of the obstacles by the seed's "
+                        "clearance", field="start.q", value=q0.tolist(),
+                        allowed=f"links >= {clearance_m} m from every obstacle")
+    goals = goal_configurations(problem, valid, rng)
+    path = None
+    for qg in goals:
+        path = rrt_connect(robot.n, problem.limits.lower, problem.limits.upper, valid, q0, qg,
+                           time_limit_s)
+        if path is not None:
+            break
+    if path is None:
+        raise SeedError(f"no joint path clear of the obstacles to {len(goals)} goal configurations",
+                        field="obstacles", value=len(problem.obstacles),
+                        allowed="a goal reachable with the links clear of the obstacles")
+    seed = time_joint_path(problem, robot, path)
+    check = check_samples(problem, robot, replay_knots(problem, robot, seed.t, seed.q, seed.qd),
+                          None, seed_margin(problem))
+    check.checks["max_rate_ratio"] = rate_ratio(problem, seed.qd)
+    seed.record(check)
+    seed.planner_name = "RRTConnect (joint space, link clearance)"
+    seed.rng_seed = int(problem.solver.seed)
+    seed.message = (f"joint-space RRTConnect path of {len(path)} waypoints to goal configuration "
+                    f"1 of {len(goals)}, links >= {clearance_m} m from the obstacles at the start "
+                    f"attitude; final ee error {seed.ee_error(problem.goal.ee_position):.3e} m"
+                    + ("" if check.ok else f"; check failed at {check.reason}"))
+    seed.plan_time_s = time.perf_counter() - t0
+    return seed

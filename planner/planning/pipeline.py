@@ -1,0 +1,123 @@
+"""The plan pipeline: a problem in, a replayed plan out, as named steps.
+
+1. **load / validate** — :func:`ffplan.planner.planning.request.load_request` (typed errors
+   for bad input, nothing is built or solved);
+2. **build** — :func:`ffplan.planner.ocp.structure.build_ocp`, then the built NLP of its
+   structure from the session's :class:`~ffplan.planner.planning.builds.BuildCache` (a second
+   plan of the same shape does not rebuild);
+3. **seed or warm start** and 4. **attempt** — :func:`ffplan.planner.planning.attempt.attempt`
+   runs Ipopt from the library's nearest solution, the seed, the straight line in turn, then
+   :func:`~ffplan.planner.planning.attempt.add_sigma_margin` re-solves with the singularity
+   margin when the solution violates it;
+5. **plan arrays** — :func:`ffplan.planner.planning.trajectory.trajectory` and
+   :func:`ffplan.planner.planning.metrics.plan_metrics`;
+6. **verify** — :func:`ffplan.planner.planning.verify.verify` (replay, goal, margin,
+   clearance);
+7. **diagnose** — an INFEASIBLE fixed duration, :func:`ffplan.planner.planning.diagnosis.diagnose`.
+
+A solved plan's NLP point is added to the session's solution library.  :func:`run` takes the
+session (:class:`ffplan.planner.planning.session.Planner`) whose caches it uses.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ffplan.planner.errors import FFPlanError
+from ffplan.planner.ocp.structure import OCP, build_ocp
+from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, attempt, no_start_error
+from ffplan.planner.planning.builds import Built
+from ffplan.planner.planning.diagnosis import diagnose, needs_diagnosis
+from ffplan.planner.planning.metrics import plan_metrics
+from ffplan.planner.planning.request import Request, load_request
+from ffplan.planner.planning.trajectory import final_time, trajectory
+from ffplan.planner.planning.verify import mark_failed, verify
+from ffplan.planner.planning.warmstart import SolutionLibrary, features
+from ffplan.planner.results.plan import Plan
+
+__all__ = ["run", "build_info", "failed_plan", "solved_plan", "remember"]
+
+
+def build_info(ocp: OCP, built: Built, fresh: bool, budget_s: float) -> dict:
+    """The plan's ``extra``: the NLP's structure and size, its build, the budget [s]."""
+    s, tr = ocp.structure, built.transcription
+    return {"planner": "ocp", "scheme": s.scheme, "nlpsol": s.nlpsol, "N": s.N, "nodes": s.nodes,
+            "substeps": s.substeps, "base_rate": s.base_rate, "nx": tr.nx, "ng": tr.ng,
+            "built_now": fresh, "build_time_s": built.total_time_s,
+            "derivatives": tr.info.get("derivatives"), "time_budget_s": budget_s, "attempts": []}
+
+
+def _plan(req: Request, status: str, arrays, metrics: dict, extra: dict) -> Plan:
+    problem, robot = req.problem, req.robot
+    t, q, qd, base, ee = arrays
+    return Plan(problem=problem.name, status=status,
+                robot={"urdf": robot.relpath(), "root": robot.root, "ee_frame": robot.ee_frame},
+                mode=problem.mode, goal=problem.to_dict()["goal"], joint_names=list(robot.joint_names),
+                t=t, q=q, qd=qd, base=base, ee=ee, metrics=metrics, verification={}, extra=extra)
+
+
+def failed_plan(req: Request, err: FFPlanError, metrics: dict, extra: dict, arrays=None) -> Plan:
+    """A failed plan with error ``{code, message}`` (empty arrays when there is no solution)."""
+    robot = req.robot
+    if arrays is None:
+        z = np.zeros((0, robot.n))
+        arrays = (np.zeros(0), z, z, np.zeros((0, robot.pose_dim)), np.zeros((0, robot.ee_dim)))
+    p = _plan(req, "failed", arrays, metrics, extra)
+    p.verification = {"passed": False, "max_ee_dev_m": None, "max_attitude_dev_rad": None,
+                      "reasons": [f"not replayed: {err.code}"]}
+    p.error = {"code": err.code, "message": str(err)}
+    return p
+
+
+def solved_plan(req: Request, arrays, metrics: dict, extra: dict) -> Plan:
+    """A converged plan, before :func:`~ffplan.planner.planning.verify.verify` decides."""
+    return _plan(req, "solved", arrays, metrics, extra)
+
+
+def remember(library: SolutionLibrary, key, feats, out: Outcome) -> None:
+    """Add a solved request to the library under the structure without the margin (``key``);
+    a solution of the margin structure has other multipliers, so only its primal is kept."""
+    r = out.result
+    if out.ocp.structure == key:
+        library.add(key, feats, r.x, r.lam_x, r.lam_g)
+    else:
+        library.add(key, feats, r.x, np.zeros(len(r.x)), None)
+
+
+def _unsolved(planner, req: Request, out: Outcome, metrics: dict, extra: dict, arrays) -> Plan:
+    """The failed plan of an NLP that did not converge, diagnosed when INFEASIBLE."""
+    metrics["plan_time_s"] = req.elapsed()
+    failed = failed_plan(req, out.result.error, metrics, extra, arrays)
+    if needs_diagnosis(failed, req.problem):
+        diagnose(planner, failed, req)
+        metrics["plan_time_s"] = req.elapsed()
+    return failed
+
+
+def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None) -> Plan:
+    """Plan a problem with the caches of session ``planner`` (arguments as
+    :func:`ffplan.planner.planning.session.plan`)."""
+    req = load_request(spec, overrides, time_budget_s=time_budget_s, warm_start=warm_start, seed=seed)
+    ocp = build_ocp(req.problem, sigma=False, piw_cache=planner.piw)
+    built, fresh = planner.builds.get(ocp)
+    extra = build_info(ocp, built, fresh, req.budget_s)
+    key, feats = ocp.structure, features(req.problem)
+    out = attempt(req, ocp, built, planner.library, feats, extra, piw=planner.piw)
+    if out.result is None:
+        metrics = out.solver_metrics()
+        metrics["plan_time_s"] = req.elapsed()
+        return failed_plan(req, no_start_error(req, extra), metrics, extra)
+    out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
+    sol = out.transcription.unpack(out.result.x)
+    T = final_time(out.ocp, sol)
+    arrays = trajectory(out.ocp, sol, T)
+    metrics = plan_metrics(req.problem, out, sol, T, arrays)
+    if not out.result.converged:
+        return _unsolved(planner, req, out, metrics, extra, arrays)
+    p = solved_plan(req, arrays, metrics, extra)
+    reasons = verify(p, req.problem)
+    metrics["plan_time_s"] = req.elapsed()
+    if reasons:
+        mark_failed(p, reasons)
+        return p
+    remember(planner.library, key, feats, out)
+    return p

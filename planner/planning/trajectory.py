@@ -1,0 +1,73 @@
+"""Plan arrays from an NLP solution: the "plan arrays" step of the plan pipeline.
+
+The joints come from the solution's knots; the base pose of a free-floating robot from the
+CM relation (the system CM stays at its start value ``c0``, the attitude is the solution's),
+that of a free-flying one is held at the start pose; the end effector from pinocchio.  The
+fuel a free-flying plan claims is the OCP's own Gauss quadrature of the twin's jet wrench.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ffplan.planner.model.robot import normalize_quaternion
+from ffplan.planner.ocp import gauss
+from ffplan.planner.ocp.structure import OCP
+
+__all__ = ["final_time", "trajectory", "fuel_claim"]
+
+
+def final_time(ocp: OCP, sol: dict) -> float:
+    """The plan's duration [s]: the solution's final time when free, else the problem's."""
+    return float(sol["T"][0]) if ocp.structure.free_time else ocp.duration
+
+
+def _free_floating_base(ocp: OCP, sol: dict, q, base) -> None:
+    """Base poses from the CM relation ``c0 = p_b + R c_loc(q)`` (in place)."""
+    robot = ocp.robot
+    ident = robot.identity_base()
+    for k in range(len(q)):
+        c_loc = robot.com(ident, q[k])
+        if robot.planar:
+            th = float(sol["att"][k, 0])
+            R = robot.base_rotation([0, 0, th])
+            pos = ocp.c0 - R @ c_loc
+            base[k] = [pos[0], pos[1], th]
+        else:
+            quat = normalize_quaternion(sol["att"][k])
+            R = robot.base_rotation(np.r_[0, 0, 0, quat])
+            base[k, :3] = ocp.c0 - R @ c_loc
+            base[k, 3:7] = quat
+
+
+def trajectory(ocp: OCP, sol: dict, T: float):
+    """Plan arrays ``(t, q, qd, base, ee)`` from an NLP solution over duration ``T`` [s].
+
+    Shapes: t (N+1,) [s]; q (N+1, n) [rad]; qd (N+1, n) [rad/s]; base (N+1, 3|7) in W
+    (planar ``[x, y, theta]``, spatial ``[x y z qx qy qz qw]``); ee (N+1, 2|3) [m] in W.
+    """
+    robot, s = ocp.robot, ocp.structure
+    N = s.N
+    t = np.linspace(0.0, T, N + 1)
+    q, qd = sol["q"], sol["qd"]
+    base0 = np.asarray(ocp.problem.start.base, dtype=float)
+    base = np.repeat(base0[None], N + 1, axis=0)
+    if s.free_floating:
+        _free_floating_base(ocp, sol, q, base)
+    ee = np.array([robot.ee_position(base[k], q[k]) for k in range(N + 1)])
+    return t, q, qd, base, ee
+
+
+def fuel_claim(ocp: OCP, tr: gauss.Transcription, sol: dict, T: float) -> dict:
+    """Fuel ``int |w|_1 dt`` by the OCP's own Gauss quadrature of the twin's jet wrench:
+    ``{"fuel", "fuel_linear", "fuel_angular"}`` [N s and N m s]."""
+    s = ocp.structure
+    N, h = s.N, T / s.N
+    _, wq = gauss.gauss_legendre(s.nodes)
+    nlin = 2 if s.planar else 3
+    lin = ang = 0.0
+    for k in range(N):
+        _, W = tr.node_values(sol["q"][k], sol["qd"][k], sol["u"][k], h)
+        W = np.abs(np.asarray(W))
+        lin += h * float(np.dot(wq, W[:nlin].sum(axis=0)))
+        ang += h * float(np.dot(wq, W[nlin:].sum(axis=0)))
+    return {"fuel": lin + ang, "fuel_linear": lin, "fuel_angular": ang}

@@ -1,0 +1,266 @@
+"""The problem's data: frozen dataclasses of a validated planning problem.
+
+A :class:`Problem` says *what* to plan (robot, mode, start, goal, horizon, objective,
+limits, obstacles, solver options); :mod:`ffplan.planner.problem.validation` builds it
+from a problem table and :mod:`ffplan.planner.problem.loading` reads the tables (TOML
+files, dicts, overrides).  Arrays are read-only numpy arrays.
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ffplan.planner.costs import OBJECTIVE_TYPES
+from ffplan.planner.model.robot import Robot, get_robot, load_robot
+
+__all__ = ["MODES", "OBJECTIVES", "INITIAL_GUESSES", "NLPSOLS", "OBSTACLE_TYPES", "Start", "Goal",
+           "Horizon", "Objective", "Limits", "Obstacle", "SolverOptions", "Problem",
+           "robot_from_spec", "readonly"]
+
+MODES = ("free-floating", "free-flying")
+OBJECTIVES = OBJECTIVE_TYPES                 # "effort", "fuel", "attitude", "time"
+INITIAL_GUESSES = ("ompl", "straight")
+NLPSOLS = ("ipopt", "fatrop")
+OBSTACLE_TYPES = ("sphere", "box")
+
+
+def readonly(a) -> np.ndarray:
+    """A float copy of ``a`` that cannot be written (the dataclasses below are frozen)."""
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@functools.lru_cache(maxsize=32)
+def _robot_table(urdf: str, root: str, ee_frame: str) -> Robot:
+    return load_robot(urdf, root, ee_frame)
+
+
+def robot_from_spec(spec) -> Robot:
+    """The robot of a problem's ``robot`` entry: a shipped name (:func:`get_robot`) or a table
+    ``{urdf, root, ee_frame}`` (:func:`load_robot`); both cached by their (stable) values."""
+    if isinstance(spec, str):
+        return get_robot(spec)
+    return _robot_table(str(spec["urdf"]), str(spec["root"]), str(spec["ee_frame"]))
+
+
+@dataclass(frozen=True, eq=False)
+class Start:
+    """Start state (at rest). ``q`` [rad] shape (n,); ``base`` pose in W, shape (3,) or (7,)."""
+
+    q: np.ndarray
+    base: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Goal:
+    """Goal in W.
+
+    ``ee_position`` [m] shape (2,) or (3,); ``base_attitude``: planar theta [rad]
+    (float), spatial quaternion xyzw shape (4,), or None; ``ee_orientation``:
+    spatial quaternion xyzw shape (4,) or None.
+    """
+
+    ee_position: np.ndarray
+    base_attitude: Any = None
+    ee_orientation: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Horizon:
+    """Time horizon. ``duration`` [s] (the initial guess when ``free_time``), ``intervals`` N."""
+
+    duration: float
+    intervals: int
+    free_time: bool = False
+    max_duration: float | None = None
+    min_duration: float | None = None
+
+    @property
+    def dt(self) -> float:
+        """Interval length at the nominal duration [s]."""
+        return self.duration / self.intervals
+
+
+@dataclass(frozen=True)
+class Objective:
+    """Objective ``type`` (one of :data:`OBJECTIVES`) and optional non-negative ``weights``
+    (keys in :data:`ffplan.planner.costs.WEIGHT_KEYS`)."""
+
+    type: str
+    weights: dict = field(default_factory=dict)
+
+    def weight(self, key: str, default: float = 0.0) -> float:
+        """A weight by name, ``default`` if not given."""
+        return float(self.weights.get(key, default))
+
+
+@dataclass(frozen=True, eq=False)
+class Limits:
+    """Limits. ``joint``: enforce URDF position limits; ``lower``/``upper`` [rad] shape (n,)
+    (the URDF's; ±inf when ``joint`` is false); ``rate`` [rad/s] shape (n,);
+    ``torque`` [N m] shape (n,) or None; ``piw``: PIW radius band constraint."""
+
+    joint: bool
+    lower: np.ndarray
+    upper: np.ndarray
+    rate: np.ndarray
+    torque: np.ndarray | None
+    piw: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Obstacle:
+    """A sphere (``radius`` [m]) or an axis-aligned box (``half_extents`` [m], shape (2|3,)) in W."""
+
+    type: str
+    center: np.ndarray
+    radius: float | None = None
+    half_extents: np.ndarray | None = None
+
+    def distance(self, p) -> float:
+        """Signed distance from point ``p`` (shape (2|3,)) to the obstacle [m] (< 0 inside)."""
+        p = np.asarray(p, dtype=float)
+        if self.type == "sphere":
+            return float(np.linalg.norm(p - self.center) - self.radius)
+        d = np.abs(p - self.center) - self.half_extents
+        outside = np.linalg.norm(np.maximum(d, 0.0))
+        inside = min(float(np.max(d)), 0.0)
+        return float(outside + inside)
+
+    def to_dict(self) -> dict:
+        d = {"type": self.type, "center": self.center.tolist()}
+        if self.type == "sphere":
+            d["radius"] = self.radius
+        else:
+            d["half_extents"] = self.half_extents.tolist()
+        return d
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Solver options: wall-time budget [s], Ipopt max_iter and tol, RNG seed, initial guess,
+    singularity margin for sigma_min(J*) [m/rad], NLP solver plugin, warm start, and whether an
+    INFEASIBLE fixed-duration plan is diagnosed (re-solved at a longer duration,
+    :mod:`ffplan.planner.planning.diagnosis`).  The defaults here are the problem file's defaults."""
+
+    time_budget_s: float = 10.0
+    max_iter: int = 500
+    tol: float = 1e-8
+    seed: int = 0
+    initial_guess: str = "ompl"
+    sigma_margin: float = 0.02
+    nlpsol: str = "ipopt"
+    warm_start: bool = True
+    diagnose: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A validated planning problem (see the module docstring for the keys).
+
+    ``robot`` is the spec as given (a shipped name or a dict {urdf, root,
+    ee_frame}); :meth:`robot_model` returns the loaded :class:`Robot`.
+    """
+
+    name: str
+    description: str
+    robot: Any
+    mode: str
+    start: Start
+    goal: Goal
+    horizon: Horizon
+    objective: Objective
+    limits: Limits
+    obstacles: tuple
+    solver: SolverOptions
+    source: str | None = None   # file the problem came from (not part of to_dict)
+
+    # --- convenience --------------------------------------------------------------------
+    def robot_model(self) -> Robot:
+        """The robot (cached get_robot / load_robot)."""
+        return robot_from_spec(self.robot)
+
+    @property
+    def free_floating(self) -> bool:
+        return self.mode == "free-floating"
+
+    @property
+    def planar(self) -> bool:
+        return self.robot_model().planar
+
+    @property
+    def n(self) -> int:
+        return self.robot_model().n
+
+    def t_knots(self, duration: float | None = None) -> np.ndarray:
+        """Uniform knot times [s] over the (nominal) duration. Shape (N+1,)."""
+        T = self.horizon.duration if duration is None else duration
+        return np.linspace(0.0, T, self.horizon.intervals + 1)
+
+    def start_com(self) -> np.ndarray:
+        """System CM at the start in W [m]. Shape (3,) (fixed under free-floating motion)."""
+        return self.robot_model().com(self.start.base, self.start.q)
+
+    # --- serialisation ------------------------------------------------------------------
+    def to_dict(self) -> dict:
+        """A JSON-able dict that :func:`load_problem` accepts back (round trip)."""
+        r = self.robot_model()
+        robot = self.robot if isinstance(self.robot, str) else {
+            "urdf": r.relpath(), "root": r.root, "ee_frame": r.ee_frame}
+        goal: dict = {"ee_position": self.goal.ee_position.tolist()}
+        if self.goal.base_attitude is not None:
+            ba = self.goal.base_attitude
+            goal["base_attitude"] = float(ba) if np.ndim(ba) == 0 else np.asarray(ba).tolist()
+        if self.goal.ee_orientation is not None:
+            goal["ee_orientation"] = self.goal.ee_orientation.tolist()
+        hz: dict = {"duration": self.horizon.duration, "intervals": self.horizon.intervals}
+        if self.horizon.free_time:
+            hz["free_time"] = True
+        if self.horizon.max_duration is not None:
+            hz["max_duration"] = self.horizon.max_duration
+        if self.horizon.min_duration is not None:
+            hz["min_duration"] = self.horizon.min_duration
+        lim: dict = {"joint": self.limits.joint, "rate": self.limits.rate.tolist(),
+                     "piw": self.limits.piw}
+        if self.limits.torque is not None:
+            lim["torque"] = self.limits.torque.tolist()
+        obj: dict = {"type": self.objective.type}
+        if self.objective.weights:
+            obj["weights"] = {k: float(v) for k, v in self.objective.weights.items()}
+        s = self.solver
+        return {
+            "name": self.name, "description": self.description, "robot": robot, "mode": self.mode,
+            "start": {"q": self.start.q.tolist(), "base": self.start.base.tolist()},
+            "goal": goal, "horizon": hz, "objective": obj, "limits": lim,
+            "obstacles": [o.to_dict() for o in self.obstacles],
+            "solver": {"time_budget_s": s.time_budget_s, "max_iter": s.max_iter, "tol": s.tol,
+                       "seed": s.seed, "initial_guess": s.initial_guess,
+                       "sigma_margin": s.sigma_margin, "nlpsol": s.nlpsol,
+                       "warm_start": s.warm_start, "diagnose": s.diagnose},
+        }
+
+    def structure_key(self) -> tuple:
+        """What determines the NLP's shape (hashable), so built NLPs can be cached.
+
+        Includes the robot, mode, N, free final time, the objective type and
+        weights, which constraints are present (attitude goal, ee orientation
+        goal, joint / torque limits, PIW band, sigma margin > 0) and the
+        number and types of obstacles.  Start, goal values, duration, rate and
+        torque values, obstacle geometry and the margin's value are *not* in
+        the key: a transcription that is cached by this key must take them as
+        parameters (or variable bounds).
+        """
+        r = self.robot_model()
+        robot_key = self.robot if isinstance(self.robot, str) else (
+            str(r.urdf_path.resolve()), r.root, r.ee_frame)
+        return (
+            robot_key, self.mode, self.horizon.intervals, self.horizon.free_time,
+            self.objective.type, tuple(sorted((k, float(v)) for k, v in self.objective.weights.items())),
+            self.goal.base_attitude is not None, self.goal.ee_orientation is not None,
+            self.limits.joint, self.limits.torque is not None, self.limits.piw,
+            self.solver.sigma_margin > 0, tuple(o.type for o in self.obstacles),
+        )

@@ -1,0 +1,330 @@
+"""Validation of a problem table into a :class:`~ffplan.planner.problem.spec.Problem`.
+
+:func:`validate` checks the keys against :data:`SCHEMA`, then reads one table at a
+time (:func:`validate_robot`, :func:`validate_limits`, :func:`validate_start`,
+:func:`validate_goal`, :func:`validate_horizon`, :func:`validate_objective`,
+:func:`validate_obstacles`, :func:`validate_solver`), in that order (the limits come
+before the start, which is checked against them), and finally runs the checks that
+need the robot model (:func:`check_physics`).  Every error is a typed
+:class:`~ffplan.planner.errors.ProblemError` (or a subclass) naming the dotted field.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from ffplan.planner.costs import WEIGHT_KEYS
+from ffplan.planner.errors import ProblemError
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.robot import Robot, get_robot, robot_catalog
+from ffplan.planner.problem import fields as F
+from ffplan.planner.problem.reach import check_goal_reachable
+from ffplan.planner.problem.spec import (
+    INITIAL_GUESSES,
+    MODES,
+    NLPSOLS,
+    OBJECTIVES,
+    OBSTACLE_TYPES,
+    Goal,
+    Horizon,
+    Limits,
+    Objective,
+    Obstacle,
+    Problem,
+    SolverOptions,
+    Start,
+    readonly,
+    robot_from_spec,
+)
+
+__all__ = ["SCHEMA", "ROBOT_TABLE_KEYS", "OBSTACLE_KEYS", "SOLVER_DEFAULTS", "FREE_TIME_MAX_FACTOR",
+           "validate", "validate_robot", "validate_limits", "validate_start", "validate_goal",
+           "validate_horizon", "validate_objective", "validate_obstacles", "validate_solver",
+           "check_physics"]
+
+# The schema: section -> allowed keys (None = a leaf value at top level).
+SCHEMA: dict[str, tuple[str, ...] | None] = {
+    "name": None, "description": None, "robot": None, "mode": None,
+    "start": ("q", "base"),
+    "goal": ("ee_position", "base_attitude", "ee_orientation"),
+    "horizon": ("duration", "intervals", "free_time", "max_duration", "min_duration"),
+    "objective": ("type", "weights"),
+    "limits": ("joint", "rate", "torque", "piw"),
+    "obstacles": None,
+    "solver": tuple(f.name for f in dataclasses.fields(SolverOptions)),
+}
+ROBOT_TABLE_KEYS = ("urdf", "root", "ee_frame")
+OBSTACLE_KEYS = {"sphere": ("type", "center", "radius"), "box": ("type", "center", "half_extents")}
+SOLVER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SolverOptions)}
+FREE_TIME_MAX_FACTOR = 3.0   # default horizon.max_duration with a free final time, x duration
+
+
+def validate(raw: dict, source: str | None = None, base_dir: Path | None = None) -> Problem:
+    """A :class:`Problem` from a problem table (``source``: the file it came from; relative
+    robot URDF paths are looked up in ``base_dir`` first)."""
+    if not isinstance(raw, dict):
+        raise ProblemError("a problem must be a table", field="problem", value=raw, allowed="a table")
+    F.check_keys(raw, SCHEMA, "")
+    for sec, keys in SCHEMA.items():
+        if keys is not None and sec in raw:
+            F.check_keys(F.table(raw, sec), keys, sec + ".")
+    name = F.string(raw.get("name", "inline"), "name")
+    desc = F.string(raw.get("description", ""), "description")
+    rspec, robot = validate_robot(raw, base_dir)
+    mode = F.string(raw.get("mode", "free-floating"), "mode", MODES)
+    limits = validate_limits(F.table(raw, "limits"), robot)
+    start = validate_start(F.table(raw, "start", required=True), robot, limits)
+    goal = validate_goal(F.table(raw, "goal", required=True), robot, mode, start)
+    horizon = validate_horizon(F.table(raw, "horizon", required=True))
+    objective = validate_objective(F.table(raw, "objective"), mode, horizon)
+    obstacles = validate_obstacles(raw.get("obstacles", []), robot)
+    solver = validate_solver(F.table(raw, "solver"))
+    problem = Problem(name=name, description=desc, robot=rspec, mode=mode, start=start, goal=goal,
+                      horizon=horizon, objective=objective, limits=limits, obstacles=obstacles,
+                      solver=solver, source=source)
+    check_physics(problem, robot)
+    return problem
+
+
+def _robot_catalog_allowed() -> str:
+    return ", ".join(sorted(robot_catalog())) + " or {urdf, root, ee_frame}"
+
+
+def validate_robot(raw: dict, base_dir: Path | None) -> tuple[object, Robot]:
+    """``(robot spec as stored in the Problem, loaded Robot)`` of the ``robot`` entry."""
+    if "robot" not in raw:
+        raise ProblemError("missing key 'robot'", field="robot", allowed=_robot_catalog_allowed())
+    rspec = raw["robot"]
+    if isinstance(rspec, str):
+        return rspec, get_robot(rspec)          # UnknownRobotError (field robot)
+    if not isinstance(rspec, dict):
+        raise ProblemError("robot must be a shipped robot name or a table", field="robot",
+                           value=rspec, allowed=_robot_catalog_allowed())
+    F.check_keys(rspec, ROBOT_TABLE_KEYS, "robot.")
+    for k in ROBOT_TABLE_KEYS:
+        if k not in rspec:
+            raise ProblemError(f"missing key 'robot.{k}'", field=f"robot.{k}",
+                               allowed="robot = {urdf, root, ee_frame}")
+        F.string(rspec[k], f"robot.{k}")
+    urdf = Path(rspec["urdf"])
+    if not urdf.is_absolute() and base_dir is not None and (base_dir / urdf).exists():
+        urdf = base_dir / urdf
+    rspec = {"urdf": str(urdf), "root": rspec["root"], "ee_frame": rspec["ee_frame"]}
+    return rspec, robot_from_spec(rspec)
+
+
+def validate_limits(lim: dict, robot: Robot) -> Limits:
+    """The ``[limits]`` table: joint limits on/off, rates [rad/s], torques [N m], PIW band."""
+    n = robot.n
+    joint = F.boolean(lim.get("joint", True), "limits.joint")
+    rate = (F.scalar_or_vector(lim["rate"], "limits.rate", n) if "rate" in lim
+            else np.array(robot.velocity_limit, dtype=float))
+    torque = F.scalar_or_vector(lim["torque"], "limits.torque", n) if "torque" in lim else None
+    piw = F.boolean(lim.get("piw", False), "limits.piw")
+    lower = robot.lower if joint else np.full(n, -np.inf)
+    upper = robot.upper if joint else np.full(n, np.inf)
+    return Limits(joint=joint, lower=readonly(lower), upper=readonly(upper), rate=readonly(rate),
+                  torque=None if torque is None else readonly(torque), piw=piw)
+
+
+def validate_start(st: dict, robot: Robot, limits: Limits) -> Start:
+    """The ``[start]`` table: joint angles (inside the joint limits when enforced) and base pose."""
+    n = robot.n
+    if "q" not in st:
+        raise ProblemError("missing key 'start.q'", field="start.q",
+                           allowed=f"a list of {n} joint angles [rad]")
+    q0 = F.vector(st["q"], "start.q", n, what=f" (robot {robot.name} has {n} joints)")
+    if limits.joint:
+        for i in range(n):
+            if not (robot.lower[i] <= q0[i] <= robot.upper[i]):
+                raise ProblemError(f"start.q[{i}] = {q0[i]:.6g} rad is outside the joint limits",
+                                   field=f"start.q[{i}]", value=float(q0[i]),
+                                   allowed=f"[{robot.lower[i]:.6g}, {robot.upper[i]:.6g}] rad "
+                                           f"({robot.joint_names[i]})",
+                                   hint="or set limits.joint = false")
+    if "base" in st:
+        b = F.vector(st["base"], "start.base", robot.pose_dim,
+                     what=" (planar [x, y, theta])" if robot.planar else " ([x y z qx qy qz qw])")
+        if not robot.planar:
+            b[3:7] = F.unit_quaternion(list(b[3:7]), "start.base[3:7]")
+    else:
+        b = robot.identity_base()
+    return Start(q=readonly(q0), base=readonly(b))
+
+
+def _base_attitude_goal(v, robot: Robot, mode: str, start: Start):
+    if mode == "free-flying":
+        raise ProblemError("goal.base_attitude is not used in free-flying mode: the jets hold "
+                           "the base at its start pose", field="goal.base_attitude", value=v,
+                           allowed="no base_attitude with mode = 'free-flying'",
+                           hint="use mode = 'free-floating' or drop goal.base_attitude")
+    if v == "start":
+        att = robot.base_attitude(start.base)
+        return att if robot.planar else readonly(att)
+    if robot.planar:
+        return F.number(v, "goal.base_attitude", allowed="theta [rad] or \"start\"")
+    return readonly(F.unit_quaternion(v, "goal.base_attitude"))
+
+
+def validate_goal(gl: dict, robot: Robot, mode: str, start: Start) -> Goal:
+    """The ``[goal]`` table: end-effector position [m], base attitude, end-effector orientation."""
+    if "ee_position" not in gl:
+        raise ProblemError("missing key 'goal.ee_position'", field="goal.ee_position",
+                           allowed=f"a list of {robot.ee_dim} numbers [m] in W")
+    gpos = F.vector(gl["ee_position"], "goal.ee_position", robot.ee_dim, what=" [m] in W")
+    battitude = None
+    if "base_attitude" in gl:
+        battitude = _base_attitude_goal(gl["base_attitude"], robot, mode, start)
+    eori = None
+    if "ee_orientation" in gl:
+        if robot.planar:
+            raise ProblemError("goal.ee_orientation is for spatial robots only",
+                               field="goal.ee_orientation", value=gl["ee_orientation"],
+                               allowed="spatial robots (quaternion xyzw)")
+        eori = readonly(F.unit_quaternion(gl["ee_orientation"], "goal.ee_orientation"))
+    return Goal(ee_position=readonly(gpos), base_attitude=battitude, ee_orientation=eori)
+
+
+def validate_horizon(hz: dict) -> Horizon:
+    """The ``[horizon]`` table: duration [s], intervals, free final time and its bounds [s]."""
+    for k in ("duration", "intervals"):
+        if k not in hz:
+            raise ProblemError(f"missing key 'horizon.{k}'", field=f"horizon.{k}",
+                               allowed="duration [s] > 0" if k == "duration" else "an integer >= 1")
+    T = F.number(hz["duration"], "horizon.duration", positive=True, allowed="a duration > 0 s")
+    N = F.integer(hz["intervals"], "horizon.intervals", minimum=1)
+    free_time = F.boolean(hz.get("free_time", False), "horizon.free_time")
+    tmax = tmin = None
+    if "max_duration" in hz:
+        tmax = F.number(hz["max_duration"], "horizon.max_duration", positive=True)
+    if "min_duration" in hz:
+        tmin = F.number(hz["min_duration"], "horizon.min_duration", nonneg=True)
+    if (tmax is not None or tmin is not None) and not free_time:
+        raise ProblemError("horizon.max_duration / min_duration need free_time = true",
+                           field="horizon.max_duration" if tmax is not None else "horizon.min_duration",
+                           value=tmax if tmax is not None else tmin,
+                           allowed="only with horizon.free_time = true")
+    if free_time:
+        tmax = FREE_TIME_MAX_FACTOR * T if tmax is None else tmax
+        tmin = 0.0 if tmin is None else tmin
+        if not tmin < tmax:
+            raise ProblemError("horizon.min_duration must be below horizon.max_duration",
+                               field="horizon.min_duration", value=tmin,
+                               allowed=f"< max_duration = {tmax:g} s")
+        if not tmin <= T <= tmax:
+            raise ProblemError("horizon.duration (the initial guess) is outside "
+                               "[min_duration, max_duration]", field="horizon.duration", value=T,
+                               allowed=f"[{tmin:g}, {tmax:g}] s")
+    return Horizon(duration=T, intervals=N, free_time=free_time, max_duration=tmax,
+                   min_duration=tmin)
+
+
+def validate_objective(ob: dict, mode: str, horizon: Horizon) -> Objective:
+    """The ``[objective]`` table: the type (consistent with the mode and horizon) and weights."""
+    otype = F.string(ob.get("type", "effort"), "objective.type", OBJECTIVES)
+    weights = {}
+    if "weights" in ob:
+        w = ob["weights"]
+        if not isinstance(w, dict):
+            raise ProblemError("objective.weights must be a table", field="objective.weights",
+                               value=w, allowed="{" + ", ".join(WEIGHT_KEYS) + "} >= 0")
+        F.check_keys(w, WEIGHT_KEYS, "objective.weights.")
+        weights = {k: F.number(v, f"objective.weights.{k}", nonneg=True) for k, v in w.items()}
+    if otype == "fuel" and mode != "free-flying":
+        raise ProblemError("objective 'fuel' needs mode = 'free-flying' (a free-floating robot "
+                           "uses no fuel)", field="objective.type", value=otype,
+                           allowed="effort | attitude | time for free-floating")
+    if otype == "attitude" and mode != "free-floating":
+        raise ProblemError("objective 'attitude' needs mode = 'free-floating' (the jets hold the "
+                           "base attitude in free-flying mode)", field="objective.type",
+                           value=otype, allowed="effort | fuel | time for free-flying")
+    if otype == "time" and not horizon.free_time:
+        raise ProblemError("objective 'time' needs a free final time", field="horizon.free_time",
+                           value=horizon.free_time, allowed="true with objective.type = 'time'",
+                           hint="set horizon.free_time = true and horizon.max_duration")
+    return Objective(type=otype, weights=weights)
+
+
+def _obstacle(o, i: int, dim: int) -> Obstacle:
+    fld = f"obstacles[{i}]"
+    if not isinstance(o, dict):
+        raise ProblemError(f"{fld} must be a table", field=fld, value=o,
+                           allowed="{type, center, radius | half_extents}")
+    if "type" not in o:
+        raise ProblemError(f"missing key '{fld}.type'", field=f"{fld}.type",
+                           allowed=" | ".join(OBSTACLE_TYPES))
+    ot = F.string(o["type"], f"{fld}.type", OBSTACLE_TYPES)
+    F.check_keys(o, OBSTACLE_KEYS[ot], fld + ".")
+    for key in OBSTACLE_KEYS[ot][1:]:
+        if key not in o:
+            raise ProblemError(f"missing key '{fld}.{key}'", field=f"{fld}.{key}",
+                               allowed=", ".join(OBSTACLE_KEYS[ot]))
+    c = F.vector(o["center"], f"{fld}.center", dim, what=" [m] in W")
+    if ot == "sphere":
+        return Obstacle("sphere", readonly(c), radius=F.number(o["radius"], f"{fld}.radius",
+                                                               positive=True))
+    he = F.vector(o["half_extents"], f"{fld}.half_extents", dim, positive=True, what=" > 0 [m]")
+    return Obstacle("box", readonly(c), half_extents=readonly(he))
+
+
+def validate_obstacles(obs_raw, robot: Robot) -> tuple[Obstacle, ...]:
+    """The ``[[obstacles]]`` array: spheres and axis-aligned boxes in W [m]."""
+    if not isinstance(obs_raw, list):
+        raise ProblemError("obstacles must be an array of tables", field="obstacles",
+                           value=obs_raw, allowed="[[obstacles]] entries")
+    return tuple(_obstacle(o, i, robot.ee_dim) for i, o in enumerate(obs_raw))
+
+
+def validate_solver(sv: dict) -> SolverOptions:
+    """The ``[solver]`` table over :data:`SOLVER_DEFAULTS`."""
+    sv = {**SOLVER_DEFAULTS, **sv}
+    return SolverOptions(
+        time_budget_s=F.number(sv["time_budget_s"], "solver.time_budget_s", positive=True),
+        max_iter=F.integer(sv["max_iter"], "solver.max_iter", minimum=1),
+        tol=F.number(sv["tol"], "solver.tol", positive=True),
+        seed=F.integer(sv["seed"], "solver.seed", minimum=0),
+        initial_guess=F.string(sv["initial_guess"], "solver.initial_guess", INITIAL_GUESSES),
+        sigma_margin=F.number(sv["sigma_margin"], "solver.sigma_margin", nonneg=True),
+        nlpsol=F.string(sv["nlpsol"], "solver.nlpsol", NLPSOLS),
+        warm_start=F.boolean(sv["warm_start"], "solver.warm_start"),
+        diagnose=F.boolean(sv["diagnose"], "solver.diagnose"),
+    )
+
+
+# --- checks that need the robot model -------------------------------------------------------
+def check_obstacles_clear(p: Problem, robot: Robot) -> None:
+    """The start end effector and the goal lie outside every obstacle."""
+    ee0 = robot.ee_position(p.start.base, p.start.q)
+    for i, o in enumerate(p.obstacles):
+        if o.distance(ee0) < 0:
+            raise ProblemError(f"the start end-effector position is inside obstacle {i}",
+                               field=f"obstacles[{i}]", value=o.to_dict(),
+                               allowed="obstacles clear of the start end effector")
+        if o.distance(p.goal.ee_position) < 0:
+            raise ProblemError(f"the goal is inside obstacle {i}", field="goal.ee_position",
+                               value=p.goal.ee_position.tolist(),
+                               allowed=f"points outside obstacles[{i}]")
+
+
+def check_start_margin(p: Problem, robot: Robot) -> None:
+    """The start keeps ``sigma_min(J*) >= solver.sigma_margin`` [m/rad] (when the margin is > 0)."""
+    margin = p.solver.sigma_margin
+    if margin <= 0:
+        return
+    s0 = mo.sigma_min(robot, p.start.q)
+    if s0 < margin:
+        raise ProblemError(f"the start configuration is within the singularity margin: "
+                           f"sigma_min(J*) = {s0:.4g} < solver.sigma_margin = {margin:.4g}",
+                           field="start.q", value=p.start.q.tolist(),
+                           allowed=f"configurations with sigma_min(J*) >= {margin:.4g}",
+                           hint="move the start away from the dynamic singularity or lower "
+                                "solver.sigma_margin")
+
+
+def check_physics(p: Problem, robot: Robot) -> None:
+    """Start clear of obstacles and singularities, goal inside the reachable shell."""
+    check_obstacles_clear(p, robot)
+    check_start_margin(p, robot)
+    check_goal_reachable(p, robot)

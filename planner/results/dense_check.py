@@ -1,0 +1,180 @@
+"""Dense check of a plan between its knots: obstacle clearance, joint limits, rates, torques.
+
+The OCP enforces its path constraints at a few points per interval; a plan claims
+them for the whole trajectory.  :func:`dense_check` samples the plan's own
+interpolant (:meth:`ffplan.planner.results.plan.Plan.sample`: the cubic Hermite joints,
+the replay's base motion, the model's torques) at :data:`SAMPLES_PER_INTERVAL`
+evenly spaced times per knot interval and measures, independently of the OCP:
+
+* **clearance**: the exact distance of every link segment (pinocchio placements,
+  :func:`ffplan.planner.model.geometry.arm_segments`) to every obstacle, computed by coal
+  (the collision library pinocchio uses) with the link as a zero-radius capsule; signed
+  (< 0: penetration).  Between two samples a point of a link moves at most as far as the
+  farther-moving end of that link (rigid link, motion nearly linear over the short gap),
+  so :attr:`DenseReport.clearance_bound_m` = min over gaps of ``min(c_i, c_i+1) - d_max / 2``
+  is a lower bound on the clearance between the samples;
+* **joint limits** (when the problem enforces them), **rates** and **torques** (when the
+  problem limits them) against the problem's limits, as the largest excursion beyond them.
+
+A check passes when every excursion is within its named tolerance
+(:data:`CLEARANCE_TOL_M`, :data:`JOINT_TOL_RAD`, :data:`RATE_TOL`, :data:`TORQUE_REL_TOL`).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import coal
+import numpy as np
+
+from ffplan.planner.model.geometry import arm_segments
+from ffplan.planner.model.robot import Robot
+
+__all__ = ["DenseReport", "dense_check", "dense_times", "segment_obstacle_distance",
+           "SAMPLES_PER_INTERVAL", "CLEARANCE_TOL_M", "JOINT_TOL_RAD", "RATE_TOL", "TORQUE_REL_TOL",
+           "PLANAR_BOX_DEPTH_M"]
+
+SAMPLES_PER_INTERVAL = 16    # evenly spaced samples per knot interval (plus the knots)
+CLEARANCE_TOL_M = 1e-6       # a link may touch an obstacle by this much [m]
+JOINT_TOL_RAD = 1e-6         # joint position beyond its limit [rad] (m for prismatic joints)
+RATE_TOL = 1e-6              # joint rate beyond its limit [rad/s]
+TORQUE_REL_TOL = 1e-3        # joint torque beyond its limit, relative to the limit [-]
+PLANAR_BOX_DEPTH_M = 1.0     # half depth (z) of a planar box obstacle [m]: a prism through the plane
+
+
+@dataclass
+class DenseReport:
+    """Outcome of :func:`dense_check` (``nan`` / ``inf`` where a check does not apply).
+
+    Attributes:
+        samples: number of sample times (knots included).
+        min_clearance_m: smallest link-obstacle distance at the samples [m] (inf: no obstacles).
+        min_clearance_t_s: its time [s].
+        clearance_bound_m: lower bound on the clearance between the samples [m].
+        joint_excursion_rad, rate_excursion, torque_excursion_rel: largest excursion beyond
+            the limit (<= 0: inside) [rad], [rad/s], [-] (relative to the torque limit).
+        peak_torque_ratio: max |tau| / limit over samples and joints [-] (limit: the problem's,
+            else the URDF's effort limit); peak_rate_ratio likewise for |qd| [-].
+        passed: every check within its tolerance; reasons: one sentence per failed check.
+    """
+
+    samples: int
+    min_clearance_m: float = math.inf
+    min_clearance_t_s: float = math.nan
+    clearance_bound_m: float = math.inf
+    joint_excursion_rad: float = -math.inf
+    rate_excursion: float = -math.inf
+    torque_excursion_rel: float = -math.inf
+    peak_torque_ratio: float = math.nan
+    peak_rate_ratio: float = math.nan
+    passed: bool = True
+    reasons: list = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (non-finite numbers as None), keys prefixed ``dense_``."""
+        out = {}
+        for k, v in asdict(self).items():
+            if isinstance(v, float) and not math.isfinite(v):
+                v = None
+            out[f"dense_{k}"] = v
+        return out
+
+
+def dense_times(t_knots, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
+    """The knots and ``per_interval - 1`` evenly spaced times inside each knot interval [s].
+    Shape ((N) per_interval + 1,)."""
+    t = np.asarray(t_knots, dtype=float)
+    f = np.arange(per_interval) / per_interval
+    inner = (t[:-1, None] + f[None, :] * np.diff(t)[:, None]).ravel()
+    return np.append(inner, t[-1])
+
+
+def _frame(a3: np.ndarray, b3: np.ndarray) -> coal.Transform3s:
+    """The pose of a z-axis capsule from ``a3`` to ``b3`` (its centre, z along b - a)."""
+    d = b3 - a3
+    L = float(np.linalg.norm(d))
+    z = d / L if L > 0 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, [1.0, 0.0, 0.0])
+    if np.linalg.norm(x) < 1e-6:
+        x = np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    R = np.column_stack([x, np.cross(z, x), z])
+    return coal.Transform3s(R, 0.5 * (a3 + b3))
+
+
+def _geometry(o):
+    """``(coal shape, pose)`` of an obstacle (a sphere or an axis-aligned box; planar boxes are
+    prisms :data:`PLANAR_BOX_DEPTH_M` deep on each side of the plane)."""
+    c = np.zeros(3)
+    c[: len(o.center)] = o.center
+    tf = coal.Transform3s(np.eye(3), c)
+    if o.type == "sphere":
+        return coal.Sphere(float(o.radius)), tf
+    h = np.full(3, PLANAR_BOX_DEPTH_M)
+    h[: len(o.half_extents)] = o.half_extents
+    return coal.Box(*(2.0 * h)), tf
+
+
+def segment_obstacle_distance(o, a, b) -> float:
+    """Signed distance [m] from segment ``[a, b]`` (shape (2|3,) each) to obstacle ``o``
+    (coal; < 0: penetration depth)."""
+    a3, b3 = np.zeros(3), np.zeros(3)
+    a3[: len(a)], b3[: len(b)] = a, b
+    shape, tf = _geometry(o)
+    link = coal.Capsule(0.0, float(np.linalg.norm(b3 - a3)))
+    res = coal.DistanceResult()
+    return float(coal.distance(link, _frame(a3, b3), shape, tf, coal.DistanceRequest(), res))
+
+
+def _clearance(obstacles, robot: Robot, base, q, t, rep: DenseReport) -> None:
+    """Clearance at the samples and the bound between them (into ``rep``)."""
+    segs = np.array([arm_segments(robot, b, qq) for b, qq in zip(base, q)])   # (K, L, 2, d)
+    c = np.array([[min(segment_obstacle_distance(o, a, b) for (a, b) in S) for o in obstacles]
+                  for S in segs]).min(axis=1)                                 # (K,)
+    k = int(np.argmin(c))
+    rep.min_clearance_m, rep.min_clearance_t_s = float(c[k]), float(t[k])
+    move = np.linalg.norm(np.diff(segs, axis=0), axis=-1).max(axis=(1, 2))     # (K-1,)
+    rep.clearance_bound_m = float(np.min(np.minimum(c[:-1], c[1:]) - 0.5 * move))
+    if rep.min_clearance_m < -CLEARANCE_TOL_M:
+        rep.reasons.append(f"a link is {-rep.min_clearance_m:.3g} m inside an obstacle at "
+                           f"t = {rep.min_clearance_t_s:.4g} s (dense check, {rep.samples} samples)")
+
+
+def _limits(limits, robot: Robot, S, rep: DenseReport) -> None:
+    """Joint, rate and torque excursions at the samples (into ``rep``)."""
+    if limits.joint:
+        rep.joint_excursion_rad = float(np.max(np.maximum(limits.lower - S.q, S.q - limits.upper)))
+        if rep.joint_excursion_rad > JOINT_TOL_RAD:
+            rep.reasons.append(f"a joint is {rep.joint_excursion_rad:.3g} rad beyond its limit "
+                               f"between knots > {JOINT_TOL_RAD:g}")
+    rate = np.asarray(limits.rate, dtype=float)
+    rep.rate_excursion = float(np.max(np.abs(S.qd) - rate))
+    rep.peak_rate_ratio = float(np.max(np.abs(S.qd) / rate))
+    if rep.rate_excursion > RATE_TOL:
+        rep.reasons.append(f"a joint rate is {rep.rate_excursion:.3g} rad/s beyond its limit "
+                           f"between knots > {RATE_TOL:g}")
+    tmax = robot.effort_limit if limits.torque is None else np.asarray(limits.torque, dtype=float)
+    tmax = np.broadcast_to(tmax, (robot.n,))
+    rep.peak_torque_ratio = float(np.max(np.abs(S.tau) / tmax))
+    if limits.torque is not None:
+        rep.torque_excursion_rel = rep.peak_torque_ratio - 1.0
+        if rep.torque_excursion_rel > TORQUE_REL_TOL:
+            rep.reasons.append(f"a joint torque is {rep.torque_excursion_rel:.3g} x its limit beyond "
+                               f"it between knots > {TORQUE_REL_TOL:g}")
+
+
+def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> DenseReport:
+    """Sample ``plan`` densely and check it against ``problem``'s obstacles and limits.
+
+    ``plan``: a :class:`~ffplan.planner.results.plan.Plan` with a trajectory; ``problem``: the
+    :class:`~ffplan.planner.problem.spec.Problem` it solves (its obstacles and limits).
+    """
+    robot = problem.robot_model()
+    t = dense_times(plan.t, per_interval)
+    S = plan.sample(t)
+    rep = DenseReport(samples=len(t))
+    if problem.obstacles:
+        _clearance(problem.obstacles, robot, S.base, S.q, S.t, rep)
+    _limits(problem.limits, robot, S, rep)
+    rep.passed = not rep.reasons
+    return rep

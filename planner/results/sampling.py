@@ -1,0 +1,239 @@
+"""A plan's trajectory at any times: the plan's own interpolant, its base motion and its torques.
+
+A plan stores knots only (``t, q, qd``, the base pose and the end effector at the
+knots).  Between knots the planner, the replay check and this module all use the
+same joint trajectory: the cubic Hermite interpolant of ``(q, qd)``
+(:func:`ffplan.planner.model.simulate.hermite`); ``qdd`` is its derivative, piecewise
+linear and discontinuous at the knots (at a knot the interval that starts there is
+used, at the last knot the last interval).
+
+* Base pose, ``free-floating``: integrated from the plan's start pose along the
+  interpolant under zero momentum with the replay's integrator
+  (:func:`ffplan.planner.model.simulate.free_floating`, RK4), on the replay's grid
+  (:data:`SUBSTEPS` steps per knot interval) refined by
+  the requested times.  Refining is exact for the joints: the cubic Hermite
+  interpolant of a cubic through its own values and rates is that cubic.
+* Base pose, ``free-flying``: the jets hold the base at the plan's start pose.
+* Joint torques: free-floating ``tau = H*(q) qdd + c*(q, qd)`` (the reduced
+  dynamics, :func:`ffplan.planner.model.momentum.reduced_inertia` /
+  :func:`~ffplan.planner.model.momentum.reduced_bias`: the base is unactuated, its
+  acceleration the one that keeps the momentum zero); free-flying pinocchio's RNEA
+  with the base at rest (its wrench is the jets').
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from ffplan.planner.errors import InvalidRequestError, PlanFileError
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model import simulate
+from ffplan.planner.model.robot import DATA_ROOT, Robot, load_robot
+
+if TYPE_CHECKING:   # Plan's methods call this module: importing plan.py here at run time would be a cycle
+    from ffplan.planner.results.plan import Plan
+
+MODES = ("free-floating", "free-flying")
+SUBSTEPS = 20      # RK4 steps per knot interval, as the replay check (ffplan.planner.results.replay.SUBSTEPS)
+# Requested times closer than this to a knot (relative to max(1, T) [s]) are taken at the knot.
+SNAP_REL = 1e-9
+# Requested times may lie this far outside the knot span (relative to max(1, T)) and are clipped.
+SPAN_REL = 1e-9
+
+
+@dataclass(frozen=True)
+class PlanSamples:
+    """A plan sampled at K times (:func:`sample_plan`).
+
+    Attributes:
+        t: sample times [s]. Shape (K,).
+        q, qd, qdd: joint positions [rad], rates [rad/s], accelerations [rad/s^2]
+            (metres for prismatic joints). Shape (K, n).
+        tau: joint torques [N m] (forces [N] for prismatic joints). Shape (K, n).
+        base: base pose in W, planar ``[x, y, theta]`` [m, m, rad] shape (K, 3), spatial
+            ``[x, y, z, qx, qy, qz, qw]`` shape (K, 7).
+        ee: end-effector position in W [m]. Shape (K, 2) planar or (K, 3).
+        com: system centre of mass in W [m]. Shape (K, 3).
+        joint_names: Shape (n,).
+        mode: ``"free-floating"`` or ``"free-flying"``.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    base: np.ndarray
+    ee: np.ndarray
+    com: np.ndarray
+    joint_names: list
+    mode: str
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+_ROBOTS: dict[tuple, Robot] = {}
+
+
+def plan_robot(plan: "Plan") -> Robot:
+    """The robot a plan names (``plan.robot = {urdf, root, ee_frame}``, the URDF path relative to the
+    data root unless absolute), loaded once per path, root, ee frame and file modification time.
+
+    Raises PlanFileError (a missing or non-string field) or RobotError (subclasses; the robot does
+    not load).
+    """
+    r = plan.robot
+    if not isinstance(r, dict):
+        raise PlanFileError("plan field robot must be an object {urdf, root, ee_frame}", field="robot", value=r)
+    for k in ("urdf", "root", "ee_frame"):
+        if not isinstance(r.get(k), str) or not r.get(k):
+            raise PlanFileError(f"plan field robot.{k} is missing or not a string", field=f"robot.{k}",
+                                value=r.get(k), allowed="a non-empty string")
+    p = Path(r["urdf"])
+    if not p.is_absolute():
+        p = DATA_ROOT / p
+    try:
+        mtime = p.stat().st_mtime_ns
+    except OSError:
+        mtime = None            # load_robot raises URDFNotFoundError
+    key = (str(p), r["root"], r["ee_frame"], mtime)
+    if key not in _ROBOTS:
+        _ROBOTS[key] = load_robot(p, r["root"], r["ee_frame"])
+    return _ROBOTS[key]
+
+
+def _knots(plan: "Plan", robot: Robot):
+    """The plan's knot arrays, checked against its robot; raises PlanFileError naming the field."""
+    if plan.mode not in MODES:
+        raise PlanFileError(f"unknown plan mode {plan.mode!r}", field="mode", value=plan.mode,
+                            allowed=" | ".join(MODES))
+    t = np.asarray(plan.t, dtype=float)
+    if t.ndim != 1 or len(t) < 2:
+        raise PlanFileError(f"plan has no trajectory to sample ({t.size} knots, status {plan.status!r})",
+                            field="t", allowed="at least 2 knots (a solved plan)")
+    q = np.asarray(plan.q, dtype=float)
+    qd = np.asarray(plan.qd, dtype=float)
+    base = np.asarray(plan.base, dtype=float)
+    for k, a, shape in (("q", q, (len(t), robot.n)), ("qd", qd, (len(t), robot.n)),
+                        ("base", base, (len(t), robot.pose_dim))):
+        if a.shape != shape:
+            raise PlanFileError(f"plan field {k} has shape {a.shape} for robot with n = {robot.n}",
+                                field=k, value=list(a.shape), allowed=str(shape))
+        if not np.all(np.isfinite(a)):
+            raise PlanFileError(f"plan field {k} has a non-finite entry", field=k, allowed="finite numbers")
+    if not np.all(np.diff(t) > 0):
+        raise PlanFileError("plan knot times are not strictly increasing", field="t")
+    return t, q, qd, base
+
+
+def _times(t_knots: np.ndarray, t) -> np.ndarray:
+    """Requested times as shape (K,), clipped into the knot span, snapped onto nearby knots."""
+    ts = np.atleast_1d(np.asarray(t, dtype=float))
+    if ts.ndim != 1 or ts.size == 0 or not np.all(np.isfinite(ts)):
+        raise InvalidRequestError("sample times must be a non-empty 1-D array of finite numbers",
+                                  field="t", value=np.shape(ts), allowed="shape (K,), K >= 1")
+    t0, T = float(t_knots[0]), float(t_knots[-1])
+    eps = SPAN_REL * max(1.0, abs(T))
+    if ts.min() < t0 - eps or ts.max() > T + eps:
+        raise InvalidRequestError("sample time outside the plan", field="t",
+                                  value=[float(ts.min()), float(ts.max())], allowed=f"[{t0:g}, {T:g}] s")
+    ts = np.clip(ts, t0, T)
+    k = np.clip(np.searchsorted(t_knots, ts), 1, len(t_knots) - 1)
+    near = np.where(ts - t_knots[k - 1] < t_knots[k] - ts, t_knots[k - 1], t_knots[k])
+    snap = np.abs(ts - near) < SNAP_REL * max(1.0, abs(T))
+    return np.where(snap, near, ts)
+
+
+def _near(sorted_a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
+    """Mask of the entries of ``b`` within ``tol`` of an entry of ``sorted_a`` (ascending, non-empty)."""
+    i = np.clip(np.searchsorted(sorted_a, b), 0, len(sorted_a) - 1)
+    j = np.clip(i - 1, 0, len(sorted_a) - 1)
+    return np.minimum(np.abs(sorted_a[i] - b), np.abs(sorted_a[j] - b)) < tol
+
+
+def base_path(robot: Robot, mode: str, t_knots, q, qd, base0, t, substeps: int = SUBSTEPS):
+    """Base pose at times ``t`` along the plan's joint interpolant.
+
+    Args:
+        robot: the robot.
+        mode: ``"free-floating"`` (zero-momentum base motion) or ``"free-flying"`` (base held).
+        t_knots: knot times [s]. Shape (N+1,).
+        q, qd: joint knots [rad], [rad/s]. Shape (N+1, n).
+        base0: base pose at ``t_knots[0]``. Shape (3,) or (7,).
+        t: times inside the knot span [s], each a knot or not. Shape (K,).
+        substeps: RK4 steps per knot interval (the grid is refined by ``t`` on top).
+
+    Returns:
+        base poses. Shape (K, 3|7).
+    """
+    t = np.asarray(t, dtype=float)
+    base0 = np.asarray(base0, dtype=float)
+    if mode == "free-flying":
+        return np.repeat(base0[None], len(t), axis=0)
+    tk = np.asarray(t_knots, dtype=float)
+    grid = np.concatenate([np.linspace(a, b, substeps + 1)[:-1] for a, b in zip(tk[:-1], tk[1:])] + [tk[-1:]])
+    tt = np.unique(t)
+    grid = np.union1d(grid[~_near(tt, grid, SNAP_REL * max(1.0, abs(tk[-1])))], tt)
+    qg, qdg, _ = simulate.hermite(tk, q, qd, grid)
+    sim = simulate.free_floating(robot, grid, qg, qdg, base0, substeps=1)
+    return sim.base[np.searchsorted(grid, t)]
+
+
+def joint_torques(robot: Robot, mode: str, base, q, qd, qdd) -> np.ndarray:
+    """Joint torques that produce ``qdd`` [N m]. Shapes (K, .) in, (K, n) out.
+
+    free-floating: ``tau = H* qdd + c*`` (base unactuated, zero momentum); free-flying:
+    RNEA with the base at rest (base twist and acceleration zero).
+    """
+    tau = np.empty_like(np.asarray(qdd, dtype=float))
+    z = np.zeros(robot.nb)
+    for k in range(len(tau)):
+        if mode == "free-floating":
+            tau[k] = mo.reduced_inertia(robot, q[k]) @ qdd[k] + mo.reduced_bias(robot, q[k], qd[k])
+        else:
+            v = np.concatenate([z, qd[k]])
+            a = np.concatenate([z, qdd[k]])
+            tau[k] = pin.rnea(robot.model, robot.data, robot.qfull(base[k], q[k]), v, a)[robot.nb:]
+    return tau
+
+
+def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS) -> PlanSamples:
+    """Sample a plan at times ``t`` [s] (shape (K,) or a scalar) inside its knot span.
+
+    See the module docstring for the interpolant, the base motion and the torques.
+
+    Raises:
+        PlanFileError: the plan has no trajectory or does not fit its robot (the field is named).
+        InvalidRequestError: a time outside the plan's span, or not finite.
+        RobotError (subclasses): the plan's robot cannot be loaded.
+    """
+    robot = plan_robot(plan)
+    tk, q, qd, base = _knots(plan, robot)
+    ts = _times(tk, t)
+    qs, qds, qdds = simulate.hermite(tk, q, qd, ts)
+    bs = base_path(robot, plan.mode, tk, q, qd, base[0], ts, substeps=substeps)
+    ee = np.array([robot.ee_position(b, qq) for b, qq in zip(bs, qs)])
+    com = np.array([robot.com(b, qq) for b, qq in zip(bs, qs)])
+    tau = joint_torques(robot, plan.mode, bs, qs, qds, qdds)
+    return PlanSamples(t=ts, q=qs, qd=qds, qdd=qdds, tau=tau, base=bs, ee=ee, com=com,
+                       joint_names=list(plan.joint_names), mode=plan.mode)
+
+
+def uniform_times(t0: float, t_end: float, rate_hz: float) -> np.ndarray:
+    """Times from ``t0`` every ``1 / rate_hz`` [s], the last exactly ``t_end``. Shape (K,).
+
+    A last step shorter than 1e-6 of a period is merged into the one before it.
+    """
+    span = float(t_end) - float(t0)
+    steps = int(np.floor(span * rate_hz * (1 + 1e-12)))
+    ts = float(t0) + np.arange(steps + 1) / float(rate_hz)
+    if t_end - ts[-1] > 1e-6 / rate_hz:
+        ts = np.append(ts, t_end)
+    else:
+        ts[-1] = t_end
+    return ts

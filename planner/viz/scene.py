@@ -1,0 +1,233 @@
+"""What the animation and the browser view draw: the robot's shapes from its model, the plan's scene.
+
+* :func:`base_box` — the spacecraft as a box: from the URDF's collision (else visual)
+  geometry of the root link when it has a box, cylinder or sphere; otherwise the
+  box of uniform density with the base's mass and principal moments of inertia.
+* :func:`link_segments` — the arm as straight segments fixed in the joint frames:
+  from each joint's origin to each child joint's origin and to the end-effector
+  frame (pinocchio's joint placements; no geometry needed).
+* :func:`world_segments` — those segments in W for one configuration.
+* :func:`frame_samples` — the plan sampled at the frame rate (real time, the last frame at the end).
+* :func:`plan_obstacles` — the obstacles of the plan's problem (the plan JSON does
+  not store them): from ``plan.extra["obstacles"]``, a problem given by the caller,
+  or the shipped problem the plan names.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from xml.etree import ElementTree
+
+import numpy as np
+import pinocchio as pin
+
+from ffplan.planner.errors import FFPlanError, InvalidRequestError
+from ffplan.planner.model.robot import PROBLEMS_DIR, Robot
+from ffplan.planner.problem.loading import load_problem
+from ffplan.planner.results.sampling import PlanSamples, sample_plan, uniform_times
+
+log = logging.getLogger(__name__)
+
+MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: draw at least this
+DEFAULT_FPS = 25          # frames (animation) / key frames (browser view) per second of plan time
+MAX_FPS = 120
+MAX_FRAMES = 3000
+
+
+@dataclass(frozen=True)
+class BaseBox:
+    """The spacecraft's box in the base frame.
+
+    Attributes:
+        center: box centre in the base frame [m]. Shape (3,).
+        rotation: box axes in the base frame (columns). Shape (3, 3).
+        size: side lengths along those axes [m]. Shape (3,).
+        source: ``"collision"``, ``"visual"`` (URDF geometry) or ``"inertia"``.
+    """
+
+    center: np.ndarray
+    rotation: np.ndarray
+    size: np.ndarray
+    source: str
+
+    def corners(self) -> np.ndarray:
+        """The 8 corners in the base frame [m], bit i of the index = +/- along axis i. Shape (8, 3)."""
+        signs = np.array([[(k >> i & 1) * 2 - 1 for i in range(3)] for k in range(8)], dtype=float)
+        return self.center + (signs * self.size / 2) @ self.rotation.T
+
+    def transform(self) -> np.ndarray:
+        """Homogeneous transform of the box frame in the base frame. Shape (4, 4)."""
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = self.rotation, self.center
+        return T
+
+
+def _root_link(root: ElementTree.Element):
+    children = {j.find("child").get("link") for j in root.iter("joint") if j.find("child") is not None}
+    for link in root.iter("link"):
+        if link.get("name") not in children:
+            return link
+    return None
+
+
+def _geometry_box(link) -> BaseBox | None:
+    """A box around the first box / cylinder / sphere of the link's collision, else visual, geometry."""
+    for kind in ("collision", "visual"):
+        for el in link.findall(kind):
+            g = el.find("geometry")
+            if g is None:
+                continue
+            if g.find("box") is not None:
+                size = np.array([float(x) for x in g.find("box").get("size").split()])
+            elif g.find("cylinder") is not None:
+                c = g.find("cylinder")
+                r, ln = float(c.get("radius")), float(c.get("length"))
+                size = np.array([2 * r, 2 * r, ln])
+            elif g.find("sphere") is not None:
+                size = np.full(3, 2 * float(g.find("sphere").get("radius")))
+            else:
+                continue
+            o = el.find("origin")
+            xyz = np.array([float(x) for x in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()])
+            rpy = np.array([float(x) for x in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()])
+            return BaseBox(xyz, pin.rpy.rpyToMatrix(*rpy), size, kind)
+    return None
+
+
+def base_box(robot: Robot) -> BaseBox:
+    """The spacecraft's box (see the module docstring)."""
+    try:
+        link = _root_link(ElementTree.parse(robot.urdf_path).getroot())
+    except (OSError, ElementTree.ParseError):
+        link = None
+    box = _geometry_box(link) if link is not None else None
+    if box is not None:
+        return box
+    inert = robot.model.inertias[1]
+    moments, axes = np.linalg.eigh(np.asarray(inert.inertia))
+    # uniform box: I_a = m (b^2 + c^2) / 12  ->  a^2 = 6 (I_b + I_c - I_a) / m
+    total = moments.sum()
+    sq = 6.0 * (total - 2.0 * moments) / inert.mass
+    size = np.maximum(np.sqrt(np.clip(sq, 0.0, None)), MIN_BOX_SIDE_M)
+    return BaseBox(np.asarray(inert.lever, dtype=float).copy(), axes, size, "inertia")
+
+
+def link_segments(robot: Robot) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """The arm's segments, each fixed in a joint frame: ``(joint id, start, end)`` [m], start/end shape (3,).
+
+    One segment from each manipulator joint's origin to each child joint's origin, and one to
+    the end-effector frame from the joint that carries it.
+    """
+    m = robot.model
+    segs = []
+    for j in range(2, m.njoints):
+        for c in range(j + 1, m.njoints):
+            if m.parents[c] == j:
+                segs.append((j, np.zeros(3), np.array(m.jointPlacements[c].translation)))
+    ee = m.frames[robot.ee_id]
+    if ee.parentJoint >= 2:
+        segs.append((int(ee.parentJoint), np.zeros(3), np.array(ee.placement.translation)))
+    return segs
+
+
+def joint_placements(robot: Robot, base, q) -> list:
+    """World placements (``pin.SE3``) of every joint, index = pinocchio joint id (1 = the base)."""
+    pin.forwardKinematics(robot.model, robot.data, robot.qfull(base, q))
+    return [pin.SE3(robot.data.oMi[j]) for j in range(robot.model.njoints)]
+
+
+def world_segments(robot: Robot, base, q, segments=None) -> np.ndarray:
+    """:func:`link_segments` in W for one configuration [m]. Shape (S, 2, 3)."""
+    oMi = joint_placements(robot, base, q)
+    segs = link_segments(robot) if segments is None else segments
+    return np.array([[oMi[j].act(a), oMi[j].act(b)] for j, a, b in segs]).reshape(len(segs), 2, 3)
+
+
+def joint_origins(robot: Robot, base, q) -> np.ndarray:
+    """Origins of the manipulator joints in W [m]. Shape (n, 3)."""
+    oMi = joint_placements(robot, base, q)
+    return np.array([oMi[j].translation for j in range(2, robot.model.njoints)])
+
+
+def base_corners(robot: Robot, box: BaseBox, base) -> np.ndarray:
+    """The base box's corners in W [m]. Shape (8, 3)."""
+    oMb = joint_placements(robot, base, np.zeros(robot.n))[1]
+    return box.corners() @ oMb.rotation.T + oMb.translation
+
+
+def obstacle_dicts(obstacles) -> list[dict]:
+    """Obstacles as ``{"type", "center", "radius" | "half_extents"}`` dicts (from dicts or problem obstacles)."""
+    out = []
+    for o in obstacles or ():
+        d = o.to_dict() if hasattr(o, "to_dict") else dict(o)
+        if d.get("type") not in ("sphere", "box"):
+            log.warning("obstacle of type %r is not drawn", d.get("type"))
+            continue
+        out.append(d)
+    return out
+
+
+def plan_obstacles(plan, problem=None) -> list[dict]:
+    """The obstacles to draw with a plan (see the module docstring).
+
+    Args:
+        plan: the plan.
+        problem: a problem name, TOML path or ``Problem`` to take them from; default: the
+            plan's ``extra["obstacles"]`` if present, else the shipped problem the plan names
+            (none when the plan's problem is not a shipped one).
+
+    Raises:
+        FFPlanError (ProblemError, UnknownProblemError, ...): ``problem`` was given and cannot be loaded.
+    """
+    if problem is not None:
+        return obstacle_dicts(load_problem(problem).obstacles)
+    extra = plan.extra.get("obstacles") if isinstance(plan.extra, dict) else None
+    if extra is not None:
+        return obstacle_dicts(extra)
+    if not (PROBLEMS_DIR / f"{plan.problem}.toml").is_file():
+        return []
+    try:
+        pr = load_problem(plan.problem)
+    except FFPlanError as exc:
+        log.info("no obstacles drawn: shipped problem %s does not load (%s)", plan.problem, exc)
+        return []
+    log.info("obstacles from the shipped problem %s (%d)", plan.problem, len(pr.obstacles))
+    return obstacle_dicts(pr.obstacles)
+
+
+def scene_bounds(points: np.ndarray, margin: float = 0.15) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corners of the points' bounding box, widened by ``margin`` of its largest side
+    (cubic for equal-aspect axes). Shapes (d,), (d,)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    side = float(np.max(hi - lo)) * (1 + 2 * margin) or 1.0
+    mid = (lo + hi) / 2
+    return mid - side / 2, mid + side / 2
+
+
+def check_fps(fps, field: str = "fps") -> int:
+    """``fps`` as an int in [1, MAX_FPS] (a whole number, or a string of one); else InvalidRequestError
+    naming ``field``."""
+    try:
+        f = float(fps)
+    except (TypeError, ValueError):
+        f = float("nan")
+    if isinstance(fps, bool) or not (np.isfinite(f) and f == int(f) and 1 <= f <= MAX_FPS):
+        raise InvalidRequestError(f"frames per second must be a whole number from 1 to {MAX_FPS}", field=field,
+                                  value=fps, allowed=f"1 .. {MAX_FPS}")
+    return int(f)
+
+
+def frame_samples(plan, fps: int, field: str = "fps") -> PlanSamples:
+    """The plan sampled every ``1 / fps`` [s] from its first knot, the last frame at its end time.
+
+    Raises PlanFileError (no trajectory) or InvalidRequestError (more than MAX_FRAMES frames, naming ``field``).
+    """
+    fps = check_fps(fps, field)
+    t = np.asarray(plan.t, dtype=float)
+    if t.ndim != 1 or len(t) < 2:
+        return sample_plan(plan, [0.0])   # raises the PlanFileError that says why there is nothing to draw
+    frames = (t[-1] - t[0]) * fps + 1
+    if frames > MAX_FRAMES:
+        raise InvalidRequestError(f"{frames:.0f} frames is too many", field=field, value=fps,
+                                  allowed=f"at most {MAX_FRAMES} frames over {t[-1] - t[0]:g} s")
+    return sample_plan(plan, uniform_times(t[0], t[-1], fps))

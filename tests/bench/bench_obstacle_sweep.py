@@ -1,0 +1,53 @@
+"""Benchmark: seeded disc placements on planar3-obstacle's arm sweep (tests/obstacle_util.py).
+
+Prints, per placement, the status, the solve and plan times, Ipopt iterations, the seed's
+status and the dense check (tests/../dense_check) of the plan between its knots; then the
+distribution: the solved rate, the worst clearance between samples over solved plans, and
+the median / quartiles of the plan times.  Run: ``python tests/bench/bench_obstacle_sweep.py
+[count] [seed]`` (defaults 20 placements, seed 1).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from obstacle_util import placements, reference_plan, solve_placement  # noqa: E402
+
+from ffplan.planner.results.dense_check import dense_check  # noqa: E402
+
+
+def main(count: int = 20, seed: int = 1) -> None:
+    ref = reference_plan()
+    rows = []
+    for i, ob in enumerate(placements(ref, count, seed)):
+        t0 = time.perf_counter()
+        problem, p = solve_placement(ob)
+        wall = time.perf_counter() - t0
+        rep = dense_check(p, problem) if len(p.t) > 1 else None
+        seed_status = (p.extra.get("seed") or {}).get("status") if isinstance(p.extra.get("seed"), dict) else None
+        rows.append((p.solved, wall, p.metrics.get("solve_time_s"), rep))
+        print(f"{i:2d} c=({ob['center'][0]:+.3f},{ob['center'][1]:+.3f}) r={ob['radius']:.3f} "
+              f"{p.status:6s} wall {wall:6.1f} s  solve {p.metrics.get('solve_time_s') or 0:6.2f} s "
+              f"iters {p.metrics.get('ipopt_iterations')}  seed {seed_status}  "
+              + ("" if rep is None else f"dense min {rep.min_clearance_m:+.4f} m bound "
+                 f"{rep.clearance_bound_m:+.4f} m passed {rep.passed}")
+              + ("" if p.solved else f"  [{(p.error or {}).get('code')}]"), flush=True)
+    solved = [r for r in rows if r[0]]
+    walls = np.array([r[1] for r in rows])
+    print(f"solved {len(solved)}/{len(rows)} ({100 * len(solved) / len(rows):.0f} %)")
+    if solved:
+        print("worst dense clearance over solved plans: "
+              f"{min(r[3].min_clearance_m for r in solved):.4f} m (bound "
+              f"{min(r[3].clearance_bound_m for r in solved):.4f} m); solved plans entering an "
+              f"obstacle: {sum(r[3].min_clearance_m < 0 for r in solved)}")
+    q = np.percentile(walls, [25, 50, 75])
+    print(f"plan wall time [s]: median {q[1]:.1f}, quartiles {q[0]:.1f} .. {q[2]:.1f}")
+
+
+if __name__ == "__main__":
+    main(*(int(a) for a in sys.argv[1:3]))

@@ -1,0 +1,57 @@
+"""Seeded obstacle placements on the arm's sweep, for the obstacle tests and benchmark.
+
+The robot, start and goal are planar3-obstacle's.  A reference plan solves the same reach
+without the obstacle; a placement puts one disc on a link of the arm at the reference's
+mid-motion (a uniformly drawn link, a point 25..75 % along it, a lateral offset within half
+the radius, a radius drawn from :data:`RADIUS_RANGE_M`), so the reference itself crosses it.
+A placement is kept only when the start pose's links and the goal point are at least
+:data:`START_GOAL_CLEAR_M` from the disc (rejection sampling, seeded).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ffplan.planner.model.geometry import arm_segments, min_clearance
+from ffplan.planner.planning.session import plan
+from ffplan.planner.problem.loading import load_problem
+from ffplan.planner.problem.spec import Obstacle
+
+PROBLEM = "planar3-obstacle"
+RADIUS_RANGE_M = (0.05, 0.12)     # disc radii [m]
+START_GOAL_CLEAR_M = 0.06         # start links and goal point this far from the disc [m]
+ALONG_RANGE = (0.25, 0.75)        # where along the link the disc centre's foot lies [-]
+TIME_BUDGET_S = 60.0              # wall-time budget of one placement [s]: the suite shares 2 cores
+
+
+def reference_plan():
+    """The reach of :data:`PROBLEM` without its obstacle."""
+    return plan(PROBLEM, {"obstacles": []})
+
+
+def placements(ref, count: int, seed: int) -> list[dict]:
+    """``count`` disc obstacles ``{"type", "center", "radius"}`` on the reference plan's links at
+    mid-motion, start and goal clear (seeded)."""
+    pr = load_problem(PROBLEM)
+    robot = pr.robot_model()
+    k = len(ref.t) // 2
+    segs = arm_segments(robot, np.asarray(ref.base[k]), np.asarray(ref.q[k]))
+    goal = np.asarray(pr.goal.ee_position, dtype=float)
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < count:
+        a, b = segs[rng.integers(len(segs))]
+        r = float(rng.uniform(*RADIUS_RANGE_M))
+        d = (b - a) / np.linalg.norm(b - a)
+        nrm = np.array([-d[1], d[0]])
+        c = a + rng.uniform(*ALONG_RANGE) * (b - a) + rng.uniform(-0.5, 0.5) * r * nrm
+        o = Obstacle(type="sphere", center=c, radius=r)
+        if (min_clearance([o], robot, pr.start.base, pr.start.q) >= START_GOAL_CLEAR_M
+                and o.distance(goal) >= START_GOAL_CLEAR_M):
+            out.append({"type": "sphere", "center": [float(c[0]), float(c[1])], "radius": r})
+    return out
+
+
+def solve_placement(ob: dict):
+    """``(problem, plan)`` of :data:`PROBLEM` with its obstacle replaced by ``ob``."""
+    over = {"obstacles": [ob], "solver": {"time_budget_s": TIME_BUDGET_S}}
+    return load_problem(PROBLEM, over), plan(PROBLEM, over)

@@ -1,0 +1,54 @@
+"""ffplan.planner.planning.attempt: why no solve started, sigma_min at the knots, and the lazy
+singularity margin (only a converged solution below the margin is re-solved)."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ffplan.planner.errors import PlanTimeoutError, SolverFailedError
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.ocp.solve import SolveResult
+from ffplan.planner.ocp.structure import build_ocp
+from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, no_start_error, sigma_knots
+from ffplan.planner.planning.builds import BuildCache
+from ffplan.planner.planning.request import load_request
+
+
+def test_no_start_is_a_timeout_only_when_the_budget_is_gone():
+    req = load_request("planar3-reach", time_budget_s=60.0)
+    e = no_start_error(req, {"seed_errors": ["OMPL found nothing", "no IK"]})
+    assert isinstance(e, SolverFailedError) and e.field == "solver.initial_guess"
+    assert "OMPL found nothing; no IK" in str(e)
+    req = load_request("planar3-reach", time_budget_s=1e-6)
+    time.sleep(1e-3)
+    e = no_start_error(req, {})
+    assert isinstance(e, PlanTimeoutError) and e.code == "TIMEOUT" and e.field == "time_budget_s"
+
+
+def test_sigma_knots_of_both_modes():
+    for name in ("planar3-reach", "planar3-edm"):
+        req = load_request(name)
+        ocp = build_ocp(req.problem, sigma=False)
+        q = np.array([req.problem.start.q, np.zeros(3) + 0.3])
+        s = sigma_knots(ocp, q)
+        ff = req.problem.mode == "free-floating"
+        assert s.shape == (2,)
+        assert np.allclose(s, [mo.sigma_min(req.robot, qk, free_floating=ff) for qk in q])
+
+
+def test_margin_is_added_only_to_a_converged_solution_below_it():
+    req = load_request("planar3-reach")
+    ocp = build_ocp(req.problem, sigma=False)
+    builds = BuildCache()
+    failed = SolveResult(np.zeros(3), np.zeros(3), np.zeros(1), np.nan, np.zeros(1),
+                         "Infeasible_Problem_Detected", "INFEASIBLE", 3, 0.1)
+    out = Outcome(ocp=ocp, transcription=None, result=failed)
+    extra: dict = {"attempts": []}
+    assert add_sigma_margin(req, out, builds, extra) is out
+    assert out.result is failed and "sigma_resolve" not in extra and builds.count == 0
+    off = load_request("planar3-reach", {"solver": {"sigma_margin": 0.0}})
+    ok = SolveResult(np.zeros(3), np.zeros(3), np.zeros(1), 0.0, np.zeros(1), "Solve_Succeeded",
+                     "converged", 3, 0.1)
+    out = Outcome(ocp=ocp, transcription=None, result=ok)
+    assert add_sigma_margin(off, out, builds, extra).result is ok and builds.count == 0

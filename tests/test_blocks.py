@@ -1,0 +1,144 @@
+"""ffplan.planner.ocp.blocks: the symbolic building blocks against pinocchio, and their cache."""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.robot import get_robot, load_robot
+from ffplan.planner.ocp.blocks import DEFAULT_BLOCKS_CACHE, Blocks, BlocksCache, get_blocks
+
+TOL_TWIN = 1e-9            # symbolic blocks vs pinocchio (both double precision)
+ROBOTS = ["planar2", "planar3", "spatial6", "spatial7"]
+
+
+def _dm(x):
+    return np.asarray(x, dtype=float).squeeze()
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_base_rate_and_momentum_match_pinocchio(name):
+    robot = get_robot(name)
+    b = get_blocks(robot)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        q = robot.random_q(rng)
+        qd = rng.normal(size=robot.n)
+        om = np.atleast_1d(_dm(b.omega(q, qd)))
+        assert np.allclose(om, mo.edm_matrix(robot, q) @ qd, atol=TOL_TWIN, rtol=0)
+        assert np.allclose(_dm(b.z2(q)), mo.edm_matrix(robot, q).squeeze(), atol=TOL_TWIN)
+        vb = mo.base_rate_map(robot, q) @ qd
+        assert np.allclose(_dm(b.base_twist(q, qd)), vb, atol=TOL_TWIN)
+        # zero generalised momentum at the right base twist, not at another
+        assert np.abs(_dm(b.momentum_b(q, vb, qd))).max() < 1e-9
+        assert np.abs(_dm(b.momentum_b(q, vb + 0.1, qd))).max() > 1e-3
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_vm_form_of_jstar_matches_pinocchio(name):
+    robot = get_robot(name)
+    b = get_blocks(robot)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        q = robot.random_q(rng)
+        J = np.atleast_2d(_dm(b.jstar(q)))
+        ref = mo.generalized_jacobian(robot, q, rows=b.rows)
+        assert np.allclose(J, ref, atol=TOL_TWIN), np.abs(J - ref).max()
+        Jf = np.atleast_2d(_dm(b.jstar_full(q)))
+        assert np.allclose(Jf, mo.generalized_jacobian(robot, q, rows="full"), atol=TOL_TWIN)
+        r = _dm(b.r_local(q))
+        Rq = mo.ee_cm_distance(robot, q)
+        assert abs(np.linalg.norm(r) - Rq) < TOL_TWIN
+
+
+@pytest.mark.parametrize("name", ["planar3", "spatial7"])
+def test_sigma_constraint_sign(name):
+    """planar (2 rows): both values >= 0 exactly when sigma_min >= eps; spatial: det sign."""
+    robot = get_robot(name)
+    b = get_blocks(robot)
+    rng = np.random.default_rng(3)
+    for _ in range(10):
+        q = robot.random_q(rng)
+        s = np.linalg.svd(mo.generalized_jacobian(robot, q, rows=b.rows), compute_uv=False)
+        for eps, inside in ((0.9 * s[-1], True), (1.1 * s[-1], False)):
+            v = np.atleast_1d(_dm(b.sigma_con(q, eps)))
+            if robot.planar:
+                assert bool(np.all(v >= 0)) == inside
+            elif inside:
+                assert v[0] > 0
+            elif len(s) > 1 and 1.1 * s[-1] < s[-2]:
+                assert v[0] < 0          # exactly one eigenvalue below eps^2
+
+
+@pytest.mark.parametrize("name", ["planar3", "spatial6"])
+def test_torques_and_wrench_match_pinocchio(name):
+    robot = get_robot(name)
+    b = get_blocks(robot)
+    rng = np.random.default_rng(4)
+    model, data = robot.model, robot.data
+    for _ in range(4):
+        q = robot.random_q(rng)
+        qd, qdd = rng.normal(size=robot.n), rng.normal(size=robot.n)
+        tau = mo.reduced_inertia(robot, q) @ qdd + mo.reduced_bias(robot, q, qd)
+        assert np.allclose(_dm(b.torque_ff(q, qd, qdd)), tau, atol=1e-8)
+        # the free-floating torque is what pin.aba turns into these accelerations, base free
+        qf = robot.qfull(robot.identity_base(), q)
+        v = np.concatenate([mo.base_rate_map(robot, q) @ qd, qd])
+        a = pin.aba(model, data, qf, v, np.concatenate([np.zeros(robot.nb), tau]))
+        assert np.allclose(a[robot.nb:], qdd, atol=1e-7)
+        z = np.zeros(robot.nb)
+        full = pin.rnea(model, data, qf, np.concatenate([z, qd]), np.concatenate([z, qdd]))
+        assert np.allclose(_dm(b.torque_fixed(q, qd, qdd)), full[robot.nb:], atol=TOL_TWIN)
+        assert np.allclose(_dm(b.wrench(q, qd, qdd)), mo.jet_wrench(robot, q, qd, qdd), atol=TOL_TWIN)
+
+
+@pytest.mark.parametrize("name", ["planar3", "spatial7"])
+def test_link_points_are_on_the_arm(name):
+    robot = get_robot(name)
+    b = get_blocks(robot)
+    q = robot.random_q(np.random.default_rng(5))
+    P = np.asarray(b.points_local(q))
+    qf = robot.qfull(robot.identity_base(), q)
+    pin.framesForwardKinematics(robot.model, robot.data, qf)
+    ee = robot.data.oMf[robot.ee_id].translation
+    joints = [robot.data.oMi[j].translation for j in range(2, robot.model.njoints)]
+    for pt in joints + [ee]:
+        assert np.min(np.linalg.norm(P.T - pt, axis=1)) < TOL_TWIN
+    assert P.shape[1] == b.n_points >= len(joints) + 1
+    # the twin's public joint origins / placements at a random base pose, against pinocchio
+    rng = np.random.default_rng(6)
+    base = robot.random_base(rng)
+    pin.forwardKinematics(robot.model, robot.data, robot.qfull(base, q))
+    O = np.asarray(b.twin.joint_origins(base, q))
+    ref = np.array([robot.data.oMi[j].translation for j in range(2, robot.model.njoints)]).T
+    assert O.shape == (3, robot.n) and np.abs(O - ref).max() < TOL_TWIN
+    R, p = b.twin.joint_placements(base, q)[robot.model.njoints - 1]
+    assert np.abs(np.asarray(R) - robot.data.oMi[robot.model.njoints - 1].rotation).max() < TOL_TWIN
+    assert np.abs(np.asarray(p).ravel() - ref[:, -1]).max() < TOL_TWIN
+
+
+def _fresh_planar2():
+    """Another robot object of the shipped planar2 (not the get_robot cache's)."""
+    from_cat = get_robot("planar2")
+    return load_robot(from_cat.urdf_path, from_cat.root, from_cat.ee_frame, name="planar2")
+
+
+def test_cache_is_by_robot_object_and_bounded():
+    cache = BlocksCache(maxsize=2)
+    a, b, c = get_robot("planar2"), _fresh_planar2(), _fresh_planar2()
+    ba = cache.get(a)
+    assert isinstance(ba, Blocks) and cache.get(a) is ba and len(cache) == 1
+    bb = cache.get(b)
+    assert bb is not ba and bb.robot is b            # same name, another object: its own
+    cache.get(c)                                     # a is the least recently used: evicted
+    assert len(cache) == 2 and cache.get(b) is bb and cache.get(a) is not ba
+    cache.clear()
+    assert len(cache) == 0
+
+
+def test_default_cache_serves_get_blocks():
+    r = get_robot("planar2")
+    assert get_blocks(r) is DEFAULT_BLOCKS_CACHE.get(r)
+    own = BlocksCache()
+    assert get_blocks(r, own) is not get_blocks(r) and get_blocks(r, own) is own.get(r)

@@ -1,0 +1,56 @@
+"""Resolved-rate tracking of the workspace seed (ffplan.planner.planning.seed_tracking)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ffplan.planner.model.simulate import free_floating
+from ffplan.planner.planning.path_timing import Polyline
+from ffplan.planner.planning.seed_tracking import (
+    SUBSTEPS,
+    knots_from_fine,
+    null_gradient,
+    singularity_damping,
+    track_path,
+)
+from ffplan.planner.planning.seed_trajectory import seed_margin
+from ffplan.planner.problem.loading import load_problem
+
+TOL_TRACK_M = 1e-3        # the tracked path ends this close to its end point [m]
+TOL_CM_M = 1e-6           # the replayed CM stays put under zero momentum [m]
+
+
+@pytest.fixture(scope="module")
+def reach():
+    return load_problem("planar3-reach")
+
+
+def test_tracking_a_short_segment_reaches_its_end(reach):
+    r = reach.robot_model()
+    x0 = r.ee_position(reach.start.base, reach.start.q)
+    x1 = x0 + np.array([0.05, -0.03])
+    tr = track_path(reach, r, Polyline(np.vstack([x0, x1])), seed_margin(reach))
+    assert not tr.aborted and tr.t_end == pytest.approx(reach.horizon.duration)
+    assert len(tr.q) == reach.horizon.intervals * SUBSTEPS + 1
+    assert np.linalg.norm(tr.x_end - x1) < TOL_TRACK_M
+    t, q, qd = knots_from_fine(reach, tr)
+    assert np.array_equal(t, reach.t_knots()) and not qd[0].any() and not qd[-1].any()
+    ff = free_floating(r, t, q, qd, reach.start.base)
+    assert np.abs(ff.com - ff.com[0]).max() < TOL_CM_M
+    assert np.linalg.norm(ff.ee[-1] - x1) < 10 * TOL_TRACK_M
+
+
+def test_tracking_aborts_below_the_margin(reach):
+    r = reach.robot_model()
+    x0 = r.ee_position(reach.start.base, reach.start.q)
+    tr = track_path(reach, r, Polyline(np.vstack([x0, x0 + [0.05, 0.0]])), margin=10.0)
+    assert tr.aborted and tr.t_end == 0.0 and len(tr.q) == 1 and np.allclose(tr.x_end, x0)
+
+
+def test_damping_and_null_gradient(reach):
+    assert singularity_damping(0.5, 0.1) == 0.0
+    assert singularity_damping(0.05, 0.1) == pytest.approx(0.05 + 1e-4)
+    r = reach.robot_model()
+    mid = 0.5 * (r.lower + r.upper)
+    g = null_gradient(reach, r, mid + 0.1, reach.start.base, margin=1e-6)
+    assert np.allclose(g, 0.2 * 0.1 / (0.5 * (r.upper - r.lower)) ** 2)   # limit centring only
