@@ -23,6 +23,18 @@ def robot(request):
 
 
 @pytest.fixture(scope="session", autouse=True)
+def _jit_off():
+    """The suite evaluates derivatives with CasADi's VM (``FFPLAN_JIT=0`` unless set): every
+    structure would otherwise be compiled anew in the session's empty cache folder, seconds
+    each; tests/test_compiled.py tests the default (``auto``) and the compiled path."""
+    old = os.environ.get("FFPLAN_JIT")
+    os.environ.setdefault("FFPLAN_JIT", "0")
+    yield
+    if old is None:
+        os.environ.pop("FFPLAN_JIT", None)
+
+
+@pytest.fixture(scope="session", autouse=True)
 def _piw_cache_dir(tmp_path_factory):
     """Point the on-disk PIW cache (ffplan.planner.cache.cache_dir("piw")) at a folder of this session,
     so that no test reads or writes the user's ~/.cache/ffplan (subprocesses inherit it)."""

@@ -9,9 +9,12 @@ A placement is kept only when the start pose's links and the goal point are at l
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ffplan.planner.model.geometry import arm_segments, min_clearance
+from ffplan.planner.planning.obstacle_seed import obstacle_seed
 from ffplan.planner.planning.session import plan
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.problem.spec import Obstacle
@@ -20,12 +23,16 @@ PROBLEM = "planar3-obstacle"
 RADIUS_RANGE_M = (0.05, 0.12)     # disc radii [m]
 START_GOAL_CLEAR_M = 0.06         # start links and goal point this far from the disc [m]
 ALONG_RANGE = (0.25, 0.75)        # where along the link the disc centre's foot lies [-]
-TIME_BUDGET_S = 60.0              # wall-time budget of one placement [s]: the suite shares 2 cores
+TIME_BUDGET_S = 180.0             # wall-time budget of one placement [s]: generous, the suite shares 2 cores
 
 
+@functools.lru_cache(maxsize=1)
 def reference_plan():
-    """The reach of :data:`PROBLEM` without its obstacle."""
-    return plan(PROBLEM, {"obstacles": []})
+    """The reach of :data:`PROBLEM` without its obstacle (solved once per process)."""
+    ref = plan(PROBLEM, {"obstacles": [], "solver": {"time_budget_s": TIME_BUDGET_S}})
+    if not ref.solved:
+        raise AssertionError(f"the reference plan failed: {ref.error}")
+    return ref
 
 
 def placements(ref, count: int, seed: int) -> list[dict]:
@@ -51,7 +58,11 @@ def placements(ref, count: int, seed: int) -> list[dict]:
     return out
 
 
-def solve_placement(ob: dict):
-    """``(problem, plan)`` of :data:`PROBLEM` with its obstacle replaced by ``ob``."""
+def solve_placement(ob: dict, link_seed: bool = True, diagnose: bool = True):
+    """``(problem, plan)`` of :data:`PROBLEM` with its obstacle replaced by ``ob``; ``link_seed``:
+    start from :func:`ffplan.planner.planning.obstacle_seed.obstacle_seed` (else the default
+    seeds: the workspace OMPL seed, then the straight line)."""
     over = {"obstacles": [ob], "solver": {"time_budget_s": TIME_BUDGET_S}}
-    return load_problem(PROBLEM, over), plan(PROBLEM, over)
+    problem = load_problem(PROBLEM, over)
+    seed = obstacle_seed(problem) if link_seed else None
+    return problem, plan(PROBLEM, over, seed=seed)

@@ -44,7 +44,7 @@ PACKAGE = "ffplan"
 CORE_LAYERS = ("model", "analysis", "problem", "ocp", "planning", "results")   # bottom to top
 CORE_BASE = ("ffplan.planner.errors", "ffplan.planner.costs", "ffplan.planner.cache")
 CORE_SHARED_RESULTS = ("ffplan.planner.results.plan", "ffplan.planner.results.replay",
-                       "ffplan.planner.results.schema")
+                       "ffplan.planner.results.dense_check", "ffplan.planner.results.schema")
 NOT_FOR_CORE = ("ffplan.service", "ffplan.planner.batch", "ffplan.planner.cli", "ffplan.planner.viz",
                 "ffplan.planner.pool")
 ABOVE_CORE = ("ffplan.planner.baselines", "ffplan.planner.sim")

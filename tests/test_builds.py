@@ -13,7 +13,8 @@ def test_one_build_per_structure_and_thread_safe():
     cache = BuildCache(BlocksCache())
     a = build_ocp(load_problem("planar3-reach"), sigma=False)
     b = build_ocp(load_problem("planar3-reach", {"goal": {"ee_position": [0.4, 0.4]},
-                                                 "horizon": {"duration": 2.5}}), sigma=False)
+                                                 "horizon": {"duration": {"guess": 2.5}}}),
+                  sigma=False)
     assert a.structure == b.structure and a.structure not in cache
     out = []
     th = [threading.Thread(target=lambda o=o: out.append(cache.get(o))) for o in (a, b, a)]

@@ -38,7 +38,7 @@ def test_case_id_of_problem_file_follows_content_not_location(tmp_path):
     shutil.copy(src, p1)
     shutil.copy(src, p2)
     assert case_id(str(p1)) == case_id(str(p2))
-    p2.write_text(src.read_text().replace("duration = 2.0", "duration = 2.5"))
+    p2.write_text(src.read_text().replace("intervals = 20", "intervals = 21"))
     assert case_id(str(p1)) != case_id(str(p2))
     assert case_id(str(p1)).startswith("mine-")
     with pytest.raises(InvalidRequestError) as ei:

@@ -152,3 +152,30 @@ def test_cli_errors(capsys):
     assert "UNKNOWN_PROBLEM" in capsys.readouterr().err
     assert main(["compare", "planar3-edm", "--no-ocp", "--knots", "1"]) == 2
     assert "--knots" in capsys.readouterr().err
+
+
+def test_cli_study_json_plot_and_progress(tmp_path, capsys):
+    png = tmp_path / "study.png"
+    code = main(["compare", "planar3-edm", "--goals", "2", "--seed", "1", "--spread", "0.5", "--no-ocp",
+                 "--knots", "20", "--lever-arm", "2", "--json", "--plot", str(png)])
+    assert code == 0
+    cap = capsys.readouterr()
+    d = json.loads(cap.out)
+    assert [r["index"] for r in d["rows"]] == [0, 1] and d["lever_arm_m"] == 2.0
+    assert "[1/2]" in cap.err and "[2/2]" in cap.err
+    for r in d["rows"]:
+        assert set(r["fuel"]) == {"arbitrary", "edm", "ocp"} and r["fuel"]["ocp"] is None
+        assert r["reason"]["ocp"].startswith("not run")
+        arb = r["paths"]["arbitrary"]
+        if r["fuel"]["arbitrary"] is not None:     # torque counted as torque / lever arm
+            assert r["fuel"]["arbitrary"] == pytest.approx(arb["fuel_linear"] + arb["fuel_angular"] / 2.0)
+    assert set(d["summary"]) >= {"edm_over_arbitrary", "ocp_over_edm", "ocp_over_bound", "edm_beats_arbitrary"}
+    assert set(d["summary"]["edm_over_arbitrary"]) >= {"median", "q1", "q3"}
+    assert png.stat().st_size > 10_000
+
+
+def test_cli_study_errors(capsys):
+    assert main(["compare", "planar3-edm", "--goals", "0"]) == 2
+    assert "--goals" in capsys.readouterr().err
+    assert main(["compare", "planar3-edm", "--goals", "2", "--lever-arm", "-1"]) == 2
+    assert "--lever-arm" in capsys.readouterr().err

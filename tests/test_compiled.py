@@ -37,6 +37,20 @@ def test_mode_follows_the_environment(monkeypatch):
     assert compiled.compiler() is None and not compiled.enabled()     # auto: off, no error
 
 
+def test_default_is_auto_and_the_vm_fallback_is_logged_once(monkeypatch, caplog):
+    compiled.set_mode(None)
+    monkeypatch.delenv("FFPLAN_JIT", raising=False)
+    assert compiled.DEFAULT_MODE == "auto"
+    assert compiled.enabled() == (compiled.compiler() is not None)   # unset: compile when possible
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", "/nonexistent-ffplan")
+    monkeypatch.setitem(compiled._LOGGED, "vm", False)
+    with caplog.at_level("WARNING", logger=compiled.__name__):
+        assert not compiled.enabled() and not compiled.enabled()
+    vm = [r for r in caplog.records if "VM evaluates" in r.getMessage()]
+    assert len(vm) == 1 and vm[0].levelname == "WARNING"
+
+
 @pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
 def test_compiled_function_matches_and_is_cached(jit_dir):
     x = ca.SX.sym("x", 3)

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ffplan.planner.model.geometry import arm_segments, min_clearance
+from ffplan.planner.model.geometry import arm_segments, min_clearance, segment_distance
 from ffplan.planner.model.simulate import hermite
 from ffplan.planner.ocp.structure import OBSTACLE_MARGIN_M
 from ffplan.planner.planning.session import plan
@@ -16,14 +16,15 @@ from ffplan.planner.problem.spec import Obstacle
 from ffplan.planner.results import dense_check as dc
 
 PROBLEM = "planar3-obstacle"
+BUDGET = {"solver": {"time_budget_s": 120.0}}   # the suite shares 2 cores: no timing here
 TOL_MARGIN_M = 1e-6      # the OCP's margin holds at its own points to Ipopt's tolerance [m]
 
 
 @pytest.fixture(scope="module")
 def solved():
-    p = plan(PROBLEM)
+    p = plan(PROBLEM, BUDGET)
     assert p.solved, p.error
-    return load_problem(PROBLEM), p
+    return load_problem(PROBLEM, BUDGET), p
 
 
 def _knot_and_mid_clearance(problem, robot, p) -> float:
@@ -51,26 +52,43 @@ def test_solved_plan_holds_the_margin_between_knots(solved):
     assert rep.peak_rate_ratio < 1.0 and rep.rate_excursion < 0
 
 
+def _coarse(p, every: int = 5):
+    """The plan on every ``every``-th knot: its own Hermite interpolant moves the links far
+    between the knots (a plan built to cross between them)."""
+    sl = slice(None, None, every)
+    return dataclasses.replace(p, t=np.asarray(p.t)[sl], q=np.asarray(p.q)[sl], qd=np.asarray(p.qd)[sl],
+                               base=np.asarray(p.base)[sl], ee=np.asarray(p.ee)[sl])
+
+
 def test_obstacle_crossed_between_knots_is_caught(solved):
-    problem, p = solved
+    problem, fine = solved
     robot = problem.robot_model()
-    # the fastest-moving link a quarter into the interval where the arm moves most
+    assert (len(fine.t) - 1) % 5 == 0
+    p = _coarse(fine)
     t = np.asarray(p.t)
-    K = len(t) - 1
-    segs = np.array([arm_segments(robot, np.asarray(b), np.asarray(qq)) for b, qq in zip(p.base, p.q)])
-    k = int(np.argmax(np.linalg.norm(np.diff(segs, axis=0), axis=-1).max(axis=(1, 2))))
-    assert 0 <= k < K
-    tq = t[k] + 0.25 * (t[k + 1] - t[k])
-    S = p.sample(np.array([tq]))
-    S_k = arm_segments(robot, S.base[0], S.q[0])
-    a, b = S_k[-1]
-    bad = Obstacle(type="sphere", center=0.5 * (a + b), radius=0.004)   # on the last link
+    tm = np.sort(np.concatenate([t, 0.5 * (t[:-1] + t[1:])]))
+    Sm = p.sample(tm)
+    seen = [arm_segments(robot, b, qq) for b, qq in zip(Sm.base, Sm.q)]   # what a knot check sees
+    frac = max(1, dc.SAMPLES_PER_INTERVAL // 4) / dc.SAMPLES_PER_INTERVAL   # a dense sample, not 0.5
+    tq = t[:-1] + frac * np.diff(t)                                     # early in each interval
+    Sq = p.sample(tq)
+    radius = 0.01
+    bad = None
+    for k in range(len(tq)):                     # a small disc on a link early in an interval
+        for a, b in arm_segments(robot, Sq.base[k], Sq.q[k]):
+            o = Obstacle(type="sphere", center=0.5 * (a + b), radius=radius)
+            if min(segment_distance(o, *ab) for S in seen for ab in S) > radius:
+                bad, k_bad = o, k
+                break
+        if bad is not None:
+            break
+    assert bad is not None                      # some link sweeps far enough between the knots
     probe = dataclasses.replace(problem, obstacles=(bad,))
     assert _knot_and_mid_clearance(probe, robot, p) > 0        # invisible at knots and midpoints
     rep = dc.dense_check(p, probe)
     assert not rep.passed
-    assert rep.min_clearance_m < -bad.radius / 2
-    assert abs(rep.min_clearance_t_s - tq) < 0.1 * (t[k + 1] - t[k])
+    assert rep.min_clearance_m < -radius / 2                   # the link crosses the disc there
+    assert abs(rep.min_clearance_t_s - tq[k_bad]) <= frac * (t[k_bad + 1] - t[k_bad])
     assert any("inside an obstacle" in r for r in rep.reasons)
 
 

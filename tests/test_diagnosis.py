@@ -26,6 +26,7 @@ from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.replay import replay
 
 PROBLEM = "planar3-reach"
+FIXED = {"horizon": {"duration": 2.0}}   # a fixed duration [s] (the shipped one is a range)
 BUDGET_S = 120.0           # generous wall-time budget: seeds take seconds on a loaded 2-core box
 EE_TOL_M = 1e-3            # replay tolerance [m]
 ATT_TOL_RAD = 1e-3         # replay tolerance [rad]
@@ -78,7 +79,8 @@ def travel_bound(problem, goal) -> float:
 
 
 def _request(goal) -> dict:
-    return {"goal": {"ee_position": np.asarray(goal).tolist()}, "limits": {"rate": RATE_RAD_S}}
+    return {"goal": {"ee_position": np.asarray(goal).tolist()}, "limits": {"rate": RATE_RAD_S},
+            **FIXED}
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +88,7 @@ def infeasible_goal():
     """``(overrides, bound [s])``: the first random reachable goal (joint angles uniform in the
     limits, end point at the start attitude, in the start's PIW interval) whose travel bound at
     RATE_RAD_S is BOUND_OVER_T horizons."""
-    pr = load_problem(PROBLEM, {"limits": {"rate": RATE_RAD_S}})
+    pr = load_problem(PROBLEM, {"limits": {"rate": RATE_RAD_S}, **FIXED})
     robot = pr.robot_model()
     vm = VirtualManipulator.from_robot(robot, base0=pr.start.base, q0=pr.start.q)
     piw = planning_piw(robot, pr.limits.joint)
@@ -115,7 +117,7 @@ def _roundtrip(plan: Plan) -> Plan:
 
 
 def test_travel_bound_of_the_shipped_goal_is_below_its_horizon():
-    pr = load_problem(PROBLEM)
+    pr = load_problem(PROBLEM, FIXED)
     b = travel_bound(pr, pr.goal.ee_position)
     print(f"{PROBLEM}: shipped goal needs at least {b:.3f} s of the {pr.horizon.duration:g} s")
     assert 0 < b < pr.horizon.duration
@@ -125,7 +127,7 @@ def test_infeasible_duration_is_diagnosed_and_the_suggestion_is_solved(infeasibl
     """The plan stays failed / INFEASIBLE, names a longer duration, and a fresh plan at that
     duration (the normal seed pipeline, no warm start) is solved and replays."""
     over, bound = infeasible_goal
-    T = load_problem(PROBLEM).horizon.duration
+    T = load_problem(PROBLEM, FIXED).horizon.duration
     planner = Planner()
     p = planner.plan(PROBLEM, over, time_budget_s=BUDGET_S, warm_start=False)
     d = p.extra.get("diagnosis")
@@ -182,9 +184,40 @@ def test_free_time_problems_are_not_diagnosed():
                   t=np.zeros(0), q=np.zeros((0, 3)), qd=np.zeros((0, 3)), base=np.zeros((0, 3)),
                   ee=np.zeros((0, 2)), error={"code": "INFEASIBLE", "message": "m"})
     assert not diagnosis.needs_diagnosis(failed, pr)
-    assert diagnosis.needs_diagnosis(failed, load_problem(PROBLEM))
+    assert diagnosis.needs_diagnosis(failed, load_problem(PROBLEM, FIXED))
+    assert diagnosis.needs_diagnosis(failed, load_problem(PROBLEM))        # a duration range
     failed.error["code"] = "TIMEOUT"
-    assert not diagnosis.needs_diagnosis(failed, load_problem(PROBLEM))
+    assert not diagnosis.needs_diagnosis(failed, load_problem(PROBLEM, FIXED))
     assert not diagnosis.needs_diagnosis(
         Plan.from_dict({**json.loads(failed.to_json()), "error": {"code": "INFEASIBLE", "message": "m"}}),
         load_problem(PROBLEM, {"solver": {"diagnose": False}}))
+
+
+RANGE_MAX_S = 2.0          # upper duration bound of the range request [s] (below the goal's bound)
+
+
+def test_infeasible_duration_range_says_the_shortest_duration_and_the_limiting_joint(infeasible_goal):
+    """A duration range whose upper bound is below the goal's travel bound fails INFEASIBLE; the
+    diagnosis's minimum-time solve finds a duration no shorter than the physical bound, names a
+    joint at its rate limit, and a range up to the suggested bound is solved and replays."""
+    over, bound = infeasible_goal
+    rng = deep_merge(over, {"horizon": {"duration": {"min": 0.5, "max": RANGE_MAX_S}}})
+    assert bound > RANGE_MAX_S
+    planner = Planner()
+    p = planner.plan(PROBLEM, rng, time_budget_s=BUDGET_S, warm_start=False)
+    d = p.extra.get("diagnosis")
+    print(f"bound {bound:.3f} s, range [0.5, {RANGE_MAX_S:g}] s: {p.status} "
+          f"{(p.error or {}).get('code')}; diagnosis {d}; message: {(p.error or {}).get('message')}")
+    assert p.status == "failed" and p.error["code"] == "INFEASIBLE"
+    assert [t["status"] for t in d["tried"]] == ["solved"]
+    assert d["T_min_s"] >= bound - GRID_SLACK_S
+    assert "rate limit" in p.error["message"] and any("rate limit" in x for x in d["limiting"])
+    z = p.error["suggested_duration_s"]
+    assert RANGE_MAX_S < d["T_min_s"] < z <= diagnosis.DIAG_FACTOR * RANGE_MAX_S
+    assert f"horizon.duration.max = {z:g}" in p.error["message"]
+    p2 = planner.plan(PROBLEM, deep_merge(rng, {"horizon": {"duration": {"max": z}}}),
+                      time_budget_s=BUDGET_S, warm_start=False)
+    assert p2.solved, p2.error
+    assert bound - GRID_SLACK_S <= p2.metrics["duration_s"] <= z
+    rep = replay(_roundtrip(p2))
+    assert rep.passed, rep.reasons

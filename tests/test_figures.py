@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from ffplan.planner.cli import main as cli
@@ -57,3 +58,39 @@ def test_cli_analyze(tmp_path, capsys):
     assert "INVALID_REQUEST" in capsys.readouterr().err
     assert cli.main(["analyze", "planar2", "--q0", "1,2,3"]) == 2             # wrong length
     assert cli.main(["analyze", "nosuchrobot"]) == 2
+
+
+def _angle_deg(u, v) -> float:
+    u, v = np.asarray(u, float), np.asarray(v, float)
+    return float(np.degrees(np.arccos(abs(u @ v) / np.linalg.norm(u) / np.linalg.norm(v))))
+
+
+@pytest.mark.parametrize("normal", [(0.93, 0.35, 0.065), (0.0, 0.0, 1.0), (-0.3, 0.8, -0.5)])
+def test_surface_view_is_not_edge_on(normal):
+    """A tilted plane of points (seeded noise) is viewed within 50 deg of its normal (edge-on: 90)."""
+    rng = np.random.default_rng(3)
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    uv = rng.uniform(-1, 1, size=(200, 2))
+    pts = uv[:, :1] * a + uv[:, 1:] * b + 1e-3 * rng.normal(size=(200, 1)) * n
+    elev, azim = figures.surface_view(pts)
+    ang = _angle_deg(figures.camera_direction(elev, azim), n)
+    assert ang < 50.0, (elev, azim, ang)
+    assert _angle_deg(figures.camera_direction(*figures.surface_view(pts, tilt=(0, 0))), n) < 1.0
+
+
+def test_planar3_edm_surface_faces_the_camera(tmp_path):
+    from ffplan.planner.analysis import edm
+    robot = get_robot("planar3")
+    d = figures.fig_edm(robot, tmp_path / "s.png", quality="fast")
+    k = figures.QUALITY["fast"]["surface"]
+    S = edm.min_disturbance_surface(robot, np.asarray(d["q0"]), half_spine=1.5, half_rib=1.5,
+                                    n_spine=k, n_rib=k)
+    p = S.q.reshape(-1, 3)
+    normal = np.linalg.svd(p - p.mean(axis=0))[2][-1]
+    view = figures.camera_direction(*d["view_elev_azim_deg"])
+    assert _angle_deg(view, normal) < 50.0
+    # matplotlib's default view (elev 30, azim -60) sees this surface nearly edge-on
+    assert _angle_deg(figures.camera_direction(30, -60), normal) > 70.0

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning.guess import candidates, seed_from_plan
+from ffplan.planner.analysis.piw import planning_piw
+from ffplan.planner.planning.guess import candidates, seed_from_plan, straight_first
 from ffplan.planner.planning.request import load_request
 from ffplan.planner.planning.seed import Seed
 from ffplan.planner.planning.warmstart import SolutionLibrary, features, max_distance
@@ -66,3 +67,22 @@ def test_a_plan_becomes_a_seed():
     s = seed_from_plan(p, "3 s solution")
     assert s.planner_name == "3 s solution" and s.status == "ok" and "3 s solution" in s.message
     assert np.array_equal(s.q, q) and np.array_equal(s.t, t) and s.rng_seed is None
+
+
+def test_straight_line_first_only_outside_the_starts_piw_interval():
+    """A planar free-floating goal in another PIW interval than the start (the OMPL seed could
+    only fall back to the reorientation seed) tries the straight line first; a goal in the
+    start's interval, a spatial robot or a problem asking for the straight line do not."""
+    req = load_request("planar3-reach")
+    pr = req.problem
+    res = planning_piw(req.robot, pr.limits.joint)
+    c0 = pr.start_com()
+    k0 = res.piw_component(res.radius_of(pr.goal.ee_position, c0))
+    hi = max(res.piw_intervals[k0][1] + 0.02, 1.30)            # beyond the start's interval [m]
+    far = load_request("planar3-reach", {"goal": {"ee_position": [float(c0[0] + hi), float(c0[1])]}})
+    assert res.piw_component(res.radius_of(far.problem.goal.ee_position, c0)) != k0
+    assert not straight_first(req) and straight_first(far)
+    lib = SolutionLibrary()
+    assert _kinds(candidates(far, None, features(far.problem), lib, {})) == ["straight", "seed"]
+    assert _kinds(candidates(req, None, features(req.problem), lib, {})) == ["seed", "straight"]
+    assert not straight_first(load_request("spatial7-reach"))

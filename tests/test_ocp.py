@@ -33,7 +33,7 @@ def test_structure_from_problems():
 
 
 def test_same_shape_same_structure_other_numbers():
-    a = build_ocp(load_problem("planar3-reach"))
+    a = build_ocp(load_problem("planar3-reach", {"horizon": {"duration": 2.0}}))
     b = build_ocp(load_problem("planar3-reach", {"goal": {"ee_position": [0.40, 0.30]},
                                                  "horizon": {"duration": 2.5}}))
     assert a.structure == b.structure and hash(a.structure) == hash(b.structure)
@@ -59,8 +59,8 @@ def test_parameter_layout_and_weights():
 
 
 def test_time_horizon_fixed_and_free():
-    fixed = build_ocp(load_problem("planar3-reach"), sigma=False)
-    T = load_problem("planar3-reach").horizon.duration
+    fixed = build_ocp(load_problem("planar3-reach", {"horizon": {"duration": 2.0}}), sigma=False)
+    T = 2.0
     assert not fixed.time.free and fixed.time.bounds == (T, T) and fixed.time.n_vars == 0
     pr = load_problem("planar3-time")
     free = build_ocp(pr, sigma=False)
@@ -70,6 +70,11 @@ def test_time_horizon_fixed_and_free():
     # the structure's horizon has the shape, not the numbers (it is a cache key's part)
     st = free.structure.time
     assert st.free and st.N == free.structure.N and math.isnan(st.duration)
+    # a duration range is a free final time in its bounds, its guess the initial T
+    rng = build_ocp(load_problem("planar3-reach"), sigma=False)
+    hz = rng.problem.horizon
+    assert rng.time.free and rng.time.bounds == (hz.min_duration, hz.max_duration) == (1.0, 8.0)
+    assert rng.time.duration == hz.duration and 1.0 < hz.duration < 8.0
     x, p = np.arange(5.0), np.arange(3.0)
     assert TimeHorizon(N=4, free=True).final_time(x, p, {"T": slice(1, 2)}) == 4.0
     assert TimeHorizon(N=4, free=False).final_time(x, p, {"T": slice(1, 2)})[0] == 1.0

@@ -9,14 +9,16 @@ import math
 import numpy as np
 import pinocchio as pin
 import pytest
+from reach_goals_util import reachable_goals
 
 from ffplan.planner.analysis.piw import planning_piw
+from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.cli.main import main as cli_main
 from ffplan.planner.errors import InvalidRequestError, ProblemError, UnreachableGoalError
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model import simulate
 from ffplan.planner.model.robot import attitude_distance, get_robot
-from ffplan.planner.planning.session import plan
+from ffplan.planner.planning.session import Planner, plan
 from ffplan.planner.problem.loading import list_problems, load_problem
 from ffplan.planner.results.plan import METRIC_KEYS, Plan
 from ffplan.planner.results.replay import replay
@@ -142,6 +144,54 @@ def test_random_piw_goals_planar3():
         ok2, fails2, _, _ = run(sample(4, False))
         print(f"goals in the other PIW intervals: {ok2}/4 solved; failures {fails2}")
     assert ok >= SUCCESS_RATE * N_RANDOM
+
+
+RANGE_GOALS = {"planar3-reach": 12, "spatial7-reach": 3}   # seeded reachable goals per problem
+RANGE_SEED = 12
+
+
+@pytest.mark.parametrize("name", sorted(RANGE_GOALS))
+def test_reachable_goals_are_solved_with_a_duration_range(name):
+    """Goals anywhere in reach (tests/reach_goals_util.py: end points of zero-momentum motions
+    to joint angles uniform in the joint limits, attitude restored), only ``goal.ee_position``
+    overridden: with the shipped duration range every one is solved, replays from its JSON
+    within the tolerances and has a duration inside the bounds."""
+    pr = load_problem(name)
+    assert pr.horizon.range
+    tmin, tmax = pr.horizon.min_duration, pr.horizon.max_duration
+    rows, fails = [], []
+    for g in reachable_goals(name, RANGE_GOALS[name], RANGE_SEED):
+        p = plan(name, {"goal": {"ee_position": g}}, time_budget_s=BUDGET_S)
+        rep = replay(_roundtrip(p)) if p.solved else None
+        if rep is not None and rep.passed:
+            rows.append((p.metrics["duration_s"], p.metrics["ipopt_iterations"], p.metrics["plan_time_s"]))
+            assert tmin - 1e-9 <= p.metrics["duration_s"] <= tmax + 1e-9
+            assert rep.max_ee_dev_m <= EE_TOL_M and rep.max_attitude_dev_rad <= ATT_TOL_RAD
+        else:
+            fails.append((np.round(g, 3).tolist(), (p.error or {}).get("code"),
+                          (p.error or {}).get("message", "")[:160]))
+    d = np.array(rows) if rows else np.zeros((0, 3))
+    print(f"{name}: {len(rows)}/{RANGE_GOALS[name]} solved and replayed; durations "
+          f"{np.round(d[:, 0], 2).tolist()} s, iterations {d[:, 1].astype(int).tolist()}, "
+          f"median call {np.median(d[:, 2]) if len(d) else float('nan'):.2f} s; failures {fails}")
+    assert not fails
+
+
+def test_first_call_with_an_empty_cache_is_an_ordinary_call(tmp_path):
+    """An empty PIW cache folder: the one-time analysis and the NLP build are set-up, outside
+    the problem's own budget, so the first plan is solved (not TIMEOUT) and says what the
+    set-up cost; the second call of the session has none."""
+    planner = Planner(piw=PIWCache(tmp_path / "piw"))
+    p = planner.plan("planar3-reach")
+    print(f"first call: {p.status}, set-up {p.extra['setup_time_s']:.2f} s, whole call "
+          f"{p.metrics['plan_time_s']:.2f} s, budget {p.extra['time_budget_s']:g} s")
+    assert planner.piw.stats["computed"] == 1 and any((tmp_path / "piw").glob("*.json"))
+    assert p.solved, p.error
+    assert p.extra["built_now"] and p.extra["setup_time_s"] >= p.extra["build_time_s"]
+    assert p.metrics["plan_time_s"] >= p.extra["setup_time_s"]
+    q = planner.plan("planar3-reach", {"goal": {"ee_position": [0.30, 0.33]}})
+    assert q.solved and not q.extra["built_now"] and planner.piw.stats["computed"] == 1
+    assert q.extra["setup_time_s"] < p.extra["setup_time_s"]
 
 
 def test_tiny_budget_is_timeout():

@@ -86,6 +86,22 @@ def test_save_is_atomic(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["plan.json"]
 
 
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_save_follows_the_umask(tmp_path, umask):
+    """A saved plan gets the mode ``open(path, "w")`` would give under the same umask
+    (0644 with the usual 022), not the temporary file's private 0600."""
+    old = os.umask(umask)
+    try:
+        path = _plan().save(tmp_path / f"plan-{umask:o}.json")
+        with open(tmp_path / "plain.txt", "w") as f:
+            f.write("x")
+    finally:
+        os.umask(old)
+    mode = os.stat(path).st_mode & 0o777
+    assert mode == 0o666 & ~umask
+    assert mode == os.stat(tmp_path / "plain.txt").st_mode & 0o777
+
+
 def test_concurrent_reader_never_sees_partial_file(tmp_path):
     """Readers racing a writer always parse a complete plan (old or new)."""
     target = tmp_path / "plan.json"

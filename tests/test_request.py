@@ -46,3 +46,14 @@ def test_bad_input_raises_before_anything_runs():
     assert ei.value.field == "horizon.intervals"
     with pytest.raises(InvalidRequestError):
         load_request("planar3-reach", time_budget_s=-2)
+
+
+def test_budget_starts_after_the_set_up():
+    """``start_budget`` moves the deadline to now + budget and records the set-up time; the
+    elapsed time of the call still counts from its start."""
+    req = load_request("planar3-reach", time_budget_s=5.0)
+    time.sleep(0.05)
+    before = req.deadline
+    req.start_budget()
+    assert req.setup_s >= 0.05 and req.deadline >= before + 0.05
+    assert req.remaining() == pytest.approx(5.0, abs=0.05) and req.elapsed() >= 0.05

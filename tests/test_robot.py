@@ -150,7 +150,11 @@ def _plan_for(urdf, root="planar", ee_frame="ee") -> dict:
             "robot": {"urdf": str(urdf), "root": root, "ee_frame": ee_frame}, "mode": "free-floating",
             "goal": {"ee_position": [1.0, 0.0]}, "joint_names": ["joint1"], "t": [0.0, 1.0],
             "q": [[0.0], [0.1]], "qd": [[0.0], [0.0]], "base": [[0, 0, 0], [0, 0, 0]],
-            "ee": [[1.0, 0.0], [1.0, 0.0]], "metrics": {}, "verification": {}}
+            "ee": [[1.0, 0.0], [1.0, 0.0]],
+            "metrics": {k: None for k in ("ee_error_m", "base_attitude_change_rad", "fuel", "effort",
+                                          "min_sigma_jstar", "solve_time_s", "ipopt_iterations",
+                                          "ipopt_status")},
+            "verification": {"max_ee_dev_m": None, "max_attitude_dev_rad": None, "passed": False}}
 
 
 BAD_CASES = [  # (label, urdf, root, ee_frame, words the error line must contain)

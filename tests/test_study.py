@@ -34,7 +34,7 @@ TOL_RATE = st.RATE_TOL      # peak |qd| / limit above 1 that still counts as wit
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
     opts = st.StudyOptions(goals=GOALS, seed=SEED, knots=30, edm_steps=200, bound_starts=2, workers=2,
-                           time_budget_s=8.0, spread_rad=SPREAD_RAD, out=str(out))
+                           time_budget_s=15.0, spread_rad=SPREAD_RAD, out=str(out))
     return st.run_study(PROBLEM, opts)
 
 

@@ -42,3 +42,26 @@ def test_failed_plan_shows_the_error_and_missing_figures_as_dashes():
     assert "  error INFEASIBLE: goal outside the PIW" in text
     assert "m, error -\n" in text and "(goal error 0.1 rad)" in text and "obstacle clearance 0.02 m" in text
     assert "replay" not in text                      # no replay figures: no replay line
+
+
+def test_noise_is_zero_and_a_skipped_ipopt_says_so():
+    """An attitude change at numerical noise prints as 0; a plan whose budget ran out before
+    Ipopt started says "Ipopt not run" rather than "Ipopt None in 0 iterations"."""
+    m = {"base_attitude_change_rad": 1.33e-31, "plan_time_s": 3.5}
+    text = plan_summary(make_plan(metrics=m))
+    assert "  base attitude change 0 rad" in text.splitlines()
+    timeout = make_plan(status="failed", n=0, metrics={"ipopt_status": None, "ipopt_iterations": 0},
+                        error={"code": "TIMEOUT", "message": "the budget ran out before Ipopt started"})
+    lines = plan_summary(timeout).splitlines()
+    assert "None" not in "\n".join(lines)
+    assert any(ln.startswith("  Ipopt not run") for ln in lines)
+    hint = [ln for ln in lines if ln.startswith("  hint:")]
+    assert len(hint) == 1 and "--time-budget" in hint[0] and "solver.time_budget_s" in hint[0]
+
+
+def test_skipped_diagnosis_is_reported():
+    p = make_plan(status="failed", error={"code": "INFEASIBLE", "message": "local infeasibility"})
+    assert "diagnosis" not in plan_summary(p)
+    p.extra["diagnosis"] = {"skipped": "0.40 s of budget left < 2 s"}
+    line = [ln for ln in plan_summary(p).splitlines() if "diagnosis skipped" in ln]
+    assert len(line) == 1 and "0.40 s of budget left" in line[0] and "--time-budget" in line[0]

@@ -61,7 +61,7 @@ def test_unknown_names_are_typed_errors():
 
 def test_a_transcription_from_named_terms():
     """Dropping cost terms by name drops them from the objective and nothing else."""
-    ocp = build_ocp(load_problem("planar3-reach"), sigma=False)
+    ocp = build_ocp(load_problem("planar3-reach", {"horizon": {"duration": 2.0}}), sigma=False)
     s, blocks = ocp.structure, get_blocks(ocp.robot)
     full = terms.for_structure(s)
     only = terms.from_names(costs=["effort"],

@@ -89,7 +89,8 @@ def test_unknown_robot_mode_objective():
 
 def test_mode_objective_consistency():
     _expect(ProblemError, {"objective": {"type": "fuel"}}, "objective.type")          # free-floating
-    _expect(ProblemError, {"objective": {"type": "time"}}, "horizon.free_time")
+    _expect(ProblemError, {"objective": {"type": "time"}, "horizon": {"duration": 2.0}},
+            "horizon.free_time")
     _expect(ProblemError, {"goal": {"base_attitude": 0.0}}, "goal.base_attitude", name="planar3-edm")
     _expect(ProblemError, {"goal": {"ee_orientation": [0, 0, 0, 1]}}, "goal.ee_orientation")
     _expect(ProblemError, {"horizon": {"max_duration": 3.0}}, "horizon.max_duration")
@@ -98,6 +99,32 @@ def test_mode_objective_consistency():
     _expect(ProblemError, {"horizon": {"duration": 9.0}}, "horizon.duration", name="planar3-time")
     p = load_problem("planar3-time")
     assert p.horizon.free_time and p.horizon.min_duration == 0.2 and p.horizon.max_duration == 6.0
+
+def test_duration_range_is_a_free_final_time_with_a_time_weight():
+    from ffplan.planner.problem.validation import RANGE_TIME_WEIGHT
+    rng = {"horizon": {"duration": {"min": 1.0, "max": 8.0}}}
+    p = load_problem("planar3-reach", rng)
+    hz = p.horizon
+    assert hz.range and hz.free_time and (hz.min_duration, hz.max_duration) == (1.0, 8.0)
+    assert hz.duration == pytest.approx(math.sqrt(8.0))           # default guess: geometric mean
+    assert p.objective.weights["time"] == RANGE_TIME_WEIGHT
+    q = load_problem(p.to_dict())                                   # round trip
+    assert q.horizon == hz and q.objective == p.objective
+    own = load_problem("planar3-reach", {"horizon": {"duration": {"min": 1.0, "max": 8.0, "guess": 2.0}},
+                                         "objective": {"weights": {"time": 0.5}}})
+    assert own.horizon.duration == 2.0 and own.objective.weights["time"] == 0.5
+    fixed = load_problem("planar3-reach", {"horizon": {"duration": 2.0}})  # a number overrides the range
+    assert not fixed.horizon.free_time and not fixed.horizon.range and "time" not in fixed.objective.weights
+    for bad, field in [({"min": 2.0, "max": 1.0}, "horizon.duration.min"),
+                       ({"min": 1.0}, "horizon.duration.max"),
+                       ({"min": 0.0, "max": 1.0}, "horizon.duration.min"),
+                       ({"min": 1.0, "max": 3.0, "guess": 5.0}, "horizon.duration.guess"),
+                       ({"min": 1.0, "max": 3.0, "mx": 5.0}, "horizon.duration.mx"),
+                       ({"min": "1", "max": 3.0}, "horizon.duration.min")]:
+        _expect(ProblemError, {"horizon": {"duration": bad}}, field, name="planar3-edm")
+    _expect(ProblemError, {"horizon": {"duration": {"min": 1.0, "max": 3.0}, "max_duration": 4.0}},
+            "horizon.max_duration", name="planar3-edm")
+
 
 def test_start_inside_singularity_margin():
     # q = 0 (arm stretched) is a dynamic singularity: sigma_min(J*) = 0

@@ -18,7 +18,8 @@ the half-sine peak is only pi/2 above the least possible peak, L / T.)
 
 **Fuel** of every path is recomputed from its knots by
 :func:`ffplan.planner.results.fuel.fuel_report`, ``∫|f|₁ dt + ∫|τ|₁ dt / ℓ`` [N s] with the
-lever arm ``ℓ`` [m] (default 1 m: the plain ``∫|w|₁ dt`` the OCP minimises).  ``ocp_over_bound``
+lever arm ``ℓ`` [m] (default 1 m: the plain ``∫|w|₁ dt`` the OCP minimises; with another
+lever arm the OCP still minimises the 1 m form, :data:`OCP_LEVER_ARM_M`, and the text says so).  ``ocp_over_bound``
 is the OCP's linear fuel over the lower bound on the linear fuel
 (:func:`ffplan.planner.results.fuel.fuel_lower_bound`).
 
@@ -66,6 +67,7 @@ LIMIT_TOL_RAD = 1e-3          # joint-limit tolerance [rad]: the Hermite oversho
                               # baseline path that touches a limit
 IK_STARTS = ("q0", "drawn")
 CALL_TARGET = "ffplan.planner.baselines.study:run_goal"
+OCP_LEVER_ARM_M = 1.0         # the OCP's fuel objective weighs torque [N m] as force [N]: a 1 m lever
 
 
 @dataclass
@@ -275,6 +277,7 @@ def run_goal(args: dict) -> dict:
         arb = dict(min(ok_br, key=lambda b: b["fuel"]))
     elif branches:
         arb = dict(branches[0])
+        arb["reason"] = "; ".join(f"IK from {b['ik_start']}: {b['reason']}" for b in branches)
     else:
         arb = {"status": "failed", "reason": "no IK solution of the goal converged"}
     paths = {"arbitrary": arb,
@@ -398,6 +401,7 @@ def run_study(problem, opts: StudyOptions, overrides: dict | None = None,
         _run_pool(goals, base, opts.workers, finish)
     return json_safe({"problem": task.problem, "robot": task.robot.name, "T_s": task.T, "mode": "free-flying",
                       "seed": opts.seed, "goals": opts.goals, "lever_arm_m": opts.lever_arm_m,
+                      "ocp_objective_lever_arm_m": OCP_LEVER_ARM_M,
                       "fuel_units": "N s: integral of |f_base|_1 + |tau_base|_1 / lever_arm dt",
                       "goal_draw": {"margin_rad": DRAW_MARGIN_RAD, "min_move_m": MIN_MOVE_M,
                                     "spread_rad": opts.spread_rad,
@@ -442,6 +446,9 @@ def format_study(res: dict) -> str:
            "goals: configurations uniform inside the joint limits"
            + ("" if res["goal_draw"]["spread_rad"] is None else f" and start ± {res['goal_draw']['spread_rad']:g} rad")
            + ", strata of equal width in radius from the CM"]
+    if res["lever_arm_m"] != res.get("ocp_objective_lever_arm_m", OCP_LEVER_ARM_M):
+        out.append(f"note: the OCP minimises the fuel with a {OCP_LEVER_ARM_M:g} m lever arm, "
+                   f"not the {res['lever_arm_m']:g} m used to account it here")
     for k in RATIOS:
         q = s[k]
         out.append(f"{k:<20} median {fmt_number(q['median'])}  quartiles [{fmt_number(q['q1'])}, {fmt_number(q['q3'])}]  "

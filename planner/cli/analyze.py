@@ -22,8 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ffplan.planner.analysis.piw import analyze_workspace
+from ffplan.planner.cli.paths import check_output
+from ffplan.planner.cli.progress import Stages
 from ffplan.planner.errors import InvalidRequestError
 from ffplan.planner.model.robot import ROOT_TYPES, get_robot, load_robot
+from ffplan.planner.viz import figures
 
 FIGURE_NAMES = ("edm", "workspace", "piw", "singularity")
 
@@ -71,50 +75,70 @@ def _q0(args, robot):
 
 
 def run(args) -> int:
-    robot = _robot(args)
-    q0 = _q0(args, robot)
+    if args.figure and not args.output:
+        raise InvalidRequestError("--figure needs an output file", field="output", value=None,
+                                  allowed="-o FILE.png")
+    if args.output and not args.figure:
+        raise InvalidRequestError("-o writes a figure: say which with --figure", field="figure",
+                                  value=None, allowed=" | ".join(FIGURE_NAMES))
+    check_output(args.output, "-o")
+    with Stages("analyze", total=2) as st:
+        with st.stage(f"loading robot {args.robot}"):
+            robot = _robot(args)
+        q0 = _q0(args, robot)
+        what = f"{args.figure} figure" if args.figure else "PIW / PDW"
+        with st.stage(f"{what} of {robot.name} ({args.quality} quality)"):
+            numbers = _figure(args, robot, q0) if args.figure else _numbers(args, robot, q0)
     if args.figure:
-        if not args.output:
-            raise InvalidRequestError("--figure needs an output file", field="output", value=None,
-                                      allowed="-o FILE.png")
-        from ffplan.planner.viz import figures
-        fn = figures.FIGURES[args.figure]
-        kw = {"quality": args.quality}
-        if args.figure == "piw":
-            kw.update(margin=args.margin, joint_range=args.joint_range, q0=q0)
-        elif args.figure == "singularity":
-            kw.update(joint_range=args.joint_range)
-        else:
-            kw.update(q0=q0)
-        numbers = fn(robot, args.output, **kw)
         numbers["output"] = str(args.output)
         if args.json:
             print(json.dumps(numbers, indent=2, default=float))
         else:
             print(f"wrote {args.output}")
         return 0
-    from ffplan.planner.viz.figures import QUALITY
-    from ffplan.planner.analysis.piw import analyze_workspace
-    Qy = QUALITY[args.quality]
+    if args.json:
+        print(json.dumps(numbers, indent=2))
+        return 0
+    _print_numbers(robot, numbers)
+    return 0
+
+
+def _figure(args, robot, q0) -> dict:
+    """Draw ``args.figure`` into ``args.output``; the numbers it shows."""
+    fn = figures.FIGURES[args.figure]
+    kw = {"quality": args.quality}
+    if args.figure == "piw":
+        kw.update(margin=args.margin, joint_range=args.joint_range, q0=q0)
+    elif args.figure == "singularity":
+        kw.update(joint_range=args.joint_range)
+    else:
+        kw.update(q0=q0)
+    return fn(robot, args.output, **kw)
+
+
+def _numbers(args, robot, q0) -> dict:
+    """The PIW / PDW analysis as a dict (``PIWResult.to_dict`` plus the start CM)."""
+    Qy = figures.QUALITY[args.quality]
     piw = analyze_workspace(robot, margin=args.margin, joint_range=args.joint_range,
                             n_grid=Qy["n_grid"], n_samples=Qy["sing_samples"],
                             n_refine=Qy["sing_refine"])
     d = piw.to_dict()
     if q0 is not None:
         d["com0_m"] = [float(x) for x in robot.com(robot.identity_base(), q0)]
-    if args.json:
-        print(json.dumps(d, indent=2))
-        return 0
+    return d
+
+
+def _print_numbers(robot, d: dict) -> None:
+    """The human summary of :func:`_numbers`."""
     fmt = lambda iv: "  ".join(f"[{a:.4f}, {b:.4f}]" for a, b in iv) or "none"  # noqa: E731
     out = sys.stdout
-    print(f"{robot.name}: radii about the system CM [m], J* rows '{piw.rows}', "
-          f"joint range '{piw.joint_range}', margin {piw.margin} m", file=out)
-    print(f"  reachable  [{piw.reachable[0]:.4f}, {piw.reachable[1]:.4f}]", file=out)
-    print(f"  PDW        {fmt(piw.pdw_intervals)}", file=out)
-    print(f"  PIW        {fmt(piw.piw_intervals)}", file=out)
+    print(f"{robot.name}: radii about the system CM [m], J* rows '{d['rows']}', "
+          f"joint range '{d['joint_range']}', margin {d['margin_m']} m", file=out)
+    print(f"  reachable  [{d['reachable_m'][0]:.4f}, {d['reachable_m'][1]:.4f}]", file=out)
+    print(f"  PDW        {fmt(d['pdw_intervals_m'])}", file=out)
+    print(f"  PIW        {fmt(d['piw_intervals_m'])}", file=out)
     print(f"  singular set: {d['singular']['points']} points ({d['singular']['method']}, "
           f"{d['singular']['components']} components)", file=out)
     if "fixed_base_singular" in d:
         print(f"  fixed-base singular radii {fmt(d['fixed_base_singular']['radius_intervals_m'])}",
               file=out)
-    return 0

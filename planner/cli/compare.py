@@ -27,6 +27,13 @@ from __future__ import annotations
 import json
 import sys
 
+from ffplan.planner.baselines import baseline as bl
+from ffplan.planner.baselines import compare as cmp
+from ffplan.planner.baselines import study as st
+from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.problem.loading import parse_set
+from ffplan.planner.viz.figures_compare import plot_compare, plot_study
+
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
@@ -62,11 +69,6 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ffplan.planner.baselines import baseline as bl
-    from ffplan.planner.baselines import compare as cmp
-    from ffplan.planner.errors import InvalidRequestError
-    from ffplan.planner.problem.loading import parse_set
-
     overrides = parse_set(args.sets) if args.sets else None
     knots = bl.DEFAULT_KNOTS if args.knots is None else args.knots
     if knots < 2:
@@ -78,7 +80,6 @@ def run(args) -> int:
     out_dir = args.out or (f"compare-{res.problem}" if args.json else None)
     files = cmp.write_plans(res, out_dir) if out_dir else {}
     if args.plot:
-        from ffplan.planner.viz.figures_compare import plot_compare
         plot_compare(res, args.plot)
     if args.json:
         d = res.to_dict()
@@ -101,8 +102,6 @@ def run(args) -> int:
 
 def run_study(args, overrides) -> int:
     """``--goals N``: the study (:func:`ffplan.planner.baselines.study.run_study`)."""
-    from ffplan.planner.baselines import study as st
-    from ffplan.planner.errors import InvalidRequestError
 
     for flag, v, lo in (("--goals", args.goals, 1), ("--workers", args.workers, 1)):
         if v < lo:
@@ -125,7 +124,6 @@ def run_study(args, overrides) -> int:
 
     res = st.run_study(args.problem, opts, overrides, on_row=progress)
     if args.plot:
-        from ffplan.planner.viz.figures_compare import plot_study
         plot_study(res, args.plot)
         res["figure"] = args.plot
     if args.json:

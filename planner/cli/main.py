@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import os
 import sys
 
 from ffplan import __version__
@@ -18,29 +19,42 @@ from ffplan.planner.errors import FFPlanError
 
 log = logging.getLogger(__name__)
 
-# (module, description); a module that is not there yet is skipped.
+# (module, the sub-commands it registers); a module that is not there yet is skipped.
 COMMANDS = [
-    ("ffplan.planner.cli.plan", "plan"),
-    ("ffplan.planner.cli.verify", "verify"),
-    ("ffplan.planner.cli.analyze", "analyze"),
-    ("ffplan.planner.cli.compare", "compare"),
-    ("ffplan.planner.cli.batch", "batch / cases"),
-    ("ffplan.planner.cli.simulate", "simulate"),
-    ("ffplan.planner.cli.problems", "problems"),
-    ("ffplan.planner.cli.export", "export"),
-    ("ffplan.planner.cli.animate", "animate"),
-    ("ffplan.planner.cli.view", "view"),
-    ("ffplan.service.commands", "serve / query"),
+    ("ffplan.planner.cli.plan", ("plan",)),
+    ("ffplan.planner.cli.verify", ("verify",)),
+    ("ffplan.planner.cli.analyze", ("analyze",)),
+    ("ffplan.planner.cli.compare", ("compare",)),
+    ("ffplan.planner.cli.batch", ("batch", "cases")),
+    ("ffplan.planner.cli.simulate", ("simulate",)),
+    ("ffplan.planner.cli.problems", ("problems",)),
+    ("ffplan.planner.cli.export", ("export",)),
+    ("ffplan.planner.cli.animate", ("animate",)),
+    ("ffplan.planner.cli.view", ("view",)),
+    ("ffplan.service.commands", ("serve", "query")),
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_in(argv: list[str] | None) -> str | None:
+    """The sub-command named in ``argv`` (its first word that is not an option), if any."""
+    for a in sys.argv[1:] if argv is None else argv:
+        if not a.startswith("-"):
+            return a
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``ffplan`` parser.  When ``argv`` names a known sub-command only its module is
+    imported (so ``ffplan problems`` does not load the solver stack the other commands use);
+    otherwise (``--help``, a typo) every command is registered."""
     p = argparse.ArgumentParser(prog="ffplan", description="Optimal-control motion planner for "
                                 "free-floating and free-flying space robots.")
     p.add_argument("--version", action="version", version=f"ffplan {__version__}")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    for mod, _ in COMMANDS:
+    name = _command_in(argv)
+    chosen = [mod for mod, names in COMMANDS if name in names]
+    for mod in chosen or [mod for mod, _ in COMMANDS]:
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError as exc:
@@ -52,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
                         format="%(levelname)s %(name)s: %(message)s")
@@ -68,7 +82,6 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:  # e.g. `ffplan problems | head`
-        import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
 

@@ -13,8 +13,13 @@ from __future__ import annotations
 
 import math
 
+from ffplan.planner.cli.paths import check_output
+from ffplan.planner.cli.progress import Stages
 from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.planning.session import plan as make_plan
+from ffplan.planner.problem.loading import parse_set
 from ffplan.planner.results.summary import plan_summary
+from ffplan.planner.viz.figures_plan import plot_plan
 
 
 def add_parser(subparsers) -> None:
@@ -37,19 +42,22 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
-    from ffplan.planner.planning.session import plan as make_plan
-    from ffplan.planner.problem.loading import parse_set
     if args.time_budget is not None and not (math.isfinite(args.time_budget) and args.time_budget > 0):
         raise InvalidRequestError("--time-budget must be a positive number of seconds",
                                   field="--time-budget", value=args.time_budget, allowed="> 0 [s]")
-    overrides = parse_set(args.sets) if args.sets else None
-    p = make_plan(args.problem, overrides, time_budget_s=args.time_budget,
-                  warm_start=not args.no_warm_start, seed=args.seed)
-    if args.output:
-        p.save(args.output)
-    if args.plot:
-        from ffplan.planner.viz.figures import plot_plan
-        plot_plan(p, args.plot)
+    check_output(args.output, "-o")
+    check_output(args.plot, "--plot")
+    with Stages("plan", total=1 + bool(args.plot)) as st:
+        overrides = parse_set(args.sets) if args.sets else None
+        budget = f"budget {args.time_budget:g} s" if args.time_budget else "the problem's budget"
+        with st.stage(f"planning {args.problem} (build the NLP if new, solve, replay; {budget})"):
+            p = make_plan(args.problem, overrides, time_budget_s=args.time_budget,
+                          warm_start=not args.no_warm_start, seed=args.seed)
+            if args.output:
+                p.save(args.output)
+        if args.plot:
+            with st.stage(f"figure {args.plot}"):
+                plot_plan(p, args.plot)
     if args.json:
         print(p.to_json(indent=None))
     else:

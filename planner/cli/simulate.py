@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 
-from ffplan.planner.sim import control as ctl
+from ffplan.planner.cli.paths import check_output
+from ffplan.planner.cli.progress import Stages
 from ffplan.planner.errors import InvalidRequestError
-from ffplan.planner.results.plan import Plan, json_safe
+from ffplan.planner.results.plan import Plan, json_safe, write_json_atomic
+from ffplan.planner.sim import control as ctl
+from ffplan.planner.sim import execute as ex
+from ffplan.planner.viz.figures import plot_execution
 
 
 def add_parser(subparsers) -> None:
@@ -109,8 +112,6 @@ def _text(path, res) -> str:
 
 
 def run(args) -> int:
-    from ffplan.planner.sim import execute as ex
-
     for name, val in (("--dt", args.dt),):
         if not (math.isfinite(val) and val > 0):
             raise InvalidRequestError(f"{name} must be a positive number", field=name, value=val, allowed="> 0")
@@ -121,16 +122,24 @@ def run(args) -> int:
                       ("--max-jet-torque", args.max_jet_torque)):
         if val is not None and not (math.isfinite(val) and val >= 0):
             raise InvalidRequestError(f"{name} must be a number >= 0", field=name, value=val, allowed=">= 0")
-    plan = Plan.load(args.plan)
-    res = ex.execute(plan, args.controller, model_error=args.model_error, seed=args.seed, dt=args.dt,
-                     settle=args.settle, saturate=not args.no_saturation, thrust_limit=args.max_thrust,
-                     jet_torque_limit=args.max_jet_torque, gains=_gains(args.gain))
-    if args.output:
-        from ffplan.planner.results.plan import write_json_atomic
-        write_json_atomic(args.output, res.to_dict(traces=True))
-    if args.plot:
-        from ffplan.planner.viz.figures import plot_execution
-        plot_execution(res, plan, args.plot)
+    check_output(args.output, "-o")
+    check_output(args.plot, "--plot")
+    gains = _gains(args.gain)
+    with Stages("simulate", total=2 + bool(args.plot)) as st:
+        with st.stage(f"loading {args.plan}"):
+            plan = Plan.load(args.plan)
+        T = float(plan.t[-1] - plan.t[0]) if len(plan.t) else 0.0
+        with st.stage(f"flying the {T:.3g} s plan with {args.controller or 'the default controller'} "
+                      f"at dt {args.dt:g} s (+ settle {args.settle if args.settle is not None else 'default'})"):
+            res = ex.execute(plan, args.controller, model_error=args.model_error, seed=args.seed,
+                             dt=args.dt, settle=args.settle, saturate=not args.no_saturation,
+                             thrust_limit=args.max_thrust, jet_torque_limit=args.max_jet_torque,
+                             gains=gains)
+            if args.output:
+                write_json_atomic(args.output, res.to_dict(traces=True))
+        if args.plot:
+            with st.stage(f"figure {args.plot}"):
+                plot_execution(res, plan, args.plot)
     if args.json:
         print(json.dumps(json_safe(res.to_dict()), allow_nan=False))
     else:

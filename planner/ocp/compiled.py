@@ -16,12 +16,13 @@ gradient blocks (:mod:`ffplan.planner.ocp.gauss`).  The flags are ``-O0``:
 higher optimisation levels make gcc take minutes on one large interval
 Hessian function for a modest speed-up.
 
-Opt-in: ``FFPLAN_JIT=1`` in the environment (or :func:`set_mode`);
-``FFPLAN_JIT=auto`` compiles when a C compiler is on the PATH.  The mode
-is never silently changed: when compilation is asked for and no compiler is
-found or it fails, :func:`compile_function` raises :class:`JitError`; the path
-used (``"vm"`` or the library's path) is logged and reported by the
-transcription (``Transcription.info["derivatives"]``) and in ``plan.extra``.
+The default is ``FFPLAN_JIT=auto`` (also when the variable is unset): compile when a C
+compiler is on the PATH, else CasADi's VM evaluates the derivatives (logged once per
+process).  ``FFPLAN_JIT=1`` (or :func:`set_mode`) asks for compilation: when no compiler is
+found or it fails, :func:`compile_function` raises :class:`JitError`; ``FFPLAN_JIT=0`` turns
+it off.  The path used (``"vm"`` or the library's path) is reported by the transcription
+(``Transcription.info["derivatives"]``) and in ``plan.extra``.  A compile happens when an NLP
+is built: the plan pipeline's set-up, outside a request's budget.
 """
 from __future__ import annotations
 
@@ -39,12 +40,14 @@ from ffplan.planner.cache import cache_dir as cache_folder
 from ffplan.planner.errors import SolverFailedError
 
 __all__ = ["JitError", "set_mode", "enabled", "cache_dir", "compiler", "compile_function",
-           "generate_source", "library_path", "build_library", "DEFAULT_FLAGS"]
+           "generate_source", "library_path", "build_library", "DEFAULT_FLAGS", "DEFAULT_MODE"]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_FLAGS = ("-O0", "-fPIC", "-shared")   # -O0: see the module docstring
+DEFAULT_MODE = "auto"            # FFPLAN_JIT when the variable is unset
 _MODE = {"jit": None}            # None: from the environment
+_LOGGED = {"vm": False, "cc": False}   # the auto mode's choice is logged once per process
 
 
 class JitError(SolverFailedError):
@@ -57,16 +60,22 @@ def set_mode(jit: bool | None) -> None:
 
 
 def enabled() -> bool:
-    """Whether interval functions are compiled: :func:`set_mode`, else ``FFPLAN_JIT``:
-    ``1`` / ``true`` / ``yes`` / ``on`` (a missing compiler is then an error), ``auto``
-    (compile when a C compiler is on the PATH; the choice is logged), anything else off."""
+    """Whether interval functions are compiled: :func:`set_mode`, else ``FFPLAN_JIT``
+    (default :data:`DEFAULT_MODE`): ``1`` / ``true`` / ``yes`` / ``on`` (a missing compiler
+    is then an error), ``auto`` (compile when a C compiler is on the PATH; the choice is
+    logged once), anything else off."""
     if _MODE["jit"] is not None:
         return bool(_MODE["jit"])
-    v = os.environ.get("FFPLAN_JIT", "0").strip().lower()
+    v = os.environ.get("FFPLAN_JIT", DEFAULT_MODE).strip().lower()
     if v == "auto":
         cc = compiler()
-        log.info("FFPLAN_JIT=auto: %s", f"compiling with {cc}" if cc else
-                 "no C compiler on the PATH, CasADi's VM evaluates the derivatives")
+        if cc is None and not _LOGGED["vm"]:
+            _LOGGED["vm"] = True
+            log.warning("FFPLAN_JIT=auto: no C compiler (CC, cc, gcc, clang) on the PATH; "
+                        "CasADi's VM evaluates the derivatives (slower solves)")
+        elif cc is not None and not _LOGGED["cc"]:
+            _LOGGED["cc"] = True
+            log.info("FFPLAN_JIT=auto: compiling the interval derivatives with %s", cc)
         return cc is not None
     return v in ("1", "true", "yes", "on")
 

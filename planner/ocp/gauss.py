@@ -39,7 +39,7 @@ that shape.  The Hessian of the Lagrangian, the constraint Jacobian and the
 objective's gradient are assembled from per-interval blocks
 (:mod:`ffplan.planner.ocp.assembly`; :data:`HESSIAN`, :data:`JACOBIAN`).
 Optionally the interval function and its three derivative blocks are compiled
-to C (:mod:`ffplan.planner.ocp.compiled`, opt-in ``FFPLAN_JIT=1``).
+to C (:mod:`ffplan.planner.ocp.compiled`, default ``FFPLAN_JIT=auto``).
 
 The decision variables are laid out by :class:`~ffplan.planner.ocp.variables.Variables`.
 """

@@ -23,6 +23,7 @@ from ffplan.planner.errors import FFPlanError
 from ffplan.planner.ocp import boundary_terms as bt
 from ffplan.planner.ocp import cost_terms as ct
 from ffplan.planner.ocp import dynamics_terms as dt
+from ffplan.planner.ocp import limit_terms as lt
 from ffplan.planner.ocp import path_terms as pt
 from ffplan.planner.ocp.structure import OCPStructure
 from ffplan.planner.ocp.term import (
@@ -51,7 +52,7 @@ COST_REGISTRY: dict[str, CostTerm] = _registry(
 CONSTRAINT_REGISTRY: dict[str, Constraint] = _registry(
     dt.JointContinuity(), dt.RateContinuity(), dt.MomentumResidual(), dt.NodeJoints(),
     dt.NodeOmega(), dt.AttitudeStep(), pt.FuelSlack(), pt.TorqueLimits(), pt.SigmaMargin(),
-    pt.PIWBand(), pt.ObstacleClearance(),
+    pt.PIWBand(), pt.ObstacleClearance(), lt.JointRangeBetweenKnots(),
     bt.GoalPosition(), bt.GoalAttitude(), bt.GoalOrientation())
 
 # variable bounds, applied in this order

@@ -69,7 +69,7 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
     lbx, ubx, lbg, ubg = tr.bounds(ocp)
     out = Outcome(ocp=ocp, transcription=tr)
     seeds: list = []
-    for c in candidates(req, ocp.structure, feats, library, extra):
+    for c in candidates(req, ocp.structure, feats, library, extra, piw):
         if req.remaining() <= 0:
             break
         sp = start_point(c, req, ocp, tr, extra, seeds, piw)

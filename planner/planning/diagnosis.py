@@ -1,4 +1,8 @@
-"""Diagnosis of an INFEASIBLE fixed-duration plan: the "diagnose" step of the plan pipeline.
+"""Diagnosis of an INFEASIBLE plan: the "diagnose" step of the plan pipeline.
+
+A duration range (``horizon.duration = {min, max}``) is explained by :func:`diagnose_range`
+(the shortest duration a minimum-time solve finds, the joints at their limits).  A fixed
+duration as follows.
 
 When a fixed-duration plan ends INFEASIBLE (most often the goal needs more time than the
 horizon at the rate limits) and the problem's ``solver.diagnose`` is true (the default),
@@ -13,6 +17,8 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
+
 from ffplan.planner.costs import DEFAULT_WEIGHTS
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.ocp.structure import build_ocp
@@ -23,7 +29,8 @@ from ffplan.planner.problem.spec import Problem
 from ffplan.planner.results.plan import Plan
 
 __all__ = ["DIAG_FACTOR", "DIAG_MIN_BUDGET_S", "DIAG_MIN_STEP_S", "DIAG_MARGIN", "DIAG_ROUND_S",
-           "DIAG_MIN_DURATION_FRACTION", "needs_diagnosis", "diagnose", "suggested_duration"]
+           "DIAG_MIN_DURATION_FRACTION", "LIMIT_FRACTION", "needs_diagnosis", "diagnose",
+           "diagnose_range", "limiting_joints", "suggested_duration"]
 
 DIAG_FACTOR = 3.0            # the diagnosis re-solves at this multiple of the duration
 DIAG_MIN_BUDGET_S = 2.0      # no diagnosis with less budget left than this [s]
@@ -31,12 +38,15 @@ DIAG_MIN_STEP_S = 0.5        # no free-final-time step with less budget left tha
 DIAG_MARGIN = 1.10           # suggested duration >= this x the minimum time found
 DIAG_ROUND_S = 0.1           # the suggestion is rounded up to a multiple of this [s]
 DIAG_MIN_DURATION_FRACTION = 0.1   # free-time lower bound, as a fraction of the duration
+LIMIT_FRACTION = 0.98        # a joint whose peak rate reaches this x its limit is "at its limit"
+JOINT_LIMIT_TOL_RAD = 1e-3   # a joint this close to a bound of its range is "at its limit" [rad]
 
 
 def needs_diagnosis(failed: Plan, problem: Problem) -> bool:
-    """An INFEASIBLE fixed-duration plan of a problem that asks for the diagnosis."""
+    """An INFEASIBLE plan of a fixed duration or a duration range (not a free final time given
+    with ``free_time``) whose problem asks for the diagnosis."""
     return (failed.error["code"] == "INFEASIBLE" and problem.solver.diagnose
-            and not problem.horizon.free_time)
+            and (not problem.horizon.free_time or problem.horizon.range))
 
 
 def _tried(p: Plan, duration_s, free_time: bool, **more) -> dict:
@@ -130,6 +140,9 @@ def diagnose(planner, failed: Plan, req: Request) -> None:
     ``extra["diagnosis"]`` records the durations tried, their statuses and ``T_min``.  Every
     re-solve gets the budget left before ``req.deadline``.
     """
+    if req.problem.horizon.range:
+        diagnose_range(planner, failed, req)
+        return
     t0 = time.perf_counter()
     problem = req.problem
     T = float(problem.horizon.duration)
@@ -158,4 +171,85 @@ def diagnose(planner, failed: Plan, req: Request) -> None:
     diag["suggested_duration_s"] = z
     failed.error["message"] += _suggestion_note(tmin, T, T3, z)
     failed.error["suggested_duration_s"] = z
+    diag["time_s"] = time.perf_counter() - t0
+
+
+def limiting_joints(p: Plan, problem: Problem) -> list[str]:
+    """The joints of a (minimum-time) plan that ride a limit: peak ``|qd|`` at least
+    :data:`LIMIT_FRACTION` of the rate limit, or ``q`` within :data:`JOINT_LIMIT_TOL_RAD` of
+    its range, e.g. ``["j2 at its rate limit 2 rad/s"]``."""
+    out = []
+    if len(p.qd) == 0:
+        return out
+    robot = problem.robot_model()
+    rate = np.broadcast_to(np.asarray(problem.limits.rate, dtype=float), (robot.n,))
+    peak = np.abs(np.asarray(p.qd)).max(axis=0)
+    q = np.asarray(p.q)
+    for j, name in enumerate(p.joint_names):
+        if peak[j] >= LIMIT_FRACTION * rate[j]:
+            out.append(f"{name} at its rate limit {rate[j]:g} rad/s")
+        elif problem.limits.joint and (q[:, j].min() <= robot.lower[j] + JOINT_LIMIT_TOL_RAD
+                                       or q[:, j].max() >= robot.upper[j] - JOINT_LIMIT_TOL_RAD):
+            out.append(f"{name} at its joint limit [{robot.lower[j]:g}, {robot.upper[j]:g}] rad")
+    return out
+
+
+def _range_note(pt: Plan, problem: Problem, tmin: float, tmax: float, T3: float) -> str:
+    """The message suffix of a duration range's diagnosis from the minimum-time plan ``pt``."""
+    if not pt.solved:
+        code = (pt.error or {}).get("code")
+        return (f"; diagnosis: no plan with any duration in [{tmin:g}, {T3:g}] s either "
+                f"(minimum time: {code}); check limits.rate, limits.joint, the obstacles"
+                + (" or goal.base_attitude" if problem.goal.base_attitude is not None else ""))
+    t_short = float(pt.metrics["duration_s"])
+    why = limiting_joints(pt, problem)
+    at = f" ({'; '.join(why)})" if why else ""
+    if t_short > tmax:
+        return (f"; diagnosis: no plan within the duration bounds [{tmin:g}, {tmax:g}] s: the "
+                f"shortest duration found is {t_short:.2f} s{at}; try horizon.duration.max = "
+                f"{suggested_duration(t_short, tmax, T3):g}")
+    return (f"; diagnosis: a minimum-time solve reaches the goal in {t_short:.2f} s{at}, inside "
+            f"[{tmin:g}, {tmax:g}] s, so the failure comes from the initial guesses")
+
+
+def diagnose_range(planner, failed: Plan, req: Request) -> None:
+    """Explain an INFEASIBLE plan of a duration range ``[min, max]`` (in place).
+
+    Re-solves the request as a minimum-time problem (objective ``"time"``) with the range
+    widened to ``[min, DIAG_FACTOR x max]``, within the budget left.  ``error["message"]`` says
+    the shortest duration found and the joints at their limits (:func:`limiting_joints`),
+    ``error["suggested_duration_s"]`` a ``horizon.duration.max`` [s] when the shortest is above
+    the range, and ``extra["diagnosis"]`` the attempt (``T_min_s``: the shortest duration [s],
+    ``limiting``: the joints at their limits).  The plan stays failed / INFEASIBLE.
+    """
+    t0 = time.perf_counter()
+    hz = req.problem.horizon
+    tmin, tmax = float(hz.min_duration), float(hz.max_duration)
+    T3 = DIAG_FACTOR * tmax
+    diag = {"tried": [], "T_min_s": None, "suggested_duration_s": None}
+    failed.extra["diagnosis"] = diag
+    remaining = req.deadline - t0
+    if remaining < DIAG_MIN_BUDGET_S:
+        diag["skipped"] = f"{remaining:.2f} s of budget left < {DIAG_MIN_BUDGET_S:g} s"
+        return
+    w = {k: 0.0 for k in req.problem.objective.weights}
+    w.update(DEFAULT_WEIGHTS["time"])
+    over = deep_merge(req.overrides or {}, {
+        "solver": {"diagnose": False},
+        "horizon": {"duration": {"min": tmin, "max": T3, "guess": min(max(hz.duration, tmin), T3)}},
+        "objective": {"type": "time", "weights": w}})
+    try:
+        pt = planner.plan(req.spec, over, time_budget_s=remaining, warm_start=False, seed=req.seed)
+    except FFPlanError as exc:
+        diag["skipped"] = f"the minimum-time variant is not a valid request: {exc}"
+        return
+    diag["tried"].append(_tried(pt, pt.metrics.get("duration_s"), True, bounds_s=[tmin, T3]))
+    failed.error["message"] += _range_note(pt, req.problem, tmin, tmax, T3)
+    if pt.solved:
+        t_short = float(pt.metrics["duration_s"])
+        diag["T_min_s"] = t_short
+        diag["limiting"] = limiting_joints(pt, req.problem)
+        if t_short > tmax:
+            z = suggested_duration(t_short, tmax, T3)
+            diag["suggested_duration_s"] = failed.error["suggested_duration_s"] = z
     diag["time_s"] = time.perf_counter() - t0

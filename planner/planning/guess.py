@@ -7,8 +7,12 @@ The guesses are tried in order (:func:`candidates`) until Ipopt converges:
    within :func:`~ffplan.planner.planning.warmstart.max_distance`;
 2. ``"seed"`` — the caller's :class:`~ffplan.planner.planning.seed.Seed`, else
    :func:`~ffplan.planner.planning.seed.make_seed` (OMPL inside the PIW or the straight line);
+   when the OMPL seed fails on a problem with obstacles, the joint-space link-obstacle seed
+   (:func:`~ffplan.planner.planning.obstacle_seed.obstacle_seed`) replaces the straight line;
 3. ``"straight"`` — the straight joint line, a second chance from another guess (unless the
-   caller gave the seed, the problem asks for the straight line, or the seed was it).
+   caller gave the seed, the problem asks for the straight line, or the seed was it); it is
+   tried before the seed when the seed could only be the costly reorientation seed
+   (:func:`straight_first`).
 
 A joint trajectory becomes an NLP point by :func:`guess_from_trajectory`.
 """
@@ -19,17 +23,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ffplan.planner.analysis.piw import piw_band
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.model.simulate import hermite
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.structure import OCP
+from ffplan.planner.planning.obstacle_seed import obstacle_seed
 from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.seed import Seed, make_seed, straight_seed
+from ffplan.planner.planning.seed_trajectory import SeedError
 from ffplan.planner.planning.warmstart import Entry, SolutionLibrary, max_distance
 from ffplan.planner.results.plan import Plan
 
-__all__ = ["Candidate", "StartPoint", "candidates", "start_point", "guess_from_trajectory",
+__all__ = ["Candidate", "StartPoint", "straight_first", "candidates", "start_point", "guess_from_trajectory",
            "seed_from_plan"]
 
 log = logging.getLogger(__name__)
@@ -55,9 +62,23 @@ class StartPoint:
     info: dict
 
 
-def candidates(req: Request, key, feats, library: SolutionLibrary, extra: dict) -> list[Candidate]:
-    """The guesses to try for ``req``, in order (module docstring).  A library neighbour
-    too far to be used is reported in ``extra["library_nearest_distance"]``."""
+def straight_first(req: Request, piw: PIWCache | None = None) -> bool:
+    """Whether the straight line is tried before the OMPL seed: a planar free-floating goal
+    outside the start's PIW interval (no obstacles), where the OMPL seed can only fall back to
+    the reorientation seed, whose joint-space search costs seconds; the straight line costs an
+    IK solve, so it goes first and the reorientation seed stays the second chance."""
+    pr = req.problem
+    if (req.given_seed is not None or pr.solver.initial_guess != "ompl" or pr.obstacles
+            or not (pr.free_floating and req.robot.planar)):
+        return False
+    return piw_band(pr, cache=piw)[0] is None
+
+
+def candidates(req: Request, key, feats, library: SolutionLibrary, extra: dict,
+               piw: PIWCache | None = None) -> list[Candidate]:
+    """The guesses to try for ``req``, in order (module docstring; :func:`straight_first`
+    swaps the seed and the straight line).  A library neighbour too far to be used is
+    reported in ``extra["library_nearest_distance"]``."""
     out = []
     if req.warm_start and req.problem.solver.warm_start:
         hit = library.nearest(key, feats)
@@ -65,16 +86,26 @@ def candidates(req: Request, key, feats, library: SolutionLibrary, extra: dict) 
             out.append(Candidate("warm", *hit))
         elif hit is not None:
             extra["library_nearest_distance"] = hit[1]
-    out.append(Candidate("seed"))
+    rest = [Candidate("seed")]
     if req.given_seed is None and req.problem.solver.initial_guess != "straight":
-        out.append(Candidate("straight"))
-    return out
+        rest.append(Candidate("straight"))
+        if straight_first(req, piw):
+            rest.reverse()
+    return out + rest
 
 
 def _seed_for(kind: str, req: Request, previous: Seed | None, piw: PIWCache | None) -> Seed | None:
     """The seed of a "seed" / "straight" candidate (None: the straight line was the seed)."""
     if kind == "seed":
-        return req.given_seed or make_seed(req.problem, piw_cache=piw)
+        if req.given_seed is not None:
+            return req.given_seed
+        s = make_seed(req.problem, piw_cache=piw)
+        if s.status == "fallback" and req.problem.obstacles:
+            try:
+                return obstacle_seed(req.problem)
+            except SeedError as exc:
+                log.warning("no link-obstacle seed (%s); using the straight seed", exc)
+        return s
     if previous is not None and previous.planner_name == "straight":
         return None
     return straight_seed(req.problem, piw_cache=piw)

@@ -8,18 +8,22 @@ redundancy cannot find.  This seed plans in joint space instead:
 1. goal configurations: inverse kinematics (:func:`ffplan.planner.planning.seed.ik_goal`)
    from seeded random starts, the distinct solutions whose links clear the obstacles,
    nearest to the start first (:func:`goal_configurations`);
-2. an OMPL ``RRTConnect`` path from ``q0`` to one of them through states within the limits,
+2. an OMPL ``RRTConnect`` path from ``q0`` to each of the first :data:`PATHS` of them (the
+   first whose replay keeps the links clear wins, else the clearest) through states within the limits,
    above the singularity margin and with every link segment at least
    :data:`SEED_CLEARANCE_M` from every obstacle.  The base pose of a state is the one that
    keeps the CM at ``c0`` with the start attitude: the attitude drifts along the path
    (free-floating), which the clearance above the OCP's margin absorbs;
 3. minimum-jerk timing over the horizon and the shared replay and checks
-   (:func:`~ffplan.planner.planning.seed_trajectory.check_samples`).
+   (:func:`~ffplan.planner.planning.seed_trajectory.check_samples`);
+4. the base turns along the path, so the goal configuration is solved again at the replayed
+   final attitude and the path planned again (:data:`REFINE` times at most).
 
-Its end effector ends near, not on, the goal (the attitude drift); the OCP closes the gap.
+Its end effector ends near, not on, the goal; the OCP closes the gap.
 """
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 
@@ -40,15 +44,20 @@ from ffplan.planner.planning.seed_trajectory import (
 )
 from ffplan.planner.problem.spec import Problem
 
-__all__ = ["SEED_CLEARANCE_M", "GOAL_TRIES", "DISTINCT_RAD", "PLAN_TIME_S", "state_base",
+__all__ = ["SEED_CLEARANCE_M", "GOAL_TRIES", "DISTINCT_RAD", "PLAN_TIME_S", "PATHS", "REFINE",
+           "REFINE_TOL_M", "CHECK_RESOLUTION", "state_base",
            "goal_configurations", "obstacle_seed"]
 
 log = logging.getLogger(__name__)
 
-SEED_CLEARANCE_M = 0.1    # link-obstacle clearance of the seed's states [m] (the OCP margin + attitude drift)
-GOAL_TRIES = 12           # random IK starts for goal configurations
+SEED_CLEARANCE_M = 0.06   # link-obstacle clearance of the seed's states [m] (2x the OCP margin)
+GOAL_TRIES = 8            # random IK starts for goal configurations
 DISTINCT_RAD = 0.3        # goal configurations closer than this (max-norm) [rad] are the same
 PLAN_TIME_S = 1.0         # OMPL time per goal configuration [s]
+CHECK_RESOLUTION = 0.01   # OMPL motion-check resolution, a fraction of the joint box's extent
+PATHS = 2                 # joint paths tried; the first whose replay is clear wins, else the clearest
+REFINE = 2                # re-solves of a goal configuration at the replayed final attitude
+REFINE_TOL_M = 0.02       # a seed's end effector this close to the goal needs no re-solve [m]
 
 
 def state_base(problem: Problem, robot, q) -> np.ndarray:
@@ -62,6 +71,8 @@ def state_base(problem: Problem, robot, q) -> np.ndarray:
 
 
 def _valid(problem: Problem, robot, clearance_m: float):
+    """The RRT's state test: within the limits, every link ``clearance_m`` from every obstacle
+    (at :func:`state_base`), ``sigma_min >=`` the seed margin."""
     lo, hi = problem.limits.lower, problem.limits.upper
     margin = seed_margin(problem)
     ff = problem.free_floating
@@ -93,6 +104,36 @@ def goal_configurations(problem: Problem, valid, rng: np.random.Generator) -> li
     return sorted(out, key=lambda q: float(np.linalg.norm(q - q0)))
 
 
+def _path_to(problem: Problem, robot, valid, q0, qg, time_limit_s: float):
+    """``(seed, check, waypoints)`` of a joint path to goal configuration ``qg``, or None.
+
+    The base turns along the path (free-floating), so the end effector ends off the goal:
+    up to :data:`REFINE` times the goal configuration is solved again at the replayed final
+    attitude (inverse kinematics from the last one) and the path planned again."""
+    found = None
+    for _ in range(REFINE + 1):
+        path = rrt_connect(robot.n, problem.limits.lower, problem.limits.upper, valid, q0, qg,
+                           time_limit_s, resolution=CHECK_RESOLUTION)
+        if path is None:
+            return found
+        seed = time_joint_path(problem, robot, path)
+        check = check_samples(problem, robot, replay_knots(problem, robot, seed.t, seed.q, seed.qd),
+                              None, seed_margin(problem))
+        found = (seed, check, len(path))
+        if not problem.free_floating or seed.ee_error(problem.goal.ee_position) < REFINE_TOL_M:
+            return found
+        att = float(seed.base[-1][2]) if robot.planar else seed.base[-1][3:7].tolist()
+        at_end = dataclasses.replace(problem, goal=dataclasses.replace(problem.goal, base_attitude=att))
+        try:
+            qn, _ = ik_goal(at_end, q_init=qg, restarts=0)
+        except SeedError:
+            return found
+        if not valid(qn):
+            return found
+        qg = qn
+    return found
+
+
 def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
                   time_limit_s: float = PLAN_TIME_S) -> Seed:
     """A joint-space seed around the obstacles (module docstring).
@@ -111,25 +152,28 @@ def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
                         "clearance", field="start.q", value=q0.tolist(),
                         allowed=f"links >= {clearance_m} m from every obstacle")
     goals = goal_configurations(problem, valid, rng)
-    path = None
-    for qg in goals:
-        path = rrt_connect(robot.n, problem.limits.lower, problem.limits.upper, valid, q0, qg,
-                           time_limit_s)
-        if path is not None:
+    best = None
+    for k, qg in enumerate(goals[:PATHS]):
+        found = _path_to(problem, robot, valid, q0, qg, time_limit_s)
+        if found is None:
+            continue
+        seed, check, npath = found
+        if best is None or check.checks["min_clearance_m"] > best[1].checks["min_clearance_m"]:
+            best = (seed, check, k, npath)
+        if check.ok:
             break
-    if path is None:
+        log.info("link-obstacle seed path %d failed its check (%s)", k + 1, check.reason)
+    if best is None:
         raise SeedError(f"no joint path clear of the obstacles to {len(goals)} goal configurations",
                         field="obstacles", value=len(problem.obstacles),
                         allowed="a goal reachable with the links clear of the obstacles")
-    seed = time_joint_path(problem, robot, path)
-    check = check_samples(problem, robot, replay_knots(problem, robot, seed.t, seed.q, seed.qd),
-                          None, seed_margin(problem))
+    seed, check, k, npath = best
     check.checks["max_rate_ratio"] = rate_ratio(problem, seed.qd)
     seed.record(check)
     seed.planner_name = "RRTConnect (joint space, link clearance)"
     seed.rng_seed = int(problem.solver.seed)
-    seed.message = (f"joint-space RRTConnect path of {len(path)} waypoints to goal configuration "
-                    f"1 of {len(goals)}, links >= {clearance_m} m from the obstacles at the start "
+    seed.message = (f"joint-space RRTConnect path of {npath} waypoints to goal configuration "
+                    f"{k + 1} of {len(goals)}, links >= {clearance_m} m from the obstacles at the start "
                     f"attitude; final ee error {seed.ee_error(problem.goal.ee_position):.3e} m"
                     + ("" if check.ok else f"; check failed at {check.reason}"))
     seed.plan_time_s = time.perf_counter() - t0

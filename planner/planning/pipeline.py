@@ -2,9 +2,11 @@
 
 1. **load / validate** — :func:`ffplan.planner.planning.request.load_request` (typed errors
    for bad input, nothing is built or solved);
-2. **build** — :func:`ffplan.planner.ocp.structure.build_ocp`, then the built NLP of its
-   structure from the session's :class:`~ffplan.planner.planning.builds.BuildCache` (a second
-   plan of the same shape does not rebuild);
+2. **set up** — :func:`set_up`: the PIW analysis the seeds need (session's PIW cache),
+   :func:`ffplan.planner.ocp.structure.build_ocp`, then the built NLP of its structure from the
+   session's :class:`~ffplan.planner.planning.builds.BuildCache` (a second plan of the same
+   shape does not rebuild).  This one-time work is outside the budget: the budget starts
+   after it (``extra["setup_time_s"]``), so the first call of a process is an ordinary call;
 3. **seed or warm start** and 4. **attempt** — :func:`ffplan.planner.planning.attempt.attempt`
    runs Ipopt from the library's nearest solution, the seed, the straight line in turn, then
    :func:`~ffplan.planner.planning.attempt.add_sigma_margin` re-solves with the singularity
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ffplan.planner.analysis.piw import piw_band
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.ocp.structure import OCP, build_ocp
 from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, attempt, no_start_error
@@ -34,7 +37,7 @@ from ffplan.planner.planning.verify import mark_failed, verify
 from ffplan.planner.planning.warmstart import SolutionLibrary, features
 from ffplan.planner.results.plan import Plan
 
-__all__ = ["run", "build_info", "failed_plan", "solved_plan", "remember"]
+__all__ = ["run", "set_up", "needs_piw", "build_info", "failed_plan", "solved_plan", "remember"]
 
 
 def build_info(ocp: OCP, built: Built, fresh: bool, budget_s: float) -> dict:
@@ -93,13 +96,32 @@ def _unsolved(planner, req: Request, out: Outcome, metrics: dict, extra: dict, a
     return failed
 
 
+def needs_piw(problem) -> bool:
+    """Whether the seeds or the OCP of ``problem`` may read the planning PIW (every
+    free-floating problem: the OMPL seed's band, the straight seed's check, ``limits.piw``):
+    then its analysis is part of the one-time set-up."""
+    return bool(problem.free_floating)
+
+
+def set_up(planner, req: Request) -> tuple[OCP, Built, bool]:
+    """The one-time set-up of a request: the PIW analysis its seeds need and the built NLP of
+    its structure (both cached in the session); then the request's budget starts
+    (:meth:`~ffplan.planner.planning.request.Request.start_budget`)."""
+    if needs_piw(req.problem):
+        piw_band(req.problem, cache=planner.piw)
+    ocp = build_ocp(req.problem, sigma=False, piw_cache=planner.piw)
+    built, fresh = planner.builds.get(ocp)
+    req.start_budget()
+    return ocp, built, fresh
+
+
 def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None) -> Plan:
     """Plan a problem with the caches of session ``planner`` (arguments as
     :func:`ffplan.planner.planning.session.plan`)."""
     req = load_request(spec, overrides, time_budget_s=time_budget_s, warm_start=warm_start, seed=seed)
-    ocp = build_ocp(req.problem, sigma=False, piw_cache=planner.piw)
-    built, fresh = planner.builds.get(ocp)
+    ocp, built, fresh = set_up(planner, req)
     extra = build_info(ocp, built, fresh, req.budget_s)
+    extra["setup_time_s"] = req.setup_s
     key, feats = ocp.structure, features(req.problem)
     out = attempt(req, ocp, built, planner.library, feats, extra, piw=planner.piw)
     if out.result is None:

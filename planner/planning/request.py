@@ -31,7 +31,9 @@ class Request:
         warm_start: the caller allows a library warm start.
         seed: None, an int (already in ``problem.solver.seed``) or a
             :class:`~ffplan.planner.planning.seed.Seed` used as the initial guess.
-        budget_s: wall-time budget of the call [s]; t_start, deadline: perf_counter [s].
+        budget_s: wall-time budget of the solving [s]; t_start, deadline: perf_counter [s].
+        setup_s: one-time set-up the call did before its budget started [s]
+            (:meth:`start_budget`).
     """
 
     spec: Any
@@ -43,6 +45,14 @@ class Request:
     budget_s: float
     t_start: float
     deadline: float
+    setup_s: float = 0.0
+
+    def start_budget(self) -> None:
+        """Start the budget now: the one-time set-up before this call (PIW analysis, NLP build)
+        does not count against it, so a first call has the same budget as any other."""
+        now = time.perf_counter()
+        self.setup_s = now - self.t_start
+        self.deadline = now + self.budget_s
 
     def remaining(self) -> float:
         """Budget left [s] (negative once the deadline has passed)."""

@@ -77,8 +77,10 @@ def plan(spec, overrides=None, *, time_budget_s=None, warm_start=True, seed=None
     Args:
         spec: a shipped problem name, a path to a TOML file, or an inline problem dict.
         overrides: a partial problem deep-merged over ``spec``.
-        time_budget_s: wall-time budget of the whole call [s] (default the problem's
-            ``solver.time_budget_s``); when it runs out the plan fails with TIMEOUT.
+        time_budget_s: wall-time budget [s] of the call's solving (default the problem's
+            ``solver.time_budget_s``); when it runs out the plan fails with TIMEOUT.  It starts
+            after the one-time set-up (the PIW analysis and the NLP build, cached in the
+            session; ``plan.extra["setup_time_s"]``), so a first call is not failed by it.
         warm_start: start from the nearest solved plan of the same structure when the
             library has one (and the problem's ``solver.warm_start`` is true).
         seed: an int overrides the OMPL RNG seed (``solver.seed``); a

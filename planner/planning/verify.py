@@ -7,7 +7,12 @@ A plan whose NLP converged is ``"solved"`` only when
 * it meets its goal: end effector within :data:`GOAL_TOL_M`, base attitude and end-effector
   orientation (when asked for) within :data:`ATT_GOAL_TOL_RAD`;
 * it keeps the singularity margin at the knots (``solver.sigma_margin``, less
-  :data:`~ffplan.planner.planning.attempt.SIGMA_SLACK`) and clear of every obstacle.
+  :data:`~ffplan.planner.planning.attempt.SIGMA_SLACK`);
+* between the knots (:func:`ffplan.planner.results.dense_check.dense_check`, dense samples of
+  the plan's own interpolant): every link clear of every obstacle, and the joints, rates and
+  torques within the problem's limits, each within its named tolerance.  ``verification``
+  records the dense check (``dense_samples``, ``dense_min_clearance_m``, ...) and
+  ``metrics["min_obstacle_clearance_m"]`` is its clearance.
 
 Otherwise it is ``"failed"`` with a SOLVER_FAILED error that lists every reason.
 """
@@ -19,6 +24,7 @@ import time
 from ffplan.planner.errors import SolverFailedError
 from ffplan.planner.planning.attempt import SIGMA_SLACK
 from ffplan.planner.problem.spec import Problem
+from ffplan.planner.results.dense_check import CLEARANCE_TOL_M, dense_check
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.replay import replay, verification_dict
 
@@ -28,8 +34,10 @@ GOAL_TOL_M = 1e-3          # end effector at the goal [m]
 ATT_GOAL_TOL_RAD = 1e-3    # base attitude / end-effector orientation at its goal [rad]
 
 
-def check_reasons(problem: Problem, metrics: dict) -> list[str]:
-    """Why the plan's metrics miss the goal, the singularity margin or the obstacles (empty: none)."""
+def check_reasons(problem: Problem, metrics: dict, clearance: bool = True) -> list[str]:
+    """Why the plan's metrics miss the goal, the singularity margin or (``clearance``) the
+    obstacles, by more than :data:`~ffplan.planner.results.dense_check.CLEARANCE_TOL_M` (empty:
+    none)."""
     reasons = []
     if metrics["ee_error_m"] > GOAL_TOL_M:
         reasons.append(f"end effector {metrics['ee_error_m']:.3g} m from the goal > {GOAL_TOL_M:g} m")
@@ -42,19 +50,27 @@ def check_reasons(problem: Problem, metrics: dict) -> list[str]:
     margin = problem.solver.sigma_margin
     if margin > 0 and metrics["min_sigma_jstar"] < margin - SIGMA_SLACK:
         reasons.append(f"sigma_min {metrics['min_sigma_jstar']:.3g} below the margin {margin:g}")
-    if metrics.get("min_obstacle_clearance_m", math.inf) < 0:
-        reasons.append(f"a link point is {-metrics['min_obstacle_clearance_m']:.3g} m inside an obstacle")
+    if clearance and metrics.get("min_obstacle_clearance_m", math.inf) < -CLEARANCE_TOL_M:
+        reasons.append(f"a link is {-metrics['min_obstacle_clearance_m']:.3g} m inside an obstacle")
     return reasons
 
 
 def verify(p: Plan, problem: Problem) -> list[str]:
-    """Replay ``p`` (sets ``p.verification`` and ``metrics["replay_time_s"]``) and return every
-    reason it is not solved (the replay's, then :func:`check_reasons`)."""
+    """Replay ``p`` and check it densely between its knots (sets ``p.verification``,
+    ``metrics["replay_time_s"]`` and, with obstacles, ``metrics["min_obstacle_clearance_m"]``);
+    return every reason it is not solved (the replay's, the dense check's, then
+    :func:`check_reasons` on the rest)."""
     t0 = time.perf_counter()
     rep = replay(p)
+    dense = dense_check(p, problem)
     p.verification = verification_dict(rep)
+    p.verification.update(dense.to_dict())
+    p.verification["passed"] = bool(rep.passed and dense.passed)
+    p.verification["reasons"] = list(rep.reasons) + list(dense.reasons)
     p.metrics["replay_time_s"] = time.perf_counter() - t0
-    return list(rep.reasons) + check_reasons(problem, p.metrics)
+    if problem.obstacles:
+        p.metrics["min_obstacle_clearance_m"] = dense.min_clearance_m
+    return list(rep.reasons) + list(dense.reasons) + check_reasons(problem, p.metrics, clearance=False)
 
 
 def mark_failed(p: Plan, reasons: list[str]) -> None:

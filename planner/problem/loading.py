@@ -62,7 +62,10 @@ def list_problems() -> list[tuple[str, str]]:
 
 
 def read_toml(path: Path) -> dict:
-    """A problem file's table (:class:`ProblemError` field ``file`` when unreadable or not TOML)."""
+    """A problem file's table (:class:`ProblemError` field ``file`` when unreadable or not TOML).
+    A ``.json`` file is read as JSON (the form ``ffplan problems --show --json`` prints)."""
+    if Path(path).suffix.lower() == ".json":
+        return _read_json(Path(path))
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)
@@ -72,6 +75,22 @@ def read_toml(path: Path) -> dict:
     except OSError as exc:
         raise ProblemError(f"cannot read problem file {path}: {exc}", field="file",
                            value=str(path)) from exc
+
+
+def _read_json(path: Path) -> dict:
+    """A problem file in JSON: one object with the keys of a TOML problem."""
+    try:
+        raw = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ProblemError(f"problem file {path} is not valid JSON: {exc}", field="file",
+                           value=str(path), allowed="JSON object") from exc
+    except OSError as exc:
+        raise ProblemError(f"cannot read problem file {path}: {exc}", field="file",
+                           value=str(path)) from exc
+    if not isinstance(raw, dict):
+        raise ProblemError(f"problem file {path} is not a JSON object", field="file",
+                           value=type(raw).__name__, allowed="JSON object")
+    return raw
 
 
 def _from_file(s: str, p: Path, as_path: bool) -> tuple[dict, str, Path]:
@@ -120,7 +139,8 @@ def load_problem(spec, overrides: dict | None = None) -> Problem:
     elif isinstance(spec, (str, Path)):
         s = str(spec)
         p = Path(s)
-        as_path = isinstance(spec, Path) or s.endswith(".toml") or "/" in s or p.is_file()
+        as_path = (isinstance(spec, Path) or s.endswith((".toml", ".json")) or "/" in s
+                   or p.is_file())
         raw, source, base_dir = _from_file(s, p, as_path)
     else:
         raise ProblemError("a problem is a name, a path or a table", field="problem",

@@ -71,13 +71,18 @@ class Goal:
 
 @dataclass(frozen=True)
 class Horizon:
-    """Time horizon. ``duration`` [s] (the initial guess when ``free_time``), ``intervals`` N."""
+    """Time horizon. ``duration`` [s] (the initial guess when ``free_time``), ``intervals`` N.
+
+    ``range``: the duration was given as bounds ``{min, max}`` (a free final time in
+    ``[min_duration, max_duration]`` whose objective carries a time weight, docs/problems.md).
+    """
 
     duration: float
     intervals: int
     free_time: bool = False
     max_duration: float | None = None
     min_duration: float | None = None
+    range: bool = False
 
     @property
     def dt(self) -> float:
@@ -218,12 +223,15 @@ class Problem:
         if self.goal.ee_orientation is not None:
             goal["ee_orientation"] = self.goal.ee_orientation.tolist()
         hz: dict = {"duration": self.horizon.duration, "intervals": self.horizon.intervals}
-        if self.horizon.free_time:
+        if self.horizon.range:
+            hz["duration"] = {"min": self.horizon.min_duration, "max": self.horizon.max_duration,
+                              "guess": self.horizon.duration}
+        elif self.horizon.free_time:
             hz["free_time"] = True
-        if self.horizon.max_duration is not None:
-            hz["max_duration"] = self.horizon.max_duration
-        if self.horizon.min_duration is not None:
-            hz["min_duration"] = self.horizon.min_duration
+            if self.horizon.max_duration is not None:
+                hz["max_duration"] = self.horizon.max_duration
+            if self.horizon.min_duration is not None:
+                hz["min_duration"] = self.horizon.min_duration
         lim: dict = {"joint": self.limits.joint, "rate": self.limits.rate.tolist(),
                      "piw": self.limits.piw}
         if self.limits.torque is not None:

@@ -11,6 +11,7 @@ need the robot model (:func:`check_physics`).  Every error is a typed
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +41,7 @@ from ffplan.planner.problem.spec import (
 )
 
 __all__ = ["SCHEMA", "ROBOT_TABLE_KEYS", "OBSTACLE_KEYS", "SOLVER_DEFAULTS", "FREE_TIME_MAX_FACTOR",
+           "DURATION_RANGE_KEYS", "RANGE_TIME_WEIGHT",
            "validate", "validate_robot", "validate_limits", "validate_start", "validate_goal",
            "validate_horizon", "validate_objective", "validate_obstacles", "validate_solver",
            "check_physics"]
@@ -59,6 +61,8 @@ ROBOT_TABLE_KEYS = ("urdf", "root", "ee_frame")
 OBSTACLE_KEYS = {"sphere": ("type", "center", "radius"), "box": ("type", "center", "half_extents")}
 SOLVER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SolverOptions)}
 FREE_TIME_MAX_FACTOR = 3.0   # default horizon.max_duration with a free final time, x duration
+DURATION_RANGE_KEYS = ("min", "max", "guess")
+RANGE_TIME_WEIGHT = 10.0     # default objective.weights.time of a duration range [cost unit / s]
 
 
 def validate(raw: dict, source: str | None = None, base_dir: Path | None = None) -> Problem:
@@ -187,14 +191,49 @@ def validate_goal(gl: dict, robot: Robot, mode: str, start: Start) -> Goal:
     return Goal(ee_position=readonly(gpos), base_attitude=battitude, ee_orientation=eori)
 
 
+def _duration_range(d: dict, hz: dict, N: int) -> Horizon:
+    """``horizon.duration = {min, max[, guess]}``: a free final time in ``[min, max]`` [s]
+    (its initial guess ``guess``, default the geometric mean ``sqrt(min max)``)."""
+    F.check_keys(d, DURATION_RANGE_KEYS, "horizon.duration.")
+    for k in ("min", "max"):
+        if k not in d:
+            raise ProblemError(f"missing key 'horizon.duration.{k}'", field=f"horizon.duration.{k}",
+                               allowed="horizon.duration = {min = .., max = ..} [s], 0 < min < max")
+    tmin = F.number(d["min"], "horizon.duration.min", positive=True, allowed="a duration > 0 s")
+    tmax = F.number(d["max"], "horizon.duration.max", positive=True, allowed="a duration > 0 s")
+    if not tmin < tmax:
+        raise ProblemError("horizon.duration.min must be below horizon.duration.max",
+                           field="horizon.duration.min", value=tmin, allowed=f"< max = {tmax:g} s")
+    for k in ("free_time", "max_duration", "min_duration"):
+        if k in hz and not (k == "free_time" and hz[k] is True):
+            raise ProblemError(f"horizon.{k} cannot be combined with a duration range",
+                               field=f"horizon.{k}", value=hz[k],
+                               allowed="either horizon.duration = {min, max} or a number with "
+                                       "free_time / min_duration / max_duration")
+    guess = math.sqrt(tmin * tmax)
+    if "guess" in d:
+        guess = F.number(d["guess"], "horizon.duration.guess", positive=True)
+        if not tmin <= guess <= tmax:
+            raise ProblemError("horizon.duration.guess is outside [min, max]",
+                               field="horizon.duration.guess", value=guess,
+                               allowed=f"[{tmin:g}, {tmax:g}] s")
+    return Horizon(duration=guess, intervals=N, free_time=True, max_duration=tmax,
+                   min_duration=tmin, range=True)
+
+
 def validate_horizon(hz: dict) -> Horizon:
-    """The ``[horizon]`` table: duration [s], intervals, free final time and its bounds [s]."""
+    """The ``[horizon]`` table: duration [s] (a number, or a range ``{min, max}``: a free final
+    time, :func:`_duration_range`), intervals, free final time and its bounds [s]."""
     for k in ("duration", "intervals"):
         if k not in hz:
             raise ProblemError(f"missing key 'horizon.{k}'", field=f"horizon.{k}",
-                               allowed="duration [s] > 0" if k == "duration" else "an integer >= 1")
-    T = F.number(hz["duration"], "horizon.duration", positive=True, allowed="a duration > 0 s")
+                               allowed="duration [s] > 0 or {min, max}" if k == "duration"
+                               else "an integer >= 1")
     N = F.integer(hz["intervals"], "horizon.intervals", minimum=1)
+    if isinstance(hz["duration"], dict):
+        return _duration_range(hz["duration"], hz, N)
+    T = F.number(hz["duration"], "horizon.duration", positive=True,
+                 allowed="a duration > 0 s, or a range {min = .., max = ..} [s]")
     free_time = F.boolean(hz.get("free_time", False), "horizon.free_time")
     tmax = tmin = None
     if "max_duration" in hz:
@@ -244,6 +283,8 @@ def validate_objective(ob: dict, mode: str, horizon: Horizon) -> Objective:
         raise ProblemError("objective 'time' needs a free final time", field="horizon.free_time",
                            value=horizon.free_time, allowed="true with objective.type = 'time'",
                            hint="set horizon.free_time = true and horizon.max_duration")
+    if horizon.range and otype != "time" and "time" not in weights:
+        weights["time"] = RANGE_TIME_WEIGHT
     return Objective(type=otype, weights=weights)
 
 

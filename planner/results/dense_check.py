@@ -7,9 +7,9 @@ the replay's base motion, the model's torques) at :data:`SAMPLES_PER_INTERVAL`
 evenly spaced times per knot interval and measures, independently of the OCP:
 
 * **clearance**: the exact distance of every link segment (pinocchio placements,
-  :func:`ffplan.planner.model.geometry.arm_segments`) to every obstacle, computed by coal
-  (the collision library pinocchio uses) with the link as a zero-radius capsule; signed
-  (< 0: penetration).  Between two samples a point of a link moves at most as far as the
+  :func:`ffplan.planner.model.geometry.arm_segments`) to every obstacle: spheres in closed form
+  (the clamped projection of the centre), boxes by coal (the collision library pinocchio
+  uses) with the link as a zero-radius capsule; signed (< 0: penetration).  Between two samples a point of a link moves at most as far as the
   farther-moving end of that link (rigid link, motion nearly linear over the short gap),
   so :attr:`DenseReport.clearance_bound_m` = min over gaps of ``min(c_i, c_i+1) - d_max / 2``
   is a lower bound on the clearance between the samples;
@@ -34,7 +34,8 @@ __all__ = ["DenseReport", "dense_check", "dense_times", "segment_obstacle_distan
            "SAMPLES_PER_INTERVAL", "CLEARANCE_TOL_M", "JOINT_TOL_RAD", "RATE_TOL", "TORQUE_REL_TOL",
            "PLANAR_BOX_DEPTH_M"]
 
-SAMPLES_PER_INTERVAL = 16    # evenly spaced samples per knot interval (plus the knots)
+SAMPLES_PER_INTERVAL = 10    # evenly spaced samples per knot interval (plus the knots); a divisor of
+                             # the replay's RK4 steps per interval, so the samples lie on its grid
 CLEARANCE_TOL_M = 1e-6       # a link may touch an obstacle by this much [m]
 JOINT_TOL_RAD = 1e-6         # joint position beyond its limit [rad] (m for prismatic joints)
 RATE_TOL = 1e-6              # joint rate beyond its limit [rad/s]
@@ -71,9 +72,12 @@ class DenseReport:
     reasons: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
-        """JSON-ready dict (non-finite numbers as None), keys prefixed ``dense_``."""
+        """The plan JSON ``verification`` entries: every field but ``reasons`` (which join the
+        verification's own), keys prefixed ``dense_``, non-finite numbers as None."""
         out = {}
         for k, v in asdict(self).items():
+            if k == "reasons":
+                continue
             if isinstance(v, float) and not math.isfinite(v):
                 v = None
             out[f"dense_{k}"] = v
@@ -126,11 +130,28 @@ def segment_obstacle_distance(o, a, b) -> float:
     return float(coal.distance(link, _frame(a3, b3), shape, tf, coal.DistanceRequest(), res))
 
 
+def _sphere_distances(o, segs: np.ndarray) -> np.ndarray:
+    """Signed distances [m] of segments ``segs`` (shape (..., 2, d)) to a sphere, closed form
+    (the clamped projection of the centre). Shape (...)."""
+    a, b = segs[..., 0, :], segs[..., 1, :]
+    ab = b - a
+    L2 = np.einsum("...i,...i", ab, ab)
+    s = np.clip(np.einsum("...i,...i", o.center - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(a + s[..., None] * ab - o.center, axis=-1) - o.radius
+
+
+def _obstacle_distances(o, segs: np.ndarray) -> np.ndarray:
+    """Signed distances [m] of segments (shape (K, L, 2, d)) to an obstacle: spheres in closed
+    form, boxes by coal. Shape (K, L)."""
+    if o.type == "sphere":
+        return _sphere_distances(o, segs)
+    return np.array([[segment_obstacle_distance(o, a, b) for a, b in S] for S in segs])
+
+
 def _clearance(obstacles, robot: Robot, base, q, t, rep: DenseReport) -> None:
     """Clearance at the samples and the bound between them (into ``rep``)."""
     segs = np.array([arm_segments(robot, b, qq) for b, qq in zip(base, q)])   # (K, L, 2, d)
-    c = np.array([[min(segment_obstacle_distance(o, a, b) for (a, b) in S) for o in obstacles]
-                  for S in segs]).min(axis=1)                                 # (K,)
+    c = np.min([_obstacle_distances(o, segs).min(axis=1) for o in obstacles], axis=0)   # (K,)
     k = int(np.argmin(c))
     rep.min_clearance_m, rep.min_clearance_t_s = float(c[k]), float(t[k])
     move = np.linalg.norm(np.diff(segs, axis=0), axis=-1).max(axis=(1, 2))     # (K-1,)

@@ -210,13 +210,31 @@ def read_plan_json(path: str | Path) -> Any:
         raise PlanFileError(f"plan file {p} is not JSON: {exc}", field="path", value=str(p)) from exc
 
 
+def current_umask() -> int:
+    """The process's file-mode creation mask, read without changing it where the OS allows
+    (``/proc/self/status`` on Linux; elsewhere set and restored at once)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_text_atomic(path: str | Path, text: str) -> Path:
     """Write ``text`` to ``path`` atomically (temporary file in the same folder, fsync, rename):
-    a reader never sees a partial file, and a killed writer leaves only a ``.*.tmp`` file."""
+    a reader never sees a partial file, and a killed writer leaves only a ``.*.tmp`` file.
+    The file gets the mode a plain ``open(path, "w")`` would give (``0o666`` less the umask),
+    not the private ``0o600`` of the temporary file."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
     try:
+        os.fchmod(fd, 0o666 & ~current_umask())
         with os.fdopen(fd, "w", newline="") as f:
             f.write(text)
             f.flush()

@@ -4,6 +4,7 @@ This module is shared: each section below belongs to the helper who wrote
 it; add new functions in their own clearly separated section.
 
 * Plan execution: :func:`plot_execution` (execution helper).
+* Plans (``ffplan plan --plot``): :func:`ffplan.planner.viz.figures_plan.plot_plan`.
 * Analysis (Secs. IV-VI, ``ffplan analyze``): :func:`fig_edm` (Figs. 6 / 8),
   :func:`fig_workspace` (Figs. 4-5), :func:`fig_piw` (Fig. 12),
   :func:`fig_singularity` (sigma_min(J*) with dynamic vs fixed-base singular
@@ -17,8 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ffplan.planner.analysis import edm, jacobians, singularity as sg, workspace as wsm
+from ffplan.planner.analysis import piw as piw_mod
+from ffplan.planner.analysis.piw import analyze_workspace
+from ffplan.planner.analysis.vm import VirtualManipulator, rodrigues
 from ffplan.planner.errors import InvalidRequestError
-from ffplan.planner.model.robot import Robot, normalize_quaternion
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.robot import Robot
 
 log = logging.getLogger(__name__)
 
@@ -53,7 +59,6 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None, s
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     runs = results if isinstance(results, (list, tuple)) else [results]
     labels = labels or [r.controller + (f" ({100 * r.model_error:g} % model error)" if r.model_error else "")
@@ -174,9 +179,32 @@ def _save(fig, out) -> str:
     return str(out)
 
 
+SURFACE_TILT_DEG = (25.0, 35.0)   # (elevation, azimuth) offsets from the face-on view [deg]
+
+
+def surface_view(points: np.ndarray, tilt=SURFACE_TILT_DEG) -> tuple[float, float]:
+    """Camera angles ``(elev, azim)`` [deg] of matplotlib's 3-D axes that look at a surface
+    nearly face-on: along its mean normal (the least principal axis of ``points``, shape (P, 3)),
+    from the side of positive z, turned by ``tilt`` so its relief and all three axes stay
+    readable (about 40 degrees off the normal; edge-on would be 90)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    normal = np.linalg.svd(p - p.mean(axis=0), full_matrices=False)[2][-1]
+    if normal[2] < 0:
+        normal = -normal
+    elev = float(np.degrees(np.arcsin(np.clip(normal[2], -1.0, 1.0))))
+    azim = float(np.degrees(np.arctan2(normal[1], normal[0])))
+    return float(np.clip(elev + tilt[0], -89.0, 89.0)), azim + tilt[1]
+
+
+def camera_direction(elev: float, azim: float) -> np.ndarray:
+    """Unit vector from the scene centre towards matplotlib's camera at ``(elev, azim)`` [deg]."""
+    e, a = np.radians(elev), np.radians(azim)
+    return np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+
+
 def _robot_drawing(ax, robot: Robot, base0, q0, label=True):
     """Spacecraft outline (its CM and the arm mount), the real chain and the CM, in W (planar)."""
-    from ffplan.planner.analysis.vm import VirtualManipulator
     vm = VirtualManipulator.from_robot(robot, base0=base0, q0=q0)
     b = np.asarray(base0, dtype=float)
     Rb = robot.base_rotation(b)[:2, :2]
@@ -184,7 +212,6 @@ def _robot_drawing(ax, robot: Robot, base0, q0, label=True):
     pts = [b[:2].copy()]
     rot = robot.base_rotation(b)
     p = np.array([b[0], b[1], 0.0])
-    from ffplan.planner.analysis.vm import rodrigues
     for i in range(robot.n):
         p = p + rot @ vm.joint_trans[i]
         pts.append(p[:2].copy())
@@ -208,7 +235,6 @@ def _robot_drawing(ax, robot: Robot, base0, q0, label=True):
 # ==== Fig. 6 / 8: Enhanced Disturbance Map ==================================================
 def fig_edm(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
     """planar2: minimum-disturbance lines over sigma_max(z2); planar3: the surface through q0."""
-    from ffplan.planner.analysis import edm
     Qy = _quality(quality)
     plt = _plt()
     if robot.planar and robot.n == 2:
@@ -259,11 +285,18 @@ def fig_edm(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
         ax.set_xlabel(r"$q_1$ [rad]")
         ax.set_ylabel(r"$q_2$ [rad]")
         ax.set_zlabel(r"$q_3$ [rad]")
-        ax.legend(loc="upper left")
-        ax.set_title(f"{robot.name}: minimum-disturbance surface through $q_0$ (Sec. V-B, Fig. 8)\n"
+        pts = S.q.reshape(-1, 3)
+        ax.set_box_aspect(np.maximum(np.ptp(pts[np.all(np.isfinite(pts), axis=1)], axis=0), 1e-3))
+        elev, azim = surface_view(pts)
+        ax.view_init(elev=elev, azim=azim)          # near face-on: the surface is not seen edge-on
+        from matplotlib.ticker import MaxNLocator
+        for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+            axis.set_major_locator(MaxNLocator(4))
+        ax.legend(loc="lower left")
+        ax.set_title(f"{robot.name}: minimum-disturbance surface through $q_0$ [rad] (Sec. V-B, Fig. 8)\n"
                      "each point reached from $q_0$ along spine then rib with zero attitude change")
         _save(fig, out)
-        return {"figure": "edm", "robot": robot.name, "q0": q0.tolist(),
+        return {"figure": "edm", "robot": robot.name, "q0": q0.tolist(), "view_elev_azim_deg": [elev, azim],
                 "mesh": [k, k], "valid_points": int(S.valid.sum()),
                 "sigma_max_range": [float(S.sigma.min()), float(S.sigma.max())]}
     raise InvalidRequestError("the EDM figure needs a planar robot with 2 or 3 joints",
@@ -273,7 +306,6 @@ def fig_edm(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
 # ==== Figs. 4-5: workspaces ===================================================================
 def fig_workspace(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
     """Planar: fixed, constrained-attitude and free workspaces in W; spatial: radial shells."""
-    from ffplan.planner.analysis import workspace as wsm
     Qy = _quality(quality)
     plt = _plt()
     if robot.planar:
@@ -313,7 +345,7 @@ def fig_workspace(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
         return {"figure": "workspace", **d}
     w = wsm.spatial_workspaces(robot, q0=q0, n_samples=max(Qy["n_samples"] // 3, 20_000))
     d = w.to_dict()
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.8), layout="constrained")
     rows = [("fixed spacecraft", [w.fixed_shell], "0.6"),
             ("constrained attitude", [w.constrained_shell], "tab:blue"),
             ("free (all directions)", w.free_shells, "tab:green")]
@@ -324,13 +356,16 @@ def fig_workspace(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
             ax.text(0.02, k, "none found", va="center")
     ax.set_yticks(range(len(rows)), [r[0] for r in rows])
     ax.set_xlabel("distance from the system CM [m]")
-    ax.set_title(f"{robot.name}: workspace shells about the CM")
+    ax.set_xlim(0.0, 1.05 * float(w.radius_bins[-1]))
+    ax.set_title("(a) workspace shells about the CM [m]")
     centres = 0.5 * (w.radius_bins[:-1] + w.radius_bins[1:])
     ax2.plot(centres, w.coverage, "-o", ms=3)
     ax2.axhline(1.0, color="tab:green", ls="--", lw=1)
     ax2.set_xlabel("R = |p_E - c| [m]")
     ax2.set_ylabel(f"fraction of {w.n_directions} directions reached [-]")
-    ax2.set_title("constrained workspace: direction coverage per shell")
+    ax2.set_ylim(0.0, 1.08)
+    ax2.set_title("(b) constrained workspace: directions reached per shell [-]")
+    fig.suptitle(f"{robot.name}: workspaces about the system CM (Sec. IV-B), joint limits applied")
     _save(fig, out)
     return {"figure": "workspace", **d}
 
@@ -340,7 +375,6 @@ def fig_piw(robot: Robot, out, quality: str = "fine", margin: float = 0.05,
             joint_range: str = "full", q0=None) -> dict:
     """Annuli about the CM: reachable radii, PDW (red) and PIW (green), with the robot at start."""
     from matplotlib.patches import Annulus, Circle, Patch
-    from ffplan.planner.analysis.piw import analyze_workspace
     Qy = _quality(quality)
     plt = _plt()
     piw = analyze_workspace(robot, margin=margin, joint_range=joint_range, n_grid=Qy["n_grid"],
@@ -391,9 +425,6 @@ def fig_piw(robot: Robot, out, quality: str = "fine", margin: float = 0.05,
 def fig_singularity(robot: Robot, out, quality: str = "fine", joint_range: str = "full") -> dict:
     """planar2: heat map of sigma_min(J*) with the dynamic and fixed-base singular curves;
     planar3: the singular curves in joint space; spatial: sigma_min(J*) against R(q)."""
-    from ffplan.planner.analysis import jacobians, piw as piw_mod, singularity as sg
-    from ffplan.planner.model import momentum as mo
-    from ffplan.planner.analysis.vm import VirtualManipulator
     Qy = _quality(quality)
     plt = _plt()
     if robot.planar and robot.n == 2:
@@ -481,78 +512,3 @@ def fig_singularity(robot: Robot, out, quality: str = "fine", joint_range: str =
 
 
 FIGURES = {"edm": fig_edm, "workspace": fig_workspace, "piw": fig_piw, "singularity": fig_singularity}
-
-
-# =============================================================================================
-# Plans (ffplan plan --plot) — section owned by the OCP helper
-# =============================================================================================
-def plot_plan(plan, path, title: str | None = None):
-    """Figure of a plan: joints, base attitude and end effector.
-
-    Panels: (a) joint angles [rad] against time, the cubic Hermite trajectory
-    between the knots (dots); (b) base attitude against time: planar theta
-    [rad], spatial rotation angle from the start [rad]; (c) end-effector path in
-    W (planar: x-y; spatial: x-y and x-z) with start, end and goal (the plan JSON
-    carries no obstacles);
-    (d) joint rates [rad/s].
-
-    Args:
-        plan: a :class:`ffplan.planner.results.plan.Plan` (solved or failed with a trajectory).
-        path: output file (PNG).
-
-    Returns:
-        the path written.
-    """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    from ffplan.planner.model.simulate import hermite
-
-    t = np.asarray(plan.t, dtype=float)
-    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
-    a, b, c, d = ax.ravel()
-    if len(t) >= 2:
-        tt = np.linspace(t[0], t[-1], 20 * (len(t) - 1) + 1)
-        qq, qd, _ = hermite(t, plan.q, plan.qd, tt)
-        for j, name in enumerate(plan.joint_names):
-            line, = a.plot(tt, qq[:, j], label=name)
-            a.plot(t, np.asarray(plan.q)[:, j], ".", color=line.get_color(), ms=4)
-            d.plot(tt, qd[:, j], color=line.get_color(), label=name)
-        base = np.asarray(plan.base, dtype=float)
-        if base.shape[1] == 3:
-            b.plot(t, base[:, 2], ".-")
-            b.set_ylabel("base attitude theta [rad]")
-        else:
-            q0 = normalize_quaternion(base[0, 3:7])
-            ang = [2 * np.arccos(min(1.0, abs(float(np.dot(q0, qk / np.linalg.norm(qk))))))
-                   for qk in base[:, 3:7]]
-            b.plot(t, ang, ".-")
-            b.set_ylabel("base rotation from the start [rad]")
-        ee = np.asarray(plan.ee, dtype=float)
-        goal = np.asarray(plan.goal.get("ee_position", ee[-1]), dtype=float)
-        c.plot(ee[:, 0], ee[:, 1], ".-", label="end effector (x-y)")
-        if ee.shape[1] == 3:
-            c.plot(ee[:, 0], ee[:, 2], ".-", alpha=0.6, label="end effector (x-z)")
-        c.plot(ee[0, 0], ee[0, 1], "go", label="start")
-        c.plot(ee[-1, 0], ee[-1, 1], "bs", label="end")
-        c.plot(goal[0], goal[1], "r*", ms=12, label="goal")
-    a.set_xlabel("t [s]")
-    a.set_ylabel("joint angle [rad]")
-    a.legend(fontsize=8)
-    b.set_xlabel("t [s]")
-    d.set_xlabel("t [s]")
-    d.set_ylabel("joint rate [rad/s]")
-    c.set_xlabel("x [m]")
-    c.set_ylabel("y (or z) [m]")
-    c.set_aspect("equal", adjustable="datalim")
-    c.legend(fontsize=8)
-    m = plan.metrics or {}
-    fig.suptitle(title or f"{plan.problem}: {plan.status} ({plan.mode}); ee error "
-                 f"{m.get('ee_error_m') if m.get('ee_error_m') is None else format(m['ee_error_m'], '.2g')} m, "
-                 f"attitude change {m.get('base_attitude_change_rad') if m.get('base_attitude_change_rad') is None else format(m['base_attitude_change_rad'], '.3g')} rad")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

@@ -5,6 +5,9 @@ that the two cannot overwrite each other.
 """
 from __future__ import annotations
 
+import numpy as np
+import pinocchio as pin
+
 
 def plot_compare(result, path, instants: int = 5, title: str | None = None):
     """Figure of :func:`ffplan.planner.baselines.compare.compare`: the paths in the workspace and their jet wrenches.
@@ -28,8 +31,6 @@ def plot_compare(result, path, instants: int = 5, title: str | None = None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
-    import pinocchio as pin
 
     task = result.task
     robot = task.robot
@@ -120,7 +121,8 @@ def plot_study(study: dict, path, title: str | None = None):
     """Figure of :func:`ffplan.planner.baselines.study.run_study`: the paired distributions.
 
     Left: each goal's arbitrary, EDM and OCP fuel [N s] joined by a line (log scale; a missing
-    path, failed or flagged for the limits, leaves a gap).  Middle: EDM / arbitrary and OCP / EDM
+    path, failed or flagged for the limits, leaves a gap; dotted: arbitrary to OCP where the EDM
+    path is missing).  Middle: EDM / arbitrary and OCP / EDM
     per goal (log scale) with their medians and quartiles and the paper's 0.273.  Right: each
     goal's ratios against its radius from the system CM.
 
@@ -134,7 +136,6 @@ def plot_study(study: dict, path, title: str | None = None):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     rows = study["rows"]
     names = ("arbitrary", "edm", "ocp")
@@ -143,6 +144,8 @@ def plot_study(study: dict, path, title: str | None = None):
     for r in rows:
         y = [r["fuel"][k] if r["fuel"][k] is not None else np.nan for k in names]
         ax.plot(range(3), y, "-o", color="0.6", lw=0.8, ms=3)
+        if np.isnan(y[1]) and not (np.isnan(y[0]) or np.isnan(y[2])):
+            ax.plot([0, 2], [y[0], y[2]], ":", color="0.75", lw=0.8)
     for i, k in enumerate(names):
         q = study["summary"]["fuel"][k]
         if q["median"] is not None:
@@ -168,13 +171,16 @@ def plot_study(study: dict, path, title: str | None = None):
     bx.legend(fontsize=7)
     bx.set_title("ratios per goal (red: median and quartiles)", fontsize=9)
     cx = axs[2]
+    drawn = False
     for k, m in zip(ratios, "o^s"):
         pts = [(r["radius_m"], r["ratios"][k]) for r in rows if r["ratios"][k] is not None]
         if pts:
             cx.plot(*np.array(pts).T, m, ms=4, label=k)
+            drawn = True
     cx.set_yscale("log")
     cx.set_xlabel("goal radius from the system CM [m]")
-    cx.legend(fontsize=7)
+    if drawn:
+        cx.legend(fontsize=7)
     cx.set_title("ratios against the goal's radius", fontsize=9)
     fig.suptitle(title or f"{study['problem']}: {study['goals']} goals (seed {study['seed']}), T = {study['T_s']:g} s, "
                  f"lever arm {study['lever_arm_m']:g} m", fontsize=11)

@@ -4,7 +4,8 @@ Prints, per placement, the status, the solve and plan times, Ipopt iterations, t
 status and the dense check (tests/../dense_check) of the plan between its knots; then the
 distribution: the solved rate, the worst clearance between samples over solved plans, and
 the median / quartiles of the plan times.  Run: ``python tests/bench/bench_obstacle_sweep.py
-[count] [seed]`` (defaults 20 placements, seed 1).
+[count] [seed] [link_seed]`` (defaults 20 placements, seed 1, 1: start from the link-obstacle
+seed :mod:`ffplan.planner.planning.obstacle_seed`; 0: the default seeds).
 """
 from __future__ import annotations
 
@@ -21,19 +22,20 @@ from obstacle_util import placements, reference_plan, solve_placement  # noqa: E
 from ffplan.planner.results.dense_check import dense_check  # noqa: E402
 
 
-def main(count: int = 20, seed: int = 1) -> None:
+def main(count: int = 20, seed: int = 1, link_seed: int = 1) -> None:
     ref = reference_plan()
     rows = []
     for i, ob in enumerate(placements(ref, count, seed)):
         t0 = time.perf_counter()
-        problem, p = solve_placement(ob)
+        problem, p = solve_placement(ob, link_seed=bool(link_seed))
         wall = time.perf_counter() - t0
         rep = dense_check(p, problem) if len(p.t) > 1 else None
-        seed_status = (p.extra.get("seed") or {}).get("status") if isinstance(p.extra.get("seed"), dict) else None
+        seed = p.extra.get("seed") or {}
+        seed_status = f"{p.metrics.get('guess')}/{seed.get('planner')}"
         rows.append((p.solved, wall, p.metrics.get("solve_time_s"), rep))
         print(f"{i:2d} c=({ob['center'][0]:+.3f},{ob['center'][1]:+.3f}) r={ob['radius']:.3f} "
               f"{p.status:6s} wall {wall:6.1f} s  solve {p.metrics.get('solve_time_s') or 0:6.2f} s "
-              f"iters {p.metrics.get('ipopt_iterations')}  seed {seed_status}  "
+              f"iters {p.metrics.get('ipopt_iterations')}  guess {seed_status}  "
               + ("" if rep is None else f"dense min {rep.min_clearance_m:+.4f} m bound "
                  f"{rep.clearance_bound_m:+.4f} m passed {rep.passed}")
               + ("" if p.solved else f"  [{(p.error or {}).get('code')}]"), flush=True)
@@ -50,4 +52,4 @@ def main(count: int = 20, seed: int = 1) -> None:
 
 
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:3]))
+    main(*(int(a) for a in sys.argv[1:4]))

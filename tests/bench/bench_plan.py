@@ -11,6 +11,9 @@ For planar3-reach and spatial7-reach (both restore the base attitude) it prints
 * the same goals warm-started from the solution library (nearest solved plan,
   primal and dual): median time, iterations and the speed-up over the seed.
 
+Every row gives the whole ``plan()`` call (seed, solve, arrays, replay; NLP built) beside the
+Ipopt solve inside it and their ratio: what a user waits for against the solver's share.
+
 ``--hessian casadi interval`` compares CasADi's MX derivatives with the
 interval-assembled ones and ``--jit off on`` the VM with compiled interval
 derivatives (:mod:`ffplan.planner.ocp.compiled`) in one run.
@@ -117,14 +120,18 @@ def _print(r):
     print(f"\n== {r['name']} (N = {r['N']}, nx = {c['nx']}, ng = {c['ng']})")
     print(f"  cold: build {c['build_s']:.2f} s + solve {c['solve_s'] * 1e3:.0f} ms ({c['it']} it), "
           f"seed {c['seed_s'] or float('nan'):.2f} s, whole plan {c['plan_s']:.2f} s, solved {c['ok']}")
-    print(f"  NLP built, new goals, OMPL seed:     {o['ok']}/{o['n']} solved, median solve "
-          f"{o['solve_ms']:.1f} ms, median {o['it']:.0f} it, median plan {o['plan_ms']:.0f} ms, "
-          f"max replay dev ee {o['ee']:.1e} m att {o['att']:.1e} rad  fails {o['fails']}")
+    print(f"  NLP built, new goals, OMPL seed:     {o['ok']}/{o['n']} solved, median whole call "
+          f"{o['plan_ms']:.0f} ms vs median solve {o['solve_ms']:.1f} ms "
+          f"({o['plan_ms'] / o['solve_ms'] if o['solve_ms'] > 0 else float('nan'):.1f}x), "
+          f"median {o['it']:.0f} it, max replay dev ee {o['ee']:.1e} m att {o['att']:.1e} rad  "
+          f"fails {o['fails']}")
     print(f"  NLP built, new goals, straight line: {s['ok']}/{s['n']} solved, median solve "
           f"{s['solve_ms']:.1f} ms, median {s['it']:.0f} it  fails {s['fails']}")
     sp = o["solve_ms"] / w["solve_ms"] if w["solve_ms"] > 0 else float("nan")
-    print(f"  warm start from the library:         {w['ok']}/{w['n']} solved, median solve "
-          f"{w['solve_ms']:.1f} ms, median {w['it']:.0f} it (speed-up {sp:.1f}x over the seed), "
+    print(f"  warm start from the library:         {w['ok']}/{w['n']} solved, median whole call "
+          f"{w['plan_ms']:.0f} ms, median solve "
+          f"{w['solve_ms']:.1f} ms, median {w['it']:.0f} it vs {o['it']:.0f} from the seed "
+          f"(speed-up {sp:.1f}x over the seed), "
           f"max replay dev ee {w['ee']:.1e} m att {w['att']:.1e} rad")
     print(f"  NLP builds in the whole run: {r['builds']} (one structure: cold + warm solver)")
     d = r["cold"].get("derivatives") or {}
@@ -143,7 +150,8 @@ def main(argv=None) -> int:
                          "(CasADi's MX ones); several: compared in one run")
     ap.add_argument("--jit", nargs="*", default=None, choices=["off", "on"],
                     help="compiled interval derivatives (ffplan.planner.ocp.compiled): 'off' "
-                         "(CasADi's VM; default unless FFPLAN_JIT=1) and/or 'on' (compiled once, "
+                         "(CasADi's VM) and/or 'on' (compiled once; the default FFPLAN_JIT=auto "
+                         "compiles when a C compiler is found; "
                          "cached on disk: the first 'on' build includes the compile time)")
     args = ap.parse_args(argv)
     import logging

@@ -1,0 +1,81 @@
+"""Benchmark of duration ranges on seeded reachable goals:
+``python tests/bench/bench_duration_range.py [--planar N] [--spatial N] [--seed S]``.
+
+For planar3-reach and spatial7-reach as shipped (``horizon.duration = {min, max}``, a free
+final time with a time weight) it plans ``N`` seeded reachable goals
+(``tests/reach_goals_util.py``: end points of zero-momentum motions to joint angles drawn
+uniformly inside the joint limits, base attitude restored), each with only ``goal.ee_position``
+overridden and the problem's own budget, in one planning session (so later goals may be
+warm-started from earlier ones, as in a service).  Every solved plan was replayed with
+pinocchio by the planner; this script replays it again from its JSON.  It prints the solved
+rate, the failures by code, and the distributions (median, quartiles, max) of the chosen
+duration, the whole call, the Ipopt solve and the iterations.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+
+def _q(x) -> str:
+    x = np.asarray([v for v in x if v is not None], dtype=float)
+    if not len(x):
+        return "-"
+    a, b, c = np.percentile(x, [25, 50, 75])
+    return f"median {b:.3g} [q1 {a:.3g}, q3 {c:.3g}], max {x.max():.3g}"
+
+
+def bench(name: str, n: int, seed: int) -> None:
+    from reach_goals_util import reachable_goals
+
+    from ffplan.planner.planning.session import Planner
+    from ffplan.planner.results.plan import Plan
+    from ffplan.planner.results.replay import replay
+    goals = reachable_goals(name, n, seed)
+    planner = Planner()
+    rows, codes = [], {}
+    for i, g in enumerate(goals):
+        t0 = time.perf_counter()
+        p = planner.plan(name, {"goal": {"ee_position": g}})
+        wall = time.perf_counter() - t0
+        ok = p.solved and replay(Plan.from_dict(json.loads(p.to_json()))).passed
+        m = p.metrics
+        code = None if ok else (p.error or {}).get("code", "REPLAY")
+        codes[code] = codes.get(code, 0) + 1
+        rows.append((ok, m.get("duration_s"), wall, m.get("solve_time_s"), m.get("ipopt_iterations"),
+                     p.extra.get("setup_time_s")))
+        print(f"  {name} #{i}: {'solved' if ok else code} T {m.get('duration_s') or 0:.2f} s, "
+              f"call {wall:.2f} s (set-up {p.extra.get('setup_time_s') or 0:.2f} s), "
+              f"solve {m.get('solve_time_s') or 0:.2f} s, {m.get('ipopt_iterations')} it, "
+              f"guess {m.get('guess')}", flush=True)
+    solved = [r for r in rows if r[0]]
+    print(f"{name}: {len(solved)}/{n} solved and replayed ({100 * len(solved) / n:.0f} %); "
+          f"outcomes {codes}; load {os.getloadavg()[0]:.1f}")
+    print(f"  duration [s] (solved): {_q([r[1] for r in solved])}")
+    print(f"  whole call [s] (all, set-up excluded): {_q([r[2] - (r[5] or 0) for r in rows])}")
+    print(f"  Ipopt solve [s] (all): {_q([r[3] for r in rows])}")
+    print(f"  Ipopt iterations (all): {_q([r[4] for r in rows])}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--planar", type=int, default=50)
+    ap.add_argument("--spatial", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=2026)
+    a = ap.parse_args(argv)
+    if a.planar:
+        bench("planar3-reach", a.planar, a.seed)
+    if a.spatial:
+        bench("spatial7-reach", a.spatial, a.seed)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
