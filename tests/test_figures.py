@@ -26,10 +26,25 @@ def _check_png(path):
                                           ("planar2", "workspace"), ("spatial6", "workspace"),
                                           ("planar2", "piw"), ("planar2", "singularity"),
                                           ("planar3", "singularity")])
-def test_figure_renders(tmp_path, robot, figure):
+def test_figure_renders(tmp_path, monkeypatch, robot, figure):
+    """The PNG is drawn; every panel title names its units and no two titles overlap."""
+    drawn = []
+    save = figures._save
+
+    def keep(fig, out):
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        drawn.append([(ax.get_title(), ax.title.get_window_extent(r)) for ax in fig.axes if ax.get_title()])
+        return save(fig, out)
+    monkeypatch.setattr(figures, "_save", keep)
     out = tmp_path / f"{robot}_{figure}.png"
     numbers = figures.FIGURES[figure](get_robot(robot), out, quality="fast")
     size = _check_png(out)
+    (titles,) = drawn
+    assert titles and all("[" in t and "]" in t for t, _ in titles), [t for t, _ in titles]
+    for i, (t1, b1) in enumerate(titles):
+        for t2, b2 in titles[i + 1:]:
+            assert not b1.overlaps(b2), (t1, t2)
     assert numbers["figure"] == figure
     json.dumps(numbers, default=float)
     print(f"\n{robot} {figure}: {size} bytes")

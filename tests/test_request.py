@@ -57,3 +57,6 @@ def test_budget_starts_after_the_set_up():
     req.start_budget()
     assert req.setup_s >= 0.05 and req.deadline >= before + 0.05
     assert req.remaining() == pytest.approx(5.0, abs=0.05) and req.elapsed() >= 0.05
+    setup, deadline = req.setup_s, req.deadline
+    req.extend_budget(2.0)                 # set-up done later in the call (a first build)
+    assert req.setup_s == pytest.approx(setup + 2.0) and req.deadline == pytest.approx(deadline + 2.0)

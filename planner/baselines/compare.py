@@ -26,9 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from ffplan.planner.baselines import baseline as bl
+from ffplan.planner.baselines.study import limits_check, problem_limits
 from ffplan.planner.baselines.task import BaselineTask, task_from_problem
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.planning import session
+from ffplan.planner.problem.loading import load_problem
+from ffplan.planner.problem.spec import Problem
 from ffplan.planner.results import fuel as fu
 from ffplan.planner.results.plan import Plan, json_safe
 
@@ -53,6 +56,8 @@ class Row:
         ee_error_m: end-effector error at T with the base held [m].
         compute_time_s: wall time of the planner [s].
         replay_passed: :func:`ffplan.planner.results.replay.replay` of the plan passed.
+        peak_rate_over_limit: max |qd| / the problem's rate limit over the knots [-] (> 1: flagged
+            in ``message``; ``ffplan compare --goals`` excludes such paths).
         message: error / note.
         wrench_t, wrench: jet wrench samples (for the figure). Shapes (K,), (K, 3|6).
     """
@@ -67,6 +72,7 @@ class Row:
     ee_error_m: float = float("nan")
     compute_time_s: float = float("nan")
     replay_passed: bool | None = None
+    peak_rate_over_limit: float = float("nan")
     message: str = ""
     wrench_t: np.ndarray | None = field(default=None, repr=False)
     wrench: np.ndarray | None = field(default=None, repr=False)
@@ -79,7 +85,8 @@ class Row:
         d = {"path": self.name, "status": self.status, "fuel": self.fuel, "fuel_linear": self.fuel_linear,
              "fuel_angular": self.fuel_angular, "ff_attitude_change_rad": self.ff_attitude_change_rad,
              "ee_error_m": self.ee_error_m, "compute_time_s": self.compute_time_s,
-             "replay_passed": self.replay_passed, "message": self.message}
+             "replay_passed": self.replay_passed, "peak_rate_over_limit": self.peak_rate_over_limit,
+             "message": self.message}
         if self.plan is not None:
             d["planner_info"] = {k: v for k, v in self.plan.extra.items()
                                  if k in ("planner", "method", "fallback", "note", "time_law", "knots",
@@ -125,8 +132,9 @@ class CompareResult:
                 "ratios": self.ratios(), "paper_fuel": dict(PAPER_FUEL)})
 
 
-def _row_from_plan(name: str, plan: Plan, task: BaselineTask, dt: float) -> Row:
-    """Recompute the row's numbers from the plan's knots (never trust a planner's own claims)."""
+def _row_from_plan(name: str, plan: Plan, task: BaselineTask, dt: float, limits: tuple) -> Row:
+    """Recompute the row's numbers from the plan's knots (never trust a planner's own claims);
+    a path outside the problem's ``limits`` (lower, upper, rate) is flagged in its message."""
     if plan.status != "solved" or len(plan.t) < 2:
         msg = (plan.error or {}).get("message", "") if isinstance(plan.error, dict) else ""
         return Row(name, "failed", plan=plan, compute_time_s=dt, message=msg or "no trajectory")
@@ -139,9 +147,13 @@ def _row_from_plan(name: str, plan: Plan, task: BaselineTask, dt: float) -> Row:
             msg += (f"; this EDM path is not disturbance-free ({rep.ff_attitude_change_rad:.2g} rad): no short "
                     f"in-null(z2) path was found, and the {plan.extra.get('method')} path's discretisation "
                     "leaks attitude")
+    lim = limits_check(plan, *limits)
+    if not lim["ok"]:
+        msg = (msg + "; " if msg else "") + "outside the problem's limits: " + lim["reason"]
     return Row(name, "solved", plan=plan, fuel=rep.fuel, fuel_linear=rep.fuel_linear, fuel_angular=rep.fuel_angular,
                ff_attitude_change_rad=rep.ff_attitude_change_rad, ee_error_m=rep.ee_error_m, compute_time_s=dt,
-               replay_passed=ver.get("passed"), wrench_t=rep.t, wrench=rep.wrench, message=msg)
+               replay_passed=ver.get("passed"), wrench_t=rep.t, wrench=rep.wrench, message=msg,
+               peak_rate_over_limit=lim["peak_rate_over_limit"])
 
 
 def _run_ocp(spec, overrides, time_budget_s, seed) -> Plan:
@@ -172,7 +184,10 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
         FFPlanError subclasses for an invalid problem (a planner that fails
         gives a ``failed`` row instead).
     """
-    task = task_from_problem(spec, overrides)
+    problem = spec if isinstance(spec, Problem) and not overrides else load_problem(
+        spec.to_dict() if isinstance(spec, Problem) else spec, overrides)
+    task = task_from_problem(problem)
+    limits = problem_limits(problem)
     rows = []
     for name, fn in (("arbitrary", lambda: bl.arbitrary_plan(task, knots)),
                      ("edm", lambda: bl.edm_plan(task, knots, method=edm_method))):
@@ -183,7 +198,7 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
             rows.append(Row(name, "failed", compute_time_s=time.perf_counter() - t0,
                             message=f"{exc.code}: {exc}"))
             continue
-        rows.append(_row_from_plan(name, plan, task, time.perf_counter() - t0))
+        rows.append(_row_from_plan(name, plan, task, time.perf_counter() - t0, limits))
     if run_ocp:
         t0 = time.perf_counter()
         try:
@@ -192,7 +207,7 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
             rows.append(Row("ocp", "failed", compute_time_s=time.perf_counter() - t0,
                             message=f"{exc.code}: {exc}"))
         else:
-            rows.append(_row_from_plan("ocp", plan, task, time.perf_counter() - t0))
+            rows.append(_row_from_plan("ocp", plan, task, time.perf_counter() - t0, limits))
     else:
         rows.append(Row("ocp", "unavailable", message="not run (--no-ocp)"))
     ends = [np.asarray(r.plan.q)[-1] for r in rows if r.ok]
@@ -212,12 +227,13 @@ def _f(x, fmt="{:.4g}"):
 
 def format_table(res: CompareResult) -> str:
     """The comparison as a text table plus the bound and ratio lines."""
-    head = ("path", "status", "fuel", "angular", "linear", "ff dθ [rad]", "ee err [m]", "time [s]", "replay")
+    head = ("path", "status", "fuel", "angular", "linear", "ff dθ [rad]", "ee err [m]", "rate/limit", "time [s]",
+            "replay")
     lines = []
     for r in res.rows:
         lines.append((r.name, r.status, _f(r.fuel), _f(r.fuel_angular), _f(r.fuel_linear),
                       _f(r.ff_attitude_change_rad, "{:.2e}"), _f(r.ee_error_m, "{:.1e}"),
-                      _f(r.compute_time_s, "{:.2f}"),
+                      _f(r.peak_rate_over_limit, "{:.2f}"), _f(r.compute_time_s, "{:.2f}"),
                       "-" if r.replay_passed is None else ("ok" if r.replay_passed else "FAIL")))
     w = [max(len(str(x)) for x in col) for col in zip(head, *lines)]
     fmt = "  ".join(f"{{:<{w[0]}}}" if i == 0 else f"{{:>{w[i]}}}" for i in range(len(head)))
@@ -240,7 +256,7 @@ def format_table(res: CompareResult) -> str:
         out.append(f"OCP / EDM = {_f(rt['ocp_over_edm'], '{:.3f}')},  OCP / arbitrary = "
                    f"{_f(rt['ocp_over_arbitrary'], '{:.3f}')}{extra}")
     for r in res.rows:
-        if r.message and (r.status != "solved" or r.name == "edm"):
+        if r.message and (r.status != "solved" or r.name == "edm" or "outside the problem's limits" in r.message):
             out.append(f"{r.name}: {r.message}")
     return "\n".join(out)
 

@@ -54,7 +54,7 @@ from ffplan.planner.results.plan import Plan, json_safe
 log = logging.getLogger(__name__)
 
 __all__ = ["PATHS", "RATIOS", "StudyOptions", "Goal", "draw_goals", "run_goal", "run_study", "summarize",
-           "quartiles", "wrap_into_limits", "fmt_number", "format_study"]
+           "quartiles", "wrap_into_limits", "problem_limits", "limits_check", "fmt_number", "format_study"]
 
 PATHS = ("arbitrary", "edm", "ocp")
 RATIOS = ("edm_over_arbitrary", "ocp_over_edm", "ocp_over_bound")
@@ -166,8 +166,16 @@ def draw_goals(problem, n: int, seed: int, overrides: dict | None = None,
 # ------------------------------------------------------------------------------------------------
 # one goal
 # ------------------------------------------------------------------------------------------------
-def _limits_check(plan: Plan, lower, upper, rate) -> dict:
-    """Peak |qd| / rate limit and joint-limit check of a plan's knots."""
+def problem_limits(problem) -> tuple:
+    """``(lower, upper, rate)`` of a :class:`~ffplan.planner.problem.spec.Problem`'s limits
+    [rad], [rad], [rad/s]. Shapes (n,)."""
+    lim = problem.limits
+    return np.asarray(lim.lower, float), np.asarray(lim.upper, float), np.asarray(lim.rate, float)
+
+
+def limits_check(plan: Plan, lower, upper, rate) -> dict:
+    """Peak |qd| / rate limit and joint-limit check of a plan's knots: ``peak_rate_over_limit``,
+    ``joint_limit_margin_rad``, ``ok`` and the ``reason`` when not ok."""
     q, qd = np.asarray(plan.q), np.asarray(plan.qd)
     vl = np.where(rate > 0, rate, np.inf)
     peak = float(np.max(np.abs(qd) / vl))
@@ -202,7 +210,7 @@ def _path_record(name: str, make: Callable[[], Plan], task, limits, lever: float
         m = rep.summary()
     else:
         m = plan.metrics
-    lim = _limits_check(plan, *limits)
+    lim = limits_check(plan, *limits)
     ver = plan.verification or {}
     rec = {"status": "ok" if lim["ok"] else "limits", "reason": lim["reason"],
            "fuel": m["fuel_linear"] + m["fuel_angular"] / lever, "fuel_linear": m["fuel_linear"],
@@ -259,8 +267,7 @@ def run_goal(args: dict) -> dict:
     over = _merge(args.get("overrides"), {"goal": {"ee_position": list(g.goal)}})
     problem = load_problem(args["problem"], over)
     task = task_from_problem(problem)
-    lim = problem.limits
-    limits = (np.asarray(lim.lower, float), np.asarray(lim.upper, float), np.asarray(lim.rate, float))
+    limits = problem_limits(problem)
     out = None if opts.out is None else Path(opts.out)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)

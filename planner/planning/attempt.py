@@ -7,11 +7,12 @@ singularity margin lazily: the margin constraint (``sigma_min(J*) >= eps`` at th
 :mod:`ffplan.planner.ocp.structure`) is costly (spatial: a 6x6 determinant of ``J* J*^T``
 whose Hessian is larger than the dynamics'), and for most requests it is inactive.  The OCP is
 therefore solved without it first; only when the solution's ``sigma_min`` at some knot is
-below the margin is the structure with the constraint built (once, cached) and solved from
-that solution.
+below the margin is the structure with the constraint built (once, cached; a first build is
+set-up, not charged to the request's budget) and solved from that solution.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,8 +123,11 @@ def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict
     sig = sigma_knots(out.ocp, out.transcription.unpack(r.x)["q"])
     if sig.min() >= margin - SIGMA_SLACK:
         return out
+    t_build = time.perf_counter()
     ocp2 = build_ocp(req.problem, sigma=True, piw_cache=piw)
     b2, fresh2 = builds.get(ocp2)
+    if fresh2:                  # a first build is one-time set-up: not charged to the budget
+        req.extend_budget(time.perf_counter() - t_build)
     bounds = b2.transcription.bounds(ocp2)
     remaining = req.remaining()
     extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "built_now": fresh2}

@@ -129,6 +129,7 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
         metrics["plan_time_s"] = req.elapsed()
         return failed_plan(req, no_start_error(req, extra), metrics, extra)
     out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
+    extra["setup_time_s"] = req.setup_s          # with a first build of the margin structure
     sol = out.transcription.unpack(out.result.x)
     T = final_time(out.ocp, sol)
     arrays = trajectory(out.ocp, sol, T)

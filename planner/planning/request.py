@@ -54,6 +54,12 @@ class Request:
         self.setup_s = now - self.t_start
         self.deadline = now + self.budget_s
 
+    def extend_budget(self, setup_s: float) -> None:
+        """Move the deadline by ``setup_s`` [s] of one-time set-up done during the call (e.g.
+        the first build of the singularity-margin structure)."""
+        self.setup_s += setup_s
+        self.deadline += setup_s
+
     def remaining(self) -> float:
         """Budget left [s] (negative once the deadline has passed)."""
         return self.deadline - time.perf_counter()

@@ -86,7 +86,7 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None, s
     a.set_xlabel("x [m]")
     a.set_ylabel("y [m]")
     a.set_aspect("equal", adjustable="datalim")
-    a.set_title("(a) end-effector path in W (• end of run)")
+    a.set_title("(a) end-effector path in W [m] (• end of run)")
     a.legend(fontsize=8, loc="best")
 
     for r, lab in zip(runs, labels):
@@ -103,7 +103,7 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None, s
     b.axvline(float(plan.t[-1] - plan.t[0]), color="0.6", lw=0.8)
     b.set_xlabel("t [s]")
     b.set_ylabel("end-effector error [m]")
-    b.set_title("(b) ee error (grey line: end of plan)")
+    b.set_title("(b) end-effector error [m] (grey line: end of plan)")
     b.legend(fontsize=7)
 
     planar = np.asarray(plan.base).shape[1] == 3
@@ -120,7 +120,7 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None, s
             c.semilogy(r.t, np.maximum(ang, 1e-12), lw=1.4, label=lab)
         c.set_ylabel("base attitude error vs plan [rad]")
     c.set_xlabel("t [s]")
-    c.set_title("(c) spacecraft attitude")
+    c.set_title("(c) spacecraft attitude [rad]")
     c.legend(fontsize=8)
 
     r0 = runs[0]
@@ -129,13 +129,13 @@ def plot_execution(results, plan, path, title: str | None = None, labels=None, s
         for k in range(r0.wrench.shape[1]):
             d.plot(r0.t, r0.wrench[:, k], lw=1.2, label=names[k])
         d.set_ylabel("jet wrench (base frame) [N, N m]")
-        d.set_title(f"(d) jets: {labels[0]}", fontsize=10)
+        d.set_title(f"(d) jet wrench [N, N m]: {labels[0]}", fontsize=10)
     else:
         for k in range(r0.tau.shape[1]):
             (line,) = d.plot(r0.t, r0.tau[:, k], lw=1.2, label=f"τ{k + 1}")
             d.plot(r0.t, r0.tau_ref[:, k], "--", color=line.get_color(), lw=0.9)
         d.set_ylabel("joint torque [N m]")
-        d.set_title(f"(d) torques: {labels[0]}\n(dashed: the plan's inverse dynamics)", fontsize=10)
+        d.set_title(f"(d) joint torques [N m]: {labels[0]}\n(dashed: the plan's inverse dynamics)", fontsize=10)
     d.set_xlabel("t [s]")
     d.legend(fontsize=8, ncol=2)
     fig.suptitle(title or f"{plan.problem}: closed-loop execution")
@@ -259,7 +259,7 @@ def fig_edm(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
         ax.set_ylim(G.q2[0], G.q2[-1])
         ax.set_xlabel(r"$q_1$ [rad]")
         ax.set_ylabel(r"$q_2$ [rad]")
-        ax.set_title(f"{robot.name}: Enhanced Disturbance Map (Sec. V-A, Fig. 6)\n"
+        ax.set_title(f"{robot.name}: Enhanced Disturbance Map over $q_1, q_2$ [rad] (Sec. V-A, Fig. 6)\n"
                      "lines: joint motions that leave the spacecraft attitude unchanged")
         _save(fig, out)
         return {"figure": "edm", "robot": robot.name, "lines": len(lines),
@@ -339,7 +339,7 @@ def fig_workspace(robot: Robot, out, quality: str = "fine", q0=None) -> dict:
         ax.set_aspect("equal")
         ax.set_xlabel("x in W [m]")
         ax.set_ylabel("y in W [m]")
-        ax.set_title(f"{robot.name}: workspaces (Sec. IV-B, Figs. 4-5), joint limits applied\n"
+        ax.set_title(f"{robot.name}: workspaces in W [m] (Sec. IV-B, Figs. 4-5), joint limits applied\n"
                      f"free = intersection over {w.n_attitudes} base attitudes; cells {w.resolution} m")
         _save(fig, out)
         return {"figure": "workspace", **d}
@@ -414,7 +414,7 @@ def fig_piw(robot: Robot, out, quality: str = "fine", margin: float = 0.05,
     else:
         ax.set_xlabel("radius about the CM [m] (any direction)")
         ax.set_ylabel("radius about the CM [m]")
-    ax.set_title(f"{robot.name}: reachable, Path Dependent and Path Independent Workspaces "
+    ax.set_title(f"{robot.name}: reachable, Path Dependent and Path Independent Workspaces [m] "
                  f"(Sec. VI-F, Fig. 12)\nshells about the CM; PDW widened by {margin} m; "
                  f"J* rows '{piw.rows}', joints '{joint_range}'", fontsize=10)
     _save(fig, out)
@@ -452,7 +452,7 @@ def fig_singularity(robot: Robot, out, quality: str = "fine", joint_range: str =
         ax.set_xlabel(r"$q_1$ [rad]")
         ax.set_ylabel(r"$q_2$ [rad]")
         ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
-        ax.set_title(f"{robot.name}: dynamic vs fixed-base singularities (Sec. VI-F, eq. 23)\n"
+        ax.set_title(f"{robot.name}: dynamic vs fixed-base singularities over $q_1, q_2$ [rad] (Sec. VI-F, eq. 23)\n"
                      f"base {robot.base_mass:g} kg, arm {robot.arm_mass:g} kg")
         _save(fig, out)
         return {"figure": "singularity", "robot": robot.name,
@@ -485,7 +485,7 @@ def fig_singularity(robot: Robot, out, quality: str = "fine", joint_range: str =
         ax.set_ylabel(r"$q_2$ [rad]")
         ax.set_zlabel(r"$q_3$ [rad]")
         ax.legend(loc="upper left", fontsize=8)
-        ax.set_title(f"{robot.name}: dynamic singular set of J* (continuation), coloured by R(q)")
+        ax.set_title(f"{robot.name}: dynamic singular set of J* in q [rad], coloured by R(q) [m]")
         _save(fig, out)
         return {"figure": "singularity", "robot": robot.name, "curves": int(len(np.unique(S.component))),
                 "points": int(len(S.q)), "radius_intervals_m": [list(x) for x in S.radius_intervals()]}
@@ -505,7 +505,7 @@ def fig_singularity(robot: Robot, out, quality: str = "fine", joint_range: str =
     ax.set_xlabel("R(q) = |p_E - c| [m]")
     ax.set_ylabel(f"sigma_min(J*) ({piw.rows} rows) [-]")
     ax.legend(fontsize=8)
-    ax.set_title(f"{robot.name}: sigma_min(J*) against the radius about the CM")
+    ax.set_title(f"{robot.name}: sigma_min(J*) [-] against the radius about the CM [m]")
     _save(fig, out)
     return {"figure": "singularity", "robot": robot.name, "samples": int(len(Q)),
             "pdw_intervals_m": [list(x) for x in piw.pdw_intervals]}
