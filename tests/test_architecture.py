@@ -318,9 +318,15 @@ def test_no_private_names_across_modules():
     report(bad, "uses of another module's private names")
 
 
+# (module, ffplan module it may import inside a function, why): the one deferred import of the core
+# stack; `ffplan problems` lists the shipped files without loading pinocchio / casadi (test_problems).
+DEFERRED_INTERNAL_OK = {("ffplan.planner.cli.problems", "ffplan.planner.problem.loading")}
+
+
 def test_imports_at_the_top():
     bad = [f"{loc(i)}: {i.src} imports {i.target} at {i.where} level" for i in imports()
-           if i.where not in ("module", "type-checking") and not (not i.internal and i.target in DEFERRED_OK)]
+           if i.where not in ("module", "type-checking") and not (not i.internal and i.target in DEFERRED_OK)
+           and (i.src, i.target) not in DEFERRED_INTERNAL_OK]
     report(bad, f"imports inside functions / classes (allowed there: {', '.join(sorted(DEFERRED_OK))})")
 
 

@@ -179,3 +179,17 @@ def test_cli_study_errors(capsys):
     assert "--goals" in capsys.readouterr().err
     assert main(["compare", "planar3-edm", "--goals", "2", "--lever-arm", "-1"]) == 2
     assert "--lever-arm" in capsys.readouterr().err
+
+
+def test_rate_violation_is_flagged_in_the_single_goal_table():
+    # the goal where the EDM path was found to reach 2.79x the rate limit unflagged
+    res = cmp.compare("planar3-edm", {"goal": {"ee_position": [1.943, 1.2122]}}, run_ocp=False, knots=40)
+    rate = 2.0                                   # planar3's URDF rate limit, planar3-edm keeps it [rad/s]
+    for r in res.rows:
+        if not r.ok:
+            continue
+        peak = float(np.max(np.abs(np.asarray(r.plan.qd)) / rate))
+        assert r.peak_rate_over_limit == pytest.approx(peak, rel=1e-12)
+        assert ("peak joint rate" in r.message) == (peak > 1 + 1e-6), (r.name, r.message)
+    assert res.row("edm").peak_rate_over_limit > 1.0
+    assert "rate/limit" in cmp.format_table(res)

@@ -10,10 +10,12 @@ from ffplan.planner.problem.loading import load_problem
 
 
 def test_final_time_fixed_and_free():
-    fixed = build_ocp(load_problem("planar3-reach"), sigma=False)
-    assert final_time(fixed, {"T": [9.0]}) == fixed.duration
+    fixed = build_ocp(load_problem("planar3-reach", {"horizon": {"duration": 2.0}}), sigma=False)
+    assert final_time(fixed, {"T": [9.0]}) == fixed.duration == 2.0
     free = build_ocp(load_problem("planar3-time"), sigma=False)
     assert final_time(free, {"T": [1.25]}) == 1.25
+    ranged = build_ocp(load_problem("planar3-reach"), sigma=False)      # a duration range
+    assert final_time(ranged, {"T": [3.5]}) == 3.5
 
 
 def test_free_flying_base_is_held_and_ee_from_pinocchio():

@@ -7,6 +7,7 @@
   (:mod:`~ffplan.planner.baselines.geometric_path`), timed by
   :mod:`~ffplan.planner.baselines.time_law`.
 - :mod:`~ffplan.planner.baselines.compare` — arbitrary vs EDM vs OCP (``ffplan compare``).
+- :mod:`~ffplan.planner.baselines.study` — the same over many seeded goals (``ffplan compare --goals N``).
 """
 
 __all__: list[str] = []

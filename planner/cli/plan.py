@@ -55,7 +55,8 @@ def run(args) -> int:
                           warm_start=not args.no_warm_start, seed=args.seed)
             if args.output:
                 p.save(args.output)
-        if args.plot:
+        plotted = bool(args.plot) and len(p.t) >= 2          # a plan that failed early has no trajectory
+        if plotted:
             with st.stage(f"figure {args.plot}"):
                 plot_plan(p, args.plot)
     if args.json:
@@ -64,6 +65,8 @@ def run(args) -> int:
         print(plan_summary(p))
         if args.output:
             print(f"  plan written to {args.output}")
-        if args.plot:
+        if plotted:
             print(f"  plot written to {args.plot}")
+        elif args.plot:
+            print(f"  no plot: the plan has no trajectory ({len(p.t)} knots)")
     return 0 if p.solved else 1

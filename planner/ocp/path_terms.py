@@ -132,8 +132,8 @@ class ObstacleClearance(Constraint):
     Gauss nodes and its end knot (the start knot is fixed and checked at load).
 
     The distance is exact along the whole segment (:mod:`ffplan.planner.ocp.segment_distance`):
-    sphere (a disc in the plane) ``|seg - c|^2 - (r + m)^2 >= 0``, axis-aligned box
-    ``dist(seg, box)^2 - m^2 >= 0``.  The joints at the nodes are exact (the interval's
+    sphere (a disc in the plane) ``dist(seg, c) - (r + m) >= 0``, axis-aligned box
+    ``dist(seg, box) - m >= 0`` (smoothed at 0, :meth:`clearance`) [m].  The joints at the nodes are exact (the interval's
     double integrator), the attitude is interpolated (:func:`attitude_at`).  Rows per
     interval: obstacles x segments x (nodes + 1).
     """

@@ -100,9 +100,9 @@ def _seed_for(kind: str, req: Request, previous: Seed | None, piw: PIWCache | No
         if req.given_seed is not None:
             return req.given_seed
         s = make_seed(req.problem, piw_cache=piw)
-        if s.status == "fallback" and req.problem.obstacles:
+        if s.status == "fallback" and req.problem.obstacles and req.remaining() > 0:
             try:
-                return obstacle_seed(req.problem)
+                return obstacle_seed(req.problem, deadline=req.deadline)
             except SeedError as exc:
                 log.warning("no link-obstacle seed (%s); using the straight seed", exc)
         return s

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import time
 
 import numpy as np
@@ -104,7 +105,7 @@ def goal_configurations(problem: Problem, valid, rng: np.random.Generator) -> li
     return sorted(out, key=lambda q: float(np.linalg.norm(q - q0)))
 
 
-def _path_to(problem: Problem, robot, valid, q0, qg, time_limit_s: float):
+def _path_to(problem: Problem, robot, valid, q0, qg, time_limit_s: float, deadline: float):
     """``(seed, check, waypoints)`` of a joint path to goal configuration ``qg``, or None.
 
     The base turns along the path (free-floating), so the end effector ends off the goal:
@@ -112,6 +113,8 @@ def _path_to(problem: Problem, robot, valid, q0, qg, time_limit_s: float):
     attitude (inverse kinematics from the last one) and the path planned again."""
     found = None
     for _ in range(REFINE + 1):
+        if time.perf_counter() >= deadline:
+            return found
         path = rrt_connect(robot.n, problem.limits.lower, problem.limits.upper, valid, q0, qg,
                            time_limit_s, resolution=CHECK_RESOLUTION)
         if path is None:
@@ -135,11 +138,14 @@ def _path_to(problem: Problem, robot, valid, q0, qg, time_limit_s: float):
 
 
 def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
-                  time_limit_s: float = PLAN_TIME_S) -> Seed:
-    """A joint-space seed around the obstacles (module docstring).
+                  time_limit_s: float = PLAN_TIME_S, deadline: float = math.inf) -> Seed:
+    """A joint-space seed around the obstacles (module docstring).  ``time_limit_s``: OMPL's
+    time per path; ``deadline``: ``time.perf_counter()`` [s] after which no further path or
+    re-solve is started (the request's budget).
 
     Raises:
-        SeedError: no valid goal configuration, or no path to any within ``time_limit_s`` each.
+        SeedError: no valid goal configuration, or no path to any within ``time_limit_s`` each
+            (or before the deadline).
     """
     t0 = time.perf_counter()
     robot = problem.robot_model()
@@ -154,7 +160,7 @@ def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
     goals = goal_configurations(problem, valid, rng)
     best = None
     for k, qg in enumerate(goals[:PATHS]):
-        found = _path_to(problem, robot, valid, q0, qg, time_limit_s)
+        found = _path_to(problem, robot, valid, q0, qg, time_limit_s, deadline)
         if found is None:
             continue
         seed, check, npath = found
