@@ -102,8 +102,8 @@ def test_random_piw_goals_planar3():
     is free of dynamic singularities), with planar3-reach's attitude restoration, T and limits.
 
     Goals in the *other* PIW shells (about 1.3-1.44 m from the CM, the arm almost stretched)
-    need base rotations of ~2 rad that planar3-reach's 2 s at 2 rad/s cannot undo; a few
-    of them are tried and reported, not asserted.
+    need base rotations of ~2 rad to undo; a few of them are tried and reported, not asserted
+    (test_reachable_goals_are_solved_with_a_duration_range covers goals anywhere in reach).
     """
     pr = load_problem("planar3-reach")
     robot = pr.robot_model()

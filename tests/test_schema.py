@@ -176,7 +176,7 @@ def _mutations():
         ("schema", setter(["schema"], "ffplan/plan@2")),
         ("status", setter(["status"], "done")),
         ("mode", setter(["mode"], "hover")),
-        ("robot.root", setter(["robot", "root"], "fixed")),
+        ("robot.root", setter(["robot", "root"], 7)),                              # a string; names are the loader's check
         ("robot.ee_frame", deleter(["robot", "ee_frame"])),
         ("goal.ee_position", setter(["goal", "ee_position"], [1.0, 2.0, 3.0])),     # planar: 2 numbers
         ("joint_names[0]", setter(["joint_names", 0], 7)),

@@ -24,14 +24,14 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from ffplan.planner.model import simulate
 from ffplan.planner.errors import PlanFileError
 from ffplan.planner.results.plan import Plan
-from ffplan.planner.model.robot import DATA_ROOT, Robot, attitude_distance, load_robot
+from ffplan.planner.results.sampling import plan_robot
+from ffplan.planner.model.robot import Robot, attitude_distance
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +42,6 @@ FUEL_ABS_FLOOR = 1e-3    # [N s + N m s]: the fuel deviation is divided by max(|
 SUBSTEPS = 20            # RK4 steps (free-floating) / Simpson sub-intervals (free-flying) per knot interval
 MODES = ("free-floating", "free-flying")
 
-_ROBOTS: dict[tuple, Robot] = {}
 
 
 @dataclass
@@ -77,26 +76,8 @@ class ReplayReport:
 
 
 def robot_for_plan(plan: Plan) -> Robot:
-    """Load (cached by resolved path, root, ee frame, file mtime) the robot a plan names."""
-    r = plan.robot
-    if not isinstance(r, dict):
-        raise PlanFileError("plan field robot must be an object {urdf, root, ee_frame}", field="robot",
-                            value=r)
-    for k in ("urdf", "root", "ee_frame"):
-        if not isinstance(r.get(k), str) or not r.get(k):
-            raise PlanFileError(f"plan field robot.{k} is missing or not a string", field=f"robot.{k}",
-                                value=r.get(k), allowed="a non-empty string")
-    p = Path(r["urdf"])
-    if not p.is_absolute():
-        p = DATA_ROOT / p
-    try:
-        mtime = p.stat().st_mtime_ns
-    except OSError:
-        mtime = None            # load_robot raises URDFNotFoundError below
-    key = (str(p), r["root"], r["ee_frame"], mtime)
-    if key not in _ROBOTS:
-        _ROBOTS[key] = load_robot(p, r["root"], r["ee_frame"])
-    return _ROBOTS[key]
+    """The robot a plan names, loaded once per file version (:func:`~ffplan.planner.results.sampling.plan_robot`)."""
+    return plan_robot(plan)
 
 
 def _check_arrays(plan: Plan, robot: Robot) -> None:
