@@ -24,6 +24,8 @@ EXPECT = {
     "bench_plan.py": ["planar3-reach", "spatial7-reach", "cold: build", "warm start from the library"],
     "bench_batch.py": ["1 worker", "2 workers", "speed-up 2 vs 1"],
     "bench_service.py": ["service overhead per request", "speed-up"],
+    "bench_duration_range.py": ["planar3-reach:", "solved and replayed", "Ipopt iterations"],
+    "bench_obstacle_sweep.py": ["/1 (", "plan wall time [s]"],
 }
 
 

@@ -69,7 +69,10 @@ def main(argv=None) -> int:
     ap.add_argument("--planar", type=int, default=50)
     ap.add_argument("--spatial", type=int, default=30)
     ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--quick", action="store_true", help="2 planar3 goals, no spatial7 (the suite's smoke run)")
     a = ap.parse_args(argv)
+    if a.quick:
+        a.planar, a.spatial = 2, 0
     if a.planar:
         bench("planar3-reach", a.planar, a.seed)
     if a.spatial:

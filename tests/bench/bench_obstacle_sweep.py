@@ -4,11 +4,13 @@ Prints, per placement, the status, the solve and plan times, Ipopt iterations, t
 status and the dense check (tests/../dense_check) of the plan between its knots; then the
 distribution: the solved rate, the worst clearance between samples over solved plans, and
 the median / quartiles of the plan times.  Run: ``python tests/bench/bench_obstacle_sweep.py
-[count] [seed] [link_seed]`` (defaults 20 placements, seed 1, 1: start from the link-obstacle
-seed :mod:`ffplan.planner.planning.obstacle_seed`; 0: the default seeds).
+[--count N] [--seed S] [--default-seeds] [--quick]`` (defaults 20 placements, seed 1, starting
+from the link-obstacle seed :mod:`ffplan.planner.planning.obstacle_seed`; ``--default-seeds``: the
+pipeline's own seeds; ``--quick``: 1 placement, the suite's smoke run).
 """
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -52,4 +54,10 @@ def main(count: int = 20, seed: int = 1, link_seed: int = 1) -> None:
 
 
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:4]))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--default-seeds", action="store_true")
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args()
+    main(1 if a.quick else a.count, a.seed, 0 if a.default_seeds else 1)
