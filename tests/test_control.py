@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from kin_util import ee_classical_acc, random_state
 
 from ffplan.planner.sim import control as ctl
 from ffplan.planner.sim.frames import FrameKinematics
@@ -22,23 +23,8 @@ SEED = 8
 ROBOTS = ("planar2", "planar3", "spatial6", "spatial7")
 
 
-def _state(robot, rng, zero_momentum=True, speed=0.5):
-    base = robot.random_base(rng)
-    q = robot.random_q(rng)
-    qd = rng.uniform(-speed, speed, robot.n)
-    vb = mo.base_rate_map(robot, q) @ qd if zero_momentum else rng.uniform(-0.3, 0.3, robot.nb)
-    return robot.qfull(base, q), np.concatenate([vb, qd]), base, q, qd
-
-
 def _const_ref(qf, v, a):
     return lambda t: (qf, v, a)
-
-
-def _ee_classical_acc(robot, qf, v, a):
-    d = robot.model.createData()
-    pin.forwardKinematics(robot.model, d, qf, v, a)
-    pin.updateFramePlacements(robot.model, d)
-    return pin.getFrameClassicalAcceleration(robot.model, d, robot.ee_id, pin.LOCAL_WORLD_ALIGNED).vector
 
 
 @pytest.mark.parametrize("name", ROBOTS)
@@ -49,7 +35,7 @@ def test_computed_torque_law_gives_commanded_acceleration_under_aba(name):
     ct = ctl.ComputedTorque(robot, None)
     worst = 0.0
     for _ in range(10):
-        qf, v, _, q, qd = _state(robot, rng)
+        qf, v, _, q, qd = random_state(robot, rng)
         u = rng.normal(size=robot.n)
         tau = ct.torque(q, qd, u)
         a = pin.aba(robot.model, robot.model.createData(), qf, v, np.concatenate([np.zeros(robot.nb), tau]))
@@ -62,7 +48,7 @@ def test_computed_torque_feedback_terms():
     """With position and velocity errors the commanded acceleration is qdd_d + Kd de + Kp e."""
     robot = get_robot("planar3")
     rng = np.random.default_rng(SEED + 1)
-    qf, v, base, q, qd = _state(robot, rng)
+    qf, v, base, q, qd = random_state(robot, rng)
     qf_d = robot.qfull(base, q + np.array([0.01, -0.02, 0.03]))
     v_d = v.copy()
     v_d[robot.nb:] += np.array([0.1, 0.0, -0.1])
@@ -79,7 +65,7 @@ def test_resolved_acceleration_achieves_task_acceleration(name):
     """The resolved-acceleration law makes the ee accelerate as commanded (position rows)."""
     robot = get_robot(name)
     rng = np.random.default_rng(SEED + 3)
-    qf, v, base, q, qd = _state(robot, rng)
+    qf, v, base, q, qd = random_state(robot, rng)
     # a reference offset from the state: x_d, xd_d, xdd_d from the reference's own kinematics
     q_r = q + rng.uniform(-0.05, 0.05, robot.n)
     qd_r = qd + rng.uniform(-0.1, 0.1, robot.n)
@@ -89,7 +75,7 @@ def test_resolved_acceleration_achieves_task_acceleration(name):
     c = ctl.ResolvedAcceleration(robot, _const_ref(qf_r, v_r, a_r), kp=100.0, kd=20.0, damping=0.0)
     tau = c(0.0, qf, v)
     a = pin.aba(robot.model, robot.model.createData(), qf, v, np.concatenate([np.zeros(robot.nb), tau]))
-    acc = _ee_classical_acc(robot, qf, v, a)[c.rows]
+    acc = ee_classical_acc(robot, qf, v, a)[c.rows]
     p_d, R_d, xd_d, xdd_d, *_ = c.desired(0.0)
     p, R, xd = c.measured(qf, v)
     want = xdd_d + 20.0 * (xd_d - xd) + 100.0 * (p_d - p)[: len(c.rows)]
@@ -100,7 +86,7 @@ def test_resolved_rate_commands_the_inverse_jacobian_rate():
     """With the joint-rate servo at zero error, qd_ref satisfies J* qd_ref = xd_d + Kx e (square planar2)."""
     robot = get_robot("planar2")
     rng = np.random.default_rng(SEED + 4)
-    qf, v, base, q, qd = _state(robot, rng)
+    qf, v, base, q, qd = random_state(robot, rng)
     q_r = q + np.array([0.03, -0.02])
     qf_r = robot.qfull(base, q_r)
     qd_r = np.array([0.2, -0.1])
@@ -122,7 +108,7 @@ def test_transposed_jacobian_matches_eq24(name):
     """tau = J*^T (Kp (x_des - x) - Kd xd) with J* from ffplan.planner.model.momentum at the measured base."""
     robot = get_robot(name)
     rng = np.random.default_rng(SEED + 5)
-    qf, v, base, q, qd = _state(robot, rng)
+    qf, v, base, q, qd = random_state(robot, rng)
     x = robot.ee_position(base, q)
     target = x + rng.uniform(-0.2, 0.2, robot.ee_dim)
     c = ctl.TransposedJacobian(robot, target, kp=30.0, kd=7.0)
@@ -171,7 +157,7 @@ def test_coordinated_task_jacobian_by_finite_differences(name):
     """z-dot = J_z v: the task error's change along pin.integrate(q, v h) matches -J_z v h."""
     robot = get_robot(name)
     rng = np.random.default_rng(SEED + 6)
-    qf, v, *_ = _state(robot, rng, zero_momentum=False)
+    qf, v, *_ = random_state(robot, rng, zero_momentum=False)
     c = ctl.Coordinated(robot, None)
     _, Jz, _ = c.task(c.kin, qf, v)
     assert Jz.shape == (c.nz, robot.model.nv)
@@ -192,7 +178,7 @@ def test_coordinated_law_linearises_task_dynamics(name):
     """
     robot = get_robot(name)
     rng = np.random.default_rng(SEED + 7)
-    qf, v, *_ = _state(robot, rng, zero_momentum=False)
+    qf, v, *_ = random_state(robot, rng, zero_momentum=False)
     qf_r = pin.integrate(robot.model, qf, rng.uniform(-0.05, 0.05, robot.model.nv))
     v_r = v + rng.uniform(-0.1, 0.1, robot.model.nv)
     a_r = rng.normal(size=robot.model.nv)
@@ -214,7 +200,7 @@ def test_coordinated_eq18_on_the_reference_is_inverse_dynamics(name):
     """At zero tracking error, eq. 18 (literal H~, C~, square J_z) feeds forward rnea(q, v, a_d)."""
     robot = get_robot(name)
     rng = np.random.default_rng(SEED + 8)
-    qf, v, *_ = _state(robot, rng, zero_momentum=False)
+    qf, v, *_ = random_state(robot, rng, zero_momentum=False)
     a_d = rng.normal(size=robot.model.nv)
     c = ctl.Coordinated(robot, _const_ref(qf, v, a_d), kp=16.0, kd=10.0)
     assert c.nz == robot.model.nv                   # square J_z: the literal eq. 18 branch

@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from kin_util import ee_classical_acc, random_state
 
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.robot import get_robot
@@ -21,21 +22,6 @@ SEED = 8
 ROBOTS = ("planar2", "planar3", "spatial6", "spatial7")
 
 
-def _state(robot, rng, zero_momentum=True, speed=0.5):
-    base = robot.random_base(rng)
-    q = robot.random_q(rng)
-    qd = rng.uniform(-speed, speed, robot.n)
-    vb = mo.base_rate_map(robot, q) @ qd if zero_momentum else rng.uniform(-0.3, 0.3, robot.nb)
-    return robot.qfull(base, q), np.concatenate([vb, qd]), base, q, qd
-
-
-def _ee_classical_acc(robot, qf, v, a):
-    d = robot.model.createData()
-    pin.forwardKinematics(robot.model, d, qf, v, a)
-    pin.updateFramePlacements(robot.model, d)
-    return pin.getFrameClassicalAcceleration(robot.model, d, robot.ee_id, pin.LOCAL_WORLD_ALIGNED).vector
-
-
 @pytest.mark.parametrize("name", ROBOTS)
 def test_free_floating_drift_is_jstar_dot_qd(name):
     """ee acceleration under aba = J* qdd + drift (drift = Jd* qd from the controller's helper)."""
@@ -44,10 +30,10 @@ def test_free_floating_drift_is_jstar_dot_qd(name):
     kin = FrameKinematics(robot)
     worst = 0.0
     for _ in range(5):
-        qf, v, base, q, qd = _state(robot, rng)
+        qf, v, base, q, qd = random_state(robot, rng)
         tau = rng.normal(size=robot.n)
         a = pin.aba(robot.model, robot.model.createData(), qf, v, np.concatenate([np.zeros(robot.nb), tau]))
-        acc = _ee_classical_acc(robot, qf, v, a)
+        acc = ee_classical_acc(robot, qf, v, a)
         drift, _ = free_floating_drift(robot, kin, qf, q, qd)
         Js = mo.generalized_jacobian(robot, q, base, rows="full")
         rows = [0, 1, 5] if robot.planar else list(range(6))
@@ -67,7 +53,7 @@ def test_rows_errors_and_state_split():
     assert np.allclose(pose_error(s7, np.zeros(3), Rs, np.zeros(3), np.eye(3), list(range(6)))[3:],
                        [0.1, -0.2, 0.3])
     rng = np.random.default_rng(SEED)
-    qf, v, _, q, qd = _state(p3, rng)
+    qf, v, _, q, qd = random_state(p3, rng)
     qs, qds = split_state(p3, qf, v)
     assert np.array_equal(qs, q) and np.array_equal(qds, qd)
 
@@ -76,7 +62,7 @@ def test_rows_errors_and_state_split():
 def test_frame_kinematics_matches_pinocchio(name):
     robot = get_robot(name)
     rng = np.random.default_rng(SEED + 1)
-    qf, v, base, q, _ = _state(robot, rng)
+    qf, v, base, q, _ = random_state(robot, rng)
     kin = FrameKinematics(robot)
     kin.update(qf, v)
     p, _ = kin.ee_pose()
