@@ -21,13 +21,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import svc_fake_solver
 from ffplan.planner.batch.casefile import write_case_file
 from ffplan.planner.batch.cases import Case, case_id, make_case, merge
 from ffplan.planner.batch.generate import grid_cases, random_cases
+from ffplan.planner.batch.resume import RETRY_CODES
 from ffplan.planner.batch.runner import BatchOptions, run_batch_results
 from ffplan.planner.batch.store import ERROR_SCHEMA, ERROR_SUFFIX, PLAN_SUFFIX, error_path, plan_path
 from ffplan.planner.cli.batch import collect_cases
 from ffplan.planner.cli.main import main as cli_main
+from ffplan.planner.errors import InfeasibleError
 from ffplan.planner.model.robot import PROBLEMS_DIR
 from ffplan.planner.planning.session import plan as real_plan
 from ffplan.planner.results.plan import Plan
@@ -273,11 +276,15 @@ def test_sigkill_then_ctrl_c_then_rerun_finishes_each_case_once(main_batch, tmp_
     d["q"][len(d["q"]) // 2][0] += 0.05                               # the replay no longer matches
     done[1].write_text(json.dumps(d))
     keep = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in done[2:]}
+    kept_failures = [p for p in _files(out, ERROR_SUFFIX)
+                     if json.loads(p.read_text())["error"]["code"] not in RETRY_CODES]
     r = _run_cli(["batch", str(cf), "--out", str(out), "--workers", str(WORKERS), "--json", "--no-progress"])
     s3 = json.loads(r.stdout)
     print(f"final rerun: {s3['counts']}")
     assert s3["counts"]["resumed"] == len(keep) and s3["counts"]["not_replaying_replanned"] == 2
-    assert s3["counts"]["planned"] == n - len(keep) and s3["counts"]["remaining"] == 0
+    known = s3["counts"]["known_failed"]                               # earlier failures are kept, not planned
+    assert known == len(kept_failures)
+    assert s3["counts"]["planned"] == n - len(keep) - known and s3["counts"]["remaining"] == 0
     plans, errs = _check_outputs(out, cases)                           # each case exactly once, all parse
     assert s3["counts"]["solved"] == len(plans) and s3["counts"]["failed"] == len(errs)
     for name, v in keep.items():
@@ -319,8 +326,11 @@ def test_inputs_names_files_case_files_and_set(tmp_path):
     over = {"horizon": {"duration": 2.5}}
     cases, errors = collect_cases(["planar3-reach", str(pf), str(cf)], over)
     assert not errors
-    assert [c.id for c in cases] == [case_id("planar3-reach", over), case_id(str(pf), over)] + [
+    # --set is a batch setting (recorded in the folder): the ids are those of the cases without it
+    assert [c.id for c in cases] == [case_id("planar3-reach"), case_id(str(pf))] + [g.id for g in grid]
+    assert [c.key for c in cases] == [case_id("planar3-reach", over), case_id(str(pf), over)] + [
         case_id("planar3-reach", merge(g.overrides, over)) for g in grid]
+    assert all(c.overrides["horizon"] == {"duration": 2.5} for c in cases)
     assert cases[1].problem == str(pf.resolve())
     r = _run_cli(["batch", "planar3-nope", "--out", str(tmp_path / "o")])
     assert r.returncode == 2 and "UNKNOWN_PROBLEM" in r.stderr and "Traceback" not in r.stderr
@@ -332,6 +342,64 @@ def test_inputs_names_files_case_files_and_set(tmp_path):
     assert r.returncode == 2 and "bad.jsonl:1: INVALID_REQUEST" in r.stderr and "no case to plan" in r.stderr
     r = _run_cli(["batch", "planar3-reach", "--out", str(tmp_path / "o"), "--workers", "-1"])
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+INFEASIBLE_INTERVALS = 11     # scripted_plan fails the cases with this many intervals
+
+
+def scripted_plan(problem, overrides=None, **kw):
+    """No Ipopt: the canned plan of tests/svc_fake_solver.py, or INFEASIBLE for the cases with
+    ``horizon.intervals`` = :data:`INFEASIBLE_INTERVALS` (a key the case files may carry)."""
+    if (overrides or {}).get("horizon", {}).get("intervals") == INFEASIBLE_INTERVALS:
+        raise InfeasibleError("scripted: no plan " + "within the limits and obstacles " * 8, field="goal")
+    return svc_fake_solver.fake_plan(problem, overrides, **kw)
+
+
+def test_cli_settings_user_ids_and_known_failures(tmp_path, capsys):
+    """``ffplan batch`` reruns (scripted solver, in this process): user ids, known failures kept,
+    other settings refused (exit 2) unless --force, repeated ids refused naming both lines."""
+    cf = tmp_path / "c.jsonl"
+    cf.write_text(json.dumps({"problem": "planar3-reach", "id": "ok-1"}) + "\n"
+                  + json.dumps({"problem": "planar3-reach", "id": "bad-1",
+                                "overrides": {"horizon": {"intervals": INFEASIBLE_INTERVALS}}}) + "\n")
+    out = tmp_path / "out"
+    base = ["batch", str(cf), "--out", str(out), "--workers", "0", "--no-progress", "--json",
+            "--solver", f"{__name__}:scripted_plan"]
+
+    def run(*more):
+        rc = cli_main(base + list(more))
+        o, e = capsys.readouterr()
+        return rc, (json.loads(o) if rc != 2 else None), e
+
+    rc, s, _ = run()
+    assert rc == 1 and s["counts"]["failed"] == 1 and s["counts"]["known_failed"] == 0
+    assert sorted(p.name for p in out.glob("*-1.*.json")) == ["bad-1.error.json", "ok-1.plan.json"]
+    rows = {r["id"]: r for r in csv.DictReader((out / "summary.csv").open(newline=""))}
+    assert rows["bad-1"]["error_message"].count("obstacles") == 8 and rows["bad-1"]["error_message"].endswith(
+        "field: goal")                                                   # the whole message
+    err_file = out / "bad-1.error.json"
+    kept = (err_file.stat().st_mtime_ns, err_file.read_bytes())
+    rc, s, _ = run()
+    assert rc == 1 and s["counts"]["known_failed"] == 1 and s["counts"]["planned"] == 1
+    assert (err_file.stat().st_mtime_ns, err_file.read_bytes()) == kept   # not solved again
+    rc, s, _ = run("--retry-failed")
+    assert rc == 1 and s["counts"]["known_failed"] == 0 and s["counts"]["planned"] == 2
+    files = sorted(p.name for p in out.iterdir())
+    rc, _, err = run("--set", "solver.time_budget_s=60")
+    assert rc == 2 and "INVALID_REQUEST" in err and "other settings" in err and "--force" in err
+    assert "set: solver.time_budget_s: unset -> 60" in err and "Traceback" not in err
+    assert sorted(p.name for p in out.iterdir()) == files
+    rc, s, _ = run("--set", "solver.time_budget_s=60", "--force")
+    assert rc == 1 and s["counts"]["planned"] == 2 and sorted(p.name for p in out.iterdir()) == files
+    assert json.loads((out / "ok-1.plan.json").read_text())["extra"]["overrides"]["solver"] == {"time_budget_s": 60}
+    rc, s, _ = run("--set", "solver.time_budget_s=60")                    # the recorded settings now
+    assert rc == 1 and s["counts"]["known_failed"] == 1
+    dup = tmp_path / "d.jsonl"
+    dup.write_text(cf.read_text().replace('"bad-1"', '"ok-1"'))
+    rc = cli_main(["batch", str(dup), "--out", str(tmp_path / "dup"), "--workers", "0", "--no-progress",
+                   "--solver", f"{__name__}:scripted_plan"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "'ok-1' is given twice: d.jsonl:1 and d.jsonl:2" in err and not (tmp_path / "dup").exists()
 
 
 def test_cli_cases_random_and_grid(tmp_path, capsys):
@@ -385,7 +453,10 @@ def test_remote_batch_on_a_service_node(main_batch, tmp_path):
         for p in _files(out, PLAN_SUFFIX):
             assert replay(Plan.load(p)).passed
         r2 = _run_cli(["batch", str(cf), "--out", str(out), "--remote", ep, "--json"])
-        assert json.loads(r2.stdout)["counts"]["resumed"] == len(plans)
+        c2 = json.loads(r2.stdout)["counts"]
+        known = [e for e in errs if json.loads(error_path(out, e).read_text())["error"]["code"] not in RETRY_CODES]
+        assert c2["resumed"] == len(plans) and c2["known_failed"] == len(known)
+        assert c2["planned"] == len(errs) - len(known)                  # failures of the machinery only
     finally:
         srv.send_signal(signal.SIGTERM)
         try:

@@ -33,8 +33,8 @@ def _bad_lines_file(tmp_path: Path) -> tuple[Path, dict, list]:
         json.dumps({"problem": "planar3-reach", "overrides": {"goal": {"ee_position": [1, 2, 3]}}}),  # 9
         '{"problem": "planar3-reach", "overrides": {"goal": {"ee_position": [NaN, 0]}}}',             # 10
         json.dumps({"problem": "planar3-reach", "overrides": [1]}),            # 11 overrides not an object
-        json.dumps({**good[1].to_line(), "id": "planar3-reach-000000000000"}),  # 12 id mismatch
-        json.dumps(good[1].to_line()),                                         # 13 good
+        json.dumps({**good[1].to_line(), "id": "../evil"}),                    # 12 id not a file-name word
+        json.dumps({**good[1].to_line(), "id": "my-case.1"}),                  # 13 good, user-given id
         json.dumps({"problem": "sub/local.toml", "overrides": good[2].overrides}),  # 14 good, relative path
         json.dumps({"problem": "missing/x.toml"}),                             # 15 file not found
         '{"problem": "planar3-reach", "overrides": {"goal": ',                 # 16 truncated
@@ -65,10 +65,11 @@ def test_read_case_file_reports_each_bad_line_and_keeps_the_rest(tmp_path):
     why = {e.line: e.reason for e in errors}
     assert "not JSON" in why[2] and "object" in why[5] and "overides" in why[6] and "no problem" in why[7]
     assert "planar3-nope" in why[8] and "goal.ee_position" in why[9] and "non-finite" in why[10]
-    assert "id does not match" in why[12] and "not found" in why[15] and "UTF-8" in why[17]
+    assert "bad case id" in why[12] and "not found" in why[15] and "UTF-8" in why[17]
     assert "nested too deeply" in why[18]
     assert [c.source for c in cases] == ["cases.jsonl:1", "cases.jsonl:13", "cases.jsonl:14"]
-    assert cases[0].id == good[0].id and cases[1].id == good[1].id
+    assert cases[0].id == good[0].id and not cases[0].custom_id          # the id `ffplan cases` wrote
+    assert cases[1].id == "my-case.1" and cases[1].custom_id and cases[1].key == good[1].id
     assert cases[2].problem == str((tmp_path / "sub" / "local.toml").resolve())
     assert all(str(e).startswith(f"{p}:{e.line}: ") for e in errors)
 
@@ -98,3 +99,16 @@ def test_case_timeout_is_carried_and_checked_but_not_hashed():
             parse_case_line(json.dumps({"problem": "planar3-reach", "timeout_s": bad}) if bad != 1e400
                               else '{"problem": "planar3-reach", "timeout_s": 1e400}')
         assert ei.value.field == "timeout_s"
+
+
+def test_user_given_ids_follow_the_documented_pattern():
+    ok = ["a", "reach-01", "R_2.b-c", "9" * 100]
+    for cid in ok:
+        c = parse_case_line(json.dumps({"problem": "planar3-reach", "id": cid}))
+        assert c.id == cid and c.custom_id and c.key == case_id("planar3-reach")
+    for bad in ("", ".hidden", "-x", "a/b", "a b", "é", "9" * 101, 7, None):
+        with pytest.raises(InvalidRequestError) as ei:
+            parse_case_line(json.dumps({"problem": "planar3-reach", "id": bad}))
+        assert ei.value.field == "id" and "letter or digit" in ei.value.allowed
+    same = parse_case_line(json.dumps({"problem": "planar3-reach", "id": case_id("planar3-reach")}))
+    assert not same.custom_id                                               # the computed id, written back

@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-from ffplan.planner.batch.cases import case_id, make_case, merge, nested, problem_slug
+from ffplan.planner.batch.cases import (case_id, make_case, merge, nested, problem_slug, unique_cases,
+                                       with_settings)
 from ffplan.planner.errors import InvalidRequestError
 from ffplan.planner.model.robot import PROBLEMS_DIR
 from ffplan.planner.problem.loading import load_problem
@@ -73,3 +74,31 @@ def test_make_case_checks_the_timeout_and_resolves_paths(tmp_path):
         with pytest.raises(InvalidRequestError) as ei:
             make_case("planar3-reach", timeout_s=bad)
         assert ei.value.field == "timeout_s"
+
+
+def test_batch_overrides_keep_the_id_and_change_the_key():
+    c = make_case("planar3-reach", {"goal": {"ee_position": [0.5, 0.3]}}, source="c.jsonl:1")
+    s = with_settings(c, {"solver": {"time_budget_s": 60}})
+    assert s.id == c.id and s.key != c.key
+    assert s.key == case_id("planar3-reach", {"goal": {"ee_position": [0.5, 0.3]}, "solver": {"time_budget_s": 60}})
+    assert s.overrides["solver"] == {"time_budget_s": 60} and "solver" not in c.overrides
+    assert with_settings(c, None) is c
+    u = with_settings(make_case("planar3-reach", id="mine"), {"a": 1})
+    assert u.id == "mine" and u.custom_id
+
+
+def test_repeated_ids_are_rejected_naming_both_and_identical_cases_merged():
+    a = make_case("planar3-reach", {"x": 1}, source="c.jsonl:2")
+    twin = make_case("planar3-reach", {"x": 1.0}, source="c.jsonl:9")       # the same case
+    assert [c.source for c in unique_cases([a, twin])] == ["c.jsonl:2"]
+    u1 = make_case("planar3-reach", {"x": 1}, source="c.jsonl:3", id="reach-1")
+    for u2 in (make_case("planar3-reach", {"x": 2}, source="c.jsonl:7", id="reach-1"),
+               make_case("planar3-reach", {"x": 1}, source="c.jsonl:7", id="reach-1")):
+        with pytest.raises(InvalidRequestError) as ei:
+            unique_cases([u1, a, u2])
+        assert ei.value.field == "id" and ei.value.value == "reach-1"
+        assert "c.jsonl:3" in str(ei.value) and "c.jsonl:7" in str(ei.value)
+    clash = make_case("planar3-edm", source="argv:1", id=a.id)              # a user id equal to a computed one
+    with pytest.raises(InvalidRequestError) as ei:
+        unique_cases([a, clash])
+    assert "c.jsonl:2" in str(ei.value) and "argv:1" in str(ei.value)

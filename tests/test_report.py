@@ -29,15 +29,17 @@ def test_summary_figures_match_numpy():
     rs = [_result(i, t=t[i], fuel=fuel[i], att=att[i]) for i in range(37)]
     rs += [_result(100 + i, "failed", code=c) for i, c in enumerate(["INFEASIBLE", "TIMEOUT", "INFEASIBLE"])]
     rs[3].resumed = True
+    rs[-1].resumed = True                                    # a known failure kept from disk
     s = summarize(rs, elapsed_s=2.0)
-    assert s["counts"] == {"cases": 40, "solved": 37, "failed": 3, "resumed": 1, "planned": 39, "input_errors": 0}
+    assert s["counts"] == {"cases": 40, "solved": 37, "failed": 3, "resumed": 1, "known_failed": 1, "planned": 38,
+                           "input_errors": 0}
     assert s["errors"] == {"INFEASIBLE": 2, "TIMEOUT": 1}
     for key, x in (("solve_time_s", t), ("fuel", fuel), ("base_attitude_change_rad", att)):
         assert s[key]["n"] == 37
         assert s[key]["median"] == pytest.approx(np.median(x), rel=1e-12)
         assert s[key]["p95"] == pytest.approx(np.percentile(x, 95), rel=1e-12)
         assert s[key]["max"] == pytest.approx(np.max(x), rel=1e-12)
-    assert s["throughput_cases_per_s"] == pytest.approx(39 / 2.0)
+    assert s["throughput_cases_per_s"] == pytest.approx(38 / 2.0)
     text = format_summary(s)
     assert "37 solved, 3 failed" in text and "INFEASIBLE 2" in text and "fuel" in text
     json.dumps(s, allow_nan=False)
@@ -55,6 +57,19 @@ def test_summary_files_one_row_per_case(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text()) == json.loads(json.dumps(s))
     assert s["schema"] == SUMMARY_SCHEMA and s["failed_cases"][0]["code"] == "TIMEOUT"
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_whole_messages_in_the_summary_files_and_table(tmp_path):
+    msg = ("Ipopt converged to a point of local infeasibility: the constraints (goal, limits, margins, obstacles) "
+           'cannot all hold; "quoted", with commas,\nand a second line; ' + "x" * 400 + " the end: obstacles")
+    r = _result(1, "failed", code="INFEASIBLE")
+    r.error = {"code": "INFEASIBLE", "message": msg}
+    s = summarize([r], out=tmp_path)
+    write_summary(tmp_path, [r], s)
+    rows = list(csv.DictReader((tmp_path / "summary.csv").open(newline="")))
+    assert rows[0]["error_message"] == msg
+    assert json.loads((tmp_path / "summary.json").read_text())["failed_cases"][0]["message"] == msg
+    assert msg in format_summary(s)
 
 
 def test_numbers_and_percentiles():

@@ -1,5 +1,6 @@
 """ffplan.planner.batch.resume: a plan on disk counts as done only when it names the case, is solved
-and replays (pinocchio, the real planner's plan)."""
+and replays (pinocchio, the real planner's plan); an error file is a known failure only when it names
+the case and is the planner's answer."""
 from __future__ import annotations
 
 import io
@@ -9,8 +10,8 @@ import pytest
 
 from ffplan.planner.batch.cases import make_case
 from ffplan.planner.batch.progress import Progress
-from ffplan.planner.batch.resume import check_done, verify_request
-from ffplan.planner.batch.store import plan_path
+from ffplan.planner.batch.resume import check_done, check_failed, verify_request
+from ffplan.planner.batch.store import error_path, plan_path
 from ffplan.planner.batch.writer import Writer
 from ffplan.planner.planning.session import plan
 
@@ -53,3 +54,36 @@ def test_everything_else_is_planned_again(solved, tmp_path):
     assert "unreadable" in check_done(tmp_path, case)[1]
     v = verify_request({"out": str(tmp_path), "case": "not a case"})
     assert v["result"] is None and v["reason"].startswith("check failed")
+
+
+def test_a_plan_of_other_content_under_the_same_id_is_planned_again(solved, tmp_path):
+    out, case = solved
+    plan_path(tmp_path, case.id).write_bytes(plan_path(out, case.id).read_bytes())
+    assert check_done(tmp_path, case)[0] is not None
+    edited = make_case("planar3-reach", {"horizon": {"duration": 2.5}}, id=case.id)   # a hand-edited line
+    r, why = check_done(tmp_path, edited)
+    assert r is None and "another problem or other overrides" in why
+
+
+def test_known_failures_are_the_planners_answers(tmp_path):
+    w = Writer(tmp_path, Progress(4, stream=io.StringIO(), enabled=False))
+    known = make_case("planar3-reach", {"i": 1})
+    crashed = make_case("planar3-reach", {"i": 2})
+    w.record(known, {"error": {"code": "INFEASIBLE", "message": "no plan"}, "wall_s": 2.0})
+    w.record(crashed, {"error": {"code": "INTERNAL", "message": "worker died"}, "wall_s": 1.0})
+    r, why = check_failed(tmp_path, known)
+    assert why == "" and r.resumed and r.status == "failed" and r.error["code"] == "INFEASIBLE" and r.wall_s == 2.0
+    assert r.file == error_path(tmp_path, known.id).name
+    r, why = check_failed(tmp_path, crashed)
+    assert r is None and "INTERNAL" in why
+    assert check_failed(tmp_path, make_case("planar3-reach", {"i": 3})) == (None, "")     # no file
+    edited = make_case("planar3-reach", {"i": 4}, id=known.id)
+    assert "another problem or other overrides" in check_failed(tmp_path, edited)[1]
+    doc = json.loads(error_path(tmp_path, known.id).read_text())
+    for bad, words in (({**doc, "schema": "x"}, "is not"), ({**doc, "case_id": "other"}, "names case"),
+                       ({**doc, "error": "INFEASIBLE"}, "is not")):
+        error_path(tmp_path, known.id).write_text(json.dumps(bad))
+        r, why = check_failed(tmp_path, known)
+        assert r is None and words in why, why
+    error_path(tmp_path, known.id).write_text('{"schema": ')
+    assert "unreadable" in check_failed(tmp_path, known)[1]

@@ -13,8 +13,10 @@ import pytest
 
 import svc_fake_solver
 from ffplan.planner.batch.cases import make_case
+from ffplan.planner.batch.report import format_summary
 from ffplan.planner.batch.runner import (BatchOptions, case_budget, plan_request, remote_problem, run_batch,
                                          run_batch_results)
+from ffplan.planner.batch.settings import SETTINGS_NAME
 from ffplan.planner.batch.store import ERROR_SCHEMA, error_path, plan_path
 from ffplan.planner.errors import InfeasibleError, InvalidRequestError
 from ffplan.planner.model.robot import PROBLEMS_DIR
@@ -157,3 +159,69 @@ def test_remote_problem(tmp_path):
     bad.write_text("not = [toml")
     with pytest.raises(InvalidRequestError):
         remote_problem(str(bad))
+
+
+def _mtimes(out):
+    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in out.glob("*.json")}
+
+
+def test_known_failures_are_kept_on_resume_unless_retry_failed(tmp_path):
+    infeasible, ok = fake_case(1, **{"raise": "INFEASIBLE"}), fake_case(0)
+    boom = fake_case(2, boom=True)                                   # INTERNAL: the machinery, planned again
+    cases = [ok, infeasible, boom]
+    s = run_batch(cases, opts(tmp_path, workers=0))
+    assert s["counts"]["failed"] == 2 and s["errors"] == {"INFEASIBLE": 1, "INTERNAL": 1}
+    before = json.loads(error_path(tmp_path, infeasible.id).read_bytes())
+    kept = error_path(tmp_path, infeasible.id).stat().st_mtime_ns
+    s, results = run_batch_results(cases, opts(tmp_path, workers=0))
+    by = {r.case.id: r for r in results}
+    assert s["counts"]["known_failed"] == 1 and s["counts"]["planned"] == 2 and s["counts"]["failed"] == 2
+    assert by[infeasible.id].resumed and by[infeasible.id].error == before["error"]
+    assert not by[boom.id].resumed
+    assert error_path(tmp_path, infeasible.id).stat().st_mtime_ns == kept     # not planned, not rewritten
+    assert "known failures kept" in format_summary(s)
+    s, results = run_batch_results(cases, opts(tmp_path, workers=0, retry_failed=True))
+    assert s["counts"]["known_failed"] == 0 and s["counts"]["planned"] == 3
+    assert not {r.case.id: r for r in results}[infeasible.id].resumed
+    # the same id with other content (a hand-edited line) is not a known failure of the new case
+    edited = make_case("planar3-reach", {"fake": {"raise": "TIMEOUT"}, "i": 9}, id=infeasible.id)
+    s, results = run_batch_results([edited], opts(tmp_path, workers=0))
+    assert s["counts"]["known_failed"] == 0 and results[0].error["code"] == "TIMEOUT"
+
+
+def test_other_settings_are_refused_then_forced_with_the_same_ids(tmp_path):
+    cases = [fake_case(0), fake_case(1, **{"raise": "INFEASIBLE"})]
+    run_batch(cases, opts(tmp_path, workers=0, timeout_s=5.0))
+    rec = json.loads((tmp_path / SETTINGS_NAME).read_text())
+    assert rec["timeout_s"] == 5.0 and rec["set"] == {} and rec["solver"] == FAKE
+    files = _mtimes(tmp_path)
+    for kw, word in (({"set_overrides": {"solver": {"time_budget_s": 60}}}, "set: solver.time_budget_s: unset -> 60"),
+                     ({"timeout_s": 60.0}, "timeout_s: 5.0 -> 60.0"), ({"warm_start": False}, "warm_start")):
+        with pytest.raises(InvalidRequestError) as ei:
+            run_batch(cases, opts(tmp_path, workers=0, **{"timeout_s": 5.0, **kw}))
+        assert ei.value.field == "settings" and word in str(ei.value), str(ei.value)
+        assert _mtimes(tmp_path) == files                                     # nothing planned or rewritten
+    new = {"solver": {"time_budget_s": 60}}
+    s, results = run_batch_results(cases, opts(tmp_path, workers=0, timeout_s=5.0, set_overrides=new, force=True))
+    assert s["counts"]["planned"] == 2 and s["counts"]["known_failed"] == 0       # every case planned again
+    assert [r.case.id for r in results] == [c.id for c in cases]                  # ... under the same ids
+    case_files = sorted(p.name for p in tmp_path.glob("planar3-reach-*"))
+    assert len(case_files) == 2 and case_files == sorted(n for n in files if n.startswith("planar3-reach-"))
+    plan = json.loads(plan_path(tmp_path, cases[0].id).read_text())
+    assert plan["extra"]["overrides"]["solver"] == {"time_budget_s": 60}         # the setting reached the solver
+    assert plan["extra"]["batch"]["case_key"] != cases[0].key
+    assert json.loads((tmp_path / SETTINGS_NAME).read_text())["set"] == {"solver": {"time_budget_s": 60.0}}
+    s = run_batch(cases, opts(tmp_path, workers=0, timeout_s=5.0, set_overrides=new))   # now these are the settings
+    assert s["counts"]["known_failed"] == 1
+
+
+def test_user_ids_name_the_files_and_repeats_are_refused(tmp_path):
+    a = make_case("planar3-reach", {"i": 1}, id="reach-a", source="c.jsonl:1")
+    b = make_case("planar3-reach", {"i": 2}, id="reach-b", source="c.jsonl:2")
+    run_batch([a, b], opts(tmp_path / "ok", workers=0))
+    assert plan_path(tmp_path / "ok", "reach-a").exists() and plan_path(tmp_path / "ok", "reach-b").exists()
+    dup = make_case("planar3-reach", {"i": 3}, id="reach-a", source="c.jsonl:5")
+    with pytest.raises(InvalidRequestError) as ei:
+        run_batch([a, b, dup], opts(tmp_path / "dup", workers=0))
+    assert ei.value.field == "id" and "c.jsonl:1 and c.jsonl:5" in str(ei.value)
+    assert not (tmp_path / "dup").exists()                                        # refused before any file

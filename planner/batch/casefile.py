@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
 
-from ffplan.planner.batch.cases import Case, is_problem_path, make_case
+from ffplan.planner.batch.cases import Case, check_case_id, is_problem_path, make_case
 from ffplan.planner.errors import FFPlanError, InvalidRequestError
 from ffplan.planner.results.plan import write_text_atomic
 
@@ -60,12 +60,13 @@ def parse_case_line(text: str, *, base_dir: Path | None = None, source: str = ""
 
     Record: ``{"problem": NAME | PATH | {inline problem}, "overrides"?: {...}, "label"?: str,
     "meta"?: {...}, "timeout_s"?: s, "id"?: str}``.  A relative problem path is looked up next to the case file
-    (``base_dir``) first, then in the working directory.  A given ``id`` must equal the id computed
-    from the problem and overrides (it is there so a reader can see which files belong to a line).
+    (``base_dir``) first, then in the working directory.  A given ``id`` names the case's output
+    files and must match :data:`ffplan.planner.batch.cases.CASE_ID_PATTERN` (the ids ``ffplan cases``
+    writes are the computed ones); without one the id is computed from the problem and overrides.
 
     Raises:
         InvalidRequestError: not JSON, not an object, unknown keys, wrong types, NaN/Infinity,
-            id mismatch, unreadable problem file.
+            a bad id, unreadable problem file.
     """
     if len(text) > MAX_LINE_CHARS:
         raise InvalidRequestError("line too long", value=len(text), allowed=f"<= {MAX_LINE_CHARS} characters")
@@ -113,12 +114,8 @@ def parse_case_line(text: str, *, base_dir: Path | None = None, source: str = ""
     meta = d.get("meta") or {}
     if not isinstance(meta, dict):
         raise InvalidRequestError("meta must be an object", field="meta", value=type(meta).__name__)
-    case = make_case(prob, over, source=source, label=label, meta=meta, timeout_s=d.get("timeout_s"))
-    if "id" in d and d["id"] != case.id:
-        raise InvalidRequestError("case id does not match its problem and overrides", field="id",
-                                  value=d["id"], allowed=case.id,
-                                  hint="drop the id (it is computed) or regenerate the case file")
-    return case
+    return make_case(prob, over, source=source, label=label, meta=meta, timeout_s=d.get("timeout_s"),
+                     id=check_case_id(d["id"]) if "id" in d else None)
 
 
 def read_case_file(path: str | Path, validate: Callable[[Case], None] | None = None

@@ -6,10 +6,17 @@ overrides deep-merged over it (``{"goal": {"ee_position": [1.2, 0.4]}}``).
 Case files (JSON Lines) are :mod:`ffplan.planner.batch.casefile`; generated case sets
 (random reachable goals, grids) are :mod:`ffplan.planner.batch.generate`.
 
-The case id is ``<slug>-<12 hex>``: the slug names the problem, the hex is a
-SHA-256 of the problem's identity and the canonical JSON of the overrides
-(numbers as floats, keys sorted), so the same case always maps to the same
-output files and reruns of a batch resume where they stopped.
+The case id names the case's output files.  A case file may give one (``"id": "reach-01"``):
+it must match :data:`CASE_ID_PATTERN` (a letter or digit, then up to 99 letters, digits, ``_``,
+``.`` or ``-``; no path separators, no leading dot) and be unique within a batch's input
+(:func:`unique_cases`).  Otherwise the id is computed, ``<slug>-<12 hex>``: the slug names the
+problem, the hex is a SHA-256 of the problem's identity and the canonical JSON of the case's own
+overrides (numbers as floats, keys sorted), so the same case always maps to the same output files
+and reruns of a batch resume where they stopped.  The overrides a batch applies to every case
+(``ffplan batch --set``, :func:`with_settings`) are batch settings, recorded in the output folder
+(:mod:`ffplan.planner.batch.settings`), and do not change the id.  :attr:`Case.key` is the
+computed id of everything planned (problem and all overrides): resume checks compare it with
+the files on disk, so a file made for other content under the same id is not taken as done.
 """
 from __future__ import annotations
 
@@ -17,7 +24,7 @@ import hashlib
 import json
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +35,9 @@ from ffplan.planner.problem.loading import deep_merge
 
 PROBLEM_SUFFIXES = (".toml",)
 _SLUG_RE = re.compile(r"[^A-Za-z0-9_.-]+")
+CASE_ID_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}"
+CASE_ID_ALLOWED = "1-100 characters: a letter or digit, then letters, digits, '_', '.' or '-'"
+_CASE_ID_RE = re.compile(CASE_ID_PATTERN)
 
 
 @dataclass(frozen=True)
@@ -42,6 +52,8 @@ class Case:
         label: optional free text carried to the summary.
         meta: optional data carried along (e.g. the sampled joint angles of :func:`random_cases`).
         timeout_s: this case's time budget [s] (None: the batch's ``--timeout``); not part of the id.
+        key: :func:`case_id` of the problem and all of ``overrides`` (what is planned); "" unknown.
+        custom_id: True when ``id`` was given by the user and differs from the computed one.
     """
 
     problem: Any
@@ -51,6 +63,8 @@ class Case:
     label: str | None = None
     meta: dict = field(default_factory=dict, compare=False)
     timeout_s: float | None = None
+    key: str = field(default="", compare=False)
+    custom_id: bool = field(default=False, compare=False)
 
     @property
     def problem_name(self) -> str:
@@ -103,7 +117,7 @@ def problem_slug(problem) -> str:
     else:
         s = str(problem)
         name = Path(s).stem if is_problem_path(s) else s
-    slug = _SLUG_RE.sub("_", name).strip("._") or "problem"
+    slug = _SLUG_RE.sub("_", name).strip("._-") or "problem"
     return slug[:60]
 
 
@@ -134,12 +148,24 @@ def case_id(problem, overrides: dict | None = None) -> str:
     return f"{problem_slug(problem)}-{hashlib.sha256(blob.encode()).hexdigest()[:12]}"
 
 
-def make_case(problem, overrides: dict | None = None, *, source: str = "", label: str | None = None,
-              meta: dict | None = None, timeout_s: float | None = None) -> Case:
-    """A :class:`Case` with its id computed (problem paths made absolute).
+def check_case_id(value) -> str:
+    """``value`` when it is a valid user-given case id (:data:`CASE_ID_PATTERN`).
 
     Raises:
-        InvalidRequestError: ``timeout_s`` not a finite number > 0.
+        InvalidRequestError: not a string or not matching the pattern (field ``id``).
+    """
+    if not isinstance(value, str) or not _CASE_ID_RE.fullmatch(value):
+        raise InvalidRequestError("bad case id", field="id", value=value, allowed=CASE_ID_ALLOWED)
+    return value
+
+
+def make_case(problem, overrides: dict | None = None, *, source: str = "", label: str | None = None,
+              meta: dict | None = None, timeout_s: float | None = None, id: str | None = None) -> Case:
+    """A :class:`Case` (problem paths made absolute) with the given ``id`` or the computed one.
+
+    Raises:
+        InvalidRequestError: ``timeout_s`` not a finite number > 0; ``id`` not matching
+            :data:`CASE_ID_PATTERN`.
     """
     if isinstance(problem, str) and is_problem_path(problem):
         problem = str(Path(problem).resolve())
@@ -150,8 +176,37 @@ def make_case(problem, overrides: dict | None = None, *, source: str = "", label
                                       allowed="> 0 [s]")
         timeout_s = float(timeout_s)
     overrides = dict(overrides or {})
-    return Case(problem=problem, overrides=overrides, id=case_id(problem, overrides), source=source,
-                label=label, meta=dict(meta or {}), timeout_s=timeout_s)
+    key = case_id(problem, overrides)
+    cid = key if id is None else check_case_id(id)
+    return Case(problem=problem, overrides=overrides, id=cid, source=source, label=label, meta=dict(meta or {}),
+                timeout_s=timeout_s, key=key, custom_id=cid != key)
+
+
+def with_settings(case: Case, set_overrides: dict | None) -> Case:
+    """``case`` with a batch's overrides deep-merged over its own (they win); id unchanged, key updated."""
+    if not set_overrides:
+        return case
+    over = merge(case.overrides, set_overrides)
+    return replace(case, overrides=over, key=case_id(case.problem, over))
+
+
+def unique_cases(cases: list[Case]) -> list[Case]:
+    """``cases`` with repeats of the same computed id (identical cases) dropped, in input order.
+
+    Raises:
+        InvalidRequestError: an id given twice where either is user-given (``custom_id``) or their
+            content differs (field ``id``; the message names both sources).
+    """
+    seen: dict[str, Case] = {}
+    for c in cases:
+        first = seen.get(c.id)
+        if first is None:
+            seen[c.id] = c
+        elif first.custom_id or c.custom_id or (first.key and c.key and first.key != c.key):
+            raise InvalidRequestError(f"case id {c.id!r} is given twice: {first.source or 'case 1'} and "
+                                      f"{c.source or 'a later case'}", field="id", value=c.id,
+                                      allowed="ids unique within the input", hint="rename one of them")
+    return list(seen.values())
 
 
 def nested(key: str, value) -> dict:

@@ -23,11 +23,12 @@ class Progress:
         self._last = 0.0
         self._planned_done = 0
 
-    def update(self, *, solved: int = 0, failed: int = 0, resumed: int = 0) -> None:
-        """Count answers: ``solved`` / ``failed`` cases planned now, ``resumed`` cases found done on disk."""
+    def update(self, *, solved: int = 0, failed: int = 0, resumed: int = 0, known_failed: int = 0) -> None:
+        """Count answers: ``solved`` / ``failed`` cases planned now, ``resumed`` cases found done on disk,
+        ``known_failed`` failures found on disk (not planned again)."""
         self.solved += solved + resumed
-        self.failed += failed
-        self.resumed += resumed
+        self.failed += failed + known_failed
+        self.resumed += resumed + known_failed
         self._planned_done += solved + failed
         now = time.monotonic()
         if self.enabled and self.tty and (now - self._last > 0.1 or self.done >= self.total):

@@ -30,7 +30,7 @@ class CaseResult:
     metrics: dict = field(default_factory=dict)
     verification: dict = field(default_factory=dict)
     wall_s: float | None = None      # [s] in the worker, from request to answer
-    resumed: bool = False
+    resumed: bool = False            # read from disk, not planned now (a replaying plan or a known failure)
     file: str | None = None
     finished_s: float | None = None  # [s] since the batch started planning, when the answer was recorded
 
@@ -76,7 +76,8 @@ def summarize(results: list[CaseResult], *, input_errors: list | None = None, ou
     """The batch summary (schema ``ffplan/batch-summary@1``).
 
     ``counts``: cases, solved, failed, resumed (skipped because a replaying plan was on disk),
-    planned (run now), input_errors; ``errors``: failed cases by error code; ``solve_time_s``,
+    known_failed (skipped because a known failure was on disk; counted in failed too), planned
+    (run now), input_errors; ``errors``: failed cases by error code; ``solve_time_s``,
     ``wall_s``, ``fuel``, ``base_attitude_change_rad``, ``ee_error_m``, ``max_ee_dev_m``,
     ``ipopt_iterations``: ``{n, median, p95, max}`` over the solved cases; ``by_problem``: counts and
     median solve time per problem; ``throughput_cases_per_s`` over the cases planned in this run.
@@ -107,7 +108,8 @@ def summarize(results: list[CaseResult], *, input_errors: list | None = None, ou
         "remote": remote,
         "elapsed_s": elapsed_s,
         "counts": {"cases": len(results), "solved": len(solved), "failed": len(failed),
-                   "resumed": sum(r.resumed for r in results), "planned": len(planned),
+                   "resumed": sum(r.resumed for r in solved), "known_failed": sum(r.resumed for r in failed),
+                   "planned": len(planned),
                    "input_errors": len(input_errors or [])},
         "errors": dict(sorted(Counter((r.error or {}).get("code", "UNKNOWN") for r in failed).items())),
         "solve_time_s": _stats(col(solved, "solve_time_s")),
@@ -138,8 +140,10 @@ def format_summary(s: dict) -> str:
     c = s["counts"]
     lines = []
     head = (f"batch {'(interrupted) ' if s.get('interrupted') else ''}{s.get('out') or ''}: {c['cases']} cases: "
-            f"{c['solved']} solved, {c['failed']} failed; {c['resumed']} resumed from disk, {c['planned']} planned"
-            + (f", {c['input_errors']} bad input lines" if c["input_errors"] else ""))
+            f"{c['solved']} solved, {c['failed']} failed; {c['resumed']} resumed from disk, "
+            + (f"{c['known_failed']} known failures kept (--retry-failed plans them again), "
+               if c.get("known_failed") else "")
+            + f"{c['planned']} planned" + (f", {c['input_errors']} bad input lines" if c["input_errors"] else ""))
     lines.append(head)
     if s.get("elapsed_s") is not None:
         tp = s.get("throughput_cases_per_s")
@@ -164,8 +168,7 @@ def format_summary(s: dict) -> str:
             lines.append(f"  {name:<28}{b['cases']:>7}{b['solved']:>8}{b['failed']:>8}"
                          f"{_fmt(b['median_solve_time_s'], 'ms'):>14}")
     for f in s["failed_cases"][:10]:
-        lines.append(f"  failed {f['id']} ({f.get('source', '')}): {f.get('code')}: "
-                     f"{str(f.get('message', ''))[:100]}")
+        lines.append(f"  failed {f['id']} ({f.get('source', '')}): {f.get('code')}: {f.get('message', '')}")
     if len(s["failed_cases"]) > 10:
         lines.append(f"  ... and {len(s['failed_cases']) - 10} more failed cases (see summary.csv)")
     return "\n".join(lines)

@@ -1,7 +1,9 @@
 """Running a batch: many cases, resumable, in this process, in worker processes or on the service.
 
-:func:`run_batch_results` locks the output folder (:mod:`ffplan.planner.batch.store`), skips the
-cases already done (:mod:`ffplan.planner.batch.resume`), plans the others and writes one file per
+:func:`run_batch_results` locks the output folder (:mod:`ffplan.planner.batch.store`), checks and
+records its settings (:mod:`ffplan.planner.batch.settings`: a rerun with other settings is refused
+unless forced, and a forced one plans every case again), skips the cases already done and the
+known failures (:mod:`ffplan.planner.batch.resume`), plans the others and writes one file per
 case (:class:`ffplan.planner.batch.writer.Writer`) and the summary (:mod:`ffplan.planner.batch.report`).
 
 **Workers.** ``workers`` processes of a :class:`ffplan.planner.pool.WorkerPool`, each calling the
@@ -38,11 +40,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Protocol
 
-from ffplan.planner.batch.cases import Case, is_problem_path
+from ffplan.planner.batch.cases import Case, is_problem_path, unique_cases, with_settings
 from ffplan.planner.batch.progress import Progress
 from ffplan.planner.batch.report import CaseResult, summarize, write_summary
-from ffplan.planner.batch.resume import VERIFY_CALL, check_done
-from ffplan.planner.batch.store import DirLock, plan_path, remove_stale_temporaries
+from ffplan.planner.batch.resume import VERIFY_CALL, check_done, check_failed
+from ffplan.planner.batch.settings import check_settings, make_settings
+from ffplan.planner.batch.store import DirLock, error_path, plan_path, remove_stale_temporaries
 from ffplan.planner.batch.writer import Writer
 from ffplan.planner.errors import FFPlanError, InvalidRequestError
 from ffplan.planner.pool import DEFAULT_TARGET, TaskResult, WorkerPool, resolve_target
@@ -79,7 +82,12 @@ class BatchOptions:
             ``2 timeout_s + kill_grace_s`` after taking a case is killed (case: TIMEOUT).
         remote: Zenoh endpoint of the planning service (``tcp/127.0.0.1:7447``); None plans locally.
         solver: ``"module:function"`` with the signature of :func:`ffplan.planner.planning.session.plan`.
-        resume: skip cases with a replaying plan on disk.
+        resume: skip cases with a replaying plan on disk, and known failures (see ``retry_failed``).
+        retry_failed: plan again the cases whose error file on disk is a known failure.
+        force: plan in a folder whose recorded settings differ (every case is planned again and
+            the new settings are recorded); without it such a run raises InvalidRequestError.
+        set_overrides: overrides deep-merged over every case's own (a setting: recorded in the
+            folder, not part of the case ids; :func:`ffplan.planner.batch.cases.with_settings`).
         kill_grace_s: see ``timeout_s`` [s].
         progress: show the progress bar (stderr); progress_stream: where (default stderr).
         discovery_timeout_s: with ``remote``, how long to wait for a first live node [s].
@@ -93,6 +101,9 @@ class BatchOptions:
     remote: str | None = None
     solver: str = DEFAULT_SOLVER
     resume: bool = True
+    retry_failed: bool = False
+    force: bool = False
+    set_overrides: dict | None = None
     kill_grace_s: float = KILL_GRACE_S
     progress: bool = True
     progress_stream: Any = None
@@ -266,6 +277,11 @@ def _check_options(opts: BatchOptions, connect: Connect | None) -> int:
     return (os.cpu_count() or 1) if opts.workers is None else opts.workers
 
 
+def _known_failure(out: Path, case: Case, writer: Writer) -> bool:
+    """True when ``case`` has a known failure on disk (recorded by ``writer``; not planned again)."""
+    return error_path(out, case.id).exists() and writer.known_failure(case, *check_failed(out, case))
+
+
 def run_batch_results(cases: list[Case], opts: BatchOptions, *, input_errors: list | None = None,
                       connect: Connect | None = None) -> tuple[dict, list[CaseResult]]:
     """Plan every case (resuming from ``opts.out``), write the files and the summary.
@@ -276,27 +292,34 @@ def run_batch_results(cases: list[Case], opts: BatchOptions, *, input_errors: li
     Returns ``(summary, results)``: :func:`ffplan.planner.batch.report.summarize` of the run and one
     :class:`CaseResult` per case answered (resumed ones included), in input order.
 
-    Duplicate cases (same id) are planned once.  On Ctrl-C (KeyboardInterrupt) the workers are
-    killed, and the summary of what is done is written and returned with ``interrupted: true``.
+    Identical cases (same computed id) are planned once; an id given twice otherwise is an error.
+    On Ctrl-C (KeyboardInterrupt) the workers are killed, and the summary of what is done is
+    written and returned with ``interrupted: true``.
 
     Raises:
-        InvalidRequestError: bad options, the output folder is locked by another batch.
+        InvalidRequestError: bad options, a repeated case id (field ``id``), the output folder is
+            locked by another batch, or it was planned with other settings and not ``opts.force``
+            (field ``settings``).
     """
     out = Path(opts.out)
     nworkers = _check_options(opts, connect)
-    uniq: dict[str, Case] = {}
-    for c in cases:
-        uniq.setdefault(c.id, c)
-    if len(uniq) < len(cases):
-        log.info("%d duplicate case(s) merged", len(cases) - len(uniq))
-    cases = list(uniq.values())
+    n_in = len(cases)
+    cases = unique_cases([with_settings(c, opts.set_overrides) for c in cases])
+    if len(cases) < n_in:
+        log.info("%d duplicate case(s) merged", n_in - len(cases))
+    settings = make_settings(cases, solver=opts.solver, timeout_s=opts.timeout_s, warm_start=opts.warm_start,
+                             set_overrides=opts.set_overrides,
+                             info={"remote": opts.remote, "workers": nworkers})
     t0 = time.monotonic()
     with DirLock(out):
         remove_stale_temporaries(out)
+        resume = opts.resume and not check_settings(out, settings, force=opts.force)
         progress = Progress(len(cases), stream=opts.progress_stream, enabled=opts.progress)
         writer = Writer(out, progress)
-        verify = [c for c in cases if opts.resume and plan_path(out, c.id).exists()]
-        todo = [c for c in cases if not (opts.resume and plan_path(out, c.id).exists())]
+        verify = [c for c in cases if resume and plan_path(out, c.id).exists()]
+        todo = [c for c in cases if not (resume and plan_path(out, c.id).exists())]
+        if resume and not opts.retry_failed:
+            todo = [c for c in todo if not _known_failure(out, c, writer)]
         progress.t0 = writer.t0 = time.monotonic()
         progress.update()                             # draw 0/N at once (TTY only)
         interrupted = False

@@ -6,6 +6,7 @@ Layout of an output folder ``DIR``::
     DIR/<case id>.error.json    one per failed case (schema ffplan/batch-error@1)
     DIR/summary.csv             one row per case of the last run
     DIR/summary.json            the summary (also printed by ``ffplan batch --json``)
+    DIR/batch-settings.json     the settings the cases were planned with (:mod:`ffplan.planner.batch.settings`)
     DIR/.batch.lock             held (flock) while a batch writes to DIR
 
 Every file is written atomically (temporary file in ``DIR``, fsync, rename:

@@ -36,13 +36,23 @@ class Writer:
             log.warning("case %s: planning again (%s)", case.id, why)
         return False
 
+    def known_failure(self, case: Case, r: CaseResult | None, why: str) -> bool:
+        """Record the known-failure check of ``case``; True when its error file is kept (not planned)."""
+        if r is not None:
+            self.results[case.id] = r
+            self.progress.update(known_failed=1)
+            return True
+        if why:
+            log.info("case %s: planning again (%s)", case.id, why)
+        return False
+
     def record(self, case: Case, res: dict) -> CaseResult:
         """Write the answer ``res`` of ``case``: ``{"plan": plan dict} | {"error": {...}}`` with
         ``"wall_s"`` [s] and optionally ``"cold_retry"``.  A solved plan (with ``extra.batch``
         naming the case) replaces any error file of the case; anything else becomes
         ``<id>.error.json`` and removes a plan file of the case."""
         wall = finite_number(res.get("wall_s"))
-        batch_meta = {"case_id": case.id, "source": case.source, "overrides": case.overrides,
+        batch_meta = {"case_id": case.id, "case_key": case.key, "source": case.source, "overrides": case.overrides,
                       "label": case.label, "wall_s": wall}
         if res.get("cold_retry"):
             batch_meta["cold_retry"] = res["cold_retry"]
@@ -65,9 +75,9 @@ class Writer:
             else:
                 err = res.get("error") or {"code": "INTERNAL", "message": "no answer"}
                 metrics, ver = {}, {}
-            doc = {"schema": ERROR_SCHEMA, "case_id": case.id, "problem": case.problem, "overrides": case.overrides,
-                   "source": case.source, "label": case.label, "status": "failed", "error": err,
-                   "metrics": metrics, "verification": ver, "wall_s": wall}
+            doc = {"schema": ERROR_SCHEMA, "case_id": case.id, "case_key": case.key, "problem": case.problem,
+                   "overrides": case.overrides, "source": case.source, "label": case.label, "status": "failed",
+                   "error": err, "metrics": metrics, "verification": ver, "wall_s": wall}
             if res.get("cold_retry"):
                 doc["cold_retry"] = res["cold_retry"]
             write_json_atomic(ep, doc, indent=1)

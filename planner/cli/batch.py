@@ -5,12 +5,16 @@
     ffplan cases random --problem planar3-reach --n 50 --seed 1 [--in-piw] -o cases.jsonl
     ffplan cases grid --problem planar3-reach --key goal.ee_position --values '[[1,0],[1.2,0]]' -o grid.jsonl
     ffplan batch INPUT... --out DIR [--workers N] [--remote ENDPOINT] [--timeout S] [--json] [--set k=v ...]
+                 [--retry-failed] [--force]
 
 An INPUT is a case file (``*.jsonl``, one case per line), a problem file
-(``*.toml`` / ``*.json``) or a problem name.  Exit code of ``batch``: 0 when
-every case is solved and every input line was read, 1 when some case failed
-or a line was bad, 2 on a usage error, 130 when interrupted (rerun the same
-command to finish).
+(``*.toml`` / ``*.json``) or a problem name.  DIR records the batch's settings
+(``batch-settings.json``: ``--set``, ``--timeout``, problem file contents, the
+ffplan version, ...); a rerun with other settings is refused (exit 2, naming
+each difference) unless ``--force``, which plans every case again.  Exit code
+of ``batch``: 0 when every case is solved and every input line was read, 1 when
+some case failed or a line was bad, 2 on a usage error, 130 when interrupted
+(rerun the same command to finish).
 """
 from __future__ import annotations
 
@@ -22,7 +26,7 @@ import sys
 from pathlib import Path
 
 from ffplan.planner.batch.casefile import LineError, read_case_file, write_case_file
-from ffplan.planner.batch.cases import Case, is_problem_path, make_case, merge
+from ffplan.planner.batch.cases import CASE_ID_ALLOWED, Case, is_problem_path, make_case, with_settings
 from ffplan.planner.batch.generate import grid_cases, random_cases
 from ffplan.planner.batch.report import format_summary
 from ffplan.planner.batch.runner import DEFAULT_SOLVER, KILL_GRACE_S, BatchOptions
@@ -40,7 +44,10 @@ LINE_ERROR_CODES = ("INVALID_REQUEST", "INVALID_PROBLEM", "UNKNOWN_PROBLEM")
 def add_parser(sub) -> None:
     pc = sub.add_parser("cases", help="make case sets (JSON Lines) for ffplan batch",
                         description="Make case sets for `ffplan batch`: one JSON object per line "
-                                    '{"problem": NAME, "overrides": {...}, "id": ...}.')
+                                    '{"problem": NAME, "overrides": {...}, "id": ...}. The id names the '
+                                    "case's output files; in a hand-written line it is optional (computed "
+                                    f"from the problem and overrides when left out) and must be {CASE_ID_ALLOWED}, "
+                                    "unique within the batch's input.")
     csub = pc.add_subparsers(dest="cases_command", metavar="KIND")
     r = csub.add_parser("random", help="random reachable end-effector goals",
                         description="Random joint angles inside the limits -> forward kinematics with the "
@@ -66,8 +73,11 @@ def add_parser(sub) -> None:
     b = sub.add_parser("batch", help="plan many cases in parallel, resumable",
                        description="Plan every case of the INPUTs in worker processes (or on the planning "
                                    "service with --remote). Writes DIR/<case id>.plan.json per solved case, "
-                                   "DIR/<case id>.error.json per failed case, DIR/summary.csv and summary.json. "
-                                   "Rerunning the same command skips cases whose plan exists and replays.")
+                                   "DIR/<case id>.error.json per failed case, DIR/summary.csv and summary.json, "
+                                   "and records its settings in DIR/batch-settings.json. Rerunning the same "
+                                   "command skips cases whose plan exists and replays, and known failures; a "
+                                   "rerun with other settings (--set, --timeout, problem files, ffplan version) "
+                                   "is refused unless --force.")
     b.add_argument("inputs", nargs="+", metavar="INPUT", help="case file (.jsonl), problem file or problem name")
     b.add_argument("--out", required=True, help="output folder")
     b.add_argument("--workers", type=int, default=None,
@@ -81,6 +91,12 @@ def add_parser(sub) -> None:
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override for every case")
     b.add_argument("--json", action="store_true", help="print the summary as JSON (stdout)")
     b.add_argument("--no-resume", action="store_true", help="plan every case again")
+    b.add_argument("--retry-failed", action="store_true",
+                   help="plan again the cases that failed in an earlier run (INFEASIBLE, TIMEOUT, ...); "
+                        "by default a rerun keeps them")
+    b.add_argument("--force", action="store_true",
+                   help="plan into an --out planned with other settings: every case is planned again and "
+                        "the new settings are recorded")
     b.add_argument("--no-warm-start", action="store_true",
                    help="every case from its own seed (outcome independent of the order of the cases)")
     b.add_argument("--no-progress", action="store_true", help="no progress output on stderr")
@@ -138,7 +154,8 @@ def validate_case(case: Case) -> None:
 
 
 def collect_cases(inputs: list[str], set_overrides: dict | None = None):
-    """INPUT arguments -> ``(cases, line_errors)``.
+    """INPUT arguments -> ``(cases, line_errors)``; ``set_overrides`` merged over every case (its id
+    stays that of the case without them: :func:`ffplan.planner.batch.cases.with_settings`).
 
     Raises:
         FFPlanError: a problem name / file given on the command line that does not load.
@@ -148,17 +165,14 @@ def collect_cases(inputs: list[str], set_overrides: dict | None = None):
     for i, inp in enumerate(inputs, start=1):
         p = Path(inp)
         if p.suffix in CASE_FILE_SUFFIXES:
-            cs, es = read_case_file(p, validate_case)
-            if set_overrides:
-                cs = [make_case(c.problem, merge(c.overrides, set_overrides), source=c.source, label=c.label,
-                                meta=c.meta, timeout_s=c.timeout_s) for c in cs]
-            cases += cs
+            cs, es = read_case_file(p, lambda c: validate_case(with_settings(c, set_overrides)))
+            cases += [with_settings(c, set_overrides) for c in cs]
             errors += es
             continue
         if is_problem_path(inp) and not p.is_file():
             raise InvalidRequestError(f"input not found: {inp}", field="input", value=inp,
                                       allowed="a case file (.jsonl), a problem file or a problem name")
-        case = make_case(inp, set_overrides or {}, source=f"argv:{i}")
+        case = with_settings(make_case(inp, source=f"argv:{i}"), set_overrides)
         validate_case(case)
         cases.append(case)
     return cases, errors
@@ -187,7 +201,8 @@ def _sigterm(signum, frame):
 def run_batch(args) -> int:
     if args.workers is not None and args.workers < 0:
         raise InvalidRequestError("--workers must be >= 0", field="workers", value=args.workers, allowed=">= 0")
-    cases, errors = collect_cases(args.inputs, _parse_set(args.set))
+    set_overrides = _parse_set(args.set)
+    cases, errors = collect_cases(args.inputs, set_overrides)
     for e in errors:
         print(f"ffplan batch: bad line {e}", file=sys.stderr)
     if not cases:
@@ -196,7 +211,8 @@ def run_batch(args) -> int:
     old = signal.signal(signal.SIGTERM, _sigterm)
     try:
         opts = BatchOptions(out=Path(args.out), workers=args.workers, timeout_s=args.timeout, remote=args.remote,
-                            solver=args.solver, resume=not args.no_resume, kill_grace_s=args.kill_grace,
+                            solver=args.solver, resume=not args.no_resume, retry_failed=args.retry_failed,
+                            force=args.force, set_overrides=set_overrides, kill_grace_s=args.kill_grace,
                             progress=not args.no_progress, discovery_timeout_s=args.discovery_timeout,
                             warm_start=not args.no_warm_start)
         summary = run_cases(cases, opts, input_errors=errors, connect=open_remote_client)
