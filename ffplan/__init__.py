@@ -54,20 +54,24 @@ _HOMES = {
     **{name: "ffplan.planner.errors" for name in (
         "FFPlanError", "InvalidRequestError", "ProblemError", "UnknownProblemError", "RobotError",
         "UnreachableGoalError", "InfeasibleError", "SolverFailedError", "PlanTimeoutError", "BusyError",
-        "PlanFileError", "ServiceUnavailableError")},
+        "PlanFileError", "ServiceUnavailableError", "PlanVerificationError", "AddressInUseError",
+        "ResourceLimitError")},
 }
 
 __all__ = ["__version__", *_HOMES]
 
 if TYPE_CHECKING:     # what static tools see; at run time __getattr__ imports on demand
     from ffplan.planner.errors import (
+        AddressInUseError,
         BusyError,
         FFPlanError,
         InfeasibleError,
         InvalidRequestError,
         PlanFileError,
         PlanTimeoutError,
+        PlanVerificationError,
         ProblemError,
+        ResourceLimitError,
         RobotError,
         ServiceUnavailableError,
         SolverFailedError,

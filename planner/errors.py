@@ -125,3 +125,22 @@ class ServiceUnavailableError(FFPlanError):
     """Client side of the service: no live planning node answered (none found, all gone)."""
 
     code = "UNAVAILABLE"
+
+
+class PlanVerificationError(FFPlanError):
+    """Client side of the service: a received plan failed the client's own checks (schema, replay)."""
+
+    code = "VERIFICATION_FAILED"
+
+
+class AddressInUseError(FFPlanError):
+    """``ffplan serve``: the listen endpoint's port is taken by another process."""
+
+    code = "ADDRESS_IN_USE"
+
+
+class ResourceLimitError(FFPlanError):
+    """A solve ran out of the worker's memory cap (``RLIMIT_AS``, :mod:`ffplan.planner.pool.worker`):
+    the request is too large for the node; the worker is replaced."""
+
+    code = "RESOURCE_LIMIT"

@@ -10,11 +10,20 @@ does (docs/service.md):
   health figures, refreshed when older than ``health_max_age_s``, and this
   client's own outstanding requests (:mod:`ffplan.service.nodes`);
 * **fail-over** -- a request goes to ``ffplan/nodes/<id>/plan`` of one node.
-  When that node's token disappears, or the query completes without a reply,
-  the request is re-sent (same request id) to another live node; a node that
-  answers ``BUSY`` is skipped in favour of another.  Each request is resolved
-  exactly once: a reply belonging to an abandoned attempt (or with a foreign
-  request id) is discarded and counted in ``stats["discarded"]``.
+  When that node's token disappears, the query completes without a reply (Zenoh's
+  timeout included), or the node stalls (a health probe sent while it holds a request
+  gets no answer within ``stall_timeout_s``), the request is re-sent (same request id)
+  to another live node; a node that answers ``BUSY`` is skipped in favour of another.
+  Each request is resolved exactly once: a reply belonging to an abandoned attempt (or
+  with a foreign request id) is discarded and counted in ``stats["discarded"]``;
+  an error reply that is not an ffplan error object is ignored (``stats["ignored"]``);
+* **no waiting for strangers** -- plan queries go to the nodes' *complete* queryables
+  (``QueryTarget.ALL_COMPLETE``) without reply consolidation, so another queryable on
+  ``ffplan/**`` neither receives the request nor holds the node's answer back;
+* **trust** -- with ``verify=True`` every plan is checked on the client side
+  (:func:`ffplan.service.trust.verify_received_plan`: schema, problem, shipped robot, the
+  independent replay); a plan that fails is ``VERIFICATION_FAILED`` and the request goes to
+  another node.
 
 Request state is guarded by one lock: :meth:`PlanClient.submit` sends the first
 query from the caller's thread and the Zenoh reply callback resolves the future
@@ -35,7 +44,7 @@ import random
 import threading
 import time
 import uuid
-from concurrent.futures import Future
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import zenoh
@@ -44,17 +53,34 @@ from ffplan.planner.errors import (
     FFPlanError,
     InvalidRequestError,
     PlanTimeoutError,
+    PlanVerificationError,
     ServiceUnavailableError,
 )
 from ffplan.service import protocol
 from ffplan.service.nodes import DEFAULT_TIMEOUT_S, STRATEGIES, NodeView, fetch_health
 from ffplan.service.requests import PendingRequest, ServiceReply
+from ffplan.service.trust import verify_received_plan
 from ffplan.service.zconfig import client_config
 
 log = logging.getLogger(__name__)
 
 REPLY_SLACK_S = 2.0          # [s] a Zenoh query waits timeout_s plus this for the node's answer
 TICK_S = 0.1                 # [s] driver housekeeping period
+STALL_AFTER_S = 1.0          # [s] a node holding a request this long without answering is probed
+STALL_TIMEOUT_S = 1.5        # [s] a probed node that does not answer its health in this time has stalled
+HEALTH_WAIT_S = 0.5          # [s] the health refresh before a submit waits at most this
+
+
+ZENOH_TIMEOUT = b"Timeout"   # the payload of the error reply Zenoh itself gives a query that timed out
+
+
+def _is_error_reply(data: bytes) -> bool:
+    """Whether ``data`` is an ffplan ``reply_err`` payload ``{"error": {"code": str, ...}, ...}``."""
+    try:
+        d = json.loads(data)
+    except ValueError:
+        return False
+    return isinstance(d, dict) and isinstance(d.get("error"), dict) and isinstance(d["error"].get("code"), str)
 
 
 class PlanClient:
@@ -71,13 +97,17 @@ class PlanClient:
         discovery_timeout_s: how long a request waits for a first live node [s].
         reply_slack_s: a Zenoh query waits ``timeout_s`` plus this [s].
         seed: seed of the node-choice tie-breaks (reproducible tests).
+        verify: check every plan on the client side before accepting it (:mod:`ffplan.service.trust`).
+        stall_after_s: probe a node that holds a request unanswered for this long [s].
+        stall_timeout_s: a probed node that does not answer within this has stalled: fail over [s].
     """
 
     def __init__(self, conf: zenoh.Config | None = None, *, connect: list[str] | str | None = None,
                  config_file: str | Path | None = None, session: zenoh.Session | None = None,
                  strategy: str = "least-loaded", max_attempts: int = 3, health_max_age_s: float = 0.5,
                  discovery_timeout_s: float = 5.0, reply_slack_s: float = REPLY_SLACK_S,
-                 seed: int | None = None):
+                 seed: int | None = None, verify: bool = False, stall_after_s: float = STALL_AFTER_S,
+                 stall_timeout_s: float = STALL_TIMEOUT_S):
         if strategy not in STRATEGIES:
             raise InvalidRequestError("unknown node-choice strategy", field="strategy", value=strategy,
                                       allowed=", ".join(STRATEGIES))
@@ -88,6 +118,9 @@ class PlanClient:
         self.health_max_age_s = health_max_age_s
         self.discovery_timeout_s = discovery_timeout_s
         self.reply_slack_s = reply_slack_s
+        self.verify = bool(verify)
+        self.stall_after_s = stall_after_s
+        self.stall_timeout_s = stall_timeout_s
         self._own_session = session is None
         if session is None:
             conf = conf if conf is not None else client_config(connect=connect, config_file=config_file)
@@ -102,6 +135,9 @@ class PlanClient:
         self._where: dict[str, str | None] = {}
         self._events: queue.Queue = queue.Queue()
         self._closed = False
+        self._probing: set[str] = set()          # nodes with a stall probe in flight
+        self._seen: dict[str, float] = {}         # node -> time.monotonic() it last answered a probe
+        self._verifier = ThreadPoolExecutor(1, thread_name_prefix="ffplan-verify") if verify else None
         self.stats: collections.Counter = collections.Counter()
         self._driver = threading.Thread(target=self._run, name="ffplan-client", daemon=True)
         self._driver.start()
@@ -116,6 +152,8 @@ class PlanClient:
         self._closed = True
         self._events.put(("stop",))
         self._driver.join(5.0)
+        if self._verifier is not None:
+            self._verifier.shutdown(wait=True, cancel_futures=True)
         try:
             self._sub.undeclare()
         except zenoh.ZError:
@@ -151,17 +189,45 @@ class PlanClient:
         return self._nodes.wait_for(n, time.monotonic() + timeout_s, time.monotonic)
 
     def health(self, timeout_s: float = 1.0) -> dict[str, dict]:
-        """``{node id: health dict}`` of every node that answers ``ffplan/nodes/*/health``."""
-        out = fetch_health(self._session, timeout_s)
+        """``{node id: health dict}`` of the nodes that answer ``ffplan/nodes/*/health``.
+
+        Returns once every live node answered, else after ``timeout_s`` [s]; live nodes that did
+        not answer by the end of the query are marked unresponsive (chosen last).  Malformed
+        health is ignored for the choice (logged once per node).
+        """
         with self._lock:
-            self._nodes.record_health(out, time.monotonic())
+            live = set(self._nodes.live)
+            expect = live - set(self._nodes.unresponsive)
+        return self._fetch_health(timeout_s, live, expect)
+
+    def _fetch_health(self, timeout_s: float, live: set, expect: set) -> dict[str, dict]:
+        asked = time.monotonic()
+
+        def on_reply(node: str, h) -> None:
+            with self._lock:
+                self._nodes.record_one(node, h)
+
+        def on_done(answered: set) -> None:
+            with self._lock:
+                for node in (live & self._nodes.live) - answered:
+                    self._nodes.mark_unresponsive(node, asked)
+
+        out = fetch_health(self._session, timeout_s, expect=expect, on_reply=on_reply, on_done=on_done)
+        with self._lock:
+            self._nodes.health_t = asked
         return out
 
     def problems(self, timeout_s: float = 2.0) -> list[dict]:
         """The shipped problems ``[{"name", "description"}]`` as a node lists them."""
-        for r in self._session.get(protocol.KEY_PROBLEMS, timeout=timeout_s):
+        for r in self._session.get(protocol.KEY_PROBLEMS, timeout=timeout_s,
+                                   consolidation=zenoh.ConsolidationMode.NONE):
             if r.ok is not None:
-                return json.loads(r.ok.payload.to_bytes())
+                try:
+                    out = json.loads(r.ok.payload.to_bytes())
+                except ValueError:
+                    continue
+                if isinstance(out, list):
+                    return out
         raise ServiceUnavailableError("no node answered ffplan/problems", field="ffplan/problems")
 
     def submit(self, problem: str | dict, overrides: dict | None = None, *, timeout_s: float | None = None,
@@ -184,13 +250,14 @@ class PlanClient:
             raise InvalidRequestError(f"request is not JSON-serialisable: {exc}", field="overrides") from None
         if time.monotonic() - self._nodes.health_t > self.health_max_age_s and self.nodes():
             try:
-                self.health(timeout_s=0.5)
+                self.health(timeout_s=HEALTH_WAIT_S)
             except zenoh.ZError as exc:
                 log.debug("health refresh failed: %s", exc)
         now = time.monotonic()
         fut: Future = Future()
         req = PendingRequest(rid=rid, payload=payload, timeout_s=timeout_s, future=fut, t0=now,
-                   discover_until=now + self.discovery_timeout_s, pinned=node)
+                             discover_until=now + self.discovery_timeout_s, pinned=node,
+                             problem_name=problem if isinstance(problem, str) else None)
         t = timeout_s if timeout_s is not None else DEFAULT_TIMEOUT_S
         req.guard = req.discover_until + self.max_attempts * (t + self.reply_slack_s) + 1.0
         with self._lock:
@@ -228,7 +295,7 @@ class PlanClient:
             if alive:
                 self._nodes.join(node)
                 for req in list(self._pending.values()):
-                    if req.answered:                       # waiting for a node
+                    if req.answered and not req.verifying:     # waiting for a node
                         sends.append(self._dispatch_locked(req))
             else:
                 self._nodes.leave(node)
@@ -237,9 +304,13 @@ class PlanClient:
                         sends.append(self._failover_locked(req, "node lost"))
         self._post_sends(sends)
 
-    def _reply_cb(self, rid: str, attempt: int):
+    def _reply_cb(self, rid: str, attempt: int, key: str):
         def cb(reply: zenoh.Reply) -> None:
             if reply.ok is not None:
+                if str(reply.ok.key_expr) != key:          # not the asked node's answer
+                    with self._lock:
+                        self.stats["discarded"] += 1
+                    return
                 att = reply.ok.attachment
                 self._on_reply(rid, attempt, True, reply.ok.payload.to_bytes(),
                                att.to_bytes() if att is not None else None)
@@ -253,8 +324,9 @@ class PlanClient:
                 req = self._pending.get(rid)
                 if req is None or attempt != req.attempt or req.answered:
                     return
-                # the query finished without an answer: the node vanished, or its queryable is gone
-                send = self._failover_locked(req, "no reply")
+                # the query finished without an answer: the node vanished, stalled past Zenoh's
+                # timeout, or its queryable is gone
+                send = self._failover_locked(req, "timeout" if req.zenoh_timeout else "no reply")
             self._post_sends([send])
         return cb
 
@@ -280,10 +352,21 @@ class PlanClient:
                     self._resolve(req, exc=FFPlanError("node answered with something that is not a plan",
                                                        field="reply", value=data[:80]))
                     return
-                self._resolve(req, result=ServiceReply(
-                    plan=plan, node=req.node, request_id=rid, attempts=list(req.attempts),
-                    elapsed_s=time.monotonic() - req.t0,
-                    server={k: info.get(k) for k in ("queued_s", "worker_s", "node_s")}))
+                result = ServiceReply(plan=plan, node=req.node, request_id=rid, attempts=list(req.attempts),
+                                      elapsed_s=time.monotonic() - req.t0,
+                                      server={k: info.get(k) for k in ("queued_s", "worker_s", "node_s")})
+                if self._verifier is None:
+                    self._resolve(req, result=result)
+                else:
+                    req.verifying = True
+                    self._verifier.submit(self._verify, req, result)
+                return
+            if not _is_error_reply(data):
+                # not an ffplan error object: Zenoh's own "Timeout" (the done callback fails over)
+                # or a stranger's reply; neither resolves the request
+                self.stats["ignored"] += 1
+                if data == ZENOH_TIMEOUT:
+                    req.zenoh_timeout = True
                 return
             err = protocol.parse_error_payload(data)
             if err.get("id") not in (None, rid):
@@ -318,6 +401,8 @@ class PlanClient:
                     break
                 if ev[0] == "send":
                     self._send(ev[1])
+                elif ev[0] == "probe":
+                    self._probe(ev[1])
                 elif ev[0] == "reply":            # (tests inject replies this way)
                     self._on_reply(*ev[1:])
                 self._tick()
@@ -327,11 +412,83 @@ class PlanClient:
             for req in list(self._pending.values()):
                 self._resolve(req, exc=ServiceUnavailableError("client closed before the answer"))
 
+    def _verify(self, req: PendingRequest, result: ServiceReply) -> None:
+        """Verifier thread: check the plan (no lock held), then resolve or fail over."""
+        try:
+            verify_received_plan(result.plan, req.problem_name)
+            exc = None
+        except PlanVerificationError as e:
+            exc = e
+        except Exception as e:   # noqa: BLE001 - a check that crashes rejects the plan, never the client
+            exc = PlanVerificationError(f"received plan could not be checked: {type(e).__name__}: {e}")
+        with self._lock:
+            if req.rid not in self._pending:
+                return
+            req.verifying = False
+            if exc is None:
+                self.stats["verified"] += 1
+                self._resolve(req, result=result)
+                return
+            self.stats["rejected"] += 1
+            log.warning("request %s: plan from node %s rejected: %s", req.rid, result.node, exc)
+            if req.attempts:
+                req.attempts[-1]["outcome"] = exc.code
+            req.excluded.add(result.node)
+            req.last_error = exc
+            send = None if req.pinned is not None else self._dispatch_locked(req)
+            if req.pinned is not None:
+                self._resolve(req, exc=exc)
+        self._post_sends([send])
+
+    def _probe_stalls(self, now: float) -> None:
+        """Probe the health of nodes that hold a request unanswered for ``stall_after_s`` (lock held)."""
+        for req in self._pending.values():
+            node = req.node
+            if (req.answered or node is None or node in self._probing or now - req.sent_t < self.stall_after_s
+                    or now - self._seen.get(node, -float("inf")) < self.stall_after_s):
+                continue
+            self._probing.add(node)
+            self._events.put(("probe", node))
+
+    def _probe(self, node: str) -> None:
+        """Driver thread: one health query to ``node``; no answer in time -> it stalled."""
+        answered = threading.Event()
+
+        def on_reply(reply: zenoh.Reply) -> None:
+            if reply.ok is not None and str(reply.ok.key_expr) == protocol.node_health_key(node):
+                answered.set()
+
+        def on_done() -> None:
+            sends = []
+            with self._lock:
+                self._probing.discard(node)
+                if answered.is_set():
+                    self._seen[node] = time.monotonic()
+                    return
+                self.stats["stalls"] += 1
+                self._nodes.mark_unresponsive(node, time.monotonic())
+                for req in list(self._pending.values()):
+                    if req.node == node and not req.answered:
+                        sends.append(self._failover_locked(req, "stalled"))
+            self._post_sends(sends)
+
+        try:
+            self._session.get(protocol.node_health_key(node), zenoh.handlers.Callback(on_reply, on_done),
+                              target=zenoh.QueryTarget.ALL_COMPLETE, consolidation=zenoh.ConsolidationMode.NONE,
+                              timeout=self.stall_timeout_s)
+        except zenoh.ZError as exc:
+            log.debug("stall probe of %s failed: %s", node, exc)
+            with self._lock:
+                self._probing.discard(node)
+
     def _tick(self) -> None:
         now = time.monotonic()
         sends = []
         with self._lock:
+            self._probe_stalls(now)
             for req in list(self._pending.values()):
+                if req.verifying:
+                    continue
                 if req.answered and now >= req.discover_until:
                     sends.append(self._dispatch_locked(req))     # gives up when there is still no node
                 elif now >= req.guard:
@@ -347,10 +504,13 @@ class PlanClient:
             return
         req, node, attempt, wait_s = snd
         try:
-            self._session.get(protocol.node_plan_key(node),
-                              zenoh.handlers.Callback(self._reply_cb(req.rid, attempt),
-                                                      self._done_cb(req.rid, attempt)),
-                              payload=req.payload, encoding=zenoh.Encoding.APPLICATION_JSON, timeout=wait_s)
+            key = protocol.node_plan_key(node)
+            # the node's complete queryable only, and every reply as it comes (no consolidation):
+            # another queryable on ffplan/** neither sees the request nor delays the answer
+            self._session.get(key, zenoh.handlers.Callback(self._reply_cb(req.rid, attempt, key),
+                                                           self._done_cb(req.rid, attempt)),
+                              payload=req.payload, encoding=zenoh.Encoding.APPLICATION_JSON, timeout=wait_s,
+                              target=zenoh.QueryTarget.ALL_COMPLETE, consolidation=zenoh.ConsolidationMode.NONE)
         except zenoh.ZError as exc:
             with self._lock:
                 if req.rid not in self._pending or req.attempt != attempt or req.answered:
@@ -422,6 +582,8 @@ class PlanClient:
         req.attempt += 1
         req.node = node
         req.answered = False
+        req.zenoh_timeout = False
+        req.sent_t = time.monotonic()
         self._nodes.take(node)
         self._where[req.rid] = node
         t = req.timeout_s if req.timeout_s is not None else self._nodes.timeout_default(node)

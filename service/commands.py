@@ -9,7 +9,9 @@ when it takes requests.
 plan`` (or the plan JSON with ``--json``) and writes the plan with ``-o``.  Exit codes: 0 solved,
 1 the plan came back ``failed`` (its error code and message are printed),
 2 an error reply (code and message printed, e.g. ``TIMEOUT``, ``BUSY``,
-``UNKNOWN_PROBLEM``) or no reachable node (``UNAVAILABLE``).
+``UNKNOWN_PROBLEM``), no reachable node (``UNAVAILABLE``) or, with ``--verify``, no plan that
+passed the client's own check (``VERIFICATION_FAILED``).  ``ffplan serve`` on a port that another
+process holds exits 2 with ``ADDRESS_IN_USE``.
 """
 from __future__ import annotations
 
@@ -65,6 +67,10 @@ def add_parser(subparsers) -> None:
                    help="recycle a worker process after N solves (default: never)")
     s.add_argument("--allow-robot-files", action="store_true",
                    help="accept inline robots {urdf, root, ee_frame} (URDF paths on this machine)")
+    s.add_argument("--warm", nargs="?", const="all", default=None, metavar="NAMES",
+                   help="before announcing the node, plan each shipped problem (or the comma-separated NAMES) "
+                        "once per worker, so first requests do not pay for the analyses and NLP builds; "
+                        "ffplan/health says state 'warming' meanwhile, then 'ready'")
     s.add_argument("--target", default=DEFAULT_TARGET, metavar="MODULE:FUNCTION",
                    help=f"solve function run by the workers (default {DEFAULT_TARGET})")
     s.set_defaults(func=run_serve)
@@ -89,6 +95,10 @@ def add_parser(subparsers) -> None:
                    help="how to choose among several nodes (default least-loaded)")
     q.add_argument("--discovery-timeout", type=float, default=5.0, metavar="S",
                    help="how long to wait for a live node [s] (default 5)")
+    q.add_argument("--verify", action="store_true",
+                   help="check the plan on this machine before accepting it (schema, problem, shipped robot, the "
+                        "independent replay of `ffplan verify`); a plan that fails is VERIFICATION_FAILED and "
+                        "the request goes to another node")
     q.add_argument("--json", action="store_true", help="print the plan JSON on stdout instead of the summary")
     q.set_defaults(func=run_query)
 
@@ -101,14 +111,17 @@ def run_serve(args) -> int:
 
     def ready(node) -> None:
         listen = conf.get_json("listen/endpoints")
+        warmed = f"; warmed {', '.join(f'{k} ({v})' for k, v in node.health()['warm'].items())}" \
+            if node.health()["warm"] else ""
         print(f"ffplan serve: node {node.node_id} ready; {node.pool.n_workers} workers; listening on {listen}; "
-              f"keys ffplan/plan, ffplan/nodes/{node.node_id}/plan", flush=True)
+              f"keys ffplan/plan, ffplan/nodes/{node.node_id}/plan{warmed}", flush=True)
 
     code = server.serve(conf, on_ready=ready, grace_s=args.grace, node_id=args.node_id, workers=args.workers,
                         queue=args.queue, timeout_default=args.timeout_default, timeout_max=args.timeout_max,
                         target=args.target, max_request_bytes=args.max_request_bytes,
                         allow_robot_files=args.allow_robot_files,
-                        max_tasks_per_worker=args.max_tasks_per_worker, worker_log_level=level)
+                        max_tasks_per_worker=args.max_tasks_per_worker, worker_log_level=level,
+                        warm=None if args.warm is None else [w.strip() for w in args.warm.split(",") if w.strip()])
     print("ffplan serve: stopped", flush=True)
     return code
 
@@ -139,7 +152,7 @@ def run_query(args) -> int:
     overrides = parse_set(args.set) if args.set else None
     problem = _problem_arg(args.problem)
     with PlanClient(connect=args.connect, config_file=args.config, strategy=args.strategy,
-                    discovery_timeout_s=args.discovery_timeout) as client:
+                    discovery_timeout_s=args.discovery_timeout, verify=args.verify) as client:
         reply = client.plan(problem, overrides, timeout_s=args.timeout, seed=args.seed, node=args.node,
                             warm_start=not args.no_warm_start)
     plan = reply.plan
@@ -152,6 +165,8 @@ def run_query(args) -> int:
         hops = " -> ".join(f"{a['node']} ({a['outcome']})" for a in reply.attempts)
         print(f"  served by node {reply.node} in {reply.elapsed_s:.3f} s"
               + (f" (attempts: {hops})" if len(reply.attempts) > 1 else ""))
+        if args.verify:
+            print("  verified on this machine: schema, problem, shipped robot, independent replay")
         if args.output:
             print(f"  plan written to {args.output}")
     if plan.get("status") != "solved":

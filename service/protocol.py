@@ -47,6 +47,7 @@ from ffplan.planner.errors import (
     InvalidRequestError,
     PlanTimeoutError,
     ProblemError,
+    ResourceLimitError,
     ServiceUnavailableError,
     SolverFailedError,
     UnknownProblemError,
@@ -95,7 +96,7 @@ MAX_NAME_LEN = 128
 MAX_SEED = 2**32 - 1
 
 ERROR_CODES = ("INVALID_REQUEST", "UNKNOWN_PROBLEM", "INVALID_PROBLEM", "UNREACHABLE_GOAL", "INFEASIBLE",
-               "SOLVER_FAILED", "TIMEOUT", "BUSY", "INTERNAL")
+               "SOLVER_FAILED", "TIMEOUT", "BUSY", "RESOURCE_LIMIT", "INTERNAL")
 REQUEST_KEYS = ("problem", "overrides", "timeout_s", "id", "seed", "warm_start")
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
@@ -105,7 +106,8 @@ _CODE_CLASSES: dict[str, type[FFPlanError]] = {
     "INVALID_REQUEST": InvalidRequestError, "UNKNOWN_PROBLEM": UnknownProblemError,
     "INVALID_PROBLEM": ProblemError, "UNREACHABLE_GOAL": UnreachableGoalError,
     "INFEASIBLE": InfeasibleError, "SOLVER_FAILED": SolverFailedError, "TIMEOUT": PlanTimeoutError,
-    "BUSY": BusyError, "UNAVAILABLE": ServiceUnavailableError, "INTERNAL": FFPlanError,
+    "BUSY": BusyError, "RESOURCE_LIMIT": ResourceLimitError, "UNAVAILABLE": ServiceUnavailableError,
+    "INTERNAL": FFPlanError,
 }
 
 

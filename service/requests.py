@@ -17,7 +17,8 @@ class ServiceReply:
         node: id of the node that answered.
         request_id: the request id (sent with every attempt).
         attempts: ``[{"node", "outcome"}]`` in order (outcome: ``"plan"``,
-            ``"BUSY"``, ``"node lost"``, ``"no reply"``, an error code).
+            ``"BUSY"``, ``"node lost"``, ``"no reply"``, ``"timeout"`` (Zenoh's query timeout),
+            ``"stalled"`` (the node's health probe timed out), ``"VERIFICATION_FAILED"``, an error code).
         elapsed_s: wall time from submit to answer [s].
         server: the node's timing ``{"queued_s", "worker_s", "node_s"}`` [s] (reply attachment).
     """
@@ -58,3 +59,7 @@ class PendingRequest:
     attempts: list = field(default_factory=list)
     last_error: FFPlanError | None = None
     guard: float = float("inf")
+    problem_name: str | None = None   # the shipped problem asked for (checked by verify=True)
+    sent_t: float = 0.0                # time.monotonic() the current attempt was sent [s]
+    zenoh_timeout: bool = False        # the current attempt's query got Zenoh's timeout reply
+    verifying: bool = False            # a plan came back and the client is checking it

@@ -14,11 +14,17 @@ A node opens one Zenoh session (an embedded peer listening on
 ==============================  ==========================================================
 
 The queryable callbacks never solve: a plan callback parses the payload
-(:func:`ffplan.service.protocol.parse_plan_request`), then either replies at once
-(``INVALID_REQUEST``, ``UNKNOWN_PROBLEM``, ``BUSY``) or hands the request to
-the pool; the pool's dispatcher thread replies when the worker is done or the
+(:func:`ffplan.service.protocol.parse_plan_request`) and, when the workers run the planner,
+validates the problem (:func:`ffplan.planner.problem.loading.load_problem`, about 1 ms), then
+either replies at once (``INVALID_REQUEST``, ``UNKNOWN_PROBLEM``, ``INVALID_PROBLEM``,
+``UNREACHABLE_GOAL``, ``BUSY``) or hands the request to the pool; the pool's dispatcher thread replies when the worker is done or the
 deadline passed.  Every query is answered exactly once and then dropped
 (:class:`ffplan.service.responder.Responder`).
+
+With ``warm`` the node plans the named shipped problems once per worker after its queryables
+are declared and before its liveliness token: ``ffplan/health`` says ``state: "warming"``, then
+``"ready"``.  The per-node queryables are declared *complete*, so a client's ``ALL_COMPLETE``
+query reaches them and not another queryable on ``ffplan/**``.
 
 Shutdown (:meth:`PlanNode.close`, SIGTERM / Ctrl-C under :func:`serve`): new
 plan requests get ``BUSY`` ("shutting down"), queued and running solves are
@@ -40,10 +46,16 @@ from typing import Callable
 import zenoh
 
 from ffplan import __version__
-from ffplan.planner.errors import BusyError, FFPlanError, InvalidRequestError
+from ffplan.planner.errors import (
+    AddressInUseError,
+    BusyError,
+    FFPlanError,
+    InvalidRequestError,
+    UnknownProblemError,
+)
 
 from ffplan.planner.pool import DEFAULT_TARGET, TaskResult, WorkerPool
-from ffplan.planner.problem.loading import list_problems
+from ffplan.planner.problem.loading import list_problems, load_problem
 from ffplan.service import protocol
 from ffplan.service.responder import JSON, Responder
 
@@ -54,6 +66,26 @@ DEFAULT_TIMEOUT_MAX_S = 600.0   # [s] largest timeout_s accepted
 DEFAULT_QUEUE = 16
 DEFAULT_GRACE_S = 30.0          # [s] shutdown: how long in-flight solves may still finish
 READY_WAIT_S = 180.0            # [s] how long start() waits for the workers' imports
+WARM_WAIT_S = 600.0             # [s] how long start() waits for the warm-up plans
+
+
+ADDRESS_IN_USE_MARKS = ("Address already in use", "os error 98", "AddrInUse")
+
+
+def open_session(conf: zenoh.Config) -> zenoh.Session:
+    """``zenoh.open(conf)``; a listen port held by another process is :class:`AddressInUseError`,
+    any other refusal :class:`InvalidRequestError` (both name the flags)."""
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        text = str(exc)
+        if any(m in text for m in ADDRESS_IN_USE_MARKS):
+            listen = conf.get_json("listen/endpoints")
+            raise AddressInUseError(f"the listen address is in use by another process: {text.split(' at /')[0]}",
+                                    field="--listen", value=json.loads(listen),
+                                    hint="stop the other node, or pick another port with --listen") from None
+        raise InvalidRequestError(f"cannot open the zenoh session: {text}", field="--listen/--connect/--config",
+                                  allowed="endpoints like tcp/127.0.0.1:7447 and a valid Zenoh config") from None
 
 
 class PlanNode:
@@ -70,13 +102,21 @@ class PlanNode:
         max_request_bytes: request payload size limit [bytes].
         allow_robot_files: accept robot tables with URDF paths in requests.
         max_tasks_per_worker: recycle workers after this many solves (None: never).
+        warm: shipped problems to plan once per worker before the node announces itself (its
+            liveliness token); ``["all"]``: every shipped problem; None: no warm-up.
+        warm_timeout_s: the warm-up stops waiting after this [s] (the node starts anyway).
+        prevalidate: load and validate each request's problem in the node before queueing it, so
+            invalid problems are answered at once without a worker (default: when ``target`` is
+            the planner; a scripted target takes other keys).
     """
 
     def __init__(self, conf: zenoh.Config, *, node_id: str | None = None, workers: int | None = None,
                  queue: int = DEFAULT_QUEUE, timeout_default: float = DEFAULT_TIMEOUT_S,
                  timeout_max: float = DEFAULT_TIMEOUT_MAX_S, target: str = DEFAULT_TARGET,
                  max_request_bytes: int = protocol.MAX_REQUEST_BYTES, allow_robot_files: bool = False,
-                 max_tasks_per_worker: int | None = None, worker_log_level: int = logging.WARNING):
+                 max_tasks_per_worker: int | None = None, worker_log_level: int = logging.WARNING,
+                 warm: list[str] | None = None, warm_timeout_s: float = WARM_WAIT_S,
+                 prevalidate: bool | None = None):
         if node_id is not None and not protocol.NODE_ID_RE.match(node_id):
             raise InvalidRequestError("invalid node id", field="--node-id", value=node_id,
                                       allowed="1-64 of letters, digits, '_', '.', '-' (starting alphanumeric)")
@@ -95,6 +135,11 @@ class PlanNode:
         self.timeout_max = float(timeout_max)
         self.max_request_bytes = max_request_bytes
         self.allow_robot_files = allow_robot_files
+        self.prevalidate = (target == DEFAULT_TARGET) if prevalidate is None else bool(prevalidate)
+        self._warm_names = list(warm) if warm else []
+        self.warm_timeout_s = float(warm_timeout_s)
+        self._warm: dict[str, str] = {}        # "<problem>" -> outcome of its warm-up plans
+        self._state = "starting"               # starting -> warming -> ready -> draining
         self.pool = WorkerPool(workers or os.cpu_count() or 1, target=target, queue_size=queue,
                                max_tasks_per_worker=max_tasks_per_worker, log_level=worker_log_level)
         self._session: zenoh.Session | None = None
@@ -126,14 +171,9 @@ class PlanNode:
         """Start workers, open the session, wait for the workers, declare the keys."""
         self._problems = [{"name": n, "description": d} for n, d in list_problems()]
         self._problem_names = frozenset(p["name"] for p in self._problems)
-        self.pool.start()
+        self._session = open_session(self.conf)          # before the workers: a taken port fails fast
         try:
-            self._session = zenoh.open(self.conf)
-        except zenoh.ZError as exc:
-            self.pool.shutdown(grace_s=0.0)
-            raise InvalidRequestError(f"cannot open the zenoh session: {exc}", field="--listen/--connect/--config",
-                                      hint="is another node already listening on that port?") from None
-        try:
+            self.pool.start()
             if self._node_id is None:
                 self._node_id = str(self._session.zid())
             if not self.pool.wait_ready(ready_timeout_s):
@@ -144,15 +184,19 @@ class PlanNode:
             decl = s.declare_queryable
             self._entities = [
                 decl(protocol.KEY_PLAN, self._plan_callback(protocol.KEY_PLAN)),
-                decl(protocol.node_plan_key(nid), self._plan_callback(protocol.node_plan_key(nid))),
+                # complete: a client's ALL_COMPLETE query reaches this node, not other queryables on ffplan/**
+                decl(protocol.node_plan_key(nid), self._plan_callback(protocol.node_plan_key(nid)), complete=True),
                 decl(protocol.KEY_PROBLEMS, self._on_problems),
                 decl(protocol.KEY_HEALTH, self._health_callback(protocol.KEY_HEALTH)),
-                decl(protocol.node_health_key(nid), self._health_callback(protocol.node_health_key(nid))),
+                decl(protocol.node_health_key(nid), self._health_callback(protocol.node_health_key(nid)),
+                     complete=True),
             ]
             with self._lock:
                 self._peers.add(nid)
             self._entities.append(s.liveliness().declare_subscriber(
                 f"{protocol.KEY_NODES}/*", self._on_peer, history=True))
+            self._warm_up()                        # health answers "warming" meanwhile; no token yet
+            self._state = "ready"
             self._token = s.liveliness().declare_token(protocol.node_token_key(nid))
         except BaseException:
             self.close(grace_s=0.0)
@@ -168,6 +212,7 @@ class PlanNode:
                 return
             self._closed = True
             self._draining = True
+            self._state = "draining"
         log.info("node %s shutting down (grace %.1f s)", self._node_id, grace_s)
         self.pool.shutdown(grace_s=grace_s)      # every in-flight query is answered by now
         for e in [self._token] + self._entities[::-1]:
@@ -191,6 +236,47 @@ class PlanNode:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    # --- warm-up ----------------------------------------------------------------------
+    def _warm_up(self) -> None:
+        """Plan each warm problem once per worker (at most ``workers`` at a time), before the token.
+
+        The workers build and cache the problems' analyses and NLPs, so the first requests do not
+        pay for them.  ``health.warm`` records ``{problem: "solved" | "failed" | <error code>}``.
+        """
+        names = [n for n, _ in list_problems()] if self._warm_names == ["all"] else self._warm_names
+        if not names:
+            return
+        unknown = sorted(set(names) - self._problem_names)
+        if unknown:
+            raise UnknownProblemError(f"cannot warm unknown problems {unknown}", field="--warm", value=unknown,
+                                      allowed=", ".join(sorted(self._problem_names)))
+        self._state = "warming"
+        t0, n = time.monotonic(), self.pool.n_workers
+        slots, done = threading.Semaphore(n), threading.Semaphore(0)
+        tasks = [name for name in names for _ in range(n)]
+
+        def finished(name: str, res: TaskResult) -> None:
+            outcome = (res.status or "solved") if res.ok else (res.code or "INTERNAL")
+            with self._lock:
+                prev = self._warm.get(name)
+                self._warm[name] = outcome if prev in (None, outcome) else f"{prev}/{outcome}"
+            slots.release()
+            done.release()
+
+        end = t0 + self.warm_timeout_s
+        for i, name in enumerate(tasks):
+            if not slots.acquire(timeout=max(0.0, end - time.monotonic())):
+                break
+            task = {"problem": name, "overrides": None, "seed": None, "warm_start": True,
+                    "timeout_s": self.timeout_default, "id": f"warm-{i}", "budget_from_deadline": False}
+            self.pool.submit(task, time.monotonic() + self.timeout_default,
+                             lambda res, name=name: finished(name, res))
+        for _ in range(len(tasks)):
+            if not done.acquire(timeout=max(0.0, end - time.monotonic())):
+                log.warning("warm-up not finished after %.0f s: the node starts anyway", self.warm_timeout_s)
+                break
+        log.info("warm-up of %s on %d workers: %.1f s (%s)", ", ".join(names), n, time.monotonic() - t0, self._warm)
+
     # --- health -------------------------------------------------------------------------
     def health(self) -> dict:
         """The ``ffplan/health`` reply: version, workers, busy, queue, served, failed, ..."""
@@ -204,6 +290,7 @@ class PlanNode:
             "served": c.get("served", 0), "solved": c.get("solved", 0), "failed": c.get("failed", 0),
             "errors": errors, "timeouts": st["timeouts"], "restarts": st["restarts"],
             "crashes": st["crashes"], "worker_pids": st["worker_pids"], "draining": self._draining,
+            "state": self._state, "warm": dict(self._warm),
             "peers": sorted(self._peers), "shared_skipped": c.get("shared_skipped", 0),
             "timeout_default_s": self.timeout_default, "timeout_max_s": self.timeout_max,
             "max_request_bytes": self.max_request_bytes, "uptime_s": round(time.monotonic() - self._t_start, 3),
@@ -290,6 +377,8 @@ class PlanNode:
             r.request_id = req.id
             if self._draining:
                 raise BusyError("node is shutting down", hint="send the request to another node")
+            if self.prevalidate:
+                self._validate(req)
             timeout = req.timeout_s if req.timeout_s is not None else self.timeout_default
             # an explicit timeout_s is the planner's time budget; without one the problem's own
             # solver.time_budget_s applies (as for `ffplan plan`) and timeout_default is the hard limit
@@ -310,6 +399,17 @@ class PlanNode:
         except Exception as exc:   # noqa: BLE001 - a query must be answered whatever happened
             log.exception("unexpected error handling a plan query")
             r.err(exc)
+
+    def _validate(self, req: protocol.PlanRequest) -> None:
+        """Load and validate the request's problem here (about 1 ms): an invalid problem is answered
+        at once and never takes a queue slot or a worker.  Only ffplan's typed errors are final; a
+        crash of the check leaves the verdict to the worker."""
+        try:
+            load_problem(req.problem, req.overrides)
+        except FFPlanError:
+            raise
+        except Exception as exc:   # noqa: BLE001 - the worker gives the authoritative answer
+            log.debug("pre-validation of request %s failed (%s); queued for the worker", req.id, exc)
 
     def _on_result(self, r: Responder, req: protocol.PlanRequest, res: TaskResult) -> None:
         """Dispatcher thread: send the worker's answer."""

@@ -18,7 +18,7 @@ MAX_REQUEST_BYTES = 256 * 1024      # [bytes] a request payload larger than this
 MAX_DEPTH = 32                      # maximum nesting of JSON arrays / objects in a request
 
 # a JSON string literal (escapes included); used to blank strings out before counting brackets
-_STRING_RE = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
+_STRING_RE = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"', re.S)   # unrolled: linear and fast on long strings
 _BRACKET_RE = re.compile(r"[\[\]{}]")
 
 

@@ -29,6 +29,14 @@ def config_from_file(config_file: str | Path) -> zenoh.Config:
                                   value=str(p), allowed="a Zenoh JSON5 config") from None
 
 
+def listen_given(conf: zenoh.Config) -> bool:
+    """Whether ``conf`` sets ``listen.endpoints`` itself: a list, or a per-mode map
+    ``{router: [...], peer: [...], client: [...]}`` other than Zenoh's built-in default (which
+    listens on every interface)."""
+    value = json.loads(conf.get_json("listen/endpoints"))
+    return value != json.loads(zenoh.Config().get_json("listen/endpoints"))
+
+
 def set_connect_and_scouting(conf: zenoh.Config, connect, scouting: bool) -> None:
     """Add ``connect`` endpoints (if any) and set multicast scouting: on when asked, off when
     neither the caller nor the config file switched it on.  Raises ``zenoh.ZError`` on a bad
@@ -47,8 +55,8 @@ def build_config(*, listen: list[str] | None = None, connect: list[str] | None =
     """A Zenoh config: a JSON5 file (optional) plus command-line overrides.
 
     Args:
-        listen: endpoints to listen on (None: the file's ``listen.endpoints`` if it sets
-            them, else ``tcp/127.0.0.1:7447``).
+        listen: endpoints to listen on (None: the file's ``listen.endpoints`` as written -- a
+            list or a per-mode map -- if it sets them, else ``tcp/127.0.0.1:7447``).
         connect: endpoints to connect to (a router or other nodes).
         config_file: a full Zenoh JSON5 config (TLS, user/password, access control).
         scouting: enable multicast scouting.  Without it multicast scouting is
@@ -64,7 +72,7 @@ def build_config(*, listen: list[str] | None = None, connect: list[str] | None =
             conf.insert_json5("mode", json.dumps(mode))
         if listen is not None:
             conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
-        elif not isinstance(json.loads(conf.get_json("listen/endpoints")), list):
+        elif not listen_given(conf):
             # not set (Zenoh's per-mode default would listen on every interface): loopback only
             conf.insert_json5("listen/endpoints", json.dumps([DEFAULT_LISTEN]))
         set_connect_and_scouting(conf, connect, scouting)
@@ -95,7 +103,7 @@ def client_config(*, connect: list[str] | str | None = None, config_file: str | 
         if not connect:
             connect = [DEFAULT_CONNECT]
     try:
-        if not isinstance(json.loads(conf.get_json("listen/endpoints")), list):
+        if not listen_given(conf):
             conf.insert_json5("listen/endpoints", "[]")     # a client listens nowhere unless the file says so
         set_connect_and_scouting(conf, connect, scouting)
     except zenoh.ZError as exc:

@@ -21,6 +21,8 @@ from ffplan.planner.problem.spec import Obstacle
 
 PROBLEM = "planar3-obstacle"
 RADIUS_RANGE_M = (0.05, 0.12)     # disc radii [m]
+CAPSULE_RADIUS_RANGE_M = (0.03, 0.06)     # capsule radii [m]
+CAPSULE_HALF_AXIS_RANGE_M = (0.04, 0.12)  # capsule half-axis lengths [m] (axis direction uniform)
 START_GOAL_CLEAR_M = 0.06         # start links and goal point this far from the disc [m]
 ALONG_RANGE = (0.25, 0.75)        # where along the link the disc centre's foot lies [-]
 TIME_BUDGET_S = 180.0             # wall-time budget of one placement [s]: generous, the suite shares 2 cores
@@ -35,9 +37,11 @@ def reference_plan():
     return ref
 
 
-def placements(ref, count: int, seed: int) -> list[dict]:
-    """``count`` disc obstacles ``{"type", "center", "radius"}`` on the reference plan's links at
-    mid-motion, start and goal clear (seeded)."""
+def placements(ref, count: int, seed: int, kind: str = "sphere") -> list[dict]:
+    """``count`` obstacles on the reference plan's links at mid-motion, start and goal clear
+    (seeded): discs ``{"type": "sphere", "center", "radius"}`` or, with ``kind = "capsule"``,
+    stadiums ``{"type": "capsule", "center", "half_axis", "radius"}`` whose axis has a uniform
+    direction (the same centre rule, lateral offset within half the radius)."""
     pr = load_problem(PROBLEM)
     robot = pr.robot_model()
     k = len(ref.t) // 2
@@ -47,14 +51,19 @@ def placements(ref, count: int, seed: int) -> list[dict]:
     out = []
     while len(out) < count:
         a, b = segs[rng.integers(len(segs))]
-        r = float(rng.uniform(*RADIUS_RANGE_M))
+        r = float(rng.uniform(*(RADIUS_RANGE_M if kind == "sphere" else CAPSULE_RADIUS_RANGE_M)))
         d = (b - a) / np.linalg.norm(b - a)
         nrm = np.array([-d[1], d[0]])
         c = a + rng.uniform(*ALONG_RANGE) * (b - a) + rng.uniform(-0.5, 0.5) * r * nrm
-        o = Obstacle(type="sphere", center=c, radius=r)
+        if kind == "capsule":
+            th = rng.uniform(0, np.pi)
+            ha = rng.uniform(*CAPSULE_HALF_AXIS_RANGE_M) * np.array([np.cos(th), np.sin(th)])
+            o = Obstacle(type="capsule", center=c, radius=r, half_axis=ha)
+        else:
+            o = Obstacle(type="sphere", center=c, radius=r)
         if (min_clearance([o], robot, pr.start.base, pr.start.q) >= START_GOAL_CLEAR_M
                 and o.distance(goal) >= START_GOAL_CLEAR_M):
-            out.append({"type": "sphere", "center": [float(c[0]), float(c[1])], "radius": r})
+            out.append(o.to_dict())
     return out
 
 

@@ -11,7 +11,13 @@ The behaviour is scripted by ``overrides["fake"]``:
 * ``{"crash": code}``     ``os._exit(code)`` mid-solve;
 * ``{"raise": CODE}``     raise the typed error with that code;
 * ``{"boom": true}``      raise a plain ``ZeroDivisionError`` (must become INTERNAL);
-* ``{"raise_first": CODE}`` raise the typed error on the first call of the process only.
+* ``{"raise_first": CODE}`` raise the typed error on the first call of the process only;
+* ``{"alloc_mb": m}``     allocate (and touch) ``m`` MiB before answering (a runaway solve).
+
+:func:`honest_plan` and :func:`forged_plan` are solve functions for the trust tests: a plan
+whose base motion and end-effector path follow from its joint trajectory (it passes the
+client-side replay), and the same plan with its last joint knot changed but its claims kept
+(a forgery the replay catches).
 
 :func:`echo` is a *call* task function (``{"call": "svc_fake_solver:echo", "args": ...}``).
 
@@ -26,7 +32,12 @@ import time
 import numpy as np
 
 from ffplan.planner import errors
+from ffplan.planner.model import simulate
 from ffplan.planner.results.plan import Plan
+from ffplan.planner.results.replay import replay, verification_dict
+from ffplan.planner.results.sampling import plan_robot
+
+FORGED_JOINT_SHIFT_RAD = 0.2     # the forger's change of the last joint knot [rad]
 
 _CODES = {"INFEASIBLE": errors.InfeasibleError, "INVALID_PROBLEM": errors.ProblemError,
           "UNREACHABLE_GOAL": errors.UnreachableGoalError, "SOLVER_FAILED": errors.SolverFailedError,
@@ -56,6 +67,7 @@ def fake_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, s
         raise _CODES[fake["raise"]]("scripted failure", field="fake.raise", value=fake["raise"])
     if fake.get("boom"):
         return 1 / 0
+    hog = np.ones(int(fake.get("alloc_mb", 0)) * 2**17)     # 2**17 float64 = 1 MiB
     spin_end = time.process_time() + float(fake.get("spin_s", 0.0))
     x = 0
     while time.process_time() < spin_end:
@@ -73,4 +85,34 @@ def fake_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, s
                 metrics={"solve_time_s": 0.0}, verification={"passed": True},
                 extra={"fake": True, "pid": os.getpid(), "time_budget_s": time_budget_s, "seed": seed,
                        "warm_start": warm_start, "overrides": overrides, "calls": _calls["n"],
-                       "omp_threads": os.environ.get("OMP_NUM_THREADS")})
+                       "omp_threads": os.environ.get("OMP_NUM_THREADS"), "alloc_mb": hog.nbytes // 2**20})
+
+
+def honest_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, seed=None):
+    """A planar2 swing whose base and end-effector claims are integrated from its joints."""
+    name = problem if isinstance(problem, str) else str(problem.get("name", "inline"))
+    t = np.linspace(0.0, 2.0, 9)
+    s = 3 * (t / t[-1]) ** 2 - 2 * (t / t[-1]) ** 3          # smooth 0 -> 1, zero end rates
+    sd = (6 * t / t[-1] ** 2) * (1 - t / t[-1])
+    q = np.outer(s, [0.6, -0.4])
+    qd = np.outer(sd, [0.6, -0.4])
+    plan = Plan(problem=name, status="solved",
+                robot={"urdf": "problems/robots/planar2.urdf", "root": "planar", "ee_frame": "ee"},
+                mode="free-floating", goal={"ee_position": [1.0, 0.0]}, joint_names=["j1", "j2"],
+                t=t, q=q, qd=qd, base=np.zeros((len(t), 3)), ee=np.zeros((len(t), 2)),
+                metrics={"solve_time_s": 0.0}, verification={"passed": True},
+                extra={"fake": "honest", "pid": os.getpid()})
+    sim = simulate.free_floating(plan_robot(plan), t, q, qd, np.zeros(3))
+    plan.base, plan.ee = sim.base, sim.ee
+    plan.verification = verification_dict(replay(plan))
+    return plan
+
+
+def forged_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, seed=None):
+    """:func:`honest_plan` with the last joint knot moved and the claims left as they were."""
+    plan = honest_plan(problem, overrides)
+    q = np.array(plan.q, dtype=float)
+    q[-1, 0] += FORGED_JOINT_SHIFT_RAD
+    plan.q = q
+    plan.extra["fake"] = "forged"
+    return plan

@@ -17,6 +17,10 @@ from ffplan.planner.results.plan import Plan
 from ffplan.planner.viz import animation as an
 
 EXTERNAL = re.compile(r"""(?:src|href)\s*=\s*["']?\s*(?:https?:)?//""", re.I)
+# Frame rates of the test animations [1/s]: low, since every frame is a matplotlib draw (~1 s on a
+# loaded machine); the frame counts asserted below are still T * fps + 1 (the last frame at T).
+GIF_FPS = 2
+HTML_FPS = 3
 
 
 @pytest.fixture(scope="module")
@@ -26,15 +30,15 @@ def planar():
 
 @pytest.fixture(scope="module")
 def planar_html(planar, tmp_path_factory):
-    return an.animate_plan(planar, tmp_path_factory.mktemp("anim") / "a.html", fps=4)
+    return an.animate_plan(planar, tmp_path_factory.mktemp("anim") / "a.html", fps=HTML_FPS)
 
 
 def test_gif_has_one_frame_per_sample(planar, tmp_path):
-    out = an.animate_plan(planar, tmp_path / "a.gif", fps=5)
+    out = an.animate_plan(planar, tmp_path / "a.gif", fps=GIF_FPS)
     im = Image.open(out)
-    assert im.format == "GIF" and im.n_frames == 11             # 2 s at 5 fps, the last frame at T
+    assert im.format == "GIF" and im.n_frames == 5              # 2 s at 2 fps, the last frame at T
     im.seek(0)
-    assert im.info["duration"] == 200
+    assert im.info["duration"] == 500
     first = np.asarray(im.convert("RGB"))
     im.seek(im.n_frames - 1)
     last = np.asarray(im.convert("RGB"))
@@ -52,7 +56,7 @@ def test_html_is_self_contained(planar_html):
     assert text.startswith("<!DOCTYPE html>")
     assert not EXTERNAL.search(text), EXTERNAL.search(text).group(0)
     assert "font-awesome" not in text and "<svg" in text        # the player's icons are inline
-    assert text.count("data:image/png;base64,") == 9            # 2 s at 4 fps, inlined
+    assert text.count("data:image/png;base64,") == 7            # 2 s at 3 fps, inlined
 
 
 def test_html_renders_in_a_real_browser(planar_html, tmp_path):

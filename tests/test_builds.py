@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import threading
+from types import SimpleNamespace
 
 from ffplan.planner.ocp.blocks import BlocksCache
 from ffplan.planner.ocp.structure import build_ocp
@@ -31,3 +32,23 @@ def test_one_build_per_structure_and_thread_safe():
     assert bt.transcription.nx > 0 and bt.transcription.ng > 0
     cache.clear()
     assert len(cache) == 0 and cache.count == 1 and a.structure not in cache
+
+
+def test_the_cache_is_bounded_least_recently_used_first_out(monkeypatch):
+    """Distinct structures beyond ``maxsize`` evict the least recently used one (the build
+    itself is stubbed: only the bookkeeping is under test)."""
+    from ffplan.planner.planning import builds
+    def stub(ocp, blocks=None):
+        return SimpleNamespace(structure=ocp.structure, transcription=SimpleNamespace(nx=1, ng=1),
+                               total_time_s=0.0)
+    monkeypatch.setattr(builds, "build_nlp", stub)
+    cache = BuildCache(BlocksCache(), maxsize=2)
+    ocps = [build_ocp(load_problem("planar3-reach", {"horizon": {"intervals": n}}), sigma=False)
+            for n in (10, 11, 12)]
+    s10, s11, s12 = (o.structure for o in ocps)
+    assert cache.get(ocps[0])[1] and cache.get(ocps[1])[1]
+    assert not cache.get(ocps[0])[1]                 # 10 is now the most recently used
+    assert cache.get(ocps[2])[1]                     # evicts 11, not 10
+    assert len(cache) == 2 and s10 in cache and s12 in cache and s11 not in cache
+    assert cache.evicted == 1 and cache.count == 3
+    assert cache.get(ocps[1])[1] and cache.count == 4   # rebuilt after its eviction

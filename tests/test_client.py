@@ -8,6 +8,8 @@ mid-request; the load test and the ``ffplan query`` vs ``ffplan plan`` test run 
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -15,13 +17,14 @@ from concurrent.futures import wait as futures_wait
 
 import numpy as np
 import pytest
+import zenoh
 
 from ffplan.planner import errors
 from ffplan.planner.results.plan import Plan
 from ffplan.service import protocol as P
 from ffplan.service.client import PlanClient, ServiceReply
 from zenoh_util import (FAKE_TARGET, REPO, ServeProcess, child_env, client_config, endpoint, free_port,
-                        rss_tree_kb, wait_until)
+                        node_config, rss_tree_kb, wait_until)
 
 RSS_TOL = 0.10             # memory after the load run within 10 % of before
 N_LOAD = 100               # concurrent requests in the load test
@@ -266,6 +269,8 @@ def test_ffplan_query_writes_the_plan_ffplan_plan_writes(servers, tmp_path):
     srv.wait_ready()
     q, p = tmp_path / "query.json", tmp_path / "plan.json"
     rq = run_cli("query", "planar3-reach", "--connect", endpoint(srv.port), "-o", str(q), timeout=180)
+    rv = run_cli("query", "planar3-reach", "--connect", endpoint(srv.port), "--verify", timeout=180)
+    assert rv.returncode == 0 and "verified on this machine" in rv.stdout, rv.stderr   # a real plan passes
     rp = run_cli("plan", "planar3-reach", "-o", str(p), timeout=180)
     assert rq.returncode == rp.returncode == 0, (rq.stderr, rp.stderr)
     # the same summary lines (plus where it was served)
@@ -276,3 +281,196 @@ def test_ffplan_query_writes_the_plan_ffplan_plan_writes(servers, tmp_path):
     assert a.status == b.status == "solved" and a.joint_names == b.joint_names
     assert np.asarray(a.q).shape == np.asarray(b.q).shape
     assert float(np.linalg.norm(np.asarray(a.ee)[-1] - np.asarray(b.ee)[-1])) <= 1e-4
+
+
+# --- stalls, strangers and malformed peers ---------------------------------------------------
+STALL_SLACK_S = 1.5        # [s] fail-over after a stall within stall_after_s + stall_timeout_s plus this
+SILENT_SLACK_S = 0.25      # [s] a plan with a silent queryable around: within this of the idle latency
+N_LATENCY = 5              # plans per latency figure
+
+
+class Rogue:
+    """A peer session that joins the service: a liveliness token, a health answer, a plan behaviour.
+
+    Args:
+        port: the endpoint of a node to connect to (the rogue listens too, so clients link to it).
+        node: announce ``ffplan/nodes/<node>`` (None: no token).
+        health: the health JSON it answers on ``ffplan/nodes/<node>/health`` (None: no health).
+        plan: ``"mute"`` to take plan queries on its node key and never answer them.
+        wildcard: a silent queryable on ``ffplan/**`` that holds every query it gets.
+    """
+
+    def __init__(self, port, node=None, health=None, plan=None, wildcard=False):
+        self.session = zenoh.open(node_config(free_port(), connect=[endpoint(port)]))
+        self.held, self.seen, self.ents = [], [], []
+        s = self.session
+        if wildcard:
+            self.ents.append(s.declare_queryable("ffplan/**", self._hold))
+        if node is not None and health is not None:
+            body = json.dumps(health).encode()
+
+            def answer(q):
+                self.seen.append(str(q.key_expr))
+                q.reply(P.node_health_key(node), body)
+                q.drop()
+            self.ents.append(s.declare_queryable(P.node_health_key(node), answer, complete=True))
+        if node is not None and plan == "mute":
+            self.ents.append(s.declare_queryable(P.node_plan_key(node), self._hold, complete=True))
+        if node is not None:
+            self.ents.append(s.liveliness().declare_token(P.node_token_key(node)))
+
+    def _hold(self, q):
+        self.seen.append(str(q.key_expr))
+        self.held.append(q)
+
+    def close(self):
+        for e in self.ents[::-1]:
+            e.undeclare()
+        self.held.clear()
+        self.session.close()
+
+
+def test_failover_when_a_node_stalls_sigstop(servers):
+    """SIGSTOP of the node holding requests: its health probe times out and they fail over."""
+    a = servers("--workers", "2", "--queue", "8", "--target", FAKE_TARGET, node_id="s-a")
+    a.wait_ready()
+    b = servers("--workers", "2", "--queue", "8", "--target", FAKE_TARGET, "--connect", endpoint(a.port),
+                node_id="s-b")
+    b.wait_ready()
+    with PlanClient(client_config([a.port, b.port]), seed=8, health_max_age_s=0.0) as c:
+        assert c.wait_for_nodes(2, timeout_s=15) == ["s-a", "s-b"]
+        futs = [c.submit("planar3-reach", {"fake": {"sleep_s": 1.0}}, request_id=f"st-{i}", timeout_s=20)
+                for i in range(4)]
+        on_a = wait_until(lambda: [r for r, n in c.in_flight().items() if n == "s-a"], 5, what="a request on s-a")
+        os.killpg(a.pid, signal.SIGSTOP)
+        t_stop = time.monotonic()
+        try:
+            wait_until(lambda: c.stats["stalls"] >= 1, 20, what="the stall to be noticed")
+            t_detect = time.monotonic() - t_stop
+            replies = [f.result(30) for f in futs]
+            t = time.monotonic()
+            after = c.plan("planar3-reach", timeout_s=20)       # s-a is avoided now, without waiting for it
+            t_after = time.monotonic() - t
+        finally:
+            os.killpg(a.pid, signal.SIGCONT)
+        assert all(r.status == "solved" for r in replies)
+        for r in replies:
+            if r.request_id in on_a:
+                assert r.attempts[0] == {"node": "s-a", "outcome": "stalled"} and r.node == "s-b", r.attempts
+        assert t_detect <= c.stall_after_s + c.stall_timeout_s + STALL_SLACK_S
+        assert after.node == "s-b" and t_after < 1.0 + HEALTH_WAIT_SLACK_S
+        print(f"\nstall: {len(on_a)} of 4 requests on the SIGSTOPped node; fail-over {t_detect:.2f} s after "
+              f"SIGSTOP (Zenoh's query timeout would be {20 + c.reply_slack_s:g} s, the lease 10 s); "
+              f"next plan {t_after:.3f} s")
+
+
+HEALTH_WAIT_SLACK_S = 0.6    # [s] a submit may wait this long for health figures
+
+
+def test_a_node_that_never_answers_is_failed_over_on_zenohs_timeout(pair):
+    a, _ = pair
+    mute = Rogue(a.port, node="r-mute", health={"workers": 100, "busy": 0, "queue": 0}, plan="mute")
+    try:
+        with PlanClient(client_config([a.port]), seed=9, health_max_age_s=0.0, reply_slack_s=0.5) as c:
+            wait_until(lambda: "r-mute" in c.nodes(), 15, what="the mute node to be seen")
+            futs = [c.submit("planar3-reach", timeout_s=1.0, request_id=f"mute-{i}") for i in range(4)]
+            replies = [f.result(20) for f in futs]
+        hit = [r for r in replies if r.attempts[0]["node"] == "r-mute"]
+        assert hit, [r.attempts for r in replies]
+        assert all(r.node in ("c-a", "c-b") and r.status == "solved" for r in replies)
+        assert all(r.attempts[0]["outcome"] == "timeout" for r in hit)
+        assert c.stats["ignored"] >= len(hit)          # Zenoh's "Timeout" error reply is not an answer
+        assert any(b'"mute-' in bytes(q.payload.to_bytes()) for q in mute.held)
+    finally:
+        mute.close()
+
+
+def test_malformed_health_is_ignored_and_logged_once(pair, caplog):
+    a, _ = pair
+    bad = Rogue(a.port, node="r-bad", health={"workers": "many", "busy": "x"})
+    try:
+        with PlanClient(client_config([a.port]), seed=10, health_max_age_s=0.0) as c:
+            wait_until(lambda: "r-bad" in c.nodes(), 15, what="the bad node to be seen")
+            with caplog.at_level("WARNING", logger="ffplan.service.nodes"):
+                replies = [c.plan("planar3-reach", timeout_s=5) for _ in range(3)]
+            assert all(r.status == "solved" and r.node in ("c-a", "c-b") for r in replies)
+            assert "r-bad" in c.health()
+        warned = [r for r in caplog.records if "r-bad" in r.getMessage()]
+        assert len(warned) == 1 and "malformed health" in warned[0].getMessage()
+        assert len(bad.seen) >= 3                        # it was asked every time, and ignored every time
+    finally:
+        bad.close()
+
+
+def test_a_silent_queryable_on_ffplan_delays_nothing_and_sees_no_request(pair):
+    a, _ = pair
+
+    def latencies(c):
+        out = []
+        for i in range(N_LATENCY):
+            t = time.monotonic()
+            assert c.plan("planar3-reach", timeout_s=5).status == "solved"
+            out.append(time.monotonic() - t)
+        return sorted(out)[N_LATENCY // 2]
+
+    with PlanClient(client_config([a.port]), seed=11, health_max_age_s=0.0) as c:
+        c.wait_for_nodes(2, timeout_s=15)
+        idle = latencies(c)
+        silent = Rogue(a.port, wildcard=True)
+        try:
+            wait_until(lambda: (c.health(timeout_s=0.2), silent.seen)[1], 15, what="the silent queryable to be reached")
+            with_silent = latencies(c)
+            t = time.monotonic()
+            assert c.problems()
+            t_problems = time.monotonic() - t
+        finally:
+            plan_keys = [k for k in silent.seen if k.endswith("/plan")]
+            silent.close()
+    assert with_silent <= idle + SILENT_SLACK_S and t_problems < SILENT_SLACK_S
+    assert plan_keys == [], plan_keys
+    print(f"\nsilent queryable on ffplan/**: median plan {idle * 1e3:.0f} ms idle, {with_silent * 1e3:.0f} ms "
+          f"with it; problems() {t_problems * 1e3:.0f} ms; it saw {len(silent.seen)} queries, none a plan request")
+
+
+# --- trust: client-side verification -----------------------------------------------------------
+@pytest.fixture(scope="module")
+def honest_and_forger():
+    """v-h serves replayable plans, v-f forged ones (tests/svc_fake_solver.py), one worker each."""
+    h = ServeProcess(free_port(), "--workers", "1", "--target", "svc_fake_solver:honest_plan", node_id="v-h")
+    f = None
+    try:
+        h.wait_ready()
+        f = ServeProcess(free_port(), "--workers", "1", "--target", "svc_fake_solver:forged_plan",
+                         "--connect", endpoint(h.port), node_id="v-f")
+        f.wait_ready()
+        yield h, f
+    finally:
+        for s in (f, h):
+            if s is not None:
+                s.stop()
+
+
+def test_verify_rejects_forged_plans_and_fails_over(honest_and_forger):
+    h, f = honest_and_forger
+    with PlanClient(client_config([h.port, f.port]), seed=12, verify=True, health_max_age_s=0.0) as c:
+        assert c.wait_for_nodes(2, timeout_s=15) == ["v-f", "v-h"]
+        futs = [c.submit("planar3-reach", timeout_s=10, request_id=f"vf-{i}") for i in range(4)]
+        replies = [fu.result(30) for fu in futs]
+        assert all(r.node == "v-h" and r.status == "solved" for r in replies)
+        forged = [r for r in replies if r.attempts[0]["node"] == "v-f"]
+        assert forged and all(r.attempts[0]["outcome"] == "VERIFICATION_FAILED" for r in forged)
+        assert c.stats["rejected"] == len(forged) and c.stats["verified"] == 4
+        with pytest.raises(errors.PlanVerificationError) as ei:
+            c.plan("planar3-reach", timeout_s=10, node="v-f")
+        assert ei.value.code == "VERIFICATION_FAILED" and "replay" in str(ei.value)
+    with PlanClient(client_config([f.port]), seed=13) as c:      # without verify the forgery passes
+        c.wait_for_nodes(2, timeout_s=15)
+        assert c.plan("planar3-reach", timeout_s=10, node="v-f").plan["extra"]["fake"] == "forged"
+
+
+def test_ffplan_query_verify(honest_and_forger):
+    h, f = honest_and_forger
+    r = run_cli("query", "planar3-reach", "--connect", endpoint(h.port), "--verify", "--node", "v-f")
+    assert r.returncode == 2 and "error VERIFICATION_FAILED" in r.stderr, (r.returncode, r.stderr)
+    r = run_cli("query", "planar3-reach", "--connect", endpoint(h.port), "--verify", "--node", "v-h")
+    assert r.returncode == 0 and "verified on this machine" in r.stdout, r.stderr

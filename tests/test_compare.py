@@ -2,7 +2,10 @@
 
 The rows' numbers are recomputed from each plan's knots; here they are
 recomputed once more from the plan JSON files (Plan.load + ffplan.planner.results.replay, pinocchio),
-so a planner cannot pass on its own claims.
+so a planner cannot pass on its own claims, and the fuel of every row and the ratios the table
+prints are checked against a fuel integrated by this test (tests/indep_util.py: composite Gauss
+quadrature of the RNEA base wrench over the plan's Hermite joints), not against the paper's
+numbers or the result object's own figures.
 
 planar3-edm is run twice: with the goal that the minimum-disturbance surface
 reaches directly (PAPER_LIKE_GOAL, where the paper's claims are checked) and
@@ -13,13 +16,17 @@ from __future__ import annotations
 
 import json
 
+import re
+
 import numpy as np
 import pytest
+from indep_util import jet_fuel
 
 from ffplan.planner.baselines import compare as cmp
 from ffplan.planner.results import fuel as fu
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.cli.main import main
+from ffplan.planner.problem.spec import GOAL_TOL_M
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.replay import replay
 
@@ -28,6 +35,21 @@ TOL_ATT_EDM = 1e-4        # EDM path's free-floating attitude change [rad]
 TOL_FUEL_REPLAY = 0.02    # fuel recomputed from the plan file vs the table (relative)
 ANGULAR_FRACTION_MAX = 0.1
 OCP_OVER_EDM_GOAL = 0.5   # the brief's goal: OCP fuel at most half the EDM's (printed, asserted <= 1)
+FUEL_INDEP_REL = 1e-3     # a row's fuel vs this test's own quadrature (relative)
+TABLE_DIGITS = 3          # the table prints ratios with 3 decimals
+
+
+def _fuel(res, row) -> float:
+    """The row's fuel integrated by this test [N s]: linear + angular / lever arm."""
+    lin, ang = jet_fuel(res.task.robot, row.plan.t, row.plan.q, row.plan.qd, np.asarray(row.plan.base)[0])
+    return lin + ang / res.lever_arm_m
+
+
+def _printed(text: str, label: str) -> float:
+    """The number the table prints after ``label =``."""
+    m = re.search(re.escape(label) + r" = ([0-9.]+)", text)
+    assert m, (label, text)
+    return float(m.group(1))
 
 
 @pytest.fixture(scope="module")
@@ -45,12 +67,20 @@ def spatial_res():
     return cmp.compare("spatial7-fuel", run_ocp=True)
 
 
-def test_table_and_ratio_printed(paper_res):
+def test_table_prints_the_measured_fuel_and_ratios(paper_res):
     text = cmp.format_table(paper_res)
     print("\n" + text)
-    assert "0.273" in text and "EDM / arbitrary" in text and "lower bound" in text
-    for name in ("arbitrary", "edm", "ocp"):
-        assert name in text
+    fuel = {r.name: _fuel(paper_res, r) for r in paper_res.rows if r.ok}
+    assert set(fuel) == {"arbitrary", "edm", "ocp"}
+    for r in paper_res.rows:
+        assert r.fuel == pytest.approx(fuel[r.name], rel=FUEL_INDEP_REL), r.name
+        row = next(ln for ln in text.splitlines() if ln.startswith(r.name + " "))
+        assert float(row.split()[2]) == pytest.approx(fuel[r.name], rel=2 * FUEL_INDEP_REL), row
+    for label, (a, b) in (("EDM / arbitrary", ("edm", "arbitrary")), ("OCP / EDM", ("ocp", "edm"))):
+        ratio = fuel[a] / fuel[b]
+        slack = 0.5 * 10 ** -TABLE_DIGITS + 2 * FUEL_INDEP_REL * ratio      # rounding + quadrature
+        assert abs(_printed(text, label) - ratio) <= slack, (label, ratio)
+    assert "lower bound" in text
 
 
 def test_paper_claims_on_planar3_edm(paper_res):
@@ -69,12 +99,13 @@ def test_ocp_beats_edm(which, request):
     res = request.getfixturevalue(which)
     ocp, edm, arb = res.row("ocp"), res.row("edm"), res.row("arbitrary")
     assert ocp.status == "solved", ocp.message
-    r = ocp.fuel / edm.fuel
-    print(f"\n{which}: OCP {ocp.fuel:.4f}, EDM {edm.fuel:.4f}, arbitrary {arb.fuel:.4f}: OCP / EDM = {r:.3f} "
-          f"(goal <= {OCP_OVER_EDM_GOAL}), OCP / arbitrary = {ocp.fuel / arb.fuel:.3f}; "
+    f_ocp, f_edm, f_arb = (_fuel(res, x) for x in (ocp, edm, arb))
+    r = f_ocp / f_edm
+    print(f"\n{which}: OCP {f_ocp:.4f}, EDM {f_edm:.4f}, arbitrary {f_arb:.4f} (this test's quadrature): "
+          f"OCP / EDM = {r:.3f} (goal <= {OCP_OVER_EDM_GOAL}), OCP / arbitrary = {f_ocp / f_arb:.3f}; "
           f"OCP linear / bound = {ocp.fuel_linear / res.lower_bound.value:.2f}")
-    assert ocp.fuel <= edm.fuel
-    assert ocp.ee_error_m < 1e-3
+    assert f_ocp <= f_edm
+    assert ocp.ee_error_m < GOAL_TOL_M
 
 
 @pytest.mark.parametrize("which", ["paper_res", "shipped_res", "spatial_res"])
@@ -126,9 +157,12 @@ def test_json_is_complete(paper_res):
     text = json.dumps(d, allow_nan=False)
     back = json.loads(text)
     assert [r["path"] for r in back["rows"]] == ["arbitrary", "edm", "ocp"]
-    assert back["ratios"]["paper_edm_over_arbitrary"] == pytest.approx(0.160 / 0.587)
-    assert back["ratios"]["edm_over_arbitrary"] == pytest.approx(
-        paper_res.row("edm").fuel / paper_res.row("arbitrary").fuel)
+    fuel = {r.name: _fuel(paper_res, r) for r in paper_res.rows}
+    for r in back["rows"]:
+        assert r["fuel"] == pytest.approx(fuel[r["path"]], rel=FUEL_INDEP_REL), r["path"]
+    for key, (a, b) in {"edm_over_arbitrary": ("edm", "arbitrary"), "ocp_over_edm": ("ocp", "edm"),
+                        "ocp_over_arbitrary": ("ocp", "arbitrary")}.items():
+        assert back["ratios"][key] == pytest.approx(fuel[a] / fuel[b], rel=2 * FUEL_INDEP_REL), key
 
 
 def test_cli_json_plot_and_verify(tmp_path, capsys):

@@ -5,7 +5,13 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ffplan.planner.model.geometry import arm_segments, min_clearance, mount_point, segment_distance
+from ffplan.planner.model.geometry import (
+    arm_segments,
+    min_clearance,
+    mount_point,
+    segment_distance,
+    segments_distance,
+)
 from ffplan.planner.model.robot import get_robot
 from ffplan.planner.problem.spec import Obstacle
 
@@ -42,3 +48,39 @@ def test_segment_distance_sphere_and_box():
     S = arm_segments(r, r.identity_base(), q)
     far = _sphere(S[-1, 1] + [0.0, 1.0], 0.25)
     assert abs(min_clearance([far], r, r.identity_base(), q) - 0.75) < 1e-9
+
+
+DESCENT_SWEEPS = 300      # sweeps of the reference's exact coordinate descent
+REF_TOL_M = 1e-9          # agreement with it [m]
+
+
+def _descent_distance(a, b, p, r) -> float:
+    """Reference: exact coordinate descent on the convex ``|a + s d1 - p - t d2|^2`` over
+    ``[0, 1]^2`` (each step the clamped minimiser in one parameter), another algorithm than the
+    closed-form candidates of ``segments_distance``."""
+    d1, d2 = b - a, r - p
+    s = t = 0.5
+    for _ in range(DESCENT_SWEEPS):
+        s = float(np.clip((p + t * d2 - a) @ d1 / max(d1 @ d1, 1e-300), 0, 1))
+        t = float(np.clip((a + s * d1 - p) @ d2 / max(d2 @ d2, 1e-300), 0, 1))
+    return float(np.linalg.norm(a + s * d1 - p - t * d2))
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_segments_distance_equals_a_coordinate_descent(d):
+    rng = np.random.default_rng(11 + d)
+    for _ in range(40):
+        a, b, p, r = rng.uniform(-1, 1, (4, d))
+        if rng.random() < 0.2:
+            r = p + 1e-3 * (r - p)                                 # near-degenerate segments too
+        assert segments_distance(a, b, p, r) == pytest.approx(_descent_distance(a, b, p, r), abs=REF_TOL_M)
+
+
+def test_capsule_distance_is_the_axis_distance_less_the_radius():
+    cap = Obstacle(type="capsule", center=np.array([1.0, 1.0]), radius=0.25, half_axis=np.array([0.5, 0.0]))
+    a, b = np.array([0.0, 0.0]), np.array([2.0, 0.0])
+    assert segment_distance(cap, a, b) == pytest.approx(0.75, abs=TOL)          # parallel, 1 m apart
+    assert cap.distance([2.0, 1.0]) == pytest.approx(np.hypot(0.5, 0.0) - 0.25, abs=TOL)   # past an end
+    assert cap.distance([1.2, 1.1]) == pytest.approx(0.1 - 0.25, abs=TOL)        # inside
+    crossing = Obstacle(type="capsule", center=np.array([1.0, 0.0]), radius=0.05, half_axis=np.array([0.0, 0.3]))
+    assert segment_distance(crossing, a, b) == pytest.approx(-0.05, abs=TOL)     # the axis crosses the link

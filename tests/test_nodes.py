@@ -5,7 +5,7 @@ import random
 import threading
 import time
 
-from ffplan.service.nodes import DEFAULT_TIMEOUT_S, NodeView
+from ffplan.service.nodes import DEFAULT_TIMEOUT_S, NodeView, clean_health
 
 
 def view(strategy="least-loaded", seed=0) -> NodeView:
@@ -59,3 +59,35 @@ def test_p2c_picks_the_less_loaded_of_two_and_ties_are_seeded():
     w = view("p2c", seed=3)
     w.live, w.health = set(v.live), dict(v.health)
     assert [w.choose(set()) for _ in range(50)] == picks          # reproducible with the seed
+
+
+def test_malformed_health_is_ignored_and_warned_once(caplog):
+    v = view()
+    v.cond.acquire()
+    for n in ("a", "b"):
+        v.join(n)
+    with caplog.at_level("WARNING", logger="ffplan.service.nodes"):
+        for _ in range(3):
+            v.record_health({"a": {"workers": "many"}, "b": {"workers": 2, "busy": 1, "queue": 0}}, 0.0)
+    assert "a" not in v.health and v.score("a") == 0.5 and v.score("b") == 0.5    # no figures: like unknown
+    assert [r.getMessage().split(" sends")[0] for r in caplog.records] == ["node a"]
+    for bad in ({"busy": -1}, {"queue": 1.5}, {"workers": 0}, {"workers": True}, {"timeout_default_s": "7"},
+                {"timeout_default_s": float("inf")}, {"draining": "no"}, [1, 2], None):
+        assert clean_health(bad) is not None, bad
+    assert clean_health({"workers": 2, "busy": 0, "queue": 3, "timeout_default_s": 5, "draining": False}) is None
+
+
+def test_unresponsive_nodes_are_chosen_last():
+    v = view()
+    v.cond.acquire()
+    for n in ("a", "b"):
+        v.join(n)
+    v.record_health({"a": {"workers": 8}, "b": {"workers": 1, "busy": 1}}, 0.0)
+    assert v.choose(set()) == "a"
+    v.mark_unresponsive("a", 1.0)
+    assert v.choose(set()) == "b"                       # more loaded, but it answers
+    assert v.choose({"b"}) == "a"                        # the only one left is still tried
+    v.record_one("a", {"workers": 8})                    # it answered again
+    assert "a" not in v.unresponsive and v.choose(set()) == "a"
+    v.mark_unresponsive("zz", 1.0)                       # not live: not recorded
+    assert "zz" not in v.unresponsive

@@ -1,6 +1,6 @@
-"""Seeded disc placements on planar3-obstacle's arm sweep (tests/obstacle_util.py): most are
-solved, and no solved plan enters an obstacle between its knots (an independent dense check
-with coal at another sample spacing)."""
+"""Seeded disc and capsule placements on planar3-obstacle's arm sweep (tests/obstacle_util.py):
+most are solved, and no solved plan enters an obstacle between its knots (an independent dense
+check with coal at another sample spacing)."""
 from __future__ import annotations
 
 import numpy as np
@@ -8,6 +8,8 @@ import pytest
 
 from obstacle_util import (
     ALONG_RANGE,
+    CAPSULE_HALF_AXIS_RANGE_M,
+    CAPSULE_RADIUS_RANGE_M,
     RADIUS_RANGE_M,
     START_GOAL_CLEAR_M,
     placements,
@@ -17,13 +19,13 @@ from obstacle_util import (
 
 from ffplan.planner.model.geometry import arm_segments, min_clearance
 from ffplan.planner.problem.loading import load_problem
-from ffplan.planner.problem.spec import Obstacle
 from ffplan.planner.results.dense_check import dense_times, segment_obstacle_distance
 
-COUNT = 4                 # placements in the suite (the distribution: tests/bench/bench_obstacle_sweep.py)
+COUNT = 3                 # placements per obstacle kind in the suite (the distribution:
+                          # tests/bench/bench_obstacle_sweep.py)
 SEED = 1
-MIN_SOLVED = 3            # of COUNT: a regression guard below the measured rate (the 90 % target
-                          # is not met yet: 6 of 8 at 2 s, see the benchmark)
+MIN_SOLVED = 2            # of COUNT: a regression guard below the measured rate (docs/benchmarks.md)
+KINDS = ("sphere", "capsule")
 CHECK_SAMPLES = 7         # samples per knot interval of the independent check (coprime with 10)
 
 
@@ -32,22 +34,27 @@ def ref():
     return reference_plan()
 
 
-@pytest.fixture(scope="module")
-def solved_placements(ref):
+@pytest.fixture(scope="module", params=KINDS)
+def solved_placements(ref, request):
     return [(ob, *solve_placement(ob, link_seed=True, diagnose=False))
-            for ob in placements(ref, COUNT, SEED)]
+            for ob in placements(ref, COUNT, SEED, kind=request.param)]
 
 
-def test_placements_are_seeded_on_the_sweep_and_clear_of_start_and_goal(ref):
-    obs = placements(ref, COUNT, SEED)
-    assert obs == placements(ref, COUNT, SEED)
-    assert obs != placements(ref, COUNT, SEED + 1)
-    pr = load_problem("planar3-obstacle")
+@pytest.mark.parametrize("kind", KINDS)
+def test_placements_are_seeded_on_the_sweep_and_clear_of_start_and_goal(ref, kind):
+    obs = placements(ref, COUNT, SEED, kind=kind)
+    assert obs == placements(ref, COUNT, SEED, kind=kind)
+    assert obs != placements(ref, COUNT, SEED + 1, kind=kind)
+    pr = load_problem("planar3-obstacle", {"obstacles": obs})
     robot = pr.robot_model()
     k = len(ref.t) // 2
-    for ob in obs:
-        o = Obstacle(type="sphere", center=np.asarray(ob["center"]), radius=ob["radius"])
-        assert RADIUS_RANGE_M[0] <= o.radius <= RADIUS_RANGE_M[1]
+    for ob, o in zip(obs, pr.obstacles):
+        assert ob["type"] == o.type == kind
+        if kind == "sphere":
+            assert RADIUS_RANGE_M[0] <= o.radius <= RADIUS_RANGE_M[1]
+        else:
+            assert CAPSULE_RADIUS_RANGE_M[0] <= o.radius <= CAPSULE_RADIUS_RANGE_M[1]
+            assert CAPSULE_HALF_AXIS_RANGE_M[0] <= np.linalg.norm(o.half_axis) <= CAPSULE_HALF_AXIS_RANGE_M[1]
         # the reference crosses it at mid-motion: the disc is on the arm's sweep
         assert min_clearance([o], robot, np.asarray(ref.base[k]), np.asarray(ref.q[k])) < 0
         assert min_clearance([o], robot, pr.start.base, pr.start.q) >= START_GOAL_CLEAR_M

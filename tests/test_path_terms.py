@@ -27,6 +27,7 @@ def _tol(d) -> np.ndarray:
 OBSTACLES = {
     "sphere": {"type": "sphere", "center": [0.2, 0.9], "radius": 0.1},
     "box": {"type": "box", "center": [-0.3, 0.5], "half_extents": [0.08, 0.15]},
+    "capsule": {"type": "capsule", "center": [0.1, 0.8], "half_axis": [0.12, -0.05], "radius": 0.06},
 }
 
 
@@ -49,7 +50,7 @@ def test_obstacle_rows_are_exact_link_distances(kind):
     h = T / N
     fracs = list(gauss.gauss_legendre(s.nodes)[0]) + [1.0]
     o = problem.obstacles[0]
-    radius = o.radius if o.type == "sphere" else 0.0
+    radius = o.radius if o.type in ("sphere", "capsule") else 0.0
     c0 = ocp.c0
     rows = g.reshape(N, len(fracs), -1)
     seen_negative = seen_positive = False
@@ -65,7 +66,7 @@ def test_obstacle_rows_are_exact_link_distances(kind):
             segs = arm_segments(robot, base, q)
             want = [segment_obstacle_distance(o, a, b) - OBSTACLE_MARGIN_M for a, b in segs]
             got, want = rows[k, i], np.array(want)
-            d = want + OBSTACLE_MARGIN_M + radius       # distance to the centre / the box
+            d = want + OBSTACLE_MARGIN_M + radius       # distance to the centre / the axis / the box
             pos = d > 0 if kind == "box" else np.ones(len(d), dtype=bool)   # inside a box: flat
             assert np.all(np.abs(got - want)[pos] <= _tol(d[pos])), (k, i, got, want)
             seen_negative |= bool(np.any(got < 0))

@@ -20,16 +20,52 @@ from ffplan.planner.model import simulate
 from ffplan.planner.model.robot import attitude_distance, get_robot
 from ffplan.planner.planning.session import Planner, plan
 from ffplan.planner.problem.loading import list_problems, load_problem
+from ffplan.planner.results.dense_check import RATE_TOL, TORQUE_REL_TOL
 from ffplan.planner.results.plan import METRIC_KEYS, Plan
 from ffplan.planner.results.replay import replay
+from ffplan.planner.sim.execute import execute
 
-EE_TOL_M = 1e-3            # replay / goal tolerance of a solved plan [m]
-ATT_TOL_RAD = 1e-3         # base attitude tolerance [rad]
+REPLAY_TOL_M = 1e-5        # a solved plan's arrays vs its replay / re-integration, and its end vs
+REPLAY_TOL_RAD = 1e-5      # the goal [m, rad]: measured <= 3e-8 on the shipped plans
+ATT_TOL_RAD = 1e-3         # a base turn this large is a turn, not noise [rad]
 BUDGET_S = 120.0           # generous wall-time budget: seeds take seconds on a loaded 2-core box
 N_RANDOM = 50              # random PIW goals for planar3
 SUCCESS_RATE = 0.95
 
 SHIPPED = [name for name, _ in list_problems()]
+SAME_REPLAY = 1e-12        # metrics vs a second replay of the saved JSON (the same computation) [m, rad, rel]
+
+
+def _metrics_are_the_replays(p: Plan, problem, path) -> None:
+    """The plan's goal errors, attitude change and fuel are what a replay of its saved JSON gives."""
+    rep = replay(Plan.load(p.save(path)))
+    robot, m = problem.robot_model(), p.metrics
+    ee_err = float(np.linalg.norm(rep.ee_replayed[-1] - problem.goal.ee_position))
+    assert m["ee_error_m"] == pytest.approx(ee_err, abs=SAME_REPLAY)
+    turn = attitude_distance(robot, rep.base_replayed[-1], rep.base_replayed[0])
+    assert m["base_attitude_change_rad"] == pytest.approx(turn, abs=SAME_REPLAY)
+    if problem.goal.base_attitude is not None:
+        goal = np.array(rep.base_replayed[0])
+        if robot.planar:
+            goal[2] = problem.goal.base_attitude
+        else:
+            goal[3:7] = problem.goal.base_attitude
+        err = attitude_distance(robot, rep.base_replayed[-1], goal)
+        assert m["base_attitude_goal_error_rad"] == pytest.approx(err, abs=SAME_REPLAY)
+    if p.mode == "free-flying":
+        assert m["fuel"] == pytest.approx(rep.fuel_replayed, rel=SAME_REPLAY)
+    assert "solver_metrics" in p.extra
+
+
+def _flies_to_its_goal(p: Plan, problem) -> dict:
+    """``ffplan simulate``'s closed loop (computed torque, or coordinated control for a
+    free-flying plan; exact model; joint torques clipped at the URDF effort limits) ends within
+    the goal tolerance and never clips."""
+    m = execute(p).metrics
+    assert not m["diverged"]
+    assert m["saturated_fraction"] == 0.0, m["max_abs_tau"]
+    assert m["final_goal_error_m"] <= problem.goal.tolerance_m, m["final_goal_error_m"]
+    return m
 
 
 def _roundtrip(p: Plan) -> Plan:
@@ -37,8 +73,11 @@ def _roundtrip(p: Plan) -> Plan:
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-def test_shipped_problem_is_solved_and_replays_from_json(name):
+def test_shipped_problem_is_solved_and_replays_from_json(name, tmp_path):
+    """... and its metrics are the replay's, its peaks within the robot's limits, and it flies
+    to its goal in closed loop without saturating (one plan per problem for all of these)."""
     p = plan(name, time_budget_s=BUDGET_S)
+    problem = load_problem(name)
     m = p.metrics
     print(f"{name}: {p.status}, {m['ipopt_iterations']} it, solve {m['solve_time_s']:.3f} s, "
           f"plan {m['plan_time_s']:.2f} s, ee err {m['ee_error_m']:.2e} m, "
@@ -50,7 +89,14 @@ def test_shipped_problem_is_solved_and_replays_from_json(name):
             assert m[k] is None
         else:
             assert m[k] is not None, k
-    assert m["ee_error_m"] <= EE_TOL_M
+    assert m["ee_error_m"] <= problem.goal.tolerance_m
+    assert m["peak_torque_ratio"] <= 1.0 + TORQUE_REL_TOL and m["peak_rate_ratio"] <= 1.0 + RATE_TOL
+    assert m["limits_ignored"] == [] and np.all(problem.limits.torque <= problem.robot_model().effort_limit)
+    _metrics_are_the_replays(p, problem, tmp_path / "plan.json")
+    flown = _flies_to_its_goal(p, problem)
+    print(f"  peak torque {m['peak_torque_nm']:.4g} N m ({m['peak_torque_ratio']:.3f} of the limit), rate "
+          f"{m['peak_rate_rad_s']:.4g} rad/s ({m['peak_rate_ratio']:.3f}); flown: {flown['final_goal_error_m']:.2e} m "
+          f"from the goal, max |tau| {flown['max_abs_tau']:.4g} N m")
     d = p.to_dict()
     for k in ("schema", "problem", "status", "robot", "mode", "goal", "joint_names", "t", "q", "qd",
               "base", "ee", "metrics", "verification"):
@@ -58,7 +104,7 @@ def test_shipped_problem_is_solved_and_replays_from_json(name):
     # independent replay from the JSON alone (URDF path inside it)
     rep = replay(_roundtrip(p))
     assert rep.passed, rep.reasons
-    assert rep.max_ee_dev_m <= EE_TOL_M and rep.max_attitude_dev_rad <= ATT_TOL_RAD
+    assert rep.max_ee_dev_m <= REPLAY_TOL_M and rep.max_attitude_dev_rad <= REPLAY_TOL_RAD
     if p.mode == "free-flying":
         assert rep.fuel_rel_dev <= 0.02
 
@@ -73,7 +119,7 @@ def test_planar3_reach_restores_the_attitude_and_without_the_goal_it_does_not():
     att_end = attitude_distance(robot, sim.base[-1], pr.start.base)
     ee_err = float(np.linalg.norm(sim.ee[-1] - pr.goal.ee_position))
     print(f"planar3-reach: replayed final attitude {att_end:.2e} rad from the start, ee {ee_err:.2e} m")
-    assert att_end <= ATT_TOL_RAD and ee_err <= EE_TOL_M
+    assert att_end <= REPLAY_TOL_RAD and ee_err <= REPLAY_TOL_M
 
     d = pr.to_dict()
     del d["goal"]["base_attitude"]
@@ -85,7 +131,7 @@ def test_planar3_reach_restores_the_attitude_and_without_the_goal_it_does_not():
           f"(plan reports {free.metrics['base_attitude_change_rad']:.4f} rad); effort "
           f"{free.metrics['effort']:.3f} vs {p.metrics['effort']:.3f} with the goal")
     assert change > 10 * ATT_TOL_RAD
-    assert abs(change - free.metrics["base_attitude_change_rad"]) <= ATT_TOL_RAD
+    assert abs(change - free.metrics["base_attitude_change_rad"]) <= REPLAY_TOL_RAD
     # restoring the attitude costs effort: the free reach is cheaper
     assert free.metrics["effort"] <= p.metrics["effort"] + 1e-9
 
@@ -94,7 +140,7 @@ def test_planar2_pdw_goal_is_reached():
     p = plan("planar2-pdw", time_budget_s=BUDGET_S)
     assert p.solved, p.error
     print(f"planar2-pdw: plan ends at {np.round(p.ee[-1], 5).tolist()} m, goal {p.goal['ee_position']}")
-    assert p.metrics["ee_error_m"] <= EE_TOL_M
+    assert p.metrics["ee_error_m"] <= REPLAY_TOL_M
 
 
 def test_random_piw_goals_planar3():
@@ -171,7 +217,7 @@ def test_reachable_goals_are_solved_with_a_duration_range(name):
         if rep is not None and rep.passed:
             rows.append((p.metrics["duration_s"], p.metrics["ipopt_iterations"], p.metrics["plan_time_s"]))
             assert tmin - 1e-9 <= p.metrics["duration_s"] <= tmax + 1e-9
-            assert rep.max_ee_dev_m <= EE_TOL_M and rep.max_attitude_dev_rad <= ATT_TOL_RAD
+            assert rep.max_ee_dev_m <= REPLAY_TOL_M and rep.max_attitude_dev_rad <= REPLAY_TOL_RAD
         else:
             fails.append((np.round(g, 3).tolist(), (p.error or {}).get("code"),
                           (p.error or {}).get("message", "")[:160]))
@@ -290,7 +336,7 @@ def test_spatial_ee_orientation_goal():
                                   @ r.data.oMf[r.ee_id].rotation))
     print(f"spatial6 ee orientation goal: rotation error {err:.1e} rad, position error "
           f"{p.metrics['ee_error_m']:.1e} m")
-    assert err <= ATT_TOL_RAD and p.metrics["ee_error_m"] <= EE_TOL_M
+    assert err <= REPLAY_TOL_RAD and p.metrics["ee_error_m"] <= REPLAY_TOL_M
 
 
 def test_plan_json_names_the_planner_and_its_steps():

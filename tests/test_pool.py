@@ -24,6 +24,7 @@ from ffplan.planner.results.replay import replay
 from zenoh_util import FAKE_TARGET, REPO, child_env, wait_until
 
 DEADLINE_SLACK_S = 1.0     # [s] a TIMEOUT must arrive within the deadline plus this
+GRACE_S = 0.5              # [s] kill grace of the pools that test it (the default is KILL_GRACE_S)
 READY_S = 60.0             # [s] workers must be ready by then
 
 
@@ -100,25 +101,94 @@ def test_plans_typed_errors_and_internal(make_pool):
     assert time.monotonic() - t0 < 20
 
 
-def test_overrun_is_killed_at_the_deadline_and_replaced(make_pool):
-    pool, col = make_pool(1), Collector()
+def test_overrun_is_answered_at_the_deadline_and_killed_after_the_grace(make_pool):
+    pool, col = make_pool(1, kill_grace_s=GRACE_S), Collector()
     old = pool.worker_pids()
     timeout = 1.0
     t0 = submit(pool, col, "hang", {"fake": {"hang": True}}, timeout_s=timeout)
     r = col.wait("hang", 10)
     dt = col.times["hang"] - t0
-    assert r.code == "TIMEOUT" and r.killed, r
+    assert r.code == "TIMEOUT" and not r.killed and f"{GRACE_S:g} s later" in r.error["message"], r
     assert timeout - 0.05 <= dt <= timeout + DEADLINE_SLACK_S, dt
     assert r.worker_pid == old[0]
     wait_until(lambda: pid_gone(old[0]), 5, what="the killed worker to be gone")
+    assert time.monotonic() - t0 >= timeout + GRACE_S - 0.05          # not before the grace ran out
     assert pool.wait_ready(READY_S)
     new = pool.worker_pids()
     assert len(new) == 1 and new[0] != old[0]
     st = pool.stats()
-    assert st["timeouts"] == 1 and st["restarts"] == 1
+    assert st["timeouts"] == 1 and st["kills"] == 1 and st["restarts"] == 1 and col.calls["hang"] == 1
     submit(pool, col, "next")
     r = col.wait("next")
     assert r.ok and r.worker_pid == new[0]
+
+
+def test_a_solve_back_within_the_grace_keeps_its_worker(make_pool):
+    """A solve that stops a little after its deadline (as one that honours its budget does) is
+    answered TIMEOUT at the deadline; its late result is dropped and its worker serves on."""
+    pool, col = make_pool(1, kill_grace_s=3.0), Collector()
+    old = pool.worker_pids()
+    timeout = 0.5
+    t0 = submit(pool, col, "late", {"fake": {"sleep_s": timeout + 0.4}}, timeout_s=timeout)
+    submit(pool, col, "next", timeout_s=10.0)           # waits for the same worker
+    r = col.wait("late", 10)
+    assert r.code == "TIMEOUT" and not r.killed and col.times["late"] - t0 <= timeout + DEADLINE_SLACK_S
+    nxt = col.wait("next", 10)
+    assert nxt.ok and nxt.worker_pid == old[0] and pool.worker_pids() == old
+    st = pool.stats()
+    assert st["timeouts"] == 1 and st["late_results"] == 1 and st["kills"] == 0 and st["restarts"] == 0
+    assert col.calls == {"late": 1, "next": 1}
+
+
+def test_a_deadline_passed_before_the_start_never_reaches_a_worker(make_pool):
+    """An idle worker and a deadline already gone (``timeout_s: 1e-9``, or one in the past):
+    TIMEOUT at once, the worker untouched, however many such requests come (more than the queue)."""
+    pool, col = make_pool(1), Collector()
+    old = pool.worker_pids()
+    for i in range(20):
+        pool.submit({"problem": "p", "timeout_s": 1e-9}, time.monotonic() + (1e-9 if i % 2 else -1.0), col.cb(i))
+    for i in range(20):
+        r = col.wait(i, 5)
+        assert r.code == "TIMEOUT" and "never started" in r.error["message"], r
+        assert r.worker_pid is None and not r.killed
+    submit(pool, col, "ok")
+    assert col.wait("ok").worker_pid == old[0]
+    st = pool.stats()
+    assert st["timeouts"] == 20 and st["kills"] == 0 and st["restarts"] == 0 and pool.worker_pids() == old
+
+
+def test_memory_cap_gives_resource_limit_and_a_new_worker(make_pool):
+    cap = 1024
+    pool, col = make_pool(1, memory_limit_mb=cap), Collector()
+    old = pool.worker_pids()
+    submit(pool, col, "small", {"fake": {"alloc_mb": 64}})
+    assert json.loads(col.wait("small").payload)["extra"]["alloc_mb"] == 64     # under the cap: fine
+    submit(pool, col, "hog", {"fake": {"alloc_mb": 2 * cap}})
+    r = col.wait("hog", 20)
+    assert r.code == "RESOURCE_LIMIT" and f"{cap} MiB" in r.error["message"] and r.worker_pid == old[0], r
+    wait_until(lambda: pid_gone(old[0]), 10, what="the worker to exit after RESOURCE_LIMIT")
+    assert pool.wait_ready(READY_S)
+    submit(pool, col, "next")
+    nxt = col.wait("next", 20)
+    assert nxt.ok and nxt.worker_pid != old[0] and pool.stats()["restarts"] == 1
+    assert pool.stats()["memory_limit_mb"] == cap
+
+
+def test_memory_cap_default_and_bad_values(monkeypatch):
+    from ffplan.planner.pool import worker as W
+    monkeypatch.delenv(W.MEMORY_LIMIT_ENV, raising=False)
+    d = W.default_memory_limit_mb(2)
+    assert W.MIN_MEMORY_LIMIT_MB <= d <= W.DEFAULT_MEMORY_LIMIT_MB
+    assert W.default_memory_limit_mb(10**6) == W.MIN_MEMORY_LIMIT_MB      # many workers: the floor
+    monkeypatch.setenv(W.MEMORY_LIMIT_ENV, "0")
+    assert W.default_memory_limit_mb(2) == 0
+    for bad in ("lots", "100"):
+        monkeypatch.setenv(W.MEMORY_LIMIT_ENV, bad)
+        with pytest.raises(errors.InvalidRequestError) as ei:
+            W.default_memory_limit_mb(2)
+        assert ei.value.field == W.MEMORY_LIMIT_ENV
+    with pytest.raises(errors.InvalidRequestError):
+        WorkerPool(1, target=FAKE_TARGET, memory_limit_mb=-5)
 
 
 def test_crash_fails_the_task_and_the_worker_is_replaced(make_pool):

@@ -46,3 +46,24 @@ def test_reference_between_grid_points_and_after_the_plan(quintic_plan):
     held = joint_plan(robot, quintic_plan.t, quintic_plan.q, quintic_plan.qd, mode="free-flying")
     ref_h = ex.PlanReference(robot, held, 1e-3, 2.0)
     assert np.all(ref_h.base == ref_h.base[0]) and np.abs(ref_h.wrench).max() > 1e-3   # jets needed
+
+
+def test_a_grid_time_rounded_just_before_a_knot_holds_the_next_intervals_acceleration():
+    """T = 3 s, N = 30: the grid time 2900 x 1e-3 rounds 4e-16 s before the knot 2.9 s; the
+    acceleration held over the step [2.9, 2.901) s must be the last interval's (else a plan that
+    brakes hard in it ends 1e-4 m off its goal when flown)."""
+    robot = get_robot("planar3")
+    rng = np.random.default_rng(4)
+    t = np.linspace(0.0, 3.0, 31)
+    q = np.cumsum(rng.uniform(-0.05, 0.05, size=(31, 3)), axis=0) + 0.5
+    qd = rng.uniform(-0.5, 0.5, size=(31, 3))
+    qd[0] = qd[-1] = 0.0
+    plan = joint_plan(robot, t, q, qd)
+    dt = 1e-3
+    ref = ex.PlanReference(robot, plan, dt, 3.0)
+    h = t[1] - t[0]
+    for k in range(30):
+        i = int(round(t[k] / dt))
+        # the Hermite acceleration at the start of interval k: (6 (q1 - q0) - 2 h (2 qd0 + qd1)) / h^2
+        want = (6 * (q[k + 1] - q[k]) - 2 * h * (2 * qd[k] + qd[k + 1])) / h ** 2
+        assert np.allclose(ref.a[i][3:], want, rtol=1e-9, atol=1e-9), (k, ref.t[i] - t[k])

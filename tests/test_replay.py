@@ -1,8 +1,10 @@
 """The replay check (ffplan.planner.results.replay) and ``ffplan verify`` on plan files made by the test.
 
-Honest plans: a joint trajectory, its base / end-effector motion from simulate.free_floating
-with *more* RK4 steps than the replay uses (so the replay is not a bit-for-bit echo), or the
-fuel from simulate.free_flying with more samples.  Tampered copies change one claim each.
+Honest plans: a joint trajectory and its base motion computed apart from the replay's
+integrator (tests/indep_util.py: RK4 on pinocchio's centroidal momentum map, many steps per
+interval, joints from a Bernstein-form Hermite), its end effector from the kinematics, or its
+fuel by composite Gauss quadrature of the RNEA base wrench (the replay uses Simpson's rule).
+Tampered copies change one claim each.
 """
 from __future__ import annotations
 
@@ -13,17 +15,18 @@ import sys
 import numpy as np
 import pinocchio as pin
 import pytest
+from indep_util import free_floating_base, jet_fuel
 
 from ffplan.planner.results import replay as rp
-from ffplan.planner.model import simulate
 from ffplan.planner.cli.main import main
 from ffplan.planner.errors import PlanFileError
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.model.robot import DATA_ROOT, attitude_distance, get_robot
 
 SEED = 99
-TOL_HONEST = 1e-6       # an honest plan replays to within this [m, rad] (RK4 40 vs 20 steps)
-TOL_FUEL_HONEST = 1e-3  # and its fuel to this (relative; Simpson 64 vs 20 samples)
+TOL_HONEST = 1e-6       # an honest plan replays to within this [m, rad] (measured 1e-8)
+TOL_FUEL_HONEST = 1e-4  # and its fuel to this (relative; Gauss vs Simpson, measured 2e-6)
+REF_RK4_STEPS = 60      # RK4 steps per knot interval of the honest base motion
 TAMPER_RAD = 0.01       # attitude tamper [rad]
 NOT_REPLAYED = {"max_ee_dev_m": None, "max_attitude_dev_rad": None, "passed": False}   # a plan's claim before replay
 
@@ -45,12 +48,11 @@ def _plan(robot, mode="free-floating", seed=SEED) -> Plan:
     base0 = robot.random_base(rng)
     metrics = {}
     if mode == "free-floating":
-        sim = simulate.free_floating(robot, t, q, qd, base0, substeps=40)
-        base, ee = sim.base, sim.ee
+        base = free_floating_base(robot, t, q, qd, base0, steps=REF_RK4_STEPS)
     else:
-        ff = simulate.free_flying(robot, t, q, qd, base0, samples_per_interval=64)
-        base, ee = np.repeat(base0[None], len(t), axis=0), ff.ee
-        metrics["fuel"] = ff.fuel
+        base = np.repeat(base0[None], len(t), axis=0)
+        metrics["fuel"] = sum(jet_fuel(robot, t, q, qd, base0))
+    ee = np.array([robot.ee_position(b, qq) for b, qq in zip(base, q)])
     return Plan(problem="test", status="solved",
                 robot={"urdf": robot.relpath(), "root": robot.root, "ee_frame": robot.ee_frame},
                 mode=mode, goal={"ee_position": ee[-1].tolist()}, joint_names=robot.joint_names,

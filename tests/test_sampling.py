@@ -11,13 +11,15 @@ from ffplan.planner.errors import InvalidRequestError, PlanFileError
 from ffplan.planner.model import simulate
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.replay import robot_for_plan
-from ffplan.planner.results.sampling import PlanSamples, sample_plan, uniform_times
+from ffplan.planner.results.sampling import INTEGRATION_TOL, PlanSamples, sample_plan, uniform_times
 
-KNOT_TOL = 1e-12      # samples at the knots vs the knots (q, qd exact; base, ee: the same RK4 grid as replay)
+KNOT_TOL = 1e-12      # samples at the knots vs the knots (q, qd: the interpolant is exact there)
+BASE_TOL = 2 * INTEGRATION_TOL   # base, ee vs a fine RK4 reference: the error-controlled integration
+                                 # targets INTEGRATION_TOL by its estimate (x2: the estimate's slack)
+REF_SUBSTEPS = 200    # RK4 steps per knot interval of the fine reference
 FD_H = 1e-5           # central-difference step [s]
 FD_TOL = 1e-7         # central differences of the cubic: O(h^2) truncation plus round-off / h
 TORQUE_TOL = 1e-9     # [N m] torques vs an independent pinocchio computation (ABA / CRBA + NLE)
-BASE_GRID_TOL = 1e-12  # off-knot base vs the replay integrator on its own grid
 
 CASES = [("planar3", "free-floating"), ("spatial7", "free-floating"), ("spatial7", "free-flying"),
          ("planar2", "free-flying")]
@@ -36,8 +38,8 @@ def test_samples_at_knots_equal_the_knots(plan):
     np.testing.assert_allclose(s.t, plan.t, rtol=0, atol=0)
     np.testing.assert_allclose(s.q, plan.q, rtol=0, atol=KNOT_TOL)
     np.testing.assert_allclose(s.qd, plan.qd, rtol=0, atol=KNOT_TOL)
-    np.testing.assert_allclose(s.base, plan.base, rtol=0, atol=KNOT_TOL)
-    np.testing.assert_allclose(s.ee, plan.ee, rtol=0, atol=KNOT_TOL)
+    np.testing.assert_allclose(s.base, plan.base, rtol=0, atol=BASE_TOL)
+    np.testing.assert_allclose(s.ee, plan.ee, rtol=0, atol=BASE_TOL)
 
 
 def test_shapes(plan):
@@ -50,7 +52,7 @@ def test_shapes(plan):
 
 def test_end_effector_at_T_is_the_plans_last(plan):
     s = plan.sample([1.234, plan.t[-1]])
-    np.testing.assert_allclose(s.ee[-1], plan.ee[-1], rtol=0, atol=KNOT_TOL)
+    np.testing.assert_allclose(s.ee[-1], plan.ee[-1], rtol=0, atol=BASE_TOL)
 
 
 def test_qd_is_the_derivative_of_q_and_qdd_of_qd(plan):
@@ -68,15 +70,16 @@ def test_q_is_the_cubic_hermite_interpolant(plan):
     np.testing.assert_array_equal(s.qdd, qdd)
 
 
-def test_base_between_knots_follows_the_replay_integrator(plan):
+def test_base_between_knots_matches_a_fine_reference(plan):
     robot = robot_for_plan(plan)
-    grid = np.linspace(0, 2, 10 * 20 + 1)[1::7]        # points of the replay's RK4 grid (20 steps per interval)
+    grid = np.linspace(0, 2, 10 * 20 + 1)[1::7]        # off-knot points of the reference's RK4 grid
     s = plan.sample(grid)
     if plan.mode == "free-flying":
         np.testing.assert_array_equal(s.base, np.repeat(np.asarray(plan.base)[:1], len(grid), axis=0))
         return
-    ff = simulate.free_floating(robot, plan.t, plan.q, plan.qd, plan.base[0], substeps=20, t_out=grid)
-    np.testing.assert_allclose(s.base, ff.base, rtol=0, atol=BASE_GRID_TOL)
+    ff = simulate.free_floating(robot, plan.t, plan.q, plan.qd, plan.base[0], substeps=REF_SUBSTEPS,
+                                t_out=grid)
+    np.testing.assert_allclose(s.base, ff.base, rtol=0, atol=BASE_TOL)
     # zero momentum: the CM stays where it started
     np.testing.assert_allclose(s.com, np.repeat(s.com[:1], len(grid), axis=0), rtol=0, atol=1e-6)
 

@@ -6,11 +6,14 @@ import pytest
 
 from ffplan.planner.model.simulate import free_floating
 from ffplan.planner.planning.path_timing import Polyline
+from ffplan.planner.model import momentum as mo
 from ffplan.planner.planning.seed_tracking import (
     SUBSTEPS,
+    Kinematics,
     knots_from_fine,
     null_gradient,
     singularity_damping,
+    substeps_for,
     track_path,
 )
 from ffplan.planner.planning.seed_trajectory import seed_margin
@@ -18,6 +21,7 @@ from ffplan.planner.problem.loading import load_problem
 
 TOL_TRACK_M = 1e-3        # the tracked path ends this close to its end point [m]
 TOL_CM_M = 1e-6           # the replayed CM stays put under zero momentum [m]
+TOL_KIN = 1e-12           # Kinematics vs the per-quantity momentum functions (rounding)
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +35,7 @@ def test_tracking_a_short_segment_reaches_its_end(reach):
     x1 = x0 + np.array([0.05, -0.03])
     tr = track_path(reach, r, Polyline(np.vstack([x0, x1])), seed_margin(reach))
     assert not tr.aborted and tr.t_end == pytest.approx(reach.horizon.duration)
-    assert len(tr.q) == reach.horizon.intervals * SUBSTEPS + 1
+    assert len(tr.q) == reach.horizon.intervals * tr.substeps + 1 and tr.substeps == substeps_for(reach) >= SUBSTEPS
     assert np.linalg.norm(tr.x_end - x1) < TOL_TRACK_M
     t, q, qd = knots_from_fine(reach, tr)
     assert np.array_equal(t, reach.t_knots()) and not qd[0].any() and not qd[-1].any()
@@ -54,3 +58,17 @@ def test_damping_and_null_gradient(reach):
     mid = 0.5 * (r.lower + r.upper)
     g = null_gradient(reach, r, mid + 0.1, reach.start.base, margin=1e-6)
     assert np.allclose(g, 0.2 * 0.1 / (0.5 * (r.upper - r.lower)) ** 2)   # limit centring only
+
+
+@pytest.mark.parametrize("name", ["planar3-reach", "spatial7-reach"])
+def test_kinematics_agree_with_the_momentum_functions(name):
+    pr = load_problem(name)
+    r = pr.robot_model()
+    rng = np.random.default_rng(4)
+    q, base = r.random_q(rng), r.random_base(rng)
+    k = Kinematics(pr, r).at(q, base)
+    np.testing.assert_allclose(k["J"], mo.generalized_jacobian(r, q, base), rtol=0, atol=TOL_KIN)
+    np.testing.assert_allclose(k["x"], r.ee_position(base, q), rtol=0, atol=TOL_KIN)
+    np.testing.assert_allclose(k["Z"], mo.base_rate_map(r, q), rtol=0, atol=TOL_KIN)
+    assert k["sigma"] == pytest.approx(mo.sigma_min(r, q, rows="position"), abs=TOL_KIN)
+    assert k["sigma_sing"] == pytest.approx(mo.sigma_min(r, q), abs=TOL_KIN)

@@ -8,6 +8,7 @@ import pytest
 
 from ffplan.planner.model.simulate import free_floating
 from ffplan.planner.planning.seed_trajectory import (
+    REPLAY_TOL,
     SIGMA_FLOOR,
     check_samples,
     rate_ratio,
@@ -17,7 +18,8 @@ from ffplan.planner.planning.seed_trajectory import (
 )
 from ffplan.planner.problem.loading import load_problem
 
-TOL_SAME = 1e-12          # the same integration done twice
+REF_SUBSTEPS = 200        # RK4 steps per interval of the fine reference replay
+TOL_REF = 2 * REPLAY_TOL  # the seed's error-controlled replay vs that reference [m, rad]
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +35,8 @@ def test_time_joint_path_rest_to_rest_and_replayed(reach):
     assert np.allclose(s.q[0], q0) and np.allclose(s.q[-1], q1)
     assert not s.qd[0].any() and not s.qd[-1].any()
     assert s.path_length == pytest.approx(np.linalg.norm(q1 - q0))
-    ff = free_floating(r, s.t, s.q, s.qd, reach.start.base, substeps=16)
-    assert np.abs(ff.base - s.base).max() < TOL_SAME and np.abs(ff.ee - s.ee).max() < TOL_SAME
+    ff = free_floating(r, s.t, s.q, s.qd, reach.start.base, substeps=REF_SUBSTEPS)
+    assert np.abs(ff.base - s.base).max() < TOL_REF and np.abs(ff.ee - s.ee).max() < TOL_REF
     quick = time_joint_path(reach, r, np.vstack([q0, q1]), substeps=6)
     assert np.abs(quick.base - s.base).max() < 1e-6           # a coarser replay, same motion
 

@@ -11,6 +11,9 @@ from __future__ import annotations
 import collections
 import json
 import signal
+import socket
+import subprocess
+import sys
 import threading
 import time
 
@@ -18,7 +21,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.errors import InvalidRequestError, UnknownProblemError
 from ffplan.planner.planning.session import plan as plan_in_process
 from ffplan.planner.problem.loading import list_problems
 from ffplan.planner.results.plan import Plan
@@ -27,8 +30,8 @@ from ffplan.service import protocol as P
 from ffplan.service.server import PlanNode
 from ffplan.service.zconfig import build_config
 from test_pool import pid_gone
-from zenoh_util import (FAKE_TARGET, ServeProcess, client_config, free_port, malformed_requests, node_config,
-                        wait_until)
+from zenoh_util import (FAKE_TARGET, REPO, ServeProcess, child_env, client_config, free_port, malformed_requests,
+                        node_config, wait_until)
 
 N_MALFORMED = 200
 SEED = 7
@@ -191,8 +194,9 @@ def test_timeout_kills_and_replaces_the_worker(fake_node):
                            {"problem": "planar3-reach", "timeout_s": timeout, "overrides": {"fake": {"hang": True}}})
     assert err_code(replies) == "TIMEOUT"
     assert timeout - 0.05 <= dt <= timeout + DEADLINE_SLACK_S, dt
-    h = wait_until(lambda: (lambda h: h if h["ready"] == 1 else None)(fake_node.health()), 30,
-                   what="the replacement worker")
+    # answered at the deadline; the hung worker is killed after the pool's kill grace, then replaced
+    h = wait_until(lambda: (lambda h: h if h["ready"] == 1 and h["restarts"] > before["restarts"] else None)(
+        fake_node.health()), 30, what="the replacement worker")
     assert h["timeouts"] == before["timeouts"] + 1 and h["restarts"] == before["restarts"] + 1
     assert set(h["worker_pids"]).isdisjoint(before["worker_pids"])
     replies, _ = ask_plan(fake_node.session, "t-fake", {"problem": "planar3-reach"})
@@ -263,12 +267,72 @@ def test_bad_node_options():
 
 
 # --- the real planner ---------------------------------------------------------------------------
-def test_real_planner_rejects_invalid_problems_through_the_worker(real_node):
+def test_real_planner_rejects_invalid_problems_before_the_queue(real_node):
+    """The node validates the problem itself: invalid ones are answered at once, no worker runs."""
     cases = [({"goal": {"bogus": 1}}, "INVALID_PROBLEM"), ({"horizon": {"intervals": -3}}, "INVALID_PROBLEM"),
              ({"goal": {"ee_position": [50.0, 0.0]}}, "UNREACHABLE_GOAL")]
+    done = real_node.node.pool.stats()["completed"]
     for ov, code in cases:
-        replies, _ = ask_plan(real_node.session, "t-real", {"problem": "planar3-reach", "overrides": ov}, timeout=60)
+        replies, dt = ask_plan(real_node.session, "t-real", {"problem": "planar3-reach", "overrides": ov}, timeout=60)
         assert err_code(replies) == code, ov
+        assert dt < PROMPT_S
+    assert real_node.node.pool.stats()["completed"] == done
+
+
+FLOOD_RATE_HZ = 60.0        # invalid requests per second (the issue's probe sent 57/s)
+FLOOD_PAD = 250_000         # [bytes] of padding in each invalid request
+FLOOD_FACTOR = 2.0          # valid requests' median latency within this factor of the idle one ...
+FLOOD_SLACK_S = 0.1         # [s] ... plus this (flood, node and client share one process on a 2-core machine)
+N_VALID = 7
+
+
+def test_a_flood_of_large_invalid_requests_keeps_valid_ones_fast(real_node):
+    """250 KB requests with an invalid problem at 60/s: each is answered INVALID_PROBLEM by the
+    node itself; valid requests meanwhile stay within 2x of their idle latency."""
+    s = real_node.session
+    valid = {"problem": "planar3-reach", "overrides": {"goal": {"ee_position": [0.3, 0.3]}}}
+    ask_plan(s, "t-real", valid, timeout=120)                 # set-up outside the figures
+
+    def median_latency() -> float:
+        ts = []
+        for _ in range(N_VALID):
+            replies, dt = ask_plan(s, "t-real", valid, timeout=60)
+            assert replies[0][0] == "ok"
+            ts.append(dt)
+        return sorted(ts)[N_VALID // 2]
+
+    idle = median_latency()
+    bad = json.dumps({"problem": "planar3-reach", "overrides": {"pad": "x" * FLOOD_PAD}}).encode()
+    stop, codes, lock = threading.Event(), collections.Counter(), threading.Lock()
+
+    def on_reply(r):
+        code = "ok" if r.ok is not None else P.parse_error_payload(r.err.payload.to_bytes())["code"]
+        with lock:
+            codes[code] += 1
+
+    def flood():
+        with zenoh.open(client_config([real_node.port])) as fs:
+            k, start = 0, time.monotonic()
+            while not stop.wait(max(0.0, start + k / FLOOD_RATE_HZ - time.monotonic())):   # the flood's pace
+                k += 1
+                fs.get(P.node_plan_key("t-real"), zenoh.handlers.Callback(on_reply, lambda: None),
+                       payload=bad, timeout=10)
+    done = real_node.node.pool.stats()["completed"]
+    th = threading.Thread(target=flood, daemon=True)
+    t0 = time.monotonic()
+    th.start()
+    try:
+        wait_until(lambda: sum(codes.values()) >= 10, 20, what="the flood to be answered")
+        flooded = median_latency()
+    finally:
+        stop.set()
+        th.join(10)
+    rate = sum(codes.values()) / (time.monotonic() - t0)
+    assert set(codes) == {"INVALID_PROBLEM"}, codes
+    assert real_node.node.pool.stats()["completed"] == done + N_VALID     # no invalid one reached a worker
+    assert flooded <= FLOOD_FACTOR * idle + FLOOD_SLACK_S, (idle, flooded)
+    print(f"\nflood: {sum(codes.values())} invalid 250 KB requests answered at {rate:.0f}/s; valid plan median "
+          f"{idle * 1e3:.0f} ms idle, {flooded * 1e3:.0f} ms under the flood")
 
 
 def test_real_planner_timeout(real_node):
@@ -327,3 +391,66 @@ def test_every_shipped_problem_matches_the_in_process_plan(real_node, tmp_path):
         else:
             assert (sp.error or {}).get("code") == (lp.error or {}).get("code"), name
     print("\n" + "\n".join(rows))
+
+
+# --- start-up: ports, configs, warm-up -----------------------------------------------------------
+def test_port_in_use_is_address_in_use():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        t = time.monotonic()
+        r = subprocess.run([sys.executable, "-m", "ffplan", "serve", "--listen", f"tcp/127.0.0.1:{port}",
+                            "--workers", "1", "--target", FAKE_TARGET], cwd=str(REPO), env=child_env(),
+                           capture_output=True, text=True, timeout=120)
+        dt = time.monotonic() - t
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "ffplan serve: error ADDRESS_IN_USE:" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert "field: --listen" in r.stderr and str(port) in r.stderr
+    print(f"\nport in use: exit 2, ADDRESS_IN_USE in {dt:.2f} s")
+
+
+def test_config_listen_map_is_honoured_as_written(tmp_path):
+    """A per-mode listen map in --config: the node listens where the map says (no --listen)."""
+    port = free_port()
+    conf = tmp_path / "node.json5"
+    conf.write_text('{ mode: "peer", listen: { endpoints: { peer: ["tcp/127.0.0.1:%d"], router: ["tcp/127.0.0.1:%d"] } },'
+                    ' scouting: { multicast: { enabled: false } } }' % (port, free_port()))
+    srv = ServeProcess(port, "--config", str(conf), "--workers", "1", "--target", FAKE_TARGET, node_id="t-map",
+                       listen=False)
+    try:
+        srv.wait_ready()
+        assert f"tcp/127.0.0.1:{port}" in "".join(srv.stdout)
+        with zenoh.open(client_config([port])) as s:
+            wait_until(lambda: [r for r in s.liveliness().get(P.node_token_key("t-map"), timeout=1)
+                                if r.ok is not None], 10, what="the node on the map's endpoint")
+            replies, _ = ask_plan(s, "t-map", {"problem": "planar3-reach", "timeout_s": 5})
+            assert replies[0][0] == "ok"
+    finally:
+        srv.stop()
+
+
+def test_warm_up_runs_before_the_token_and_health_says_ready():
+    port = free_port()
+    seen = []
+    node = PlanNode(node_config(port), node_id="t-warm", workers=2, target=FAKE_TARGET,
+                    warm=["planar3-reach", "planar2-pdw"])
+    with zenoh.open(client_config([port])) as s:
+        def on_token(sample):
+            if sample.kind == zenoh.SampleKind.PUT:      # health as the node announces itself
+                seen.append(json.loads(ask(s, P.node_health_key("t-warm"))[0][0][1]))
+        sub = s.liveliness().declare_subscriber("ffplan/nodes/*", on_token)
+        th = threading.Thread(target=node.start, kwargs={"ready_timeout_s": READY_S}, daemon=True)
+        th.start()
+        try:
+            th.join(READY_S)
+            wait_until(lambda: seen, 10, what="the token")
+            h = seen[0]
+            assert h["state"] == "ready" and h["warm"] == {"planar3-reach": "solved", "planar2-pdw": "solved"}
+            assert node.pool.stats()["completed"] == 4                    # one plan per problem per worker
+        finally:
+            sub.undeclare()
+            node.close(grace_s=0.0)
+    assert node.health()["state"] == "draining"
+    with pytest.raises(UnknownProblemError):
+        PlanNode(node_config(free_port()), workers=1, target=FAKE_TARGET, warm=["no-such"]).start()

@@ -34,3 +34,16 @@ def test_result_code_and_idle_worker():
     assert w.idle
     w.task = task()
     assert not w.idle
+
+
+def test_a_deadline_is_answered_at_once_and_killed_only_after_the_grace():
+    t = Task(tid=1, request={}, deadline=10.0, on_done=lambda r: None, submitted=0.0, kill_grace_s=2.0)
+    t.start(5.0)
+    assert t.answer_at == 10.0 and t.kill_at == 12.0
+    assert not t.due(9.9) and t.due(10.0) and not t.overdue(11.9) and t.overdue(12.0)
+    t.answered = True
+    assert not t.due(11.0)                     # answered once
+    t = Task(tid=2, request={}, deadline=10.0, on_done=lambda r: None, submitted=0.0, run_limit_s=1.0,
+             kill_grace_s=2.0)
+    t.start(5.0)
+    assert t.answer_at == t.kill_at == 6.0     # a run limit is a hard kill, no grace

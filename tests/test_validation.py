@@ -11,7 +11,7 @@ from ffplan.planner.costs import WEIGHT_KEYS
 from ffplan.planner.errors import FFPlanError, ProblemError, UnknownRobotError
 from ffplan.planner.problem import fields
 from ffplan.planner.problem.loading import load_problem
-from ffplan.planner.problem.spec import SolverOptions
+from ffplan.planner.problem.spec import GOAL_ATT_TOL_RAD, GOAL_TOL_M, LIMIT_KINDS, SolverOptions
 from ffplan.planner.problem.validation import SCHEMA, SOLVER_DEFAULTS
 
 
@@ -143,6 +143,14 @@ def test_obstacle_errors():
     g = load_problem("planar3-reach").goal.ee_position.tolist()
     _expect(ProblemError, {"obstacles": [{"type": "box", "center": g, "half_extents": [0.05, 0.05]}]},
             "goal.ee_position")
+    cap = {"type": "capsule", "center": [1.5, 1.5], "half_axis": [0.1, 0.0], "radius": 0.05}
+    assert load_problem("planar3-reach", {"obstacles": [cap]}).obstacles[0].to_dict() == cap
+    _expect(ProblemError, {"obstacles": [{**cap, "half_axis": [0.1]}]}, "obstacles[0].half_axis")
+    _expect(ProblemError, {"obstacles": [{**cap, "radius": 0.0}]}, "obstacles[0].radius")
+    _expect(ProblemError, {"obstacles": [{k: v for k, v in cap.items() if k != "half_axis"}]},
+            "obstacles[0].half_axis")
+    # the goal lies 0.02 m from the capsule's axis, inside its 0.05 m radius
+    _expect(ProblemError, {"obstacles": [{**cap, "center": [g[0], g[1] + 0.02]}]}, "goal.ee_position")
 
 def test_unit_quaternion_required():
     _expect(ProblemError, {"start": {"base": [0, 0, 0, 0, 0, 0, 2.0]}}, "start.base[3:7]",
@@ -164,7 +172,10 @@ def test_defaults_and_attitude_start():
     p = load_problem("planar3-reach")
     r = p.robot_model()
     assert np.allclose(p.limits.rate, r.velocity_limit)
-    assert p.limits.torque is None and p.limits.joint
+    assert np.allclose(p.limits.torque, r.effort_limit) and p.limits.joint and p.limits.ignore == ()
+    assert p.limits.torque_default and "torque" not in p.to_dict()["limits"]       # the URDF's
+    assert not load_problem("planar3-reach", {"limits": {"torque": 5.0}}).limits.torque_default
+    assert (p.goal.tolerance_m, p.goal.attitude_tolerance_rad) == (GOAL_TOL_M, GOAL_ATT_TOL_RAD)
     assert p.goal.base_attitude == pytest.approx(p.start.base[2])
     p = load_problem("spatial7-reach", {"start": {"base": [0, 0, 0, 0, 0, math.sin(0.2), math.cos(0.2)]}})
     assert np.allclose(p.goal.base_attitude, [0, 0, math.sin(0.2), math.cos(0.2)])
@@ -174,6 +185,44 @@ def test_scalar_and_list_limits():
     assert p.limits.rate.tolist() == [1.5, 1.5, 1.5] and p.limits.torque.tolist() == [5, 6, 7]
     _expect(ProblemError, {"limits": {"rate": 0.0}}, "limits.rate")
     _expect(ProblemError, {"limits": {"torque": [1, 2]}}, "limits.torque")
+
+
+def test_urdf_limits_may_be_tightened_not_loosened():
+    r = load_problem("planar3-reach").robot_model()
+    for key, urdf, kind in (("rate", r.velocity_limit, "velocity"), ("torque", r.effort_limit, "effort")):
+        over = [float(urdf[0]), 1.5 * float(urdf[1]), float(urdf[2])]
+        e = _expect(ProblemError, {"limits": {key: over}}, f"limits.{key}")
+        assert e.value == over[1] and f"ignore = [\"{kind}\"]" in e.hint and "URDF" in str(e)
+        # the problem says so: the limit is dropped and recorded
+        p = load_problem("planar3-reach", {"limits": {key: over, "ignore": [kind]}})
+        assert getattr(p.limits, key).tolist() == over and p.limits.ignore == (kind,)
+
+
+def test_ignored_limits_are_dropped_and_round_trip():
+    p = load_problem("planar3-reach", {"limits": {"ignore": ["effort", "velocity"]}})
+    assert p.limits.torque is None and np.all(np.isinf(p.limits.rate)) and p.limits.joint
+    assert p.limits.ignore == ("velocity", "effort")                  # LIMIT_KINDS order
+    d = p.to_dict()
+    assert d["limits"]["ignore"] == ["velocity", "effort"] and "rate" not in d["limits"]
+    back = load_problem(d)
+    assert back.limits.ignore == p.limits.ignore and back.limits.torque is None
+    # limits.joint = false is the older spelling of ignoring the position limits
+    q = load_problem("planar3-reach", {"limits": {"joint": False}})
+    assert q.limits.ignore == ("position",) and np.all(np.isinf(q.limits.upper))
+    assert load_problem(q.to_dict()).limits.ignore == ("position",)
+    _expect(ProblemError, {"limits": {"joint": True, "ignore": ["position"]}}, "limits.joint")
+    _expect(ProblemError, {"limits": {"ignore": "effort"}}, "limits.ignore")
+    e = _expect(ProblemError, {"limits": {"ignore": ["torque"]}}, "limits.ignore[0]")
+    assert e.allowed == " | ".join(LIMIT_KINDS)
+
+
+def test_goal_tolerances():
+    p = load_problem("planar3-reach", {"goal": {"tolerance_m": 2e-3, "attitude_tolerance_rad": 3e-3}})
+    assert (p.goal.tolerance_m, p.goal.attitude_tolerance_rad) == (2e-3, 3e-3)
+    assert load_problem(p.to_dict()).goal.tolerance_m == 2e-3
+    for key in ("tolerance_m", "attitude_tolerance_rad"):
+        for bad in (0.0, -1e-4, "1e-4"):
+            _expect(ProblemError, {"goal": {key: bad}}, f"goal.{key}")
 
 
 def test_weight_keys_come_from_the_cost_table():

@@ -39,6 +39,21 @@ def test_solve_wraps_plans_typed_errors_and_crashes():
     assert W.outcome_code(failed, None) == "TIMEOUT"
 
 
+def test_out_of_memory_is_resource_limit_not_internal():
+    """A MemoryError, and CasADi's std::bad_alloc (a RuntimeError), are RESOURCE_LIMIT."""
+    def oom(*a, **k):
+        raise MemoryError
+
+    def bad_alloc(*a, **k):
+        raise RuntimeError("Error calling SXFunction::init for 'hess_interval':\nstd::bad_alloc")
+
+    def other(*a, **k):
+        raise RuntimeError("something else")
+    for fn, code in ((oom, "RESOURCE_LIMIT"), (bad_alloc, "RESOURCE_LIMIT"), (other, "INTERNAL")):
+        plan, err = W.solve(fn, {"problem": "p"})
+        assert plan is None and err["code"] == code, err
+
+
 def test_single_threaded_env_sets_defaults_and_restores(monkeypatch):
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)

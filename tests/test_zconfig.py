@@ -30,3 +30,14 @@ def test_build_config_defaults_and_scouting(tmp_path):
     assert json.loads(cc(connect="tcp/127.0.0.1:9").get_json("connect/endpoints")) == ["tcp/127.0.0.1:9"]
     with pytest.raises(InvalidRequestError):
         build_config(config_file=tmp_path / "missing.json5")
+
+
+def test_a_per_mode_listen_map_is_kept_as_written(tmp_path):
+    f = tmp_path / "map.json5"
+    f.write_text('{ mode: "peer", listen: { endpoints: { peer: ["tcp/127.0.0.1:7999"], router: ["tcp/127.0.0.1:7998"] } } }')
+    want = {"peer": ["tcp/127.0.0.1:7999"], "router": ["tcp/127.0.0.1:7998"]}
+    assert json.loads(build_config(config_file=f).get_json("listen/endpoints")) == want
+    assert json.loads(cc(config_file=f).get_json("listen/endpoints")) == want
+    # --listen still wins over the file
+    assert json.loads(build_config(config_file=f, listen=["tcp/127.0.0.1:7000"]).get_json("listen/endpoints")) \
+        == ["tcp/127.0.0.1:7000"]

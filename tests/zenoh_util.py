@@ -94,13 +94,15 @@ class ServeProcess:
         port: listen port on 127.0.0.1.
         args: extra ``ffplan serve`` arguments.
         node_id: ``--node-id``.
+        listen: the ``--listen`` endpoint (default ``tcp/127.0.0.1:<port>``; False: no ``--listen``).
     """
 
-    def __init__(self, port: int, *args: str, node_id: str | None = None, verbose: bool = False):
+    def __init__(self, port: int, *args: str, node_id: str | None = None, verbose: bool = False,
+                 listen: str | bool | None = None):
         self.port = port
         self.node_id = node_id
-        cmd = [sys.executable, "-m", "ffplan"] + (["-v"] if verbose else []) + \
-              ["serve", "--listen", endpoint(port)] + list(args)
+        flag = [] if listen is False else ["--listen", listen or endpoint(port)]
+        cmd = [sys.executable, "-m", "ffplan"] + (["-v"] if verbose else []) + ["serve"] + flag + list(args)
         if node_id:
             cmd += ["--node-id", node_id]
         self.cmd = cmd

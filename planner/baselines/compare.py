@@ -104,6 +104,7 @@ class CompareResult:
     rows: list
     lower_bound: fu.LowerBound | None
     task: BaselineTask = field(repr=False)
+    lever_arm_m: float = 1.0     # [m] torque counts as torque / lever arm in ``fuel``
 
     def row(self, name: str) -> Row:
         for r in self.rows:
@@ -126,15 +127,17 @@ class CompareResult:
     def to_dict(self) -> dict:
         """JSON-safe (non-finite numbers become None)."""
         return json_safe({"problem": self.problem, "robot": self.robot, "T_s": self.T, "mode": "free-flying",
-                "fuel_units": "N s (force) + N m s (torque): integral of |w_base|_1 dt",
+                "fuel_units": "N s: integral of |f_base|_1 + |tau_base|_1 / lever_arm dt",
+                "lever_arm_m": self.lever_arm_m,
                 "rows": [r.to_dict() for r in self.rows],
                 "lower_bound": None if self.lower_bound is None else self.lower_bound.to_dict(),
                 "ratios": self.ratios(), "paper_fuel": dict(PAPER_FUEL)})
 
 
-def _row_from_plan(name: str, plan: Plan, task: BaselineTask, dt: float, limits: tuple) -> Row:
+def _row_from_plan(name: str, plan: Plan, task: BaselineTask, dt: float, limits: tuple, lever: float) -> Row:
     """Recompute the row's numbers from the plan's knots (never trust a planner's own claims);
-    a path outside the problem's ``limits`` (lower, upper, rate) is flagged in its message."""
+    a path outside the problem's ``limits`` (lower, upper, rate) is flagged in its message.
+    The fuel counts torque as torque / ``lever`` [m] (the problem's ``objective.lever_arm_m``)."""
     if plan.status != "solved" or len(plan.t) < 2:
         msg = (plan.error or {}).get("message", "") if isinstance(plan.error, dict) else ""
         return Row(name, "failed", plan=plan, compute_time_s=dt, message=msg or "no trajectory")
@@ -150,7 +153,7 @@ def _row_from_plan(name: str, plan: Plan, task: BaselineTask, dt: float, limits:
     lim = limits_check(plan, *limits)
     if not lim["ok"]:
         msg = (msg + "; " if msg else "") + "outside the problem's limits: " + lim["reason"]
-    return Row(name, "solved", plan=plan, fuel=rep.fuel, fuel_linear=rep.fuel_linear, fuel_angular=rep.fuel_angular,
+    return Row(name, "solved", plan=plan, fuel=rep.fuel_linear + rep.fuel_angular / lever, fuel_linear=rep.fuel_linear, fuel_angular=rep.fuel_angular,
                ff_attitude_change_rad=rep.ff_attitude_change_rad, ee_error_m=rep.ee_error_m, compute_time_s=dt,
                replay_passed=ver.get("passed"), wrench_t=rep.t, wrench=rep.wrench, message=msg,
                peak_rate_over_limit=lim["peak_rate_over_limit"])
@@ -188,6 +191,7 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
         spec.to_dict() if isinstance(spec, Problem) else spec, overrides)
     task = task_from_problem(problem)
     limits = problem_limits(problem)
+    lever = problem.objective.lever_arm_m
     rows = []
     for name, fn in (("arbitrary", lambda: bl.arbitrary_plan(task, knots)),
                      ("edm", lambda: bl.edm_plan(task, knots, method=edm_method))):
@@ -198,7 +202,7 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
             rows.append(Row(name, "failed", compute_time_s=time.perf_counter() - t0,
                             message=f"{exc.code}: {exc}"))
             continue
-        rows.append(_row_from_plan(name, plan, task, time.perf_counter() - t0, limits))
+        rows.append(_row_from_plan(name, plan, task, time.perf_counter() - t0, limits, lever))
     if run_ocp:
         t0 = time.perf_counter()
         try:
@@ -207,7 +211,7 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
             rows.append(Row("ocp", "failed", compute_time_s=time.perf_counter() - t0,
                             message=f"{exc.code}: {exc}"))
         else:
-            rows.append(_row_from_plan("ocp", plan, task, time.perf_counter() - t0, limits))
+            rows.append(_row_from_plan("ocp", plan, task, time.perf_counter() - t0, limits, lever))
     else:
         rows.append(Row("ocp", "unavailable", message="not run (--no-ocp)"))
     ends = [np.asarray(r.plan.q)[-1] for r in rows if r.ok]
@@ -218,7 +222,7 @@ def compare(spec, overrides: dict | None = None, *, knots: int = bl.DEFAULT_KNOT
         log.warning("fuel lower bound: %s", exc)
         lb = None
     return CompareResult(problem=task.problem, robot=task.robot.name, T=task.T, rows=rows, lower_bound=lb,
-                         task=task)
+                         task=task, lever_arm_m=lever)
 
 
 def _f(x, fmt="{:.4g}"):

@@ -18,8 +18,9 @@ the half-sine peak is only pi/2 above the least possible peak, L / T.)
 
 **Fuel** of every path is recomputed from its knots by
 :func:`ffplan.planner.results.fuel.fuel_report`, ``∫|f|₁ dt + ∫|τ|₁ dt / ℓ`` [N s] with the
-lever arm ``ℓ`` [m] (default 1 m: the plain ``∫|w|₁ dt`` the OCP minimises; with another
-lever arm the OCP still minimises the 1 m form, :data:`OCP_LEVER_ARM_M`, and the text says so).  ``ocp_over_bound``
+lever arm ``ℓ`` [m]: the problem's ``objective.lever_arm_m`` (default 1 m, the plain ``∫|w|₁ dt``) or
+the study's ``lever_arm_m``, which then overrides the problem's, so the OCP minimises the same fuel
+every path is accounted with.  ``ocp_over_bound``
 is the OCP's linear fuel over the lower bound on the linear fuel
 (:func:`ffplan.planner.results.fuel.fuel_lower_bound`).
 
@@ -67,7 +68,6 @@ LIMIT_TOL_RAD = 1e-3          # joint-limit tolerance [rad]: the Hermite oversho
                               # baseline path that touches a limit
 IK_STARTS = ("q0", "drawn")
 CALL_TARGET = "ffplan.planner.baselines.study:run_goal"
-OCP_LEVER_ARM_M = 1.0         # the OCP's fuel objective weighs torque [N m] as force [N]: a 1 m lever
 
 
 @dataclass
@@ -81,7 +81,8 @@ class StudyOptions:
         edm_steps: RK4 steps of the EDM resolved-rate path.
         edm_method: :func:`ffplan.planner.baselines.edm_path.edm_path` method.
         bound_starts: random starts of the lower-bound NLP.
-        lever_arm_m: torque-to-force weighting of the fuel [m] (torque counts as torque / lever).
+        lever_arm_m: torque-to-force weighting of the fuel [m] (torque counts as torque / lever), for
+            all three paths (the OCP's ``objective.lever_arm_m``); None: the problem's.
         time_budget_s: OCP time budget per goal [s] (None: the problem's).
         workers: worker processes (1: in this process).
         out: folder for every path's plan JSON (None: plans are not written).
@@ -96,7 +97,7 @@ class StudyOptions:
     edm_steps: int = 200
     edm_method: str = "auto"
     bound_starts: int = 4
-    lever_arm_m: float = 1.0
+    lever_arm_m: float | None = None
     time_budget_s: float | None = None
     workers: int = 1
     out: str | None = None
@@ -110,7 +111,7 @@ class StudyOptions:
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
                 raise InvalidRequestError(f"{name} must be an integer >= {lo}", field=name, value=v,
                                           allowed=f">= {lo}")
-        if not (np.isfinite(self.lever_arm_m) and self.lever_arm_m > 0):
+        if self.lever_arm_m is not None and not (np.isfinite(self.lever_arm_m) and self.lever_arm_m > 0):
             raise InvalidRequestError("lever arm must be positive", field="lever_arm_m", value=self.lever_arm_m,
                                       allowed="> 0 m")
         if self.spread_rad is not None and not (np.isfinite(self.spread_rad) and self.spread_rad > 0):
@@ -265,6 +266,8 @@ def run_goal(args: dict) -> dict:
     opts = StudyOptions(**args["options"])
     g = Goal(**args["goal"])
     over = _merge(args.get("overrides"), {"goal": {"ee_position": list(g.goal)}})
+    if opts.lever_arm_m is not None:
+        over = _merge(over, {"objective": {"lever_arm_m": opts.lever_arm_m}})
     problem = load_problem(args["problem"], over)
     task = task_from_problem(problem)
     limits = problem_limits(problem)
@@ -272,7 +275,7 @@ def run_goal(args: dict) -> dict:
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     stem = f"goal{g.index:03d}"
-    lever = opts.lever_arm_m
+    lever = problem.objective.lever_arm_m
     branches = []
     for label, qf in _ik_branches(task, g.q_drawn):
         rec = _path_record("arbitrary", lambda qf=qf: bl.arbitrary_plan(task, opts.knots, q_final=qf), task,
@@ -387,6 +390,8 @@ def run_study(problem, opts: StudyOptions, overrides: dict | None = None,
     if isinstance(problem, str) and Path(problem).suffix == ".toml":
         problem = str(Path(problem).resolve())
     task = task_from_problem(problem, overrides)
+    lever = (opts.lever_arm_m if opts.lever_arm_m is not None
+             else load_problem(problem, overrides).objective.lever_arm_m)
     t0 = time.perf_counter()
     goals = draw_goals(problem, opts.goals, opts.seed, overrides, opts.spread_rad)
     base = {"problem": problem if isinstance(problem, (str, dict)) else problem.to_dict(),
@@ -407,8 +412,8 @@ def run_study(problem, opts: StudyOptions, overrides: dict | None = None,
     else:
         _run_pool(goals, base, opts.workers, finish)
     return json_safe({"problem": task.problem, "robot": task.robot.name, "T_s": task.T, "mode": "free-flying",
-                      "seed": opts.seed, "goals": opts.goals, "lever_arm_m": opts.lever_arm_m,
-                      "ocp_objective_lever_arm_m": OCP_LEVER_ARM_M,
+                      "seed": opts.seed, "goals": opts.goals, "lever_arm_m": lever,
+                      "ocp_objective_lever_arm_m": lever,
                       "fuel_units": "N s: integral of |f_base|_1 + |tau_base|_1 / lever_arm dt",
                       "goal_draw": {"margin_rad": DRAW_MARGIN_RAD, "min_move_m": MIN_MOVE_M,
                                     "spread_rad": opts.spread_rad,
@@ -453,9 +458,6 @@ def format_study(res: dict) -> str:
            "goals: configurations uniform inside the joint limits"
            + ("" if res["goal_draw"]["spread_rad"] is None else f" and start ± {res['goal_draw']['spread_rad']:g} rad")
            + ", strata of equal width in radius from the CM"]
-    if res["lever_arm_m"] != res.get("ocp_objective_lever_arm_m", OCP_LEVER_ARM_M):
-        out.append(f"note: the OCP minimises the fuel with a {OCP_LEVER_ARM_M:g} m lever arm, "
-                   f"not the {res['lever_arm_m']:g} m used to account it here")
     for k in RATIOS:
         q = s[k]
         out.append(f"{k:<20} median {fmt_number(q['median'])}  quartiles [{fmt_number(q['q1'])}, {fmt_number(q['q3'])}]  "

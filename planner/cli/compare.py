@@ -63,8 +63,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--spread", type=float, default=None, metavar="RAD",
                    help="draw the study's goals from configurations within start ± RAD (default: the whole "
                         "joint range)")
-    p.add_argument("--lever-arm", type=float, default=1.0, metavar="M",
-                   help="torque weighting of the study's fuel: torque / lever arm [m] (default 1)")
+    p.add_argument("--lever-arm", type=float, default=None, metavar="M",
+                   help="torque weighting of the fuel of all three paths: torque / lever arm [m] "
+                        "(default: the problem's objective.lever_arm_m, 1 m unless set)")
     p.set_defaults(func=run)
 
 
@@ -106,7 +107,7 @@ def run_study(args, overrides) -> int:
     for flag, v, lo in (("--goals", args.goals, 1), ("--workers", args.workers, 1)):
         if v < lo:
             raise InvalidRequestError(f"{flag} must be >= {lo}", field=flag, value=v, allowed=f">= {lo}")
-    if not args.lever_arm > 0:
+    if args.lever_arm is not None and not args.lever_arm > 0:
         raise InvalidRequestError("--lever-arm must be positive", field="--lever-arm", value=args.lever_arm,
                                   allowed="> 0 m")
     if args.spread is not None and not args.spread > 0:

@@ -4,7 +4,8 @@ Each sub-command lives in its own module under :mod:`ffplan.planner.cli` (or
 :mod:`ffplan.service.commands`) exposing ``add_parser(subparsers)`` which registers
 the parser and sets ``func=run`` where ``run(args) -> int`` is the exit code.
 Errors derived from :class:`~ffplan.planner.errors.FFPlanError` are printed as one
-line (code and message) with exit code 2; no traceback.
+line (code and message) with exit code 2; no traceback.  Any other exception is a bug: one
+line ``error INTERNAL`` and exit code 1 (``-vv`` shows its traceback).
 """
 from __future__ import annotations
 
@@ -84,6 +85,12 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # e.g. `ffplan problems | head`
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as exc:   # noqa: BLE001 - a bug, reported in one line (-vv: the traceback)
+        if args.verbose >= 2:
+            raise
+        print(f"ffplan {args.command}: error INTERNAL: {type(exc).__name__}: {exc} "
+              "(a bug: please report it; -vv shows the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -28,7 +28,7 @@ from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.robot import Robot, normalize_base
 from ffplan.planner.model.simulate import base_pose_rate
 
-__all__ = ["SCHEMES", "RateTrajectory", "TrackingResult", "damped_pinv", "tracking_rate", "smoothstep",
+__all__ = ["SCHEMES", "RateTrajectory", "TrackingResult", "damped_pinv", "sym_inverse", "tracking_rate", "smoothstep",
            "integrate_rates", "track_path"]
 
 SCHEMES = ("rk4", "midpoint")
@@ -36,17 +36,36 @@ SCHEMES = ("rk4", "midpoint")
 RateFn = Callable[[float, np.ndarray, "np.ndarray | None"], np.ndarray]   # (t, q, base) -> qd
 
 
-def damped_pinv(J: np.ndarray, damping: float = 0.0) -> np.ndarray:
-    """``J^T (J J^T + damping^2 I)^-1``; the Moore-Penrose pseudo-inverse for ``damping <= 0``.
-    Shape (n, m) for J of shape (m, n)."""
-    if damping <= 0:
+def damped_pinv(J: np.ndarray, damping: float = 0.0, *, full_rank: bool = False) -> np.ndarray:
+    """``J^T (J J^T + damping^2 I)^-1``; the Moore-Penrose pseudo-inverse for ``damping <= 0``
+    (``full_rank``: the caller knows J has full row rank, so that is ``J^T (J J^T)^-1``, one
+    solve instead of an SVD). Shape (n, m) for J of shape (m, n)."""
+    if damping <= 0 and not full_rank:
         return np.linalg.pinv(J)
-    m = J.shape[0]
-    return J.T @ np.linalg.solve(J @ J.T + damping ** 2 * np.eye(m), np.eye(m))
+    G = J @ J.T
+    G.flat[:: G.shape[0] + 1] += max(damping, 0.0) ** 2
+    return J.T @ sym_inverse(G)
+
+
+def sym_inverse(G: np.ndarray) -> np.ndarray:
+    """Inverse of a symmetric positive definite matrix; 2x2 and 3x3 in closed form (the adjugate
+    over the determinant: at these sizes cheaper than a LAPACK call; only the diagonal and the
+    upper triangle are read). Shape (m, m)."""
+    m = G.shape[0]
+    if m == 2:
+        a, b, d = float(G[0, 0]), float(G[0, 1]), float(G[1, 1])
+        return np.array([[d, -b], [-b, a]]) / (a * d - b * b)
+    if m == 3:
+        a, b, c = float(G[0, 0]), float(G[0, 1]), float(G[0, 2])
+        d, e, f = float(G[1, 1]), float(G[1, 2]), float(G[2, 2])
+        A, B, C = d * f - e * e, c * e - b * f, b * e - c * d
+        return np.array([[A, B, C], [B, a * f - c * c, b * c - a * e],
+                         [C, b * c - a * e, a * d - b * b]]) / (a * A + b * B + c * C)
+    return np.linalg.inv(G)
 
 
 def tracking_rate(J: np.ndarray, xd_ref, error, gain: float, *, damping: float = 0.0,
-                  null_rate=None) -> np.ndarray:
+                  null_rate=None, full_rank: bool = False) -> np.ndarray:
     """Resolved-rate law ``J^+ (xd_ref + gain * error) + (I - J^+ J) null_rate``. Shape (n,).
 
     Args:
@@ -55,11 +74,12 @@ def tracking_rate(J: np.ndarray, xd_ref, error, gain: float, *, damping: float =
         gain: feedback gain [1/s] (or [1/unit of the path parameter]).
         damping: lambda of :func:`damped_pinv`.
         null_rate: joint rate projected into the null space of J, shape (n,) (None: none).
+        full_rank: J has full row rank (see :func:`damped_pinv`).
     """
-    Jp = damped_pinv(J, damping)
+    Jp = damped_pinv(J, damping, full_rank=full_rank)
     qd = Jp @ (xd_ref + gain * error)
     if null_rate is not None:
-        qd = qd + (np.eye(J.shape[1]) - Jp @ J) @ null_rate
+        qd = qd + null_rate - Jp @ (J @ null_rate)
     return qd
 
 
@@ -91,33 +111,33 @@ def _base_rate(robot: Robot, free_floating: bool, q, qd, base):
     return base_pose_rate(robot, base, mo.base_rate_map(robot, q) @ qd)
 
 
-def _rk4_step(robot, rate, ff, t, h, q, b, k1q):
+def _rk4_step(robot, rate, brate, t, h, q, b, k1q):
     if b is None:
         k2q = rate(t + h / 2, q + h / 2 * k1q, None)
         k3q = rate(t + h / 2, q + h / 2 * k2q, None)
         k4q = rate(t + h, q + h * k3q, None)
         return q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q), None
-    k1b = _base_rate(robot, ff, q, k1q, b)
+    k1b = brate(q, k1q, b)
     q2, b2 = q + h / 2 * k1q, normalize_base(robot, b + h / 2 * k1b)
     k2q = rate(t + h / 2, q2, b2)
-    k2b = _base_rate(robot, ff, q2, k2q, b2)
+    k2b = brate(q2, k2q, b2)
     q3, b3 = q + h / 2 * k2q, normalize_base(robot, b + h / 2 * k2b)
     k3q = rate(t + h / 2, q3, b3)
-    k3b = _base_rate(robot, ff, q3, k3q, b3)
+    k3b = brate(q3, k3q, b3)
     q4, b4 = q + h * k3q, normalize_base(robot, b + h * k3b)
     k4q = rate(t + h, q4, b4)
-    k4b = _base_rate(robot, ff, q4, k4q, b4)
+    k4b = brate(q4, k4q, b4)
     b = normalize_base(robot, b + h / 6 * (k1b + 2 * k2b + 2 * k3b + k4b))
     return q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q), b
 
 
-def _midpoint_step(robot, rate, ff, t, h, q, b, k1q):
+def _midpoint_step(robot, rate, brate, t, h, q, b, k1q):
     half = h / 2
     qm = q + half * k1q
-    bm = None if b is None else normalize_base(robot, b + half * _base_rate(robot, ff, q, k1q, b))
+    bm = None if b is None else normalize_base(robot, b + half * brate(q, k1q, b))
     k2q = rate(t + half, qm, bm)
     if b is not None:
-        b = normalize_base(robot, b + h * _base_rate(robot, ff, qm, k2q, bm))
+        b = normalize_base(robot, b + h * brate(qm, k2q, bm))
     return q + h * k2q, b
 
 
@@ -126,8 +146,8 @@ _STEPS = {"rk4": _rk4_step, "midpoint": _midpoint_step}
 
 def integrate_rates(robot: Robot, rate: RateFn, q0, T: float, steps: int, *, base0=None,
                     free_floating: bool = True, scheme: str = "rk4", end_rate: bool = True,
-                    abort: Callable[[int, np.ndarray, "np.ndarray | None"], bool] | None = None
-                    ) -> RateTrajectory:
+                    abort: Callable[[int, np.ndarray, "np.ndarray | None"], bool] | None = None,
+                    base_rate: Callable | None = None) -> RateTrajectory:
     """Integrate ``qd = rate(t, q, base)`` from ``q0`` over ``[0, T]`` in ``steps`` equal steps.
 
     Args:
@@ -139,6 +159,8 @@ def integrate_rates(robot: Robot, rate: RateFn, q0, T: float, steps: int, *, bas
         scheme: ``"rk4"`` (classical, 4 rate evaluations a step) or ``"midpoint"`` (2).
         end_rate: evaluate the rate at the last node too (else ``qd[-1] = 0``).
         abort: ``abort(k, q, base) -> bool`` tested at every node before its step; True stops there.
+        base_rate: ``base_rate(q, qd, base) -> d base / dt`` (default: from zero momentum by
+            pinocchio, zero when held); a caller whose rate law already has ``Z(q)`` passes its own.
 
     Returns:
         :class:`RateTrajectory`.  The quaternion of the base is renormalised after every stage.
@@ -147,6 +169,7 @@ def integrate_rates(robot: Robot, rate: RateFn, q0, T: float, steps: int, *, bas
         raise InvalidRequestError(f"unknown integration scheme {scheme!r}", field="scheme",
                                   value=scheme, allowed=" | ".join(SCHEMES))
     step = _STEPS[scheme]
+    brate = base_rate or (lambda qq, qqd, bb: _base_rate(robot, free_floating, qq, qqd, bb))
     h = T / steps
     t = np.arange(steps + 1) * h
     t[-1] = T
@@ -163,7 +186,7 @@ def integrate_rates(robot: Robot, rate: RateFn, q0, T: float, steps: int, *, bas
             return RateTrajectory(t[: k + 1], Q[: k + 1], QD[: k + 1],
                                   None if B is None else B[: k + 1], aborted=True)
         QD[k] = rate(t[k], q, b)
-        q, b = step(robot, rate, free_floating, t[k], h, q, b, QD[k])
+        q, b = step(robot, rate, brate, t[k], h, q, b, QD[k])
         Q[k + 1] = q
         if B is not None:
             B[k + 1] = b

@@ -46,9 +46,10 @@ class AttitudeDisturbance(CostTerm):
 
 
 class FuelCost(CostTerm):
-    """``int |w|_1 dt`` [N s + N m s] of the jet wrench (free-flying, fuel weight > 0): the
-    Gauss quadrature of the slacks ``s >= |w|`` (:class:`~ffplan.planner.ocp.path_terms.FuelSlack`),
-    whose optimum has ``s = |w|``."""
+    """``int |f|_1 + |tau|_1 / l dt`` [N s] of the jet wrench ``w = (f, tau)`` (free-flying, fuel
+    weight > 0; ``l`` the objective's lever arm [m], parameter ``lever``): the Gauss quadrature
+    of the slacks ``s >= |w|`` (:class:`~ffplan.planner.ocp.path_terms.FuelSlack`), whose
+    optimum has ``s = |w|``."""
 
     name = "fuel"
 
@@ -56,9 +57,12 @@ class FuelCost(CostTerm):
         return s.fuel
 
     def expr(self, ctx):
+        nlin = 2 if ctx.s.planar else 3
+        inv_lever = 1 / ctx.p[ctx.lay["lever"]]
         cost = ca.SX(0)
         for j, wq in enumerate(map(float, ctx.gauss_weights)):
-            cost += ctx.h * wq * ca.sum1(ctx.slacks[:, j])
+            sl = ctx.slacks[:, j]
+            cost += ctx.h * wq * (ca.sum1(sl[:nlin]) + inv_lever * ca.sum1(sl[nlin:]))
         return cost
 
 

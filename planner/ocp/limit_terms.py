@@ -1,4 +1,5 @@
-"""Joint limits between the knots: the joint path of an interval stays inside the joint range.
+"""Joint limits between the knots: the joint path of an interval stays inside the joint range;
+the torque headroom the OCP keeps below the torque limits (:data:`TORQUE_HEADROOM`).
 
 The joint bounds (:class:`~ffplan.planner.ocp.boundary_terms.JointLimits`) hold at the knots;
 between them the joint path of an interval is the quadratic
@@ -15,7 +16,11 @@ import numpy as np
 
 from ffplan.planner.ocp.term import Constraint
 
-__all__ = ["JointRangeBetweenKnots"]
+__all__ = ["JointRangeBetweenKnots", "TORQUE_HEADROOM"]
+
+TORQUE_HEADROOM = 0.02   # the OCP keeps |tau| <= (1 - this) x the torque limit [-]: a plan at
+                         # the limit leaves a computed-torque loop no room to correct, so flown
+                         # it would saturate (ffplan simulate, tests/test_pipeline.py)
 
 
 class JointRangeBetweenKnots(Constraint):

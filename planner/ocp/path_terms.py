@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from ffplan.planner.ocp import segment_distance as sd
+from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.quaternion import attitude_rot
 from ffplan.planner.ocp.term import Constraint
 
@@ -39,8 +40,10 @@ class FuelSlack(Constraint):
 
 
 class TorqueLimits(Constraint):
-    """``|tau| <= tau_max`` [N m] at both knots of the interval, with the interval's
-    acceleration (free-floating: ``H* qdd + c*``; free-flying: base held)."""
+    """``|tau| <= (1 - TORQUE_HEADROOM) tau_max`` [N m] at both knots of the interval, with the
+    interval's acceleration (free-floating: ``H* qdd + c*``; free-flying: base held); the
+    headroom (:data:`ffplan.planner.ocp.limit_terms.TORQUE_HEADROOM`) is the feedback's share
+    when the plan is flown."""
 
     name = "torque"
     equality = False
@@ -56,7 +59,7 @@ class TorqueLimits(Constraint):
     def bounds(self, ocp, rows):
         n = ocp.robot.n
         tmax = np.broadcast_to(np.asarray(ocp.problem.limits.torque, dtype=float), (n,))
-        tt = np.tile(tmax, rows // n)
+        tt = np.tile(tmax * (1.0 - TORQUE_HEADROOM), rows // n)
         return -tt, tt
 
 
@@ -132,7 +135,8 @@ class ObstacleClearance(Constraint):
     Gauss nodes and its end knot (the start knot is fixed and checked at load).
 
     The distance is exact along the whole segment (:mod:`ffplan.planner.ocp.segment_distance`):
-    sphere (a disc in the plane) ``dist(seg, c) - (r + m) >= 0``, axis-aligned box
+    sphere (a disc in the plane) ``dist(seg, c) - (r + m) >= 0``, capsule
+    ``dist(seg, axis) - (r + m) >= 0``, axis-aligned box
     ``dist(seg, box) - m >= 0`` (smoothed at 0, :meth:`clearance`) [m].  The joints at the nodes are exact (the interval's
     double integrator), the attitude is interpolated (:func:`attitude_at`).  Rows per
     interval: obstacles x segments x (nodes + 1).
@@ -154,17 +158,21 @@ class ObstacleClearance(Constraint):
         vals = []
         for i, typ in enumerate(s.obstacles):
             ob = ctx.p[ctx.lay[f"obs{i}"]]
-            oc, osz, omg = ob[0:d], ob[3:3 + d], ob[6]
+            oc, osz, omg, orad = ob[0:d], ob[3:3 + d], ob[6], ob[7]
             for E in ends:
                 for j in range(E.shape[1] // 2):
-                    vals.append(self.clearance(typ, E[:, 2 * j], E[:, 2 * j + 1], oc, osz, omg))
+                    vals.append(self.clearance(typ, E[:, 2 * j], E[:, 2 * j + 1], oc, osz, omg, orad))
         return ca.vertcat(*vals)
 
     @staticmethod
-    def clearance(typ: str, a, b, centre, size, margin):
+    def clearance(typ: str, a, b, centre, size, margin, radius=0.0):
         """Clearance value [m] (>= 0: clear by ``margin``) of the segment ``[a, b]``: the smoothed
         distance ``sqrt(d^2 + SMOOTH_M^2)`` less the radius and margin.  A distance, not its
-        square, so the push off an obstacle does not vanish as a link nears its centre."""
+        square, so the push off an obstacle does not vanish as a link nears its centre.
+        ``size``: the sphere's radius (first entry), the box's half extents or the capsule's
+        half axis; ``radius``: the capsule's."""
         if typ == "sphere":
             return ca.sqrt(sd.point_sq(a, b, centre) + SMOOTH_M ** 2) - (size[0] + margin)
+        if typ == "capsule":
+            return ca.sqrt(sd.segment_sq(a, b, centre - size, centre + size) + SMOOTH_M ** 2) - (radius + margin)
         return ca.sqrt(sd.box_sq(a, b, centre, size) + SMOOTH_M ** 2) - margin

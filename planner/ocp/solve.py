@@ -16,12 +16,14 @@ Options (chosen on these NLPs):
   with zero multipliers need about twice the iterations of Ipopt's own
   initialisation from a seed.
 * fatrop (in the casadi wheel, ``casadi.has_nlpsol('fatrop')``, cheaper
-  iterations of its own than Ipopt's) is available through
-  ``solver.nlpsol = "fatrop"`` in a problem (structure detection "auto" with
-  the transcription's equality mask; its integer status is mapped through
-  ``stats()["success"]``).  Ipopt is the default: here the function
-  evaluations, not the solver, dominate, so fatrop is no faster, and it
-  fails on the fuel problem (planar3-edm).
+  iterations of its own than Ipopt's) can be built here (structure detection
+  "auto" with the transcription's equality mask; its integer status is mapped
+  through ``stats()["success"]``), but its structure detection rejects the
+  current transcription (the knot variables are not ordered stage by stage)
+  and it does not take the assembled ``grad_f`` / ``jac_g`` / ``hess_lag``, so
+  the problem validation refuses ``solver.nlpsol = "fatrop"`` with that reason
+  (``UNSUPPORTED_NLPSOLS``).  Here the function evaluations, not the solver,
+  dominate, so fatrop was no faster when it ran.
 
 Wall-time budget.  CasADi fixes Ipopt's options when a solver is built, but
 the budget is per request, so the deadline is enforced by an iteration

@@ -62,11 +62,12 @@ from ffplan.planner.ocp.blocks import Blocks, get_blocks
 
 __all__ = ["OCPStructure", "TimeHorizon", "OCP", "build_ocp", "param_layout", "weights",
            "robot_key", "default_substeps", "piw_band", "WEIGHT_KEYS", "DEFAULT_WEIGHTS",
-           "OBSTACLE_MARGIN_M", "MAGNUS_STEP_S", "MIN_DURATION_S"]
+           "OBSTACLE_MARGIN_M", "OBSTACLE_PARAMS", "MAGNUS_STEP_S", "MIN_DURATION_S"]
 
 log = logging.getLogger(__name__)
 
 OBSTACLE_MARGIN_M = 0.03      # clearance the OCP keeps between link segments and obstacles [m]
+OBSTACLE_PARAMS = 8           # NLP parameters per obstacle (:func:`obstacle_parameters`)
 MAGNUS_STEP_S = 0.1           # longest Magnus step of a spatial attitude [s]
 MIN_DURATION_S = 0.05         # lower bound on a free final time when the problem gives 0 [s]
 
@@ -170,8 +171,9 @@ def param_layout(s: OCPStructure) -> dict[str, slice]:
 
     ``c0`` start CM in W (3); ``base0`` start base pose (3|7); ``goal`` ee
     position (2|3); ``goal_att`` (1|4); ``goal_eerot`` (4); ``T`` duration (1,
-    unused when free); ``w`` cost weights in :data:`WEIGHT_KEYS` order (5);
-    ``eps`` singularity margin (1); per obstacle ``obs{i}`` = centre (3) and
+    unused when free); ``w`` cost weights in :data:`WEIGHT_KEYS` order (5); ``lever`` the
+    fuel's lever arm [m] (1, with fuel slacks);
+    ``eps`` singularity margin (1); per obstacle ``obs{i}`` (:func:`obstacle_parameters`) = centre (3) and
     size (3: radius or half extents) and clearance margin (1).
     """
     sizes = [("c0", 3), ("base0", 3 if s.planar else 7), ("goal", s.ee_dim)]
@@ -180,10 +182,12 @@ def param_layout(s: OCPStructure) -> dict[str, slice]:
     if s.ee_orientation_goal:
         sizes.append(("goal_eerot", 4))
     sizes += [("T", 1), ("w", len(WEIGHT_KEYS))]
+    if s.fuel:
+        sizes.append(("lever", 1))
     if s.sigma:
         sizes.append(("eps", 1))
     for i, _ in enumerate(s.obstacles):
-        sizes.append((f"obs{i}", 7))
+        sizes.append((f"obs{i}", OBSTACLE_PARAMS))
     out, k = {}, 0
     for name, m in sizes:
         out[name] = slice(k, k + m)
@@ -282,9 +286,17 @@ def piw_band(problem, cache: PIWCache | None = None) -> tuple[float, float]:
     return band
 
 
+def _torque_on(problem) -> bool:
+    """Whether the OCP starts with the torque constraint: when the problem sets torque limits
+    (the URDF's default ones are added when a solution needs them)."""
+    L = problem.limits
+    return L.torque is not None and not L.torque_default
+
+
 def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
                  substeps: int | None = None, sigma: bool | None = None,
-                 base_rate: str | None = None, node_vars: bool | None = None) -> OCPStructure:
+                 base_rate: str | None = None, node_vars: bool | None = None,
+                 torque: bool | None = None) -> OCPStructure:
     """The :class:`OCPStructure` of a validated problem (arguments as :func:`build_ocp`)."""
     robot = problem.robot_model()
     ff = problem.mode == "free-floating"
@@ -296,7 +308,9 @@ def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
         fuel=(not ff) and weights(problem).get("fuel", 0.0) > 0,
         attitude_goal=ff and problem.goal.base_attitude is not None,
         ee_orientation_goal=problem.goal.ee_orientation is not None,
-        torque=problem.limits.torque is not None, piw=bool(problem.limits.piw),
+        torque=(_torque_on(problem) if torque is None
+                else bool(torque) and problem.limits.torque is not None),
+        piw=bool(problem.limits.piw),
         sigma=(problem.solver.sigma_margin > 0) if sigma is None else bool(sigma),
         obstacles=tuple(o.type for o in problem.obstacles),
         scheme=scheme, nodes=3 if nodes is None else int(nodes), substeps=int(substeps),
@@ -306,18 +320,21 @@ def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
 
 
 def obstacle_parameters(o, planar: bool) -> np.ndarray:
-    """The 7 parameters of one obstacle: centre (3) [m], size (3: radius or half extents) [m],
-    clearance margin [m]."""
+    """The :data:`OBSTACLE_PARAMS` parameters of one obstacle: centre (3) [m], size (3: radius,
+    half extents or a capsule's half axis) [m], clearance margin [m], capsule radius [m]."""
     c = np.zeros(3)
     c[: len(o.center)] = o.center
     size = np.zeros(3)
     if o.type == "sphere":
         size[0] = o.radius
+    elif o.type == "capsule":
+        size[: len(o.half_axis)] = o.half_axis
+        return np.concatenate([c, size, [OBSTACLE_MARGIN_M, o.radius]])
     else:
         size[: len(o.half_extents)] = o.half_extents
         if planar:
             size[2] = 1.0           # unused third axis (z = 0 for planar robots)
-    return np.concatenate([c, size, [OBSTACLE_MARGIN_M]])
+    return np.concatenate([c, size, [OBSTACLE_MARGIN_M, 0.0]])
 
 
 def parameter_values(s: OCPStructure, problem, w: dict) -> np.ndarray:
@@ -335,6 +352,8 @@ def parameter_values(s: OCPStructure, problem, w: dict) -> np.ndarray:
         p[lay["goal_eerot"]] = problem.goal.ee_orientation
     p[lay["T"]] = problem.horizon.duration
     p[lay["w"]] = [w.get(k, 0.0) for k in WEIGHT_KEYS]
+    if s.fuel:
+        p[lay["lever"]] = problem.objective.lever_arm_m
     if s.sigma:
         p[lay["eps"]] = problem.solver.sigma_margin
     for i, o in enumerate(problem.obstacles):
@@ -356,18 +375,20 @@ def time_of(s: OCPStructure, problem) -> TimeHorizon:
 def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
               substeps: int | None = None, sigma: bool | None = None,
               base_rate: str | None = None, node_vars: bool | None = None,
-              piw_cache: PIWCache | None = None) -> OCP:
+              piw_cache: PIWCache | None = None, torque: bool | None = None) -> OCP:
     """The OCP of a validated problem (structure + parameter values).
 
     ``sigma``: include the singularity-margin constraint (default: when the
     problem's ``solver.sigma_margin > 0``); :mod:`ffplan.planner.planning.attempt` first solves
     without it and adds it only when the solution violates the margin.
     ``piw_cache``: the PIW cache of the PIW band (default: the process's).
+    ``torque``: include the torque constraint (default: when the problem sets ``limits.torque``;
+    :mod:`ffplan.planner.planning.torque_limits` adds the URDF's when a solution needs them).
     """
     robot = problem.robot_model()
     w = weights(problem)
     s = structure_of(problem, scheme=scheme, nodes=nodes, substeps=substeps, sigma=sigma,
-                     base_rate=base_rate, node_vars=node_vars)
+                     base_rate=base_rate, node_vars=node_vars, torque=torque)
     p = parameter_values(s, problem, w)
     base0 = np.asarray(problem.start.base, dtype=float)
     att0 = float(base0[2]) if robot.planar else base0[3:7].copy()

@@ -19,7 +19,7 @@ import numpy as np
 
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.errors import FFPlanError, PlanTimeoutError, SolverFailedError
-from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.batch import sigma_mins
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.structure import OCP, build_ocp
@@ -100,8 +100,7 @@ def no_start_error(req: Request, extra: dict) -> FFPlanError:
 
 def sigma_knots(ocp: OCP, q) -> np.ndarray:
     """``sigma_min`` of the motion mode's Jacobian at each knot [m/rad]. Shape (N+1,)."""
-    ff = ocp.structure.free_floating
-    return np.array([mo.sigma_min(ocp.robot, qk, free_floating=ff) for qk in q])
+    return sigma_mins(ocp.robot, q, free_floating=ocp.structure.free_floating)
 
 
 def _timed_out(r: solve_mod.SolveResult) -> solve_mod.SolveResult:

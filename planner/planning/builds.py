@@ -3,7 +3,9 @@
 Transcribing an OCP structure and building its CasADi solvers costs seconds; the
 result depends only on the :class:`~ffplan.planner.ocp.structure.OCPStructure` (the
 request's numbers are NLP parameters and bounds), so a :class:`BuildCache` keeps one
-:class:`Built` per structure and a second request of the same shape reuses it.  Each
+:class:`Built` per structure and a second request of the same shape reuses it.  The cache is
+bounded (:data:`MAX_BUILDS` structures, least recently used out): a built NLP holds about 3 MB
+on planar3 and more on the spatial robots, and a long-running worker sees many shapes.  Each
 built NLP has two solvers: a cold one (Ipopt's own multiplier initialisation, for seeds)
 and a warm one (warm-start options, for library solutions with their multipliers).
 """
@@ -12,6 +14,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 from ffplan.planner.ocp import gauss
@@ -19,11 +22,12 @@ from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.blocks import BlocksCache, get_blocks
 from ffplan.planner.ocp.structure import OCP, OCPStructure
 
-__all__ = ["SCHEMES", "Built", "build_nlp", "BuildCache"]
+__all__ = ["SCHEMES", "MAX_BUILDS", "Built", "build_nlp", "BuildCache"]
 
 log = logging.getLogger(__name__)
 
 SCHEMES = {gauss.NAME: gauss}
+MAX_BUILDS = 16          # built NLPs a BuildCache keeps (least recently used dropped first)
 
 
 @dataclass
@@ -60,12 +64,15 @@ def build_nlp(ocp: OCP, blocks: BlocksCache | None = None) -> Built:
 
 class BuildCache:
     """Built NLPs by structure (thread-safe; a build holds the lock, so one structure is
-    never built twice).  :attr:`count` counts the builds done."""
+    never built twice while cached), at most ``maxsize`` of them, least recently used
+    dropped first.  :attr:`count` counts the builds done, :attr:`evicted` the ones dropped."""
 
-    def __init__(self, blocks: BlocksCache | None = None):
+    def __init__(self, blocks: BlocksCache | None = None, maxsize: int = MAX_BUILDS):
         self.blocks = blocks
+        self.maxsize = max(1, int(maxsize))
         self.count = 0
-        self._built: dict[OCPStructure, Built] = {}
+        self.evicted = 0
+        self._built: OrderedDict[OCPStructure, Built] = OrderedDict()
         self._lock = threading.Lock()
 
     def get(self, ocp: OCP) -> tuple[Built, bool]:
@@ -74,10 +81,14 @@ class BuildCache:
         with self._lock:
             b = self._built.get(s)
             if b is not None:
+                self._built.move_to_end(s)
                 return b, False
             b = build_nlp(ocp, self.blocks)
             self._built[s] = b
             self.count += 1
+            while len(self._built) > self.maxsize:
+                self._built.popitem(last=False)
+                self.evicted += 1
         log.info("built NLP %s: nx %d, ng %d, %.2f s", s.robot_key[0], b.transcription.nx,
                  b.transcription.ng, b.total_time_s)
         return b, True

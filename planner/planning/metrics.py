@@ -1,8 +1,14 @@
 """The figures of a plan: end-effector and attitude errors at the goal, effort, fuel,
-singularity margin, obstacle clearance (``plan.metrics``, plan JSON ``ffplan/plan@1``).
+singularity margin, obstacle clearance, peak joint torque and rate (``plan.metrics``, plan
+JSON ``ffplan/plan@1``).
 
-Computed from the plan arrays with pinocchio (not from the NLP's own expressions), so they
-are what :mod:`ffplan.planner.planning.verify` checks.
+:func:`plan_metrics` gives the solver's figures of a solved NLP (its plan arrays and Gauss
+quadrature); :func:`replayed_metrics` replaces the goal errors, attitude change, clearance and
+fuel by the independent replay's (:func:`ffplan.planner.results.replay.replay`, base and end
+effector re-integrated with pinocchio; :func:`ffplan.planner.results.dense_check.dense_check`
+between the knots) and adds the peak torque and rate against the limits: what
+:mod:`ffplan.planner.planning.verify` checks.  The solver's values stay in
+``extra["solver_metrics"]``.
 """
 from __future__ import annotations
 
@@ -18,7 +24,13 @@ from ffplan.planner.planning.attempt import Outcome, sigma_knots
 from ffplan.planner.planning.trajectory import fuel_claim
 from ffplan.planner.problem.spec import Problem
 
-__all__ = ["plan_metrics", "goal_attitude_error", "ee_orientation_error", "clearance"]
+__all__ = ["plan_metrics", "replayed_metrics", "apply_replay", "peak_metrics", "REPLAYED_KEYS",
+           "goal_attitude_error", "ee_orientation_error", "clearance"]
+
+# metrics that the replay measures (the solver's values move to extra["solver_metrics"])
+REPLAYED_KEYS = ("ee_error_m", "base_attitude_change_rad", "base_attitude_goal_error_rad",
+                 "ee_orientation_error_rad", "min_obstacle_clearance_m", "fuel", "fuel_linear",
+                 "fuel_angular")
 
 
 def goal_attitude_error(problem: Problem, robot, base) -> float:
@@ -83,3 +95,51 @@ def plan_metrics(problem: Problem, out: Outcome, sol: dict, T: float, arrays) ->
     if ocp.piw_band is not None:
         m["piw_band_m"] = list(ocp.piw_band)
     return m
+
+
+def _replayed_fuel(rep) -> dict:
+    """The replay's fuel [N s + N m s] and its parts (free-flying; nothing when not replayed)."""
+    if not math.isfinite(rep.fuel_replayed):
+        return {}
+    return {"fuel": float(rep.fuel_replayed), "fuel_linear": float(rep.fuel_linear_replayed),
+            "fuel_angular": float(rep.fuel_angular_replayed)}
+
+
+def peak_metrics(problem: Problem, dense) -> dict:
+    """Peak joint torque [N m] and rate [rad/s] over the dense samples, each also as a ratio to
+    the problem's limit (the URDF's unless tightened; an ignored effort limit: the URDF's), and
+    the URDF limits the problem ignores (``limits.ignore``)."""
+    return {"peak_torque_nm": dense.peak_torque_nm, "peak_torque_ratio": dense.peak_torque_ratio,
+            "peak_rate_rad_s": dense.peak_rate_rad_s, "peak_rate_ratio": dense.peak_rate_ratio,
+            "limits_ignored": list(problem.limits.ignore)}
+
+
+def replayed_metrics(problem: Problem, q, rep, dense) -> dict:
+    """The plan's figures from the replay ``rep`` (a
+    :class:`~ffplan.planner.results.replay.ReplayReport` with its replayed arrays) and the dense
+    check ``dense`` (:class:`~ffplan.planner.results.dense_check.DenseReport`); ``q`` the plan's
+    joint knots [rad] shape (N+1, n)."""
+    robot = problem.robot_model()
+    base, ee = np.asarray(rep.base_replayed), np.asarray(rep.ee_replayed)
+    goal = np.asarray(problem.goal.ee_position, dtype=float)
+    m = {"ee_error_m": float(np.linalg.norm(ee[-1] - goal)),
+         "base_attitude_change_rad": float(attitude_distance(robot, base[-1], base[0]))}
+    if problem.goal.base_attitude is not None:
+        m["base_attitude_goal_error_rad"] = goal_attitude_error(problem, robot, base)
+    if problem.goal.ee_orientation is not None:
+        m["ee_orientation_error_rad"] = ee_orientation_error(problem, robot, base, np.asarray(q))
+    if problem.obstacles:
+        m["min_obstacle_clearance_m"] = float(dense.min_clearance_m)
+    m.update(_replayed_fuel(rep))
+    m.update(peak_metrics(problem, dense))
+    return m
+
+
+def apply_replay(plan, problem: Problem, rep, dense) -> None:
+    """Put :func:`replayed_metrics` into ``plan.metrics`` (in place); the solver's values of
+    :data:`REPLAYED_KEYS` go to ``plan.extra["solver_metrics"]``."""
+    if rep.base_replayed is None:       # nothing replayed (no trajectory)
+        return
+    new = replayed_metrics(problem, plan.q, rep, dense)
+    plan.extra["solver_metrics"] = {k: plan.metrics[k] for k in REPLAYED_KEYS if k in plan.metrics}
+    plan.metrics.update(new)

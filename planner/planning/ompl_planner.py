@@ -34,11 +34,13 @@ def set_ompl_seed(seed: int) -> int:
 
 
 def rrt_connect(dim: int, low, high, valid, start, goal, time_limit: float,
-                range_frac: float = 0.05, resolution: float = 0.005) -> np.ndarray | None:
+                range_frac: float = 0.05, resolution: float = 0.005,
+                as_tuple: bool = False) -> np.ndarray | None:
     """Plan with RRTConnect in the box ``[low, high]`` of R^dim.
 
     Args:
-        valid: ``valid(x (dim,)) -> bool``, the state validity test.
+        valid: ``valid(x) -> bool``, the state validity test; ``x`` an array of shape (dim,), or
+            a tuple of ``dim`` floats with ``as_tuple`` (cheaper to build per check).
         start, goal: end states, shape (dim,).
         time_limit: OMPL's time limit [s].
         range_frac: the planner's range as a fraction of the box's largest side.
@@ -54,7 +56,11 @@ def rrt_connect(dim: int, low, high, valid, start, goal, time_limit: float,
         b.setHigh(i, float(high[i]))
     space.setBounds(b)
     ss = og.SimpleSetup(space)
-    ss.setStateValidityChecker(lambda s: bool(valid(np.array([s[i] for i in range(dim)]))))
+    idx = range(dim)
+    if as_tuple:
+        ss.setStateValidityChecker(lambda s: bool(valid(tuple(s[i] for i in idx))))
+    else:
+        ss.setStateValidityChecker(lambda s: bool(valid(np.array([s[i] for i in idx]))))
     si = ss.getSpaceInformation()
     si.setStateValidityCheckingResolution(resolution)
     st, gl = space.allocState(), space.allocState()

@@ -30,6 +30,7 @@ seed used is reported in :attr:`Seed.rng_seed`.
 from __future__ import annotations
 
 import logging
+import math
 import time
 
 import numpy as np
@@ -89,6 +90,7 @@ class WorkspaceRegion:
             self.lo_r = max(self.lo_r, band[0] + PIW_EDGE_M)
             self.hi_r = min(self.hi_r, band[1] - PIW_EDGE_M)
         self.forbidden: list[tuple[np.ndarray, float]] = []
+        self._centre = tuple(float(c) for c in self.centre)
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -96,16 +98,16 @@ class WorkspaceRegion:
         return self.centre - self.rmax, self.centre + self.rmax
 
     def valid(self, x, strict: bool = True) -> bool:
-        """In the shell / band (``strict``), clear of the obstacles and the forbidden balls."""
-        r = float(np.linalg.norm(x - self.centre))
-        if strict and not (self.lo_r <= r <= self.hi_r):
+        """In the shell / band (``strict``), clear of the obstacles and the forbidden balls.
+        ``x``: a point (any sequence of d floats; OMPL's checker passes a tuple)."""
+        if strict and not (self.lo_r <= math.dist(x, self._centre) <= self.hi_r):
             return False
-        for o in self.problem.obstacles:
-            if o.distance(x) < EE_CLEARANCE_M:
-                return False
         for c, rad in self.forbidden:
-            if np.linalg.norm(x - c) < rad:
+            if math.dist(x, c) < rad:
                 return False
+        if self.problem.obstacles:
+            xa = np.asarray(x, dtype=float)
+            return all(o.distance(xa) >= EE_CLEARANCE_M for o in self.problem.obstacles)
         return True
 
     def admit_ends(self) -> None:
@@ -129,7 +131,7 @@ class WorkspaceRegion:
         if np.linalg.norm(x - self.x0) < FORBID_RADIUS_M + 1e-3 or \
                 np.linalg.norm(x - self.xg) < FORBID_RADIUS_M + 1e-3:
             return False
-        self.forbidden.append((x, FORBID_RADIUS_M))
+        self.forbidden.append((tuple(float(v) for v in x), FORBID_RADIUS_M))
         return True
 
     def smoothed(self, P) -> Polyline:
@@ -174,7 +176,7 @@ def workspace_seed(problem: Problem, robot: Robot, used_seed: int, time_limit_s:
     for attempt in range(max_attempts):
         if P is None:
             P = rrt_connect(robot.ee_dim, *region.bounds, region.valid, region.x0, region.xg,
-                            time_limit_s, range_frac=0.05, resolution=0.002)
+                            time_limit_s, range_frac=0.05, resolution=0.002, as_tuple=True)
         if P is None:
             raise SeedError(f"OMPL RRTConnect found no workspace path in {time_limit_s:g} s "
                             f"({band_msg}; {len(region.forbidden)} forbidden balls; last: {last_reason})",

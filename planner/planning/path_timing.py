@@ -13,8 +13,9 @@ __all__ = ["minimum_jerk", "Polyline", "smooth_polyline"]
 
 
 def minimum_jerk(tau):
-    """``(s, ds/dτ, d²s/dτ²)`` of ``s = 10τ³ - 15τ⁴ + 6τ⁵`` for τ in [0, 1]."""
-    tau = np.clip(tau, 0.0, 1.0)
+    """``(s, ds/dτ, d²s/dτ²)`` of ``s = 10τ³ - 15τ⁴ + 6τ⁵`` for τ in [0, 1] (floats for a
+    scalar τ, arrays otherwise)."""
+    tau = min(max(float(tau), 0.0), 1.0) if np.ndim(tau) == 0 else np.clip(tau, 0.0, 1.0)
     s = tau ** 3 * (10 - 15 * tau + 6 * tau ** 2)
     ds = 30 * tau ** 2 * (1 - tau) ** 2
     dds = 60 * tau * (1 - tau) * (1 - 2 * tau)

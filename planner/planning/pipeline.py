@@ -10,7 +10,9 @@
 3. **seed or warm start** and 4. **attempt** — :func:`ffplan.planner.planning.attempt.attempt`
    runs Ipopt from the library's nearest solution, the seed, the straight line in turn, then
    :func:`~ffplan.planner.planning.attempt.add_sigma_margin` re-solves with the singularity
-   margin when the solution violates it;
+   margin when the solution violates it, and
+   :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` with the URDF's torque
+   limits when the solution needs them;
 5. **plan arrays** — :func:`ffplan.planner.planning.trajectory.trajectory` and
    :func:`ffplan.planner.planning.metrics.plan_metrics`;
 6. **verify** — :func:`ffplan.planner.planning.verify.verify` (replay, goal, margin,
@@ -32,6 +34,7 @@ from ffplan.planner.planning.builds import Built
 from ffplan.planner.planning.diagnosis import diagnose, needs_diagnosis
 from ffplan.planner.planning.metrics import plan_metrics
 from ffplan.planner.planning.request import Request, load_request
+from ffplan.planner.planning.torque_limits import add_torque_limits
 from ffplan.planner.planning.trajectory import final_time, trajectory
 from ffplan.planner.planning.verify import mark_failed, verify
 from ffplan.planner.planning.warmstart import SolutionLibrary, features
@@ -46,7 +49,8 @@ def build_info(ocp: OCP, built: Built, fresh: bool, budget_s: float) -> dict:
     return {"planner": "ocp", "scheme": s.scheme, "nlpsol": s.nlpsol, "N": s.N, "nodes": s.nodes,
             "substeps": s.substeps, "base_rate": s.base_rate, "nx": tr.nx, "ng": tr.ng,
             "built_now": fresh, "build_time_s": built.total_time_s,
-            "derivatives": tr.info.get("derivatives"), "time_budget_s": budget_s, "attempts": []}
+            "derivatives": tr.info.get("derivatives"), "time_budget_s": budget_s, "attempts": [],
+            "objective": ocp.problem.to_dict()["objective"]}
 
 
 def _plan(req: Request, status: str, arrays, metrics: dict, extra: dict) -> Plan:
@@ -129,6 +133,7 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
         metrics["plan_time_s"] = req.elapsed()
         return failed_plan(req, no_start_error(req, extra), metrics, extra)
     out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
+    out = add_torque_limits(req, out, planner.builds, extra, piw=planner.piw)
     extra["setup_time_s"] = req.setup_s          # with a first build of the margin structure
     sol = out.transcription.unpack(out.result.x)
     T = final_time(out.ocp, sol)

@@ -10,28 +10,38 @@ pseudo-inverse is damped near the singularity margin (:func:`singularity_damping
 redundant arm ``h`` (:func:`null_gradient`) keeps the joints centred, away from the
 singularity and the links away from the obstacles.  The integration
 (:func:`ffplan.planner.model.resolved_rate.integrate_rates`, explicit midpoint,
-:data:`SUBSTEPS` steps per knot interval) stops early when the joints leave their limits
-by :data:`ABORT_LIMIT_RAD` or ``sigma_min`` drops below half the margin: that attempt would
-fail its checks anyway.
+:func:`substeps_for` steps per knot interval: at least :data:`SUBSTEPS`, and enough that the
+feedback gain times the step stays below :data:`MAX_GAIN_STEP`, inside the midpoint rule's
+stability region) stops early when the joints leave their limits by :data:`ABORT_LIMIT_RAD`
+or ``sigma_min`` drops below half the margin: that attempt would fail its checks anyway.
+
+Every rate evaluation needs the task Jacobian, the end effector, ``Z(q)`` and
+``sigma_min``: :class:`Kinematics` gets them from one pinocchio frame Jacobian and one CRBA
+per (q, base) and keeps them for the base rate and the abort test at the same point.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+import pinocchio as pin
 
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.geometry import arm_segments, segment_distance
-from ffplan.planner.model.resolved_rate import integrate_rates, tracking_rate
+from ffplan.planner.model.resolved_rate import integrate_rates, sym_inverse, tracking_rate
 from ffplan.planner.model.robot import Robot
+from ffplan.planner.model.simulate import base_pose_rate
 from ffplan.planner.planning.path_timing import Polyline, minimum_jerk
 from ffplan.planner.planning.seed_trajectory import EE_CLEARANCE_M
 from ffplan.planner.problem.spec import Problem
 
-__all__ = ["SUBSTEPS", "K_TRACK", "K_NULL", "ABORT_LIMIT_RAD", "OBSTACLE_INFLUENCE_M",
-           "singularity_damping", "null_gradient", "PathTracking", "track_path", "knots_from_fine"]
+__all__ = ["SUBSTEPS", "MAX_GAIN_STEP", "K_TRACK", "K_NULL", "ABORT_LIMIT_RAD", "OBSTACLE_INFLUENCE_M",
+           "singularity_damping", "null_gradient", "substeps_for", "Kinematics", "PathTracking",
+           "track_path", "knots_from_fine"]
 
-SUBSTEPS = 20              # resolved-rate steps per knot interval
+SUBSTEPS = 2               # resolved-rate steps per knot interval, at least
+MAX_GAIN_STEP = 1.5        # K_TRACK * step at most [-] (the midpoint rule is stable below 2)
 K_TRACK = 20.0             # tracking feedback gain [1/s]
 K_NULL = 2.0               # null-space gain [1/s]
 ABORT_LIMIT_RAD = 0.05     # abort an attempt this far beyond a joint limit [rad]
@@ -49,9 +59,9 @@ def _fd_gradient(f, q, f0) -> np.ndarray:
 
 
 def null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
-                  obs_gain: float = 1.0) -> np.ndarray:
+                  obs_gain: float = 1.0, sigma0: float | None = None) -> np.ndarray:
     """Gradient of the null-space cost h(q): joint-limit centring, singularity and obstacles.
-    Shape (n,)."""
+    ``sigma0``: sigma_min at ``q`` when the caller has it. Shape (n,)."""
     lo, hi = robot.lower, robot.upper
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     g = 2.0 * (q - mid) / half ** 2 * 0.1
@@ -60,7 +70,7 @@ def null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
     def sigma(qq):
         return mo.sigma_min(robot, qq, free_floating=ff)
 
-    s0 = sigma(q)
+    s0 = sigma(q) if sigma0 is None else sigma0
     if s0 < 3 * margin:
         g -= _fd_gradient(sigma, q, s0) / max(s0, 1e-6)              # h += -log(sigma)
     if problem.obstacles:
@@ -76,15 +86,83 @@ def null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
     return g
 
 
+def substeps_for(problem: Problem) -> int:
+    """Resolved-rate steps per knot interval (module docstring)."""
+    h = problem.horizon.duration / problem.horizon.intervals
+    return max(SUBSTEPS, int(math.ceil(K_TRACK * h / MAX_GAIN_STEP)))
+
+
+def _sigma_min(J: np.ndarray) -> float:
+    """Smallest singular value of a (2, n) matrix in closed form (the smaller eigenvalue of
+    J J^T), of others by SVD."""
+    if J.shape[0] != 2:
+        return float(np.linalg.svd(J, compute_uv=False)[-1])
+    a, b, c = float(J[0] @ J[0]), float(J[0] @ J[1]), float(J[1] @ J[1])
+    lam = 0.5 * (a + c) - math.sqrt(max(0.25 * (a - c) ** 2 + b * b, 0.0))
+    return math.sqrt(max(lam, 0.0))
+
+
+class Kinematics:
+    """What the rate law needs at ``(q, base)``, from one frame Jacobian and one CRBA, kept for
+    the last two points evaluated: ``J`` task Jacobian in W (position rows; J* free-floating,
+    J_q free-flying), ``x`` end effector in W [m], ``Z`` base rate map (free-floating, else
+    None), ``sigma`` sigma_min of ``J`` and ``sigma_sing`` of the singularity rows
+    (:func:`ffplan.planner.model.momentum.singularity_rows`) [m/rad]."""
+
+    def __init__(self, problem: Problem, robot: Robot):
+        self.robot, self.ff = robot, problem.free_floating
+        d = robot.ee_dim
+        self.pos = [0, 1] if robot.planar else [0, 1, 2]
+        full = [0, 1, 5] if robot.planar else list(range(6))
+        self.sing = self.pos if mo.singularity_rows(robot) == "position" else full
+        self._cache: dict = {}
+        self._d = d
+        self._tril = np.tril_indices(robot.nb, -1)
+
+    def at(self, q, base) -> dict:
+        """``{J, x, Z, sigma, sigma_sing}`` at joint angles ``q`` (n,) [rad] and base pose
+        ``base`` (3|7,) (None: the origin of W)."""
+        key = (q.tobytes(), None if base is None else base.tobytes())
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        r = self.robot
+        model, data, nb = r.model, r.data, r.nb
+        qf = r.qfull(r.identity_base() if base is None else base, q)
+        J6 = pin.computeFrameJacobian(model, data, qf, r.ee_id, pin.LOCAL_WORLD_ALIGNED)
+        x = data.oMf[r.ee_id].translation[: self._d].copy()
+        Z = None
+        if self.ff:
+            M = pin.crba(model, data, qf)               # upper triangle filled
+            if nb == 3:                     # sym_inverse reads the upper triangle only
+                Z = -sym_inverse(M[:3, :3]) @ M[:3, 3:]
+            else:
+                A = M[:nb, :nb].copy()
+                A[self._tril] = A.T[self._tril]
+                Z = -np.linalg.solve(A, M[:nb, nb:])
+            Jall = J6[:, nb:] + J6[:, :nb] @ Z
+        else:
+            Jall = J6[:, nb:]
+        J = Jall[self.pos]
+        s = _sigma_min(J)
+        s_sing = s if self.sing is self.pos else float(np.linalg.svd(Jall[self.sing], compute_uv=False)[-1])
+        out = {"J": J, "x": x, "Z": Z, "sigma": s, "sigma_sing": s_sing}
+        if len(self._cache) >= 2:
+            self._cache.pop(next(iter(self._cache)))
+        self._cache[key] = out
+        return out
+
+
 @dataclass
 class PathTracking:
-    """Result of :func:`track_path` on the fine grid (:data:`SUBSTEPS` steps per knot interval).
+    """Result of :func:`track_path` on the fine grid (``substeps`` steps per knot interval).
 
     Attributes:
         q, qd: joint angles [rad] and rates [rad/s] at the fine nodes reached. Shape (K, n).
         x_end: end effector at the last node reached (the abort point when aborted) [m].
         t_end: time of that node [s].
         aborted: the joints left their limits or sigma_min dropped below half the margin.
+        substeps: steps per knot interval (:func:`substeps_for`).
     """
 
     q: np.ndarray
@@ -92,6 +170,7 @@ class PathTracking:
     x_end: np.ndarray
     t_end: float
     aborted: bool
+    substeps: int = SUBSTEPS
 
 
 def track_path(problem: Problem, robot: Robot, path: Polyline, margin: float,
@@ -101,36 +180,45 @@ def track_path(problem: Problem, robot: Robot, path: Polyline, margin: float,
     ff = problem.free_floating
     redundant = robot.n > robot.ee_dim
     L = path.length
+    sub = substeps_for(problem)
+    kin = Kinematics(problem, robot)
 
     def rate(tt, q, base):
         s, ds, _ = minimum_jerk(tt / T)
         x_ref, tangent = path.at(L * s)
-        x = robot.ee_position(base, q)
-        J = mo.task_jacobian(robot, q, base, free_floating=ff)
-        lam = singularity_damping(np.linalg.svd(J, compute_uv=False)[-1], margin)
-        null = -K_NULL * null_gradient(problem, robot, q, base, margin, obs_gain) if redundant else None
-        return tracking_rate(J, tangent * L * ds / T, x_ref - x, K_TRACK, damping=lam, null_rate=null)
+        k = kin.at(q, base)
+        lam = singularity_damping(k["sigma"], margin)
+        null = (-K_NULL * null_gradient(problem, robot, q, base, margin, obs_gain, sigma0=k["sigma_sing"])
+                if redundant else None)
+        # full row rank: sigma > margin when undamped
+        return tracking_rate(k["J"], tangent * L * ds / T, x_ref - k["x"], K_TRACK, damping=lam,
+                             null_rate=null, full_rank=True)
+
+    def base_rate(q, qd, base):
+        if not ff:
+            return np.zeros_like(base)
+        return base_pose_rate(robot, base, kin.at(q, base)["Z"] @ qd)
 
     def abort(k, q, base):
-        return k % SUBSTEPS == 0 and bool(
+        return k % sub == 0 and bool(
             np.any(q < robot.lower - ABORT_LIMIT_RAD) or np.any(q > robot.upper + ABORT_LIMIT_RAD)
-            or mo.sigma_min(robot, q, free_floating=ff) < 0.5 * margin)
+            or kin.at(q, base)["sigma_sing"] < 0.5 * margin)
 
-    tr = integrate_rates(robot, rate, problem.start.q, T, N * SUBSTEPS,
-                         base0=problem.start.base, free_floating=ff, scheme="midpoint",
-                         end_rate=False, abort=abort)
+    tr = integrate_rates(robot, rate, problem.start.q, T, N * sub,
+                         base0=np.asarray(problem.start.base, dtype=float), free_floating=ff,
+                         scheme="midpoint", end_rate=False, abort=abort, base_rate=base_rate)
     qd = tr.qd
     if not tr.aborted:
         qd[0] = 0.0
-    return PathTracking(q=tr.q, qd=qd, x_end=robot.ee_position(tr.base[-1], tr.q[-1]),
-                        t_end=float(tr.t[-1]), aborted=tr.aborted)
+    return PathTracking(q=tr.q, qd=qd, x_end=kin.at(tr.q[-1], tr.base[-1])["x"],
+                        t_end=float(tr.t[-1]), aborted=tr.aborted, substeps=sub)
 
 
 def knots_from_fine(problem: Problem, tracking: PathTracking):
-    """The knots ``(t, q, qd)`` of a completed tracking (every :data:`SUBSTEPS`-th node, at rest
-    at both ends)."""
+    """The knots ``(t, q, qd)`` of a completed tracking (every ``tracking.substeps``-th node, at
+    rest at both ends)."""
     N = problem.horizon.intervals
-    idx = np.arange(0, N * SUBSTEPS + 1, SUBSTEPS)
+    idx = np.arange(0, N * tracking.substeps + 1, tracking.substeps)
     q, qd = tracking.q[idx].copy(), tracking.qd[idx].copy()
     qd[0] = 0.0
     qd[-1] = 0.0

@@ -18,14 +18,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ffplan.planner.errors import FFPlanError
-from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.base_motion import zero_momentum_motion
+from ffplan.planner.model.batch import ee_cm_vectors, ee_positions, sigma_mins
 from ffplan.planner.model.geometry import min_clearance
 from ffplan.planner.model.robot import Robot
 from ffplan.planner.model.simulate import free_floating, hermite
 from ffplan.planner.planning.path_timing import Polyline, minimum_jerk
 from ffplan.planner.problem.spec import Problem
 
-__all__ = ["EE_CLEARANCE_M", "LINK_CLEARANCE_M", "SIGMA_FLOOR", "CHECK_SAMPLES", "SeedError", "Seed", "seed_margin",
+__all__ = ["EE_CLEARANCE_M", "LINK_CLEARANCE_M", "SIGMA_FLOOR", "CHECK_SAMPLES", "REPLAY_TOL", "SeedError", "Seed", "seed_margin",
            "KnotReplay", "replay_knots", "SeedCheck", "check_samples", "rate_ratio",
            "time_joint_path"]
 
@@ -33,6 +34,7 @@ EE_CLEARANCE_M = 0.04      # end-effector clearance from obstacles along a works
 LINK_CLEARANCE_M = 0.005   # arm-segment clearance required on the final seed [m]
 SIGMA_FLOOR = 0.02         # seeds keep sigma_min >= max(sigma_margin, this) [m/rad]
 CHECK_SAMPLES = 4          # check samples per knot interval
+REPLAY_TOL = 1e-8          # error-estimate target of the knots' base motion [m, rad]
 JOINT_TOL_RAD = 1e-9       # joint-limit tolerance of the checks [rad]
 
 
@@ -122,16 +124,34 @@ class KnotReplay:
 
 def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_SAMPLES) -> KnotReplay:
     """Base and ee at the knots, and the dense check samples of the knot trajectory (its cubic
-    Hermite interpolant; free-floating: the base by :func:`ffplan.planner.model.simulate.free_floating`)."""
+    Hermite interpolant; free-floating: the base by
+    :func:`ffplan.planner.model.base_motion.zero_momentum_motion` to :data:`REPLAY_TOL`).
+
+    The samples' base poses are integrated too when the problem has obstacles (the clearance
+    check places the links with them); otherwise only the forbidden ball of a failed check
+    reads them, and they are interpolated between the knots (linearly, quaternion renormalised).
+    """
     base0 = np.array(problem.start.base, dtype=float)
     N = len(t) - 1
     tt = np.linspace(t[0], t[-1], N * samples + 1)
-    if problem.free_floating:
-        res = free_floating(robot, t, q, qd, base0, substeps=4 * samples, t_out=tt)
-        return KnotReplay(res.base[::samples], res.ee[::samples], tt, res.q, res.base)
     qs, _, _ = hermite(t, q, qd, tt)
-    kee = np.array([robot.ee_position(base0, qk) for qk in q])
-    return KnotReplay(np.tile(base0, (N + 1, 1)), kee, tt, qs, np.tile(base0, (len(tt), 1)))
+    if problem.free_floating:
+        exact = bool(problem.obstacles)
+        bm = zero_momentum_motion(robot, t, q, qd, base0, t_out=tt if exact else None,
+                                  tol=REPLAY_TOL, substeps=1)
+        kb = bm.at(t)
+        bs = bm.at(tt) if exact else _interpolated(robot, t, kb, tt)
+        return KnotReplay(kb, ee_positions(robot, kb, q), tt, qs, bs)
+    kb = np.tile(base0, (N + 1, 1))
+    return KnotReplay(kb, ee_positions(robot, kb, q), tt, qs, np.tile(base0, (len(tt), 1)))
+
+
+def _interpolated(robot: Robot, t, kb, tt) -> np.ndarray:
+    """Base poses at ``tt`` linearly between the knot poses ``kb`` (quaternions renormalised)."""
+    B = np.column_stack([np.interp(tt, t, kb[:, j]) for j in range(kb.shape[1])])
+    if not robot.planar:
+        B[:, 3:7] /= np.linalg.norm(B[:, 3:7], axis=1, keepdims=True)
+    return B
 
 
 @dataclass
@@ -149,12 +169,13 @@ def check_samples(problem: Problem, robot: Robot, rep: KnotReplay, band, margin:
     """Check the dense samples of a replay: sigma_min, joint limits, clearance, PIW band."""
     qs, bases = rep.q, rep.base
     ff = problem.free_floating
-    sig = np.array([mo.sigma_min(robot, qq, free_floating=ff) for qq in qs])
+    sig = sigma_mins(robot, qs, free_floating=ff)
     lim = problem.limits
     within = np.all((qs >= lim.lower - JOINT_TOL_RAD) & (qs <= lim.upper + JOINT_TOL_RAD), axis=1)
-    clear = np.array([min_clearance(problem.obstacles, robot, b, qq) for b, qq in zip(bases, qs)])
+    clear = (np.array([min_clearance(problem.obstacles, robot, b, qq) for b, qq in zip(bases, qs)])
+             if problem.obstacles else np.full(len(qs), np.inf))
     if band is not None:
-        R = np.array([mo.ee_cm_distance(robot, qq) for qq in qs])
+        R = np.linalg.norm(ee_cm_vectors(robot, qs), axis=1)
         piw = (R >= band[0]) & (R <= band[1])
     else:
         R = None

@@ -103,6 +103,13 @@ class SolutionLibrary:
                     best, bd = e, dist
         return None if best is None else (best, bd)
 
+    def copy(self) -> "SolutionLibrary":
+        """A new library with the same entries (the arrays shared: entries are never changed)."""
+        out = SolutionLibrary(self.max_per_key)
+        with self._lock:
+            out._data = {k: OrderedDict(d) for k, d in self._data.items()}
+        return out
+
     def size(self, key=None) -> int:
         """Number of stored solutions (of ``key``, or of every key)."""
         with self._lock:

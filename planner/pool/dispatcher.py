@@ -2,8 +2,12 @@
 
 The dispatcher owns the pool's state (worker processes, queued tasks, counters) under one lock,
 and runs the pool's thread (:meth:`Dispatcher.run`): it hands queued tasks to idle workers, reads
-their answers, kills a worker whose task passed its deadline (SIGKILL: Ipopt cannot be
-interrupted) and replaces workers that die, finish their recycling quota or never become ready.
+their answers, answers ``TIMEOUT`` for a task whose deadline passed, and replaces workers that die,
+finish their recycling quota or never become ready.  A task whose deadline passes before it
+starts never reaches a worker.  A worker is killed (SIGKILL: Ipopt cannot be interrupted) only
+for its own task's overrun: at the task's run limit, or when it is still solving
+``kill_grace_s`` (:data:`KILL_GRACE_S`) after the deadline was answered; a worker whose solve
+stops at its budget comes back within the grace, its late result is dropped, and it serves on.
 Workers that keep dying before they become ready make it *fatal*: it stops restarting them.
 """
 from __future__ import annotations
@@ -27,6 +31,7 @@ READY_TIMEOUT_S = 120.0      # [s] a worker that has not reported ready by then 
 KILL_JOIN_S = 5.0            # [s] wait for a killed worker to be reaped
 BUDGET_MARGIN_S = 0.25       # [s] the planner's own time budget ends this much before the hard deadline
 MAX_FAST_FAILURES = 5        # consecutive workers dying before ready -> the pool stops restarting
+KILL_GRACE_S = 3.0           # [s] after a deadline is answered, how long the worker may still return
 
 
 class Dispatcher:
@@ -39,13 +44,18 @@ class Dispatcher:
         single_threaded: start workers with one BLAS / OpenMP thread each.
         name: process name of the workers.
         max_tasks_per_worker: recycle a worker after this many tasks (None: never).
+        kill_grace_s: [s] a worker still solving this long after its task's deadline is killed.
+        memory_limit_mb: each worker's address-space cap [MiB] (None: no cap,
+            :func:`ffplan.planner.pool.worker.set_memory_limit`).
 
-    ``lock`` guards ``workers``, ``pending`` and ``counters``; ``closing`` / ``close_deadline``
+    ``lock`` guards ``workers``, ``pending``, ``expired`` (tasks whose deadline had passed when
+    they were submitted: answered ``TIMEOUT``, never queued) and ``counters``; ``closing`` / ``close_deadline``
     are set by the pool's shutdown, ``fatal`` says why the dispatcher stopped restarting workers.
     """
 
     def __init__(self, ctx, *, target: str, log_level: int, retry_cold_timeout: bool, single_threaded: bool,
-                 name: str, max_tasks_per_worker: int | None):
+                 name: str, max_tasks_per_worker: int | None, kill_grace_s: float = KILL_GRACE_S,
+                 memory_limit_mb: int | None = None):
         self.ctx = ctx
         self.target = target
         self.log_level = log_level
@@ -53,8 +63,11 @@ class Dispatcher:
         self.single_threaded = single_threaded
         self.name = name
         self.max_tasks_per_worker = max_tasks_per_worker
+        self.kill_grace_s = float(kill_grace_s)
+        self.memory_limit_mb = memory_limit_mb
         self.lock = threading.Lock()
         self.pending: collections.deque[Task] = collections.deque()
+        self.expired: collections.deque[Task] = collections.deque()     # expired when submitted
         self.workers: list[WorkerHandle] = []
         self.counters: collections.Counter = collections.Counter()
         self.closing = False
@@ -87,7 +100,8 @@ class Dispatcher:
         """Start one worker (caller holds the lock or is the dispatcher)."""
         parent, child = self.ctx.Pipe(duplex=True)
         proc = self.ctx.Process(target=worker_main, name=self.name, daemon=True,
-                                 args=(child, self.target, os.getpid(), self.log_level, self.retry_cold_timeout))
+                                 args=(child, self.target, os.getpid(), self.log_level, self.retry_cold_timeout,
+                                       self.memory_limit_mb))
         with single_threaded_env() if self.single_threaded else contextlib.nullcontext():
             proc.start()
         child.close()
@@ -164,16 +178,22 @@ class Dispatcher:
         except Exception:   # noqa: BLE001 - a failing callback must not stop the dispatcher
             log.exception("on_done callback of task %d raised", task.tid)
 
-    def _timeout_result(self, task: Task, started: bool) -> TaskResult:
+    def _timeout_result(self, task: Task, started: bool, killed: bool = False) -> TaskResult:
         timeout = task.request.get("timeout_s")
         t = f" of {timeout:g} s" if isinstance(timeout, (int, float)) else ""
-        msg = (f"solve exceeded its timeout{t}; the worker was stopped" if started
-               else f"request waited in the queue past its timeout{t}")
-        return TaskResult(ok=False, killed=started,
+        if killed:
+            msg = f"solve exceeded its timeout{t}; the worker was stopped"
+        elif started:
+            msg = (f"solve exceeded its timeout{t}; its worker is stopped if it has not returned "
+                   f"{self.kill_grace_s:g} s later")
+        else:
+            msg = f"request waited in the queue past its timeout{t} (never started)"
+        return TaskResult(ok=False, killed=killed,
                           error={"code": "TIMEOUT", "message": msg, "field": "timeout_s"})
 
     def start_task(self, w: WorkerHandle, task: Task, now: float) -> bool:
-        """Send ``task`` to the idle worker ``w`` (caller holds the lock). False if the pipe is broken."""
+        """Send ``task`` to the idle worker ``w`` (caller holds the lock). False if the pipe is broken
+        (callers check :meth:`Task.expired` first: an expired task is never sent)."""
         req = dict(task.request)
         from_deadline = req.pop("budget_from_deadline", True)
         if "call" not in req and "time_budget_s" not in req:
@@ -189,15 +209,17 @@ class Dispatcher:
         try:
             w.conn.send((task.tid, req))
         except (BrokenPipeError, OSError, ValueError):
-            task.started = task.kill_at = task.worker = w.task = None
+            task.started = task.answer_at = task.kill_at = task.worker = w.task = None
             return False
         return True
 
     def _assign(self) -> None:
         """Give pending tasks to idle ready workers; fail expired pending tasks."""
         now = time.monotonic()
-        expired, broken = [], []
+        broken = []
         with self.lock:
+            expired = list(self.expired)
+            self.expired.clear()
             idle = [w for w in self.workers if w.idle]
             while self.pending:
                 task = self.pending[0]
@@ -249,14 +271,20 @@ class Dispatcher:
                 return
             w.task = None
             w.tasks_done += 1
+            if task.answered:
+                self.counters["late_results"] += 1
         pid = w.proc.pid
-        if msg[0] == "value":
+        if task.answered:           # TIMEOUT was sent at the deadline; the worker came back in the grace
+            log.info("task %d returned %.3f s after its deadline: result dropped, worker kept", task.tid,
+                     time.monotonic() - (task.answer_at or time.monotonic()))
+        elif msg[0] == "value":
             res = TaskResult(ok=True, value=msg[2], worker_pid=pid, worker_s=msg[3])
         else:
             _, _, ok, out, status, worker_s, info = msg
             res = (TaskResult(ok=True, payload=out, status=status, worker_pid=pid, worker_s=worker_s, info=info)
                    if ok else TaskResult(ok=False, error=out, worker_pid=pid, worker_s=worker_s, info=info))
-        self._finish(task, res)
+        if not task.answered:
+            self._finish(task, res)
         if self.max_tasks_per_worker and w.tasks_done >= self.max_tasks_per_worker and not self.closing:
             with self.lock:
                 w.dead = True                      # retire it before submit() can pick it
@@ -276,7 +304,7 @@ class Dispatcher:
             code = w.proc.exitcode
         except (ValueError, AssertionError):
             code = None
-        if task is not None:
+        if task is not None and not task.answered:
             with self.lock:
                 self.counters["crashes"] += 1
             self._finish(task, TaskResult(ok=False, worker_pid=w.proc.pid, error={
@@ -287,26 +315,37 @@ class Dispatcher:
             self._kill(w)
 
     def _kill_overdue(self, w: WorkerHandle, now: float) -> None:
-        """Kill ``w`` if its task passed its deadline (answer first, then pay for the new process)."""
+        """Answer ``TIMEOUT`` for ``w``'s task at its deadline; kill ``w`` only when its task
+        overran (:meth:`Task.overdue`: the run limit, or the deadline plus the grace)."""
         with self.lock:
-            task = w.task if (w.task is not None and w.task.overdue(now)) else None
+            task = w.task
             if task is None:
                 return
-            w.task = None
-            w.dead = True                  # no submit() may pick it in the meantime
-            self.counters["timeouts"] += 1
-        log.warning("task %d passed its deadline: killing worker pid %s", task.tid, w.proc.pid)
+            answer, kill = task.due(now), task.overdue(now)
+            if not (answer or kill):
+                return
+            if answer:
+                task.answered = True
+                self.counters["timeouts"] += 1
+            if kill:
+                w.task = None
+                w.dead = True                  # no submit() may pick it in the meantime
+                self.counters["kills"] += 1
         pid, ready_before = w.proc.pid, w.ready
-        self._kill(w)
-        res = self._timeout_result(task, started=True)
-        res.worker_pid = pid
-        self._finish(task, res)
-        self._respawn(ready_before, "deadline passed")
+        if answer:                             # answer first, then pay for the new process
+            res = self._timeout_result(task, started=True, killed=kill)
+            res.worker_pid = pid
+            self._finish(task, res)
+        if kill:
+            log.warning("task %d overran its deadline: killing worker pid %s", task.tid, pid)
+            self._kill(w)
+            self._respawn(ready_before, "task overran its deadline")
 
     def fail_all(self, code: str, message: str) -> None:
         with self.lock:
-            pending = list(self.pending)
+            pending = list(self.expired) + list(self.pending)
             self.pending.clear()
+            self.expired.clear()
             running = [w for w in self.workers if w.task is not None]
         for t in pending:
             self._finish(t, TaskResult(ok=False, error={"code": code, "message": message}))
@@ -314,6 +353,8 @@ class Dispatcher:
             t, w.task = w.task, None
             pid = w.proc.pid
             self._kill(w)                      # abandoned mid-solve: nothing to wait for
+            if t.answered:
+                continue
             self._finish(t, TaskResult(ok=False, worker_pid=pid, error={"code": code, "message": message}))
 
     # --- the dispatcher thread ------------------------------------------------------------
@@ -330,7 +371,9 @@ class Dispatcher:
 
     def _next_wake(self, workers: list[WorkerHandle]) -> list[float]:
         """The times at which the dispatcher must look again (caller holds the lock)."""
-        times = [w.task.kill_at for w in workers if w.task is not None and w.task.kill_at is not None]
+        running = [w.task for w in workers if w.task is not None]
+        times = [t.kill_at for t in running if t.kill_at is not None]
+        times += [t.answer_at for t in running if t.answer_at is not None and not t.answered]
         times += [t.deadline for t in self.pending if t.deadline is not None]
         times += [w.started + READY_TIMEOUT_S for w in workers if not w.ready]
         return times
@@ -343,7 +386,7 @@ class Dispatcher:
                 workers = [w for w in self.workers if not w.dead]
                 wake_at = self._next_wake(workers)
                 closing, close_deadline = self.closing, self.close_deadline
-                idle_all = not self.pending and all(w.task is None for w in workers)
+                idle_all = not self.pending and not self.expired and all(w.task is None for w in workers)
             if closing and idle_all:
                 return
             if closing and close_deadline is not None:

@@ -7,10 +7,13 @@ The pool:
 * feeds them from a bounded queue: :meth:`WorkerPool.submit` never blocks; it raises
   :class:`~ffplan.planner.errors.BusyError` at once when the queue is full;
 * gives every task an optional absolute deadline (``time.monotonic()``) and an optional run limit
-  [s] from dispatch: a task still queued at its deadline fails with ``TIMEOUT``; a worker still
-  solving at the deadline or run limit is killed, replaced by a fresh one, and the task fails with
-  ``TIMEOUT`` (``TaskResult.killed``); a worker that dies fails its task with ``INTERNAL`` and is
-  replaced (:mod:`ffplan.planner.pool.dispatcher`);
+  [s] from dispatch: a task whose deadline passes before it starts fails with ``TIMEOUT`` and
+  never reaches a worker; a task still solving at its deadline is answered ``TIMEOUT`` then, and
+  its worker is killed and replaced only if it is still solving ``kill_grace_s`` later; at the
+  run limit the worker is killed at once (``TaskResult.killed``); a worker that dies fails its
+  task with ``INTERNAL`` and is replaced (:mod:`ffplan.planner.pool.dispatcher`);
+* caps each worker's address space (``memory_limit_mb``, :func:`~ffplan.planner.pool.worker.set_memory_limit`):
+  a solve that runs out of it fails with ``RESOURCE_LIMIT`` and its worker is replaced;
 * calls each task's ``on_done(TaskResult)`` exactly once, from its dispatcher thread (a task
   refused by :meth:`WorkerPool.submit` raises instead).
 
@@ -28,9 +31,9 @@ import time
 from typing import Callable
 
 from ffplan.planner.errors import BusyError, FFPlanError, InvalidRequestError
-from ffplan.planner.pool.dispatcher import KILL_JOIN_S, Dispatcher
+from ffplan.planner.pool.dispatcher import KILL_GRACE_S, KILL_JOIN_S, Dispatcher
 from ffplan.planner.pool.task import Task, TaskResult
-from ffplan.planner.pool.worker import DEFAULT_TARGET
+from ffplan.planner.pool.worker import DEFAULT_TARGET, check_memory_limit, default_memory_limit_mb
 
 log = logging.getLogger(__name__)
 
@@ -62,12 +65,18 @@ class WorkerPool:
         single_threaded: start workers with one BLAS / OpenMP thread each
             (:func:`~ffplan.planner.pool.worker.single_threaded_env`).
         name: process name of the workers.
+        kill_grace_s: [s] a worker still solving this long after its task's deadline (answered
+            ``TIMEOUT`` at the deadline) is killed and replaced.
+        memory_limit_mb: each worker's address-space cap [MiB]; None: the default
+            (:func:`~ffplan.planner.pool.worker.default_memory_limit_mb`, or ``$FFPLAN_WORKER_MEMORY_MB``);
+            0: no cap.
     """
 
     def __init__(self, n_workers: int, *, target: str = DEFAULT_TARGET, queue_size: int = 16,
                  start_method: str = "spawn", max_tasks_per_worker: int | None = None,
                  log_level: int = logging.WARNING, retry_cold_timeout: bool = False,
-                 single_threaded: bool = False, name: str = "ffplan-worker"):
+                 single_threaded: bool = False, name: str = "ffplan-worker",
+                 kill_grace_s: float = KILL_GRACE_S, memory_limit_mb: int | None = None):
         if not isinstance(n_workers, int) or n_workers < 1:
             raise InvalidRequestError("workers must be a positive integer", field="workers", value=n_workers,
                                       allowed=">= 1")
@@ -77,12 +86,18 @@ class WorkerPool:
         if not _importable(target):
             raise InvalidRequestError("worker target not found", field="target", value=target,
                                       allowed="an importable 'module:function'")
+        if not (isinstance(kill_grace_s, (int, float)) and 0 <= kill_grace_s < float("inf")):
+            raise InvalidRequestError("kill grace must be a finite number of seconds >= 0", field="kill_grace_s",
+                                      value=kill_grace_s, allowed=">= 0 s")
+        mem = default_memory_limit_mb(n_workers) if memory_limit_mb is None else memory_limit_mb
+        self.memory_limit_mb = check_memory_limit(mem, "memory_limit_mb") or None
         self.n_workers = n_workers
         self.target = target
         self.queue_size = queue_size
         self._d = Dispatcher(mp.get_context(start_method), target=target, log_level=log_level,
                              retry_cold_timeout=retry_cold_timeout, single_threaded=single_threaded, name=name,
-                             max_tasks_per_worker=max_tasks_per_worker)
+                             max_tasks_per_worker=max_tasks_per_worker, kill_grace_s=kill_grace_s,
+                             memory_limit_mb=self.memory_limit_mb)
         self._ids = itertools.count(1)
         self._thread: threading.Thread | None = None
 
@@ -158,8 +173,10 @@ class WorkerPool:
                                 hint="retry later or on another node")
             task = Task(tid=next(self._ids), request=dict(request),
                         deadline=None if deadline is None else float(deadline), on_done=on_done,
-                        submitted=time.monotonic(), run_limit_s=run_limit_s)
-            if idle and not d.pending:
+                        submitted=time.monotonic(), run_limit_s=run_limit_s, kill_grace_s=d.kill_grace_s)
+            if task.expired(task.submitted):
+                d.expired.append(task)     # answered TIMEOUT by the dispatcher; not a queue place
+            elif idle and not d.pending:
                 # fast path: hand it to an idle worker from this thread (no dispatcher wake-up on the way)
                 if not d.start_task(idle[0], task, task.submitted):
                     d.pending.append(task)
@@ -169,7 +186,9 @@ class WorkerPool:
         return task.tid
 
     def stats(self) -> dict:
-        """Load figures: workers, ready, busy, queue (waiting), queue_max, timeouts, restarts, ..."""
+        """Load figures: workers, ready, busy, queue (waiting), queue_max, timeouts (answered
+        ``TIMEOUT``), kills (workers killed for an overrun), late_results (dropped results of
+        answered tasks), restarts, ..."""
         d = self._d
         with d.lock:
             live = [w for w in d.workers if not w.dead]
@@ -181,7 +200,8 @@ class WorkerPool:
                 "queue": len(d.pending),
                 "queue_max": self.queue_size,
                 "completed": c["completed"], "timeouts": c["timeouts"], "restarts": c["restarts"],
-                "crashes": c["crashes"], "rejected": c["rejected"],
+                "crashes": c["crashes"], "rejected": c["rejected"], "kills": c["kills"],
+                "late_results": c["late_results"], "memory_limit_mb": self.memory_limit_mb,
                 "worker_pids": [w.proc.pid for w in live],
                 "closing": d.closing,
                 "fatal": d.fatal,

@@ -17,7 +17,9 @@ class TaskResult:
         error: ``{"code", "message", "field"?, "traceback"?}`` when not ``ok``.
         value: what a call task's function returned, when ``ok``.
         worker_pid: pid of the worker that ran it (None if never started).
-        killed: the worker was killed at the task's deadline (``error`` is ``TIMEOUT``).
+        killed: the worker was killed when the answer was sent (``error`` is ``TIMEOUT``): at the
+            run limit.  At a deadline the answer comes first and the worker is killed only if it
+            is still solving ``kill_grace_s`` later (:class:`Task`).
         info: extra facts from the worker, e.g. ``{"cold_retry": {"first_wall_s": s}}``.
         queued_s: time waiting in the queue [s]; run_s: dispatch to result [s];
         worker_s: time inside the worker (solve + plan JSON encoding) [s].
@@ -46,7 +48,11 @@ class Task:
     """One queued or running task (pool side).
 
     ``deadline`` is an absolute ``time.monotonic()`` (None: none); ``run_limit_s`` [s] bounds the
-    time from dispatch (None: none); ``kill_at`` is the earlier of the two once it runs.
+    time from dispatch (None: none).  Once it runs, ``answer_at`` is the earlier of the two: then
+    the task is answered ``TIMEOUT`` (``answered``); ``kill_at`` is the earlier of the run limit
+    and ``deadline + kill_grace_s`` [s]: then its worker is killed if it is still solving.  A
+    worker whose solve honours its time budget returns within the grace and lives on (its late
+    result is dropped).
     """
 
     tid: int
@@ -55,16 +61,25 @@ class Task:
     on_done: Callable[[TaskResult], None]
     submitted: float
     run_limit_s: float | None = None
+    kill_grace_s: float = 0.0
     started: float | None = None
+    answer_at: float | None = None
     kill_at: float | None = None
+    answered: bool = False
     worker: "WorkerHandle | None" = None
 
     def start(self, now: float) -> None:
-        """Mark the task running from ``now`` and fix when its worker is killed."""
+        """Mark the task running from ``now`` and fix when it is answered and its worker killed."""
         self.started = now
         limit = math.inf if self.run_limit_s is None else now + self.run_limit_s
-        end = min(limit, math.inf if self.deadline is None else self.deadline)
-        self.kill_at = None if end == math.inf else end
+        deadline = math.inf if self.deadline is None else self.deadline
+        answer, kill = min(limit, deadline), min(limit, deadline + self.kill_grace_s)
+        self.answer_at = None if answer == math.inf else answer
+        self.kill_at = None if kill == math.inf else kill
+
+    def due(self, now: float) -> bool:
+        """A running task that must be answered ``TIMEOUT`` now (not answered yet)."""
+        return not self.answered and self.answer_at is not None and self.answer_at <= now
 
     def expired(self, now: float) -> bool:
         """A queued task whose deadline passed."""

@@ -18,7 +18,9 @@ a :class:`ffplan.planner.results.plan.Plan` (or a plan dict).  A *call* task
 
 Typed errors (:class:`~ffplan.planner.errors.FFPlanError`) become error dicts with their code;
 any other exception becomes ``INTERNAL`` (with the traceback under ``"traceback"``), so one bad
-task never ends the worker.  Workers ignore SIGINT (the parent handles Ctrl-C) and die with their
+task never ends the worker.  A worker's address space is capped (``RLIMIT_AS``,
+:func:`set_memory_limit`); a solve that hits the cap (``MemoryError``) is answered
+``RESOURCE_LIMIT`` and the worker then exits, so the pool replaces it with a fresh process.  Workers ignore SIGINT (the parent handles Ctrl-C) and die with their
 parent (``PR_SET_PDEATHSIG`` on Linux, plus a check of the parent pid between tasks).
 """
 from __future__ import annotations
@@ -29,6 +31,7 @@ import importlib
 import json
 import logging
 import os
+import resource
 import signal
 import sys
 import threading
@@ -36,11 +39,16 @@ import time
 import traceback
 from typing import Callable, Iterator
 
-from ffplan.planner.errors import FFPlanError, InvalidRequestError
+from ffplan.planner.errors import FFPlanError, InvalidRequestError, ResourceLimitError
 
 log = logging.getLogger(__name__)
 
 DEFAULT_TARGET = "ffplan.planner.planning.session:plan"
+MEMORY_LIMIT_ENV = "FFPLAN_WORKER_MEMORY_MB"   # the default cap [MiB] of every pool's workers (0: none)
+DEFAULT_MEMORY_LIMIT_MB = 4096   # [MiB] cap of a worker's address space (at most RAM_FRACTION / workers)
+MIN_MEMORY_LIMIT_MB = 512        # [MiB] smallest cap accepted: a planner worker maps 0.5-0.9 GiB
+RAM_FRACTION = 0.75              # the workers' caps together stay below this share of the RAM
+_MEMORY = {"limit_mb": None}     # this process's cap (set by set_memory_limit)
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 PR_SET_PDEATHSIG = 1
 
@@ -77,6 +85,64 @@ def single_threaded_env() -> Iterator[None]:
                     os.environ.pop(k, None)
                 else:
                     os.environ[k] = v
+
+
+def check_memory_limit(mb, field: str) -> int:
+    """A memory cap [MiB]: 0 (no cap) or an integer >= :data:`MIN_MEMORY_LIMIT_MB`."""
+    if isinstance(mb, bool) or not isinstance(mb, int) or not (mb == 0 or mb >= MIN_MEMORY_LIMIT_MB):
+        raise InvalidRequestError("worker memory cap must be 0 (none) or an integer number of MiB",
+                                  field=field, value=mb, allowed=f"0 or >= {MIN_MEMORY_LIMIT_MB} MiB")
+    return mb
+
+
+def default_memory_limit_mb(n_workers: int) -> int:
+    """The default cap [MiB] of each of ``n_workers`` workers: ``$FFPLAN_WORKER_MEMORY_MB`` if
+    set, else :data:`DEFAULT_MEMORY_LIMIT_MB` or :data:`RAM_FRACTION` of the RAM shared by the
+    workers if that is less (never below :data:`MIN_MEMORY_LIMIT_MB`)."""
+    env = os.environ.get(MEMORY_LIMIT_ENV, "").strip()
+    if env:
+        try:
+            return check_memory_limit(int(env), MEMORY_LIMIT_ENV)
+        except ValueError:
+            raise InvalidRequestError("not an integer number of MiB", field=MEMORY_LIMIT_ENV, value=env,
+                                      allowed=f"0 or >= {MIN_MEMORY_LIMIT_MB}") from None
+    try:
+        ram_mb = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**20
+    except (ValueError, OSError, AttributeError):
+        return DEFAULT_MEMORY_LIMIT_MB
+    share = int(RAM_FRACTION * ram_mb / max(1, n_workers))
+    return max(MIN_MEMORY_LIMIT_MB, min(DEFAULT_MEMORY_LIMIT_MB, share))
+
+
+def set_memory_limit(limit_mb: int | None) -> None:
+    """Cap this process's address space (``RLIMIT_AS``) at ``limit_mb`` [MiB] (None / 0: leave
+    it; never above the hard limit).  Allocations beyond it raise ``MemoryError``."""
+    if not limit_mb:
+        return
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    want = int(limit_mb) * 2**20
+    if hard != resource.RLIM_INFINITY:
+        want = min(want, hard)
+    try:
+        resource.setrlimit(resource.RLIMIT_AS, (want, hard))
+        _MEMORY["limit_mb"] = want // 2**20
+    except (ValueError, OSError) as exc:
+        log.warning("cannot cap the worker's memory at %s MiB: %s", limit_mb, exc)
+
+
+def out_of_memory(exc: BaseException) -> bool:
+    """Whether ``exc`` says an allocation failed: ``MemoryError``, or CasADi's C++
+    ``std::bad_alloc`` re-raised as ``RuntimeError``."""
+    return isinstance(exc, MemoryError) or (isinstance(exc, RuntimeError) and "bad_alloc" in str(exc))
+
+
+def resource_error() -> dict:
+    """The ``RESOURCE_LIMIT`` error dict of a solve that ran out of the worker's memory cap."""
+    cap = _MEMORY["limit_mb"]
+    return ResourceLimitError(f"the solve ran out of the worker's memory cap ({cap} MiB)" if cap
+                              else "the solve ran out of memory", field="problem",
+                              allowed=f"requests that fit in {cap} MiB" if cap else None,
+                              hint="fewer intervals or obstacles; the worker was replaced").to_dict()
 
 
 def resolve_target(target: str, field: str = "target") -> Callable:
@@ -128,6 +194,9 @@ def solve(fn: Callable, req: dict) -> tuple[dict | None, dict | None]:
     except FFPlanError as exc:
         return None, exc.to_dict()
     except Exception as exc:   # noqa: BLE001 - the worker must survive and report anything the solver raises
+        if out_of_memory(exc):
+            log.error("solve ran out of memory (cap %s MiB): %s", _MEMORY["limit_mb"], str(exc)[:200])
+            return None, resource_error()
         log.error("solve raised %s\n%s", type(exc).__name__, traceback.format_exc())
         return None, internal_error(exc)
 
@@ -171,12 +240,17 @@ def _call_task(req: dict, cache: dict) -> tuple:
     except FFPlanError as exc:
         return False, exc.to_dict(), time.monotonic() - t0
     except Exception as exc:   # noqa: BLE001 - reported to the parent, the worker goes on
+        if out_of_memory(exc):
+            return False, resource_error(), time.monotonic() - t0
         return False, internal_error(exc), time.monotonic() - t0
 
 
-def worker_main(conn, target: str, parent_pid: int, log_level: int, retry_cold_timeout: bool = False) -> None:
-    """Entry point of a worker process (module level: picklable for spawn)."""
+def worker_main(conn, target: str, parent_pid: int, log_level: int, retry_cold_timeout: bool = False,
+                memory_limit_mb: int | None = None) -> None:
+    """Entry point of a worker process (module level: picklable for spawn).  After a
+    ``RESOURCE_LIMIT`` answer it exits (its heap may be fragmented): the pool starts a new one."""
     set_pdeathsig()
+    set_memory_limit(memory_limit_mb)
     if os.getppid() != parent_pid:        # the parent died before prctl took effect
         os._exit(0)
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # Ctrl-C is the parent's to handle
@@ -206,4 +280,6 @@ def worker_main(conn, target: str, parent_pid: int, log_level: int, retry_cold_t
         try:
             conn.send(out)
         except (BrokenPipeError, OSError):
+            return
+        if out[0] == "result" and not out[2] and (out[3] or {}).get("code") == ResourceLimitError.code:
             return

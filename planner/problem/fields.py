@@ -11,10 +11,11 @@ import numpy as np
 
 from ffplan.planner.errors import ProblemError
 
-__all__ = ["unknown_key", "check_keys", "table", "is_number", "number", "integer", "boolean",
+__all__ = ["MAX_ABS_NUMBER", "unknown_key", "check_keys", "table", "is_number", "range_text", "number", "integer", "boolean",
            "string", "vector", "scalar_or_vector", "unit_quaternion"]
 
 QUAT_NORM_TOL = 1e-3     # |q| may differ from 1 by this before it is rejected (then normalised)
+MAX_ABS_NUMBER = 1e12    # no number of a problem is larger in magnitude (positions, angles, weights, ...)
 
 
 def unknown_key(key: str, path: str, allowed) -> ProblemError:
@@ -50,15 +51,34 @@ def is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def number(v, fld: str, *, positive=False, nonneg=False, allowed=None) -> float:
-    """A finite float (optionally > 0 or >= 0)."""
+def range_text(lo: float | None, hi: float | None, unit: str = "") -> str:
+    """``"[lo, hi] unit"`` (an open side as ``>=`` / ``<=``): the ``allowed`` of a range error."""
+    u = f" {unit}" if unit else ""
+    if lo is not None and hi is not None:
+        return f"[{lo:g}, {hi:g}]{u}"
+    return f">= {lo:g}{u}" if lo is not None else f"<= {hi:g}{u}"
+
+
+def number(v, fld: str, *, positive=False, nonneg=False, allowed=None, lo: float | None = None,
+           hi: float | None = None, unit: str = "") -> float:
+    """A finite float of magnitude at most :data:`MAX_ABS_NUMBER` (optionally > 0 or >= 0, and
+    inside ``[lo, hi]``; ``unit`` names the unit in the range error)."""
     if not is_number(v):
         raise ProblemError(f"{fld} must be a number", field=fld, value=v,
                            allowed=allowed or "a finite number")
-    x = float(v)
+    try:
+        x = float(v)
+    except OverflowError:                  # an int beyond the float range
+        x = math.inf
     if not math.isfinite(x):
         raise ProblemError(f"{fld} must be finite", field=fld, value=v,
                            allowed=allowed or "a finite number")
+    if (lo is not None and x < lo) or (hi is not None and x > hi):
+        raise ProblemError(f"{fld} is out of range", field=fld, value=v,
+                           allowed=range_text(lo, hi, unit))
+    if abs(x) > MAX_ABS_NUMBER:
+        raise ProblemError(f"{fld} is too large in magnitude", field=fld, value=v,
+                           allowed=allowed or f"|{fld}| <= {MAX_ABS_NUMBER:g}")
     if positive and not x > 0:
         raise ProblemError(f"{fld} must be positive", field=fld, value=v, allowed=allowed or "> 0")
     if nonneg and x < 0:
@@ -67,14 +87,16 @@ def number(v, fld: str, *, positive=False, nonneg=False, allowed=None) -> float:
     return x
 
 
-def integer(v, fld: str, *, minimum: int | None = None) -> int:
-    """An int (not a bool), optionally >= ``minimum``."""
+def integer(v, fld: str, *, minimum: int | None = None, maximum: int | None = None) -> int:
+    """An int (not a bool), optionally >= ``minimum`` and <= ``maximum``."""
+    allowed = ("an integer in " + range_text(minimum, maximum)
+               if minimum is not None or maximum is not None else "an integer")
     if not isinstance(v, int) or isinstance(v, bool):
-        raise ProblemError(f"{fld} must be an integer", field=fld, value=v,
-                           allowed="an integer" + (f" >= {minimum}" if minimum is not None else ""))
+        raise ProblemError(f"{fld} must be an integer", field=fld, value=v, allowed=allowed)
     if minimum is not None and v < minimum:
-        raise ProblemError(f"{fld} must be >= {minimum}", field=fld, value=v,
-                           allowed=f"an integer >= {minimum}")
+        raise ProblemError(f"{fld} must be >= {minimum}", field=fld, value=v, allowed=allowed)
+    if maximum is not None and v > maximum:
+        raise ProblemError(f"{fld} must be <= {maximum}", field=fld, value=v, allowed=allowed)
     return int(v)
 
 

@@ -19,9 +19,10 @@ Top-level keys of a problem (a TOML file or the same dict inline)::
     [limits]    joint (bool: URDF position limits, default true); rate [rad/s] (scalar or n, default URDF);
                 torque [N m] (scalar or n, optional: enforced via the torque constraint);
                 piw (bool: PIW radius band constraint, default false)
-    [[obstacles]] {type = "sphere", center, radius} | {type = "box", center, half_extents}   (in W)
+    [[obstacles]] {type = "sphere", center, radius} | {type = "box", center, half_extents}
+                  | {type = "capsule", center, half_axis, radius}   (in W)
     [solver]    time_budget_s, max_iter, tol, seed (RNG seed), initial_guess ("ompl" | "straight"),
-                sigma_margin (sigma_min(J*) >= margin), nlpsol ("ipopt" | "fatrop"), warm_start (bool),
+                sigma_margin (sigma_min(J*) >= margin), nlpsol ("ipopt"; "fatrop" is refused), warm_start (bool),
                 diagnose (bool, default true: an INFEASIBLE fixed-duration plan is re-solved at 3x the
                 duration and with a free final time to suggest a duration,
                 :mod:`ffplan.planner.planning.diagnosis`)
@@ -38,12 +39,14 @@ from pathlib import Path
 from ffplan.planner.errors import ProblemError, UnknownProblemError
 from ffplan.planner.model.robot import PROBLEMS_DIR
 from ffplan.planner.problem.spec import Problem
-from ffplan.planner.problem.validation import validate
+from ffplan.planner.problem.validation import check_counts, validate
 
-__all__ = ["list_problems", "read_toml", "load_problem", "deep_merge", "parse_set",
-           "parse_value"]
+__all__ = ["MAX_TABLE_DEPTH", "list_problems", "read_toml", "load_problem", "deep_merge",
+           "copy_table", "parse_set", "parse_value"]
 
 log = logging.getLogger(__name__)
+
+MAX_TABLE_DEPTH = 32     # nesting of tables / lists in a problem or its overrides (as the service's JSON)
 
 
 # --- the shipped problems and TOML files ------------------------------------------------------
@@ -135,7 +138,7 @@ def load_problem(spec, overrides: dict | None = None) -> Problem:
     if isinstance(spec, Problem):
         raw, source = spec.to_dict(), spec.source
     elif isinstance(spec, dict):
-        raw = copy.deepcopy(spec)
+        raw = spec                               # deep_merge copies it
     elif isinstance(spec, (str, Path)):
         s = str(spec)
         p = Path(s)
@@ -145,31 +148,51 @@ def load_problem(spec, overrides: dict | None = None) -> Problem:
     else:
         raise ProblemError("a problem is a name, a path or a table", field="problem",
                            value=type(spec).__name__, allowed="str | path | dict")
+    check_counts(overrides)               # before copying a huge request
+    check_counts(raw)
     return validate(deep_merge(raw, overrides), source=source, base_dir=base_dir)
 
 
 # --- overrides and --set ----------------------------------------------------------------------
+def copy_table(v, fld: str = "problem", limit: int = MAX_TABLE_DEPTH, _depth: int = 0):
+    """A deep copy of a table of dicts, lists and scalars, several times faster than
+    ``copy.deepcopy`` on large requests; :class:`ProblemError` (``field`` = ``fld``) when it
+    nests deeper than ``limit`` (the recursion stops there)."""
+    if isinstance(v, (dict, list, tuple)) and _depth >= limit:
+        raise ProblemError(f"{fld} nests tables or lists deeper than {limit} levels", field=fld,
+                           value=f"depth > {limit}", allowed=f"at most {limit} levels")
+    if isinstance(v, dict):
+        return {k: copy_table(x, fld, limit, _depth + 1) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        out = [copy_table(x, fld, limit, _depth + 1) for x in v]
+        return out if isinstance(v, list) else tuple(out)
+    if v is None or isinstance(v, (str, int, float, bool)):
+        return v
+    return copy.deepcopy(v)
+
+
 def deep_merge(base: dict, overrides: dict | None) -> dict:
     """Recursive merge of ``overrides`` over ``base`` (new dict; inputs untouched).
 
     Tables merge key by key; any other value (scalars, lists — also the
     ``obstacles`` array) replaces the base value.  Unknown keys are kept and
     rejected later by the validation.  Raises :class:`ProblemError` when the
-    overrides are not a table.
+    overrides are not a table, or either nests deeper than :data:`MAX_TABLE_DEPTH`.
     """
-    out = copy.deepcopy(base)
+    out = copy_table(base)
     if overrides is None:
         return out
     if not isinstance(overrides, dict):
         raise ProblemError("overrides must be a table (dict)", field="overrides",
                            value=overrides, allowed="a partial problem with the same keys")
+    overrides = copy_table(overrides, "overrides")
 
     def rec(dst, src):
         for k, v in src.items():
             if isinstance(v, dict) and isinstance(dst.get(k), dict):
                 rec(dst[k], v)
             else:
-                dst[k] = copy.deepcopy(v)
+                dst[k] = v                       # overrides is a private copy already
     rec(out, overrides)
     return out
 
@@ -179,11 +202,11 @@ def parse_value(text: str):
     tables), else the text itself."""
     try:
         return json.loads(text)
-    except ValueError:
+    except (ValueError, RecursionError):
         pass
     try:
         return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+    except (tomllib.TOMLDecodeError, RecursionError):
         return text
 
 

@@ -16,15 +16,20 @@ import numpy as np
 from ffplan.planner.costs import OBJECTIVE_TYPES
 from ffplan.planner.model.robot import Robot, get_robot, load_robot
 
-__all__ = ["MODES", "OBJECTIVES", "INITIAL_GUESSES", "NLPSOLS", "OBSTACLE_TYPES", "Start", "Goal",
+__all__ = ["MODES", "OBJECTIVES", "INITIAL_GUESSES", "NLPSOLS", "OBSTACLE_TYPES", "LIMIT_KINDS",
+           "GOAL_TOL_M", "GOAL_ATT_TOL_RAD", "Start", "Goal",
            "Horizon", "Objective", "Limits", "Obstacle", "SolverOptions", "Problem",
            "robot_from_spec", "readonly"]
 
 MODES = ("free-floating", "free-flying")
 OBJECTIVES = OBJECTIVE_TYPES                 # "effort", "fuel", "attitude", "time"
 INITIAL_GUESSES = ("ompl", "straight")
-NLPSOLS = ("ipopt", "fatrop")
-OBSTACLE_TYPES = ("sphere", "box")
+NLPSOLS = ("ipopt",)                         # fatrop: refused by the validation (UNSUPPORTED_NLPSOLS)
+OBSTACLE_TYPES = ("sphere", "box", "capsule")
+LIMIT_KINDS = ("position", "velocity", "effort")   # the URDF limits a problem may ignore (limits.ignore)
+GOAL_TOL_M = 1e-4          # default goal.tolerance_m: replayed end effector at the goal [m]
+GOAL_ATT_TOL_RAD = 1e-4    # default goal.attitude_tolerance_rad: replayed base attitude / ee
+                           # orientation at its goal [rad]
 
 
 def readonly(a) -> np.ndarray:
@@ -61,12 +66,16 @@ class Goal:
 
     ``ee_position`` [m] shape (2,) or (3,); ``base_attitude``: planar theta [rad]
     (float), spatial quaternion xyzw shape (4,), or None; ``ee_orientation``:
-    spatial quaternion xyzw shape (4,) or None.
+    spatial quaternion xyzw shape (4,) or None.  ``tolerance_m`` [m] and
+    ``attitude_tolerance_rad`` [rad]: how far the *replayed* plan may end from them and be
+    ``solved`` (:mod:`ffplan.planner.planning.verify`).
     """
 
     ee_position: np.ndarray
     base_attitude: Any = None
     ee_orientation: np.ndarray | None = None
+    tolerance_m: float = GOAL_TOL_M
+    attitude_tolerance_rad: float = GOAL_ATT_TOL_RAD
 
 
 @dataclass(frozen=True)
@@ -92,11 +101,13 @@ class Horizon:
 
 @dataclass(frozen=True)
 class Objective:
-    """Objective ``type`` (one of :data:`OBJECTIVES`) and optional non-negative ``weights``
-    (keys in :data:`ffplan.planner.costs.WEIGHT_KEYS`)."""
+    """Objective ``type`` (one of :data:`OBJECTIVES`), optional non-negative ``weights``
+    (keys in :data:`ffplan.planner.costs.WEIGHT_KEYS`) and the fuel's ``lever_arm_m`` [m]:
+    the fuel is ``int |f|_1 + |tau|_1 / lever_arm_m dt`` [N s] (default 1 m)."""
 
     type: str
     weights: dict = field(default_factory=dict)
+    lever_arm_m: float = 1.0
 
     def weight(self, key: str, default: float = 0.0) -> float:
         """A weight by name, ``default`` if not given."""
@@ -105,9 +116,18 @@ class Objective:
 
 @dataclass(frozen=True, eq=False)
 class Limits:
-    """Limits. ``joint``: enforce URDF position limits; ``lower``/``upper`` [rad] shape (n,)
-    (the URDF's; ±inf when ``joint`` is false); ``rate`` [rad/s] shape (n,);
-    ``torque`` [N m] shape (n,) or None; ``piw``: PIW radius band constraint."""
+    """Limits: the URDF's, tightened by the problem, never dropped unless ``ignore`` says so.
+
+    ``joint``: enforce the URDF position limits (false iff ``"position"`` is ignored);
+    ``lower``/``upper`` [rad] shape (n,) (the URDF's; ±inf when ignored); ``rate`` [rad/s]
+    shape (n,) (the URDF velocity limits or tighter; inf where ignored); ``torque`` [N m]
+    shape (n,) (the URDF effort limits or tighter; None when ``"effort"`` is ignored);
+    ``piw``: PIW radius band constraint; ``ignore``: the URDF limits (of
+    :data:`LIMIT_KINDS`) the problem declares it does not enforce; ``torque_default``: the
+    torques are the URDF's (the problem sets no ``limits.torque``), so the OCP adds its torque
+    constraint only when a solution needs it
+    (:func:`ffplan.planner.planning.torque_limits.add_torque_limits`).
+    """
 
     joint: bool
     lower: np.ndarray
@@ -115,22 +135,36 @@ class Limits:
     rate: np.ndarray
     torque: np.ndarray | None
     piw: bool = False
+    ignore: tuple = ()
+    torque_default: bool = False
 
 
 @dataclass(frozen=True, eq=False)
 class Obstacle:
-    """A sphere (``radius`` [m]) or an axis-aligned box (``half_extents`` [m], shape (2|3,)) in W."""
+    """An obstacle in W: a sphere (``radius`` [m]; a disc in the plane), an axis-aligned box
+    (``half_extents`` [m], shape (2|3,)) or a capsule (the points within ``radius`` [m] of the
+    segment ``center ± half_axis`` [m], shape (2|3,); a stadium in the plane)."""
 
     type: str
     center: np.ndarray
     radius: float | None = None
     half_extents: np.ndarray | None = None
+    half_axis: np.ndarray | None = None
+
+    def axis_ends(self) -> tuple[np.ndarray, np.ndarray]:
+        """The capsule's axis segment ``(center - half_axis, center + half_axis)`` [m]."""
+        return self.center - self.half_axis, self.center + self.half_axis
 
     def distance(self, p) -> float:
         """Signed distance from point ``p`` (shape (2|3,)) to the obstacle [m] (< 0 inside)."""
         p = np.asarray(p, dtype=float)
         if self.type == "sphere":
             return float(np.linalg.norm(p - self.center) - self.radius)
+        if self.type == "capsule":
+            a, b = self.axis_ends()
+            ab = b - a
+            s = min(1.0, max(0.0, float((p - a) @ ab) / max(float(ab @ ab), 1e-300)))
+            return float(np.linalg.norm(a + s * ab - p) - self.radius)
         d = np.abs(p - self.center) - self.half_extents
         outside = np.linalg.norm(np.maximum(d, 0.0))
         inside = min(float(np.max(d)), 0.0)
@@ -139,6 +173,9 @@ class Obstacle:
     def to_dict(self) -> dict:
         d = {"type": self.type, "center": self.center.tolist()}
         if self.type == "sphere":
+            d["radius"] = self.radius
+        elif self.type == "capsule":
+            d["half_axis"] = self.half_axis.tolist()
             d["radius"] = self.radius
         else:
             d["half_extents"] = self.half_extents.tolist()
@@ -222,6 +259,8 @@ class Problem:
             goal["base_attitude"] = float(ba) if np.ndim(ba) == 0 else np.asarray(ba).tolist()
         if self.goal.ee_orientation is not None:
             goal["ee_orientation"] = self.goal.ee_orientation.tolist()
+        goal["tolerance_m"] = self.goal.tolerance_m
+        goal["attitude_tolerance_rad"] = self.goal.attitude_tolerance_rad
         hz: dict = {"duration": self.horizon.duration, "intervals": self.horizon.intervals}
         if self.horizon.range:
             hz["duration"] = {"min": self.horizon.min_duration, "max": self.horizon.max_duration,
@@ -232,13 +271,12 @@ class Problem:
                 hz["max_duration"] = self.horizon.max_duration
             if self.horizon.min_duration is not None:
                 hz["min_duration"] = self.horizon.min_duration
-        lim: dict = {"joint": self.limits.joint, "rate": self.limits.rate.tolist(),
-                     "piw": self.limits.piw}
-        if self.limits.torque is not None:
-            lim["torque"] = self.limits.torque.tolist()
+        lim = self.limits_dict()
         obj: dict = {"type": self.objective.type}
         if self.objective.weights:
             obj["weights"] = {k: float(v) for k, v in self.objective.weights.items()}
+        if self.objective.lever_arm_m != 1.0:
+            obj["lever_arm_m"] = float(self.objective.lever_arm_m)
         s = self.solver
         return {
             "name": self.name, "description": self.description, "robot": robot, "mode": self.mode,
@@ -250,6 +288,19 @@ class Problem:
                        "sigma_margin": s.sigma_margin, "nlpsol": s.nlpsol,
                        "warm_start": s.warm_start, "diagnose": s.diagnose},
         }
+
+    def limits_dict(self) -> dict:
+        """The ``limits`` table of :meth:`to_dict` (non-finite rates / torques left out: they
+        are the URDF's, or ignored, and load back so)."""
+        L = self.limits
+        lim: dict = {"joint": L.joint, "piw": L.piw}
+        if np.all(np.isfinite(L.rate)):
+            lim["rate"] = L.rate.tolist()
+        if L.torque is not None and not L.torque_default and np.all(np.isfinite(L.torque)):
+            lim["torque"] = L.torque.tolist()
+        if L.ignore:
+            lim["ignore"] = list(L.ignore)
+        return lim
 
     def structure_key(self) -> tuple:
         """What determines the NLP's shape (hashable), so built NLPs can be cached.
@@ -269,6 +320,7 @@ class Problem:
             robot_key, self.mode, self.horizon.intervals, self.horizon.free_time,
             self.objective.type, tuple(sorted((k, float(v)) for k, v in self.objective.weights.items())),
             self.goal.base_attitude is not None, self.goal.ee_orientation is not None,
-            self.limits.joint, self.limits.torque is not None, self.limits.piw,
+            self.limits.joint, self.limits.torque is not None and not self.limits.torque_default,
+            self.limits.piw,
             self.solver.sigma_margin > 0, tuple(o.type for o in self.obstacles),
         )

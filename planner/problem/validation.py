@@ -23,7 +23,10 @@ from ffplan.planner.model.robot import Robot, get_robot, robot_catalog
 from ffplan.planner.problem import fields as F
 from ffplan.planner.problem.reach import check_goal_reachable
 from ffplan.planner.problem.spec import (
+    GOAL_ATT_TOL_RAD,
+    GOAL_TOL_M,
     INITIAL_GUESSES,
+    LIMIT_KINDS,
     MODES,
     NLPSOLS,
     OBJECTIVES,
@@ -41,7 +44,9 @@ from ffplan.planner.problem.spec import (
 )
 
 __all__ = ["SCHEMA", "ROBOT_TABLE_KEYS", "OBSTACLE_KEYS", "SOLVER_DEFAULTS", "FREE_TIME_MAX_FACTOR",
-           "DURATION_RANGE_KEYS", "RANGE_TIME_WEIGHT",
+           "DURATION_RANGE_KEYS", "RANGE_TIME_WEIGHT", "MAX_INTERVALS", "MAX_OBSTACLES",
+           "MAX_OBSTACLE_INTERVALS", "DURATION_RANGE_S", "TIME_BUDGET_RANGE_S", "MAX_ITER", "TOL_RANGE",
+           "MAX_SEED", "UNSUPPORTED_NLPSOLS", "check_size", "check_counts",
            "validate", "validate_robot", "validate_limits", "validate_start", "validate_goal",
            "validate_horizon", "validate_objective", "validate_obstacles", "validate_solver",
            "check_physics"]
@@ -50,19 +55,41 @@ __all__ = ["SCHEMA", "ROBOT_TABLE_KEYS", "OBSTACLE_KEYS", "SOLVER_DEFAULTS", "FR
 SCHEMA: dict[str, tuple[str, ...] | None] = {
     "name": None, "description": None, "robot": None, "mode": None,
     "start": ("q", "base"),
-    "goal": ("ee_position", "base_attitude", "ee_orientation"),
+    "goal": ("ee_position", "base_attitude", "ee_orientation", "tolerance_m", "attitude_tolerance_rad"),
     "horizon": ("duration", "intervals", "free_time", "max_duration", "min_duration"),
-    "objective": ("type", "weights"),
-    "limits": ("joint", "rate", "torque", "piw"),
+    "objective": ("type", "weights", "lever_arm_m"),
+    "limits": ("joint", "rate", "torque", "piw", "ignore"),
     "obstacles": None,
     "solver": tuple(f.name for f in dataclasses.fields(SolverOptions)),
 }
 ROBOT_TABLE_KEYS = ("urdf", "root", "ee_frame")
-OBSTACLE_KEYS = {"sphere": ("type", "center", "radius"), "box": ("type", "center", "half_extents")}
+OBSTACLE_KEYS = {"sphere": ("type", "center", "radius"), "box": ("type", "center", "half_extents"),
+                 "capsule": ("type", "center", "half_axis", "radius")}
 SOLVER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SolverOptions)}
 FREE_TIME_MAX_FACTOR = 3.0   # default horizon.max_duration with a free final time, x duration
 DURATION_RANGE_KEYS = ("min", "max", "guess")
+LEVER_ARM_RANGE_M = (1e-3, 1e3)   # objective.lever_arm_m [m]: torque / lever arm counts as force
 RANGE_TIME_WEIGHT = 10.0     # default objective.weights.time of a duration range [cost unit / s]
+
+# Size and range limits, checked before anything is built (docs/problems.md, "Limits").  The NLP
+# grows with the intervals and with intervals x obstacles (set-up measured once by hand on a
+# shared 2-core machine: planar3 N = 500 3.4 s, 160 MB peak RSS; spatial7 N = 200 58 s, 520 MB
+# with a cold PIW cache; planar3 N = 20 with 64 obstacles 15.7k constraint rows, 31 s, 520 MB).
+MAX_INTERVALS = 500               # horizon.intervals in [1, MAX_INTERVALS]
+MAX_OBSTACLES = 32                # entries of [[obstacles]]
+MAX_OBSTACLE_INTERVALS = 640      # horizon.intervals x number of obstacles
+# [s] every duration: duration, its {min, max, guess}, max_duration.  The upper end bounds the
+# OMPL seed's path tracking, whose step count grows with T (1e4 s with 1 interval: 232 s of seed)
+DURATION_RANGE_S = (1e-3, 1e3)
+TIME_BUDGET_RANGE_S = (1e-3, 3600.0)   # [s] solver.time_budget_s
+MAX_ITER = 100_000                # solver.max_iter in [1, MAX_ITER]
+TOL_RANGE = (1e-14, 1.0)          # solver.tol
+MAX_SEED = 2**32 - 1              # solver.seed in [0, MAX_SEED] (the OMPL RNG seed is 32-bit)
+# NLP plugins CasADi has but ffplan refuses, with the reason (the error's hint)
+UNSUPPORTED_NLPSOLS = {
+    "fatrop": "fatrop's structure detection cannot handle this transcription (the knot "
+              "variables are not ordered stage by stage), so every fatrop build fails",
+}
 
 
 def validate(raw: dict, source: str | None = None, base_dir: Path | None = None) -> Problem:
@@ -84,6 +111,7 @@ def validate(raw: dict, source: str | None = None, base_dir: Path | None = None)
     horizon = validate_horizon(F.table(raw, "horizon", required=True))
     objective = validate_objective(F.table(raw, "objective"), mode, horizon)
     obstacles = validate_obstacles(raw.get("obstacles", []), robot)
+    check_size(horizon, obstacles)
     solver = validate_solver(F.table(raw, "solver"))
     problem = Problem(name=name, description=desc, robot=rspec, mode=mode, start=start, goal=goal,
                       horizon=horizon, objective=objective, limits=limits, obstacles=obstacles,
@@ -119,18 +147,68 @@ def validate_robot(raw: dict, base_dir: Path | None) -> tuple[object, Robot]:
     return rspec, robot_from_spec(rspec)
 
 
+def _ignored(lim: dict) -> tuple[str, ...]:
+    """``limits.ignore``: the URDF limits the problem declares it does not enforce (a subset
+    of :data:`LIMIT_KINDS`, in that order); ``limits.joint = false`` ignores ``"position"``."""
+    raw = lim.get("ignore", [])
+    if isinstance(raw, str) or not isinstance(raw, list):
+        raise ProblemError("limits.ignore must be a list of limit names", field="limits.ignore",
+                           value=raw, allowed="a list of " + " | ".join(LIMIT_KINDS))
+    for i, k in enumerate(raw):
+        F.string(k, f"limits.ignore[{i}]", LIMIT_KINDS)
+    joint = F.boolean(lim.get("joint", "position" not in raw), "limits.joint")
+    if joint and "position" in raw:
+        raise ProblemError("limits.joint = true contradicts limits.ignore = [\"position\"]",
+                           field="limits.joint", value=joint,
+                           allowed="false (or leave it out) when position limits are ignored")
+    names = set(raw) | (set() if joint else {"position"})
+    return tuple(k for k in LIMIT_KINDS if k in names)
+
+
+def _urdf_limit(values) -> np.ndarray:
+    """A URDF velocity / effort limit vector with unset (<= 0) entries as inf."""
+    v = np.asarray(values, dtype=float)
+    return np.where(v > 0, v, np.inf)
+
+
+def _within_urdf(given: np.ndarray, urdf: np.ndarray, fld: str, kind: str, unit: str,
+                 robot: Robot) -> None:
+    """A problem may tighten a URDF limit, not loosen it (unless ``limits.ignore`` names it)."""
+    for i in range(robot.n):
+        if given[i] > urdf[i]:
+            raise ProblemError(f"{fld} = {given[i]:.6g} {unit} for joint {i} ({robot.joint_names[i]}) "
+                               f"exceeds the URDF {kind} limit {urdf[i]:.6g} {unit}", field=fld,
+                               value=float(given[i]), allowed=f"<= {urdf[i]:.6g} {unit} (the URDF's)",
+                               hint=f"a problem may tighten the robot's limits; to drop one, say "
+                                    f"limits.ignore = [\"{kind}\"]")
+
+
 def validate_limits(lim: dict, robot: Robot) -> Limits:
-    """The ``[limits]`` table: joint limits on/off, rates [rad/s], torques [N m], PIW band."""
+    """The ``[limits]`` table: the URDF's position, velocity [rad/s] and effort [N m] limits,
+    which ``rate`` / ``torque`` may tighten and ``ignore`` (:func:`_ignored`) may drop, and the
+    PIW band."""
     n = robot.n
-    joint = F.boolean(lim.get("joint", True), "limits.joint")
-    rate = (F.scalar_or_vector(lim["rate"], "limits.rate", n) if "rate" in lim
-            else np.array(robot.velocity_limit, dtype=float))
-    torque = F.scalar_or_vector(lim["torque"], "limits.torque", n) if "torque" in lim else None
+    ignore = _ignored(lim)
+    joint = "position" not in ignore
+    vmax, emax = _urdf_limit(robot.velocity_limit), _urdf_limit(robot.effort_limit)
+    if "rate" in lim:
+        rate = np.broadcast_to(F.scalar_or_vector(lim["rate"], "limits.rate", n), (n,)).copy()
+        if "velocity" not in ignore:
+            _within_urdf(rate, vmax, "limits.rate", "velocity", "rad/s", robot)
+    else:
+        rate = np.full(n, np.inf) if "velocity" in ignore else vmax
+    if "torque" in lim:
+        torque = np.broadcast_to(F.scalar_or_vector(lim["torque"], "limits.torque", n), (n,)).copy()
+        if "effort" not in ignore:
+            _within_urdf(torque, emax, "limits.torque", "effort", "N m", robot)
+    else:
+        torque = None if "effort" in ignore else emax
     piw = F.boolean(lim.get("piw", False), "limits.piw")
     lower = robot.lower if joint else np.full(n, -np.inf)
     upper = robot.upper if joint else np.full(n, np.inf)
     return Limits(joint=joint, lower=readonly(lower), upper=readonly(upper), rate=readonly(rate),
-                  torque=None if torque is None else readonly(torque), piw=piw)
+                  torque=None if torque is None else readonly(torque), piw=piw, ignore=ignore,
+                  torque_default=torque is not None and "torque" not in lim)
 
 
 def validate_start(st: dict, robot: Robot, limits: Limits) -> Start:
@@ -188,7 +266,22 @@ def validate_goal(gl: dict, robot: Robot, mode: str, start: Start) -> Goal:
                                field="goal.ee_orientation", value=gl["ee_orientation"],
                                allowed="spatial robots (quaternion xyzw)")
         eori = readonly(F.unit_quaternion(gl["ee_orientation"], "goal.ee_orientation"))
-    return Goal(ee_position=readonly(gpos), base_attitude=battitude, ee_orientation=eori)
+    tol = F.number(gl.get("tolerance_m", GOAL_TOL_M), "goal.tolerance_m", positive=True,
+                   allowed="a distance > 0 m (the replayed end effector's, at T)")
+    att_tol = F.number(gl.get("attitude_tolerance_rad", GOAL_ATT_TOL_RAD),
+                       "goal.attitude_tolerance_rad", positive=True,
+                       allowed="an angle > 0 rad (the replayed attitude's, at T)")
+    return Goal(ee_position=readonly(gpos), base_attitude=battitude, ee_orientation=eori,
+                tolerance_m=tol, attitude_tolerance_rad=att_tol)
+
+
+def _duration(v, fld: str, *, nonneg: bool = False) -> float:
+    """A duration [s] inside :data:`DURATION_RANGE_S` (``nonneg``: 0 is allowed too)."""
+    lo, hi = DURATION_RANGE_S
+    if nonneg and F.is_number(v) and v == 0:
+        return 0.0
+    return F.number(v, fld, positive=True, lo=lo, hi=hi, unit="s",
+                    allowed=f"a duration in [{lo:g}, {hi:g}] s")
 
 
 def _duration_range(d: dict, hz: dict, N: int) -> Horizon:
@@ -199,8 +292,8 @@ def _duration_range(d: dict, hz: dict, N: int) -> Horizon:
         if k not in d:
             raise ProblemError(f"missing key 'horizon.duration.{k}'", field=f"horizon.duration.{k}",
                                allowed="horizon.duration = {min = .., max = ..} [s], 0 < min < max")
-    tmin = F.number(d["min"], "horizon.duration.min", positive=True, allowed="a duration > 0 s")
-    tmax = F.number(d["max"], "horizon.duration.max", positive=True, allowed="a duration > 0 s")
+    tmin = _duration(d["min"], "horizon.duration.min")
+    tmax = _duration(d["max"], "horizon.duration.max")
     if not tmin < tmax:
         raise ProblemError("horizon.duration.min must be below horizon.duration.max",
                            field="horizon.duration.min", value=tmin, allowed=f"< max = {tmax:g} s")
@@ -212,7 +305,7 @@ def _duration_range(d: dict, hz: dict, N: int) -> Horizon:
                                        "free_time / min_duration / max_duration")
     guess = math.sqrt(tmin * tmax)
     if "guess" in d:
-        guess = F.number(d["guess"], "horizon.duration.guess", positive=True)
+        guess = _duration(d["guess"], "horizon.duration.guess")
         if not tmin <= guess <= tmax:
             raise ProblemError("horizon.duration.guess is outside [min, max]",
                                field="horizon.duration.guess", value=guess,
@@ -228,25 +321,27 @@ def validate_horizon(hz: dict) -> Horizon:
         if k not in hz:
             raise ProblemError(f"missing key 'horizon.{k}'", field=f"horizon.{k}",
                                allowed="duration [s] > 0 or {min, max}" if k == "duration"
-                               else "an integer >= 1")
-    N = F.integer(hz["intervals"], "horizon.intervals", minimum=1)
+                               else f"an integer in [1, {MAX_INTERVALS}]")
+    N = F.integer(hz["intervals"], "horizon.intervals", minimum=1, maximum=MAX_INTERVALS)
     if isinstance(hz["duration"], dict):
         return _duration_range(hz["duration"], hz, N)
-    T = F.number(hz["duration"], "horizon.duration", positive=True,
-                 allowed="a duration > 0 s, or a range {min = .., max = ..} [s]")
+    if not F.is_number(hz["duration"]):
+        raise ProblemError("horizon.duration must be a number or a range", field="horizon.duration",
+                           value=hz["duration"], allowed="a duration [s], or a range {min = .., max = ..} [s]")
+    T = _duration(hz["duration"], "horizon.duration")
     free_time = F.boolean(hz.get("free_time", False), "horizon.free_time")
     tmax = tmin = None
     if "max_duration" in hz:
-        tmax = F.number(hz["max_duration"], "horizon.max_duration", positive=True)
+        tmax = _duration(hz["max_duration"], "horizon.max_duration")
     if "min_duration" in hz:
-        tmin = F.number(hz["min_duration"], "horizon.min_duration", nonneg=True)
+        tmin = _duration(hz["min_duration"], "horizon.min_duration", nonneg=True)
     if (tmax is not None or tmin is not None) and not free_time:
         raise ProblemError("horizon.max_duration / min_duration need free_time = true",
                            field="horizon.max_duration" if tmax is not None else "horizon.min_duration",
                            value=tmax if tmax is not None else tmin,
                            allowed="only with horizon.free_time = true")
     if free_time:
-        tmax = FREE_TIME_MAX_FACTOR * T if tmax is None else tmax
+        tmax = min(FREE_TIME_MAX_FACTOR * T, DURATION_RANGE_S[1]) if tmax is None else tmax
         tmin = 0.0 if tmin is None else tmin
         if not tmin < tmax:
             raise ProblemError("horizon.min_duration must be below horizon.max_duration",
@@ -285,14 +380,19 @@ def validate_objective(ob: dict, mode: str, horizon: Horizon) -> Objective:
                            hint="set horizon.free_time = true and horizon.max_duration")
     if horizon.range and otype != "time" and "time" not in weights:
         weights["time"] = RANGE_TIME_WEIGHT
-    return Objective(type=otype, weights=weights)
+    lo, hi = LEVER_ARM_RANGE_M
+    lever = F.number(ob.get("lever_arm_m", 1.0), "objective.lever_arm_m", allowed=f"{lo:g} .. {hi:g} [m]")
+    if not lo <= lever <= hi:
+        raise ProblemError("objective.lever_arm_m out of range", field="objective.lever_arm_m", value=lever,
+                           allowed=f"{lo:g} .. {hi:g} [m]")
+    return Objective(type=otype, weights=weights, lever_arm_m=lever)
 
 
 def _obstacle(o, i: int, dim: int) -> Obstacle:
     fld = f"obstacles[{i}]"
     if not isinstance(o, dict):
         raise ProblemError(f"{fld} must be a table", field=fld, value=o,
-                           allowed="{type, center, radius | half_extents}")
+                           allowed="{type, center, radius | half_extents | half_axis and radius}")
     if "type" not in o:
         raise ProblemError(f"missing key '{fld}.type'", field=f"{fld}.type",
                            allowed=" | ".join(OBSTACLE_TYPES))
@@ -306,8 +406,22 @@ def _obstacle(o, i: int, dim: int) -> Obstacle:
     if ot == "sphere":
         return Obstacle("sphere", readonly(c), radius=F.number(o["radius"], f"{fld}.radius",
                                                                positive=True))
+    if ot == "capsule":
+        ha = F.vector(o["half_axis"], f"{fld}.half_axis", dim, what=" [m] (centre to one end of the axis)")
+        r = F.number(o["radius"], f"{fld}.radius", positive=True)
+        return Obstacle("capsule", readonly(c), radius=r, half_axis=readonly(ha))
     he = F.vector(o["half_extents"], f"{fld}.half_extents", dim, positive=True, what=" > 0 [m]")
     return Obstacle("box", readonly(c), half_extents=readonly(he))
+
+
+def check_counts(raw) -> None:
+    """The sizes that can be checked before a table is copied or merged: at most
+    :data:`MAX_OBSTACLES` obstacles (``raw``: a problem table or overrides; anything else is
+    left to :func:`validate`)."""
+    obs = raw.get("obstacles") if isinstance(raw, dict) else None
+    if isinstance(obs, list) and len(obs) > MAX_OBSTACLES:
+        raise ProblemError(f"too many obstacles ({len(obs)})", field="obstacles",
+                           value=len(obs), allowed=f"at most {MAX_OBSTACLES} [[obstacles]] entries")
 
 
 def validate_obstacles(obs_raw, robot: Robot) -> tuple[Obstacle, ...]:
@@ -315,20 +429,41 @@ def validate_obstacles(obs_raw, robot: Robot) -> tuple[Obstacle, ...]:
     if not isinstance(obs_raw, list):
         raise ProblemError("obstacles must be an array of tables", field="obstacles",
                            value=obs_raw, allowed="[[obstacles]] entries")
+    check_counts({"obstacles": obs_raw})
     return tuple(_obstacle(o, i, robot.ee_dim) for i, o in enumerate(obs_raw))
 
 
+def check_size(horizon: Horizon, obstacles: tuple) -> None:
+    """The NLP's size: intervals x obstacles at most :data:`MAX_OBSTACLE_INTERVALS`."""
+    n = horizon.intervals * len(obstacles)
+    if n > MAX_OBSTACLE_INTERVALS:
+        raise ProblemError(f"{horizon.intervals} intervals x {len(obstacles)} obstacles = {n} is too "
+                           "large an NLP", field="obstacles", value=len(obstacles),
+                           allowed=f"horizon.intervals x obstacles <= {MAX_OBSTACLE_INTERVALS}",
+                           hint="fewer obstacles (merge them into boxes) or fewer intervals")
+
+
+def _nlpsol(v) -> str:
+    """``solver.nlpsol``: one of :data:`NLPSOLS`; the refused plugins say why."""
+    if isinstance(v, str) and v in UNSUPPORTED_NLPSOLS:
+        raise ProblemError(f"solver.nlpsol {v!r} is not supported", field="solver.nlpsol", value=v,
+                           allowed=" | ".join(NLPSOLS), hint=UNSUPPORTED_NLPSOLS[v])
+    return F.string(v, "solver.nlpsol", NLPSOLS)
+
+
 def validate_solver(sv: dict) -> SolverOptions:
-    """The ``[solver]`` table over :data:`SOLVER_DEFAULTS`."""
+    """The ``[solver]`` table over :data:`SOLVER_DEFAULTS` (ranges: :data:`TIME_BUDGET_RANGE_S`,
+    :data:`MAX_ITER`, :data:`TOL_RANGE`, :data:`MAX_SEED`)."""
     sv = {**SOLVER_DEFAULTS, **sv}
     return SolverOptions(
-        time_budget_s=F.number(sv["time_budget_s"], "solver.time_budget_s", positive=True),
-        max_iter=F.integer(sv["max_iter"], "solver.max_iter", minimum=1),
-        tol=F.number(sv["tol"], "solver.tol", positive=True),
-        seed=F.integer(sv["seed"], "solver.seed", minimum=0),
+        time_budget_s=F.number(sv["time_budget_s"], "solver.time_budget_s", positive=True,
+                               lo=TIME_BUDGET_RANGE_S[0], hi=TIME_BUDGET_RANGE_S[1], unit="s"),
+        max_iter=F.integer(sv["max_iter"], "solver.max_iter", minimum=1, maximum=MAX_ITER),
+        tol=F.number(sv["tol"], "solver.tol", positive=True, lo=TOL_RANGE[0], hi=TOL_RANGE[1]),
+        seed=F.integer(sv["seed"], "solver.seed", minimum=0, maximum=MAX_SEED),
         initial_guess=F.string(sv["initial_guess"], "solver.initial_guess", INITIAL_GUESSES),
         sigma_margin=F.number(sv["sigma_margin"], "solver.sigma_margin", nonneg=True),
-        nlpsol=F.string(sv["nlpsol"], "solver.nlpsol", NLPSOLS),
+        nlpsol=_nlpsol(sv["nlpsol"]),
         warm_start=F.boolean(sv["warm_start"], "solver.warm_start"),
         diagnose=F.boolean(sv["diagnose"], "solver.diagnose"),
     )

@@ -2,12 +2,12 @@
 
 The OCP enforces its path constraints at a few points per interval; a plan claims
 them for the whole trajectory.  :func:`dense_check` samples the plan's own
-interpolant (:meth:`ffplan.planner.results.plan.Plan.sample`: the cubic Hermite joints,
-the replay's base motion, the model's torques) at :data:`SAMPLES_PER_INTERVAL`
+interpolant (:func:`ffplan.planner.results.sampling.sample_plan`: the cubic Hermite joints,
+the model's torques, and the replay's base motion when there are obstacles) at :data:`SAMPLES_PER_INTERVAL`
 evenly spaced times per knot interval and measures, independently of the OCP:
 
-* **clearance**: the exact distance of every link segment (pinocchio placements,
-  :func:`ffplan.planner.model.geometry.arm_segments`) to every obstacle: spheres in closed form
+* **clearance**: the exact distance of every link segment (pinocchio placements
+  of all samples, :func:`ffplan.planner.model.batch.joint_origins`) to every obstacle: spheres in closed form
   (the clamped projection of the centre), boxes by coal (the collision library pinocchio
   uses) with the link as a zero-radius capsule; signed (< 0: penetration).  Between two samples a point of a link moves at most as far as the
   farther-moving end of that link (rigid link, motion nearly linear over the short gap),
@@ -27,8 +27,9 @@ from dataclasses import asdict, dataclass, field
 import coal
 import numpy as np
 
-from ffplan.planner.model.geometry import arm_segments
+from ffplan.planner.model.batch import joint_origins
 from ffplan.planner.model.robot import Robot
+from ffplan.planner.results.sampling import sample_plan
 
 __all__ = ["DenseReport", "dense_check", "dense_times", "segment_obstacle_distance",
            "SAMPLES_PER_INTERVAL", "CLEARANCE_TOL_M", "JOINT_TOL_RAD", "RATE_TOL", "TORQUE_REL_TOL",
@@ -68,6 +69,8 @@ class DenseReport:
     torque_excursion_rel: float = -math.inf
     peak_torque_ratio: float = math.nan
     peak_rate_ratio: float = math.nan
+    peak_torque_nm: float = math.nan      # max |tau| over samples and joints [N m]
+    peak_rate_rad_s: float = math.nan     # max |qd| over samples and joints [rad/s]
     passed: bool = True
     reasons: list = field(default_factory=list)
 
@@ -107,13 +110,18 @@ def _frame(a3: np.ndarray, b3: np.ndarray) -> coal.Transform3s:
 
 
 def _geometry(o):
-    """``(coal shape, pose)`` of an obstacle (a sphere or an axis-aligned box; planar boxes are
-    prisms :data:`PLANAR_BOX_DEPTH_M` deep on each side of the plane)."""
+    """``(coal shape, pose)`` of an obstacle (a sphere, a capsule or an axis-aligned box; planar
+    boxes are prisms :data:`PLANAR_BOX_DEPTH_M` deep on each side of the plane)."""
     c = np.zeros(3)
     c[: len(o.center)] = o.center
     tf = coal.Transform3s(np.eye(3), c)
     if o.type == "sphere":
         return coal.Sphere(float(o.radius)), tf
+    if o.type == "capsule":
+        a3, b3 = np.zeros(3), np.zeros(3)
+        for x3, x in zip((a3, b3), o.axis_ends()):
+            x3[: len(x)] = x
+        return coal.Capsule(float(o.radius), float(np.linalg.norm(b3 - a3))), _frame(a3, b3)
     h = np.full(3, PLANAR_BOX_DEPTH_M)
     h[: len(o.half_extents)] = o.half_extents
     return coal.Box(*(2.0 * h)), tf
@@ -150,7 +158,8 @@ def _obstacle_distances(o, segs: np.ndarray) -> np.ndarray:
 
 def _clearance(obstacles, robot: Robot, base, q, t, rep: DenseReport) -> None:
     """Clearance at the samples and the bound between them (into ``rep``)."""
-    segs = np.array([arm_segments(robot, b, qq) for b, qq in zip(base, q)])   # (K, L, 2, d)
+    P = joint_origins(robot, base, q)                                         # (K, L + 1, d)
+    segs = np.stack([P[:, :-1], P[:, 1:]], axis=2)                            # (K, L, 2, d)
     c = np.min([_obstacle_distances(o, segs).min(axis=1) for o in obstacles], axis=0)   # (K,)
     k = int(np.argmin(c))
     rep.min_clearance_m, rep.min_clearance_t_s = float(c[k]), float(t[k])
@@ -171,6 +180,8 @@ def _limits(limits, robot: Robot, S, rep: DenseReport) -> None:
     rate = np.asarray(limits.rate, dtype=float)
     rep.rate_excursion = float(np.max(np.abs(S.qd) - rate))
     rep.peak_rate_ratio = float(np.max(np.abs(S.qd) / rate))
+    rep.peak_rate_rad_s = float(np.max(np.abs(S.qd)))
+    rep.peak_torque_nm = float(np.max(np.abs(S.tau)))
     if rep.rate_excursion > RATE_TOL:
         rep.reasons.append(f"a joint rate is {rep.rate_excursion:.3g} rad/s beyond its limit "
                            f"between knots > {RATE_TOL:g}")
@@ -192,7 +203,7 @@ def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> Dens
     """
     robot = problem.robot_model()
     t = dense_times(plan.t, per_interval)
-    S = plan.sample(t)
+    S = sample_plan(plan, t, kinematics=bool(problem.obstacles))   # the base: for the clearance only
     rep = DenseReport(samples=len(t))
     if problem.obstacles:
         _clearance(problem.obstacles, robot, S.base, S.q, S.t, rep)

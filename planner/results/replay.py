@@ -6,8 +6,10 @@ between), and the base motion and end-effector path that trajectory causes.
 the CasADi twin) and compares:
 
 * ``free-floating``: the zero-momentum base motion from ``plan.base[0]``
-  (:func:`ffplan.planner.model.simulate.free_floating`, RK4 with ``substeps`` steps per knot
-  interval).  At every knot: base attitude (:func:`ffplan.planner.model.robot.attitude_distance`)
+  (:func:`ffplan.planner.model.base_motion.zero_momentum_motion`: RK4 on pinocchio's base
+  twists, the steps per knot interval doubled until Richardson's error estimate is at most
+  :data:`INTEGRATION_TOL`, 1e-4 of the tolerances; the estimate is reported).  At every
+  knot: base attitude (:func:`ffplan.planner.model.robot.attitude_distance`)
   against ``plan.base``, base position against ``plan.base`` and end-effector
   position against ``plan.ee``.
 * ``free-flying``: the base is held at ``plan.base[0]`` by the jets.  At every
@@ -28,8 +30,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ffplan.planner.model import simulate
+from ffplan.planner.model.base_motion import zero_momentum_motion
+from ffplan.planner.model.batch import ee_positions
 from ffplan.planner.errors import PlanFileError
 from ffplan.planner.results.plan import Plan
+from ffplan.planner.results.sampling import INTEGRATION_TOL as SAMPLING_TOL
 from ffplan.planner.results.sampling import plan_robot
 from ffplan.planner.model.robot import Robot, attitude_distance
 
@@ -39,7 +44,9 @@ EE_TOL_M = 1e-3          # end-effector (and base) position deviation [m]
 ATT_TOL_RAD = 1e-3       # base attitude deviation [rad]
 FUEL_REL_TOL = 0.02      # relative fuel deviation [-]
 FUEL_ABS_FLOOR = 1e-3    # [N s + N m s]: the fuel deviation is divided by max(|claimed|, this)
-SUBSTEPS = 20            # RK4 steps (free-floating) / Simpson sub-intervals (free-flying) per knot interval
+SUBSTEPS = 20            # Simpson sub-intervals per knot interval (free-flying fuel)
+START_SUBSTEPS = 1       # free-floating: RK4 steps per knot interval to start from (then doubled)
+INTEGRATION_TOL = SAMPLING_TOL   # free-floating: target of the integration error estimate [m, rad]
 MODES = ("free-floating", "free-flying")
 
 
@@ -70,9 +77,15 @@ class ReplayReport:
     att_tol_rad: float = ATT_TOL_RAD
     fuel_rel_tol: float = FUEL_REL_TOL
     substeps: int = SUBSTEPS
+    fuel_linear_replayed: float = math.nan    # force part of fuel_replayed [N s] (free-flying)
+    fuel_angular_replayed: float = math.nan   # torque part [N m s] (free-flying)
+    integration_error: float = math.nan       # free-floating: error estimate of the base motion [m, rad]
+    base_replayed: np.ndarray | None = field(default=None, repr=False)   # (N+1, 3|7) replayed base
+    ee_replayed: np.ndarray | None = field(default=None, repr=False)     # (N+1, 2|3) replayed ee [m]
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The report's figures (the replayed arrays left out)."""
+        return {k: v for k, v in asdict(self).items() if k not in ("base_replayed", "ee_replayed")}
 
 
 def robot_for_plan(plan: Plan) -> Robot:
@@ -104,7 +117,7 @@ def _check_arrays(plan: Plan, robot: Robot) -> None:
 
 
 def replay(plan: Plan, *, ee_tol: float = EE_TOL_M, att_tol: float = ATT_TOL_RAD,
-           fuel_rel_tol: float = FUEL_REL_TOL, substeps: int = SUBSTEPS) -> ReplayReport:
+           fuel_rel_tol: float = FUEL_REL_TOL, substeps: int | None = None) -> ReplayReport:
     """Re-integrate a plan's joint trajectory with pinocchio and compare with its claims.
 
     Args:
@@ -112,7 +125,10 @@ def replay(plan: Plan, *, ee_tol: float = EE_TOL_M, att_tol: float = ATT_TOL_RAD
         ee_tol: position tolerance [m] (end effector and base position).
         att_tol: base attitude tolerance [rad].
         fuel_rel_tol: relative fuel tolerance (free-flying) [-].
-        substeps: integration steps per knot interval.
+        substeps: free-floating: RK4 steps per knot interval to start from (default
+            :data:`START_SUBSTEPS`; doubled until the error estimate is at most
+            :data:`INTEGRATION_TOL`, the number used is reported); free-flying: Simpson
+            sub-intervals per knot interval (default :data:`SUBSTEPS`).
 
     Raises:
         PlanFileError: the plan does not describe a trajectory of its robot
@@ -124,7 +140,8 @@ def replay(plan: Plan, *, ee_tol: float = EE_TOL_M, att_tol: float = ATT_TOL_RAD
                             allowed=" | ".join(MODES))
     robot = robot_for_plan(plan)
     nan = float("nan")
-    tol = dict(ee_tol_m=ee_tol, att_tol_rad=att_tol, fuel_rel_tol=fuel_rel_tol, substeps=substeps)
+    start = START_SUBSTEPS if plan.mode == "free-floating" else SUBSTEPS
+    tol = dict(ee_tol_m=ee_tol, att_tol_rad=att_tol, fuel_rel_tol=fuel_rel_tol, substeps=substeps or start)
     N1 = len(plan.t)
     if N1 < 2:
         why = f"plan has no trajectory to replay ({N1} knots, status {plan.status!r})"
@@ -137,15 +154,22 @@ def replay(plan: Plan, *, ee_tol: float = EE_TOL_M, att_tol: float = ATT_TOL_RAD
     ee = np.asarray(plan.ee, dtype=float)
     reasons = []
     fuel_rep = fuel_claim = fuel_dev = nan
+    fuel_parts = {}
 
     if plan.mode == "free-floating":
-        sim = simulate.free_floating(robot, t, q, qd, base[0], substeps=substeps)
-        base_rep, ee_rep = sim.base, sim.ee
+        bm = zero_momentum_motion(robot, t, q, qd, base[0], tol=INTEGRATION_TOL,
+                                  substeps=substeps or start)
+        base_rep = bm.at(t)
+        ee_rep = ee_positions(robot, base_rep, q)
+        tol["substeps"] = bm.substeps
+        fuel_parts["integration_error"] = bm.error
     else:
-        ff = simulate.free_flying(robot, t, q, qd, base[0], samples_per_interval=max(2, substeps))
+        ff = simulate.free_flying(robot, t, q, qd, base[0], samples_per_interval=max(2, substeps or SUBSTEPS))
         base_rep = np.repeat(base[:1], N1, axis=0)
         ee_rep = ff.ee
         fuel_rep = ff.fuel
+        fuel_parts = {"fuel_linear_replayed": float(ff.fuel_linear),
+                      "fuel_angular_replayed": float(ff.fuel_angular)}
         claimed = plan.metrics.get("fuel") if isinstance(plan.metrics, dict) else None
         if isinstance(claimed, (int, float)) and not isinstance(claimed, bool) and math.isfinite(claimed):
             fuel_claim = float(claimed)
@@ -176,7 +200,7 @@ def replay(plan: Plan, *, ee_tol: float = EE_TOL_M, att_tol: float = ATT_TOL_RAD
                        max_base_pos_dev_m=float(bpos[kb]), fuel_replayed=float(fuel_rep),
                        fuel_claimed=float(fuel_claim), fuel_rel_dev=float(fuel_dev),
                        passed=not reasons, reasons=reasons, worst_ee_knot=ke, worst_attitude_knot=ka,
-                       **tol)
+                       base_replayed=base_rep, ee_replayed=ee_rep, **fuel_parts, **tol)
     log.debug("replay %s: ee %.3g m, attitude %.3g rad, passed %s", plan.problem, rep.max_ee_dev_m,
               rep.max_attitude_dev_rad, rep.passed)
     return rep
@@ -198,6 +222,9 @@ def verification_dict(report: ReplayReport) -> dict:
         "reasons": list(report.reasons),
         "tolerances": {"ee_m": report.ee_tol_m, "attitude_rad": report.att_tol_rad,
                        "fuel_rel": report.fuel_rel_tol},
-        "method": f"pinocchio, RK4 {report.substeps} steps per knot interval (free-floating) / "
-                  f"Simpson {report.substeps} (free-flying fuel), cubic Hermite joints",
+        "method": (f"pinocchio, error-controlled RK4 ({report.substeps} steps per knot interval, "
+                   f"error estimate {report.integration_error:.1e}), cubic Hermite joints"
+                   if report.mode == "free-floating" else
+                   f"pinocchio, Simpson {report.substeps} sub-intervals per knot interval (fuel), "
+                   f"cubic Hermite joints"),
     }

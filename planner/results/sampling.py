@@ -9,10 +9,8 @@ used, at the last knot the last interval).
 
 * Base pose, ``free-floating``: integrated from the plan's start pose along the
   interpolant under zero momentum with the replay's integrator
-  (:func:`ffplan.planner.model.simulate.free_floating`, RK4), on the replay's grid
-  (:data:`SUBSTEPS` steps per knot interval) refined by
-  the requested times.  Refining is exact for the joints: the cubic Hermite
-  interpolant of a cubic through its own values and rates is that cubic.
+  (:func:`ffplan.planner.model.base_motion.zero_momentum_motion`, error-controlled RK4 to
+  :data:`INTEGRATION_TOL`) on a grid of the knots refined by the requested times.
 * Base pose, ``free-flying``: the jets hold the base at the plan's start pose.
 * Joint torques: free-floating ``tau = H*(q) qdd + c*(q, qd)`` (the reduced
   dynamics, :func:`ffplan.planner.model.momentum.reduced_inertia` /
@@ -30,15 +28,17 @@ import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.errors import InvalidRequestError, PlanFileError
-from ffplan.planner.model import momentum as mo
 from ffplan.planner.model import simulate
+from ffplan.planner.model.base_motion import zero_momentum_motion
+from ffplan.planner.model.batch import coms, ee_positions, reduced_torques
 from ffplan.planner.model.robot import DATA_ROOT, Robot, load_robot
 
 if TYPE_CHECKING:   # Plan's methods call this module: importing plan.py here at run time would be a cycle
     from ffplan.planner.results.plan import Plan
 
 MODES = ("free-floating", "free-flying")
-SUBSTEPS = 20      # RK4 steps per knot interval, as the replay check (ffplan.planner.results.replay.SUBSTEPS)
+SUBSTEPS = 1       # grid steps per knot interval to start from (then doubled while the error is above the tol)
+INTEGRATION_TOL = 1e-7   # target of the base motion's error estimate [m, rad] (the replay's too)
 # Requested times closer than this to a knot (relative to max(1, T) [s]) are taken at the knot.
 SNAP_REL = 1e-9
 # Requested times may lie this far outside the knot span (relative to max(1, T)) and are clipped.
@@ -149,13 +149,6 @@ def _times(t_knots: np.ndarray, t) -> np.ndarray:
     return np.where(snap, near, ts)
 
 
-def _near(sorted_a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
-    """Mask of the entries of ``b`` within ``tol`` of an entry of ``sorted_a`` (ascending, non-empty)."""
-    i = np.clip(np.searchsorted(sorted_a, b), 0, len(sorted_a) - 1)
-    j = np.clip(i - 1, 0, len(sorted_a) - 1)
-    return np.minimum(np.abs(sorted_a[i] - b), np.abs(sorted_a[j] - b)) < tol
-
-
 def base_path(robot: Robot, mode: str, t_knots, q, qd, base0, t, substeps: int = SUBSTEPS):
     """Base pose at times ``t`` along the plan's joint interpolant.
 
@@ -166,7 +159,8 @@ def base_path(robot: Robot, mode: str, t_knots, q, qd, base0, t, substeps: int =
         q, qd: joint knots [rad], [rad/s]. Shape (N+1, n).
         base0: base pose at ``t_knots[0]``. Shape (3,) or (7,).
         t: times inside the knot span [s], each a knot or not. Shape (K,).
-        substeps: RK4 steps per knot interval (the grid is refined by ``t`` on top).
+        substeps: grid steps per knot interval to start from (the grid is refined by ``t``;
+            error-controlled to :data:`INTEGRATION_TOL`).
 
     Returns:
         base poses. Shape (K, 3|7).
@@ -175,13 +169,9 @@ def base_path(robot: Robot, mode: str, t_knots, q, qd, base0, t, substeps: int =
     base0 = np.asarray(base0, dtype=float)
     if mode == "free-flying":
         return np.repeat(base0[None], len(t), axis=0)
-    tk = np.asarray(t_knots, dtype=float)
-    grid = np.concatenate([np.linspace(a, b, substeps + 1)[:-1] for a, b in zip(tk[:-1], tk[1:])] + [tk[-1:]])
-    tt = np.unique(t)
-    grid = np.union1d(grid[~_near(tt, grid, SNAP_REL * max(1.0, abs(tk[-1])))], tt)
-    qg, qdg, _ = simulate.hermite(tk, q, qd, grid)
-    sim = simulate.free_floating(robot, grid, qg, qdg, base0, substeps=1)
-    return sim.base[np.searchsorted(grid, t)]
+    bm = zero_momentum_motion(robot, t_knots, q, qd, base0, t_out=t, tol=INTEGRATION_TOL,
+                              substeps=substeps)
+    return bm.at(t)
 
 
 def joint_torques(robot: Robot, mode: str, base, q, qd, qdd) -> np.ndarray:
@@ -190,22 +180,23 @@ def joint_torques(robot: Robot, mode: str, base, q, qd, qdd) -> np.ndarray:
     free-floating: ``tau = H* qdd + c*`` (base unactuated, zero momentum); free-flying:
     RNEA with the base at rest (base twist and acceleration zero).
     """
+    if mode == "free-floating":
+        return reduced_torques(robot, q, qd, qdd)
     tau = np.empty_like(np.asarray(qdd, dtype=float))
     z = np.zeros(robot.nb)
     for k in range(len(tau)):
-        if mode == "free-floating":
-            tau[k] = mo.reduced_inertia(robot, q[k]) @ qdd[k] + mo.reduced_bias(robot, q[k], qd[k])
-        else:
-            v = np.concatenate([z, qd[k]])
-            a = np.concatenate([z, qdd[k]])
-            tau[k] = pin.rnea(robot.model, robot.data, robot.qfull(base[k], q[k]), v, a)[robot.nb:]
+        v = np.concatenate([z, qd[k]])
+        a = np.concatenate([z, qdd[k]])
+        tau[k] = pin.rnea(robot.model, robot.data, robot.qfull(base[k], q[k]), v, a)[robot.nb:]
     return tau
 
 
-def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS) -> PlanSamples:
+def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS, *, kinematics: bool = True) -> PlanSamples:
     """Sample a plan at times ``t`` [s] (shape (K,) or a scalar) inside its knot span.
 
     See the module docstring for the interpolant, the base motion and the torques.
+    ``kinematics=False``: the joints and torques only (which need no base motion); ``base``,
+    ``ee`` and ``com`` are then NaN.
 
     Raises:
         PlanFileError: the plan has no trajectory or does not fit its robot (the field is named).
@@ -216,10 +207,15 @@ def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS) -> PlanSamples:
     tk, q, qd, base = _knots(plan, robot)
     ts = _times(tk, t)
     qs, qds, qdds = simulate.hermite(tk, q, qd, ts)
-    bs = base_path(robot, plan.mode, tk, q, qd, base[0], ts, substeps=substeps)
-    ee = np.array([robot.ee_position(b, qq) for b, qq in zip(bs, qs)])
-    com = np.array([robot.com(b, qq) for b, qq in zip(bs, qs)])
-    tau = joint_torques(robot, plan.mode, bs, qs, qds, qdds)
+    if kinematics:
+        bs = base_path(robot, plan.mode, tk, q, qd, base[0], ts, substeps=substeps)
+        ee, com = ee_positions(robot, bs, qs), coms(robot, bs, qs)
+    else:
+        bs = np.full((len(ts), robot.pose_dim), np.nan)
+        ee, com = np.full((len(ts), robot.ee_dim), np.nan), np.full((len(ts), 3), np.nan)
+    # free-floating torques do not depend on the base pose; free-flying: the base is held
+    tb = bs if kinematics else np.repeat(base[:1], len(ts), axis=0)
+    tau = joint_torques(robot, plan.mode, tb, qs, qds, qdds)
     return PlanSamples(t=ts, q=qs, qd=qds, qdd=qdds, tau=tau, base=bs, ee=ee, com=com,
                        joint_names=list(plan.joint_names), mode=plan.mode)
 

@@ -17,8 +17,21 @@ from ffplan.planner.results.plan import Plan
 __all__ = ["PlanReference"]
 
 
+KNOT_SNAP_S = 1e-9   # a grid time this close to a knot is the knot [s]
+
+
+def _snap_to_knots(tk, times):
+    """``times`` with the ones within :data:`KNOT_SNAP_S` of a knot set to it, so that a grid
+    time that rounding put just before a knot gets the acceleration of the interval it starts
+    (held over the control step), not of the one before."""
+    k = np.clip(np.searchsorted(tk, times), 1, len(tk) - 1)
+    near = np.where(np.abs(times - tk[k - 1]) < np.abs(times - tk[k]), tk[k - 1], tk[k])
+    return np.where(np.abs(times - near) < KNOT_SNAP_S, near, times)
+
+
 def _joints(tk, Q, Qd, times):
     """Hermite interpolant of the knots, at rest after the last knot."""
+    times = _snap_to_knots(tk, times)
     q, qd, qdd = hermite(tk, Q, Qd, times)
     after = times > tk[-1] + 1e-12
     qd[after] = 0.0

@@ -90,10 +90,8 @@ def _goal(plan, dim: int) -> np.ndarray | None:
 def _bounds(fr: dict, goal, obstacles, dim: int):
     pts = [fr["segments"].reshape(-1, 3), fr["corners"].reshape(-1, 3), fr["com"], fr["ee"]]
     for o in obstacles:
-        c = np.zeros(3)
-        c[: len(o["center"])] = o["center"]
-        ext = np.full(3, o["radius"]) if o["type"] == "sphere" else np.resize(o["half_extents"], 3)
-        pts += [(c - ext)[None], (c + ext)[None]]
+        lo, hi = scene.obstacle_extent(o)
+        pts += [lo[None], hi[None]]
     if goal is not None:
         g = np.zeros(3)
         g[:dim] = goal
@@ -125,6 +123,9 @@ def _planar(plan, fr: dict, obstacles, dpi: int):
         if o["type"] == "sphere":
             ax.add_patch(Circle(c, o["radius"], color=COLORS["obstacle"], alpha=0.7, label="obstacle",
                                 zorder=3))
+        elif o["type"] == "capsule":
+            ax.add_patch(Polygon(scene.capsule_outline(o), closed=True, color=COLORS["obstacle"], alpha=0.7,
+                                 label="obstacle", zorder=3))
         else:
             he = np.asarray(o["half_extents"], dtype=float)[:2]
             ax.add_patch(Rectangle(c - he, *(2 * he), color=COLORS["obstacle"], alpha=0.7, label="obstacle",
@@ -203,6 +204,8 @@ def _spatial(plan, fr: dict, obstacles, dpi: int):
         c = np.asarray(o["center"], dtype=float)
         if o["type"] == "sphere":
             ax.plot_surface(*_sphere_mesh(c, o["radius"]), color=COLORS["obstacle"], alpha=0.35, lw=0)
+        elif o["type"] == "capsule":
+            ax.plot_surface(*scene.capsule_mesh(o), color=COLORS["obstacle"], alpha=0.35, lw=0)
         else:
             b = scene.BaseBox(c, np.eye(3), 2 * np.asarray(o["half_extents"], dtype=float), "obstacle")
             _box_faces(ax, b.corners(), color=COLORS["obstacle"], alpha=0.35, lw=0)

@@ -100,12 +100,14 @@ def _hull(p: np.ndarray) -> np.ndarray:
 
 
 def _obstacle_patch(o: dict, axes: tuple[int, int], first: bool):
-    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.patches import Circle, Polygon, Rectangle
     c = np.asarray(o["center"], float)
     c = np.append(c, 0.0) if len(c) == 2 else c
     kw = dict(fc="tab:red", ec="darkred", alpha=0.3, zorder=1, label="obstacle" if first else None)
     if o["type"] == "sphere":
         return Circle((c[axes[0]], c[axes[1]]), float(o["radius"]), **kw)
+    if o["type"] == "capsule":
+        return Polygon(scene.capsule_outline(o, axes), closed=True, **kw)
     h = np.asarray(o["half_extents"], float)
     h = np.append(h, 0.0) if len(h) == 2 else h
     return Rectangle((c[axes[0]] - h[axes[0]], c[axes[1]] - h[axes[1]]), 2 * h[axes[0]], 2 * h[axes[1]], **kw)

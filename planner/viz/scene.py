@@ -155,12 +155,64 @@ def base_corners(robot: Robot, box: BaseBox, base) -> np.ndarray:
     return box.corners() @ oMb.rotation.T + oMb.translation
 
 
+def _vec3(x) -> np.ndarray:
+    out = np.zeros(3)
+    out[: len(x)] = x
+    return out
+
+
+def obstacle_extent(o: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper corners [m] of an axis-aligned box around an obstacle dict. Shape (3,) each."""
+    c = _vec3(o["center"])
+    if o["type"] == "sphere":
+        ext = np.full(3, float(o["radius"]))
+    elif o["type"] == "capsule":
+        ext = np.abs(_vec3(o["half_axis"])) + float(o["radius"])
+    else:
+        ext = np.resize(np.asarray(o["half_extents"], dtype=float), 3)
+    return c - ext, c + ext
+
+
+def capsule_outline(o: dict, axes: tuple[int, int] = (0, 1), n: int = 24) -> np.ndarray:
+    """The outline [m] of a capsule dict projected on W's ``axes``: the stadium around the
+    projected axis (the projection of a ball is a disc of the same radius). Shape (2 n, 2)."""
+    c, ha = _vec3(o["center"]), _vec3(o["half_axis"])
+    i, j = axes
+    a2, b2, r = np.array([c[i] - ha[i], c[j] - ha[j]]), np.array([c[i] + ha[i], c[j] + ha[j]]), float(o["radius"])
+    d = b2 - a2
+    th = float(np.arctan2(d[1], d[0])) if np.linalg.norm(d) > 0 else 0.0
+    s = np.linspace(-np.pi / 2, np.pi / 2, n)
+    arc_b = b2 + r * np.column_stack([np.cos(th + s), np.sin(th + s)])
+    arc_a = a2 + r * np.column_stack([np.cos(th + np.pi + s), np.sin(th + np.pi + s)])
+    return np.vstack([arc_b, arc_a])
+
+
+def capsule_mesh(o: dict, n: int = 16) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A surface grid [m] of a capsule dict (for ``plot_surface``): a sphere of its radius split at
+    the equator across its axis, each half moved to one end. Shapes (n + 2, n) each."""
+    c, ha, r = _vec3(o["center"]), _vec3(o["half_axis"]), float(o["radius"])
+    L = float(np.linalg.norm(ha))
+    z = ha / L if L > 0 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, [1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.cross(z, [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    u = np.linspace(0, 2 * np.pi, n)
+    v = np.concatenate([np.linspace(0, np.pi / 2, n // 2 + 1), np.linspace(np.pi / 2, np.pi, n // 2 + 1)])
+    U, V = np.meshgrid(u, v)
+    side = np.where(np.arange(len(v)) <= n // 2, 1.0, -1.0)[:, None]
+    P = (c[:, None, None] + side[None] * ha[:, None, None]
+         + r * (np.cos(U) * np.sin(V))[None] * x[:, None, None] + r * (np.sin(U) * np.sin(V))[None] * y[:, None, None]
+         + r * np.cos(V)[None] * z[:, None, None])
+    return P[0], P[1], P[2]
+
+
 def obstacle_dicts(obstacles) -> list[dict]:
-    """Obstacles as ``{"type", "center", "radius" | "half_extents"}`` dicts (from dicts or problem obstacles)."""
+    """Obstacles as ``{"type", "center", "radius" | "half_extents" | "half_axis"}`` dicts (from dicts
+    or problem obstacles)."""
     out = []
     for o in obstacles or ():
         d = o.to_dict() if hasattr(o, "to_dict") else dict(o)
-        if d.get("type") not in ("sphere", "box"):
+        if d.get("type") not in ("sphere", "box", "capsule"):
             log.warning("obstacle of type %r is not drawn", d.get("type"))
             continue
         out.append(d)

@@ -87,6 +87,22 @@ def _material(mc, color: int, opacity: float = 1.0):
     return mc.g.MeshLambertMaterial(color=color, opacity=opacity, transparent=opacity < 1)
 
 
+def _capsule_commands(mc, o: dict, name: str) -> list:
+    """A capsule obstacle as a cylinder and two end spheres. meshcat commands."""
+    c, ha = np.zeros(3), np.zeros(3)
+    c[: len(o["center"])], ha[: len(o["half_axis"])] = o["center"], o["half_axis"]
+    r, mat = float(o["radius"]), _material(mc, COLORS["obstacle"], 0.5)
+    cmds = []
+    for k, end in enumerate((c - ha, c + ha)):
+        p = _path(mc, "obstacles", name, f"end{k}")
+        cmds += [mc.SetObject(mc.g.Sphere(r), mat, p), mc.SetTransform(_translation(end), p)]
+    if np.linalg.norm(ha) > 1e-9:
+        p = _path(mc, "obstacles", name, "axis")
+        cmds += [mc.SetObject(mc.g.Cylinder(float(2 * np.linalg.norm(ha)), r), mat, p),
+                 mc.SetTransform(_segment_transform(c - ha, c + ha), p)]
+    return cmds
+
+
 def _static_commands(mc, robot, segs, box, ee_path, goal, obstacles, radius: float) -> list:
     """Scene objects (geometry fixed in the joint frames, plus the static scene). meshcat commands."""
     names = robot.model.names
@@ -123,6 +139,9 @@ def _static_commands(mc, robot, segs, box, ee_path, goal, obstacles, radius: flo
     for i, o in enumerate(obstacles):
         c = np.zeros(3)
         c[: len(o["center"])] = o["center"]
+        if o["type"] == "capsule":
+            cmds += _capsule_commands(mc, o, str(i))
+            continue
         if o["type"] == "sphere":
             geom = mc.g.Sphere(float(o["radius"]))
         else:

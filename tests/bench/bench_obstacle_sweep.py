@@ -1,10 +1,10 @@
-"""Benchmark: seeded disc placements on planar3-obstacle's arm sweep (tests/obstacle_util.py).
+"""Benchmark: seeded disc or capsule placements on planar3-obstacle's arm sweep (tests/obstacle_util.py).
 
 Prints, per placement, the status, the solve and plan times, Ipopt iterations, the seed's
 status and the dense check (tests/../dense_check) of the plan between its knots; then the
 distribution: the solved rate, the worst clearance between samples over solved plans, and
 the median / quartiles of the plan times.  Run: ``python tests/bench/bench_obstacle_sweep.py
-[--count N] [--seed S] [--default-seeds] [--quick]`` (defaults 20 placements, seed 1, starting
+[--count N] [--seed S] [--kind sphere|capsule] [--default-seeds] [--quick]`` (defaults 20 discs, seed 1, starting
 from the link-obstacle seed :mod:`ffplan.planner.planning.obstacle_seed`; ``--default-seeds``: the
 pipeline's own seeds; ``--quick``: 1 placement, the suite's smoke run).
 """
@@ -24,10 +24,10 @@ from obstacle_util import placements, reference_plan, solve_placement  # noqa: E
 from ffplan.planner.results.dense_check import dense_check  # noqa: E402
 
 
-def main(count: int = 20, seed: int = 1, link_seed: int = 1) -> None:
+def main(count: int = 20, seed: int = 1, link_seed: int = 1, kind: str = "sphere") -> None:
     ref = reference_plan()
     rows = []
-    for i, ob in enumerate(placements(ref, count, seed)):
+    for i, ob in enumerate(placements(ref, count, seed, kind=kind)):
         t0 = time.perf_counter()
         problem, p = solve_placement(ob, link_seed=bool(link_seed))
         wall = time.perf_counter() - t0
@@ -35,7 +35,7 @@ def main(count: int = 20, seed: int = 1, link_seed: int = 1) -> None:
         seed = p.extra.get("seed") or {}
         seed_status = f"{p.metrics.get('guess')}/{seed.get('planner')}"
         rows.append((p.solved, wall, p.metrics.get("solve_time_s"), rep))
-        print(f"{i:2d} c=({ob['center'][0]:+.3f},{ob['center'][1]:+.3f}) r={ob['radius']:.3f} "
+        print(f"{i:2d} c=({ob['center'][0]:+.3f},{ob['center'][1]:+.3f}) r={ob['radius']:.3f}{' axis=' + str(np.round(ob['half_axis'], 3)) if 'half_axis' in ob else ''} "
               f"{p.status:6s} wall {wall:6.1f} s  solve {p.metrics.get('solve_time_s') or 0:6.2f} s "
               f"iters {p.metrics.get('ipopt_iterations')}  guess {seed_status}  "
               + ("" if rep is None else f"dense min {rep.min_clearance_m:+.4f} m bound "
@@ -57,7 +57,8 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--kind", choices=("sphere", "capsule"), default="sphere")
     ap.add_argument("--default-seeds", action="store_true")
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
-    main(1 if a.quick else a.count, a.seed, 0 if a.default_seeds else 1)
+    main(1 if a.quick else a.count, a.seed, 0 if a.default_seeds else 1, a.kind)

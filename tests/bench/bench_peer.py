@@ -3,8 +3,9 @@
 ``python tests/bench/bench_peer.py [--quick] [--peer-python PATH]``
 
 In one run, on the same problem files (spatial6-reach, spatial7-reach), it
-prints for each planner the solve time and the end-effector residual at the
-goal *after replay* (ours: the plan's knots re-integrated with pinocchio,
+prints for each planner the whole call first (ours: the ``plan()`` call with the NLP built —
+seed, solve, arrays, replay, dense check; crocoddyl's: its problem set-up plus solve), then
+the solve time and the end-effector residual at the goal *after replay* (ours: the plan's knots re-integrated with pinocchio,
 :func:`ffplan.planner.model.simulate.free_floating`; crocoddyl's: its torques re-integrated
 with ``pin.aba`` and RK4, see ``peer_crocoddyl.py``).
 
@@ -45,14 +46,18 @@ def ours(name: str, repeats: int) -> dict:
     t0 = time.perf_counter()
     p = session.plan(name, warm_start=False)
     cold = time.perf_counter() - t0
-    solves = [p.metrics["solve_time_s"]]
-    for _ in range(repeats - 1):           # NLP built: the same problem again, no library warm start
-        solves.append(session.plan(name, warm_start=False).metrics["solve_time_s"])
+    solves, wholes = [p.metrics["solve_time_s"]], []
+    for _ in range(max(repeats - 1, 1)):   # NLP built: the same problem again, no library warm start
+        t0 = time.perf_counter()
+        q = session.plan(name, warm_start=False)
+        wholes.append(time.perf_counter() - t0)
+        solves.append(q.metrics["solve_time_s"])
     robot = get_robot(pr.robot)
     ff = free_floating(robot, p.t, p.q, p.qd, p.base[0], substeps=40)
     res = float(np.linalg.norm(ff.ee[-1] - np.asarray(pr.goal.ee_position)))
     return {"planner": "ffplan OCP (CasADi + Ipopt)", "status": p.status, "cold_s": cold,
-            "solve_s": float(np.median(solves)), "iterations": p.metrics["ipopt_iterations"],
+            "solve_s": float(np.median(solves)), "whole_s": float(np.median(wholes)),
+            "iterations": p.metrics["ipopt_iterations"],
             "ee_residual_replayed_m": res}
 
 
@@ -68,6 +73,7 @@ def peer(name: str, python: str | None) -> dict:
     r["planner"] = r.pop("solver")
     r["status"] = "converged" if r.get("converged") else "maxiter"
     r["cold_s"] = r["build_s"] + r["solve_s"]
+    r["whole_s"] = r["build_s"] + r["solve_s"]     # its problem set-up plus solve
     return r
 
 
@@ -83,13 +89,14 @@ def main(argv=None) -> list[dict]:
         for r in (ours(name, 1 if args.quick else 3), peer(name, args.peer_python)):
             r["problem"] = name
             rows.append(r)
-    print(f"{'problem':15s} {'planner':30s} {'status':10s} {'solve [ms]':>10s} {'cold [s]':>9s} "
-          f"{'iter':>5s} {'replayed ee residual [m]':>25s}")
+    print(f"{'problem':15s} {'planner':30s} {'status':10s} {'whole call [ms]':>15s} {'solve [ms]':>10s} "
+          f"{'cold [s]':>9s} {'iter':>5s} {'replayed ee residual [m]':>25s}")
     for r in rows:
         if "solve_s" not in r:
             print(f"{r['problem']:15s} {r['planner']:30s} {r['status']}")
             continue
-        print(f"{r['problem']:15s} {r['planner']:30s} {r['status']:10s} {r['solve_s'] * 1e3:10.0f} "
+        print(f"{r['problem']:15s} {r['planner']:30s} {r['status']:10s} {r['whole_s'] * 1e3:15.0f} "
+              f"{r['solve_s'] * 1e3:10.0f} "
               f"{r['cold_s']:9.2f} {r['iterations']:5d} {r['ee_residual_replayed_m']:25.2e}")
     return rows
 

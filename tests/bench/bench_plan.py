@@ -4,32 +4,39 @@ For planar3-reach and spatial7-reach (both restore the base attitude) it prints
 
 * cold time: building the NLP (transcription + the cold and warm Ipopt solvers)
   and the first solve, in a process that has built nothing;
-* with the NLP built, over new seeded random goals: the median Ipopt solve
-  time and iteration count from the OMPL seed, the success rate, the largest
-  replay deviations (end effector, attitude) of the solved plans;
+* with the NLP built, over new seeded random goals: the whole ``plan()`` call (seed, solve,
+  arrays, replay, dense check) beside the Ipopt solve inside it — median and quartiles of
+  each, the median of the per-goal ratio whole / solve, and the whole call's CPU time (the
+  machine is shared: wall times grow with its load, which is printed) — the iterations, the
+  success rate and the largest replay deviations (end effector, attitude) of the solved plans;
 * the same goals from the straight-line joint guess (iterations, success);
-* the same goals warm-started from the solution library (nearest solved plan,
-  primal and dual): median time, iterations and the speed-up over the seed.
+* the same goals warm-started from the solution library, filled with the plans of goals
+  :data:`NEAR_M` from each of them (nearest solved plan, primal and dual): whole call and
+  solve as above, and the Ipopt iterations against the seed's on the same goals.
 
-Every row gives the whole ``plan()`` call (seed, solve, arrays, replay; NLP built) beside the
-Ipopt solve inside it and their ratio: what a user waits for against the solver's share.
+Every row gives the whole call beside the solve: what a user waits for against the solver's
+share.
 
 ``--hessian casadi interval`` compares CasADi's MX derivatives with the
 interval-assembled ones and ``--jit off on`` the VM with compiled interval
 derivatives (:mod:`ffplan.planner.ocp.compiled`) in one run.
 
-Targets (issue 4): planar3-reach <= 30 ms, spatial7-reach <= 1 s with the NLP
-built, replay error <= 1e-6.  Times are wall-clock on whatever the machine is
-doing; the solve time is Ipopt's (``metrics.solve_time_s``), the plan time
-adds the seed, the trajectory arrays and the pinocchio replay.
+Targets (issue 12): the whole call with the NLP built at most 2x the solve inside it;
+planar3-reach whole call <= 30 ms, spatial7-reach <= 400 ms; replay error <= 1e-6.  Times
+are wall-clock on whatever the machine is doing; the solve time is Ipopt's
+(``metrics.solve_time_s``), the whole call adds the seed, the trajectory arrays, the
+pinocchio replay and the dense check.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
 import numpy as np
+
+NEAR_M = 0.03        # library goals this far from the benchmark's goals (warm-start rows) [m]
 
 
 def _goals(name: str, k: int, rng):
@@ -58,22 +65,37 @@ def _goals(name: str, k: int, rng):
     return out
 
 
+def _near(goals, rng):
+    """Goals :data:`NEAR_M` from each of ``goals`` in seeded random directions."""
+    out = []
+    for g in goals:
+        d = rng.normal(size=len(g))
+        out.append(np.asarray(g) + NEAR_M * d / np.linalg.norm(d))
+    return out
+
+
 def _run(name, goals, *, guess="ompl", warm=False):
     from ffplan.planner.planning.session import Planner
     from ffplan.planner.results.replay import replay
     rows = []
     for g in goals:
         ov = {"goal": {"ee_position": np.asarray(g).tolist()}, "solver": {"initial_guess": guess}}
-        t0 = time.perf_counter()
-        p = Planner.default().plan(name, ov, time_budget_s=300.0, warm_start=warm)
-        wall = time.perf_counter() - t0
+        session = Planner.default()
+        filled = session.library
+        if warm:                 # each goal sees the library as filled (not the goals before it)
+            session.library = filled.copy()
+        t0, c0 = time.perf_counter(), time.process_time()
+        p = session.plan(name, ov, time_budget_s=300.0, warm_start=warm)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        session.library = filled
         ok = p.solved
         ee = att = np.nan
         if ok:
             rep = replay(p)
             ee, att = rep.max_ee_dev_m, rep.max_attitude_dev_rad
         rows.append({"ok": ok, "solve": p.metrics.get("solve_time_s") or np.nan,
-                     "it": p.metrics.get("ipopt_iterations") or 0, "plan": wall, "ee": ee, "att": att,
+                     "it": p.metrics.get("ipopt_iterations") or 0, "plan": wall, "cpu": cpu, "ee": ee,
+                     "att": att,
                      "guess": p.metrics.get("guess"), "code": (p.error or {}).get("code")})
     return rows
 
@@ -81,9 +103,14 @@ def _run(name, goals, *, guess="ompl", warm=False):
 def _stats(rows):
     ok = [r for r in rows if r["ok"]]
     med = (lambda k: float(np.median([r[k] for r in ok])) if ok else float("nan"))
+    quart = (lambda k: tuple(1e3 * np.percentile([r[k] for r in ok], [25, 75])) if ok
+             else (float("nan"),) * 2)
     mx = (lambda k: float(np.nanmax([r[k] for r in ok])) if ok else float("nan"))
+    ratio = float(np.median([r["plan"] / r["solve"] for r in ok])) if ok else float("nan")
     return {"n": len(rows), "ok": len(ok), "solve_ms": 1e3 * med("solve"), "it": med("it"),
-            "plan_ms": 1e3 * med("plan"), "ee": mx("ee"), "att": mx("att"),
+            "plan_ms": 1e3 * med("plan"), "cpu_ms": 1e3 * med("cpu"), "plan_q": quart("plan"),
+            "solve_q": quart("solve"), "ratio": ratio, "ee": mx("ee"), "att": mx("att"),
+            "its": [r["it"] for r in rows], "guesses": [r["guess"] for r in rows],
             "fails": [r["code"] for r in rows if not r["ok"]]}
 
 
@@ -92,6 +119,7 @@ def bench(name: str, k: int, seed: int = 0) -> dict:
     from ffplan.planner.problem.loading import load_problem
     rng = np.random.default_rng(seed)
     goals = _goals(name, k, rng)
+    load0 = os.getloadavg()[0]
     Planner.default().builds.clear()
     Planner.default().library.clear()
     n0 = Planner.default().builds.count
@@ -105,33 +133,39 @@ def bench(name: str, k: int, seed: int = 0) -> dict:
             "nx": p.extra["nx"], "ng": p.extra["ng"], "derivatives": p.extra.get("derivatives")}
     ompl = _stats(_run(name, goals, guess="ompl"))
     straight = _stats(_run(name, goals, guess="straight"))
-    # warm: fill the library with the OMPL-seeded solutions of other goals, then re-plan
+    # warm: fill the library with the OMPL-seeded plans of goals NEAR_M from the goals, then re-plan
     Planner.default().library.clear()
-    _run(name, _goals(name, max(2, k // 2), np.random.default_rng(seed + 100)), guess="ompl")
+    _run(name, _near(goals, np.random.default_rng(seed + 100)), guess="ompl")
     warm = _stats(_run(name, goals, guess="ompl", warm=True))
     builds = Planner.default().builds.count - n0
     s = load_problem(name)
     return {"name": name, "N": s.horizon.intervals, "cold": cold, "ompl": ompl, "straight": straight,
-            "warm": warm, "builds": builds}
+            "warm": warm, "builds": builds, "load": (load0, os.getloadavg()[0])}
+
+
+def _side_by_side(x) -> str:
+    """Whole call and solve: medians, quartiles, the median per-goal ratio, the call's CPU."""
+    return (f"whole call {x['plan_ms']:.1f} ms [{x['plan_q'][0]:.1f}, {x['plan_q'][1]:.1f}] | solve "
+            f"{x['solve_ms']:.1f} ms [{x['solve_q'][0]:.1f}, {x['solve_q'][1]:.1f}] | ratio "
+            f"{x['ratio']:.2f}x | whole call CPU {x['cpu_ms']:.1f} ms")
 
 
 def _print(r):
     c, o, s, w = r["cold"], r["ompl"], r["straight"], r["warm"]
-    print(f"\n== {r['name']} (N = {r['N']}, nx = {c['nx']}, ng = {c['ng']})")
+    print(f"\n== {r['name']} (N = {r['N']}, nx = {c['nx']}, ng = {c['ng']}), load average "
+          f"{r['load'][0]:.2f} before, {r['load'][1]:.2f} after (2 cores)")
     print(f"  cold: build {c['build_s']:.2f} s + solve {c['solve_s'] * 1e3:.0f} ms ({c['it']} it), "
           f"seed {c['seed_s'] or float('nan'):.2f} s, whole plan {c['plan_s']:.2f} s, solved {c['ok']}")
-    print(f"  NLP built, new goals, OMPL seed:     {o['ok']}/{o['n']} solved, median whole call "
-          f"{o['plan_ms']:.0f} ms vs median solve {o['solve_ms']:.1f} ms "
-          f"({o['plan_ms'] / o['solve_ms'] if o['solve_ms'] > 0 else float('nan'):.1f}x), "
+    print("  (medians [quartiles] over the solved goals; ratio: median of whole call / solve per goal)")
+    print(f"  NLP built, new goals, OMPL seed:     {o['ok']}/{o['n']} solved, {_side_by_side(o)}, "
           f"median {o['it']:.0f} it, max replay dev ee {o['ee']:.1e} m att {o['att']:.1e} rad  "
           f"fails {o['fails']}")
     print(f"  NLP built, new goals, straight line: {s['ok']}/{s['n']} solved, median solve "
           f"{s['solve_ms']:.1f} ms, median {s['it']:.0f} it  fails {s['fails']}")
-    sp = o["solve_ms"] / w["solve_ms"] if w["solve_ms"] > 0 else float("nan")
-    print(f"  warm start from the library:         {w['ok']}/{w['n']} solved, median whole call "
-          f"{w['plan_ms']:.0f} ms, median solve "
-          f"{w['solve_ms']:.1f} ms, median {w['it']:.0f} it vs {o['it']:.0f} from the seed "
-          f"(speed-up {sp:.1f}x over the seed), "
+    n_warm = sum(g == "warm" for g in w["guesses"])
+    print(f"  warm start from the library ({NEAR_M:g} m neighbours): {w['ok']}/{w['n']} solved "
+          f"({n_warm} from the library), {_side_by_side(w)}, median {w['it']:.0f} it vs "
+          f"{o['it']:.0f} from the seed (per goal: {w['its']} vs {o['its']}), "
           f"max replay dev ee {w['ee']:.1e} m att {w['att']:.1e} rad")
     print(f"  NLP builds in the whole run: {r['builds']} (one structure: cold + warm solver)")
     d = r["cold"].get("derivatives") or {}

@@ -1,0 +1,222 @@
+"""The zero-momentum base motion of a joint trajectory, vectorised and error-controlled.
+
+Under zero momentum the base twist ``v_b = Z(q) qd`` (LOCAL frame, eq. 7-8) is a function of
+time alone along a given joint trajectory (the cubic Hermite interpolant of the knots,
+:func:`ffplan.planner.model.simulate.hermite`), so the base pose obeys ``b' = f(b, v_b(t))``
+with a known ``v_b(t)``.  Classical RK4 of that ODE — the scheme of
+:func:`ffplan.planner.model.simulate.integrate_base`, the quaternion renormalised after every
+stage — factors: every stage attitude is the step's start attitude times a rotation built from
+the twists alone (planar: an added angle), so the per-step increments are computed for all
+steps at once in numpy and only their composition is sequential.  :func:`integrate_twists`
+is that RK4, equal to ``integrate_base`` to rounding.
+
+:func:`zero_momentum_motion` controls the error: it integrates on a grid of ``m`` steps per
+knot interval (refined by requested output times) and on the grid with every step halved,
+takes the finer result and estimates its error by Richardson's rule ``|fine - coarse| / 15``
+(RK4 is 4th order); while the estimate exceeds ``tol`` [m for the position, rad for the
+attitude] ``m`` doubles.  The twists come from pinocchio (:func:`ffplan.planner.model.batch.base_twists`),
+not from the OCP's CasADi expressions.  tests/test_base_motion.py checks the estimate
+against a fine reference.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from ffplan.planner.model.batch import base_twists
+from ffplan.planner.model.robot import Robot
+from ffplan.planner.model.simulate import hermite
+
+log = logging.getLogger(__name__)
+
+__all__ = ["INTEGRATION_TOL", "MAX_SUBSTEPS", "RICHARDSON", "integrate_twists", "BaseMotion",
+           "zero_momentum_motion", "refined_grid"]
+
+INTEGRATION_TOL = 1e-8     # default target of the error estimate [m, rad]
+MAX_SUBSTEPS = 64          # steps per knot interval at most (then the estimate is reported as is)
+RICHARDSON = 15.0          # 2^4 - 1: error of the halved-step RK4 result ~ |fine - coarse| / 15
+SNAP_REL = 1e-9            # output times this close to a grid point (relative to max(1, T)) use it
+
+
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Quaternion products ``a ⊗ b``, xyzw layout. Shapes (..., 4)."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + bw * ax + ay * bz - az * by,
+                     aw * by + bw * ay + az * bx - ax * bz,
+                     aw * bz + bw * az + ax * by - ay * bx,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def _unit(a: np.ndarray) -> np.ndarray:
+    return a / np.linalg.norm(a, axis=-1, keepdims=True)
+
+
+def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``v`` (..., 3) by unit quaternions ``quat`` (..., 4)."""
+    u, w = quat[..., :3], quat[..., 3:4]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def _rot2(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
+
+
+def _planar(base0, h, vb, vm) -> np.ndarray:
+    w1, wm, w4 = vb[:-1, 2], vm[:, 2], vb[1:, 2]
+    dth = h / 6 * (w1 + 4 * wm + w4)
+    th = base0[2] + np.concatenate([[0.0], np.cumsum(dth)])
+    # stage angles relative to the step's start: h/2 w1, h/2 wm, h wm (k2, k3, k4)
+    d = h[:, None] / 6 * (vb[:-1, :2] + 2 * _rot2(h / 2 * w1, vm[:, :2])
+                          + 2 * _rot2(h / 2 * wm, vm[:, :2]) + _rot2(h * wm, vb[1:, :2]))
+    p = base0[:2] + np.concatenate([[np.zeros(2)], np.cumsum(_rot2(th[:-1], d), axis=0)])
+    return np.column_stack([p, th])
+
+
+def _spatial(base0, h, vb, vm) -> np.ndarray:
+    K = len(h)
+    one = np.tile([0.0, 0.0, 0.0, 1.0], (K, 1))
+    pure = (lambda w: np.concatenate([0.5 * w, np.zeros((len(w), 1))], axis=1))
+    O1, Om, O4 = pure(vb[:-1, 3:6]), pure(vm[:, 3:6]), pure(vb[1:, 3:6])
+    hh = h[:, None]
+    s2 = _unit(one + hh / 2 * O1)
+    k2 = _qmul(s2, Om)
+    s3 = _unit(one + hh / 2 * k2)
+    k3 = _qmul(s3, Om)
+    s4 = _unit(one + hh * k3)
+    k4 = _qmul(s4, O4)
+    phi = _unit(one + hh / 6 * (O1 + 2 * k2 + 2 * k3 + k4))
+    d = hh / 6 * (vb[:-1, :3] + 2 * _rotate(s2, vm[:, :3]) + 2 * _rotate(s3, vm[:, :3])
+                  + _rotate(s4, vb[1:, :3]))
+    quats = np.empty((K + 1, 4))
+    quats[0] = base0[3:7] / np.linalg.norm(base0[3:7])
+    for k in range(K):                     # the only sequential part: compose the increments
+        quats[k + 1] = _qmul(quats[k], phi[k])
+        quats[k + 1] /= np.linalg.norm(quats[k + 1])
+    p = base0[:3] + np.concatenate([[np.zeros(3)], np.cumsum(_rotate(quats[:-1], d), axis=0)])
+    out = np.column_stack([p, quats])
+    out[0] = base0                         # the start pose as given (as integrate_base)
+    return out
+
+
+def integrate_twists(robot: Robot, base0, h, vb, vb_mid) -> np.ndarray:
+    """Classical RK4 of the base pose driven by a known LOCAL twist (vectorised; the scheme of
+    :func:`ffplan.planner.model.simulate.integrate_base`).
+
+    Args:
+        base0: start pose. Shape (3,) or (7,).
+        h: step sizes [s], scalar or shape (K-1,).
+        vb: twists at the K nodes, shape (K, nb); vb_mid: at the step midpoints, shape (K-1, nb).
+
+    Returns:
+        Base poses at the nodes. Shape (K, 3|7).
+    """
+    vb, vb_mid = np.asarray(vb, dtype=float), np.asarray(vb_mid, dtype=float)
+    h = np.broadcast_to(np.asarray(h, dtype=float), (len(vb) - 1,)).astype(float)
+    base0 = np.asarray(base0, dtype=float)
+    return _planar(base0, h, vb, vb_mid) if robot.planar else _spatial(base0, h, vb, vb_mid)
+
+
+def _halve(grid: np.ndarray) -> np.ndarray:
+    out = np.empty(2 * len(grid) - 1)
+    out[::2] = grid
+    out[1::2] = 0.5 * (grid[:-1] + grid[1:])
+    return out
+
+
+def _pose_error(robot: Robot, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per-row max of the position difference [m] and the attitude angle between poses [rad]."""
+    nlin = 2 if robot.planar else 3
+    dp = np.abs(a[:, :nlin] - b[:, :nlin]).max(axis=1)
+    if robot.planar:
+        return np.maximum(dp, np.abs(a[:, 2] - b[:, 2]))
+    qa, qb = a[:, 3:7], b[:, 3:7] * np.sign(np.sum(a[:, 3:7] * b[:, 3:7], axis=1, keepdims=True))
+    ang = 4.0 * np.arctan2(np.linalg.norm(qa - qb, axis=1), np.linalg.norm(qa + qb, axis=1))
+    return np.maximum(dp, ang)
+
+
+def _on_grid(robot: Robot, t_knots, q, qd, base0, grid):
+    """``(poses at grid, error estimate per grid point)``: RK4 on ``grid`` and on the grid
+    halved (its twists are a subset of the halved grid's), Richardson's estimate."""
+    fine = _halve(grid)
+    stages = _halve(fine)                        # nodes and midpoints of the halved grid
+    qq, qqd, _ = hermite(t_knots, q, qd, stages)
+    vb = base_twists(robot, qq, qqd)
+    b_fine = integrate_twists(robot, base0, np.diff(fine), vb[::2], vb[1::2])
+    b_coarse = integrate_twists(robot, base0, np.diff(grid), vb[::4], vb[2::4])
+    est = _pose_error(robot, b_fine[::2], b_coarse) / RICHARDSON
+    return b_fine[::2], est
+
+
+def refined_grid(t_knots, substeps: int, t_out=None) -> np.ndarray:
+    """Each knot interval in ``substeps`` equal steps, refined by the times ``t_out`` (times within
+    :data:`SNAP_REL` of a grid point replace it). Shape (M,)."""
+    tk = np.asarray(t_knots, dtype=float)
+    f = np.arange(substeps) / substeps
+    grid = np.append((tk[:-1, None] + f[None, :] * np.diff(tk)[:, None]).ravel(), tk[-1])
+    if t_out is None:
+        return grid
+    tt = np.unique(np.asarray(t_out, dtype=float))
+    tol = SNAP_REL * max(1.0, abs(float(tk[-1])))
+    i = np.clip(np.searchsorted(tt, grid), 0, len(tt) - 1)
+    j = np.clip(i - 1, 0, len(tt) - 1)
+    near = np.minimum(np.abs(tt[i] - grid), np.abs(tt[j] - grid)) < tol
+    return np.union1d(grid[~near], tt)
+
+
+@dataclass
+class BaseMotion:
+    """Result of :func:`zero_momentum_motion`.
+
+    Attributes:
+        t: the integration grid [s] (knots, ``substeps`` steps per interval, the output times).
+            Shape (M,).
+        base: base poses on the grid. Shape (M, 3|7).
+        substeps: RK4 steps per knot interval of the result (twice the grid's: the result is
+            the halved-step one).
+        error: the largest error estimate on the grid [m, rad].
+    """
+
+    t: np.ndarray
+    base: np.ndarray
+    substeps: int
+    error: float
+
+    def at(self, t) -> np.ndarray:
+        """Poses at grid times ``t`` (each within :data:`SNAP_REL` of a grid point). Shape (K, 3|7)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        i = np.clip(np.searchsorted(self.t, t), 1, len(self.t) - 1)
+        i = np.where(np.abs(self.t[i - 1] - t) < np.abs(self.t[i] - t), i - 1, i)
+        return self.base[i]
+
+
+def zero_momentum_motion(robot: Robot, t_knots, q, qd, base0, *, t_out=None,
+                         tol: float = INTEGRATION_TOL, substeps: int = 1,
+                         max_substeps: int = MAX_SUBSTEPS) -> BaseMotion:
+    """The base motion of a joint trajectory under zero momentum, error-controlled (module doc).
+
+    Args:
+        t_knots: knot times [s]. Shape (N+1,).
+        q, qd: joint knots [rad], [rad/s]. Shape (N+1, n).
+        base0: base pose at ``t_knots[0]``. Shape (3,) or (7,).
+        t_out: times inside the span that must be grid points [s]. Shape (K,).
+        tol: target of the error estimate [m, rad].
+        substeps: steps per knot interval to start with (doubled while the estimate exceeds tol).
+    """
+    tk = np.asarray(t_knots, dtype=float)
+    base0 = np.asarray(base0, dtype=float)
+    m = max(1, int(substeps))
+    while True:
+        grid = refined_grid(tk, m, t_out)
+        base, est = _on_grid(robot, tk, q, qd, base0, grid)
+        err = float(est.max()) if len(est) else 0.0
+        if err <= tol or 2 * m > max_substeps:
+            break
+        m *= 2
+    if err > tol:
+        log.info("base motion: error estimate %.2e > %.2e at %d steps per interval", err, tol, m)
+    return BaseMotion(t=grid, base=base, substeps=2 * m, error=err)

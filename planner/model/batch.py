@@ -1,0 +1,152 @@
+"""Pinocchio quantities at many configurations at once: one C++ call per sample, the linear
+algebra batched in numpy.
+
+The seeds, the replay and the dense check evaluate the same few quantities at hundreds of
+samples; calling :mod:`ffplan.planner.model.momentum` per sample spends most of its time in
+Python (building the configuration, small ``numpy.linalg`` calls).  Here the configurations
+are built for all samples in one numpy expression, pinocchio runs once per sample and the
+small solves / SVDs run batched.  Results agree with the per-sample functions to rounding
+(tests/test_batch.py).
+
+Shapes: ``Q`` (K, n) joint angles [rad], ``bases`` (K, 3|7) base poses (None: the base at the
+origin of W).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ffplan.planner.model.momentum import singularity_rows
+from ffplan.planner.model.robot import Robot
+
+__all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms", "ee_cm_vectors",
+           "task_jacobians", "sigma_mins", "reduced_torques", "joint_origins"]
+
+
+def _identity(robot: Robot, K: int) -> np.ndarray:
+    return np.tile(robot.identity_base(), (K, 1))
+
+
+def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
+    """pinocchio configurations of K samples (quaternions normalised). Shape (K, nq)."""
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    B = _identity(robot, len(Q)) if bases is None else np.atleast_2d(np.asarray(bases, dtype=float))
+    if robot.planar:
+        return np.column_stack([B[:, 0], B[:, 1], np.cos(B[:, 2]), np.sin(B[:, 2]), Q])
+    quat = B[:, 3:7] / np.linalg.norm(B[:, 3:7], axis=1, keepdims=True)
+    return np.column_stack([B[:, :3], quat, Q])
+
+
+def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray]:
+    """``A = M_bb`` (K, nb, nb) symmetric and ``B = M_bq`` (K, nb, n) from crba's upper triangle."""
+    nb, model, data = robot.nb, robot.model, robot.data
+    M = np.empty((len(QF), model.nv, model.nv))
+    for k, qf in enumerate(QF):
+        M[k] = pin.crba(model, data, qf)
+    A = np.triu(M[:, :nb, :nb]) + np.swapaxes(np.triu(M[:, :nb, :nb], 1), 1, 2)
+    return A, M[:, :nb, nb:], M
+
+
+def base_rate_maps(robot: Robot, Q) -> np.ndarray:
+    """Z = -A^-1 B at each sample (base twist, LOCAL frame, from joint rates). Shape (K, nb, n)."""
+    A, B, _ = _mass_blocks(robot, qfull_batch(robot, None, Q))
+    return -np.linalg.solve(A, B)
+
+
+def base_twists(robot: Robot, Q, QD) -> np.ndarray:
+    """Zero-momentum base twists ``Z(q) qd`` (LOCAL frame). Shape (K, nb)."""
+    return np.einsum("kij,kj->ki", base_rate_maps(robot, Q), np.atleast_2d(QD))
+
+
+def ee_positions(robot: Robot, bases, Q) -> np.ndarray:
+    """End-effector positions in W [m]. Shape (K, 2|3)."""
+    QF = qfull_batch(robot, bases, Q)
+    out = np.empty((len(QF), robot.ee_dim))
+    model, data, fid, d = robot.model, robot.data, robot.ee_id, robot.ee_dim
+    for k, qf in enumerate(QF):
+        pin.forwardKinematics(model, data, qf)
+        out[k] = pin.updateFramePlacement(model, data, fid).translation[:d]
+    return out
+
+
+def coms(robot: Robot, bases, Q) -> np.ndarray:
+    """System centres of mass in W [m]. Shape (K, 3)."""
+    QF = qfull_batch(robot, bases, Q)
+    return np.array([pin.centerOfMass(robot.model, robot.data, qf) for qf in QF])
+
+
+def ee_cm_vectors(robot: Robot, Q) -> np.ndarray:
+    """``p_E - c`` in the base frame (base at the origin of W) [m]. Shape (K, 2|3)."""
+    QF = qfull_batch(robot, None, Q)
+    out = np.empty((len(QF), robot.ee_dim))
+    model, data, fid, d = robot.model, robot.data, robot.ee_id, robot.ee_dim
+    for k, qf in enumerate(QF):
+        c = pin.centerOfMass(model, data, qf)          # runs the forward kinematics
+        out[k] = (pin.updateFramePlacement(model, data, fid).translation - c)[:d]
+    return out
+
+
+def _row_index(robot: Robot, rows: str) -> list[int]:
+    if robot.planar:
+        return [0, 1] if rows == "position" else [0, 1, 5]
+    return [0, 1, 2] if rows == "position" else list(range(6))
+
+
+def task_jacobians(robot: Robot, Q, bases=None, *, free_floating: bool = True,
+                   rows: str = "position") -> np.ndarray:
+    """J* (free-floating) or the fixed-base J_q (free-flying) at each sample, rows as
+    :func:`ffplan.planner.model.momentum.generalized_jacobian`. Shape (K, m, n)."""
+    QF = qfull_batch(robot, bases, Q)
+    model, data, fid, nb = robot.model, robot.data, robot.ee_id, robot.nb
+    J = np.empty((len(QF), 6, model.nv))
+    for k, qf in enumerate(QF):
+        J[k] = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
+    J = J[:, _row_index(robot, rows)]
+    if not free_floating:
+        return J[:, :, nb:]
+    Z = base_rate_maps(robot, Q)
+    return J[:, :, nb:] + J[:, :, :nb] @ Z
+
+
+def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None = None) -> np.ndarray:
+    """Smallest singular value of the mode's Jacobian at each sample (rows default
+    :func:`ffplan.planner.model.momentum.singularity_rows`) [m/rad]. Shape (K,)."""
+    J = task_jacobians(robot, Q, free_floating=free_floating, rows=rows or singularity_rows(robot))
+    return np.linalg.svd(J, compute_uv=False)[:, -1]
+
+
+def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:
+    """Free-floating joint torques ``H* qdd + c*`` (base unactuated, zero momentum) [N m].
+
+    Equivalent to :func:`ffplan.planner.model.momentum.reduced_inertia` /
+    :func:`~ffplan.planner.model.momentum.reduced_bias` per sample. Shape (K, n).
+    """
+    Q, QD, QDD = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, QDD))
+    QF = qfull_batch(robot, None, Q)
+    A, B, M = _mass_blocks(robot, QF)
+    nb, n = robot.nb, robot.n
+    Mqq = np.triu(M[:, nb:, nb:]) + np.swapaxes(np.triu(M[:, nb:, nb:], 1), 1, 2)
+    Z = -np.linalg.solve(A, B)
+    V = np.concatenate([np.einsum("kij,kj->ki", Z, QD), QD], axis=1)
+    h = np.empty((len(Q), nb + n))
+    for k in range(len(Q)):
+        h[k] = pin.nonLinearEffects(robot.model, robot.data, QF[k], V[k])
+    # tau = H* qdd + c*,  H* = Mqq - B^T A^-1 B = Mqq + B^T Z,  c* = h_q - B^T A^-1 h_b
+    Bt = np.swapaxes(B, 1, 2)
+    Ainv_hb = np.linalg.solve(A, h[:, :nb, None])[:, :, 0]
+    return (np.einsum("kij,kj->ki", Mqq + Bt @ Z, QDD) + h[:, nb:]
+            - np.einsum("kij,kj->ki", Bt, Ainv_hb))
+
+
+def joint_origins(robot: Robot, bases, Q) -> np.ndarray:
+    """World positions of the arm's joint origins and the end effector [m]: the points of
+    :func:`ffplan.planner.model.geometry.arm_segments`. Shape (K, n + 1, 2|3)."""
+    QF = qfull_batch(robot, bases, Q)
+    model, data, fid, d = robot.model, robot.data, robot.ee_id, robot.ee_dim
+    out = np.empty((len(QF), robot.n + 1, d))
+    for k, qf in enumerate(QF):
+        pin.forwardKinematics(model, data, qf)
+        for i, j in enumerate(range(2, model.njoints)):
+            out[k, i] = data.oMi[j].translation[:d]
+        out[k, -1] = pin.updateFramePlacement(model, data, fid).translation[:d]
+    return out

@@ -1,0 +1,85 @@
+"""The URDF's torque limits, added to the OCP when a solution needs them.
+
+Every plan keeps the robot's joint torques within its effort limits (``problem.limits.torque``,
+the URDF's unless the problem tightens them or ignores them, docs/problems.md).  A problem
+that sets ``limits.torque`` itself is solved with the torque constraint
+(:class:`~ffplan.planner.ocp.path_terms.TorqueLimits`) from the start.  With the URDF's default
+limits (``limits.torque_default``) most solutions are far inside them, and the constraint (the
+free-floating ``H* qdd + c*`` at every knot) is the dearest in the NLP, so it is added only
+when the converged solution needs it: :func:`add_torque_limits` measures the solution's
+torques at the knots (numerically, pinocchio) and re-solves from it with the constraint when
+they exceed ``1 - TORQUE_HEADROOM`` of the limits, as
+:func:`~ffplan.planner.planning.attempt.add_sigma_margin` does for the singularity margin.
+The verify step checks the torques densely either way.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from ffplan.planner.analysis.piw_cache import PIWCache
+from ffplan.planner.model import momentum as mo
+from ffplan.planner.ocp import solve as solve_mod
+from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
+from ffplan.planner.ocp.structure import build_ocp
+from ffplan.planner.planning.attempt import Outcome
+from ffplan.planner.planning.builds import BuildCache
+from ffplan.planner.planning.request import Request
+
+__all__ = ["knot_torques", "torque_ratio", "add_torque_limits"]
+
+
+def knot_torques(ocp, sol: dict) -> np.ndarray:
+    """Joint torques [N m] at both knots of every interval with the interval's acceleration
+    (what :class:`~ffplan.planner.ocp.path_terms.TorqueLimits` bounds), pinocchio: free-floating
+    ``H* u + c*``, free-flying RNEA with the base held. Shape (2 N, n)."""
+    robot = ocp.robot
+    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
+    ident = robot.identity_base()
+    zero = np.zeros(robot.nb)
+    out = []
+    for k in range(len(u)):
+        for j in (k, k + 1):
+            if ocp.structure.free_floating:
+                tau = mo.reduced_inertia(robot, q[j]) @ u[k] + mo.reduced_bias(robot, q[j], qd[j])
+            else:
+                tau = pin.rnea(robot.model, robot.data, robot.qfull(ident, q[j]),
+                               np.concatenate([zero, qd[j]]), np.concatenate([zero, u[k]]))[robot.nb:]
+            out.append(np.asarray(tau, dtype=float))
+    return np.array(out)
+
+
+def torque_ratio(ocp, sol: dict) -> float:
+    """max |tau| / limit over :func:`knot_torques` and joints [-]."""
+    lim = np.broadcast_to(np.asarray(ocp.problem.limits.torque, dtype=float), (ocp.robot.n,))
+    return float(np.max(np.abs(knot_torques(ocp, sol)) / lim))
+
+
+def add_torque_limits(req: Request, out: Outcome, builds: BuildCache, extra: dict,
+                      piw: PIWCache | None = None) -> Outcome:
+    """Re-solve with the torque constraint when the converged solution, solved without it,
+    asks more than ``1 - TORQUE_HEADROOM`` of the limits (in place; ``extra["torque_resolve"]``
+    records it; ``piw``: the PIW cache of the OCP's PIW band)."""
+    r = out.result
+    lim = req.problem.limits
+    if not (r.converged and lim.torque is not None and not out.ocp.structure.torque):
+        return out
+    ratio = torque_ratio(out.ocp, out.transcription.unpack(r.x))
+    if ratio <= 1.0 - TORQUE_HEADROOM:
+        return out
+    t_build = time.perf_counter()
+    ocp2 = build_ocp(req.problem, sigma=out.ocp.structure.sigma, torque=True, piw_cache=piw)
+    b2, fresh2 = builds.get(ocp2)
+    if fresh2:                  # a first build is one-time set-up: not charged to the budget
+        req.extend_budget(time.perf_counter() - t_build)
+    bounds = b2.transcription.bounds(ocp2)
+    extra["torque_resolve"] = {"peak_torque_ratio_before": ratio, "built_now": fresh2}
+    remaining = req.remaining()
+    if remaining <= 0:
+        return out
+    r2 = solve_mod.run(b2.solver, r.x, ocp2.p, *bounds, time_budget_s=remaining)
+    out.record(r2, extra, {"kind": "torque"})
+    out.ocp, out.transcription = ocp2, b2.transcription
+    return out

@@ -1,0 +1,81 @@
+"""The vectorised, error-controlled zero-momentum base motion (ffplan.planner.model.base_motion)
+against a fine reference: pinocchio's per-step RK4 (simulate.free_floating) with many steps."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ffplan.planner.model import base_motion as bm
+from ffplan.planner.model import simulate
+from ffplan.planner.model.batch import base_twists
+from ffplan.planner.model.robot import attitude_distance, get_robot
+
+REF_SUBSTEPS = 400        # RK4 steps per knot interval of the reference (its error ~1e-15)
+SAME_TOL = 1e-13          # the vectorised RK4 vs simulate.integrate_base on one grid (rounding) [m, rad]
+ESTIMATE_SLACK = 3.0      # the true error is at most this times Richardson's estimate
+TOLS = (1e-6, 1e-8, 1e-10)  # requested accuracies [m, rad]
+
+
+def _motion(robot, rng, N=20, T=2.0):
+    """A rest-to-rest minimum-jerk joint motion between two random configurations."""
+    t = np.linspace(0.0, T, N + 1)
+    q0, q1 = robot.random_q(rng, margin=0.5), robot.random_q(rng, margin=0.5)
+    s = t / T
+    q = q0 + np.outer(10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5, q1 - q0)
+    qd = np.outer((30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T, q1 - q0)
+    return t, q, qd
+
+
+def _error(robot, a, b) -> float:
+    nlin = 2 if robot.planar else 3
+    pos = np.abs(a[:, :nlin] - b[:, :nlin]).max()
+    return max(pos, max(attitude_distance(robot, x, y) for x, y in zip(a, b)))
+
+
+@pytest.fixture(scope="module", params=["planar3", "spatial7"])
+def case(request):
+    robot = get_robot(request.param)
+    rng = np.random.default_rng(3)
+    t, q, qd = _motion(robot, rng)
+    b0 = robot.random_base(rng)
+    ref = simulate.free_floating(robot, t, q, qd, b0, substeps=REF_SUBSTEPS).base
+    return robot, t, q, qd, b0, ref
+
+
+def test_vectorised_rk4_is_integrate_base(case):
+    robot, t, q, qd, b0, _ = case
+    grid = bm.refined_grid(t, 3)
+    stages = np.empty(2 * len(grid) - 1)
+    stages[::2], stages[1::2] = grid, 0.5 * (grid[:-1] + grid[1:])
+    qq, qqd, _ = simulate.hermite(t, q, qd, stages)
+    vb = base_twists(robot, qq, qqd)
+    fast = bm.integrate_twists(robot, b0, np.diff(grid), vb[::2], vb[1::2])
+    slow = simulate.integrate_base(robot, b0, np.diff(grid), vb[::2], vb[1::2])
+    np.testing.assert_allclose(fast, slow, rtol=0, atol=SAME_TOL)
+
+
+@pytest.mark.parametrize("tol", TOLS)
+def test_error_control_meets_the_requested_accuracy(case, tol):
+    robot, t, q, qd, b0, ref = case
+    m = bm.zero_momentum_motion(robot, t, q, qd, b0, tol=tol)
+    true = _error(robot, m.at(t), ref)
+    assert m.error <= tol
+    assert true <= ESTIMATE_SLACK * max(m.error, 1e-14), (true, m.error)
+    assert true <= ESTIMATE_SLACK * tol
+
+
+def test_tighter_tolerances_take_more_steps(case):
+    robot, t, q, qd, b0, _ = case
+    steps = [bm.zero_momentum_motion(robot, t, q, qd, b0, tol=tol).substeps for tol in TOLS]
+    assert steps == sorted(steps) and steps[-1] > steps[0]
+
+
+def test_output_times_are_on_the_grid(case):
+    robot, t, q, qd, b0, _ = case
+    tt = np.array([0.0, 0.33, 1.0, 1.71, 2.0])
+    m = bm.zero_momentum_motion(robot, t, q, qd, b0, t_out=tt, tol=1e-9)
+    assert all(np.min(np.abs(m.t - x)) == 0.0 for x in tt)
+    # the times are points of the reference's grid (2 s / (20 x 400) steps)
+    ref = simulate.free_floating(robot, t, q, qd, b0, substeps=REF_SUBSTEPS, t_out=tt)
+    np.testing.assert_allclose(ref.t, tt, rtol=0, atol=1e-12)
+    assert _error(robot, m.at(tt), ref.base) < ESTIMATE_SLACK * 1e-9
