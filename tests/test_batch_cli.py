@@ -1,5 +1,6 @@
-"""``ffplan batch`` end to end (ffplan.planner.batch, ffplan.planner.cli.batch): worker processes with the real planner, resume after SIGKILL / Ctrl-C,
-bad lines, crashing and hanging cases, ``--remote`` on a service node.
+"""``ffplan batch`` end to end (ffplan.planner.batch, ffplan.planner.cli.batch): worker processes with
+the real planner, resume after SIGKILL / Ctrl-C, bad lines, crashing and hanging cases, ``--remote`` on
+a service node.
 
 Every planning test here runs ffplan.planner.planning.session.plan (the real CasADi/Ipopt planner) in at most 2 worker
 processes; "replays" means ffplan.planner.results.replay.replay (pinocchio) passes on the plan file alone.
@@ -40,7 +41,7 @@ SEED = 11
 N_MAIN = 24                 # random planar3-reach cases of the main batch.  An older issue asked for 50;
                             # 24 keep every assertion below (counts, files, replays, broken lines, the
                             # resume tests' >= 8 solved cases) at half the suite time, and
-                            # tests/bench/bench_batch.py keeps the big run.
+                            # tests/bench/bench_batch.py keeps the big run (60 cases by default).
 KILL_CASES = 12             # solved cases of the SIGKILL / Ctrl-C / rerun test (>= 8 asserted)
 WORKERS = 2                 # the machine has 2 cores shared with others: never more
 DEADLINE_S = 240.0          # [s] bound on any wait for a batch subprocess
@@ -321,13 +322,21 @@ def test_one_crashing_and_one_hanging_case_do_not_stop_the_batch(main_batch, tmp
 
 
 def _cli_in_process(args, capsys) -> tuple[int, str]:
-    """``ffplan`` in this process (no planning, so a subprocess would add only its imports): the exit
-    code (argparse's SystemExit code included) and stderr.  An exception escaping main fails the test."""
+    """``ffplan`` in this process (no planning here, so a subprocess would add only its imports): the
+    exit code (argparse's SystemExit code included) and stderr.  An exception escaping main fails the test."""
+    rc, _, err = _cli_outputs(args, capsys)
+    return rc, err
+
+
+def _cli_outputs(args, capsys) -> tuple[int, str, str]:
+    """``ffplan`` in this process: ``(exit code, stdout, stderr)``."""
+    capsys.readouterr()
     try:
         rc = cli_main(args)
     except SystemExit as exc:
         rc = exc.code
-    return rc, capsys.readouterr().err
+    out, err = capsys.readouterr()
+    return rc, out, err
 
 
 def test_inputs_names_files_case_files_and_set(tmp_path, capsys):
@@ -443,32 +452,36 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def test_remote_batch_on_a_service_node(main_batch, tmp_path):
-    """``--remote``: the same cases planned by an ``ffplan serve`` node (1 worker) over Zenoh."""
+def test_remote_batch_on_a_service_node(main_batch, tmp_path, capsys):
+    """``--remote``: the same cases planned by an ``ffplan serve`` node (1 worker, its own process) over
+    Zenoh; the ``ffplan batch --remote`` clients run in this process (the planning is the node's)."""
     solved = [c for c in main_batch["cases"] if plan_path(main_batch["out"], c.id).exists()]
     failed = [c for c in main_batch["cases"] if error_path(main_batch["out"], c.id).exists()]
     cases = solved[:3] + failed[:1]
     cf = tmp_path / "remote.jsonl"
     write_case_file(cf, cases)
     ep = f"tcp/127.0.0.1:{_free_port()}"
-    r = _run_cli(["batch", str(cf), "--out", str(tmp_path / "none"), "--remote", ep, "--discovery-timeout", "0.5"])
-    assert r.returncode == 2 and "UNAVAILABLE" in r.stderr and "Traceback" not in r.stderr
+    rc, _, err = _cli_outputs(["batch", str(cf), "--out", str(tmp_path / "none"), "--remote", ep,
+                               "--discovery-timeout", "0.5"], capsys)
+    assert rc == 2 and "UNAVAILABLE" in err and "Traceback" not in err
     log = open(tmp_path / "serve.log", "w")
     srv = subprocess.Popen(FFPLAN + ["serve", "--listen", ep, "--workers", "1"], stdout=log, stderr=subprocess.STDOUT)
     try:
         _wait_for(lambda: "ready" in (tmp_path / "serve.log").read_text(), "the node to be ready", 60, proc=srv)
         assert srv.poll() is None, (tmp_path / "serve.log").read_text()
         out = tmp_path / "out"
-        r = _run_cli(["batch", str(cf), "--out", str(out), "--remote", ep, "--workers", "2", "--json"])
-        s = json.loads(r.stdout)
+        rc, stdout, _ = _cli_outputs(["batch", str(cf), "--out", str(out), "--remote", ep, "--workers", "2",
+                                      "--json"], capsys)
+        assert rc in (0, 1)
+        s = json.loads(stdout)
         print(f"\nremote batch: {s['counts']} {s['errors']} in {s['elapsed_s']:.1f} s")
         plans, errs = _check_outputs(out, cases)
         assert s["remote"] == ep and s["counts"]["solved"] == len(plans) and s["counts"]["failed"] == len(errs)
         assert {c.id for c in solved[:3]} <= set(plans)          # what solved locally solves on the node
         for p in _files(out, PLAN_SUFFIX):
             assert replay(Plan.load(p)).passed
-        r2 = _run_cli(["batch", str(cf), "--out", str(out), "--remote", ep, "--json"])
-        c2 = json.loads(r2.stdout)["counts"]
+        rc, stdout, _ = _cli_outputs(["batch", str(cf), "--out", str(out), "--remote", ep, "--json"], capsys)
+        c2 = json.loads(stdout)["counts"]
         known = [e for e in errs if json.loads(error_path(out, e).read_text())["error"]["code"] not in RETRY_CODES]
         assert c2["resumed"] == len(plans) and c2["known_failed"] == len(known)
         assert c2["planned"] == len(errs) - len(known)                  # failures of the machinery only

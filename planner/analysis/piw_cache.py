@@ -73,7 +73,25 @@ def _code_hash() -> str:
 
 def cache_key(robot: Robot, args: dict) -> tuple[str, dict]:
     """``(hex key, key material)``: URDF content, root joint, end-effector frame, model numbers,
-    every analysis argument, :data:`CACHE_VERSION`, the analysis sources and library versions."""
+    every analysis argument, :data:`CACHE_VERSION`, the analysis sources and library versions.
+
+    Kept on the robot object per URDF modification time and arguments (every plan asks for
+    its PIW band: hashing the URDF and the model each time cost milliseconds)."""
+    try:
+        mtime = robot.urdf_path.stat().st_mtime_ns
+    except OSError:
+        mtime = None
+    memo = robot.__dict__.setdefault("_piw_cache_keys", {})
+    mkey = (mtime, json.dumps(args, sort_keys=True))
+    hit = memo.get(mkey) if mtime is not None else None
+    if hit is None:
+        hit = _cache_key(robot, args)
+        if mtime is not None:
+            memo[mkey] = hit
+    return hit
+
+
+def _cache_key(robot: Robot, args: dict) -> tuple[str, dict]:
     try:
         urdf = hashlib.sha256(robot.urdf_path.read_bytes()).hexdigest()
     except OSError:

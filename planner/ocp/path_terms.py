@@ -10,12 +10,13 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ffplan.planner.model.body import base_box, body_segments
 from ffplan.planner.ocp import segment_distance as sd
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.quaternion import attitude_rot
 from ffplan.planner.ocp.term import Constraint
 
-__all__ = ["FuelSlack", "TorqueLimits", "SigmaMargin", "PIWBand", "ObstacleClearance",
+__all__ = ["FuelSlack", "TorqueLimits", "SigmaMargin", "PIWBand", "ObstacleClearance", "BodyClearance",
            "world_points", "to_world", "attitude_at", "SMOOTH_M"]
 
 SMOOTH_M = 1e-4   # smoothing of the obstacle distance at 0 [m]: overstates it by <= SMOOTH_M^2 / 2d
@@ -176,3 +177,31 @@ class ObstacleClearance(Constraint):
         if typ == "capsule":
             return ca.sqrt(sd.segment_sq(a, b, centre - size, centre + size) + SMOOTH_M ** 2) - (radius + margin)
         return ca.sqrt(sd.box_sq(a, b, centre, size) + SMOOTH_M ** 2) - margin
+
+
+class BodyClearance(Constraint):
+    """Every arm segment not attached at the mount (:func:`ffplan.planner.model.body.body_segments`)
+    outside the spacecraft's body box by ``limits.body_clearance_m`` (parameter ``body``) [m], at
+    the interval's Gauss nodes and its end knot.  In base axes, so no attitude enters: the
+    exact segment-box distance (:func:`ffplan.planner.ocp.segment_distance.box_sq`, smoothed at 0
+    as the obstacles').  Rows per interval: segments x (nodes + 1)."""
+
+    name = "body"
+    equality = False
+
+    def active(self, s):
+        return s.body
+
+    def expr(self, ctx):
+        robot = ctx.blocks.robot
+        box, idx = base_box(robot), body_segments(robot)
+        Rt, c, h = ca.DM(box.rotation.T), ca.DM(box.center), ca.DM(box.size / 2)
+        margin = ctx.p[ctx.lay["body"]]
+        vals = []
+        for f in [float(x) for x in ctx.gauss_nodes] + [1.0]:
+            qq = ctx.q1 if f == 1.0 else ctx.at(f * ctx.h)[0]
+            P = ctx.blocks.segments_local(qq)
+            for j in idx:
+                a, b = Rt @ (P[:, 2 * j] - c), Rt @ (P[:, 2 * j + 1] - c)
+                vals.append(ca.sqrt(sd.box_sq(a, b, ca.DM.zeros(3), h) + SMOOTH_M ** 2) - margin)
+        return ca.vertcat(*vals)

@@ -191,6 +191,7 @@ class SolveResult:
     solve_time_s: float
     error: FFPlanError | None = None
     stats: dict = field(default_factory=dict)
+    cpu_s: float = math.nan          # process CPU time of the solve [s] (wall time grows with load)
 
     @property
     def converged(self) -> bool:
@@ -280,13 +281,13 @@ def run(solver: Solver, x0, p, lbx, ubx, lbg, ubg, *, lam_x0=None, lam_g0=None,
     cb = solver.callback
     cb.hit = False
     cb.iterations = 0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cb.deadline = t0 + time_budget_s if time_budget_s is not None else math.inf
     args = dict(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
                 lam_x0=np.zeros(solver.nx) if lam_x0 is None else lam_x0,
                 lam_g0=np.zeros(solver.ng) if lam_g0 is None else lam_g0)
     r, stats, rs, detail = _call(solver, args)
-    dt = time.perf_counter() - t0
+    dt, cpu = time.perf_counter() - t0, time.process_time() - c0
     solver.solves += 1
     status = "TIMEOUT" if cb.hit else map_status(rs, deadline_hit=False)
     if status != CONVERGED and time_budget_s is not None and dt > time_budget_s and status != "TIMEOUT":
@@ -300,5 +301,5 @@ def run(solver: Solver, x0, p, lbx, ubx, lbg, ubg, *, lam_x0=None, lam_g0=None,
             detail = detail or f"{dt:.3g} s elapsed, budget {time_budget_s} s, {iters} iterations"
         err = error_for(status, rs, detail)
     return SolveResult(x=x, lam_x=lx, lam_g=lg, f=fv, g=gv, return_status=rs, status=status,
-                       iterations=iters, solve_time_s=dt, error=err,
+                       iterations=iters, solve_time_s=dt, error=err, cpu_s=cpu,
                        stats={k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))})

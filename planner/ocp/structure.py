@@ -127,6 +127,7 @@ class OCPStructure:
     piw: bool
     sigma: bool
     obstacles: tuple            # obstacle types in order
+    body: bool = False          # arm-body clearance (limits.body_clearance_m)
     scheme: str = "gauss"
     nodes: int = 3              # Gauss-Legendre nodes per interval (quadrature / Magnus points)
     substeps: int = 1           # Magnus steps per interval (spatial free-floating)
@@ -173,7 +174,7 @@ def param_layout(s: OCPStructure) -> dict[str, slice]:
     position (2|3); ``goal_att`` (1|4); ``goal_eerot`` (4); ``T`` duration (1,
     unused when free); ``w`` cost weights in :data:`WEIGHT_KEYS` order (5); ``lever`` the
     fuel's lever arm [m] (1, with fuel slacks);
-    ``eps`` singularity margin (1); per obstacle ``obs{i}`` (:func:`obstacle_parameters`) = centre (3) and
+    ``eps`` singularity margin (1); ``body`` arm-body clearance [m] (1); per obstacle ``obs{i}`` (:func:`obstacle_parameters`) = centre (3) and
     size (3: radius or half extents) and clearance margin (1).
     """
     sizes = [("c0", 3), ("base0", 3 if s.planar else 7), ("goal", s.ee_dim)]
@@ -186,6 +187,8 @@ def param_layout(s: OCPStructure) -> dict[str, slice]:
         sizes.append(("lever", 1))
     if s.sigma:
         sizes.append(("eps", 1))
+    if s.body:
+        sizes.append(("body", 1))
     for i, _ in enumerate(s.obstacles):
         sizes.append((f"obs{i}", OBSTACLE_PARAMS))
     out, k = {}, 0
@@ -313,6 +316,7 @@ def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
         piw=bool(problem.limits.piw),
         sigma=(problem.solver.sigma_margin > 0) if sigma is None else bool(sigma),
         obstacles=tuple(o.type for o in problem.obstacles),
+        body=problem.limits.body_clearance_m is not None,
         scheme=scheme, nodes=3 if nodes is None else int(nodes), substeps=int(substeps),
         base_rate=base_rate or "closed",
         node_vars=False if node_vars is None else bool(node_vars), tol=float(problem.solver.tol),
@@ -356,6 +360,8 @@ def parameter_values(s: OCPStructure, problem, w: dict) -> np.ndarray:
         p[lay["lever"]] = problem.objective.lever_arm_m
     if s.sigma:
         p[lay["eps"]] = problem.solver.sigma_margin
+    if s.body:
+        p[lay["body"]] = problem.limits.body_clearance_m
     for i, o in enumerate(problem.obstacles):
         p[lay[f"obs{i}"]] = obstacle_parameters(o, robot.planar)
     return p

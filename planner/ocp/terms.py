@@ -52,7 +52,7 @@ COST_REGISTRY: dict[str, CostTerm] = _registry(
 CONSTRAINT_REGISTRY: dict[str, Constraint] = _registry(
     dt.JointContinuity(), dt.RateContinuity(), dt.MomentumResidual(), dt.NodeJoints(),
     dt.NodeOmega(), dt.AttitudeStep(), pt.FuelSlack(), pt.TorqueLimits(), pt.SigmaMargin(),
-    pt.PIWBand(), pt.ObstacleClearance(), lt.JointRangeBetweenKnots(),
+    pt.PIWBand(), pt.ObstacleClearance(), pt.BodyClearance(), lt.JointRangeBetweenKnots(),
     bt.GoalPosition(), bt.GoalAttitude(), bt.GoalOrientation())
 
 # variable bounds, applied in this order

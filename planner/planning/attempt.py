@@ -51,7 +51,8 @@ class Outcome:
         """Count one Ipopt run and log it in ``extra["attempts"]``."""
         self.iterations += r.iterations
         self.solve_time_s += r.solve_time_s
-        info.update(status=r.return_status, iterations=r.iterations, time_s=r.solve_time_s)
+        info.update(status=r.return_status, iterations=r.iterations, time_s=r.solve_time_s,
+                    cpu_s=r.cpu_s)
         extra["attempts"].append(info)
         self.result = r
 

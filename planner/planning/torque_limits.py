@@ -7,10 +7,10 @@ that sets ``limits.torque`` itself is solved with the torque constraint
 limits (``limits.torque_default``) most solutions are far inside them, and the constraint (the
 free-floating ``H* qdd + c*`` at every knot) is the dearest in the NLP, so it is added only
 when the converged solution needs it: :func:`add_torque_limits` measures the solution's
-torques at the knots (numerically, pinocchio) and re-solves from it with the constraint when
-they exceed ``1 - TORQUE_HEADROOM`` of the limits, as
-:func:`~ffplan.planner.planning.attempt.add_sigma_margin` does for the singularity margin.
-The verify step checks the torques densely either way.
+torques at the knots (numerically, pinocchio) and re-solves from it with the constraint (which
+keeps ``TORQUE_HEADROOM`` below the limits) when they exceed :data:`RESOLVE_RATIO` of the
+limits, as :func:`~ffplan.planner.planning.attempt.add_sigma_margin` does for the singularity
+margin.  The verify step checks the torques densely either way.
 """
 from __future__ import annotations
 
@@ -22,13 +22,17 @@ import pinocchio as pin
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.ocp import solve as solve_mod
-from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning.attempt import Outcome
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
 
-__all__ = ["knot_torques", "torque_ratio", "add_torque_limits"]
+__all__ = ["RESOLVE_RATIO", "knot_torques", "torque_ratio", "add_torque_limits"]
+
+RESOLVE_RATIO = 1.0   # re-solve with the constraint when the knot torques exceed this x the limits
+                      # [-]; a solution inside them is kept (1 - TORQUE_HEADROOM would also give
+                      # it the headroom, at the price of a re-solve and the build of the torque
+                      # structure, 2-3 min for spatial robots without the JIT)
 
 
 def knot_torques(ocp, sol: dict) -> np.ndarray:
@@ -60,14 +64,14 @@ def torque_ratio(ocp, sol: dict) -> float:
 def add_torque_limits(req: Request, out: Outcome, builds: BuildCache, extra: dict,
                       piw: PIWCache | None = None) -> Outcome:
     """Re-solve with the torque constraint when the converged solution, solved without it,
-    asks more than ``1 - TORQUE_HEADROOM`` of the limits (in place; ``extra["torque_resolve"]``
+    asks more than :data:`RESOLVE_RATIO` of the limits (in place; ``extra["torque_resolve"]``
     records it; ``piw``: the PIW cache of the OCP's PIW band)."""
     r = out.result
     lim = req.problem.limits
     if not (r.converged and lim.torque is not None and not out.ocp.structure.torque):
         return out
     ratio = torque_ratio(out.ocp, out.transcription.unpack(r.x))
-    if ratio <= 1.0 - TORQUE_HEADROOM:
+    if ratio <= RESOLVE_RATIO:
         return out
     t_build = time.perf_counter()
     ocp2 = build_ocp(req.problem, sigma=out.ocp.structure.sigma, torque=True, piw_cache=piw)

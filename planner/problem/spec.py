@@ -137,6 +137,7 @@ class Limits:
     piw: bool = False
     ignore: tuple = ()
     torque_default: bool = False
+    body_clearance_m: float | None = None   # [m] arm-body clearance (ffplan.planner.model.body); None: off
 
 
 @dataclass(frozen=True, eq=False)
@@ -300,6 +301,7 @@ class Problem:
             lim["torque"] = L.torque.tolist()
         if L.ignore:
             lim["ignore"] = list(L.ignore)
+        lim["body_clearance_m"] = False if L.body_clearance_m is None else float(L.body_clearance_m)
         return lim
 
     def structure_key(self) -> tuple:

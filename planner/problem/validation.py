@@ -19,6 +19,7 @@ import numpy as np
 from ffplan.planner.costs import WEIGHT_KEYS
 from ffplan.planner.errors import ProblemError
 from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.body import body_clearance
 from ffplan.planner.model.robot import Robot, get_robot, robot_catalog
 from ffplan.planner.problem import fields as F
 from ffplan.planner.problem.reach import check_goal_reachable
@@ -58,7 +59,7 @@ SCHEMA: dict[str, tuple[str, ...] | None] = {
     "goal": ("ee_position", "base_attitude", "ee_orientation", "tolerance_m", "attitude_tolerance_rad"),
     "horizon": ("duration", "intervals", "free_time", "max_duration", "min_duration"),
     "objective": ("type", "weights", "lever_arm_m"),
-    "limits": ("joint", "rate", "torque", "piw", "ignore"),
+    "limits": ("joint", "rate", "torque", "piw", "ignore", "body_clearance_m"),
     "obstacles": None,
     "solver": tuple(f.name for f in dataclasses.fields(SolverOptions)),
 }
@@ -68,6 +69,8 @@ OBSTACLE_KEYS = {"sphere": ("type", "center", "radius"), "box": ("type", "center
 SOLVER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SolverOptions)}
 FREE_TIME_MAX_FACTOR = 3.0   # default horizon.max_duration with a free final time, x duration
 DURATION_RANGE_KEYS = ("min", "max", "guess")
+BODY_CLEARANCE_M = 0.02       # limits.body_clearance_m = true means this [m]
+MAX_BODY_CLEARANCE_M = 1.0    # largest limits.body_clearance_m [m]
 LEVER_ARM_RANGE_M = (1e-3, 1e3)   # objective.lever_arm_m [m]: torque / lever arm counts as force
 RANGE_TIME_WEIGHT = 10.0     # default objective.weights.time of a duration range [cost unit / s]
 
@@ -204,11 +207,29 @@ def validate_limits(lim: dict, robot: Robot) -> Limits:
     else:
         torque = None if "effort" in ignore else emax
     piw = F.boolean(lim.get("piw", False), "limits.piw")
+    body = _body_clearance(lim, robot)
     lower = robot.lower if joint else np.full(n, -np.inf)
     upper = robot.upper if joint else np.full(n, np.inf)
     return Limits(joint=joint, lower=readonly(lower), upper=readonly(upper), rate=readonly(rate),
                   torque=None if torque is None else readonly(torque), piw=piw, ignore=ignore,
-                  torque_default=torque is not None and "torque" not in lim)
+                  torque_default=torque is not None and "torque" not in lim, body_clearance_m=body)
+
+
+def _body_clearance(lim: dict, robot: Robot) -> float | None:
+    """``limits.body_clearance_m``: the arm's clearance from its spacecraft body [m]
+    (:mod:`ffplan.planner.model.body`); ``true`` for :data:`BODY_CLEARANCE_M`, ``false`` (the
+    default) for none: the exact segment-box rows cost much solve time (docs/problems.md)."""
+    v = lim.get("body_clearance_m", False)
+    if v is False:
+        return None
+    if v is True:
+        return BODY_CLEARANCE_M
+    allowed = f"0 .. {MAX_BODY_CLEARANCE_M:g} [m], or false"
+    x = F.number(v, "limits.body_clearance_m", allowed=allowed)
+    if not 0.0 <= x <= MAX_BODY_CLEARANCE_M:
+        raise ProblemError("limits.body_clearance_m out of range", field="limits.body_clearance_m", value=x,
+                           allowed=allowed)
+    return x
 
 
 def validate_start(st: dict, robot: Robot, limits: Limits) -> Start:
@@ -233,6 +254,13 @@ def validate_start(st: dict, robot: Robot, limits: Limits) -> Start:
             b[3:7] = F.unit_quaternion(list(b[3:7]), "start.base[3:7]")
     else:
         b = robot.identity_base()
+    if limits.body_clearance_m is not None:
+        c = body_clearance(robot, q0)
+        if c < limits.body_clearance_m:
+            raise ProblemError(f"start.q puts the arm {c:.4g} m from the spacecraft body, inside "
+                               f"limits.body_clearance_m = {limits.body_clearance_m:g} m", field="start.q",
+                               value=[float(x) for x in q0], allowed="a configuration clear of the body",
+                               hint="or set limits.body_clearance_m = false (or smaller)")
     return Start(q=readonly(q0), base=readonly(b))
 
 

@@ -1,6 +1,6 @@
 """What the animation and the browser view draw: the robot's shapes from its model, the plan's scene.
 
-* :func:`base_box` — the spacecraft as a box: from the URDF's collision (else visual)
+* :func:`base_box` (from :mod:`ffplan.planner.model.body`) — the spacecraft as a box: from the URDF's collision (else visual)
   geometry of the root link when it has a box, cylinder or sphere; otherwise the
   box of uniform density with the base's mass and principal moments of inertia.
 * :func:`link_segments` — the arm as straight segments fixed in the joint frames:
@@ -15,101 +15,21 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
-from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.errors import FFPlanError, InvalidRequestError
+from ffplan.planner.model.body import BaseBox, base_box  # noqa: F401  (scene.BaseBox, scene.base_box for the views)
 from ffplan.planner.model.robot import PROBLEMS_DIR, Robot
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.results.sampling import PlanSamples, sample_plan, uniform_times
 
 log = logging.getLogger(__name__)
 
-MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: draw at least this
 DEFAULT_FPS = 25          # frames (animation) / key frames (browser view) per second of plan time
 MAX_FPS = 120
 MAX_FRAMES = 3000
-
-
-@dataclass(frozen=True)
-class BaseBox:
-    """The spacecraft's box in the base frame.
-
-    Attributes:
-        center: box centre in the base frame [m]. Shape (3,).
-        rotation: box axes in the base frame (columns). Shape (3, 3).
-        size: side lengths along those axes [m]. Shape (3,).
-        source: ``"collision"``, ``"visual"`` (URDF geometry) or ``"inertia"``.
-    """
-
-    center: np.ndarray
-    rotation: np.ndarray
-    size: np.ndarray
-    source: str
-
-    def corners(self) -> np.ndarray:
-        """The 8 corners in the base frame [m], bit i of the index = +/- along axis i. Shape (8, 3)."""
-        signs = np.array([[(k >> i & 1) * 2 - 1 for i in range(3)] for k in range(8)], dtype=float)
-        return self.center + (signs * self.size / 2) @ self.rotation.T
-
-    def transform(self) -> np.ndarray:
-        """Homogeneous transform of the box frame in the base frame. Shape (4, 4)."""
-        T = np.eye(4)
-        T[:3, :3], T[:3, 3] = self.rotation, self.center
-        return T
-
-
-def _root_link(root: ElementTree.Element):
-    children = {j.find("child").get("link") for j in root.iter("joint") if j.find("child") is not None}
-    for link in root.iter("link"):
-        if link.get("name") not in children:
-            return link
-    return None
-
-
-def _geometry_box(link) -> BaseBox | None:
-    """A box around the first box / cylinder / sphere of the link's collision, else visual, geometry."""
-    for kind in ("collision", "visual"):
-        for el in link.findall(kind):
-            g = el.find("geometry")
-            if g is None:
-                continue
-            if g.find("box") is not None:
-                size = np.array([float(x) for x in g.find("box").get("size").split()])
-            elif g.find("cylinder") is not None:
-                c = g.find("cylinder")
-                r, ln = float(c.get("radius")), float(c.get("length"))
-                size = np.array([2 * r, 2 * r, ln])
-            elif g.find("sphere") is not None:
-                size = np.full(3, 2 * float(g.find("sphere").get("radius")))
-            else:
-                continue
-            o = el.find("origin")
-            xyz = np.array([float(x) for x in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()])
-            rpy = np.array([float(x) for x in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()])
-            return BaseBox(xyz, pin.rpy.rpyToMatrix(*rpy), size, kind)
-    return None
-
-
-def base_box(robot: Robot) -> BaseBox:
-    """The spacecraft's box (see the module docstring)."""
-    try:
-        link = _root_link(ElementTree.parse(robot.urdf_path).getroot())
-    except (OSError, ElementTree.ParseError):
-        link = None
-    box = _geometry_box(link) if link is not None else None
-    if box is not None:
-        return box
-    inert = robot.model.inertias[1]
-    moments, axes = np.linalg.eigh(np.asarray(inert.inertia))
-    # uniform box: I_a = m (b^2 + c^2) / 12  ->  a^2 = 6 (I_b + I_c - I_a) / m
-    total = moments.sum()
-    sq = 6.0 * (total - 2.0 * moments) / inert.mass
-    size = np.maximum(np.sqrt(np.clip(sq, 0.0, None)), MIN_BOX_SIDE_M)
-    return BaseBox(np.asarray(inert.lever, dtype=float).copy(), axes, size, "inertia")
 
 
 def link_segments(robot: Robot) -> list[tuple[int, np.ndarray, np.ndarray]]:

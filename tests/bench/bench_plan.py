@@ -95,6 +95,7 @@ def _run(name, goals, *, guess="ompl", warm=False):
             ee, att = rep.max_ee_dev_m, rep.max_attitude_dev_rad
         rows.append({"ok": ok, "solve": p.metrics.get("solve_time_s") or np.nan,
                      "it": p.metrics.get("ipopt_iterations") or 0, "plan": wall, "cpu": cpu, "ee": ee,
+                     "solve_cpu": sum(a.get("cpu_s", np.nan) for a in p.extra.get("attempts", [])),
                      "att": att,
                      "guess": p.metrics.get("guess"), "code": (p.error or {}).get("code")})
     return rows
@@ -107,9 +108,11 @@ def _stats(rows):
              else (float("nan"),) * 2)
     mx = (lambda k: float(np.nanmax([r[k] for r in ok])) if ok else float("nan"))
     ratio = float(np.median([r["plan"] / r["solve"] for r in ok])) if ok else float("nan")
+    cpu_ratio = float(np.median([r["cpu"] / r["solve_cpu"] for r in ok])) if ok else float("nan")
     return {"n": len(rows), "ok": len(ok), "solve_ms": 1e3 * med("solve"), "it": med("it"),
             "plan_ms": 1e3 * med("plan"), "cpu_ms": 1e3 * med("cpu"), "plan_q": quart("plan"),
-            "solve_q": quart("solve"), "ratio": ratio, "ee": mx("ee"), "att": mx("att"),
+            "solve_q": quart("solve"), "ratio": ratio, "solve_cpu_ms": 1e3 * med("solve_cpu"),
+            "cpu_ratio": cpu_ratio, "ee": mx("ee"), "att": mx("att"),
             "its": [r["it"] for r in rows], "guesses": [r["guess"] for r in rows],
             "fails": [r["code"] for r in rows if not r["ok"]]}
 
@@ -144,10 +147,11 @@ def bench(name: str, k: int, seed: int = 0) -> dict:
 
 
 def _side_by_side(x) -> str:
-    """Whole call and solve: medians, quartiles, the median per-goal ratio, the call's CPU."""
+    """Whole call and solve: medians, quartiles, the median per-goal ratio; the same in CPU time."""
     return (f"whole call {x['plan_ms']:.1f} ms [{x['plan_q'][0]:.1f}, {x['plan_q'][1]:.1f}] | solve "
             f"{x['solve_ms']:.1f} ms [{x['solve_q'][0]:.1f}, {x['solve_q'][1]:.1f}] | ratio "
-            f"{x['ratio']:.2f}x | whole call CPU {x['cpu_ms']:.1f} ms")
+            f"{x['ratio']:.2f}x | CPU: whole call {x['cpu_ms']:.1f} ms, solve {x['solve_cpu_ms']:.1f} ms, "
+            f"ratio {x['cpu_ratio']:.2f}x")
 
 
 def _print(r):
@@ -187,11 +191,15 @@ def main(argv=None) -> int:
                          "(CasADi's VM) and/or 'on' (compiled once; the default FFPLAN_JIT=auto "
                          "compiles when a C compiler is found; "
                          "cached on disk: the first 'on' build includes the compile time)")
+    ap.add_argument("--goals", type=int, default=None, help="goals per problem (default 20 planar, 6 spatial)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the goals")
     args = ap.parse_args(argv)
     import logging
     logging.basicConfig(level=logging.ERROR)
     from ffplan.planner.ocp import compiled, gauss
     k = {"planar3-reach": 3 if args.quick else 20, "spatial7-reach": 1 if args.quick else 6}
+    if args.goals:
+        k = {name: args.goals for name in args.problems}
     out = []
     jits = args.jit or ["on" if compiled.enabled() else "off"]
     for hess in args.hessian or [gauss.HESSIAN]:
@@ -201,7 +209,7 @@ def main(argv=None) -> int:
                 continue                 # the compiled functions are the interval ones
             compiled.set_mode(jit == "on")
             for name in args.problems:
-                r = bench(name, k.get(name, 3 if args.quick else 10))
+                r = bench(name, k.get(name, 3 if args.quick else 10), seed=args.seed)
                 r["name"] += f" [derivatives {hess}, jit {jit}]"
                 _print(r)
                 out.append(r)
