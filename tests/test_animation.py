@@ -93,10 +93,11 @@ def test_a_failed_plan_has_nothing_to_animate(planar, tmp_path):
         an.animate_plan(failed, tmp_path / "a.gif")
 
 
-def test_cli_animate(planar, tmp_path, capsys):
-    path = str(planar.save(tmp_path / "p.json"))
+def test_cli_animate(tmp_path, capsys):
+    short = make_plan("planar3", "free-floating", T=1.0, N=4, problem="planar3-obstacle")   # few frames
+    path = str(short.save(tmp_path / "p.json"))
     assert main(["animate", path, "-o", str(tmp_path / "a.gif"), "--fps", "2"]) == 0
-    assert Image.open(tmp_path / "a.gif").n_frames == 5
+    assert Image.open(tmp_path / "a.gif").n_frames == 3             # 1 s at 2 fps, the last frame at T
     assert "written to" in capsys.readouterr().out
     assert main(["animate", path, "-o", str(tmp_path / "a.gif"), "--fps", "0"]) == 2
     err = capsys.readouterr().err

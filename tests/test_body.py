@@ -11,6 +11,7 @@ from ffplan.planner.model.body import base_box, body_clearance, body_segments, s
 from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import get_robot
 from ffplan.planner.problem.loading import load_problem
+from ffplan.planner.results.dense_check import dense_check
 
 BRUTE_POINTS = 2001       # points per segment of the brute-force distance
 BRUTE_TOL_M = 1e-3        # its resolution on segments up to ~1 m [m]
@@ -64,13 +65,21 @@ def test_a_start_inside_the_margin_is_refused():
     assert load_problem("spatial7-reach").limits.body_clearance_m is None                 # off by default
 
 
-def test_the_rows_keep_a_plan_out_of_the_body():
+def test_the_rows_keep_a_plan_out_of_the_body_and_the_dense_check_catches_one_that_is_not():
     r = get_robot("planar3")
-    out = {}
+    out, plans = {}, {}
     for lim in (False, MARGIN_M):
-        p = plan("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL}, "limits": {"body_clearance_m": lim}})
+        over = {"goal": {"ee_position": CROSSING_GOAL}, "limits": {"body_clearance_m": lim}}
+        p = plan("planar3-edm", over)
         assert p.status == "solved", p.error
-        S = p.sample(np.linspace(0, p.t[-1], 40 * (len(p.t) - 1) + 1))
-        out[lim] = min(body_clearance(r, q) for q in S.q)
+        S = p.sample(np.linspace(0, p.t[-1], 40 * (len(p.t) - 1) + 1))     # another spacing than the check's
+        out[lim], plans[lim] = min(body_clearance(r, q) for q in S.q), p
     assert out[False] == 0.0                                   # without the rows it passes through
     assert out[MARGIN_M] >= MARGIN_M - NODE_GAP_TOL_M, out
+    v = plans[MARGIN_M].verification
+    assert v["dense_passed"] and v["dense_min_body_clearance_m"] >= MARGIN_M - NODE_GAP_TOL_M
+    assert plans[False].verification["dense_min_body_clearance_m"] is None      # off: not checked
+    strict = load_problem("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL},
+                                          "limits": {"body_clearance_m": MARGIN_M}})
+    rep = dense_check(plans[False], strict)                    # the crossing plan, checked with the rows on
+    assert not rep.passed and rep.min_body_clearance_m == 0.0 and "body" in " ".join(rep.reasons)

@@ -37,8 +37,6 @@ ANGULAR_FRACTION_MAX = 0.1
 OCP_OVER_EDM_GOAL = 0.5   # the brief's goal: OCP fuel at most half the EDM's (printed, asserted <= 1)
 FUEL_INDEP_REL = 1e-3     # a row's fuel vs this test's own quadrature (relative)
 TABLE_DIGITS = 3          # the table prints ratios with 3 decimals
-SPATIAL_OCP_INTERVALS = 15  # spatial7-fuel's OCP with half its 30 intervals: the build of the spatial
-                            # NLP is most of this file's time; the rows' checks are the same
 
 
 def _fuel(res, row) -> float:
@@ -66,7 +64,7 @@ def shipped_res():
 
 @pytest.fixture(scope="module")
 def spatial_res():
-    return cmp.compare("spatial7-fuel", {"horizon": {"intervals": SPATIAL_OCP_INTERVALS}}, run_ocp=True)
+    return cmp.compare("spatial7-fuel", run_ocp=True)
 
 
 def test_table_prints_the_measured_fuel_and_ratios(paper_res):

@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from ffplan.planner.analysis.piw import analyze_workspace, planning_piw
+from ffplan.planner.analysis.piw import analyze_workspace
 from ffplan.planner.analysis.piw_cache import CACHE_SCHEMA, PIWCache, default_cache
 from ffplan.planner.analysis.vm import VirtualManipulator
 from ffplan.planner.model.robot import get_robot, load_robot

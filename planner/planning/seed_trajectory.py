@@ -34,7 +34,7 @@ EE_CLEARANCE_M = 0.04      # end-effector clearance from obstacles along a works
 LINK_CLEARANCE_M = 0.005   # arm-segment clearance required on the final seed [m]
 SIGMA_FLOOR = 0.02         # seeds keep sigma_min >= max(sigma_margin, this) [m/rad]
 CHECK_SAMPLES = 4          # check samples per knot interval
-REPLAY_TOL = 1e-8          # error-estimate target of the knots' base motion [m, rad]
+REPLAY_TOL = 5e-8          # error-estimate target of the knots' base motion [m, rad]
 JOINT_TOL_RAD = 1e-9       # joint-limit tolerance of the checks [rad]
 
 

@@ -15,7 +15,10 @@ over a seed, but only when the neighbour is near: a far one takes more iteration
 than the seed itself, more so for spatial robots.  :func:`max_distance` is
 therefore 0.1 for spatial and 0.3 for planar robots (feature units as above);
 beyond it the request starts from its seed.  ``tests/bench/bench_plan.py``
-measures the speed-up (figures in docs/benchmarks.md).
+measures the speed-up on goals whose library holds plans 0.03 m away: Ipopt iterations
+from the initial guess halve against the OMPL seed on planar3-reach and spatial7-reach
+(figures in docs/benchmarks.md).  The warm solver's options are
+:func:`ffplan.planner.ocp.solve.ipopt_options` with ``warm=True``.
 
 A library belongs to a planning session
 (:class:`ffplan.planner.planning.session.Planner`; the service's workers each keep their

@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, field
 import coal
 import numpy as np
 
+from ffplan.planner.model.body import base_box, body_clearance, body_segments
 from ffplan.planner.model.batch import joint_origins
 from ffplan.planner.model.robot import Robot
 from ffplan.planner.results.sampling import sample_plan
@@ -71,6 +72,7 @@ class DenseReport:
     peak_rate_ratio: float = math.nan
     peak_torque_nm: float = math.nan      # max |tau| over samples and joints [N m]
     peak_rate_rad_s: float = math.nan     # max |qd| over samples and joints [rad/s]
+    min_body_clearance_m: float = math.inf   # arm-body distance over the samples [m] (limits.body_clearance_m)
     passed: bool = True
     reasons: list = field(default_factory=list)
 
@@ -195,6 +197,18 @@ def _limits(limits, robot: Robot, S, rep: DenseReport) -> None:
                                f"it between knots > {TORQUE_REL_TOL:g}")
 
 
+def _body(robot: Robot, q, t, rep: DenseReport) -> None:
+    """The arm's distance from the spacecraft body at the samples (into ``rep``); the OCP keeps
+    the margin at its nodes, the check asks for no contact between them."""
+    box, idx = base_box(robot), body_segments(robot)
+    c = np.array([body_clearance(robot, qq, box, idx) for qq in q])
+    k = int(np.argmin(c))
+    rep.min_body_clearance_m = float(c[k])
+    if c[k] <= CLEARANCE_TOL_M:
+        rep.reasons.append(f"the arm touches the spacecraft body at t = {t[k]:.4g} s (dense check, "
+                           f"{rep.samples} samples)")
+
+
 def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> DenseReport:
     """Sample ``plan`` densely and check it against ``problem``'s obstacles and limits.
 
@@ -208,5 +222,7 @@ def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> Dens
     if problem.obstacles:
         _clearance(problem.obstacles, robot, S.base, S.q, S.t, rep)
     _limits(problem.limits, robot, S, rep)
+    if problem.limits.body_clearance_m is not None:
+        _body(robot, S.q, S.t, rep)
     rep.passed = not rep.reasons
     return rep

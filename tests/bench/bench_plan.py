@@ -37,6 +37,7 @@ import time
 import numpy as np
 
 NEAR_M = 0.03        # library goals this far from the benchmark's goals (warm-start rows) [m]
+GUESS_KINDS = ("warm", "seed", "straight")   # attempts that start from an initial guess
 
 
 def _goals(name: str, k: int, rng):
@@ -96,6 +97,12 @@ def _run(name, goals, *, guess="ompl", warm=False):
         rows.append({"ok": ok, "solve": p.metrics.get("solve_time_s") or np.nan,
                      "it": p.metrics.get("ipopt_iterations") or 0, "plan": wall, "cpu": cpu, "ee": ee,
                      "solve_cpu": sum(a.get("cpu_s", np.nan) for a in p.extra.get("attempts", [])),
+                     # iterations from the initial guess, and of the re-solves that add the
+                     # singularity margin / torque limits from that solution
+                     "it_guess": sum(a.get("iterations", 0) for a in p.extra.get("attempts", [])
+                                     if a.get("kind") in GUESS_KINDS),
+                     "resolves": [(a.get("kind"), a.get("iterations")) for a in p.extra.get("attempts", [])
+                                  if a.get("kind") not in GUESS_KINDS],
                      "att": att,
                      "guess": p.metrics.get("guess"), "code": (p.error or {}).get("code")})
     return rows
@@ -114,6 +121,8 @@ def _stats(rows):
             "solve_q": quart("solve"), "ratio": ratio, "solve_cpu_ms": 1e3 * med("solve_cpu"),
             "cpu_ratio": cpu_ratio, "ee": mx("ee"), "att": mx("att"),
             "its": [r["it"] for r in rows], "guesses": [r["guess"] for r in rows],
+            "it_guess": med("it_guess"), "its_guess": [r["it_guess"] for r in rows],
+            "resolves": [r["resolves"] for r in rows],
             "fails": [r["code"] for r in rows if not r["ok"]]}
 
 
@@ -171,6 +180,9 @@ def _print(r):
           f"({n_warm} from the library), {_side_by_side(w)}, median {w['it']:.0f} it vs "
           f"{o['it']:.0f} from the seed (per goal: {w['its']} vs {o['its']}), "
           f"max replay dev ee {w['ee']:.1e} m att {w['att']:.1e} rad")
+    print(f"  Ipopt iterations from the initial guess only: warm start {w['it_guess']:.0f} vs seed "
+          f"{o['it_guess']:.0f} (per goal {w['its_guess']} vs {o['its_guess']}); re-solves after "
+          f"it (kind, iterations): warm {w['resolves']}, seed {o['resolves']}")
     print(f"  NLP builds in the whole run: {r['builds']} (one structure: cold + warm solver)")
     d = r["cold"].get("derivatives") or {}
     print(f"  derivatives: {d.get('hessian')} Hessian, {d.get('jacobian')} Jacobian, evaluated by "
