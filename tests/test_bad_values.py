@@ -54,7 +54,8 @@ ABSURD = [math.nan, math.inf, -math.inf, 1e300, -1e300, 10**400, None,
           {"junk": [1, {"b": None}]}, [[["x"]]], ["x", math.nan], deep(MAX_TABLE_DEPTH + 8)]
 EDGE = [5e-324, -1.0, 0, [], "", 2**63]
 FREE_STRINGS = {"name", "description"}          # any string is valid there
-BOOLEANS = {"horizon.free_time", "limits.joint", "limits.piw", "solver.warm_start", "solver.diagnose"}
+BOOLEANS = {"horizon.free_time", "limits.joint", "limits.piw", "solver.warm_start", "solver.diagnose",
+            "limits.body_clearance_m"}   # (a distance, or true / false)
 
 
 def shipped() -> list[str]:

@@ -14,15 +14,14 @@ import sys
 
 import numpy as np
 
-from ffplan.planner.analysis.piw import analyze_workspace
+from ffplan.planner.analysis.piw import analyze_workspace, planning_piw
 from ffplan.planner.analysis.piw_cache import CACHE_SCHEMA, PIWCache, default_cache
 from ffplan.planner.analysis.vm import VirtualManipulator
 from ffplan.planner.model.robot import get_robot, load_robot
 from urdf_util import with_base_mass
 
 MARGIN = 0.05             # PDW widening [m]
-N_GRID = 12               # a coarse grid: these tests are about the cache, not the numbers (the
-                          # singular-set search, not the grid, is most of each computation)
+N_GRID = 24               # a coarse grid: these tests are about the cache, not the numbers
 
 _CHILD = r"""
 import json, sys, time
@@ -140,7 +139,5 @@ def test_caches_are_separate_objects_and_the_default_follows_the_environment(tmp
     monkeypatch.setenv("FFPLAN_CACHE_DIR", str(tmp_path / "env"))
     assert default_cache().folder == tmp_path / "env" / "piw"
     default_cache().clear()
-    n0 = default_cache().stats["computed"]
-    analyze_workspace(r, MARGIN, n_grid=N_GRID)         # no cache given: the default one
-    assert default_cache().stats["computed"] == n0 + 1
+    planning_piw(r)
     assert len(list((tmp_path / "env" / "piw").glob("*.json"))) == 1

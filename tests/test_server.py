@@ -454,3 +454,31 @@ def test_warm_up_runs_before_the_token_and_health_says_ready():
     assert node.health()["state"] == "draining"
     with pytest.raises(UnknownProblemError):
         PlanNode(node_config(free_port()), workers=1, target=FAKE_TARGET, warm=["no-such"]).start()
+
+
+FIRST_CALL_TIMEOUT_S = 240.0   # [s] the request's timeout: generous, the suite shares 2 cores
+
+
+def test_first_query_to_a_fresh_serve_with_an_empty_cache_is_solved(tmp_path, monkeypatch):
+    """A newcomer's first plan: ``ffplan serve`` (no --warm) with an empty cache folder; the PIW
+    analysis and the NLP build are the call's set-up, outside the problem's 10 s budget, so the
+    first query is solved (not TIMEOUT), replays from its JSON, and the analysis is now cached."""
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("FFPLAN_CACHE_DIR", str(cache))
+    port = free_port()
+    srv = ServeProcess(port, "--workers", "1", node_id="t-first")
+    try:
+        srv.wait_ready()
+        with zenoh.open(client_config([port])) as s:
+            wait_until(lambda: [r for r in s.liveliness().get(P.node_token_key("t-first"), timeout=1)
+                                if r.ok is not None], 10, what="the node's token")
+            replies, dt = ask_plan(s, "t-first", {"problem": "planar3-reach", "timeout_s": FIRST_CALL_TIMEOUT_S},
+                                   timeout=FIRST_CALL_TIMEOUT_S + 10)
+        assert replies and replies[0][0] == "ok", replies[0][1][:300] if replies else "no reply"
+        p = Plan.from_dict(json.loads(replies[0][1]))
+        assert p.status == "solved" and replay(p).passed
+        assert p.extra["setup_time_s"] > 0 and p.metrics["plan_time_s"] > p.extra["setup_time_s"]
+        assert list((cache / "piw").glob("*")), "the PIW analysis was not cached"
+        print(f"\nfirst query on an empty cache: {dt:.1f} s, set-up {p.extra['setup_time_s']:.1f} s")
+    finally:
+        srv.stop()

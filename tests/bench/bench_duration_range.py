@@ -54,7 +54,7 @@ def bench(name: str, n: int, seed: int) -> None:
         print(f"  {name} #{i}: {'solved' if ok else code} T {m.get('duration_s') or 0:.2f} s, "
               f"call {wall:.2f} s (set-up {p.extra.get('setup_time_s') or 0:.2f} s), "
               f"solve {m.get('solve_time_s') or 0:.2f} s, {m.get('ipopt_iterations')} it, "
-              f"guess {m.get('guess')}", flush=True)
+              f"guess {m.get('guess')}" + ("" if ok else f" [{(p.error or {}).get('message', '')[:240]}]"), flush=True)
     solved = [r for r in rows if r[0]]
     print(f"{name}: {len(solved)}/{n} solved and replayed ({100 * len(solved) / n:.0f} %); "
           f"outcomes {codes}; load {os.getloadavg()[0]:.1f}")

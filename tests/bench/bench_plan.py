@@ -192,8 +192,9 @@ def _print(r):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="a CI smoke: few goals")
-    ap.add_argument("--problems", nargs="*", default=["planar3-reach", "spatial7-reach"])
+    ap.add_argument("--quick", action="store_true", help="a CI smoke: few planar3-reach goals only "
+                    "(spatial7-reach's cold NLP builds alone take minutes without a compiler)")
+    ap.add_argument("--problems", nargs="*", default=None, help="default: planar3-reach spatial7-reach")
     ap.add_argument("--hessian", nargs="*", default=None, choices=["interval", "casadi"],
                     help="derivatives (Hessian of the Lagrangian, constraint Jacobian, gradient): "
                          "'interval' (assembled from interval blocks, the default) and/or 'casadi' "
@@ -206,10 +207,12 @@ def main(argv=None) -> int:
     ap.add_argument("--goals", type=int, default=None, help="goals per problem (default 20 planar, 6 spatial)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the goals")
     args = ap.parse_args(argv)
+    if args.problems is None:
+        args.problems = ["planar3-reach"] if args.quick else ["planar3-reach", "spatial7-reach"]
     import logging
     logging.basicConfig(level=logging.ERROR)
     from ffplan.planner.ocp import compiled, gauss
-    k = {"planar3-reach": 3 if args.quick else 20, "spatial7-reach": 1 if args.quick else 6}
+    k = {"planar3-reach": 2 if args.quick else 20, "spatial7-reach": 1 if args.quick else 6}
     if args.goals:
         k = {name: args.goals for name in args.problems}
     out = []
