@@ -124,7 +124,7 @@ def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict
     if sig.min() >= margin - SIGMA_SLACK:
         return out
     t_build = time.perf_counter()
-    ocp2 = build_ocp(req.problem, sigma=True, piw_cache=piw)
+    ocp2 = build_ocp(req.problem, sigma=True, torque=out.ocp.structure.torque, piw_cache=piw)
     b2, fresh2 = builds.get(ocp2)
     if fresh2:                  # a first build is one-time set-up: not charged to the budget
         req.extend_budget(time.perf_counter() - t_build)
