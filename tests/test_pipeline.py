@@ -193,10 +193,10 @@ def test_random_piw_goals_planar3():
 
 
 # seeded reachable goals per problem: (goals, at least this many solved, budget [s] or None:
-# the problem's own).  planar3: all (tests/bench/bench_duration_range.py: 49/50 solved).
-# spatial7: 2 of 3 within its own 30 s budget (the benchmark: 28/30, both failures TIMEOUT;
-# the issue's 98 % is not reached on spatial7 yet).
-RANGE_CASES = {"planar3-reach": (12, 12, BUDGET_S), "spatial7-reach": (3, 2, None)}
+# the problem's own).  All of them (tests/bench/bench_duration_range.py, seed 2026, problems'
+# own budgets: planar3 50/50, spatial7 30/30); spatial7 here with a longer budget than its own
+# 30 s (its solves took up to 21 s at load 2, and the suite shares the 2 cores).
+RANGE_CASES = {"planar3-reach": (12, 12, BUDGET_S), "spatial7-reach": (3, 3, 120.0)}
 RANGE_SEED = 12
 
 

@@ -7,6 +7,7 @@ import numpy as np
 
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.blocks import get_blocks
+from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.problem.loading import load_problem
 
@@ -30,7 +31,8 @@ def test_pack_unpack_and_bounds():
     assert np.allclose(ubx[iqd[5]], pr.limits.rate)
     assert lbx[tr.idx["T"]][0] == ocp.T_bounds[0] and ubx[tr.idx["T"]][0] == pr.horizon.max_duration
     it = tr.gidx["torque"]
-    assert np.allclose(ubg[it], 5.0) and np.allclose(lbg[it], -5.0)
+    cap = 5.0 * (1 - TORQUE_HEADROOM)           # planar3-time's 5 N m, less the OCP's headroom
+    assert np.allclose(ubg[it], cap) and np.allclose(lbg[it], -cap)
     assert len(lbg) == tr.ng and len(lbx) == tr.nx
 
 

@@ -76,6 +76,18 @@ def test_features_distinguish_requests():
     assert np.allclose(fa, features(load_problem("planar3-reach")))
 
 
+def test_an_obstacle_moved_on_the_sweep_makes_a_library_plan_too_far():
+    from ffplan.planner.planning.warmstart import max_distance
+    shipped = load_problem("planar3-obstacle")
+    moved = load_problem("planar3-obstacle", {"obstacles": [{"type": "sphere", "center": [-0.07, 0.65],
+                                                             "radius": 0.09}]})
+    nudged = load_problem("planar3-obstacle", {"obstacles": [{"type": "sphere", "center": [0.088, 0.344],
+                                                              "radius": 0.06}]})
+    d = lambda p, q: float(np.linalg.norm(features(p) - features(q)))   # noqa: E731
+    assert d(shipped, moved) > max_distance(True)           # elsewhere on the sweep: not a warm start
+    assert 0 < d(shipped, nudged) < max_distance(True)      # 1 cm away: still one
+
+
 BUDGET_S = 120.0   # generous: the OMPL seed alone can take ~10 s on a loaded 2-core machine
 PLANNER = Planner()   # one session for the planning tests below (each empties its library first)
 

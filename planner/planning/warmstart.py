@@ -5,7 +5,10 @@ key) the library keeps the last :attr:`SolutionLibrary.max_per_key` solved
 requests: their NLP solution ``x``, the multipliers ``lam_x`` and ``lam_g``
 and the request's *features* — what distinguishes one request of that shape
 from another: start joint angles [rad], start attitude, goal position [m],
-goal attitude, duration [s].  A new request starts from the entry whose
+goal attitude, duration [s], and the obstacles' centres and sizes [m] weighted by
+:data:`OBSTACLE_WEIGHT` (a plan around an obstacle elsewhere is a poor start: from the
+shipped planar3-obstacle plan, Ipopt converged with a link 0.048 m inside a disc moved onto
+the arm's sweep, between the constraint nodes).  A new request starts from the entry whose
 features are nearest (Euclidean, the units above mixed as they are: a rad and
 a metre weigh alike, which suits arms of ~1-2 m).  The start knot is fixed by
 bounds, so Ipopt moves it onto the new start itself.
@@ -33,12 +36,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["MAX_PER_KEY", "MAX_DISTANCE", "max_distance", "Entry", "features", "SolutionLibrary"]
+__all__ = ["MAX_PER_KEY", "MAX_DISTANCE", "OBSTACLE_WEIGHT", "max_distance", "Entry", "features",
+           "SolutionLibrary"]
 
 log = logging.getLogger(__name__)
 
 MAX_PER_KEY = 64
 MAX_DISTANCE = {"planar": 0.3, "spatial": 0.1}
+OBSTACLE_WEIGHT = 3.0          # an obstacle moved 0.1 m is as far as the planar MAX_DISTANCE [-]
 
 
 def max_distance(planar: bool) -> float:
@@ -66,6 +71,9 @@ def features(problem) -> np.ndarray:
     if problem.goal.base_attitude is not None:
         parts.append(np.atleast_1d(np.asarray(problem.goal.base_attitude, dtype=float)))
     parts.append([float(problem.horizon.duration)])
+    for o in problem.obstacles:
+        size = o.radius if o.type == "sphere" else (o.half_extents if o.type == "box" else [*o.half_axis, o.radius])
+        parts.append(OBSTACLE_WEIGHT * np.concatenate([np.ravel(o.center), np.ravel(size)]))
     return np.concatenate([np.ravel(p) for p in parts])
 
 
