@@ -24,7 +24,7 @@ from ffplan.planner.results.plan import Plan
 from ffplan.service import protocol as P
 from ffplan.service.client import PlanClient, ServiceReply
 from zenoh_util import (FAKE_TARGET, REPO, ServeProcess, child_env, client_config, endpoint, free_port,
-                        node_config, rss_tree_kb, wait_until)
+                        node_config, rss_tree_kb, serve_pair, wait_until)
 
 RSS_TOL = 0.10             # memory after the load run within 10 % of before
 N_LOAD = 100               # concurrent requests in the load test
@@ -48,18 +48,9 @@ def servers():
 @pytest.fixture(scope="module")
 def pair():
     """Nodes c-a and c-b (fake solver, 2 workers each); c-b joins the network through c-a."""
-    a = ServeProcess(free_port(), "--workers", "2", "--queue", "8", "--target", FAKE_TARGET, node_id="c-a")
-    b = None
-    try:
-        a.wait_ready()
-        b = ServeProcess(free_port(), "--workers", "2", "--queue", "8", "--target", FAKE_TARGET,
-                         "--connect", endpoint(a.port), node_id="c-b")
-        b.wait_ready()
-        yield a, b
-    finally:
-        for s in (b, a):
-            if s is not None:
-                s.stop()
+    args = ("--workers", "2", "--queue", "8", "--target", FAKE_TARGET)
+    with serve_pair(("c-a", *args), ("c-b", *args)) as nodes:
+        yield nodes
 
 
 def run_cli(*args, timeout=CLI_TIMEOUT_S):
@@ -436,18 +427,9 @@ def test_a_silent_queryable_on_ffplan_delays_nothing_and_sees_no_request(pair):
 @pytest.fixture(scope="module")
 def honest_and_forger():
     """v-h serves replayable plans, v-f forged ones (tests/svc_fake_solver.py), one worker each."""
-    h = ServeProcess(free_port(), "--workers", "1", "--target", "svc_fake_solver:honest_plan", node_id="v-h")
-    f = None
-    try:
-        h.wait_ready()
-        f = ServeProcess(free_port(), "--workers", "1", "--target", "svc_fake_solver:forged_plan",
-                         "--connect", endpoint(h.port), node_id="v-f")
-        f.wait_ready()
-        yield h, f
-    finally:
-        for s in (f, h):
-            if s is not None:
-                s.stop()
+    with serve_pair(("v-h", "--workers", "1", "--target", "svc_fake_solver:honest_plan"),
+                    ("v-f", "--workers", "1", "--target", "svc_fake_solver:forged_plan")) as nodes:
+        yield nodes
 
 
 def test_verify_rejects_forged_plans_and_fails_over(honest_and_forger):

@@ -11,6 +11,7 @@
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -276,3 +277,20 @@ def malformed_requests(rng, n: int, *, max_bytes: int, timeout_max: float, valid
         label, make, code = makers[i % len(makers)]
         out.append((label, make(), code))
     return out
+
+
+@contextlib.contextmanager
+def serve_pair(first: tuple, second: tuple):
+    """Two ``ffplan serve`` children, the second joining the network through the first:
+    ``first`` / ``second`` are ``(node_id, *serve args)``; yields both, stops both."""
+    a = ServeProcess(free_port(), *first[1:], node_id=first[0])
+    b = None
+    try:
+        a.wait_ready()
+        b = ServeProcess(free_port(), *second[1:], "--connect", endpoint(a.port), node_id=second[0])
+        b.wait_ready()
+        yield a, b
+    finally:
+        for s in (b, a):
+            if s is not None:
+                s.stop()
