@@ -83,6 +83,15 @@ def _is_error_reply(data: bytes) -> bool:
     return isinstance(d, dict) and isinstance(d.get("error"), dict) and isinstance(d["error"].get("code"), str)
 
 
+def _request_of(payload: bytes) -> dict | None:
+    """The request dict a payload holds (None when it is not one: the match check is skipped)."""
+    try:
+        d = json.loads(payload)
+    except (ValueError, TypeError):
+        return None
+    return d if isinstance(d, dict) else None
+
+
 class PlanClient:
     """Send plan requests to the live ffplan nodes, with load balancing and fail-over.
 
@@ -415,7 +424,7 @@ class PlanClient:
     def _verify(self, req: PendingRequest, result: ServiceReply) -> None:
         """Verifier thread: check the plan (no lock held), then resolve or fail over."""
         try:
-            verify_received_plan(result.plan, req.problem_name)
+            verify_received_plan(result.plan, req.problem_name, _request_of(req.payload))
             exc = None
         except PlanVerificationError as e:
             exc = e

@@ -166,7 +166,8 @@ def run_query(args) -> int:
         print(f"  served by node {reply.node} in {reply.elapsed_s:.3f} s"
               + (f" (attempts: {hops})" if len(reply.attempts) > 1 else ""))
         if args.verify:
-            print("  verified on this machine: schema, problem, shipped robot, independent replay")
+            print("  verified on this machine: schema, problem, goal and start, shipped robot"
+                  + (", independent replay" if plan.get("status") == "solved" else " (a failed plan: no trajectory to replay)"))
         if args.output:
             print(f"  plan written to {args.output}")
     if plan.get("status") != "solved":

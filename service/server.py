@@ -268,9 +268,14 @@ class PlanNode:
             if not slots.acquire(timeout=max(0.0, end - time.monotonic())):
                 break
             task = {"problem": name, "overrides": None, "seed": None, "warm_start": True,
-                    "timeout_s": self.timeout_default, "id": f"warm-{i}", "budget_from_deadline": False}
-            self.pool.submit(task, time.monotonic() + self.timeout_default,
-                             lambda res, name=name: finished(name, res))
+                    "timeout_s": self.warm_timeout_s, "id": f"warm-{i}", "budget_from_deadline": False}
+            try:        # the warm-up's own deadline: a cold spatial build takes minutes, not timeout_s
+                self.pool.submit(task, end, lambda res, name=name: finished(name, res))
+            except BusyError:          # requests queued meanwhile filled the queue: they warm it too
+                with self._lock:
+                    self._warm.setdefault(name, "BUSY")
+                slots.release()
+                done.release()
         for _ in range(len(tasks)):
             if not done.acquire(timeout=max(0.0, end - time.monotonic())):
                 log.warning("warm-up not finished after %.0f s: the node starts anyway", self.warm_timeout_s)

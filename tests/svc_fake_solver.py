@@ -14,10 +14,11 @@ The behaviour is scripted by ``overrides["fake"]``:
 * ``{"raise_first": CODE}`` raise the typed error on the first call of the process only;
 * ``{"alloc_mb": m}``     allocate (and touch) ``m`` MiB before answering (a runaway solve).
 
-:func:`honest_plan` and :func:`forged_plan` are solve functions for the trust tests: a plan
-whose base motion and end-effector path follow from its joint trajectory (it passes the
-client-side replay), and the same plan with its last joint knot changed but its claims kept
-(a forgery the replay catches).
+:func:`honest_plan`, :func:`answering_plan` and :func:`forged_plan` are solve functions for the
+trust tests: a planar2 swing whose base motion and end-effector path follow from its joint
+trajectory (it passes the replay, but answers no shipped request), the real planner's plan of
+the request, and that plan with its last joint knot changed but its claims kept (a forgery the
+replay catches).
 
 :func:`echo` is a *call* task function (``{"call": "svc_fake_solver:echo", "args": ...}``).
 
@@ -108,9 +109,16 @@ def honest_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True,
     return plan
 
 
+def answering_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, seed=None):
+    """The real planner's plan of the request (an honest node that answers what was asked)."""
+    from ffplan.planner.planning.session import plan as real_plan
+    kw = {} if time_budget_s is None else {"time_budget_s": time_budget_s}
+    return real_plan(problem, overrides, warm_start=warm_start, seed=seed, **kw)
+
+
 def forged_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, seed=None):
-    """:func:`honest_plan` with the last joint knot moved and the claims left as they were."""
-    plan = honest_plan(problem, overrides)
+    """:func:`answering_plan` with the last joint knot moved and the claims left as they were."""
+    plan = answering_plan(problem, overrides, time_budget_s=time_budget_s)
     q = np.array(plan.q, dtype=float)
     q[-1, 0] += FORGED_JOINT_SHIFT_RAD
     plan.q = q

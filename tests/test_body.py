@@ -58,9 +58,10 @@ def test_a_start_inside_the_margin_is_refused():
     with pytest.raises(ProblemError) as e:
         load_problem("planar3-reach", {"limits": {"body_clearance_m": 0.02}})   # folded over the base
     assert e.value.field == "start.q"
-    with pytest.raises(ProblemError) as e:
-        load_problem("spatial7-reach", {"limits": {"body_clearance_m": 2.0}})
-    assert e.value.field == "limits.body_clearance_m"
+    for bad in (2.0, 0.0, -0.1):        # 0 would ask for plans the dense check refuses (touching)
+        with pytest.raises(ProblemError) as e:
+            load_problem("spatial7-reach", {"limits": {"body_clearance_m": bad}})
+        assert e.value.field == "limits.body_clearance_m"
     assert load_problem("spatial7-reach", {"limits": {"body_clearance_m": True}}).limits.body_clearance_m > 0
     assert load_problem("spatial7-reach").limits.body_clearance_m is None                 # off by default
 

@@ -424,10 +424,13 @@ def test_a_silent_queryable_on_ffplan_delays_nothing_and_sees_no_request(pair):
 
 
 # --- trust: client-side verification -----------------------------------------------------------
+VERIFY_TIMEOUT_S = 60.0    # [s] real planar3-reach plans on the honest and the forging node (a cold worker's set-up)
+
+
 @pytest.fixture(scope="module")
 def honest_and_forger():
     """v-h serves replayable plans, v-f forged ones (tests/svc_fake_solver.py), one worker each."""
-    with serve_pair(("v-h", "--workers", "1", "--target", "svc_fake_solver:honest_plan"),
+    with serve_pair(("v-h", "--workers", "1", "--target", "svc_fake_solver:answering_plan"),
                     ("v-f", "--workers", "1", "--target", "svc_fake_solver:forged_plan")) as nodes:
         yield nodes
 
@@ -436,18 +439,18 @@ def test_verify_rejects_forged_plans_and_fails_over(honest_and_forger):
     h, f = honest_and_forger
     with PlanClient(client_config([h.port, f.port]), seed=12, verify=True, health_max_age_s=0.0) as c:
         assert c.wait_for_nodes(2, timeout_s=15) == ["v-f", "v-h"]
-        futs = [c.submit("planar3-reach", timeout_s=10, request_id=f"vf-{i}") for i in range(4)]
-        replies = [fu.result(30) for fu in futs]
+        futs = [c.submit("planar3-reach", timeout_s=VERIFY_TIMEOUT_S, request_id=f"vf-{i}") for i in range(4)]
+        replies = [fu.result(4 * VERIFY_TIMEOUT_S) for fu in futs]
         assert all(r.node == "v-h" and r.status == "solved" for r in replies)
         forged = [r for r in replies if r.attempts[0]["node"] == "v-f"]
         assert forged and all(r.attempts[0]["outcome"] == "VERIFICATION_FAILED" for r in forged)
         assert c.stats["rejected"] == len(forged) and c.stats["verified"] == 4
         with pytest.raises(errors.PlanVerificationError) as ei:
-            c.plan("planar3-reach", timeout_s=10, node="v-f")
+            c.plan("planar3-reach", timeout_s=VERIFY_TIMEOUT_S, node="v-f")
         assert ei.value.code == "VERIFICATION_FAILED" and "replay" in str(ei.value)
     with PlanClient(client_config([f.port]), seed=13) as c:      # without verify the forgery passes
         c.wait_for_nodes(2, timeout_s=15)
-        assert c.plan("planar3-reach", timeout_s=10, node="v-f").plan["extra"]["fake"] == "forged"
+        assert c.plan("planar3-reach", timeout_s=VERIFY_TIMEOUT_S, node="v-f").plan["extra"]["fake"] == "forged"
 
 
 def test_ffplan_query_verify(honest_and_forger):

@@ -178,8 +178,8 @@ def test_memory_cap_default_and_bad_values(monkeypatch):
     from ffplan.planner.pool import worker as W
     monkeypatch.delenv(W.MEMORY_LIMIT_ENV, raising=False)
     d = W.default_memory_limit_mb(2)
-    assert W.MIN_MEMORY_LIMIT_MB <= d <= W.DEFAULT_MEMORY_LIMIT_MB
-    assert W.default_memory_limit_mb(10**6) == W.MIN_MEMORY_LIMIT_MB      # many workers: the floor
+    assert W.DEFAULT_MEMORY_FLOOR_MB <= d <= W.DEFAULT_MEMORY_LIMIT_MB
+    assert W.default_memory_limit_mb(10**6) == W.DEFAULT_MEMORY_FLOOR_MB  # many workers: the floor
     monkeypatch.setenv(W.MEMORY_LIMIT_ENV, "0")
     assert W.default_memory_limit_mb(2) == 0
     for bad in ("lots", "100"):

@@ -34,7 +34,10 @@ def test_the_record_names_what_decides_the_answers(tmp_path):
                   info={"workers": 2})
     assert s["schema"] == SETTINGS_SCHEMA and s["ffplan_version"] == __version__ and s["solver"] == SOLVER
     assert s["timeout_s"] == 5.0 and s["warm_start"] is False and s["set"] == {"solver": {"time_budget_s": 60.0}}
-    assert list(s["problems"]) == [str(pf.resolve())] and s["problems"][str(pf.resolve())].startswith("sha256:")
+    shipped = str(PROBLEMS_DIR / "planar3-reach.toml")      # a shipped name counts by its file's content too
+    assert sorted(s["problems"]) == sorted([str(pf.resolve()), shipped])
+    assert all(v.startswith("sha256:") for v in s["problems"].values())
+    assert s["problems"][shipped] == s["problems"][str(pf.resolve())]       # the same bytes
     json.dumps(s, allow_nan=False)
 
 

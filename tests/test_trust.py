@@ -49,3 +49,11 @@ def test_a_failed_plan_claims_no_trajectory_and_is_not_replayed():
     d["status"] = "failed"
     d["error"] = {"code": "INFEASIBLE", "message": "scripted"}
     assert verify_received_plan(d, "planar3-reach").status == "failed"
+
+
+def test_a_replayable_plan_of_another_request_is_refused_when_the_request_is_given():
+    swing = as_received(honest_plan("planar3-reach"))          # replays, but is a planar2 swing to (1, 0)
+    assert verify_received_plan(swing, "planar3-reach").status == "solved"          # name only: passes
+    with pytest.raises(PlanVerificationError) as e:
+        verify_received_plan(swing, "planar3-reach", {"problem": "planar3-reach"})
+    assert e.value.field == "goal.ee_position" and "another goal" in str(e.value)

@@ -22,7 +22,8 @@ from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.replay import replay
 
 VERIFY_CALL = "ffplan.planner.batch.resume:verify_request"
-RETRY_CODES = ("INTERNAL", "UNAVAILABLE", "BUSY")   # failures of the machinery: planned again on resume
+RETRY_CODES = ("INTERNAL", "UNAVAILABLE", "BUSY", "RESOURCE_LIMIT")   # failures of the machinery:
+# planned again on resume (RESOURCE_LIMIT: a worker's memory cap, not the planner's answer)
 
 
 def names_case(meta: dict, case: Case) -> str:

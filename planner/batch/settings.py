@@ -27,6 +27,7 @@ from ffplan import __version__
 from ffplan.planner.batch.cases import Case, canonical_json, is_problem_path
 from ffplan.planner.batch.store import ERROR_SUFFIX, PLAN_SUFFIX
 from ffplan.planner.errors import InvalidRequestError
+from ffplan.planner.model.robot import PROBLEMS_DIR
 from ffplan.planner.results.plan import write_json_atomic
 
 log = logging.getLogger(__name__)
@@ -44,7 +45,7 @@ def settings_path(out: Path) -> Path:
 
 
 def problem_files(cases: list[Case]) -> dict[str, str]:
-    """``{absolute path: "sha256:<hex>"}`` of the problem files the cases use.
+    """``{absolute path: "sha256:<hex>"}`` of the problem files the cases use (shipped names too).
 
     Raises:
         InvalidRequestError: a problem file that cannot be read (field ``problem``).
@@ -52,6 +53,8 @@ def problem_files(cases: list[Case]) -> dict[str, str]:
     out: dict[str, str] = {}
     for c in cases:
         p = c.problem
+        if isinstance(p, str) and not is_problem_path(p) and (PROBLEMS_DIR / f"{p}.toml").is_file():
+            p = str(PROBLEMS_DIR / f"{p}.toml")      # a shipped name: its file's content counts too
         if isinstance(p, str) and is_problem_path(p) and p not in out:
             try:
                 out[p] = "sha256:" + hashlib.sha256(Path(p).read_bytes()).hexdigest()

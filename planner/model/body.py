@@ -7,8 +7,8 @@
   the mount (a segment whose start is the first joint's origin in every configuration).
 * :func:`body_clearance` — the smallest distance [m] of those segments to the box.
 
-Planar robots move their arm in a plane above the base plate, so the body clearance applies to
-spatial robots by default (``limits.body_clearance_m``, docs/problems.md).
+The clearance is opt-in (``limits.body_clearance_m``, docs/problems.md): its exact rows are
+expensive, and planar robots' arms move in a plane above the base plate.
 """
 from __future__ import annotations
 

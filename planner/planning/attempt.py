@@ -28,7 +28,7 @@ from ffplan.planner.planning.guess import candidates, start_point
 from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.warmstart import SolutionLibrary
 
-__all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin"]
+__all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
 
@@ -104,12 +104,12 @@ def sigma_knots(ocp: OCP, q) -> np.ndarray:
     return sigma_mins(ocp.robot, q, free_floating=ocp.structure.free_floating)
 
 
-def _timed_out(r: solve_mod.SolveResult) -> solve_mod.SolveResult:
-    """``r`` marked TIMEOUT: no time was left to add the singularity margin."""
+def timed_out(r: solve_mod.SolveResult, what: str = "the singularity margin") -> solve_mod.SolveResult:
+    """``r`` marked TIMEOUT: no time was left to add ``what`` (a constraint it violates)."""
     return solve_mod.SolveResult(
         r.x, r.lam_x, r.lam_g, r.f, r.g, "Maximum_WallTime_Exceeded", "TIMEOUT", r.iterations,
         r.solve_time_s, solve_mod.error_for("TIMEOUT", "Maximum_WallTime_Exceeded",
-                                            "no time left to add the singularity margin"))
+                                            f"no time left to add {what}"))
 
 
 def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict,
@@ -132,7 +132,7 @@ def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict
     remaining = req.remaining()
     extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "built_now": fresh2}
     if remaining <= 0:
-        out.result = _timed_out(r)
+        out.result = timed_out(r)
         return out
     r2 = solve_mod.run(b2.solver, r.x, ocp2.p, *bounds, time_budget_s=remaining)
     out.record(r2, extra, {"kind": "sigma"})

@@ -23,7 +23,7 @@ from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning.attempt import Outcome
+from ffplan.planner.planning.attempt import Outcome, timed_out
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
 
@@ -82,6 +82,7 @@ def add_torque_limits(req: Request, out: Outcome, builds: BuildCache, extra: dic
     extra["torque_resolve"] = {"peak_torque_ratio_before": ratio, "built_now": fresh2}
     remaining = req.remaining()
     if remaining <= 0:
+        out.result = timed_out(r, "the torque limits")
         return out
     r2 = solve_mod.run(b2.solver, r.x, ocp2.p, *bounds, time_budget_s=remaining)
     out.record(r2, extra, {"kind": "torque"})

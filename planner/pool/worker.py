@@ -47,6 +47,7 @@ DEFAULT_TARGET = "ffplan.planner.planning.session:plan"
 MEMORY_LIMIT_ENV = "FFPLAN_WORKER_MEMORY_MB"   # the default cap [MiB] of every pool's workers (0: none)
 DEFAULT_MEMORY_LIMIT_MB = 4096   # [MiB] cap of a worker's address space (at most RAM_FRACTION / workers)
 MIN_MEMORY_LIMIT_MB = 512        # [MiB] smallest cap accepted: a planner worker maps 0.5-0.9 GiB
+DEFAULT_MEMORY_FLOOR_MB = 1536   # [MiB] the default cap never goes below this (a spatial solve's headroom)
 RAM_FRACTION = 0.75              # the workers' caps together stay below this share of the RAM
 _MEMORY = {"limit_mb": None}     # this process's cap (set by set_memory_limit)
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -98,7 +99,7 @@ def check_memory_limit(mb, field: str) -> int:
 def default_memory_limit_mb(n_workers: int) -> int:
     """The default cap [MiB] of each of ``n_workers`` workers: ``$FFPLAN_WORKER_MEMORY_MB`` if
     set, else :data:`DEFAULT_MEMORY_LIMIT_MB` or :data:`RAM_FRACTION` of the RAM shared by the
-    workers if that is less (never below :data:`MIN_MEMORY_LIMIT_MB`)."""
+    workers if that is less (never below :data:`DEFAULT_MEMORY_FLOOR_MB`)."""
     env = os.environ.get(MEMORY_LIMIT_ENV, "").strip()
     if env:
         try:
@@ -111,7 +112,7 @@ def default_memory_limit_mb(n_workers: int) -> int:
     except (ValueError, OSError, AttributeError):
         return DEFAULT_MEMORY_LIMIT_MB
     share = int(RAM_FRACTION * ram_mb / max(1, n_workers))
-    return max(MIN_MEMORY_LIMIT_MB, min(DEFAULT_MEMORY_LIMIT_MB, share))
+    return max(DEFAULT_MEMORY_FLOOR_MB, min(DEFAULT_MEMORY_LIMIT_MB, share))
 
 
 def set_memory_limit(limit_mb: int | None) -> None:

@@ -224,9 +224,9 @@ def _body_clearance(lim: dict, robot: Robot) -> float | None:
         return None
     if v is True:
         return BODY_CLEARANCE_M
-    allowed = f"0 .. {MAX_BODY_CLEARANCE_M:g} [m], or false"
+    allowed = f"> 0 .. {MAX_BODY_CLEARANCE_M:g} [m], true ({BODY_CLEARANCE_M:g} m) or false"
     x = F.number(v, "limits.body_clearance_m", allowed=allowed)
-    if not 0.0 <= x <= MAX_BODY_CLEARANCE_M:
+    if not 0.0 < x <= MAX_BODY_CLEARANCE_M:        # 0: a plan touching the body, refused by the dense check
         raise ProblemError("limits.body_clearance_m out of range", field="limits.body_clearance_m", value=x,
                            allowed=allowed)
     return x
