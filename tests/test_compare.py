@@ -227,3 +227,25 @@ def test_rate_violation_is_flagged_in_the_single_goal_table():
         assert ("peak joint rate" in r.message) == (peak > 1 + 1e-6), (r.name, r.message)
     assert res.row("edm").peak_rate_over_limit > 1.0
     assert "rate/limit" in cmp.format_table(res)
+
+
+README_ROWS = {"arbitrary": "arbitrary (straight joint line)", "edm": "EDM minimum disturbance", "ocp": "OCP (ffplan)"}
+
+
+def test_readme_single_goal_table_is_what_compare_gives(paper_res):
+    """The README's planar3-edm table (fuel, angular, linear per path; EDM / arbitrary and OCP / EDM)
+    is what this comparison measures, to the README's last printed digit."""
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    for name, label in README_ROWS.items():
+        m = re.search(r"\| " + re.escape(label) + r" \| ([0-9.]+) \| ([0-9.]+) \| ([0-9.]+) \|", text)
+        assert m, f"README row {label!r} not found: update this test with the table"
+        row = paper_res.row(name)
+        for claimed, got in zip(m.groups(), (row.fuel, row.fuel_angular, row.fuel_linear)):
+            half_digit = 0.5 * 10.0 ** -len(claimed.partition(".")[2])    # the README's rounding
+            assert abs(got - float(claimed)) <= half_digit + 1e-12, (name, claimed, got)
+    m = re.search(r"EDM / arbitrary = ([0-9.]+) and\s+OCP / EDM = ([0-9.]+) there", text)
+    assert m, "README ratios sentence not found"
+    r = paper_res.ratios()
+    assert r["edm_over_arbitrary"] == pytest.approx(float(m.group(1)), abs=5e-4)
+    assert r["ocp_over_edm"] == pytest.approx(float(m.group(2)), abs=5e-4)
