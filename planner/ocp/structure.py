@@ -61,7 +61,7 @@ from ffplan.planner.model.robot import Robot
 from ffplan.planner.ocp.blocks import Blocks, get_blocks
 
 __all__ = ["OCPStructure", "TimeHorizon", "OCP", "build_ocp", "param_layout", "weights",
-           "robot_key", "default_substeps", "piw_band", "WEIGHT_KEYS", "DEFAULT_WEIGHTS",
+           "robot_key", "default_substeps", "piw_band", "obstacle_parameters", "WEIGHT_KEYS", "DEFAULT_WEIGHTS",
            "OBSTACLE_MARGIN_M", "OBSTACLE_PARAMS", "MAGNUS_STEP_S", "MIN_DURATION_S"]
 
 log = logging.getLogger(__name__)

@@ -36,6 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ffplan.planner.ocp.structure import obstacle_parameters
+
 __all__ = ["MAX_PER_KEY", "MAX_DISTANCE", "OBSTACLE_WEIGHT", "max_distance", "Entry", "features",
            "SolutionLibrary"]
 
@@ -71,9 +73,8 @@ def features(problem) -> np.ndarray:
     if problem.goal.base_attitude is not None:
         parts.append(np.atleast_1d(np.asarray(problem.goal.base_attitude, dtype=float)))
     parts.append([float(problem.horizon.duration)])
-    for o in problem.obstacles:
-        size = o.radius if o.type == "sphere" else (o.half_extents if o.type == "box" else [*o.half_axis, o.radius])
-        parts.append(OBSTACLE_WEIGHT * np.concatenate([np.ravel(o.center), np.ravel(size)]))
+    for o in problem.obstacles:      # the NLP's own obstacle parameters: centre, size, margin
+        parts.append(OBSTACLE_WEIGHT * obstacle_parameters(o, planar=len(o.center) == 2))
     return np.concatenate([np.ravel(p) for p in parts])
 
 
