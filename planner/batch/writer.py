@@ -25,11 +25,17 @@ class Writer:
         self.t0 = time.monotonic()
         self.not_replaying = 0
 
+    def _kept(self, case: Case, r: CaseResult | None, counter: str) -> bool:
+        """Keep the result found on disk for ``case`` (counted under ``counter``); False when none."""
+        if r is None:
+            return False
+        self.results[case.id] = r
+        self.progress.update(**{counter: 1})
+        return True
+
     def resumed(self, case: Case, r: CaseResult | None, why: str) -> bool:
         """Record the resume check of ``case``; True when it is done (a replaying plan on disk)."""
-        if r is not None:
-            self.results[case.id] = r
-            self.progress.update(resumed=1)
+        if self._kept(case, r, "resumed"):
             return True
         if why:
             self.not_replaying += 1
@@ -38,9 +44,7 @@ class Writer:
 
     def known_failure(self, case: Case, r: CaseResult | None, why: str) -> bool:
         """Record the known-failure check of ``case``; True when its error file is kept (not planned)."""
-        if r is not None:
-            self.results[case.id] = r
-            self.progress.update(known_failed=1)
+        if self._kept(case, r, "known_failed"):
             return True
         if why:
             log.info("case %s: planning again (%s)", case.id, why)
