@@ -18,6 +18,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pinocchio as pin
 
+from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "segments_in_base",
@@ -108,10 +109,7 @@ def base_box(robot: Robot) -> BaseBox:
 def segments_in_base(robot: Robot, q) -> np.ndarray:
     """The arm's segments (:func:`ffplan.planner.model.geometry.arm_segments`) in the base frame,
     base at the origin [m]. Shape (n, 2, 3)."""
-    pin.framesForwardKinematics(robot.model, robot.data, robot.qfull(robot.identity_base(), q))
-    P = [robot.data.oMi[j].translation.copy() for j in range(2, robot.model.njoints)]
-    P.append(robot.data.oMf[robot.ee_id].translation.copy())
-    return np.array([[a, b] for a, b in zip(P[:-1], P[1:])])
+    return arm_segments(robot, robot.identity_base(), q, full=True)
 
 
 def body_segments(robot: Robot) -> tuple[int, ...]:

@@ -24,11 +24,11 @@ def mount_point(robot: Robot, base) -> np.ndarray:
     return robot.data.oMi[2].translation[: robot.ee_dim].copy()
 
 
-def arm_segments(robot: Robot, base, q) -> np.ndarray:
+def arm_segments(robot: Robot, base, q, full: bool = False) -> np.ndarray:
     """The arm as segments between consecutive joint origins and the end effector, in W [m].
-    Shape (n, 2, 2|3)."""
+    Shape (n, 2, 2|3); ``full``: all three coordinates also for a planar robot, shape (n, 2, 3)."""
     pin.framesForwardKinematics(robot.model, robot.data, robot.qfull(base, q))
-    d = robot.ee_dim
+    d = 3 if full else robot.ee_dim
     P = [robot.data.oMi[j].translation[:d].copy() for j in range(2, robot.model.njoints)]
     P.append(robot.data.oMf[robot.ee_id].translation[:d].copy())
     return np.array([[a, b] for a, b in zip(P[:-1], P[1:])])
