@@ -41,3 +41,15 @@ def test_smooth_polyline_keeps_the_ends_and_cuts_corners():
     assert not any(np.allclose(p, P[1]) for p in S)          # the corner is cut
     assert Polyline(S).length < Polyline(P).length
     assert np.array_equal(smooth_polyline(P[:2]), P[:2])      # a segment stays
+
+
+def test_at_many_is_at_at_every_arc_length():
+    rng = np.random.default_rng(3)
+    path = Polyline(rng.normal(size=(5, 2)))
+    ls = np.concatenate([[-0.1, 0.0, path.length, path.length + 1.0], rng.uniform(0, path.length, 50)])
+    X, T = path.at_many(ls)
+    for l, x, t in zip(ls, X, T):
+        x1, t1 = path.at(l)
+        assert np.allclose(x, x1, atol=1e-15) and np.allclose(t, t1, atol=1e-15)
+    X0, T0 = Polyline(np.zeros((2, 2))).at_many(ls)
+    assert X0.shape == (len(ls), 2) and not T0.any()

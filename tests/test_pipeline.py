@@ -228,20 +228,25 @@ def test_reachable_goals_are_solved_with_a_duration_range(name):
     assert len(rows) >= need, fails
 
 
-def test_first_call_with_an_empty_cache_is_an_ordinary_call(tmp_path):
-    """An empty PIW cache folder: the one-time analysis and the NLP build are set-up, outside
-    the problem's own budget, so the first plan is solved (not TIMEOUT) and says what the
-    set-up cost; the second call of the session has none."""
-    planner = Planner(piw=PIWCache(tmp_path / "piw"))
+@pytest.mark.parametrize("shipped", [True, False])
+def test_first_call_with_an_empty_cache_is_an_ordinary_call(tmp_path, shipped):
+    """An empty PIW cache folder: the robot's planning analysis comes from the analyses shipped
+    with ffplan (``shipped``) or, without them, is computed as one-time set-up outside the
+    problem's own budget, as the NLP build is; the first plan is solved (not TIMEOUT) and says
+    what the set-up cost; the second call of the session has none."""
+    planner = Planner(piw=PIWCache(tmp_path / "piw", shipped=shipped))
     p = planner.plan("planar3-reach")
-    print(f"first call: {p.status}, set-up {p.extra['setup_time_s']:.2f} s, whole call "
-          f"{p.metrics['plan_time_s']:.2f} s, budget {p.extra['time_budget_s']:g} s")
-    assert planner.piw.stats["computed"] == 1 and any((tmp_path / "piw").glob("*.json"))
+    print(f"first call (shipped analyses {shipped}): {p.status}, set-up {p.extra['setup_time_s']:.2f} s, "
+          f"whole call {p.metrics['plan_time_s']:.2f} s, budget {p.extra['time_budget_s']:g} s")
+    st = dict(planner.piw.stats)
+    assert (st["shipped"], st["computed"]) == ((1, 0) if shipped else (0, 1))
+    assert any((tmp_path / "piw").glob("*.json")) != shipped      # a computed analysis is kept
     assert p.solved, p.error
     assert p.extra["built_now"] and p.extra["setup_time_s"] >= p.extra["build_time_s"]
     assert p.metrics["plan_time_s"] >= p.extra["setup_time_s"]
     q = planner.plan("planar3-reach", {"goal": {"ee_position": [0.30, 0.33]}})
-    assert q.solved and not q.extra["built_now"] and planner.piw.stats["computed"] == 1
+    after = planner.piw.stats
+    assert q.solved and not q.extra["built_now"] and (after["shipped"], after["computed"]) == (st["shipped"], st["computed"])
     assert q.extra["setup_time_s"] < p.extra["setup_time_s"]
 
 

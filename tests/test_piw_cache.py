@@ -29,6 +29,7 @@ from ffplan.planner.analysis.piw import planning_piw
 from ffplan.planner.analysis.piw_cache import default_cache
 from ffplan.planner.model.robot import get_robot
 r = get_robot(sys.argv[1])
+default_cache().shipped = False        # the disk cache, not the shipped analyses (test_piw_shipped)
 t = time.perf_counter()
 w = planning_piw(r, True)
 dt = time.perf_counter() - t
@@ -48,8 +49,8 @@ def test_disk_cache_across_processes(tmp_path):
         out.append(json.loads(p.stdout.strip().splitlines()[-1]))
     cold, warm = out
     print(f"\nplanar2 planning PIW: cold process {cold['t']:.3f} s, second process {warm['t']:.4f} s")
-    assert cold["stats"] == {"memory": 0, "disk": 0, "computed": 1}
-    assert warm["stats"] == {"memory": 0, "disk": 1, "computed": 0}
+    assert cold["stats"] == {"memory": 0, "disk": 0, "shipped": 0, "computed": 1}
+    assert warm["stats"] == {"memory": 0, "disk": 1, "shipped": 0, "computed": 0}
     for k in ("reach", "pdw", "piw", "n_singular"):
         assert warm[k] == cold[k], k                   # bit-identical (JSON floats round-trip)
     assert warm["t"] < 0.2 * cold["t"]
@@ -84,7 +85,7 @@ def test_corrupt_or_stale_cache_file_is_recomputed(tmp_path, caplog):
     good = path.read_text()
     cache.clear()
     assert analyze_workspace(r, MARGIN, n_grid=N_GRID, cache=cache).piw_intervals == ref.piw_intervals
-    assert cache.stats == {"memory": 0, "disk": 1, "computed": 1}
+    assert cache.stats == {"memory": 0, "disk": 1, "shipped": 0, "computed": 1}
     caplog.set_level(logging.DEBUG, logger="ffplan.planner.analysis.piw_cache")
     for what, bad in _corruptions(good).items():
         path.write_text(bad)
@@ -131,8 +132,8 @@ def test_caches_are_separate_objects_and_the_default_follows_the_environment(tmp
     assert analyze_workspace(r, MARGIN, n_grid=N_GRID, cache=one) is x
     y = analyze_workspace(r, MARGIN, n_grid=N_GRID, cache=two)
     assert y is not x and y.piw_intervals == x.piw_intervals
-    assert one.stats == {"memory": 1, "disk": 0, "computed": 1}
-    assert two.stats == {"memory": 0, "disk": 0, "computed": 1}
+    assert one.stats == {"memory": 1, "disk": 0, "shipped": 0, "computed": 1}
+    assert two.stats == {"memory": 0, "disk": 0, "shipped": 0, "computed": 1}
     nodisk = PIWCache(tmp_path / "nodisk", disk=False)
     analyze_workspace(r, MARGIN, n_grid=N_GRID, cache=nodisk)
     assert not (tmp_path / "nodisk").exists()

@@ -461,8 +461,9 @@ FIRST_CALL_TIMEOUT_S = 240.0   # [s] the request's timeout: generous, the suite 
 
 def test_first_query_to_a_fresh_serve_with_an_empty_cache_is_solved(tmp_path, monkeypatch):
     """A newcomer's first plan: ``ffplan serve`` (no --warm) with an empty cache folder; the PIW
-    analysis and the NLP build are the call's set-up, outside the problem's 10 s budget, so the
-    first query is solved (not TIMEOUT), replays from its JSON, and the analysis is now cached."""
+    analysis comes from the analyses shipped with ffplan (nothing computed, so nothing written
+    to the cache) and the NLP build is the call's set-up, outside the problem's 10 s budget, so
+    the first query is solved (not TIMEOUT) and replays from its JSON."""
     cache = tmp_path / "cache"
     monkeypatch.setenv("FFPLAN_CACHE_DIR", str(cache))
     port = free_port()
@@ -478,7 +479,7 @@ def test_first_query_to_a_fresh_serve_with_an_empty_cache_is_solved(tmp_path, mo
         p = Plan.from_dict(json.loads(replies[0][1]))
         assert p.status == "solved" and replay(p).passed
         assert p.extra["setup_time_s"] > 0 and p.metrics["plan_time_s"] > p.extra["setup_time_s"]
-        assert list((cache / "piw").glob("*")), "the PIW analysis was not cached"
+        assert not list((cache / "piw").glob("*")), "the PIW analysis was computed, not read from the shipped data"
         print(f"\nfirst query on an empty cache: {dt:.1f} s, set-up {p.extra['setup_time_s']:.1f} s")
     finally:
         srv.stop()

@@ -34,7 +34,8 @@ from ffplan.planner.model.robot import Robot
 
 log = logging.getLogger(__name__)
 
-__all__ = ["PLANNING_MARGIN_M", "compute_piw", "analyze_workspace", "planning_piw", "piw_band"]
+__all__ = ["PLANNING_MARGIN_M", "compute_piw", "analyze_workspace", "workspace_args", "planning_args",
+           "planning_piw", "piw_band"]
 
 PLANNING_MARGIN_M = 0.05  # PDW widening of the planning PIW [m] (see planning_piw)
 
@@ -66,15 +67,30 @@ def analyze_workspace(robot: Robot, margin: float = 0.05, *, rows: str | None = 
     if not (isinstance(margin, (int, float)) and margin >= 0 and math.isfinite(margin)):
         raise InvalidRequestError("margin must be a finite number >= 0", field="margin",
                                   value=margin, allowed=">= 0 [m]")
-    rows = rows or mo.singularity_rows(robot)
-    check_rows_kind(rows, "dynamic")
-    joint_box(robot, joint_range)                       # validates joint_range
-    args = {"margin": float(margin), "rows": rows, "joint_range": joint_range, "n_grid": int(n_grid),
-            "n_samples": int(n_samples), "n_refine": int(n_refine), "seed": int(seed)}
+    args = workspace_args(robot, margin, rows=rows, joint_range=joint_range, n_grid=n_grid,
+                          n_samples=n_samples, n_refine=n_refine, seed=seed)
+    rows = args["rows"]
     cache = cache if cache is not None else default_cache()
     return cache.get(robot, args, lambda: compute_piw(robot, float(margin), rows, joint_range, n_grid,
                                                       n_samples, n_refine, seed),
                      disk=disk_cache)
+
+
+def workspace_args(robot: Robot, margin: float = 0.05, *, rows: str | None = None,
+                   joint_range: str = "full", n_grid: int = 121, n_samples: int = 4000,
+                   n_refine: int = 200, seed: int = 0) -> dict:
+    """The arguments of :func:`analyze_workspace` as its cache keys them (validated; ``rows``
+    defaulted)."""
+    rows = rows or mo.singularity_rows(robot)
+    check_rows_kind(rows, "dynamic")
+    joint_box(robot, joint_range)                       # validates joint_range
+    return {"margin": float(margin), "rows": rows, "joint_range": joint_range, "n_grid": int(n_grid),
+            "n_samples": int(n_samples), "n_refine": int(n_refine), "seed": int(seed)}
+
+
+def planning_args(robot: Robot, problem_limits: bool = True) -> dict:
+    """The cache arguments of :func:`planning_piw`."""
+    return workspace_args(robot, PLANNING_MARGIN_M, joint_range="limits" if problem_limits else "full")
 
 
 def compute_piw(robot: Robot, margin: float, rows: str, joint_range: str, n_grid: int,

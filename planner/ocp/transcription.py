@@ -72,6 +72,8 @@ class Transcription:
         step_att: ``(q, qd, u, h, att) -> att_next`` (free-floating).
         node_values: ``(q, qd, u, h) -> (vb (nb, M), wrench (nb, nodes))``.
         hess_lag, jac_g, grad_f: the assembled derivatives (:mod:`ffplan.planner.ocp.assembly`).
+        mapped: ``step_att`` / ``node_values`` over all intervals (one call each), cached by
+            their users (:mod:`ffplan.planner.planning.guess`).
         derivatives: ``{"hessian", "jacobian"}``: ``"interval"`` (assembled, passed to
             nlpsol) or ``"casadi"`` (nlpsol's own).
     """
@@ -94,6 +96,7 @@ class Transcription:
     derivatives: dict = field(default_factory=lambda: {"hessian": "interval",
                                                        "jacobian": "interval"})
     info: dict = field(default_factory=dict)
+    mapped: dict = field(default_factory=dict)   # helpers over all intervals, built on first use
 
     @property
     def nx(self) -> int:

@@ -149,15 +149,30 @@ def _node_guess(s, tr, qq, qqd, u, h) -> np.ndarray:
 
 
 def _twist_guess(s, tr, qq, qqd, u, h) -> tuple[np.ndarray, np.ndarray]:
-    """Node base twists and jet-wrench slacks from the transcription's own node values."""
-    vb, sl = [], []
+    """Node base twists and jet-wrench slacks from the transcription's own node values (all
+    intervals in one mapped call). Shapes (N, ...)."""
+    N = s.N
+    V, W = _mapped(tr, "node_values", N)(qq[:-1].T, qqd[:-1].T, u.T, np.full((1, N), h))
+    V, W = np.asarray(V), np.abs(np.asarray(W))
     ang = slice(2, 3) if s.planar else slice(3, 6)
-    for k in range(s.N):
-        V, W = tr.node_values(qq[k], qqd[k], u[k], h)
-        V = np.asarray(V)
-        vb.append((V if s.base_rate == "algebraic" else V[ang]).T.ravel())
-        sl.append(np.abs(np.asarray(W)).T.ravel())
-    return np.array(vb), np.array(sl)
+    if s.base_rate != "algebraic":
+        V = V[ang]
+    # column blocks per interval -> rows of the per-interval (rows, cols).T.ravel()
+    vb = V.reshape(V.shape[0], N, -1).transpose(1, 2, 0).reshape(N, -1)
+    sl = W.reshape(W.shape[0], N, -1).transpose(1, 2, 0).reshape(N, -1)
+    return vb, sl
+
+
+def _mapped(tr: gauss.Transcription, name: str, N: int):
+    """``tr``'s per-interval helper ``name`` over all ``N`` intervals in one call (cached on
+    ``tr``): ``step_att`` accumulates the attitude (``mapaccum``), ``node_values`` is mapped."""
+    cache = tr.mapped
+    F = cache.get((name, N))
+    if F is None:
+        f = getattr(tr, name)
+        F = cache[(name, N)] = (f.mapaccum(f"{name}_all", N, [4], [0]) if name == "step_att"
+                                else f.map(N))
+    return F
 
 
 def guess_from_trajectory(ocp: OCP, tr: gauss.Transcription, t, q, qd, T: float | None = None) -> dict:
@@ -183,10 +198,9 @@ def guess_from_trajectory(ocp: OCP, tr: gauss.Transcription, t, q, qd, T: float 
     u = np.diff(qqd, axis=0) / h
     guess = {"q": qq, "qd": qqd, "u": u, "T": [T]}
     if s.att_dim:
-        att = [np.atleast_1d(np.asarray(ocp.att0, dtype=float))]
-        for k in range(N):
-            att.append(np.asarray(tr.step_att(qq[k], qqd[k], u[k], h, att[-1])).ravel())
-        guess["att"] = np.array(att)
+        att0 = np.atleast_1d(np.asarray(ocp.att0, dtype=float))
+        A = _mapped(tr, "step_att", N)(qq[:-1].T, qqd[:-1].T, u.T, np.full((1, N), h), att0)
+        guess["att"] = np.vstack([att0, np.asarray(A).T])
     if s.free_floating and s.node_vars:
         guess["qn"] = _node_guess(s, tr, qq, qqd, u, h)
     explicit_twists = s.free_floating and s.base_rate in ("algebraic", "explicit")

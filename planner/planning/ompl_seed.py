@@ -9,7 +9,8 @@
    :data:`~ffplan.planner.planning.seed_trajectory.EE_CLEARANCE_M` from every obstacle, and
    outside the "forbidden balls" that step 3 adds.  Along a PIW path the resolved rate never
    meets a dynamic singularity.
-2. **Resolved rate** (:func:`ffplan.planner.planning.seed_tracking.track_path`): the path,
+2. **Resolved rate** (:func:`ffplan.planner.planning.rate_law.track`: one compiled call for
+   planar robots, else :func:`ffplan.planner.planning.seed_tracking.track_path`): the path,
    timed with the minimum-jerk law over the horizon, is tracked through J* (free-flying: the
    fixed-base J_q) with the base from momentum; the knots are sampled from that motion and
    the seed's base and end effector come from a free-floating replay of the knots.
@@ -42,7 +43,8 @@ from ffplan.planner.model.robot import Robot
 from ffplan.planner.planning.ompl_planner import rrt_connect, set_ompl_seed
 from ffplan.planner.planning.path_timing import Polyline, smooth_polyline
 from ffplan.planner.planning.reorientation_seed import reorientation_seed
-from ffplan.planner.planning.seed_tracking import PathTracking, knots_from_fine, track_path
+from ffplan.planner.planning.rate_law import track
+from ffplan.planner.planning.seed_tracking import PathTracking, knots_from_fine
 from ffplan.planner.planning.seed_trajectory import (
     EE_CLEARANCE_M,
     KnotReplay,
@@ -183,7 +185,7 @@ def workspace_seed(problem: Problem, robot: Robot, used_seed: int, time_limit_s:
                             field="goal.ee_position", value=region.xg.tolist(),
                             allowed="a goal connected to the start inside the valid region")
         path = region.smoothed(P)
-        tracking = track_path(problem, robot, path, margin, obs_gain)
+        tracking = track(problem, robot, path, margin, obs_gain)
         if tracking.aborted:
             last_reason = (f"t = {tracking.t_end:.3f} s: the resolved rate left the joint limits or "
                            f"the singularity margin")

@@ -47,6 +47,19 @@ class Polyline:
         s = (l - self.cum[k]) / h
         return (1 - s) * self.P[k] + s * self.P[k + 1], (self.P[k + 1] - self.P[k]) / h
 
+    def at_many(self, l) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`at` at many arc lengths ``l`` (shape (K,)) at once: points and unit tangents,
+        each of shape (K, d)."""
+        l = np.asarray(l, dtype=float)
+        d = self.P.shape[1]
+        if self.length == 0:
+            return np.tile(self.P[0], (len(l), 1)), np.zeros((len(l), d))
+        l = np.clip(l, 0.0, self.length)
+        k = np.minimum(np.searchsorted(self.cum, l, side="right") - 1, len(self.P) - 2)
+        h = self.cum[k + 1] - self.cum[k]
+        s = ((l - self.cum[k]) / h)[:, None]
+        return (1 - s) * self.P[k] + s * self.P[k + 1], (self.P[k + 1] - self.P[k]) / h[:, None]
+
 
 def smooth_polyline(P, passes: int = 3):
     """Chaikin corner cutting (keeps the end points); returns shape (K', d)."""

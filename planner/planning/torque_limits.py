@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.analysis.piw_cache import PIWCache
-from ffplan.planner.model import momentum as mo
+from ffplan.planner.model import batch
 from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning.attempt import Outcome, timed_out
@@ -38,21 +38,21 @@ RESOLVE_RATIO = 1.0   # re-solve with the constraint when the knot torques excee
 def knot_torques(ocp, sol: dict) -> np.ndarray:
     """Joint torques [N m] at both knots of every interval with the interval's acceleration
     (what :class:`~ffplan.planner.ocp.path_terms.TorqueLimits` bounds), pinocchio: free-floating
-    ``H* u + c*``, free-flying RNEA with the base held. Shape (2 N, n)."""
+    ``H* u + c*`` (:func:`ffplan.planner.model.batch.reduced_torques`, all knots at once),
+    free-flying RNEA with the base held. Shape (2 N, n), rows ``(k, k+1)`` per interval ``k``."""
     robot = ocp.robot
     q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
+    N = len(u)
+    # knot j of interval k: j = k (left) and k + 1 (right), interleaved
+    J = np.repeat(np.arange(N), 2) + np.tile([0, 1], N)
+    U = np.repeat(u, 2, axis=0)
+    if ocp.structure.free_floating:
+        return batch.reduced_torques(robot, q[J], qd[J], U)
     ident = robot.identity_base()
     zero = np.zeros(robot.nb)
-    out = []
-    for k in range(len(u)):
-        for j in (k, k + 1):
-            if ocp.structure.free_floating:
-                tau = mo.reduced_inertia(robot, q[j]) @ u[k] + mo.reduced_bias(robot, q[j], qd[j])
-            else:
-                tau = pin.rnea(robot.model, robot.data, robot.qfull(ident, q[j]),
-                               np.concatenate([zero, qd[j]]), np.concatenate([zero, u[k]]))[robot.nb:]
-            out.append(np.asarray(tau, dtype=float))
-    return np.array(out)
+    return np.array([pin.rnea(robot.model, robot.data, robot.qfull(ident, q[j]),
+                              np.concatenate([zero, qd[j]]), np.concatenate([zero, uk]))[robot.nb:]
+                     for j, uk in zip(J, U)])
 
 
 def torque_ratio(ocp, sol: dict) -> float:

@@ -33,6 +33,7 @@ import copy
 import difflib
 import json
 import logging
+import os
 import tomllib
 from pathlib import Path
 
@@ -46,6 +47,8 @@ __all__ = ["MAX_TABLE_DEPTH", "list_problems", "read_toml", "load_problem", "dee
 
 log = logging.getLogger(__name__)
 
+MAX_PARSED = 64          # parsed problem files kept by read_toml
+_PARSED: dict = {}       # (path, mtime_ns, size) -> parsed table
 MAX_TABLE_DEPTH = 32     # nesting of tables / lists in a problem or its overrides (as the service's JSON)
 
 
@@ -66,12 +69,22 @@ def list_problems() -> list[tuple[str, str]]:
 
 def read_toml(path: Path) -> dict:
     """A problem file's table (:class:`ProblemError` field ``file`` when unreadable or not TOML).
-    A ``.json`` file is read as JSON (the form ``ffplan problems --show --json`` prints)."""
+    A ``.json`` file is read as JSON (the form ``ffplan problems --show --json`` prints).
+    Parsed TOML is kept by path, modification time and size (:data:`MAX_PARSED` files; a
+    request for a shipped problem then skips the parse) and returned as a copy."""
     if Path(path).suffix.lower() == ".json":
         return _read_json(Path(path))
     try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
+        st = os.stat(path)
+        key = (os.path.abspath(path), st.st_mtime_ns, st.st_size)
+        hit = _PARSED.get(key)
+        if hit is None:
+            with open(path, "rb") as f:
+                hit = tomllib.load(f)
+            if len(_PARSED) >= MAX_PARSED:
+                _PARSED.pop(next(iter(_PARSED)))
+            _PARSED[key] = hit
+        return copy.deepcopy(hit)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"problem file {path} is not valid TOML: {exc}", field="file",
                            value=str(path), allowed="TOML") from exc

@@ -1,0 +1,244 @@
+"""The seed's resolved-rate tracking as one compiled CasADi call (planar robots).
+
+:func:`ffplan.planner.planning.seed_tracking.track_path` is the reference: the rate law
+
+    qd = J^+ (xd_ref + K (x_ref - x)) + (I - J^+ J) (-k grad h)
+
+evaluated with pinocchio and numpy at every stage of an explicit midpoint integration, about
+a hundred Python evaluations per seed.  Here the same law is written on the CasADi twin
+(:mod:`ffplan.planner.model.twin`), one midpoint step becomes one SX function and the whole
+integration one ``mapaccum`` call; the abort test (joints beyond their limits by
+:data:`~ffplan.planner.planning.seed_tracking.ABORT_LIMIT_RAD`, sigma_min below half the
+margin, at the knots) is applied to the integrated nodes afterwards, which gives the same
+nodes up to the abort point since the integration is deterministic.
+
+Supported (:func:`supported`): robots whose task Jacobian has 2 rows and whose singularity
+rows are the position rows (the planar robots), free-floating or free-flying, with obstacles
+of every type; others use the reference.  Two differences from the reference, both within
+its own approximations: the null-space gradient is exact (the reference differences it with
+:data:`~ffplan.planner.planning.seed_tracking.FD_STEP`), and a link's distance to a box is
+the exact outside distance (:func:`ffplan.planner.ocp.segment_distance.box_sq`, 0 inside)
+where the reference samples the signed distance along the link.  tests/test_rate_law.py
+compares the two.
+
+Each function is built once per robot and structure (free-floating or not, obstacle types)
+and kept on the robot; the step is compiled to C when the NLP's derivatives are
+(:func:`ffplan.planner.ocp.compiled.enabled`, ``FFPLAN_JIT``; cached on disk like them).  The
+references along the path (minimum-jerk timing of the polyline) are computed in numpy.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ffplan.planner.model.momentum import singularity_rows
+from ffplan.planner.model.robot import Robot
+from ffplan.planner.model.twin import get_twin
+from ffplan.planner.ocp import compiled
+from ffplan.planner.ocp import segment_distance as sd
+from ffplan.planner.ocp.structure import OBSTACLE_PARAMS, obstacle_parameters
+from ffplan.planner.planning.path_timing import Polyline, minimum_jerk
+from ffplan.planner.planning.seed_tracking import (
+    ABORT_LIMIT_RAD,
+    K_NULL,
+    K_TRACK,
+    OBSTACLE_INFLUENCE_M,
+    PathTracking,
+    substeps_for,
+    track_path,
+)
+from ffplan.planner.problem.spec import Problem
+
+__all__ = ["supported", "TrackingLaw", "tracking_law", "track_path_compiled", "track"]
+
+SIGMA_TINY = 1e-12     # floor of sigma_min^2 under the square root (its gradient at 0) [m^2/rad^2]
+DIST_TINY = 1e-12      # added to squared distances under the square root (a link through a centre) [m^2]
+LIMIT_CENTRING = 0.1   # weight of the joint-centring term of h (as in null_gradient) [-]
+SIGMA_NULL_RANGE = 3.0  # the -log(sigma) term of h is on below this x the margin (as in null_gradient)
+OBSTACLE_WEIGHT = 50.0  # weight of the obstacle term of h (as in null_gradient) [1/m^2]
+
+
+def supported(problem: Problem, robot: Robot) -> bool:
+    """The compiled law covers this robot: a planar task (2 position rows) whose singularity
+    rows are the position rows."""
+    return robot.ee_dim == 2 and singularity_rows(robot) == "position"
+
+
+def _sigma_2rows(J):
+    """Smallest singular value of a (2, n) SX matrix, closed form [m/rad]."""
+    a, b, c = ca.dot(J[0, :], J[0, :]), ca.dot(J[0, :], J[1, :]), ca.dot(J[1, :], J[1, :])
+    lam = 0.5 * (a + c) - ca.sqrt(0.25 * (a - c) ** 2 + b ** 2)
+    return ca.sqrt(ca.fmax(lam, SIGMA_TINY))
+
+
+def _distance(typ: str, a, b, par):
+    """Signed distance [m] of the segment ``[a, b]`` (2,) to an obstacle with the
+    :func:`~ffplan.planner.ocp.structure.obstacle_parameters` ``par`` (box: 0 inside)."""
+    c, size, radius = par[0:2], par[3:5], par[7]
+    if typ == "sphere":
+        return ca.sqrt(sd.point_sq(a, b, c) + DIST_TINY) - size[0]
+    if typ == "capsule":
+        return ca.sqrt(sd.segment_sq(a, b, c - size, c + size) + DIST_TINY) - radius
+    return ca.sqrt(sd.box_sq(a, b, c, size) + DIST_TINY)
+
+
+class TrackingLaw:
+    """The rate law and one midpoint step of it, as CasADi functions, for one structure.
+
+    ``step(x, ref, p) -> (x_next, out)``: ``x = [q (n); base (3)]``; ``ref = [x_ref, xd_ref]``
+    at the step's start and midpoint (8,) [m, m/s]; ``p = [h [s], margin [m/rad], obstacle
+    gain [-], obstacle parameters (OBSTACLE_PARAMS each)]``; ``out = [qd (n) at the start
+    [rad/s], sigma_min at the start [m/rad]]``.
+    """
+
+    def __init__(self, robot: Robot, free_floating: bool, obstacle_types: tuple[str, ...]):
+        self.robot, self.free_floating, self.obstacle_types = robot, free_floating, obstacle_types
+        n = robot.n
+        self.nx, self.nref, self.np = n + 3, 8, 3 + OBSTACLE_PARAMS * len(obstacle_types)
+        q, base = ca.SX.sym("q", n), ca.SX.sym("base", 3)
+        xr, xdr = ca.SX.sym("x_ref", 2), ca.SX.sym("xd_ref", 2)
+        p = ca.SX.sym("p", self.np)
+        qd, brate, sigma = self._rate(q, base, xr, xdr, p)
+        self.rate = ca.Function("seed_rate", [q, base, xr, xdr, p], [qd, brate, sigma])
+        self.step = self._step_function()
+        self._maps: dict[int, ca.Function] = {}
+        self._compiled: ca.Function | None = None
+
+    def _rate(self, q, base, xr, xdr, p):
+        robot, tw = self.robot, get_twin(self.robot)
+        margin, gain = p[1], p[2]
+        if self.free_floating:
+            J = tw.jstar(base, q)
+        else:
+            J = tw.ee_jacobian(base, q)[[0, 1], robot.nb:]
+        x = tw.ee_pos(base, q)
+        sigma = _sigma_2rows(J)
+        damp = ca.if_else(sigma > margin, 0, margin - sigma + 1e-4)
+        Jp = J.T @ ca.inv(J @ J.T + damp ** 2 * ca.SX.eye(2))
+        qd = Jp @ (xdr + K_TRACK * (xr - x))
+        if robot.n > robot.ee_dim:
+            h = self._null_cost(q, base, sigma, margin, gain, p)
+            null = -K_NULL * ca.gradient(h, q)
+            qd = qd + null - Jp @ (J @ null)
+        if not self.free_floating:
+            return qd, ca.SX.zeros(3), sigma
+        vb = tw.Z(q) @ qd
+        c, s = ca.cos(base[2]), ca.sin(base[2])
+        brate = ca.vertcat(c * vb[0] - s * vb[1], s * vb[0] + c * vb[1], vb[2])
+        return qd, brate, sigma
+
+    def _null_cost(self, q, base, sigma, margin, gain, p):
+        """h(q) of :func:`~ffplan.planner.planning.seed_tracking.null_gradient`: joint centring,
+        ``-log sigma`` near the margin (its value frozen where it is off), links near obstacles."""
+        robot = self.robot
+        lo, hi = robot.lower, robot.upper
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+        h = LIMIT_CENTRING * ca.sumsqr((q - mid) / half)
+        s0 = ca.if_else(sigma < SIGMA_NULL_RANGE * margin, 1, 0)
+        # d(-log sigma)/dq = -grad(sigma)/sigma; sigma >= sqrt(SIGMA_TINY) here
+        h = h - s0 * ca.log(sigma)
+        if self.obstacle_types:
+            tw = get_twin(robot)
+            P = ca.horzcat(tw.joint_origins(base, q)[0:2, :], tw.ee_pos(base, q))
+            cost = 0
+            for i, typ in enumerate(self.obstacle_types):
+                par = p[3 + OBSTACLE_PARAMS * i: 3 + OBSTACLE_PARAMS * (i + 1)]
+                for j in range(robot.n):
+                    d = _distance(typ, P[:, j], P[:, j + 1], par)
+                    cost = cost + ca.fmax(0, OBSTACLE_INFLUENCE_M - d) ** 2
+            h = h + OBSTACLE_WEIGHT * gain * cost
+        return h
+
+    def _step_function(self) -> ca.Function:
+        n = self.robot.n
+        x, ref, p = ca.SX.sym("x", self.nx), ca.SX.sym("ref", self.nref), ca.SX.sym("p", self.np)
+        q, b, hh = x[:n], x[n:], p[0]
+        k1, b1, s1 = self.rate(q, b, ref[0:2], ref[2:4], p)
+        qm, bm = q + hh / 2 * k1, b + hh / 2 * b1
+        k2, b2, _ = self.rate(qm, bm, ref[4:6], ref[6:8], p)
+        return ca.Function("seed_step", [x, ref, p], [ca.vertcat(q + hh * k2, b + hh * b2),
+                                                      ca.vertcat(k1, s1)])
+
+    def integrator(self, steps: int) -> ca.Function:
+        """``steps`` midpoint steps in one call: ``(x0, REF (8, steps), P (np, steps)) -> (X
+        (nx, steps), OUT (n + 1, steps))``."""
+        F = self._maps.get(steps)
+        if F is None:
+            F = self._maps[steps] = self._step_evaluated().mapaccum("seed_track", steps)
+        return F
+
+    def _step_evaluated(self) -> ca.Function:
+        """The step compiled to C when :func:`ffplan.planner.ocp.compiled.enabled` (cached on
+        disk, a fraction of a second to build), else the SX function (CasADi's VM)."""
+        if self._compiled is None:
+            self._compiled = compiled.compile_function(self.step)[0] if compiled.enabled() else self.step
+        return self._compiled
+
+
+def tracking_law(robot: Robot, free_floating: bool, obstacle_types: tuple[str, ...]) -> TrackingLaw:
+    """The (cached on ``robot``) :class:`TrackingLaw` of a structure."""
+    laws = robot.__dict__.setdefault("_tracking_laws", {})
+    key = (bool(free_floating), tuple(obstacle_types))
+    law = laws.get(key)
+    if law is None:
+        law = laws[key] = TrackingLaw(robot, free_floating, tuple(obstacle_types))
+    return law
+
+
+def _references(path: Polyline, T: float, times) -> np.ndarray:
+    """``[x_ref, xd_ref]`` of the minimum-jerk timing of ``path`` at ``times`` [s]. Shape (K, 4)."""
+    s, ds, _ = minimum_jerk(np.asarray(times) / T)
+    L = path.length
+    x, tangent = path.at_many(L * s)
+    return np.hstack([x, tangent * (L * ds / T)[:, None]])
+
+
+def _first_abort(robot: Robot, Q, sigma, margin: float, sub: int) -> int | None:
+    """The first knot node (every ``sub``-th, before the last) where the reference aborts."""
+    bad = (np.any(Q[:-1] < robot.lower - ABORT_LIMIT_RAD, axis=1)
+           | np.any(Q[:-1] > robot.upper + ABORT_LIMIT_RAD, axis=1) | ~(sigma >= 0.5 * margin))
+    bad[np.arange(len(bad)) % sub != 0] = False
+    idx = np.flatnonzero(bad)
+    return int(idx[0]) if len(idx) else None
+
+
+def track_path_compiled(problem: Problem, robot: Robot, path: Polyline, margin: float,
+                        obs_gain: float = 1.0) -> PathTracking:
+    """:func:`~ffplan.planner.planning.seed_tracking.track_path` by the compiled law (the
+    robot must be :func:`supported`)."""
+    T, N = problem.horizon.duration, problem.horizon.intervals
+    sub = substeps_for(problem)
+    steps = N * sub
+    h = T / steps
+    t = np.arange(steps + 1) * h
+    t[-1] = T
+    law = tracking_law(robot, problem.free_floating, tuple(o.type for o in problem.obstacles))
+    R = _references(path, T, np.concatenate([t[:-1], t[:-1] + h / 2]))
+    REF = np.hstack([R[:steps], R[steps:]]).T
+    par = np.concatenate([[h, margin, obs_gain]]
+                         + [obstacle_parameters(o, True) for o in problem.obstacles])
+    base0 = np.asarray(problem.start.base, dtype=float)
+    x0 = np.concatenate([problem.start.q, base0])
+    X, OUT = law.integrator(steps)(x0, REF, np.tile(par[:, None], (1, steps)))
+    X, OUT = np.asarray(X), np.asarray(OUT)
+    n = robot.n
+    Q = np.vstack([problem.start.q, X[:n].T])
+    B = np.vstack([base0, X[n:].T])
+    QD = np.vstack([OUT[:n].T, np.zeros((1, n))])
+    k = _first_abort(robot, Q, OUT[n], margin, sub)
+    aborted = k is not None
+    if aborted:
+        Q, B, QD = Q[: k + 1], B[: k + 1], QD[: k + 1].copy()
+        QD[k] = 0.0
+    else:
+        QD[0] = 0.0
+    return PathTracking(q=Q, qd=QD, x_end=robot.ee_position(B[-1], Q[-1]), t_end=float(t[len(Q) - 1]),
+                        aborted=aborted, substeps=sub)
+
+
+def track(problem: Problem, robot: Robot, path: Polyline, margin: float,
+          obs_gain: float = 1.0) -> PathTracking:
+    """The seed's tracking: compiled where :func:`supported`, else the reference."""
+    if supported(problem, robot):
+        return track_path_compiled(problem, robot, path, margin, obs_gain)
+    return track_path(problem, robot, path, margin, obs_gain)
