@@ -7,9 +7,10 @@ import pytest
 from ffplan.planner.model import batch as bt
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.geometry import arm_segments
-from ffplan.planner.model.robot import get_robot
+from ffplan.planner.model.robot import get_robot, load_robot
 
 TOL = 1e-12          # the same pinocchio calls, batched linear algebra: rounding only
+FK_TOL = 1e-12       # numpy forward kinematics vs pinocchio's [m]: rounding only
 TORQUE_REL_TOL = 1e-12
 K = 12
 
@@ -60,3 +61,28 @@ def test_reduced_torques(samples):
                     for q, v, a in zip(Q, QD, QDD)])
     got = bt.reduced_torques(robot, Q, QD, QDD)
     assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
+
+
+def test_base_frame_points_are_pinocchios_forward_kinematics(samples):
+    robot, Q, _, _, _ = samples
+    S = np.array([arm_segments(robot, robot.identity_base(), q, full=True) for q in Q])
+    P = bt.base_frame_points(robot, Q)
+    assert P.shape == (K, robot.n + 1, 3)
+    np.testing.assert_allclose(P[:, :-1], S[:, :, 0], rtol=0, atol=FK_TOL)
+    np.testing.assert_allclose(P[:, 1:], S[:, :, 1], rtol=0, atol=FK_TOL)
+
+
+def test_base_frame_points_of_a_prismatic_joint(tmp_path):
+    """planar3 with its last joint sliding along its link: the numpy kinematics' other branch."""
+    src = get_robot("planar3").urdf_path.read_text()
+    j3 = src[src.index('<joint name="joint3"'):]
+    j3 = j3[: j3.index("</joint>")]
+    new = j3.replace('type="revolute"', 'type="prismatic"').replace('<axis xyz="0 0 1"/>', '<axis xyz="1 0 0"/>')
+    new = new.replace('lower="-2.96706" upper="2.96706"', 'lower="-0.3" upper="0.3"')
+    assert new.count("prismatic") == 1 and 'xyz="1 0 0"' in new
+    path = tmp_path / "planar3_prismatic.urdf"
+    path.write_text(src.replace(j3, new))
+    robot = load_robot(path, "planar", "ee", name="planar3_prismatic")
+    Q = np.array([robot.random_q(np.random.default_rng(k)) for k in range(K)])
+    np.testing.assert_allclose(bt.base_frame_points(robot, Q), bt.joint_origins(robot, None, Q, full=True),
+                               rtol=0, atol=FK_TOL)

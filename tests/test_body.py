@@ -1,23 +1,81 @@
 """ffplan.planner.model.body: the spacecraft body box, which segments keep clear of it, their distance
-to it (against brute force), and the OCP's ``limits.body_clearance_m`` rows keeping a plan clear."""
+to it (against brute force and coal), and ``limits.body_clearance_m``: the OCP's rows keeping a plan
+clear, from the start when the problem sets the margin, added when a solution needs them with the
+default margin (ffplan.planner.planning.body_clearance; the ``default_on`` fixture turns it on
+whatever validation's current default).  The plans' clearances are checked here independently:
+pinocchio's forward kinematics (ffplan.planner.model.geometry) and coal's segment-box distance."""
 from __future__ import annotations
 
+import coal
 import numpy as np
+import pinocchio as pin
 import pytest
+from reach_goals_util import reachable_goals
 
 from ffplan import plan
 from ffplan.planner.errors import ProblemError
-from ffplan.planner.model.body import base_box, body_clearance, body_segments, segments_in_base
+from ffplan.planner.model.body import (
+    BaseBox,
+    base_box,
+    body_clearance,
+    body_clearances,
+    body_segments,
+    box_distances,
+    segments_in_base,
+)
 from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import get_robot
+from ffplan.planner.ocp.structure import build_ocp
+from ffplan.planner.planning.attempt import attempt
+from ffplan.planner.planning.body_clearance import add_body_clearance, path_clearances
+from ffplan.planner.planning.builds import BuildCache
+from ffplan.planner.planning.request import load_request
+from ffplan.planner.planning.warmstart import SolutionLibrary, features
+from ffplan.planner.problem import validation as V
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.results.dense_check import dense_check
 
 BRUTE_POINTS = 2001       # points per segment of the brute-force distance
 BRUTE_TOL_M = 1e-3        # its resolution on segments up to ~1 m [m]
+COAL_TOL_M = 1e-9         # exact segment-box distance vs coal's [m]
+ROUNDING_M = 1e-12        # the same distance computed another way: rounding only [m]
 NODE_GAP_TOL_M = 0.01     # the OCP keeps the margin at Gauss nodes and knots; between them it may dip this much [m]
 CROSSING_GOAL = [0.9, -0.3]   # planar3-edm: the plan without the rows passes through the body here
 MARGIN_M = 0.05
+CHECK_PER_INTERVAL = 40   # this file's dense samples per knot interval (the dense check takes 10)
+BUDGET_S = 120.0          # planner budget on a loaded 2-core machine [s]
+GOALS_SEED = 13           # seeded reachable planar3-edm goals (tests/reach_goals_util.py) ...
+GOALS_DRAWN = 20
+BESIDE_X_M = 1.0          # ... right of x = 1 m in W (the box's face is at 0.5 m, the mount at (0.5, 0)):
+BESIDE_GOALS = 4          # reachable without swinging round the body; the first few of them
+
+
+@pytest.fixture
+def default_on(monkeypatch):
+    """The default arm-body margin on for planar robots too (limits.body_clearance_m left out =
+    BODY_CLEARANCE_M), so that planar3-edm exercises the lazy re-solve."""
+    monkeypatch.setitem(V.DEFAULT_BODY_CLEARANCE_M, "planar", V.BODY_CLEARANCE_M)
+
+
+def _coal_box_distance(box, a, b) -> float:
+    """coal: the segment [a, b] as a zero-radius capsule against the box (both in the base frame)."""
+    L = float(np.linalg.norm(b - a))
+    z = (b - a) / L
+    x = np.cross(z, [0.3, 0.5, 0.8])
+    x /= np.linalg.norm(x)
+    seg = coal.Transform3s(np.column_stack([x, np.cross(z, x), z]), 0.5 * (a + b))
+    shape, tf = coal.Box(*box.size), coal.Transform3s(box.rotation, box.center)
+    return max(0.0, float(coal.distance(coal.Capsule(0.0, L), seg, shape, tf, coal.DistanceRequest(),
+                                        coal.DistanceResult())))
+
+
+def _independent_clearance(robot, p) -> float:
+    """The plan's smallest arm-body distance at CHECK_PER_INTERVAL samples per interval: the
+    interpolant's joints, pinocchio's segments (arm_segments) and coal's distance [m]."""
+    box, idx = base_box(robot), body_segments(robot)
+    S = p.sample(np.linspace(0, p.t[-1], CHECK_PER_INTERVAL * (len(p.t) - 1) + 1))
+    return min(_coal_box_distance(box, *arm_segments(robot, robot.identity_base(), q, full=True)[j])
+               for q in S.q for j in idx)
 
 
 def _brute(box, a, b) -> float:
@@ -42,45 +100,137 @@ def test_body_clearance_equals_brute_force(name):
     r = get_robot(name)
     box, idx = base_box(r), body_segments(r)
     rng = np.random.default_rng(5)
-    seen_zero = seen_positive = False
-    for _ in range(12):
-        q = rng.uniform(r.lower, r.upper)
-        S = segments_in_base(r, q)
-        want = min(_brute(box, *S[j]) for j in idx)
-        got = body_clearance(r, q)
-        assert got <= want + 1e-12 and got >= want - BRUTE_TOL_M, (q, got, want)
-        seen_zero |= got == 0.0
-        seen_positive |= got > 0.05
-    assert seen_positive
+    Q = rng.uniform(r.lower, r.upper, (12, r.n))
+    want = np.array([min(_brute(box, *segments_in_base(r, q)[j]) for j in idx) for q in Q])
+    got = body_clearances(r, Q)
+    assert np.all(got <= want + ROUNDING_M) and np.all(got >= want - BRUTE_TOL_M), (got, want)
+    np.testing.assert_allclose([body_clearance(r, q) for q in Q], got, rtol=0, atol=ROUNDING_M)
+    assert np.any(got > 0.05) and np.any(got == 0.0)
 
 
-def test_a_start_inside_the_margin_is_refused():
-    with pytest.raises(ProblemError) as e:
-        load_problem("planar3-reach", {"limits": {"body_clearance_m": 0.02}})   # folded over the base
-    assert e.value.field == "start.q"
+def test_box_distances_equal_coal():
+    """Seeded segments against a rotated, off-centre box: some crossing it, some parallel to a face
+    or a box axis, some points."""
+    rng = np.random.default_rng(8)
+    box = BaseBox(np.array([0.1, -0.2, 0.05]), pin.rpy.rpyToMatrix(0.3, -0.2, 1.0),
+                  np.array([1.0, 0.6, 0.2]), "test")
+    A = rng.uniform(-1.2, 1.2, (300, 3))
+    B = rng.uniform(-1.2, 1.2, (300, 3))
+    B[:50] = A[:50] + np.outer(rng.uniform(-1, 1, 50), box.rotation[:, 0])     # along a box axis
+    B[50:100] = A[50:100] + np.cross(rng.uniform(-1, 1, (50, 3)), box.rotation[:, 2])   # in a face's plane
+    B[100:110] = A[100:110] + 1e-9                                                 # (nearly) points
+    got = box_distances(box, A, B)
+    want = np.array([_coal_box_distance(box, a, b) for a, b in zip(A, B)])
+    assert np.abs(got - want).max() < COAL_TOL_M
+    assert 20 < np.sum(got == 0.0) < 280            # both branches
+
+
+def test_a_start_inside_the_margin_is_refused(default_on):
+    for over in ({"limits": {"body_clearance_m": 0.02}}, None):     # given, and the default
+        with pytest.raises(ProblemError) as e:
+            load_problem("planar3-reach", over)                     # folded over the base
+        assert e.value.field == "start.q" and "limits.body_clearance_m = 0.02 m" in str(e.value)
+        assert "limits.body_clearance_m = false" in e.value.hint
+    assert "(the default)" in str(e.value)
+    assert load_problem("planar3-reach", {"limits": {"body_clearance_m": False}}).limits.body_clearance_m is None
     for bad in (2.0, 0.0, -0.1):        # 0 would ask for plans the dense check refuses (touching)
         with pytest.raises(ProblemError) as e:
             load_problem("spatial7-reach", {"limits": {"body_clearance_m": bad}})
         assert e.value.field == "limits.body_clearance_m"
     assert load_problem("spatial7-reach", {"limits": {"body_clearance_m": True}}).limits.body_clearance_m > 0
-    assert load_problem("spatial7-reach").limits.body_clearance_m is None                 # off by default
 
 
-def test_the_rows_keep_a_plan_out_of_the_body_and_the_dense_check_catches_one_that_is_not():
+def test_the_default_is_on_for_spatial_robots_and_off_for_planar_ones():
+    L = load_problem("spatial7-reach").limits
+    assert L.body_clearance_m == V.BODY_CLEARANCE_M and L.body_default
+    P = load_problem("planar3-reach").limits          # its start folds the arm over the plate
+    assert P.body_clearance_m is None and not P.body_default
+
+
+def test_given_margins_have_rows_from_the_start_the_default_not(default_on):
+    default = load_problem("planar3-edm")
+    given = load_problem("planar3-edm", {"limits": {"body_clearance_m": 0.02}})
+    off = load_problem("planar3-edm", {"limits": {"body_clearance_m": False}})
+    assert default.limits.body_default and default.limits.body_clearance_m == V.BODY_CLEARANCE_M
+    assert not given.limits.body_default and not off.limits.body_default and off.limits.body_clearance_m is None
+    assert build_ocp(given).structure.body and not build_ocp(default).structure.body
+    assert build_ocp(default, body=True).structure.body and not build_ocp(off, body=True).structure.body
+    assert default.structure_key() == off.structure_key() != given.structure_key()
+    lims = [x.to_dict()["limits"] for x in (default, given, off)]
+    assert "body_clearance_m" not in lims[0] and lims[1]["body_clearance_m"] == 0.02
+    assert lims[2]["body_clearance_m"] is False
+    assert load_problem(default.to_dict()).limits.body_default        # the default loads back so
+
+
+def test_the_rows_keep_a_plan_out_of_the_body_and_the_dense_check_catches_one_that_is_not(default_on):
     r = get_robot("planar3")
     out, plans = {}, {}
     for lim in (False, MARGIN_M):
         over = {"goal": {"ee_position": CROSSING_GOAL}, "limits": {"body_clearance_m": lim}}
-        p = plan("planar3-edm", over)
+        p = plan("planar3-edm", over, time_budget_s=BUDGET_S, warm_start=False)
         assert p.status == "solved", p.error
-        S = p.sample(np.linspace(0, p.t[-1], 40 * (len(p.t) - 1) + 1))     # another spacing than the check's
-        out[lim], plans[lim] = min(body_clearance(r, q) for q in S.q), p
+        out[lim], plans[lim] = _independent_clearance(r, p), p
+        assert "body_resolve" not in p.extra and p.metrics["limits_body_clearance_m"] == (lim or None)
     assert out[False] == 0.0                                   # without the rows it passes through
     assert out[MARGIN_M] >= MARGIN_M - NODE_GAP_TOL_M, out
+    assert plans[MARGIN_M].extra["ng"] > plans[False].extra["ng"]        # the rows from the start
     v = plans[MARGIN_M].verification
     assert v["dense_passed"] and v["dense_min_body_clearance_m"] >= MARGIN_M - NODE_GAP_TOL_M
     assert plans[False].verification["dense_min_body_clearance_m"] is None      # off: not checked
     strict = load_problem("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL},
                                           "limits": {"body_clearance_m": MARGIN_M}})
     rep = dense_check(plans[False], strict)                    # the crossing plan, checked with the rows on
-    assert not rep.passed and rep.min_body_clearance_m == 0.0 and "body" in " ".join(rep.reasons)
+    assert not rep.passed and rep.min_body_clearance_m == 0.0
+    assert "limits.body_clearance_m" in " ".join(rep.reasons)
+
+
+def test_the_default_margin_is_added_when_a_plan_needs_it(default_on):
+    """Seeded goals beside the body: each plan keeps the default margin; those whose first solution
+    came closer (the same goal planned with the margin off does) were re-solved with the rows."""
+    r, margin = get_robot("planar3"), V.BODY_CLEARANCE_M
+    goals = [g for g in reachable_goals("planar3-edm", GOALS_DRAWN, GOALS_SEED) if g[0] > BESIDE_X_M]
+    resolved, ng = 0, _ng_without_rows()
+    for g in goals[:BESIDE_GOALS]:
+        p = plan("planar3-edm", {"goal": {"ee_position": g}}, time_budget_s=BUDGET_S, warm_start=False)
+        assert p.status == "solved", (g, p.error)
+        assert _independent_clearance(r, p) >= margin - NODE_GAP_TOL_M, g
+        assert p.verification["dense_min_body_clearance_m"] >= margin - NODE_GAP_TOL_M
+        assert p.metrics["limits_body_clearance_m"] == margin and p.extra["ng"] == ng
+        kinds = [a.get("kind") for a in p.extra["attempts"]]
+        if "body_resolve" not in p.extra:
+            assert "body" not in kinds
+            continue
+        resolved += 1
+        off = plan("planar3-edm", {"goal": {"ee_position": g}, "limits": {"body_clearance_m": False}},
+                   time_budget_s=BUDGET_S, warm_start=False)
+        assert off.status == "solved" and _independent_clearance(r, off) < margin      # it matters
+        assert p.extra["body_resolve"]["min_body_clearance_before_m"] < margin and kinds.count("body") == 1
+    assert resolved >= 1
+
+
+def _ng_without_rows() -> int:
+    """Constraint rows of planar3-edm's NLP without the body rows (the default's first solve)."""
+    pr = load_problem("planar3-edm", {"limits": {"body_clearance_m": False}})
+    return BuildCache().get(build_ocp(pr, sigma=False))[0].transcription.ng
+
+
+def test_the_body_re_solve_keeps_the_constraints_the_solution_had(default_on):
+    """A crossing plan with given torque limits, solved with the singularity margin from the start:
+    the body re-solve keeps both (and starts from that solution)."""
+    req = load_request("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL}, "limits": {"torque": 20.0}},
+                       time_budget_s=BUDGET_S, warm_start=False)
+    ocp, builds = build_ocp(req.problem, sigma=True), BuildCache()
+    built, _ = builds.get(ocp)
+    req.start_budget()
+    extra: dict = {"attempts": []}
+    out = attempt(req, ocp, built, SolutionLibrary(), features(req.problem), extra)
+    assert out.result.converged and out.ocp.structure.torque and out.ocp.structure.sigma
+    before = path_clearances(out.ocp, out.transcription.unpack(out.result.x))
+    assert before.shape == (10 * ocp.structure.N + 1,) and before.min() < V.BODY_CLEARANCE_M
+    out = add_body_clearance(req, out, builds, extra)
+    s = out.ocp.structure
+    assert out.result.converged and s.body and s.torque and s.sigma
+    assert extra["body_resolve"]["min_body_clearance_before_m"] == before.min()
+    after = path_clearances(out.ocp, out.transcription.unpack(out.result.x))
+    assert after.min() >= V.BODY_CLEARANCE_M - NODE_GAP_TOL_M
+    assert add_body_clearance(req, out, builds, extra) is out and extra["attempts"][-1]["kind"] == "body"

@@ -1,4 +1,4 @@
-"""ffplan.planner.analysis.piw_shipped: the planning PIW analyses shipped as package data are
+"""ffplan.planner.planning.piw_shipped: the planning PIW analyses shipped as package data are
 current, equal a fresh computation, and answer a cache that has never analysed the robot."""
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ import numpy as np
 
 from ffplan.planner.analysis.piw import planning_args, planning_piw
 from ffplan.planner.analysis.piw_cache import SHIPPED_DIR, PIWCache, cache_key, load_file, shipped_key
-from ffplan.planner.analysis.piw_shipped import needed, write_shipped
+from ffplan.planner.planning.piw_shipped import needed, write_shipped
 from ffplan.planner.problem.loading import load_problem
 
 TOL_M = 1e-9        # radii and intervals, fresh vs shipped (other library versions: rounding) [m]
 TOL_RAD = 1e-9      # stored singular configurations [rad]
-REGENERATE = "python -m ffplan.planner.analysis.piw_shipped"
+REGENERATE = "python -m ffplan.planner.planning.piw_shipped"
 
 
 def _shipped_path(name: str, joint: bool):

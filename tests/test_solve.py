@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ffplan.planner.ocp import solve
-from ffplan.planner.errors import InfeasibleError, PlanTimeoutError, SolverFailedError
+from ffplan.planner.errors import InfeasibleError, PlanTimeoutError, ResourceLimitError, SolverFailedError
 
 # Every ApplicationReturnStatus of Ipopt 3.14 as CasADi reports it, plus CasADi's fallback.
 IPOPT_STATUSES = [
@@ -20,7 +20,8 @@ IPOPT_STATUSES = [
     "Invalid_Number_Detected", "Unrecoverable_Exception", "NonIpopt_Exception_Thrown",
     "Insufficient_Memory", "Internal_Error", "Unknown",
 ]
-CODES = {"INFEASIBLE": InfeasibleError, "SOLVER_FAILED": SolverFailedError, "TIMEOUT": PlanTimeoutError}
+CODES = {"INFEASIBLE": InfeasibleError, "SOLVER_FAILED": SolverFailedError, "TIMEOUT": PlanTimeoutError,
+         "RESOURCE_LIMIT": ResourceLimitError}
 TOL_X = 1e-4            # Rosenbrock is flat at its optimum: tol 1e-8 on f leaves ~2e-5 in x
 
 
@@ -37,6 +38,9 @@ def test_status_meaning():
     assert solve.map_status("Infeasible_Problem_Detected") == "INFEASIBLE"
     assert solve.map_status("Maximum_WallTime_Exceeded") == "TIMEOUT"
     assert solve.map_status("Maximum_Iterations_Exceeded") == "SOLVER_FAILED"
+    # Ipopt's own failed allocation: the worker's memory cap (the pool replaces the worker)
+    assert solve.map_status("Insufficient_Memory") == "RESOURCE_LIMIT"
+    assert isinstance(solve.error_for("RESOURCE_LIMIT", "Insufficient_Memory"), ResourceLimitError)
     # a stop we did not ask for is a failure, our deadline is a timeout
     assert solve.map_status("User_Requested_Stop", deadline_hit=False) == "SOLVER_FAILED"
     assert solve.map_status("User_Requested_Stop", deadline_hit=True) == "TIMEOUT"

@@ -20,7 +20,7 @@ from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms", "ee_cm_vectors",
-           "task_jacobians", "sigma_mins", "reduced_torques", "joint_origins"]
+           "task_jacobians", "sigma_mins", "reduced_torques", "joint_origins", "base_frame_points"]
 
 
 def _identity(robot: Robot, K: int) -> np.ndarray:
@@ -138,11 +138,13 @@ def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:
             - np.einsum("kij,kj->ki", Bt, Ainv_hb))
 
 
-def joint_origins(robot: Robot, bases, Q) -> np.ndarray:
+def joint_origins(robot: Robot, bases, Q, full: bool = False) -> np.ndarray:
     """World positions of the arm's joint origins and the end effector [m]: the points of
-    :func:`ffplan.planner.model.geometry.arm_segments`. Shape (K, n + 1, 2|3)."""
+    :func:`ffplan.planner.model.geometry.arm_segments`. Shape (K, n + 1, 2|3); ``full``: all
+    three coordinates also for a planar robot, shape (K, n + 1, 3)."""
     QF = qfull_batch(robot, bases, Q)
-    model, data, fid, d = robot.model, robot.data, robot.ee_id, robot.ee_dim
+    model, data, fid = robot.model, robot.data, robot.ee_id
+    d = 3 if full else robot.ee_dim
     out = np.empty((len(QF), robot.n + 1, d))
     for k, qf in enumerate(QF):
         pin.forwardKinematics(model, data, qf)
@@ -150,3 +152,54 @@ def joint_origins(robot: Robot, bases, Q) -> np.ndarray:
             out[k, i] = data.oMi[j].translation[:d]
         out[k, -1] = pin.updateFramePlacement(model, data, fid).translation[:d]
     return out
+
+
+def _axis_motions(robot: Robot) -> list | None:
+    """Per arm joint ``(q column, rotation axis or None, translation axis or None)`` when every
+    arm joint is a 1-DoF revolute or prismatic one (pinocchio's motion subspace ``S``), else None."""
+    model = robot.model
+    nq0, out = model.joints[1].nq, []
+    for i in range(2, model.njoints):
+        j = model.joints[i]
+        if j.nq != 1 or j.nv != 1:
+            return None
+        jd = j.createData()
+        j.calc(jd, pin.neutral(model))
+        v, w = np.asarray(jd.S, dtype=float).ravel()[:3], np.asarray(jd.S, dtype=float).ravel()[3:]
+        if np.any(v) == np.any(w):          # a helical (or degenerate) joint
+            return None
+        out.append((j.idx_q - nq0, w if np.any(w) else None, v if np.any(v) else None))
+    return out
+
+
+def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Rodrigues: rotations by ``angles`` [rad] (K,) about the unit ``axis``. Shape (K, 3, 3)."""
+    x, y, z = axis
+    Kx = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
+    return np.eye(3) + s * Kx + (1.0 - c) * (Kx @ Kx)
+
+
+def base_frame_points(robot: Robot, Q) -> np.ndarray:
+    """The points of :func:`joint_origins` in the base frame (base at the origin), all three
+    coordinates [m]: forward kinematics in numpy over pinocchio's joint placements and axes,
+    all samples at once (arms of revolute / prismatic joints; others by :func:`joint_origins`).
+    Shape (K, n + 1, 3)."""
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    motions = _axis_motions(robot)
+    if motions is None:
+        return joint_origins(robot, None, Q, full=True)
+    model, K = robot.model, len(Q)
+    R = {1: np.broadcast_to(np.eye(3), (K, 3, 3))}
+    p = {1: np.zeros((K, 3))}
+    for i, (col, w, v) in zip(range(2, model.njoints), motions):
+        par, pl = model.parents[i], model.jointPlacements[i]
+        p[i] = p[par] + R[par] @ pl.translation
+        Ri = R[par] @ pl.rotation
+        if w is not None:
+            R[i] = Ri @ _rotations(w, Q[:, col])
+        else:
+            R[i], p[i] = Ri, p[i] + np.einsum("kij,j,k->ki", Ri, v, Q[:, col])
+    f = model.frames[robot.ee_id]
+    ee = p[f.parentJoint] + R[f.parentJoint] @ f.placement.translation
+    return np.stack([p[i] for i in range(2, model.njoints)] + [ee], axis=1)

@@ -5,24 +5,28 @@
   principal moments of inertia.
 * :func:`body_segments` — which arm segments must keep clear of it: all but those attached at
   the mount (a segment whose start is the first joint's origin in every configuration).
-* :func:`body_clearance` — the smallest distance [m] of those segments to the box.
+* :func:`body_clearance` / :func:`body_clearances` — the smallest distance [m] of those
+  segments to the box, at one configuration / many at once (exact, :func:`box_distances`).
 
-The clearance is opt-in (``limits.body_clearance_m``, docs/problems.md): its exact rows are
-expensive, and planar robots' arms move in a plane above the base plate.
+The clearance is ``limits.body_clearance_m`` (docs/problems.md); its exact OCP rows are
+expensive, so with the default margin they are added only when a solution needs them
+(:mod:`ffplan.planner.planning.body_clearance`).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from xml.etree import ElementTree
 
 import numpy as np
 import pinocchio as pin
 
+from ffplan.planner.model.batch import base_frame_points
 from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import Robot
 
-__all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "segments_in_base",
-           "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
+__all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances",
+           "box_distances", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
 
 MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: at least this [m]
 MOUNT_TOL_M = 1e-9        # a segment starting this close to the mount is attached at it [m]
@@ -88,13 +92,23 @@ def _geometry_box(link) -> BaseBox | None:
     return None
 
 
-def base_box(robot: Robot) -> BaseBox:
-    """The spacecraft's box (see the module docstring)."""
+@functools.lru_cache(maxsize=64)
+def _urdf_box(path: str) -> BaseBox | None:
+    """The box of the root link's geometry in the URDF at ``path``, None without one (parsed
+    once per path, as the robots are loaded; its arrays read-only)."""
     try:
-        link = _root_link(ElementTree.parse(robot.urdf_path).getroot())
+        link = _root_link(ElementTree.parse(path).getroot())
     except (OSError, ElementTree.ParseError):
         link = None
     box = _geometry_box(link) if link is not None else None
+    for a in () if box is None else (box.center, box.rotation, box.size):
+        a.flags.writeable = False
+    return box
+
+
+def base_box(robot: Robot) -> BaseBox:
+    """The spacecraft's box (see the module docstring)."""
+    box = _urdf_box(str(robot.urdf_path))
     if box is not None:
         return box
     inert = robot.model.inertias[1]
@@ -122,29 +136,55 @@ def body_segments(robot: Robot) -> tuple[int, ...]:
     return tuple(sorted(out[0] | out[1]))
 
 
-def _box_distance(box: BaseBox, a, b, steps: int = 64) -> float:
-    """Distance [m] from segment ``[a, b]`` (base frame) to the box: exact by ternary search on
-    the convex distance along the segment (0 when they meet)."""
+def box_distances(box: BaseBox, a, b) -> np.ndarray:
+    """Distances [m] from segments ``[a, b]`` (base frame, shapes (..., 3)) to the box, exact
+    (0 when they meet). Shape (...).
+
+    Along a segment the squared distance to the box is a convex piecewise quadratic in its
+    parameter ``t``, with pieces bounded by the ``t`` where a coordinate crosses a face plane:
+    its minimum is the least of the pieces' minima (:func:`_piece_minimisers`)."""
     h = box.size / 2
-    a_l, b_l = box.rotation.T @ (a - box.center), box.rotation.T @ (b - box.center)
+    a = (np.asarray(a, dtype=float) - box.center) @ box.rotation       # box axes
+    d = (np.asarray(b, dtype=float) - box.center) @ box.rotation - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        planes = np.concatenate([(h - a) / d, (-h - a) / d], axis=-1)    # (..., 6)
+    ends = np.broadcast_to([0.0, 1.0], a.shape[:-1] + (2,))
+    T = np.sort(np.concatenate([ends, np.clip(np.nan_to_num(planes), 0.0, 1.0)], axis=-1), axis=-1)
+    t = _piece_minimisers(a, d, h, T)                                   # (..., 7)
+    x = a[..., None, :] + t[..., None] * d[..., None, :]
+    return np.sqrt(np.square(np.maximum(np.abs(x) - h, 0.0)).sum(axis=-1).min(axis=-1))
 
-    def f(t):
-        return float(np.linalg.norm(np.maximum(np.abs(a_l + t * (b_l - a_l)) - h, 0.0)))
 
-    lo, hi = 0.0, 1.0
-    for _ in range(steps):
-        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
-        if f(m1) <= f(m2):
-            hi = m2
-        else:
-            lo = m1
-    return min(f(0.0), f(1.0), f(0.5 * (lo + hi)))
+def _piece_minimisers(a, d, h, T) -> np.ndarray:
+    """Where the squared box distance is least on each piece ``[T_i, T_i+1]``: there it is the
+    convex quadratic of the coordinates outside the box (sign ``s_i`` at the piece's middle),
+    least at ``t = sum (s_i h_i - a_i) d_i / sum d_i^2`` clipped to the piece (anywhere when
+    none is outside). Shape (..., 7)."""
+    lo, hi = T[..., :-1], T[..., 1:]
+    mid = 0.5 * (lo + hi)
+    x = a[..., None, :] + mid[..., None] * d[..., None, :]              # (..., 7, 3)
+    dd = np.where(np.abs(x) > h, d[..., None, :], 0.0)
+    num = np.sum((np.sign(x) * h - a[..., None, :]) * dd, axis=-1)
+    den = np.sum(dd * dd, axis=-1)
+    t = np.divide(num, den, out=mid, where=den > 0)
+    return np.clip(t, lo, hi)
+
+
+def body_clearances(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:
+    """Smallest distance [m] of the :func:`body_segments` to the body box at each joint
+    configuration of ``Q`` (shape (K, n)): batched forward kinematics
+    (:func:`ffplan.planner.model.batch.base_frame_points`) and :func:`box_distances` (0 when a
+    segment touches or enters it; inf when no segment applies). Shape (K,)."""
+    box = base_box(robot) if box is None else box
+    idx = list(body_segments(robot) if segments is None else segments)
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    if not idx:
+        return np.full(len(Q), np.inf)
+    P = base_frame_points(robot, Q)                                     # (K, n + 1, 3)
+    return box_distances(box, P[:, idx], P[:, [j + 1 for j in idx]]).min(axis=1)
 
 
 def body_clearance(robot: Robot, q, box: BaseBox | None = None, segments=None) -> float:
     """Smallest distance [m] of the :func:`body_segments` to the body box at joints ``q``
-    (0 when one touches or enters it; inf when no segment applies)."""
-    box = base_box(robot) if box is None else box
-    idx = body_segments(robot) if segments is None else segments
-    S = segments_in_base(robot, q)
-    return min((_box_distance(box, *S[j]) for j in idx), default=float("inf"))
+    (:func:`body_clearances` of one configuration)."""
+    return float(body_clearances(robot, np.asarray(q, dtype=float)[None], box, segments)[0])

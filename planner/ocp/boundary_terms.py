@@ -18,7 +18,8 @@ __all__ = ["GoalPosition", "GoalAttitude", "GoalOrientation", "JointLimits", "Ra
            "StartState", "RestEnd", "UnitQuaternionBox", "SlackSign", "DurationBounds",
            "QUATERNION_BOX"]
 
-QUATERNION_BOX = 1.0 + 1e-6     # |quaternion entry| bound of the attitude knots (unit norm + slack)
+QUATERNION_BOX = 1.01           # |quaternion entry| bound of the attitude knots (unit norm + slack):
+                                # not tighter, see UnitQuaternionBox
 
 
 # ---------------------------------------------------------------------------------------------
@@ -127,8 +128,11 @@ class RestEnd(VariableBounds):
 
 
 class UnitQuaternionBox(VariableBounds):
-    """``|att_k entries| <= 1 + 1e-6`` for a quaternion attitude (k >= 1): keeps Ipopt's
-    iterates near the unit sphere the attitude step preserves."""
+    """``|att_k entries| <= QUATERNION_BOX`` for a quaternion attitude (k >= 1): keeps Ipopt's
+    iterates near the unit sphere the attitude step preserves.  The box is 1 % wide, not
+    tighter: an attitude goal at (or near) the identity puts the final ``qw`` at 1, and with a
+    box of ``1 + 1e-6`` that entry sat 1e-6 from its bound, where the barrier term swamps the
+    dual infeasibility and Ipopt crawls in tiny steps (docs/benchmarks.md)."""
 
     name = "unit_quaternion"
 

@@ -46,7 +46,13 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ffplan.planner.errors import FFPlanError, InfeasibleError, PlanTimeoutError, SolverFailedError
+from ffplan.planner.errors import (
+    FFPlanError,
+    InfeasibleError,
+    PlanTimeoutError,
+    ResourceLimitError,
+    SolverFailedError,
+)
 
 __all__ = ["Solver", "SolveResult", "DeadlineCallback", "build", "run", "ipopt_options",
            "map_status", "error_for", "STATUS_MAP", "CONVERGED", "WALL_TIME_CEILING_S"]
@@ -76,12 +82,12 @@ STATUS_MAP: dict[str, str] = {
     "Invalid_Number_Detected": "SOLVER_FAILED",
     "Unrecoverable_Exception": "SOLVER_FAILED",
     "NonIpopt_Exception_Thrown": "SOLVER_FAILED",
-    "Insufficient_Memory": "SOLVER_FAILED",
+    "Insufficient_Memory": "RESOURCE_LIMIT",     # Ipopt caught a failed allocation (a worker's cap)
     "Internal_Error": "SOLVER_FAILED",
     "Unknown": "SOLVER_FAILED",
 }
 ERROR_TYPES = {"INFEASIBLE": InfeasibleError, "SOLVER_FAILED": SolverFailedError,
-               "TIMEOUT": PlanTimeoutError}
+               "TIMEOUT": PlanTimeoutError, "RESOURCE_LIMIT": ResourceLimitError}
 MESSAGES = {
     "Infeasible_Problem_Detected": "Ipopt converged to a point of local infeasibility: the "
                                    "constraints (goal, limits, margins, obstacles) cannot all hold "
@@ -91,6 +97,7 @@ MESSAGES = {
     "User_Requested_Stop": "the wall-time budget ran out",
     "Maximum_WallTime_Exceeded": "the wall-time budget ran out",
     "Maximum_CpuTime_Exceeded": "the CPU-time budget ran out",
+    "Insufficient_Memory": "Ipopt ran out of memory (in the service: the worker's memory cap)",
     "Restoration_Failed": "Ipopt's feasibility restoration failed (a hard, possibly infeasible "
                           "problem from this initial guess)",
 }

@@ -127,7 +127,7 @@ class OCPStructure:
     piw: bool
     sigma: bool
     obstacles: tuple            # obstacle types in order
-    body: bool = False          # arm-body clearance (limits.body_clearance_m)
+    body: bool = False          # arm-body clearance rows (limits.body_clearance_m)
     scheme: str = "gauss"
     nodes: int = 3              # Gauss-Legendre nodes per interval (quadrature / Magnus points)
     substeps: int = 1           # Magnus steps per interval (spatial free-floating)
@@ -296,10 +296,20 @@ def _torque_on(problem) -> bool:
     return L.torque is not None and not L.torque_default
 
 
+def _body_on(problem, body: bool | None) -> bool:
+    """Whether the OCP has the arm-body clearance rows: ``body`` (when the problem keeps a
+    clearance), by default when the problem sets ``limits.body_clearance_m`` (the default
+    margin's rows are added when a solution needs them)."""
+    L = problem.limits
+    if body is None:
+        return L.body_clearance_m is not None and not L.body_default
+    return bool(body) and L.body_clearance_m is not None
+
+
 def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
                  substeps: int | None = None, sigma: bool | None = None,
                  base_rate: str | None = None, node_vars: bool | None = None,
-                 torque: bool | None = None) -> OCPStructure:
+                 torque: bool | None = None, body: bool | None = None) -> OCPStructure:
     """The :class:`OCPStructure` of a validated problem (arguments as :func:`build_ocp`)."""
     robot = problem.robot_model()
     ff = problem.mode == "free-floating"
@@ -316,7 +326,7 @@ def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
         piw=bool(problem.limits.piw),
         sigma=(problem.solver.sigma_margin > 0) if sigma is None else bool(sigma),
         obstacles=tuple(o.type for o in problem.obstacles),
-        body=problem.limits.body_clearance_m is not None,
+        body=_body_on(problem, body),
         scheme=scheme, nodes=3 if nodes is None else int(nodes), substeps=int(substeps),
         base_rate=base_rate or "closed",
         node_vars=False if node_vars is None else bool(node_vars), tol=float(problem.solver.tol),
@@ -381,7 +391,8 @@ def time_of(s: OCPStructure, problem) -> TimeHorizon:
 def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
               substeps: int | None = None, sigma: bool | None = None,
               base_rate: str | None = None, node_vars: bool | None = None,
-              piw_cache: PIWCache | None = None, torque: bool | None = None) -> OCP:
+              piw_cache: PIWCache | None = None, torque: bool | None = None,
+              body: bool | None = None) -> OCP:
     """The OCP of a validated problem (structure + parameter values).
 
     ``sigma``: include the singularity-margin constraint (default: when the
@@ -390,11 +401,14 @@ def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
     ``piw_cache``: the PIW cache of the PIW band (default: the process's).
     ``torque``: include the torque constraint (default: when the problem sets ``limits.torque``;
     :mod:`ffplan.planner.planning.torque_limits` adds the URDF's when a solution needs them).
+    ``body``: include the arm-body clearance rows (default: when the problem sets
+    ``limits.body_clearance_m``; :mod:`ffplan.planner.planning.body_clearance` adds the default
+    margin's when a solution needs them).
     """
     robot = problem.robot_model()
     w = weights(problem)
     s = structure_of(problem, scheme=scheme, nodes=nodes, substeps=substeps, sigma=sigma,
-                     base_rate=base_rate, node_vars=node_vars, torque=torque)
+                     base_rate=base_rate, node_vars=node_vars, torque=torque, body=body)
     p = parameter_values(s, problem, w)
     base0 = np.asarray(problem.start.base, dtype=float)
     att0 = float(base0[2]) if robot.planar else base0[3:7].copy()

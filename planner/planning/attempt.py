@@ -28,7 +28,8 @@ from ffplan.planner.planning.guess import candidates, start_point
 from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.warmstart import SolutionLibrary
 
-__all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out"]
+__all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out",
+           "resolve_with", "sigma_start"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
 
@@ -46,6 +47,7 @@ class Outcome:
     iterations: int = 0
     solve_time_s: float = 0.0
     sigma_resolved: bool = False
+    start: np.ndarray | None = None     # the NLP point the last attempt started from (nx,)
 
     def record(self, r: solve_mod.SolveResult, extra: dict, info: dict) -> None:
         """Count one Ipopt run and log it in ``extra["attempts"]``."""
@@ -84,8 +86,8 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
         r = solve_mod.run(sv, sp.x0, ocp.p, lbx, ubx, lbg, ubg, lam_x0=sp.lam_x0,
                           lam_g0=sp.lam_g0, time_budget_s=remaining)
         out.record(r, extra, sp.info)
-        out.guess = c.kind
-        if r.converged or r.status == "TIMEOUT":
+        out.guess, out.start = c.kind, sp.x0
+        if r.converged or r.status in ("TIMEOUT", "RESOURCE_LIMIT"):   # no other guess helps
             break
     return out
 
@@ -112,10 +114,52 @@ def timed_out(r: solve_mod.SolveResult, what: str = "the singularity margin") ->
                                             f"no time left to add {what}"))
 
 
+def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, record: dict,
+                 kind: str, what: str, piw: PIWCache | None = None, x0=None,
+                 **constraints) -> Outcome:
+    """Re-solve from ``x0`` (default the converged solution) with the OCP of ``build_ocp(problem,
+    **constraints)`` (built once, cached; a first build is one-time set-up, not charged to the
+    budget), in place: ``record`` (the ``extra`` entry of this re-solve) gets ``built_now``,
+    ``extra["attempts"]`` the run as ``kind``; no time left: ``out.result`` is
+    :func:`timed_out` for ``what``."""
+    r = out.result
+    t_build = time.perf_counter()
+    ocp2 = build_ocp(req.problem, piw_cache=piw, **constraints)
+    b2, fresh2 = builds.get(ocp2)
+    if fresh2:
+        req.extend_budget(time.perf_counter() - t_build)
+    bounds = b2.transcription.bounds(ocp2)
+    record["built_now"] = fresh2
+    remaining = req.remaining()
+    if remaining <= 0:
+        out.result = timed_out(r, what)
+        return out
+    r2 = solve_mod.run(b2.solver, r.x if x0 is None else x0, ocp2.p, *bounds,
+                       time_budget_s=remaining)
+    out.record(r2, extra, {"kind": kind})
+    out.ocp, out.transcription = ocp2, b2.transcription
+    return out
+
+
+def sigma_start(out: Outcome, margin: float) -> tuple[np.ndarray, str]:
+    """The start of the margin re-solve and its name: the last attempt's own start point (a
+    seed, or a library solution) when it keeps the margin at every knot (``"attempt start"``),
+    else the solution (``"solution"``).  A solution below the margin has often crossed a
+    singular set (the spatial arm's elbow straight) between two knots; from there the margin
+    rows of the two knots pull against each other and Ipopt crawls in tiny steps, while the seed
+    keeps the margin all along (docs/benchmarks.md)."""
+    if out.start is not None:
+        q0 = out.transcription.unpack(out.start)["q"]
+        if sigma_knots(out.ocp, q0).min() >= margin - SIGMA_SLACK:
+            return out.start, "attempt start"
+    return out.result.x, "solution"
+
+
 def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict,
                      piw: PIWCache | None = None) -> Outcome:
     """Re-solve with the margin constraint when the converged solution violates it (in place;
-    ``piw``: the PIW cache of the OCP's PIW band, default the process's)."""
+    keeps the torque and body constraints the solution had; ``piw``: the PIW cache of the OCP's
+    PIW band, default the process's)."""
     margin = req.problem.solver.sigma_margin
     r = out.result
     if not (r.converged and margin > 0):
@@ -123,18 +167,10 @@ def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict
     sig = sigma_knots(out.ocp, out.transcription.unpack(r.x)["q"])
     if sig.min() >= margin - SIGMA_SLACK:
         return out
-    t_build = time.perf_counter()
-    ocp2 = build_ocp(req.problem, sigma=True, torque=out.ocp.structure.torque, piw_cache=piw)
-    b2, fresh2 = builds.get(ocp2)
-    if fresh2:                  # a first build is one-time set-up: not charged to the budget
-        req.extend_budget(time.perf_counter() - t_build)
-    bounds = b2.transcription.bounds(ocp2)
-    remaining = req.remaining()
-    extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "built_now": fresh2}
-    if remaining <= 0:
-        out.result = timed_out(r)
-        return out
-    r2 = solve_mod.run(b2.solver, r.x, ocp2.p, *bounds, time_budget_s=remaining)
-    out.record(r2, extra, {"kind": "sigma"})
-    out.ocp, out.transcription, out.sigma_resolved = ocp2, b2.transcription, True
+    s = out.ocp.structure
+    x0, start = sigma_start(out, margin)
+    extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "start": start}
+    out = resolve_with(req, out, builds, extra, extra["sigma_resolve"], "sigma", "the singularity margin",
+                       piw, x0=x0, sigma=True, torque=s.torque, body=s.body)
+    out.sigma_resolved = out.ocp.structure.sigma
     return out

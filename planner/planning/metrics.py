@@ -107,11 +107,13 @@ def _replayed_fuel(rep) -> dict:
 
 def peak_metrics(problem: Problem, dense) -> dict:
     """Peak joint torque [N m] and rate [rad/s] over the dense samples, each also as a ratio to
-    the problem's limit (the URDF's unless tightened; an ignored effort limit: the URDF's), and
-    the URDF limits the problem ignores (``limits.ignore``)."""
+    the problem's limit (the URDF's unless tightened; an ignored effort limit: the URDF's), the
+    URDF limits the problem ignores (``limits.ignore``) and the arm-body margin it keeps [m]
+    (``limits.body_clearance_m``, None when off)."""
     return {"peak_torque_nm": dense.peak_torque_nm, "peak_torque_ratio": dense.peak_torque_ratio,
             "peak_rate_rad_s": dense.peak_rate_rad_s, "peak_rate_ratio": dense.peak_rate_ratio,
-            "limits_ignored": list(problem.limits.ignore)}
+            "limits_ignored": list(problem.limits.ignore),
+            "limits_body_clearance_m": problem.limits.body_clearance_m}
 
 
 def replayed_metrics(problem: Problem, q, rep, dense) -> dict:

@@ -12,11 +12,14 @@
    :func:`~ffplan.planner.planning.attempt.add_sigma_margin` re-solves with the singularity
    margin when the solution violates it, and
    :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` with the URDF's torque
-   limits when the solution needs them;
+   limits when the solution needs them, and last
+   :func:`~ffplan.planner.planning.body_clearance.add_body_clearance` with the default
+   arm-body clearance when the solution comes too close to the spacecraft's body (keeping the
+   constraints the earlier re-solves added);
 5. **plan arrays** — :func:`ffplan.planner.planning.trajectory.trajectory` and
    :func:`ffplan.planner.planning.metrics.plan_metrics`;
 6. **verify** — :func:`ffplan.planner.planning.verify.verify` (replay, goal, margin,
-   clearance);
+   clearance, body clearance);
 7. **diagnose** — an INFEASIBLE fixed duration, :func:`ffplan.planner.planning.diagnosis.diagnose`.
 
 A solved plan's NLP point is added to the session's solution library.  :func:`run` takes the
@@ -30,6 +33,7 @@ from ffplan.planner.analysis.piw import piw_band
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.ocp.structure import OCP, build_ocp
 from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, attempt, no_start_error
+from ffplan.planner.planning.body_clearance import add_body_clearance
 from ffplan.planner.planning.builds import Built
 from ffplan.planner.planning.diagnosis import diagnose, needs_diagnosis
 from ffplan.planner.planning.metrics import plan_metrics
@@ -136,6 +140,7 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
     out = add_torque_limits(req, out, planner.builds, extra, piw=planner.piw)
     if "torque_resolve" in extra:     # the torque re-solve may move a knot into the margin
         out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
+    out = add_body_clearance(req, out, planner.builds, extra, piw=planner.piw)   # keeps sigma, torque
     extra["setup_time_s"] = req.setup_s          # with a first build of the margin structure
     sol = out.transcription.unpack(out.result.x)
     T = final_time(out.ocp, sol)

@@ -10,8 +10,9 @@ A plan whose NLP converged is ``"solved"`` only when
 * it keeps the singularity margin at the knots (``solver.sigma_margin``, less
   :data:`~ffplan.planner.planning.attempt.SIGMA_SLACK`);
 * between the knots (:func:`ffplan.planner.results.dense_check.dense_check`, dense samples of
-  the plan's own interpolant): every link clear of every obstacle, and the joints, rates and
-  torques within the problem's limits, each within its named tolerance.  ``verification``
+  the plan's own interpolant): every link clear of every obstacle, the arm off the spacecraft's
+  body (when the plan keeps a margin, ``limits.body_clearance_m``), and the joints, rates and torques within
+  the problem's limits, each within its named tolerance.  ``verification``
   records the dense check (``dense_samples``, ``dense_min_clearance_m``, ...).
 
 :func:`verify` puts the replay's figures into ``metrics``

@@ -126,7 +126,11 @@ class Limits:
     :data:`LIMIT_KINDS`) the problem declares it does not enforce; ``torque_default``: the
     torques are the URDF's (the problem sets no ``limits.torque``), so the OCP adds its torque
     constraint only when a solution needs it
-    (:func:`ffplan.planner.planning.torque_limits.add_torque_limits`).
+    (:func:`ffplan.planner.planning.torque_limits.add_torque_limits`); ``body_clearance_m``: the
+    arm's clearance from its spacecraft body [m] (None: off, ``limits.body_clearance_m =
+    false``); ``body_default``: it is the default one (the problem does not set it), so the OCP
+    adds its rows only when a solution needs them
+    (:func:`ffplan.planner.planning.body_clearance.add_body_clearance`).
     """
 
     joint: bool
@@ -138,6 +142,7 @@ class Limits:
     ignore: tuple = ()
     torque_default: bool = False
     body_clearance_m: float | None = None   # [m] arm-body clearance (ffplan.planner.model.body); None: off
+    body_default: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -301,7 +306,8 @@ class Problem:
             lim["torque"] = L.torque.tolist()
         if L.ignore:
             lim["ignore"] = list(L.ignore)
-        lim["body_clearance_m"] = False if L.body_clearance_m is None else float(L.body_clearance_m)
+        if not L.body_default:          # the default margin is left out and loads back so
+            lim["body_clearance_m"] = False if L.body_clearance_m is None else float(L.body_clearance_m)
         return lim
 
     def structure_key(self) -> tuple:
@@ -309,9 +315,10 @@ class Problem:
 
         Includes the robot, mode, N, free final time, the objective type and
         weights, which constraints are present (attitude goal, ee orientation
-        goal, joint / torque limits, PIW band, sigma margin > 0) and the
-        number and types of obstacles.  Start, goal values, duration, rate and
-        torque values, obstacle geometry and the margin's value are *not* in
+        goal, joint / torque limits, PIW band, a body clearance the problem sets,
+        sigma margin > 0) and the number and types of obstacles.  Start, goal
+        values, duration, rate and torque values, obstacle geometry and the
+        margins' values are *not* in
         the key: a transcription that is cached by this key must take them as
         parameters (or variable bounds).
         """
@@ -323,6 +330,6 @@ class Problem:
             self.objective.type, tuple(sorted((k, float(v)) for k, v in self.objective.weights.items())),
             self.goal.base_attitude is not None, self.goal.ee_orientation is not None,
             self.limits.joint, self.limits.torque is not None and not self.limits.torque_default,
-            self.limits.piw,
+            self.limits.piw, self.limits.body_clearance_m is not None and not self.limits.body_default,
             self.solver.sigma_margin > 0, tuple(o.type for o in self.obstacles),
         )

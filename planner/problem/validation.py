@@ -45,6 +45,7 @@ from ffplan.planner.problem.spec import (
 )
 
 __all__ = ["SCHEMA", "ROBOT_TABLE_KEYS", "OBSTACLE_KEYS", "SOLVER_DEFAULTS", "FREE_TIME_MAX_FACTOR",
+           "BODY_CLEARANCE_M", "DEFAULT_BODY_CLEARANCE_M", "MAX_BODY_CLEARANCE_M",
            "DURATION_RANGE_KEYS", "RANGE_TIME_WEIGHT", "MAX_INTERVALS", "MAX_OBSTACLES",
            "MAX_OBSTACLE_INTERVALS", "DURATION_RANGE_S", "TIME_BUDGET_RANGE_S", "MAX_ITER", "TOL_RANGE",
            "MAX_SEED", "UNSUPPORTED_NLPSOLS", "check_size", "check_counts",
@@ -70,6 +71,13 @@ SOLVER_DEFAULTS = {f.name: f.default for f in dataclasses.fields(SolverOptions)}
 FREE_TIME_MAX_FACTOR = 3.0   # default horizon.max_duration with a free final time, x duration
 DURATION_RANGE_KEYS = ("min", "max", "guess")
 BODY_CLEARANCE_M = 0.02       # limits.body_clearance_m = true means this [m]
+# The margin of a problem without limits.body_clearance_m, by the robot's root [m] (None: off),
+# its rows added when a solution needs them (ffplan.planner.planning.body_clearance).  Spatial
+# robots: on.  Planar robots: off, because a planar model's base plate lies in the arm's plane
+# while the arm of such a system moves in a plane above it (the paper's air-bearing set-ups):
+# an overlap in the plane is no contact, and the shipped planar3 starts fold the arm over the
+# plate (docs/problems.md "The spacecraft's own body").
+DEFAULT_BODY_CLEARANCE_M: dict[str, float | None] = {"free-flyer": BODY_CLEARANCE_M, "planar": None}
 MAX_BODY_CLEARANCE_M = 1.0    # largest limits.body_clearance_m [m]
 LEVER_ARM_RANGE_M = (1e-3, 1e3)   # objective.lever_arm_m [m]: torque / lever arm counts as force
 RANGE_TIME_WEIGHT = 10.0     # default objective.weights.time of a duration range [cost unit / s]
@@ -207,29 +215,35 @@ def validate_limits(lim: dict, robot: Robot) -> Limits:
     else:
         torque = None if "effort" in ignore else emax
     piw = F.boolean(lim.get("piw", False), "limits.piw")
-    body = _body_clearance(lim, robot)
+    body, body_default = _body_clearance(lim, robot)
     lower = robot.lower if joint else np.full(n, -np.inf)
     upper = robot.upper if joint else np.full(n, np.inf)
     return Limits(joint=joint, lower=readonly(lower), upper=readonly(upper), rate=readonly(rate),
                   torque=None if torque is None else readonly(torque), piw=piw, ignore=ignore,
-                  torque_default=torque is not None and "torque" not in lim, body_clearance_m=body)
+                  torque_default=torque is not None and "torque" not in lim, body_clearance_m=body,
+                  body_default=body_default)
 
 
-def _body_clearance(lim: dict, robot: Robot) -> float | None:
-    """``limits.body_clearance_m``: the arm's clearance from its spacecraft body [m]
-    (:mod:`ffplan.planner.model.body`); ``true`` for :data:`BODY_CLEARANCE_M`, ``false`` (the
-    default) for none: the exact segment-box rows cost much solve time (docs/problems.md)."""
-    v = lim.get("body_clearance_m", False)
+def _body_clearance(lim: dict, robot: Robot) -> tuple[float | None, bool]:
+    """``(margin [m] or None, default)`` of ``limits.body_clearance_m``, the arm's clearance
+    from its spacecraft body (:mod:`ffplan.planner.model.body`): left out,
+    :data:`DEFAULT_BODY_CLEARANCE_M` of the robot's root (``default`` true: the OCP adds its
+    rows only when a solution needs them); ``true`` for :data:`BODY_CLEARANCE_M`; ``false``
+    for none."""
+    if "body_clearance_m" not in lim:
+        d = DEFAULT_BODY_CLEARANCE_M.get(robot.root)
+        return d, d is not None
+    v = lim["body_clearance_m"]
     if v is False:
-        return None
+        return None, False
     if v is True:
-        return BODY_CLEARANCE_M
+        return BODY_CLEARANCE_M, False
     allowed = f"> 0 .. {MAX_BODY_CLEARANCE_M:g} [m], true ({BODY_CLEARANCE_M:g} m) or false"
     x = F.number(v, "limits.body_clearance_m", allowed=allowed)
     if not 0.0 < x <= MAX_BODY_CLEARANCE_M:        # 0: a plan touching the body, refused by the dense check
         raise ProblemError("limits.body_clearance_m out of range", field="limits.body_clearance_m", value=x,
                            allowed=allowed)
-    return x
+    return x, False
 
 
 def validate_start(st: dict, robot: Robot, limits: Limits) -> Start:
@@ -255,13 +269,20 @@ def validate_start(st: dict, robot: Robot, limits: Limits) -> Start:
     else:
         b = robot.identity_base()
     if limits.body_clearance_m is not None:
-        c = body_clearance(robot, q0)
-        if c < limits.body_clearance_m:
-            raise ProblemError(f"start.q puts the arm {c:.4g} m from the spacecraft body, inside "
-                               f"limits.body_clearance_m = {limits.body_clearance_m:g} m", field="start.q",
-                               value=[float(x) for x in q0], allowed="a configuration clear of the body",
-                               hint="or set limits.body_clearance_m = false (or smaller)")
+        _start_clear(robot, q0, limits)
     return Start(q=readonly(q0), base=readonly(b))
+
+
+def _start_clear(robot: Robot, q0: np.ndarray, limits: Limits) -> None:
+    """A start inside the arm-body margin is refused (the default margin too: it holds for
+    every plan unless the problem says ``limits.body_clearance_m = false``)."""
+    c = body_clearance(robot, q0)
+    if c < limits.body_clearance_m:
+        which = " (the default)" if limits.body_default else ""
+        raise ProblemError(f"start.q puts the arm {c:.4g} m from the spacecraft body, inside "
+                           f"limits.body_clearance_m = {limits.body_clearance_m:g} m{which}", field="start.q",
+                           value=[float(x) for x in q0], allowed="a configuration clear of the body",
+                           hint="or set limits.body_clearance_m = false (or smaller)")
 
 
 def _base_attitude_goal(v, robot: Robot, mode: str, start: Start):

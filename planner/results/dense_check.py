@@ -1,4 +1,4 @@
-"""Dense check of a plan between its knots: obstacle clearance, joint limits, rates, torques.
+"""Dense check of a plan between its knots: obstacle and body clearance, joint limits, rates, torques.
 
 The OCP enforces its path constraints at a few points per interval; a plan claims
 them for the whole trajectory.  :func:`dense_check` samples the plan's own
@@ -13,6 +13,10 @@ evenly spaced times per knot interval and measures, independently of the OCP:
   farther-moving end of that link (rigid link, motion nearly linear over the short gap),
   so :attr:`DenseReport.clearance_bound_m` = min over gaps of ``min(c_i, c_i+1) - d_max / 2``
   is a lower bound on the clearance between the samples;
+* **body clearance** (when the plan keeps a margin, ``limits.body_clearance_m`` or its
+  default): the arm's exact distance from the spacecraft's body
+  (:func:`ffplan.planner.model.body.body_clearances`); the OCP keeps the margin at its nodes,
+  the check refuses contact;
 * **joint limits** (when the problem enforces them), **rates** and **torques** (when the
   problem limits them) against the problem's limits, as the largest excursion beyond them.
 
@@ -27,7 +31,7 @@ from dataclasses import asdict, dataclass, field
 import coal
 import numpy as np
 
-from ffplan.planner.model.body import base_box, body_clearance, body_segments
+from ffplan.planner.model.body import body_clearances
 from ffplan.planner.model.batch import joint_origins
 from ffplan.planner.model.robot import Robot
 from ffplan.planner.results.sampling import sample_plan
@@ -200,13 +204,12 @@ def _limits(limits, robot: Robot, S, rep: DenseReport) -> None:
 def _body(robot: Robot, q, t, rep: DenseReport) -> None:
     """The arm's distance from the spacecraft body at the samples (into ``rep``); the OCP keeps
     the margin at its nodes, the check asks for no contact between them."""
-    box, idx = base_box(robot), body_segments(robot)
-    c = np.array([body_clearance(robot, qq, box, idx) for qq in q])
+    c = body_clearances(robot, q)
     k = int(np.argmin(c))
     rep.min_body_clearance_m = float(c[k])
     if c[k] <= CLEARANCE_TOL_M:
-        rep.reasons.append(f"the arm touches the spacecraft body at t = {t[k]:.4g} s (dense check, "
-                           f"{rep.samples} samples)")
+        rep.reasons.append(f"the arm touches the spacecraft body at t = {t[k]:.4g} s "
+                           f"(limits.body_clearance_m; dense check, {rep.samples} samples)")
 
 
 def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> DenseReport:

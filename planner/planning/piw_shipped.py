@@ -1,4 +1,4 @@
-"""The planning PIW analyses shipped with ffplan: ``python -m ffplan.planner.analysis.piw_shipped``.
+"""The planning PIW analyses shipped with ffplan: ``python -m ffplan.planner.planning.piw_shipped``.
 
 A first plan on a fresh machine would spend seconds on the PIW analysis of its robot
 (:func:`ffplan.planner.analysis.piw.planning_piw`).  The analysis is deterministic (seeded), so

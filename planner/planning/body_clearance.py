@@ -1,0 +1,79 @@
+"""The default arm-body clearance, added to the OCP when a solution needs it.
+
+Every plan keeps its arm ``limits.body_clearance_m`` from the spacecraft's body
+(:mod:`ffplan.planner.model.body`; default
+:data:`~ffplan.planner.problem.validation.DEFAULT_BODY_CLEARANCE_M`, ``false`` turns it off,
+docs/problems.md).  A problem that sets the margin is solved with the clearance rows
+(:class:`~ffplan.planner.ocp.path_terms.BodyClearance`) from the start.  With the default
+margin most solutions keep far from the body, and the exact segment-box rows are dear (on
+spatial7 they double the constraint rows), so, as
+:func:`~ffplan.planner.planning.torque_limits.add_torque_limits` does for the URDF's torque
+limits, :func:`add_body_clearance` measures the converged solution's clearance along the
+OCP's own joint path (:func:`path_clearances`, at the dense check's sample times) and
+re-solves from it with the rows when it is below the margin.  That re-solve keeps the
+constraints the solution had (singularity margin, torque limits) and adds those its solution
+then needs (:func:`keep_limits`).  The dense check verifies the clearance either way.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ffplan.planner.analysis.piw_cache import PIWCache
+from ffplan.planner.model.body import body_clearances
+from ffplan.planner.ocp.gauss import joint_path
+from ffplan.planner.ocp.structure import OCP
+from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, resolve_with
+from ffplan.planner.planning.builds import BuildCache
+from ffplan.planner.planning.request import Request
+from ffplan.planner.planning.torque_limits import RESOLVE_RATIO, torque_ratio
+from ffplan.planner.planning.trajectory import final_time
+from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
+
+__all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "keep_limits"]
+
+BODY_SLACK_M = 1e-6   # a solution may come this much inside the margin without a re-solve [m]
+
+
+def path_clearances(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
+    """Arm-body clearance [m] (:func:`ffplan.planner.model.body.body_clearances`) along the
+    solution's joint path: every interval's exact double integrator at ``per_interval`` evenly
+    spaced times, and the last knot. Shape (N per_interval + 1,)."""
+    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
+    N, n = u.shape
+    tau = (np.arange(per_interval) / per_interval * final_time(ocp, sol) / N)[None, :, None]
+    Q, _ = joint_path(q[:-1, None], qd[:-1, None], u[:, None], tau)             # (N, P, n)
+    return body_clearances(ocp.robot, np.concatenate([Q.reshape(-1, n), q[-1:]]))
+
+
+def add_body_clearance(req: Request, out: Outcome, builds: BuildCache, extra: dict,
+                       piw: PIWCache | None = None) -> Outcome:
+    """Re-solve with the arm-body rows when the converged solution, solved without them, comes
+    closer to the body than the margin (less :data:`BODY_SLACK_M`) (in place;
+    ``extra["body_resolve"]`` records it; ``piw``: the PIW cache of the OCP's PIW band)."""
+    r, margin = out.result, req.problem.limits.body_clearance_m
+    if not (r.converged and margin is not None and not out.ocp.structure.body):
+        return out
+    c = float(path_clearances(out.ocp, out.transcription.unpack(r.x)).min())
+    if c >= margin - BODY_SLACK_M:
+        return out
+    s = out.ocp.structure
+    extra["body_resolve"] = {"min_body_clearance_before_m": c}
+    out = resolve_with(req, out, builds, extra, extra["body_resolve"], "body", "the body clearance",
+                       piw, sigma=s.sigma, torque=s.torque, body=True)
+    return keep_limits(req, out, builds, extra, piw)
+
+
+def keep_limits(req: Request, out: Outcome, builds: BuildCache, extra: dict,
+                piw: PIWCache | None = None) -> Outcome:
+    """After the body re-solve, with its rows kept: the URDF's torque limits when the new
+    solution exceeds :data:`~ffplan.planner.planning.torque_limits.RESOLVE_RATIO` of them
+    (``extra["body_resolve"]["torque_after"]``), then the singularity margin
+    (:func:`~ffplan.planner.planning.attempt.add_sigma_margin`)."""
+    r, s = out.result, out.ocp.structure
+    if r.converged and req.problem.limits.torque is not None and not s.torque:
+        ratio = torque_ratio(out.ocp, out.transcription.unpack(r.x))
+        if ratio > RESOLVE_RATIO:
+            rec = extra["body_resolve"]["torque_after"] = {"peak_torque_ratio_before": ratio}
+            out = resolve_with(req, out, builds, extra, rec, "torque", "the torque limits", piw,
+                               sigma=s.sigma, torque=True, body=True)
+    return add_sigma_margin(req, out, builds, extra, piw)
