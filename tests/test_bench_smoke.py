@@ -19,7 +19,7 @@ QUICK_TIMEOUT_S = 600   # per benchmark; the quick runs take 1-30 s here
 EXPECT = {
     "bench_twin.py": ["ratio twin/pinocchio"],
     "bench_peer.py": ["ffplan OCP", "crocoddyl FDDP", "replayed ee residual"],
-    "bench_piw_cache.py": ["cold [s]", "cached, new process"],
+    "bench_piw_cache.py": ["cold [s]", "cached, new process", "shipped [ms]", "first plan, fresh process"],
     "bench_analysis.py": ["in_piw", "analyze_workspace"],
     "bench_plan.py": ["planar3-reach", "cold: build", "warm start from the library"],   # quick: planar3 only
     "bench_batch.py": ["1 worker", "2 workers", "speed-up 2 vs 1"],

@@ -138,6 +138,7 @@ def test_caches_are_separate_objects_and_the_default_follows_the_environment(tmp
     analyze_workspace(r, MARGIN, n_grid=N_GRID, cache=nodisk)
     assert not (tmp_path / "nodisk").exists()
     monkeypatch.setenv("FFPLAN_CACHE_DIR", str(tmp_path / "env"))
+    monkeypatch.setenv("FFPLAN_PIW_SHIPPED", "0")      # computed, not read from the shipped data
     assert default_cache().folder == tmp_path / "env" / "piw"
     default_cache().clear()
     planning_piw(r)

@@ -69,3 +69,10 @@ def test_the_shipped_analyses_are_what_a_fresh_computation_gives(tmp_path):
         assert np.allclose(a["singular"]["q"], b["singular"]["q"], rtol=0, atol=TOL_RAD), f.name
         print(f"\n{fresh['key_material']['args']['joint_range']} {f.name[:12]}: PIW "
               f"{fresh['result']['piw_intervals']} recomputed = shipped")
+
+
+def test_the_environment_can_turn_the_shipped_analyses_off(tmp_path, monkeypatch):
+    cache = PIWCache(tmp_path)
+    assert cache.shipped
+    monkeypatch.setenv("FFPLAN_PIW_SHIPPED", "0")
+    assert not cache.shipped and PIWCache(tmp_path, shipped=True).shipped

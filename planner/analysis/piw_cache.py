@@ -29,6 +29,7 @@ import hashlib
 import json
 import logging
 import math
+import os
 import threading
 from pathlib import Path
 from typing import Callable
@@ -274,21 +275,34 @@ class PIWCache:
             evaluated at each use (so ``FFPLAN_CACHE_DIR`` may change).
         disk: read and write the on-disk files (the memo is always used).
         max_files: on writing, the least recently modified files beyond this many are removed.
-        shipped: read the shipped analyses (:data:`SHIPPED_DIR`) after a miss on disk.
+        shipped: read the shipped analyses (:data:`SHIPPED_DIR`) after a miss on disk; None
+            (the default): unless the environment says ``FFPLAN_PIW_SHIPPED=0`` at the time of
+            the lookup (to measure or to distrust them).
 
     ``stats`` counts the lookups answered from the memory memo, from disk, from the shipped
     analyses, and computed.
     """
 
     def __init__(self, folder: str | Path | None = None, *, disk: bool = True,
-                 max_files: int = CACHE_MAX_FILES, shipped: bool = True):
+                 max_files: int = CACHE_MAX_FILES, shipped: bool | None = None):
         self._folder = None if folder is None else Path(folder)
         self.disk = disk
-        self.shipped = shipped
+        self._shipped = shipped
         self.max_files = int(max_files)
         self.memo: dict = {}
         self.stats = {"memory": 0, "disk": 0, "shipped": 0, "computed": 0}
         self._lock = threading.Lock()
+
+    @property
+    def shipped(self) -> bool:
+        """Whether the shipped analyses are read (see the ``shipped`` argument)."""
+        if self._shipped is not None:
+            return self._shipped
+        return os.environ.get("FFPLAN_PIW_SHIPPED", "1").strip() != "0"
+
+    @shipped.setter
+    def shipped(self, value: bool | None) -> None:
+        self._shipped = value
 
     @property
     def folder(self) -> Path:
