@@ -12,7 +12,8 @@ The behaviour is scripted by ``overrides["fake"]``:
 * ``{"raise": CODE}``     raise the typed error with that code;
 * ``{"boom": true}``      raise a plain ``ZeroDivisionError`` (must become INTERNAL);
 * ``{"raise_first": CODE}`` raise the typed error on the first call of the process only;
-* ``{"alloc_mb": m}``     allocate (and touch) ``m`` MiB before answering (a runaway solve).
+* ``{"alloc_mb": m}``     allocate (and touch) ``m`` MiB before answering (a runaway solve);
+* ``{"fail": CODE}``      return the canned plan failed with that error code (not raised).
 
 :func:`honest_plan`, :func:`answering_plan` and :func:`forged_plan` are solve functions for the
 trust tests: a planar2 swing whose base motion and end-effector path follow from its joint
@@ -79,7 +80,9 @@ def fake_plan(problem, overrides=None, *, time_budget_s=None, warm_start=True, s
     t = np.linspace(0.0, 1.0, 3)
     q = np.zeros((3, 2))
     name = problem if isinstance(problem, str) else str(problem.get("name", "inline"))
-    return Plan(problem=name, status="solved",
+    failed = fake.get("fail")
+    return Plan(problem=name, status="failed" if failed else "solved",
+                error={"code": failed, "message": "scripted failed plan"} if failed else None,
                 robot={"urdf": "problems/robots/planar2.urdf", "root": "planar", "ee_frame": "ee"},
                 mode="free-floating", goal={"ee_position": [1.0, 0.0]}, joint_names=["j1", "j2"],
                 t=t, q=q, qd=q.copy(), base=np.zeros((3, 3)), ee=np.zeros((3, 2)),

@@ -26,6 +26,7 @@ EXPECT = {
     "bench_service.py": ["service overhead per request", "speed-up"],
     "bench_duration_range.py": ["planar3-reach:", "solved and replayed", "Ipopt iterations"],
     "bench_obstacle_sweep.py": ["/1 (", "plan wall time [s]"],
+    "bench_body.py": ["dense check, body clearance", "planar3-edm, 2 seeded reachable goals"],
 }
 
 

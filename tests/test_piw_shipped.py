@@ -6,10 +6,11 @@ import json
 
 import numpy as np
 
-from ffplan.planner.analysis.piw import planning_args, planning_piw
+from ffplan.planner.analysis.piw import piw_band, planning_args, planning_piw
 from ffplan.planner.analysis.piw_cache import SHIPPED_DIR, PIWCache, cache_key, load_file, shipped_key
 from ffplan.planner.planning.piw_shipped import needed, write_shipped
-from ffplan.planner.problem.loading import load_problem
+from ffplan.planner.planning.pipeline import needs_piw
+from ffplan.planner.problem.loading import list_problems, load_problem
 
 TOL_M = 1e-9        # radii and intervals, fresh vs shipped (other library versions: rounding) [m]
 TOL_RAD = 1e-9      # stored singular configurations [rad]
@@ -23,9 +24,20 @@ def _shipped_path(name: str, joint: bool):
     return robot, args, SHIPPED_DIR / f"{shipped_key(cache_key(robot, args)[1])}.json"
 
 
+def test_every_shipped_problem_finds_its_analysis_shipped(tmp_path):
+    """The set-up of every shipped problem (what plan() analyses first) reads the shipped
+    analyses and computes nothing."""
+    cache = PIWCache(tmp_path / "empty")
+    for name, _ in list_problems():
+        pr = load_problem(name)
+        if needs_piw(pr):
+            piw_band(pr, cache=cache)
+    assert cache.stats["computed"] == 0 and cache.stats["shipped"] >= 4, cache.stats
+
+
 def test_every_analysis_the_shipped_problems_need_is_shipped_and_current():
     need = needed()
-    assert {load_problem(n).robot for n, _ in need} >= {"planar2", "planar3"}
+    assert {load_problem(n).robot for n, _ in need} == {"planar2", "planar3", "spatial6", "spatial7"}
     for name, joint in need:
         robot, args, path = _shipped_path(name, joint)
         assert path.is_file(), f"{name}: no current shipped analysis ({path.name}); run {REGENERATE}"

@@ -157,6 +157,21 @@ def test_a_deadline_passed_before_the_start_never_reaches_a_worker(make_pool):
     assert st["timeouts"] == 20 and st["kills"] == 0 and st["restarts"] == 0 and pool.worker_pids() == old
 
 
+def test_a_plan_failed_with_resource_limit_replaces_its_worker(make_pool):
+    """Ipopt's own Insufficient_Memory comes back as a failed plan (RESOURCE_LIMIT), not a
+    raised error: its worker is replaced all the same."""
+    pool, col = make_pool(1), Collector()
+    old = pool.worker_pids()
+    submit(pool, col, "oom", {"fake": {"fail": "RESOURCE_LIMIT"}})
+    r = col.wait("oom", 20)
+    assert r.ok and json.loads(r.payload)["error"]["code"] == "RESOURCE_LIMIT" and r.worker_pid == old[0], r
+    wait_until(lambda: pid_gone(old[0]), 10, what="the worker to exit after a RESOURCE_LIMIT plan")
+    assert pool.wait_ready(READY_S)
+    submit(pool, col, "infeasible", {"fake": {"fail": "INFEASIBLE"}})
+    assert json.loads(col.wait("infeasible", 20).payload)["error"]["code"] == "INFEASIBLE"
+    assert pool.stats()["restarts"] == 1                       # other failures keep the worker
+
+
 def test_memory_cap_gives_resource_limit_and_a_new_worker(make_pool):
     cap = 1024
     pool, col = make_pool(1, memory_limit_mb=cap), Collector()

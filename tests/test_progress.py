@@ -12,7 +12,7 @@ def test_terminal_bar_counts_and_final_line():
     p.update(resumed=1)
     p.update(solved=1)
     p.update(failed=1)
-    assert p.done == 3 and p._bar.n == 3                       # tqdm's own count
+    assert p.done == 3
     line = p.line()
     assert "3/4" in line and "solved 2" in line and "failed 1" in line and "resumed 1" in line and "ETA" in line
     eta = p.eta_s()

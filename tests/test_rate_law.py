@@ -15,7 +15,7 @@ from ffplan.planner.planning.seed_trajectory import seed_margin
 from ffplan.planner.problem.loading import load_problem
 
 TOL_SAME_RAD = 1e-9      # same law, same steps, no finite differences involved [rad]
-TOL_FD_RAD = 2e-3        # the reference's finite-difference / sampled-distance null gradient [rad]
+TOL_FD_RAD = 1e-3        # the reference's finite-difference / sampled-distance null gradient [rad]
 PATHS = 6                # seeded paths per problem
 PUSH_M = 1e-3           # the box term moves the link at least this much farther [m]
 REACH_M = 0.35           # waypoints drawn this far about the start's end effector [m]
@@ -129,6 +129,5 @@ def test_a_box_pushes_the_links_away(link):
 
 
 def test_supported_robots():
-    assert supported(load_problem("planar3-reach"), load_problem("planar3-reach").robot_model())
-    sp = load_problem("spatial7-reach")
-    assert not supported(sp, sp.robot_model())
+    assert supported(load_problem("planar3-reach").robot_model())
+    assert not supported(load_problem("spatial7-reach").robot_model())

@@ -275,9 +275,10 @@ class PIWCache:
             evaluated at each use (so ``FFPLAN_CACHE_DIR`` may change).
         disk: read and write the on-disk files (the memo is always used).
         max_files: on writing, the least recently modified files beyond this many are removed.
-        shipped: read the shipped analyses (:data:`SHIPPED_DIR`) after a miss on disk; None
-            (the default): unless the environment says ``FFPLAN_PIW_SHIPPED=0`` at the time of
-            the lookup (to measure or to distrust them).
+        shipped: read the shipped analyses (:data:`SHIPPED_DIR`) after a miss on disk (not
+            when the disk is off: that asks for a computation); None (the default): unless the
+            environment says ``FFPLAN_PIW_SHIPPED=0`` at the time of a lookup that misses the
+            memo (to measure or to distrust them).
 
     ``stats`` counts the lookups answered from the memory memo, from disk, from the shipped
     analyses, and computed.
@@ -331,7 +332,7 @@ class PIWCache:
         if res is not None:
             log.debug("PIW cache hit: %s (%s)", path, robot.name)
             self.stats["disk"] += 1
-        elif self.shipped and (res := _load_cached(SHIPPED_DIR / f"{shipped_key(material)}.json",
+        elif use_disk and self.shipped and (res := _load_cached(SHIPPED_DIR / f"{shipped_key(material)}.json",
                                                    robot, key, material, shipped=True)) is not None:
             log.debug("PIW analysis of %s shipped with ffplan", robot.name)
             self.stats["shipped"] += 1

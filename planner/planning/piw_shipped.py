@@ -21,6 +21,7 @@ from pathlib import Path
 
 from ffplan.planner.analysis.piw import planning_piw
 from ffplan.planner.analysis.piw_cache import SHIPPED_DIR, PIWCache, shipped_key
+from ffplan.planner.planning.pipeline import needs_piw
 from ffplan.planner.problem.loading import list_problems, load_problem
 from ffplan.planner.results.plan import write_json_atomic
 
@@ -31,13 +32,12 @@ log = logging.getLogger(__name__)
 
 def needed() -> list[tuple[str, bool]]:
     """``(problem name, limits.joint)`` of one shipped problem per planning analysis the shipped
-    problems use: free-floating planar robots, or any free-floating problem with ``limits.piw``
-    (the cases where :func:`ffplan.planner.analysis.piw.piw_band` analyses the robot)."""
+    problems use (those the plan's set-up analyses, :func:`ffplan.planner.planning.pipeline.needs_piw`)."""
     out, seen = [], set()
     for name, _ in list_problems():
         pr = load_problem(name)
         robot = pr.robot_model()
-        if not (pr.free_floating and (robot.planar or pr.limits.piw)):
+        if not needs_piw(pr):
             continue
         key = (robot.name, bool(pr.limits.joint))
         if key not in seen:
@@ -49,22 +49,26 @@ def needed() -> list[tuple[str, bool]]:
 def write_shipped(folder: Path = SHIPPED_DIR) -> list[Path]:
     """Compute the :func:`needed` analyses and write them into ``folder`` (its old files are
     removed first). Returns the files written."""
+    made = []
+    with tempfile.TemporaryDirectory(prefix="ffplan-piw-") as tmp:
+        cache = PIWCache(tmp, shipped=False)
+        for name, joint in needed():               # all computed before the folder is touched
+            robot = load_problem(name).robot_model()
+            planning_piw(robot, joint, cache=cache)
+            log.info("analysed %s (%s)", robot.name, name)
+        for f in sorted(Path(tmp).glob("*.json")):
+            d = json.loads(f.read_text())
+            d["key"] = shipped_key(d["key_material"])
+            made.append(d)
     folder.mkdir(parents=True, exist_ok=True)
     for old in folder.glob("*.json"):
         old.unlink()
     written = []
-    with tempfile.TemporaryDirectory(prefix="ffplan-piw-") as tmp:
-        cache = PIWCache(tmp, shipped=False)
-        for name, joint in needed():
-            robot = load_problem(name).robot_model()
-            planning_piw(robot, joint, cache=cache)
-        for f in sorted(Path(tmp).glob("*.json")):
-            d = json.loads(f.read_text())
-            d["key"] = shipped_key(d["key_material"])
-            path = folder / f"{d['key']}.json"
-            write_json_atomic(path, d)
-            log.info("shipped PIW analysis: %s (%s)", path.name, d["key_material"]["args"])
-            written.append(path)
+    for d in made:
+        path = folder / f"{d['key']}.json"
+        write_json_atomic(path, d)
+        log.info("shipped PIW analysis: %s (%s)", path.name, d["key_material"]["args"])
+        written.append(path)
     return written
 
 
@@ -74,7 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     files = write_shipped(args.folder)
-    print(f"{len(files)} analyses written to {args.folder}")
+    log.info("%d analyses written to %s", len(files), args.folder)
     return 0
 
 

@@ -28,6 +28,8 @@ references along the path (minimum-jerk timing of the polyline) are computed in 
 """
 from __future__ import annotations
 
+import threading
+
 import casadi as ca
 import numpy as np
 
@@ -53,12 +55,13 @@ __all__ = ["supported", "TrackingLaw", "tracking_law", "track_path_compiled", "t
 
 SIGMA_TINY = 1e-12     # floor of sigma_min^2 under the square root (its gradient at 0) [m^2/rad^2]
 DIST_TINY = 1e-12      # added to squared distances under the square root (a link through a centre) [m^2]
+BOX_SAMPLES = 21       # points along a link for its depth inside a box
 LIMIT_CENTRING = 0.1   # weight of the joint-centring term of h (as in null_gradient) [-]
 SIGMA_NULL_RANGE = 3.0  # the -log(sigma) term of h is on below this x the margin (as in null_gradient)
 OBSTACLE_WEIGHT = 50.0  # weight of the obstacle term of h (as in null_gradient) [1/m^2]
 
 
-def supported(problem: Problem, robot: Robot) -> bool:
+def supported(robot: Robot) -> bool:
     """The compiled law covers this robot: a planar task (2 position rows) whose singularity
     rows are the position rows."""
     return robot.ee_dim == 2 and singularity_rows(robot) == "position"
@@ -67,19 +70,25 @@ def supported(problem: Problem, robot: Robot) -> bool:
 def _sigma_2rows(J):
     """Smallest singular value of a (2, n) SX matrix, closed form [m/rad]."""
     a, b, c = ca.dot(J[0, :], J[0, :]), ca.dot(J[0, :], J[1, :]), ca.dot(J[1, :], J[1, :])
-    lam = 0.5 * (a + c) - ca.sqrt(0.25 * (a - c) ** 2 + b ** 2)
+    lam = 0.5 * (a + c) - ca.sqrt(0.25 * (a - c) ** 2 + b ** 2 + SIGMA_TINY ** 2)   # C1 at J J^T ~ I
     return ca.sqrt(ca.fmax(lam, SIGMA_TINY))
 
 
 def _distance(typ: str, a, b, par):
     """Signed distance [m] of the segment ``[a, b]`` (2,) to an obstacle with the
-    :func:`~ffplan.planner.ocp.structure.obstacle_parameters` ``par`` (box: 0 inside)."""
+    :func:`~ffplan.planner.ocp.structure.obstacle_parameters` ``par`` (< 0: they meet).  A box:
+    the exact distance outside; when the segment meets it, the deepest of
+    :data:`BOX_SAMPLES` points along the segment (``max_i |p_i - c_i| - h_i``), so the null-space
+    term pushes a link out of a box as the reference's sampled distance does."""
     c, size, radius = par[0:2], par[3:5], par[7]
     if typ == "sphere":
         return ca.sqrt(sd.point_sq(a, b, c) + DIST_TINY) - size[0]
     if typ == "capsule":
         return ca.sqrt(sd.segment_sq(a, b, c - size, c + size) + DIST_TINY) - radius
-    return ca.sqrt(sd.box_sq(a, b, c, size) + DIST_TINY)
+    out_sq = sd.box_sq(a, b, c, size)
+    depth = ca.mmin(ca.vertcat(*[ca.mmax(ca.fabs(a + f * (b - a) - c) - size)
+                                 for f in np.linspace(0.0, 1.0, BOX_SAMPLES)]))
+    return ca.if_else(out_sq > DIST_TINY, ca.sqrt(out_sq + DIST_TINY), ca.fmin(depth, 0))
 
 
 class TrackingLaw:
@@ -162,27 +171,33 @@ class TrackingLaw:
     def integrator(self, steps: int) -> ca.Function:
         """``steps`` midpoint steps in one call: ``(x0, REF (8, steps), P (np, steps)) -> (X
         (nx, steps), OUT (n + 1, steps))``."""
-        F = self._maps.get(steps)
-        if F is None:
-            F = self._maps[steps] = self._step_evaluated().mapaccum("seed_track", steps)
-        return F
+        with _LOCK:
+            F = self._maps.get(steps)
+            if F is None:
+                F = self._maps[steps] = self._step_evaluated().mapaccum("seed_track", steps)
+            return F
 
     def _step_evaluated(self) -> ca.Function:
         """The step compiled to C when :func:`ffplan.planner.ocp.compiled.enabled` (cached on
-        disk, a fraction of a second to build), else the SX function (CasADi's VM)."""
+        disk, a fraction of a second to build), else the SX function (CasADi's VM); called
+        with the module's lock held."""
         if self._compiled is None:
             self._compiled = compiled.compile_function(self.step)[0] if compiled.enabled() else self.step
         return self._compiled
 
 
+_LOCK = threading.Lock()     # one build / compile of a law at a time (the service plans in threads)
+
+
 def tracking_law(robot: Robot, free_floating: bool, obstacle_types: tuple[str, ...]) -> TrackingLaw:
     """The (cached on ``robot``) :class:`TrackingLaw` of a structure."""
-    laws = robot.__dict__.setdefault("_tracking_laws", {})
-    key = (bool(free_floating), tuple(obstacle_types))
-    law = laws.get(key)
-    if law is None:
-        law = laws[key] = TrackingLaw(robot, free_floating, tuple(obstacle_types))
-    return law
+    with _LOCK:
+        laws = robot.__dict__.setdefault("_tracking_laws", {})
+        key = (bool(free_floating), tuple(obstacle_types))
+        law = laws.get(key)
+        if law is None:
+            law = laws[key] = TrackingLaw(robot, free_floating, tuple(obstacle_types))
+        return law
 
 
 def _references(path: Polyline, T: float, times) -> np.ndarray:
@@ -194,10 +209,17 @@ def _references(path: Polyline, T: float, times) -> np.ndarray:
 
 
 def _first_abort(robot: Robot, Q, sigma, margin: float, sub: int) -> int | None:
-    """The first knot node (every ``sub``-th, before the last) where the reference aborts."""
+    """The first knot node (every ``sub``-th, before the last) where the reference aborts; a
+    node that is not finite stops it too (at the knot before it; the reference would return
+    it)."""
     bad = (np.any(Q[:-1] < robot.lower - ABORT_LIMIT_RAD, axis=1)
            | np.any(Q[:-1] > robot.upper + ABORT_LIMIT_RAD, axis=1) | ~(sigma >= 0.5 * margin))
-    bad[np.arange(len(bad)) % sub != 0] = False
+    knot = np.arange(len(bad)) % sub == 0
+    bad[~knot] = False
+    finite = np.all(np.isfinite(Q), axis=1)
+    if not finite.all():
+        first = int(np.flatnonzero(~finite)[0])
+        bad[np.flatnonzero(knot[:first])[-1] if first > 0 else 0] = True
     idx = np.flatnonzero(bad)
     return int(idx[0]) if len(idx) else None
 
@@ -239,6 +261,6 @@ def track_path_compiled(problem: Problem, robot: Robot, path: Polyline, margin: 
 def track(problem: Problem, robot: Robot, path: Polyline, margin: float,
           obs_gain: float = 1.0) -> PathTracking:
     """The seed's tracking: compiled where :func:`supported`, else the reference."""
-    if supported(problem, robot):
+    if supported(robot):
         return track_path_compiled(problem, robot, path, margin, obs_gain)
     return track_path(problem, robot, path, margin, obs_gain)

@@ -223,6 +223,8 @@ def _plan_task(fn: Callable, req: dict, retry: bool) -> tuple:
         info["cold_retry"] = {"first_wall_s": time.monotonic() - t0}
         t0 = time.monotonic()
         plan, err = solve(fn, req)
+    if outcome_code(plan, err) == ResourceLimitError.code:
+        info["replace_worker"] = True       # a failed allocation, raised or Ipopt's own status
     if plan is None:
         return False, err, None, time.monotonic() - t0, info
     try:
@@ -249,7 +251,9 @@ def _call_task(req: dict, cache: dict) -> tuple:
 def worker_main(conn, target: str, parent_pid: int, log_level: int, retry_cold_timeout: bool = False,
                 memory_limit_mb: int | None = None) -> None:
     """Entry point of a worker process (module level: picklable for spawn).  After a
-    ``RESOURCE_LIMIT`` answer it exits (its heap may be fragmented): the pool starts a new one."""
+    ``RESOURCE_LIMIT`` answer (a raised failed allocation, or a plan failed with it, as when
+    Ipopt reports ``Insufficient_Memory``) it exits (its heap may be fragmented): the pool
+    starts a new one."""
     set_pdeathsig()
     set_memory_limit(memory_limit_mb)
     if os.getppid() != parent_pid:        # the parent died before prctl took effect
@@ -282,5 +286,5 @@ def worker_main(conn, target: str, parent_pid: int, log_level: int, retry_cold_t
             conn.send(out)
         except (BrokenPipeError, OSError):
             return
-        if out[0] == "result" and not out[2] and (out[3] or {}).get("code") == ResourceLimitError.code:
+        if out[0] == "result" and out[-1].get("replace_worker"):
             return

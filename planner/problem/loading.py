@@ -34,6 +34,7 @@ import difflib
 import json
 import logging
 import os
+import threading
 import tomllib
 from pathlib import Path
 
@@ -49,6 +50,7 @@ log = logging.getLogger(__name__)
 
 MAX_PARSED = 64          # parsed problem files kept by read_toml
 _PARSED: dict = {}       # (path, mtime_ns, size) -> parsed table
+_PARSED_LOCK = threading.Lock()
 MAX_TABLE_DEPTH = 32     # nesting of tables / lists in a problem or its overrides (as the service's JSON)
 
 
@@ -81,9 +83,10 @@ def read_toml(path: Path) -> dict:
         if hit is None:
             with open(path, "rb") as f:
                 hit = tomllib.load(f)
-            if len(_PARSED) >= MAX_PARSED:
-                _PARSED.pop(next(iter(_PARSED)))
-            _PARSED[key] = hit
+            with _PARSED_LOCK:                  # the service loads problems in threads
+                while len(_PARSED) >= MAX_PARSED:
+                    _PARSED.pop(next(iter(_PARSED)), None)
+                _PARSED[key] = hit
         return copy.deepcopy(hit)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"problem file {path} is not valid TOML: {exc}", field="file",

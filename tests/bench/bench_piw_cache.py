@@ -56,6 +56,8 @@ def _first_plan(shipped: bool) -> tuple[float, str]:
                             os.path.join(d, "p.json")], env=env, capture_output=True, text=True)
         dt = time.perf_counter() - t0
     first = (p.stdout.strip().splitlines() or ["?"])[0]
+    if p.returncode != 0:
+        first = f"FAILED, exit {p.returncode}: {p.stderr.strip()[-200:]}"
     return dt, first
 
 

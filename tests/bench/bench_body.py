@@ -1,0 +1,113 @@
+"""Benchmark of the arm-body clearance (issue 13): ``python tests/bench/bench_body.py [--quick]``.
+
+Prints, with the NLP built and ``warm_start=False`` (medians of whole ``plan()`` calls):
+
+* the dense check's body-clearance part on one plan of planar3-edm and spatial7-reach (the
+  exact segment-box distances of every sample, :func:`ffplan.planner.model.body.box_distances`);
+* spatial7-reach with its default margin (spatial robots: 0.02 m, rows added when a solution
+  needs them) against ``limits.body_clearance_m = false``, and whether the plan was re-solved;
+* seeded reachable planar3-edm goals (``tests/reach_goals_util.py``, seed 13) with the default
+  margin turned on for planar robots too (off in ffplan, docs/problems.md): how many first
+  solutions came too close, how many of those the re-solve saved, solved counts against the
+  margin off.  ``--quick``: 2 goals, no spatial7.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+
+GOALS_SEED = 13
+BUDGET_S = 120.0
+
+
+def _dense_body_ms(p, problem) -> tuple[float, int]:
+    """Wall time [ms] of the dense check's body-clearance part on plan ``p`` (its samples: 10 a
+    knot interval, as the dense check takes them) and the number of samples."""
+    from ffplan.planner.model.body import body_clearances
+    robot = problem.robot_model()
+    t = np.linspace(p.t[0], p.t[-1], 10 * (len(p.t) - 1) + 1)
+    Q = np.array([np.interp(t, p.t, p.q[:, j]) for j in range(p.q.shape[1])]).T
+    body_clearances(robot, Q)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        body_clearances(robot, Q)
+    return (time.perf_counter() - t0) / 5 * 1e3, len(t)
+
+
+def _calls(planner, name, over, k):
+    out = []
+    for _ in range(k):
+        t0 = time.perf_counter()
+        p = planner.plan(name, over, time_budget_s=BUDGET_S, warm_start=False)
+        out.append((time.perf_counter() - t0, p))
+    return out
+
+
+def spatial(planner, k: int) -> None:
+    for label, over in (("default margin 0.02 m", None),
+                        ("limits.body_clearance_m = false", {"limits": {"body_clearance_m": False}})):
+        planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)   # build
+        rows = _calls(planner, "spatial7-reach", over, k)
+        p = rows[-1][1]
+        res = p.extra.get("body_resolve")
+        print(f"spatial7-reach, {label}: whole call median {np.median([r[0] for r in rows]):.2f} s over {k}, "
+              f"{p.status}, re-solved for the body: {bool(res)}"
+              + (f" (first solution {res['min_body_clearance_before_m'] * 1e3:.1f} mm from the box)" if res else "")
+              + f", dense body clearance {p.verification.get('dense_min_body_clearance_m')}")
+
+
+def planar(planner, n: int) -> None:
+    from reach_goals_util import reachable_goals
+    from ffplan.planner.problem import validation as V
+    goals = reachable_goals("planar3-edm", n, GOALS_SEED)
+    out = {}
+    for on in (False, True):
+        V.DEFAULT_BODY_CLEARANCE_M["planar"] = V.BODY_CLEARANCE_M if on else None
+        rows = []
+        for g in goals:
+            t0 = time.perf_counter()
+            p = planner.plan("planar3-edm", {"goal": {"ee_position": list(map(float, g))}},
+                             time_budget_s=BUDGET_S, warm_start=False)
+            rows.append((p.solved, "body_resolve" in p.extra, time.perf_counter() - t0,
+                         (p.error or {}).get("code")))
+        out[on] = rows
+    V.DEFAULT_BODY_CLEARANCE_M["planar"] = None
+    off, on = out[False], out[True]
+    resolved = [r for r in on if r[1]]
+    print(f"planar3-edm, {n} seeded reachable goals (seed {GOALS_SEED}): margin off {sum(r[0] for r in off)}/{n} "
+          f"solved, median call {np.median([r[2] for r in off]) * 1e3:.0f} ms; default margin on "
+          f"{sum(r[0] for r in on)}/{n} solved, median call {np.median([r[2] for r in on]) * 1e3:.0f} ms; "
+          f"{len(resolved)} first solutions closer than the margin, {sum(r[0] for r in resolved)} of them "
+          f"re-solved to a plan; failures {[r[3] for r in on if not r[0]]}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="2 planar goals, no spatial7")
+    ap.add_argument("--goals", type=int, default=20)
+    args = ap.parse_args(argv)
+    import logging
+    logging.basicConfig(level=logging.ERROR)
+    from ffplan.planner.planning.session import Planner
+    from ffplan.planner.problem.loading import load_problem
+    print(f"load average {os.getloadavg()[0]:.2f} (2 cores)")
+    planner = Planner.default()
+    for name in ("planar3-edm",) + (() if args.quick else ("spatial7-reach",)):
+        p = planner.plan(name, time_budget_s=BUDGET_S, warm_start=False)
+        ms, k = _dense_body_ms(p, load_problem(name))
+        print(f"dense check, body clearance of {name}'s plan: {ms:.1f} ms for {k} samples")
+    if not args.quick:
+        spatial(planner, 3)
+    planar(planner, 2 if args.quick else args.goals)
+    print(f"load average {os.getloadavg()[0]:.2f} after")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
