@@ -4,12 +4,13 @@ Prints, with the NLP built and ``warm_start=False`` (medians of whole ``plan()``
 
 * the dense check's body-clearance part on one plan of planar3-edm and spatial7-reach (the
   exact segment-box distances of every sample, :func:`ffplan.planner.model.body.box_distances`);
-* spatial7-reach with its default margin (spatial robots: 0.02 m, rows added when a solution
-  needs them) against ``limits.body_clearance_m = false``, and whether the plan was re-solved;
-* seeded reachable planar3-edm goals (``tests/reach_goals_util.py``, seed 13) with the default
-  margin turned on for planar robots too (off in ffplan, docs/problems.md): how many first
-  solutions came too close, how many of those the re-solve saved, solved counts against the
-  margin off.  ``--quick``: 2 goals, no spatial7.
+* spatial7-reach with the default margin turned on (0.02 m, rows added when a solution needs
+  them; off in ffplan, docs/problems.md) against ``limits.body_clearance_m = false``, and
+  whether the plan was re-solved;
+* seeded reachable planar3-edm goals (``tests/reach_goals_util.py``, seed 13), and with
+  ``--spatial-goals N`` as many spatial7-reach goals, with the default margin off and on: how
+  many first solutions came too close, how many of those the re-solve saved, solved counts.
+  ``--quick``: 2 planar goals, no spatial7.
 """
 from __future__ import annotations
 
@@ -49,8 +50,16 @@ def _calls(planner, name, over, k):
     return out
 
 
+def _default_margin(on: bool) -> None:
+    """Turn the default arm-body margin on (BODY_CLEARANCE_M) or off for every robot."""
+    from ffplan.planner.problem import validation as V
+    for root in V.DEFAULT_BODY_CLEARANCE_M:
+        V.DEFAULT_BODY_CLEARANCE_M[root] = V.BODY_CLEARANCE_M if on else None
+
+
 def spatial(planner, k: int) -> None:
-    for label, over in (("default margin 0.02 m", None),
+    _default_margin(True)
+    for label, over in (("default margin 0.02 m turned on", None),
                         ("limits.body_clearance_m = false", {"limits": {"body_clearance_m": False}})):
         planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)   # build
         rows = _calls(planner, "spatial7-reach", over, k)
@@ -60,42 +69,46 @@ def spatial(planner, k: int) -> None:
               f"{p.status}, re-solved for the body: {bool(res)}"
               + (f" (first solution {res['min_body_clearance_before_m'] * 1e3:.1f} mm from the box)" if res else "")
               + f", dense body clearance {p.verification.get('dense_min_body_clearance_m')}")
+    _default_margin(False)
 
 
-def planar(planner, n: int) -> None:
+def goals_with_and_without(planner, name: str, n: int) -> None:
+    """``n`` seeded reachable goals of ``name`` with the default margin off, then on."""
     from reach_goals_util import reachable_goals
-    from ffplan.planner.problem import validation as V
-    goals = reachable_goals("planar3-edm", n, GOALS_SEED)
+    goals = reachable_goals(name, n, GOALS_SEED)
     out = {}
     for on in (False, True):
-        V.DEFAULT_BODY_CLEARANCE_M["planar"] = V.BODY_CLEARANCE_M if on else None
+        _default_margin(on)
         rows = []
         for g in goals:
             t0 = time.perf_counter()
-            p = planner.plan("planar3-edm", {"goal": {"ee_position": list(map(float, g))}},
-                             time_budget_s=BUDGET_S, warm_start=False)
+            p = planner.plan(name, {"goal": {"ee_position": list(map(float, g))}},
+                             time_budget_s=BUDGET_S if "planar" in name else None, warm_start=False)
             rows.append((p.solved, "body_resolve" in p.extra, time.perf_counter() - t0,
                          (p.error or {}).get("code")))
         out[on] = rows
-    V.DEFAULT_BODY_CLEARANCE_M["planar"] = None
+    _default_margin(False)
     off, on = out[False], out[True]
     resolved = [r for r in on if r[1]]
-    print(f"planar3-edm, {n} seeded reachable goals (seed {GOALS_SEED}): margin off {sum(r[0] for r in off)}/{n} "
+    print(f"{name}, {n} seeded reachable goals (seed {GOALS_SEED}): margin off {sum(r[0] for r in off)}/{n} "
           f"solved, median call {np.median([r[2] for r in off]) * 1e3:.0f} ms; default margin on "
           f"{sum(r[0] for r in on)}/{n} solved, median call {np.median([r[2] for r in on]) * 1e3:.0f} ms; "
           f"{len(resolved)} first solutions closer than the margin, {sum(r[0] for r in resolved)} of them "
-          f"re-solved to a plan; failures {[r[3] for r in on if not r[0]]}")
+          f"re-solved to a plan; failures {[r[3] for r in on if not r[0]]}", flush=True)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="2 planar goals, no spatial7")
-    ap.add_argument("--goals", type=int, default=20)
+    ap.add_argument("--goals", type=int, default=20, help="planar3-edm goals")
+    ap.add_argument("--spatial-goals", type=int, default=0, help="spatial7-reach goals (each "
+                    "failed re-solve spends the problem's 30 s budget)")
     args = ap.parse_args(argv)
     import logging
     logging.basicConfig(level=logging.ERROR)
     from ffplan.planner.planning.session import Planner
     from ffplan.planner.problem.loading import load_problem
+    _default_margin(False)
     print(f"load average {os.getloadavg()[0]:.2f} (2 cores)")
     planner = Planner.default()
     for name in ("planar3-edm",) + (() if args.quick else ("spatial7-reach",)):
@@ -104,7 +117,9 @@ def main(argv=None) -> int:
         print(f"dense check, body clearance of {name}'s plan: {ms:.1f} ms for {k} samples")
     if not args.quick:
         spatial(planner, 3)
-    planar(planner, 2 if args.quick else args.goals)
+    goals_with_and_without(planner, "planar3-edm", 2 if args.quick else args.goals)
+    if args.spatial_goals and not args.quick:
+        goals_with_and_without(planner, "spatial7-reach", args.spatial_goals)
     print(f"load average {os.getloadavg()[0]:.2f} after")
     return 0
 
