@@ -1,5 +1,6 @@
 """ffplan.planner.planning.attempt: why no solve started, sigma_min at the knots, and the lazy
-singularity margin (only a converged solution below the margin is re-solved)."""
+singularity margin (only a converged solution below the margin is re-solved, from the seed
+when the seed keeps the margin)."""
 from __future__ import annotations
 
 import time
@@ -10,7 +11,13 @@ from ffplan.planner.errors import PlanTimeoutError, SolverFailedError
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.ocp.solve import SolveResult
 from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, no_start_error, sigma_knots
+from ffplan.planner.planning.attempt import (
+    Outcome,
+    add_sigma_margin,
+    no_start_error,
+    sigma_knots,
+    sigma_start,
+)
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import load_request
 
@@ -52,3 +59,27 @@ def test_margin_is_added_only_to_a_converged_solution_below_it():
                      "converged", 3, 0.1)
     out = Outcome(ocp=ocp, transcription=None, result=ok)
     assert add_sigma_margin(off, out, builds, extra).result is ok and builds.count == 0
+
+
+def test_margin_re_solve_starts_from_the_attempt_start_when_that_keeps_the_margin():
+    """The margin re-solve starts from the attempt's own start point (the seed) when that keeps
+    the margin at every knot, else from the solution (``sigma_start``)."""
+    req = load_request("planar3-reach")
+    margin = req.problem.solver.sigma_margin
+    ocp = build_ocp(req.problem, sigma=False)
+    tr = BuildCache().get(ocp)[0].transcription
+    N, q0 = ocp.structure.N, np.asarray(req.problem.start.q, dtype=float)
+    clear = tr.pack({"q": np.tile(q0, (N + 1, 1))})
+    near = tr.pack({"q": np.vstack([np.tile(q0, (N, 1)), np.zeros((1, 3))])})   # arm straight
+    assert sigma_knots(ocp, tr.unpack(clear)["q"]).min() >= margin
+    assert sigma_knots(ocp, tr.unpack(near)["q"]).min() < margin
+    ok = SolveResult(near, np.zeros(tr.nx), np.zeros(tr.ng), 0.0, np.zeros(tr.ng),
+                     "Solve_Succeeded", "converged", 3, 0.1)
+    out = Outcome(ocp=ocp, transcription=tr, result=ok, start=clear)
+    x0, how = sigma_start(out, margin)
+    assert how == "attempt start" and x0 is clear
+    out.start = near.copy()                     # a start below the margin: the solution
+    x0, how = sigma_start(out, margin)
+    assert how == "solution" and x0 is near
+    out.start = None
+    assert sigma_start(out, margin)[1] == "solution"

@@ -7,12 +7,15 @@ plan asks about 1.4 N m) shows the re-solve (free-flying: no PIW analysis of the
 """
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
 from indep_util import base_twist
 
 from ffplan.planner.model.robot import get_robot
+from ffplan.planner.ocp import gauss
+from ffplan.planner.ocp.blocks import get_blocks
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning.session import plan
@@ -21,6 +24,7 @@ from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.results.dense_check import TORQUE_REL_TOL
 
 TAU_TOL = 1e-9           # knot torques vs this test's RNEA [N m]
+ROWS_TOL = 1e-9          # the NLP's torque rows (CasADi twin) vs the knot torques (pinocchio) [N m]
 LOW_EFFORT_NM = 1.0      # the copy's URDF effort limit [N m]
 BUDGET_S = 120.0         # planner budget on a loaded 2-core machine [s]
 
@@ -94,3 +98,19 @@ def test_a_solution_over_the_urdf_limit_is_re_solved_within_it(tmp_path):
     assert m["peak_torque_ratio"] <= 1.0 - TORQUE_HEADROOM + TORQUE_REL_TOL
     assert m["fuel"] >= strong.metrics["fuel"]             # the limit costs fuel
     assert [a["kind"] for a in weak.extra["attempts"] if a.get("kind") == "torque"] == ["torque"]
+
+
+def test_spatial7_torque_rows_are_the_knot_torques():
+    """The NLP's torque rows on spatial7 (``Blocks.torque_ff``, the base inertia inverted through
+    the CM, no mass matrix) are pinocchio's knot torques of the same point, interval by interval
+    (left and right knot)."""
+    ocp = build_ocp(load_problem("spatial7-reach"), sigma=False, torque=True)
+    tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
+    rng = np.random.default_rng(12)
+    sol = _sol(ocp.robot, rng, N=ocp.structure.N)
+    x = tr.pack({**sol, "T": [2.5], "att": np.tile([0.0, 0.0, 0.0, 1.0], (ocp.structure.N + 1, 1))})
+    g = np.asarray(ca.Function("g", [tr.x, tr.p], [tr.g])(x, ocp.p)).ravel()
+    rows = g[tr.gidx["torque"]].reshape(2 * ocp.structure.N, ocp.robot.n)
+    want = knot_torques(ocp, tr.unpack(x))
+    assert np.abs(want).max() > 1.0
+    assert np.allclose(rows, want, atol=ROWS_TOL, rtol=0), np.abs(rows - want).max()

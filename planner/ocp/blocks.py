@@ -41,6 +41,18 @@ __all__ = ["Blocks", "BlocksCache", "DEFAULT_BLOCKS_CACHE", "get_blocks", "POINT
 POINTS_PER_LINK = 4           # sampled points per link segment (including its far end)
 
 
+def _adjugate3(a):
+    """``(adj(a), det(a))`` of a 3x3 SX matrix, written out (``a^-1 = adj / det``)."""
+    adj = ca.vertcat(
+        ca.horzcat(a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1], a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2],
+                   a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]),
+        ca.horzcat(a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2], a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0],
+                   a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]),
+        ca.horzcat(a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0], a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1],
+                   a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]))
+    return adj, a[0, 0] * adj[0, 0] + a[0, 1] * adj[1, 0] + a[0, 2] * adj[2, 0]
+
+
 class Blocks:
     """CasADi Functions of one robot that the transcriptions use (built once per robot).
 
@@ -193,35 +205,57 @@ class Blocks:
         c = tw.com_local(q)
         a = Io - robot.total_mass * (ca.dot(c, c) * ca.SX.eye(3) - c @ c.T)
         h = Bqd[3:6] - ca.cross(c, Bqd[0:3])
-        adj = ca.vertcat(
-            ca.horzcat(a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1], a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2],
-                       a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]),
-            ca.horzcat(a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2], a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0],
-                       a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]),
-            ca.horzcat(a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0], a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1],
-                       a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]))
-        det = a[0, 0] * adj[0, 0] + a[0, 1] * adj[1, 0] + a[0, 2] * adj[2, 0]
+        adj, det = _adjugate3(a)
         return -(adj @ h) / det
 
     @property
     def torque_ff(self) -> ca.Function:
         """Free-floating joint torques ``tau = H* qdd + c*`` (eq. 22), built on first use.
 
-        Exact form without H*: the base twist ``vb = Z qd`` and base acceleration
-        ``ab = -A^-1 (B qdd + h_b)`` make the base rows of RNEA zero; the joint
-        rows are then the torques.
+        Exact form without H*: with the base twist of zero momentum ``vb = -A^-1 B qd`` and the
+        base acceleration ``ab = -A^-1 (B qdd + h_b)`` the base rows of RNEA vanish, and its
+        joint rows are the torques, ``rnea(q, v, [0; qdd])_q + B^T ab``.  ``B qd`` and ``B^T ab``
+        are rows of RNEA at zero velocity, and ``A^-1`` is :meth:`_locked_inverse`: no mass
+        matrix is formed, which makes the torque rows' derivatives, the dearest part of an NLP
+        with torque limits, several times cheaper (docs/benchmarks.md).
         """
         if self._torque_ff is None:
-            tw, nb = self.twin, self.robot.nb
+            tw, nb, n = self.twin, self.robot.nb, self.robot.n
             q, qd, qdd = self._qdd_sym
             ident = ca.DM(self.robot.identity_base())
-            vb = tw.Z(q) @ qd
-            v = ca.vertcat(vb, qd)
-            hb = tw.rnea(ident, q, v, ca.vertcat(ca.SX.zeros(nb), ca.SX.zeros(self.robot.n)))[:nb]
-            ab = -ca.solve(tw.A(q), tw.B(q) @ qdd + hb)
-            tau = tw.rnea(ident, q, v, ca.vertcat(ab, qdd))[nb:]
+            zb, zv = ca.SX.zeros(nb), ca.SX.zeros(nb + n)
+            a_inv = self._locked_inverse(q)
+            v = ca.vertcat(-a_inv(tw.rnea(ident, q, zv, ca.vertcat(zb, qd))[:nb]), qd)
+            r = tw.rnea(ident, q, v, ca.vertcat(zb, qdd))
+            ab = -a_inv(r[:nb])
+            tau = r[nb:] + tw.rnea(ident, q, zv, ca.vertcat(ab, ca.SX.zeros(n)))[nb:]
             self._torque_ff = ca.Function("torque_ff", [q, qd, qdd], [tau])
         return self._torque_ff
+
+    def _locked_inverse(self, q):
+        """``f -> A(q)^-1 f``: the inverse of the locked system's inertia at the base (the base
+        block of the mass matrix), as a map of SX base wrenches (nb,).  Spatial robots through
+        the system CM ``c`` in base axes, ``A (v, w) = (m (v - c x w), I_c w + c x m (v - c x w))``:
+        ``w = I_c^-1 (n - c x f)``, ``v = f / m + c x w`` with the 3x3 inertia ``I_c`` about the
+        CM (one adjugate); planar robots a solve with the 3x3 ``A``."""
+        tw, robot = self.twin, self.robot
+        if robot.planar:
+            A = tw.A(q)
+            return lambda f: ca.solve(A, f)
+        oM = tw.joint_placements(ca.DM(robot.identity_base()), q)
+        m, model = robot.total_mass, robot.model
+        pcs = {j: oM[j][1] + oM[j][0] @ ca.SX(model.inertias[j].lever) for j in range(1, model.njoints)}
+        c = sum((model.inertias[j].mass * pc for j, pc in pcs.items()), ca.SX.zeros(3)) / m
+        Ic = ca.SX.zeros(3, 3)
+        for j, pc in pcs.items():
+            In, R, d = model.inertias[j], oM[j][0], pc - c
+            Ic += R @ ca.SX(In.inertia) @ R.T + In.mass * (ca.dot(d, d) * ca.SX.eye(3) - d @ d.T)
+        adj, det = _adjugate3(Ic)
+
+        def apply(f):
+            w = adj @ (f[3:6] - ca.cross(c, f[:3])) / det
+            return ca.vertcat(f[:3] / m + ca.cross(c, w), w)
+        return apply
 
     def _link_segments(self, q) -> list:
         """``[(a, b), ...]``: every link as the segment from its joint origin to each child joint
