@@ -58,14 +58,17 @@ def ours(name: str, repeats: int) -> dict:
     return {"planner": "ffplan OCP (CasADi + Ipopt)", "status": p.status, "cold_s": cold,
             "solve_s": float(np.median(solves)), "whole_s": float(np.median(wholes)),
             "iterations": p.metrics["ipopt_iterations"],
-            "ee_residual_replayed_m": res}
+            "ee_residual_replayed_m": res, "duration_s": float(p.t[-1])}
 
 
-def peer(name: str, python: str | None) -> dict:
+def peer(name: str, python: str | None, duration: float | None = None) -> dict:
+    """crocoddyl on ``name`` in its own interpreter; ``duration``: the horizon [s] (ours, where
+    the problem's duration is a range that ffplan optimises)."""
     if not python or not Path(python).exists():
         return {"planner": "crocoddyl FDDP", "status": "not run: no peer environment "
                 "(bash tests/bench/setup_peer.sh)"}
-    out = subprocess.run([python, str(HERE / "peer_crocoddyl.py"), name, "--json"], capture_output=True,
+    extra = [] if duration is None else ["--duration", repr(duration)]
+    out = subprocess.run([python, str(HERE / "peer_crocoddyl.py"), name, "--json", *extra], capture_output=True,
                          text=True, timeout=600, cwd=REPO)
     if out.returncode != 0:
         return {"planner": "crocoddyl FDDP", "status": f"failed: {out.stderr.strip()[-300:]}"}
@@ -86,9 +89,12 @@ def main(argv=None) -> list[dict]:
     names = PROBLEMS[:1] if args.quick else PROBLEMS
     rows = []
     for name in names:
-        for r in (ours(name, 1 if args.quick else 3), peer(name, args.peer_python)):
+        o = ours(name, 1 if args.quick else 3)
+        for r in (o, peer(name, args.peer_python, o["duration_s"])):     # the same horizon
             r["problem"] = name
             rows.append(r)
+    horizons = ", ".join(f"{r['problem']} {r['duration_s']:.3f} s" for r in rows if "duration_s" in r)
+    print(f"load average {os.getloadavg()[0]:.2f} (2 cores); crocoddyl gets ffplan's final duration ({horizons})")
     print(f"{'problem':15s} {'planner':30s} {'status':10s} {'whole call [ms]':>15s} {'solve [ms]':>10s} "
           f"{'cold [s]':>9s} {'iter':>5s} {'replayed ee residual [m]':>25s}")
     for r in rows:

@@ -150,9 +150,37 @@ def bench(name: str, k: int, seed: int = 0) -> dict:
     _run(name, _near(goals, np.random.default_rng(seed + 100)), guess="ompl")
     warm = _stats(_run(name, goals, guess="ompl", warm=True))
     builds = Planner.default().builds.count - n0
+    tracking = tracking_times(name)
     s = load_problem(name)
     return {"name": name, "N": s.horizon.intervals, "cold": cold, "ompl": ompl, "straight": straight,
-            "warm": warm, "builds": builds, "load": (load0, os.getloadavg()[0])}
+            "warm": warm, "builds": builds, "load": (load0, os.getloadavg()[0]), "tracking": tracking}
+
+
+def tracking_times(name: str, repeats: int = 20) -> tuple[float, float] | None:
+    """Median wall times [ms] of the seed's resolved-rate tracking of the problem's straight
+    start-to-goal path: the compiled law (planning/rate_law.py) and the Python reference
+    (planning/seed_tracking.py); None where the compiled law does not apply."""
+    from ffplan.planner.planning.path_timing import Polyline
+    from ffplan.planner.planning.rate_law import supported, track_path_compiled
+    from ffplan.planner.planning.seed_tracking import track_path
+    from ffplan.planner.planning.seed_trajectory import seed_margin
+    from ffplan.planner.problem.loading import load_problem
+    pr = load_problem(name)
+    r = pr.robot_model()
+    if not supported(r):
+        return None
+    path = Polyline(np.vstack([r.ee_position(pr.start.base, pr.start.q), pr.goal.ee_position]))
+    m = seed_margin(pr)
+    out = []
+    for f in (track_path_compiled, track_path):
+        f(pr, r, path, m)
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            f(pr, r, path, m)
+            ts.append(time.perf_counter() - t0)
+        out.append(1e3 * float(np.median(ts)))
+    return out[0], out[1]
 
 
 def _side_by_side(x) -> str:
@@ -184,6 +212,10 @@ def _print(r):
           f"{o['it_guess']:.0f} (per goal {w['its_guess']} vs {o['its_guess']}); re-solves after "
           f"it (kind, iterations): warm {w['resolves']}, seed {o['resolves']}")
     print(f"  NLP builds in the whole run: {r['builds']} (one structure: cold + warm solver)")
+    if r.get("tracking"):
+        c, p = r["tracking"]
+        print(f"  seed tracking of the shipped path: compiled {c:.2f} ms, Python reference {p:.2f} ms "
+              f"({p / c:.1f}x)")
     d = r["cold"].get("derivatives") or {}
     print(f"  derivatives: {d.get('hessian')} Hessian, {d.get('jacobian')} Jacobian, evaluated by "
           f"{d.get('eval')}" + (f" (compile {d['compile_s']:.1f} s, compiled now {d['compiled_now']})"

@@ -61,7 +61,7 @@ def rk4_replay(model, x0, us, dt, substeps=10):
     return q, v
 
 
-def solve(name: str, w_goal: float = 1e6, maxiter: int = 300) -> dict:
+def solve(name: str, w_goal: float = 1e6, maxiter: int = 300, duration: float | None = None) -> dict:
     import crocoddyl
     import pinocchio as pin
     prob, model, ee = load(name)
@@ -69,7 +69,10 @@ def solve(name: str, w_goal: float = 1e6, maxiter: int = 300) -> dict:
     q0 = np.asarray(start["q"], dtype=float)
     base0 = np.asarray(start.get("base", [0, 0, 0, 0, 0, 0, 1]), dtype=float)
     goal = np.asarray(prob["goal"]["ee_position"], dtype=float)
-    T = float(prob["horizon"]["duration"])
+    T = duration if duration is not None else prob["horizon"]["duration"]
+    if isinstance(T, dict):          # a duration range: FDDP needs a fixed T (bench_peer passes ours)
+        T = (float(T["min"]) * float(T["max"])) ** 0.5
+    T = float(T)
     N = int(prob["horizon"].get("intervals", 40))
     dt = T / N
     x0 = np.concatenate([base0, q0, np.zeros(model.nv)])
@@ -123,8 +126,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("problems", nargs="*", default=["spatial6-reach", "spatial7-reach"])
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="the horizon [s] (default the problem's; for a range the geometric mean of its bounds)")
     args = ap.parse_args(argv)
-    out = [solve(p) for p in args.problems]
+    out = [solve(p, duration=args.duration) for p in args.problems]
     if args.json:
         json.dump(out, sys.stdout)
     else:
