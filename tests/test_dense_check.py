@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.geometry import arm_segments, min_clearance, segment_distance
 from ffplan.planner.model.simulate import hermite
 from ffplan.planner.ocp.structure import OBSTACLE_MARGIN_M
@@ -117,3 +118,18 @@ def test_joint_limit_crossed_between_knots_is_caught(solved):
 
 def robot_n(problem) -> int:
     return problem.robot_model().n
+
+
+def test_sigma_min_between_the_knots_is_measured(solved):
+    """dense_min_sigma is the least sigma_min(J*) over the dense samples of the plan's own
+    interpolant (per-sample pinocchio SVD here), at most the knots' minimum."""
+    problem, p = solved
+    rep = dc.dense_check(p, problem)
+    robot = problem.robot_model()
+    t = dc.dense_times(p.t)
+    q, _, _ = hermite(np.asarray(p.t), np.asarray(p.q), np.asarray(p.qd), t)
+    ref = [mo.sigma_min(robot, qq, free_floating=problem.free_floating) for qq in q]
+    assert rep.min_sigma == pytest.approx(min(ref), rel=1e-9)
+    assert rep.min_sigma_t_s == pytest.approx(t[int(np.argmin(ref))])
+    assert rep.min_sigma <= p.metrics["min_sigma_jstar"] + 1e-12
+    assert rep.to_dict()["dense_min_sigma"] == rep.min_sigma

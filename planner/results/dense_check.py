@@ -31,6 +31,7 @@ from dataclasses import asdict, dataclass, field
 import coal
 import numpy as np
 
+from ffplan.planner.model.batch import sigma_mins
 from ffplan.planner.model.body import body_clearances
 from ffplan.planner.model.batch import joint_origins
 from ffplan.planner.model.robot import Robot
@@ -77,6 +78,8 @@ class DenseReport:
     peak_torque_nm: float = math.nan      # max |tau| over samples and joints [N m]
     peak_rate_rad_s: float = math.nan     # max |qd| over samples and joints [rad/s]
     min_body_clearance_m: float = math.inf   # arm-body distance over the samples [m] (limits.body_clearance_m)
+    min_sigma: float = math.nan     # sigma_min of the mode's Jacobian over the samples [m/rad] (measured only)
+    min_sigma_t_s: float = math.nan   # its time [s]
     passed: bool = True
     reasons: list = field(default_factory=list)
 
@@ -227,5 +230,8 @@ def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> Dens
     _limits(problem.limits, robot, S, rep)
     if problem.limits.body_clearance_m is not None:
         _body(robot, S.q, S.t, rep)
+    sig = sigma_mins(robot, S.q, free_floating=problem.free_floating)
+    k = int(np.argmin(sig))
+    rep.min_sigma, rep.min_sigma_t_s = float(sig[k]), float(S.t[k])
     rep.passed = not rep.reasons
     return rep
