@@ -54,23 +54,26 @@ def test_vm_form_of_jstar_matches_pinocchio(name):
 
 @pytest.mark.parametrize("name", ["planar3", "spatial7"])
 def test_sigma_constraint_sign(name):
-    """planar (2 rows): both values >= 0 exactly when sigma_min >= eps; spatial: det sign."""
+    """All values >= 0 exactly when sigma_min >= eps (planar: det and trace; spatial: the
+    leading principal minors), also with two singular values below eps, where det S alone is
+    positive again."""
     robot = get_robot(name)
     b = get_blocks(robot)
     rng = np.random.default_rng(3)
+    two_below = 0
     for _ in range(10):
         q = robot.random_q(rng)
         s = np.linalg.svd(mo.generalized_jacobian(robot, q, rows=b.rows), compute_uv=False)
-        for eps, inside in ((0.9 * s[-1], True), (1.1 * s[-1], False)):
+        cases = [(0.9 * s[-1], True), (1.1 * s[-1], False)]
+        if len(s) > 2 and 1.1 * s[-2] < s[-3]:
+            cases.append((1.1 * s[-2], False))      # two eigenvalues of J J^T below eps^2
+        for eps, inside in cases:
             v = np.atleast_1d(_dm(b.sigma_con(q, eps)))
-            if robot.planar:
-                assert bool(np.all(v >= 0)) == inside
-            elif inside:
-                assert v[0] > 0
-            elif len(s) > 1 and 1.1 * s[-1] < s[-2]:
-                assert v[0] < 0          # exactly one eigenvalue below eps^2
-
-
+            assert bool(np.all(v >= 0)) == inside, (q, eps, s[-3:], v)
+            if len(s) > 2 and eps == 1.1 * s[-2] and v[-1] > 0:
+                two_below += 1                       # det S > 0 there: the old single row passed
+    if not robot.planar:
+        assert two_below > 0
 @pytest.mark.parametrize("name", ["planar3", "spatial6"])
 def test_torques_and_wrench_match_pinocchio(name):
     robot = get_robot(name)

@@ -18,11 +18,11 @@ needs only ``z2``.  With ``S = J* J*^T - eps^2 I`` (m x m):
 
 * m = 2 (planar position rows): ``det S >= 0`` and ``tr S >= 0`` together are
   *exactly* ``sigma_min >= eps``;
-* m > 2 (spatial "full" rows, 6 x n): ``det S >= 0`` at every knot.  It is
-  necessary, and sufficient as long as no two eigenvalues of ``J* J*^T``
-  cross ``eps^2`` between two knots (the start satisfies the margin, and a
-  single eigenvalue crossing makes ``det S`` change sign).  The plan reports
-  the measured ``min_sigma_jstar`` (pinocchio) either way.
+* m > 2 (spatial "full" rows, 6 x n): the m leading principal minors of ``S`` are >= 0
+  (Sylvester's criterion: ``S`` positive semidefinite at its boundary, so ``sigma_min >=
+  eps``).  ``det S >= 0`` alone also held with two eigenvalues of ``J* J*^T`` below
+  ``eps^2``, and Ipopt found such knots (sigma_min 0.0012 for a 0.02 margin).  The plan
+  reports the measured ``min_sigma_jstar`` (pinocchio) either way.
 """
 from __future__ import annotations
 
@@ -175,7 +175,7 @@ class Blocks:
         S = J @ J.T - eps ** 2 * ca.SX.eye(m)
         if m == 2:
             return ca.vertcat(S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0], S[0, 0] + S[1, 1])
-        return ca.det(S)
+        return ca.vertcat(*[ca.det(S[:k, :k]) for k in range(1, m + 1)])
 
     def _omega_expr(self, q, qd):
         """Base angular velocity under zero momentum, closed form, in base axes.
