@@ -25,7 +25,7 @@ from ffplan.planner.ocp.structure import OCP
 from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, resolve_with
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
-from ffplan.planner.planning.torque_limits import RESOLVE_RATIO, torque_ratio
+from ffplan.planner.planning.torque_limits import add_torque_limits
 from ffplan.planner.planning.trajectory import final_time
 from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
@@ -69,11 +69,5 @@ def keep_limits(req: Request, out: Outcome, builds: BuildCache, extra: dict,
     solution exceeds :data:`~ffplan.planner.planning.torque_limits.RESOLVE_RATIO` of them
     (``extra["body_resolve"]["torque_after"]``), then the singularity margin
     (:func:`~ffplan.planner.planning.attempt.add_sigma_margin`)."""
-    r, s = out.result, out.ocp.structure
-    if r.converged and req.problem.limits.torque is not None and not s.torque:
-        ratio = torque_ratio(out.ocp, out.transcription.unpack(r.x))
-        if ratio > RESOLVE_RATIO:
-            rec = extra["body_resolve"]["torque_after"] = {"peak_torque_ratio_before": ratio}
-            out = resolve_with(req, out, builds, extra, rec, "torque", "the torque limits", piw,
-                               sigma=s.sigma, torque=True, body=True)
+    out = add_torque_limits(req, out, builds, extra, piw, record_in=extra["body_resolve"], key="torque_after")
     return add_sigma_margin(req, out, builds, extra, piw)

@@ -14,16 +14,13 @@ margin.  The verify step checks the torques densely either way.
 """
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.model import batch
-from ffplan.planner.ocp import solve as solve_mod
-from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning.attempt import Outcome, timed_out
+from ffplan.planner.planning.attempt import Outcome, resolve_with
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
 
@@ -62,29 +59,18 @@ def torque_ratio(ocp, sol: dict) -> float:
 
 
 def add_torque_limits(req: Request, out: Outcome, builds: BuildCache, extra: dict,
-                      piw: PIWCache | None = None) -> Outcome:
+                      piw: PIWCache | None = None, record_in: dict | None = None,
+                      key: str = "torque_resolve") -> Outcome:
     """Re-solve with the torque constraint when the converged solution, solved without it,
-    asks more than :data:`RESOLVE_RATIO` of the limits (in place; ``extra["torque_resolve"]``
-    records it; ``piw``: the PIW cache of the OCP's PIW band)."""
-    r = out.result
-    lim = req.problem.limits
-    if not (r.converged and lim.torque is not None and not out.ocp.structure.torque):
+    asks more than :data:`RESOLVE_RATIO` of the limits (in place, keeping the solution's other
+    constraints; ``record_in[key]`` records it, default ``extra["torque_resolve"]``; ``piw``: the
+    PIW cache of the OCP's PIW band)."""
+    r, s = out.result, out.ocp.structure
+    if not (r.converged and req.problem.limits.torque is not None and not s.torque):
         return out
     ratio = torque_ratio(out.ocp, out.transcription.unpack(r.x))
     if ratio <= RESOLVE_RATIO:
         return out
-    t_build = time.perf_counter()
-    ocp2 = build_ocp(req.problem, sigma=out.ocp.structure.sigma, torque=True, piw_cache=piw)
-    b2, fresh2 = builds.get(ocp2)
-    if fresh2:                  # a first build is one-time set-up: not charged to the budget
-        req.extend_budget(time.perf_counter() - t_build)
-    bounds = b2.transcription.bounds(ocp2)
-    extra["torque_resolve"] = {"peak_torque_ratio_before": ratio, "built_now": fresh2}
-    remaining = req.remaining()
-    if remaining <= 0:
-        out.result = timed_out(r, "the torque limits")
-        return out
-    r2 = solve_mod.run(b2.solver, r.x, ocp2.p, *bounds, time_budget_s=remaining)
-    out.record(r2, extra, {"kind": "torque"})
-    out.ocp, out.transcription = ocp2, b2.transcription
-    return out
+    rec = (extra if record_in is None else record_in)[key] = {"peak_torque_ratio_before": ratio}
+    return resolve_with(req, out, builds, extra, rec, "torque", "the torque limits", piw,
+                        sigma=s.sigma, torque=True, body=s.body)
