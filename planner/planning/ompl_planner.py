@@ -70,7 +70,9 @@ def rrt_connect(dim: int, low, high, valid, start, goal, time_limit: float,
     planner = og.RRTConnect(si)
     planner.setRange(range_frac * float(np.max(np.asarray(high) - np.asarray(low))))
     ss.setPlanner(planner)
-    ss.solve(float(time_limit))
+    # A plain timed condition: ``solve(seconds)`` adds, from 1 s up, a thread that polls the
+    # clock every 10 ms, and joining it costs about a millisecond a query (docs/benchmarks.md).
+    ss.solve(ob.timedPlannerTerminationCondition(float(time_limit)))
     if not ss.haveExactSolutionPath():
         return None
     ss.simplifySolution()
