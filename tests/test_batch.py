@@ -86,3 +86,18 @@ def test_base_frame_points_of_a_prismatic_joint(tmp_path):
     Q = np.array([robot.random_q(np.random.default_rng(k)) for k in range(K)])
     np.testing.assert_allclose(bt.base_frame_points(robot, Q), bt.joint_origins(robot, None, Q, full=True),
                                rtol=0, atol=FK_TOL)
+
+
+def test_the_kept_mass_blocks_follow_the_samples(samples):
+    """The one-entry memo of the crba pass (``Robot.last_mass_blocks``) serves a second call at
+    the same samples and never a call at other samples (nor a change made in place)."""
+    robot, Q, _, _, _ = samples
+    first = bt.base_rate_maps(robot, Q)
+    assert bt.base_rate_maps(robot, Q.copy()) is first          # same samples: one crba pass
+    Q2 = Q.copy()
+    Q2[0, 0] += 0.3                                              # moved in place
+    np.testing.assert_allclose(bt.base_rate_maps(robot, Q2), [mo.base_rate_map(robot, q) for q in Q2],
+                               rtol=0, atol=TOL)
+    np.testing.assert_allclose(bt.base_rate_maps(robot, Q[:5]), [mo.base_rate_map(robot, q) for q in Q[:5]],
+                               rtol=0, atol=TOL)
+    assert not first.flags.writeable

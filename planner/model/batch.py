@@ -37,20 +37,36 @@ def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
     return np.column_stack([B[:, :3], quat, Q])
 
 
-def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray]:
-    """``A = M_bb`` (K, nb, nb) symmetric and ``B = M_bq`` (K, nb, n) from crba's upper triangle."""
+def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``A = M_bb`` (K, nb, nb) symmetric, ``B = M_bq`` (K, nb, n), ``M`` (K, nv, nv, upper
+    triangle) from crba, and the base rate maps ``Z = -A^-1 B`` (K, nb, n).  The last result
+    is kept on the robot (``Robot.last_mass_blocks``): the dense check asks for the torques and
+    then sigma_min at the same samples, and one crba pass serves both (read-only arrays)."""
+    QF = np.ascontiguousarray(QF, dtype=float)
+    key = (QF.shape, QF.tobytes())
+    last = robot.last_mass_blocks
+    if last is not None and last[0] == key:
+        return last[1]
+    out = _crba_blocks(robot, QF)
+    for a in out:
+        a.flags.writeable = False
+    robot.last_mass_blocks = (key, out)
+    return out
+
+
+def _crba_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     nb, model, data = robot.nb, robot.model, robot.data
     M = np.empty((len(QF), model.nv, model.nv))
     for k, qf in enumerate(QF):
         M[k] = pin.crba(model, data, qf)
     A = np.triu(M[:, :nb, :nb]) + np.swapaxes(np.triu(M[:, :nb, :nb], 1), 1, 2)
-    return A, M[:, :nb, nb:], M
+    B = M[:, :nb, nb:]
+    return A, B, M, -np.linalg.solve(A, B)
 
 
 def base_rate_maps(robot: Robot, Q) -> np.ndarray:
     """Z = -A^-1 B at each sample (base twist, LOCAL frame, from joint rates). Shape (K, nb, n)."""
-    A, B, _ = _mass_blocks(robot, qfull_batch(robot, None, Q))
-    return -np.linalg.solve(A, B)
+    return _mass_blocks(robot, qfull_batch(robot, None, Q))[3]
 
 
 def base_twists(robot: Robot, Q, QD) -> np.ndarray:
@@ -123,10 +139,9 @@ def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:
     """
     Q, QD, QDD = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, QDD))
     QF = qfull_batch(robot, None, Q)
-    A, B, M = _mass_blocks(robot, QF)
+    A, B, M, Z = _mass_blocks(robot, QF)
     nb, n = robot.nb, robot.n
     Mqq = np.triu(M[:, nb:, nb:]) + np.swapaxes(np.triu(M[:, nb:, nb:], 1), 1, 2)
-    Z = -np.linalg.solve(A, B)
     V = np.concatenate([np.einsum("kij,kj->ki", Z, QD), QD], axis=1)
     h = np.empty((len(Q), nb + n))
     for k in range(len(Q)):
