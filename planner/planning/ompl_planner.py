@@ -57,7 +57,11 @@ def rrt_connect(dim: int, low, high, valid, start, goal, time_limit: float,
     space.setBounds(b)
     ss = og.SimpleSetup(space)
     idx = range(dim)
-    if as_tuple:
+    if as_tuple and dim == 2:       # most queries: the plane; no generator per check
+        ss.setStateValidityChecker(lambda s: bool(valid((s[0], s[1]))))
+    elif as_tuple and dim == 3:
+        ss.setStateValidityChecker(lambda s: bool(valid((s[0], s[1], s[2]))))
+    elif as_tuple:
         ss.setStateValidityChecker(lambda s: bool(valid(tuple(s[i] for i in idx))))
     else:
         ss.setStateValidityChecker(lambda s: bool(valid(np.array([s[i] for i in idx]))))
