@@ -89,7 +89,7 @@ def test_base_frame_points_of_a_prismatic_joint(tmp_path):
 
 
 def test_the_kept_mass_blocks_follow_the_samples(samples):
-    """The one-entry memo of the crba pass (``Robot.last_mass_blocks``) serves a second call at
+    """The one-entry memo of the crba pass (one entry per robot) serves a second call at
     the same samples and never a call at other samples (nor a change made in place)."""
     robot, Q, _, _, _ = samples
     first = bt.base_rate_maps(robot, Q)

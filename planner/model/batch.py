@@ -13,6 +13,8 @@ origin of W).
 """
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 import pinocchio as pin
 
@@ -37,20 +39,25 @@ def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
     return np.column_stack([B[:, :3], quat, Q])
 
 
+_LAST_BLOCKS: dict[int, tuple] = {}    # id(robot) -> (weak reference, samples key, blocks)
+
+
 def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``A = M_bb`` (K, nb, nb) symmetric, ``B = M_bq`` (K, nb, n), ``M`` (K, nv, nv, upper
     triangle) from crba, and the base rate maps ``Z = -A^-1 B`` (K, nb, n).  The last result
-    is kept on the robot (``Robot.last_mass_blocks``): the dense check asks for the torques and
-    then sigma_min at the same samples, and one crba pass serves both (read-only arrays)."""
+    per robot is kept (:data:`_LAST_BLOCKS`): the dense check asks for the torques and then
+    sigma_min at the same samples, and one crba pass serves both (read-only arrays)."""
     QF = np.ascontiguousarray(QF, dtype=float)
     key = (QF.shape, QF.tobytes())
-    last = robot.last_mass_blocks
-    if last is not None and last[0] == key:
-        return last[1]
+    last = _LAST_BLOCKS.get(id(robot))
+    if last is not None and last[0]() is robot and last[1] == key:
+        return last[2]
     out = _crba_blocks(robot, QF)
     for a in out:
         a.flags.writeable = False
-    robot.last_mass_blocks = (key, out)
+    for k in [k for k, v in _LAST_BLOCKS.items() if v[0]() is None]:    # robots gone
+        del _LAST_BLOCKS[k]
+    _LAST_BLOCKS[id(robot)] = (weakref.ref(robot), key, out)
     return out
 
 

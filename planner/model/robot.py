@@ -73,7 +73,6 @@ class Robot:
         self.total_mass = float(sum(inert.mass for inert in self.model.inertias))
         self.base_mass = float(self.model.inertias[1].mass)
         self.arm_mass = self.total_mass - self.base_mass
-        self.last_mass_blocks = None   # ffplan.planner.model.batch's one-entry memo (key, arrays)
 
     # --- configuration helpers -------------------------------------------------
     def identity_base(self) -> np.ndarray:
