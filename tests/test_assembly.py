@@ -17,7 +17,8 @@ TOL_HESS = 1e-10           # interval-assembled Hessian vs CasADi's own (relativ
 
 @pytest.mark.parametrize("name,sigma", [("planar3-reach", False), ("planar3-time", False),
                                         ("planar3-edm", False), ("planar3-obstacle", False),
-                                        ("spatial7-reach", False), ("spatial7-reach", True)])
+                                        ("spatial7-reach", False), ("spatial7-reach", True),
+                                        ("planar3-edm", True)])
 def test_interval_hessian_is_the_lagrangian_hessian(name, sigma):
     """The NLP's Hessian of the Lagrangian assembled from per-interval blocks (with the
     chain rule through the base rate at its nodes) equals CasADi's MX Hessian of
@@ -43,12 +44,15 @@ def test_interval_hessian_is_the_lagrangian_hessian(name, sigma):
     assert ref.sparsity_out(0).is_subset(tr.hess_lag.sparsity_out(0))
 
 
-@pytest.mark.parametrize("name", ["planar3-time", "planar3-edm", "planar3-obstacle", "spatial7-reach"])
-def test_interval_jacobian_is_the_constraint_jacobian(name):
-    """The constraint Jacobian assembled from per-interval blocks equals CasADi's MX Jacobian of g
-    (and its g the NLP's g) at a random point."""
+@pytest.mark.parametrize("name,sigma", [("planar3-time", False), ("planar3-edm", False),
+                                        ("planar3-obstacle", False), ("spatial7-reach", False),
+                                        ("spatial7-reach", True), ("planar3-edm", True)])
+def test_interval_jacobian_is_the_constraint_jacobian(name, sigma):
+    """The constraint Jacobian assembled from per-interval blocks (with the chain rule through
+    the closed values: the base rate, the margin inside an interval) equals CasADi's MX Jacobian
+    of g (and its g the NLP's g) at a random point."""
     pr = load_problem(name)
-    ocp = build_ocp(pr, sigma=False)
+    ocp = build_ocp(pr, sigma=sigma)
     tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
     assert tr.solver_options().get("jac_g") is tr.jac_g
     ref = ca.Function("ref", [tr.x, tr.p], [tr.g, ca.jacobian(tr.g, tr.x)])

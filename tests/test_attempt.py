@@ -1,11 +1,13 @@
-"""ffplan.planner.planning.attempt: why no solve started, sigma_min at the knots, and the lazy
-singularity margin (only a converged solution below the margin is re-solved, from the seed
-when the seed keeps the margin)."""
+"""ffplan.planner.planning.attempt: why no solve started, sigma_min at the knots and along the
+joint path, and the lazy singularity margin (only a converged solution below the margin
+somewhere along its path is re-solved, from the seed when the seed keeps the margin)."""
 from __future__ import annotations
 
 import time
 
 import numpy as np
+import pytest
+from sigma_util import CROSSINGS, crossing_path
 
 from ffplan.planner.errors import PlanTimeoutError, SolverFailedError
 from ffplan.planner.model import momentum as mo
@@ -15,11 +17,13 @@ from ffplan.planner.planning.attempt import (
     Outcome,
     add_sigma_margin,
     no_start_error,
+    path_sigmas,
     sigma_knots,
     sigma_start,
 )
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import load_request
+from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
 
 def test_no_start_is_a_timeout_only_when_the_budget_is_gone():
@@ -83,3 +87,55 @@ def test_margin_re_solve_starts_from_the_attempt_start_when_that_keeps_the_margi
     assert how == "solution" and x0 is near
     out.start = None
     assert sigma_start(out, margin)[1] == "solution"
+
+
+class _Asked(Exception):
+    """Raised by :class:`_StopAtBuild` when the re-solve asks for its structure."""
+
+
+class _StopAtBuild:
+    """A build cache that records the OCP a re-solve asks for and stops the re-solve there."""
+
+    def __init__(self):
+        self.asked = None
+
+    def get(self, ocp):
+        self.asked = ocp
+        raise _Asked
+
+
+def test_margin_is_added_when_the_path_dips_below_it_between_the_knots():
+    """A converged solution whose every knot keeps the margin but whose joint path straightens
+    the arm between two knots is re-solved with the margin rows: path_sigmas is pinocchio's
+    sigma_min(J*) along the interval's own double integrator at the dense check's times."""
+    req = load_request("planar3-reach")
+    margin, robot = req.problem.solver.sigma_margin, req.robot
+    ocp = build_ocp(req.problem, sigma=False)
+    tr = BuildCache().get(ocp)[0].transcription
+    N, T = ocp.structure.N, req.problem.horizon.duration
+    h = T / N
+    _, q, qd, u = crossing_path(*CROSSINGS["planar3-reach"], N, N // 2, h)
+    x = tr.pack({"q": q, "qd": qd, "u": u, "T": T})
+    sol = tr.unpack(x)
+    assert sigma_knots(ocp, sol["q"]).min() >= margin               # a knot check keeps it
+    taus = np.arange(SAMPLES_PER_INTERVAL) / SAMPLES_PER_INTERVAL * h
+    pts = [q[i] + qd[i] * tau + 0.5 * u[i] * tau ** 2 for i in range(N) for tau in taus] + [q[-1]]
+    ref = np.array([mo.sigma_min(robot, qq, free_floating=True) for qq in pts])
+    got = path_sigmas(ocp, sol)
+    assert got == pytest.approx(ref, rel=1e-9, abs=1e-12)
+    assert got.min() < 0.5 * margin
+    ok = SolveResult(x, np.zeros(tr.nx), np.zeros(tr.ng), 0.0, np.zeros(tr.ng), "Solve_Succeeded",
+                     "converged", 3, 0.1)
+    out, extra, builds = Outcome(ocp=ocp, transcription=tr, result=ok), {"attempts": []}, _StopAtBuild()
+    with pytest.raises(_Asked):
+        add_sigma_margin(req, out, builds, extra)
+    assert builds.asked.structure.sigma                            # the structure with the rows
+    rec = extra["sigma_resolve"]
+    assert rec["min_sigma_before"] == pytest.approx(ref.min(), rel=1e-9, abs=1e-12)
+    assert rec["min_sigma_knots_before"] >= margin and rec["start"] == "solution"
+    rest = tr.pack({"q": np.tile(q[0], (N + 1, 1)), "T": T})      # at rest, clear of the margin
+    out = Outcome(ocp=ocp, transcription=tr, result=SolveResult(
+        rest, np.zeros(tr.nx), np.zeros(tr.ng), 0.0, np.zeros(tr.ng), "Solve_Succeeded", "converged", 3, 0.1))
+    extra, builds = {"attempts": []}, _StopAtBuild()
+    assert add_sigma_margin(req, out, builds, extra) is out
+    assert builds.asked is None and "sigma_resolve" not in extra

@@ -1,11 +1,13 @@
 """The dense check between knots (ffplan.planner.results.dense_check): a solved plan passes, and
-an obstacle or a joint limit crossed only between the knots, built on purpose, is caught."""
+an obstacle, a joint limit or a singular configuration crossed only between the knots, built on
+purpose, is caught."""
 from __future__ import annotations
 
 import dataclasses
 
 import numpy as np
 import pytest
+from sigma_util import CROSSINGS, crossing_plan
 
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.geometry import arm_segments, min_clearance, segment_distance
@@ -133,3 +135,44 @@ def test_sigma_min_between_the_knots_is_measured(solved):
     assert rep.min_sigma_t_s == pytest.approx(t[int(np.argmin(ref))])
     assert rep.min_sigma <= p.metrics["min_sigma_jstar"] + 1e-12
     assert rep.to_dict()["dense_min_sigma"] == rep.min_sigma
+
+
+@pytest.mark.parametrize("name", sorted(CROSSINGS))
+def test_singular_configuration_crossed_between_knots_is_caught(name):
+    """A plan through the arm-straight / elbow-straight configuration at the midpoint of one knot
+    interval, every knot outside solver.sigma_margin (pinocchio, per knot): the dense check fails
+    it for that reason alone, naming the margin, its value and its time."""
+    problem, p = crossing_plan(name, N=4, k=1)
+    robot, margin = problem.robot_model(), problem.solver.sigma_margin
+    knots = [mo.sigma_min(robot, qq, free_floating=True) for qq in p.q]
+    assert min(knots) >= margin                           # a knot check passes it
+    rep = dc.dense_check(p, problem)
+    t = dc.dense_times(p.t)
+    q, _, _ = hermite(np.asarray(p.t), np.asarray(p.q), np.asarray(p.qd), t)
+    ref = np.array([mo.sigma_min(robot, qq, free_floating=True) for qq in q])
+    assert rep.min_sigma == pytest.approx(ref.min(), rel=1e-9, abs=1e-12)
+    assert rep.min_sigma < 0.5 * margin
+    assert rep.min_sigma_t_s == pytest.approx(0.5 * (p.t[1] + p.t[2]))    # the crossing's midpoint
+    assert not rep.passed and len(rep.reasons) == 1, rep.reasons
+    assert "solver.sigma_margin" in rep.reasons[0] and f"t = {rep.min_sigma_t_s:.4g} s" in rep.reasons[0]
+    assert f"sigma_min {rep.min_sigma:.3g}" in rep.reasons[0]
+    off = dataclasses.replace(problem, solver=dataclasses.replace(problem.solver, sigma_margin=0.0))
+    assert dc.dense_check(p, off).passed                  # no margin: measured, not checked
+
+
+def _with_margin(problem, margin):
+    return dataclasses.replace(problem, solver=dataclasses.replace(problem.solver, sigma_margin=margin))
+
+
+def test_sigma_gate_allows_a_sag_of_its_named_tolerance(solved):
+    """Between the OCP's points sigma_min may sag below the margin by DENSE_SIGMA_REL_TOL of it:
+    the solved plan's own dense minimum passes a margin it sags below by half the tolerance and
+    fails one it sags below by twice it."""
+    problem, p = solved
+    low = dc.dense_check(p, problem).min_sigma
+    assert low > 0
+    tol = dc.DENSE_SIGMA_REL_TOL
+    ok = dc.dense_check(p, _with_margin(problem, low / (1.0 - 0.5 * tol)))
+    assert ok.passed, ok.reasons
+    bad = dc.dense_check(p, _with_margin(problem, low / (1.0 - 2.0 * tol)))
+    assert not bad.passed and [r for r in bad.reasons if "solver.sigma_margin" in r] == bad.reasons

@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 from indep_util import base_held_torques, free_floating_base, hermite_at, jet_fuel
 from plan_util import make_plan
+from sigma_util import crossing_plan
 
 from ffplan.planner.planning.attempt import SIGMA_SLACK
 from ffplan.planner.planning.pipeline import solved_plan
 from ffplan.planner.planning.request import load_request
 from ffplan.planner.planning.verify import ATT_GOAL_TOL_RAD, GOAL_TOL_M, check_reasons, mark_failed, verify
+from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.robot import attitude_distance
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.results.dense_check import dense_times
@@ -165,3 +167,25 @@ def test_a_torque_over_the_limit_fails_unless_the_problem_ignores_it():
     p = solved_plan(free, arrays, {"ee_error_m": 0.0, "min_sigma_jstar": 1.0,
                                    "fuel": sum(jet_fuel(req.robot, *arrays[:3], plan.base[0]))}, {})
     assert verify(p, free.problem) == [] and p.metrics["limits_ignored"] == ["effort"]
+
+
+def test_a_plan_crossing_a_singular_configuration_between_knots_fails():
+    """Every knot keeps solver.sigma_margin (pinocchio) and the replay meets the goal, but the
+    path straightens the arm between two knots: the dense check's reason makes it fail, naming
+    the margin."""
+    _, plan = crossing_plan("planar3-reach")
+    req = load_request("planar3-reach", {
+        "start": {"q": plan.q[0].tolist(), "base": plan.base[0].tolist()},
+        "goal": {"ee_position": plan.ee[-1].tolist(), "base_attitude": float(plan.base[-1, 2])}})
+    robot = req.robot
+    knots = min(mo.sigma_min(robot, qq, free_floating=True) for qq in plan.q)
+    assert req.problem.solver.sigma_margin > 0 and knots >= req.problem.solver.sigma_margin
+    p = solved_plan(req, (plan.t, plan.q, plan.qd, plan.base, plan.ee),
+                    {"ee_error_m": 0.0, "min_sigma_jstar": knots, "fuel": None}, {})
+    reasons = verify(p, req.problem)
+    margin = req.problem.solver.sigma_margin
+    assert len(reasons) == 1 and f"solver.sigma_margin = {margin:g}" in reasons[0], reasons
+    assert not p.verification["passed"] and p.verification["reasons"] == reasons
+    assert p.verification["dense_min_sigma"] < 0.5 * req.problem.solver.sigma_margin
+    mark_failed(p, reasons)
+    assert p.status == "failed" and "solver.sigma_margin" in p.error["message"]

@@ -13,8 +13,11 @@ intervals.  These functions are handed to ``nlpsol`` (``hess_lag``, ``jac_g``,
 With the base rate in closed form the interval function sees omega at its
 nodes as placeholder symbols, and the Hessian uses the chain rule through them
 (:func:`closed_hessian`): omega's second derivatives are taken in its 2n node
-arguments, not through the attitude step and the costs.  Both are checked
-entry by entry against CasADi's own derivatives in ``tests/test_assembly.py``.
+arguments, not through the attitude step and the costs.  A term may close other
+values the same way (:meth:`ffplan.planner.ocp.gauss.Interval.closed`: the singularity
+margin inside an interval, whose second derivatives are then taken in the n joints
+there, not in the interval's 3n + 1 variables).  Both are checked entry by entry
+against CasADi's own derivatives in ``tests/test_assembly.py``.
 """
 from __future__ import annotations
 
@@ -46,9 +49,12 @@ class IntervalExpressions:
         g, costs: constraint rows (ngi,) and interval costs (ncost,).
         g_phi, costs_phi: the same in the placeholders ``o`` of the closed base rate
             (equal to ``g, costs`` when there are none).
-        o: placeholder symbols of omega at the nodes (na M,), or None.
-        nodes: node states ``y_j = (q, qd)`` at the base-rate nodes (closed base rate).
-        om_all: ``omega(y_j)`` stacked, what ``o`` stands for.
+        o: placeholder symbols of the closed values (omega at the base-rate nodes, then
+            those of :meth:`ffplan.planner.ocp.gauss.Interval.closed`), or None.
+        nodes: the arguments ``y_j`` of the closed values (``(q, qd)`` at the base-rate nodes).
+        om_all: the closed values stacked, what ``o`` stands for.
+        derivs: per node ``(k_j, d_j)``: its number of values and ``d_j(y, lam) -> (W, H)``,
+            their Jacobian in ``y`` (k_j, dim y) and the Hessian of ``lam . value`` in ``y``.
         function: ``interval(x_k, x_k+1, u_k, h, p) -> (g, costs)``.
     """
 
@@ -62,6 +68,7 @@ class IntervalExpressions:
     nodes: list
     om_all: ca.SX | None
     function: ca.Function
+    derivs: list = field(default_factory=list)
 
     @property
     def ngi(self) -> int:
@@ -89,11 +96,12 @@ class DerivativeBlocks:
     info: dict = field(default_factory=dict)
 
 
-def closed_hessian(L_phi, z, o, ys, blocks: Blocks, n: int, om_all):
-    """Exact Hessian in ``z`` of ``L(z) = L_phi(z, o(z))``, ``o_j = omega(y_j(z))``.
+def closed_hessian(L_phi, z, o, ys, derivs: list, om_all):
+    """Exact Hessian in ``z`` of ``L(z) = L_phi(z, o(z))``, ``o_j = v_j(y_j(z))``.
 
-    The chain rule with the base rate's own derivatives at every node
-    (``W_j = d omega / d y``, ``H_j = d^2 (lam_j . omega) / d y^2`` with ``lam_j = dL_phi/do_j``,
+    The chain rule with the closed values' own derivatives at every node (``derivs[j] =
+    (k_j, d_j)``, ``d_j(y, lam) -> (W_j, H_j)``: ``W_j = d v_j / d y``, ``H_j = d^2 (lam_j . v_j)
+    / d y^2`` with ``lam_j = dL_phi/do_j``; the base rate's are
     :attr:`ffplan.planner.ocp.blocks.Blocks.omega_derivs`):
     ``L_zz + L_zo J + J^T L_oz + J^T L_oo J + sum_j Y_j^T H_j Y_j + sum_jk (lam_j^T W_j)_k y_jk''``
     with ``Y_j = dy_j/dz``, ``J = [W_j Y_j]``.  ``omega``'s Hessian is taken in the 2n node
@@ -104,12 +112,12 @@ def closed_hessian(L_phi, z, o, ys, blocks: Blocks, n: int, om_all):
     Hfull, gfull = ca.hessian(L_phi, ca.vertcat(z, o))
     Hzz, Hzo, Hoo = Hfull[:nzv, :nzv], Hfull[:nzv, nzv:], Hfull[nzv:, nzv:]
     lam = gfull[nzv:]
-    na = o.numel() // len(ys)
-    Js, extra = [], ca.SX(nzv, nzv)
-    for j, y in enumerate(ys):
+    Js, extra, off = [], ca.SX(nzv, nzv), 0
+    for y, (k, d) in zip(ys, derivs):
         Y = ca.jacobian(y, z)
-        lj = lam[j * na:(j + 1) * na]
-        Wy, Hy = blocks.omega_derivs(y[:n], y[n:], lj)
+        lj = lam[off:off + k]
+        off += k
+        Wy, Hy = d(y, lj)
         Js.append(Wy @ Y)
         extra += Y.T @ Hy @ Y
         gy = (lj.T @ Wy).T
@@ -136,7 +144,7 @@ def _hessian_block(ie: IntervalExpressions, blocks: Blocks, n: int, chain: bool)
     wc = ca.SX.sym("wc", ie.ncost)              # lam_f * cost weights
     if chain:
         Hk = ca.triu(closed_hessian(ca.dot(lg, ie.g_phi) + ca.dot(wc, ie.costs_phi), ie.z,
-                                    ie.o, ie.nodes, blocks, n, ie.om_all))
+                                    ie.o, ie.nodes, ie.derivs, ie.om_all))
     else:
         Hk = ca.triu(ca.hessian(ca.dot(lg, ie.g) + ca.dot(wc, ie.costs), ie.z)[0])
     return ca.Function("hess_interval", [*ie.args, lg, wc], [Hk.nz[:]], CSE), Hk.sparsity()
@@ -144,9 +152,7 @@ def _hessian_block(ie: IntervalExpressions, blocks: Blocks, n: int, chain: bool)
 
 def _jacobian_block(ie: IntervalExpressions, blocks: Blocks, n: int, chain: bool):
     if chain:
-        na = ie.o.numel() // len(ie.nodes)
-        Jo = [blocks.omega_derivs(y[:n], y[n:], ca.SX.zeros(na))[0] @ ca.jacobian(y, ie.z)
-              for y in ie.nodes]
+        Jo = [d(y, ca.SX.zeros(k))[0] @ ca.jacobian(y, ie.z) for y, (k, d) in zip(ie.nodes, ie.derivs)]
         Jk = ca.jacobian(ie.g_phi, ie.z) + ca.jacobian(ie.g_phi, ie.o) @ ca.vertcat(*Jo)
         Jk = ca.substitute(Jk, ie.o, ie.om_all)
     else:

@@ -70,7 +70,8 @@ class Blocks:
       6 x n spatial full, as :func:`ffplan.planner.model.momentum.singularity_rows`)
     * ``sigma_con(q, eps)`` -> constraint values >= 0 for ``sigma_min(J*) >= eps``;
       ``sigma_con_fixed(q, eps)`` the same for the fixed-base Jacobian (free-flying: the
-      base is held, so its singularities are the fixed-base ones)
+      base is held, so its singularities are the fixed-base ones); their derivatives in ``q``
+      for the chain rule: :meth:`margin_derivs`
     * ``torque_ff(q, qd, qdd)`` -> joint torques of the free-floating system (H* qdd + c*) [N m]
     * ``torque_fixed(q, qd, qdd)`` -> joint torques with the base held (free-flying) [N m]
     * ``wrench(q, qd, qdd)`` -> jet wrench (nb,) [N, N m]
@@ -88,6 +89,7 @@ class Blocks:
         q, qd, qdd = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
         self._qdd_sym = (q, qd, qdd)
         self._torque_ff = None
+        self._margin_derivs = {}
         self.ang = slice(2, 3) if robot.planar else slice(3, 6)
         z2 = self._base_rate(q, qd)
         self._kinematics(q)
@@ -167,6 +169,21 @@ class Blocks:
             "torque_fixed", [q, qd, qdd],
             [twin.rnea(ident, q, ca.vertcat(zero_b, qd), ca.vertcat(zero_b, qdd))[nb:]])
         self.wrench = ca.Function("wrench", [q, qd, qdd], [twin.jet_wrench(q, qd, qdd)])
+
+    def margin_derivs(self, fixed: bool = False) -> ca.Function:
+        """``(q, eps, lam) -> (W, H)``: the Jacobian in ``q`` of ``sigma_con`` (``fixed``:
+        ``sigma_con_fixed``) (m', n) and the Hessian of ``lam . sigma_con`` in ``q`` (n, n), for
+        the chain rule through a margin inside an interval
+        (:meth:`ffplan.planner.ocp.gauss.Interval.closed`); built on first use."""
+        if fixed not in self._margin_derivs:
+            sig = self.sigma_con_fixed if fixed else self.sigma_con
+            q, eps = ca.SX.sym("q", self.robot.n), ca.SX.sym("eps")
+            lam = ca.SX.sym("lam", sig.size1_out(0))
+            v = sig(q, eps)
+            self._margin_derivs[fixed] = ca.Function(
+                "margin_derivs", [q, eps, lam], [ca.jacobian(v, q), ca.hessian(ca.dot(lam, v), q)[0]],
+                ["q", "eps", "lam"], ["W", "H"])
+        return self._margin_derivs[fixed]
 
     @staticmethod
     def _margin(J, eps):

@@ -187,6 +187,7 @@ class Interval(_Frame):
                             if var.nnd else self.node_states)
         self.omega_symbols = None
         self.omegas = self._node_omegas()
+        self._closed = []           # (placeholder, y, value, (k, derivs)) of :meth:`closed`
 
     @property
     def args(self) -> tuple:
@@ -217,15 +218,40 @@ class Interval(_Frame):
         self.omega_symbols = ca.SX.sym("o", na * M)
         return [self.omega_symbols[j * na:(j + 1) * na] for j in range(M)]
 
+    def closed(self, value, y, derivs):
+        """A placeholder (SX (k,)) for ``value``, an SX function of ``y`` (an SX vector of the
+        interval's symbols) and the parameters ``p`` alone, which the derivative blocks
+        differentiate by the chain rule
+        (:func:`ffplan.planner.ocp.assembly.closed_hessian`): ``derivs(y, lam) -> (W, H)``, its
+        Jacobian in ``y`` (k, dim y) and the Hessian of ``lam . value`` in ``y``."""
+        k = int(value.numel())
+        sym = ca.SX.sym(f"closed{len(self._closed)}", k)
+        self._closed.append((sym, y, value, (k, derivs)))
+        return sym
+
     def closed_form(self):
-        """``(o, nodes, omega(nodes))`` of a closed base rate: the placeholders, the node
-        states ``vertcat(q, qd)`` and the base rate they stand for; None otherwise."""
-        if self.omega_symbols is None:
+        """``(o, nodes, values, derivs)`` of the closed values: the placeholders, their arguments
+        (the node states ``vertcat(q, qd)`` of a closed base rate, then those of
+        :meth:`closed`), what they stand for and their derivatives ``(k_j, d_j)``; None when
+        there are none."""
+        syms, nodes, vals, derivs = [], [], [], []
+        if self.omega_symbols is not None:
+            n, b = self.s.n, self.blocks
+            na = self.omega_symbols.numel() // len(self.node_states)
+            for qq, qqd in self.node_states:
+                y = ca.vertcat(qq, qqd)
+                nodes.append(y)
+                vals.append(b.omega(y[:n], y[n:]))
+                derivs.append((na, lambda yy, lam: b.omega_derivs(yy[:n], yy[n:], lam)))
+            syms.append(self.omega_symbols)
+        for sym, y, value, d in self._closed:
+            syms.append(sym)
+            nodes.append(y)
+            vals.append(value)
+            derivs.append(d)
+        if not syms:
             return None
-        n = self.s.n
-        nodes = [ca.vertcat(qq, qqd) for qq, qqd in self.node_states]
-        om = ca.vertcat(*[self.blocks.omega(y[:n], y[n:]) for y in nodes])
-        return self.omega_symbols, nodes, om
+        return ca.vertcat(*syms), nodes, ca.vertcat(*vals), derivs
 
     def attitude_end(self):
         """The attitude at the interval end from its start along the node omegas."""
@@ -260,13 +286,14 @@ def interval_expressions(ctx: Interval, terms: TermSet) -> tuple[IntervalExpress
     g = ca.vertcat(*[ca.vec(e) for _, e in groups])
     costs = ca.vertcat(*[t.expr(ctx) for t in terms.costs])
     g_phi, costs_phi, closed = g, costs, ctx.closed_form()
-    o, nodes, om_all = closed if closed is not None else (None, [], None)
+    o, nodes, om_all, derivs = closed if closed is not None else (None, [], None, [])
     if closed is not None:
         F_phi = ca.Function("interval_o", [*ctx.args, o], [g_phi, costs_phi])
         g, costs = F_phi(*ctx.args, om_all)
     F = ca.Function("interval", list(ctx.args), [g, costs])
     ie = IntervalExpressions(args=ctx.args, z=ctx.z, g=g, costs=costs, g_phi=g_phi,
-                             costs_phi=costs_phi, o=o, nodes=nodes, om_all=om_all, function=F)
+                             costs_phi=costs_phi, o=o, nodes=nodes, om_all=om_all, function=F,
+                             derivs=derivs)
     return ie, groups
 
 

@@ -17,9 +17,10 @@ from ffplan.planner.ocp.quaternion import attitude_rot
 from ffplan.planner.ocp.term import Constraint
 
 __all__ = ["FuelSlack", "TorqueLimits", "SigmaMargin", "PIWBand", "ObstacleClearance", "BodyClearance",
-           "world_points", "to_world", "attitude_at", "SMOOTH_M"]
+           "world_points", "to_world", "attitude_at", "SMOOTH_M", "SIGMA_FRACTIONS"]
 
 SMOOTH_M = 1e-4   # smoothing of the obstacle distance at 0 [m]: overstates it by <= SMOOTH_M^2 / 2d
+SIGMA_FRACTIONS = (0.5, 1.0)   # where in an interval (fractions of h) SigmaMargin holds: midpoint, end knot
 
 
 class FuelSlack(Constraint):
@@ -65,8 +66,17 @@ class TorqueLimits(Constraint):
 
 
 class SigmaMargin(Constraint):
-    """``sigma_min(J*) >= eps`` at the end knot (``Blocks.sigma_con``; free-flying:
-    ``Blocks.sigma_con_fixed``, the fixed-base Jacobian's), values >= 0."""
+    """``sigma_min(J*) >= eps`` at the interval's midpoint and its end knot (``Blocks.sigma_con``;
+    free-flying: ``Blocks.sigma_con_fixed``, the fixed-base Jacobian's), values >= 0.
+
+    The joints at the midpoint are exact (the interval's double integrator, ``ctx.at``): at the
+    knots alone a path may cross a singular set between two of them (the spatial arm's elbow
+    straight) with every knot outside the margin.  The midpoint rows are closed values
+    (``ctx.closed``, :meth:`ffplan.planner.ocp.blocks.Blocks.margin_derivs`): their second
+    derivatives are taken in the n joints there, not in the interval's 3n + 1 variables.  The
+    dense check gates the margin between the points
+    (:data:`ffplan.planner.results.dense_check.DENSE_SIGMA_REL_TOL`).  Rows per interval: the
+    margin's rows x :data:`SIGMA_FRACTIONS`."""
 
     name = "sigma"
     equality = False
@@ -75,9 +85,18 @@ class SigmaMargin(Constraint):
         return s.sigma
 
     def expr(self, ctx):
-        b = ctx.blocks
-        sig = b.sigma_con if ctx.s.free_floating else b.sigma_con_fixed
-        return sig(ctx.q1, ctx.p[ctx.lay["eps"]])
+        b, fixed = ctx.blocks, not ctx.s.free_floating
+        sig = b.sigma_con_fixed if fixed else b.sigma_con
+        D = b.margin_derivs(fixed)
+        eps = ctx.p[ctx.lay["eps"]]
+        rows = []
+        for f in SIGMA_FRACTIONS:
+            if f == 1.0:
+                rows.append(sig(ctx.q1, eps))
+                continue
+            qf = ctx.at(f * ctx.h)[0]
+            rows.append(ctx.closed(sig(qf, eps), qf, lambda y, lam: D(y, eps, lam)))
+        return ca.vertcat(*rows)
 
 
 class PIWBand(Constraint):

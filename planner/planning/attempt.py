@@ -3,12 +3,13 @@
 :func:`attempt` runs Ipopt from each initial guess in turn
 (:func:`ffplan.planner.planning.guess.candidates`) within the request's wall-time budget and
 stops at the first that converges (or times out).  :func:`add_sigma_margin` then applies the
-singularity margin lazily: the margin constraint (``sigma_min(J*) >= eps`` at the knots,
-:mod:`ffplan.planner.ocp.structure`) is costly (spatial: a 6x6 determinant of ``J* J*^T``
-whose Hessian is larger than the dynamics'), and for most requests it is inactive.  The OCP is
-therefore solved without it first; only when the solution's ``sigma_min`` at some knot is
-below the margin is the structure with the constraint built (once, cached; a first build is
-set-up, not charged to the request's budget) and solved from that solution.
+singularity margin lazily: the margin constraint (``sigma_min(J*) >= eps`` at the interval
+midpoints and the knots, :class:`ffplan.planner.ocp.path_terms.SigmaMargin`) is costly (spatial:
+the leading minors of ``J* J*^T - eps^2 I``, whose Hessian is larger than the dynamics'), and
+for most requests it is inactive.  The OCP is therefore solved without it first; only when the
+solution's ``sigma_min`` along its joint path (:func:`path_sigmas`: the knots and the dense
+check's sample times between them) is below the margin is the structure with the constraint
+built (once, cached; a first build is set-up, not charged to the request's budget) and solved.
 """
 from __future__ import annotations
 
@@ -22,14 +23,17 @@ from ffplan.planner.errors import FFPlanError, PlanTimeoutError, SolverFailedErr
 from ffplan.planner.model.batch import sigma_mins
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp import solve as solve_mod
+from ffplan.planner.ocp.gauss import joint_path
 from ffplan.planner.ocp.structure import OCP, build_ocp
 from ffplan.planner.planning.builds import BuildCache, Built
 from ffplan.planner.planning.guess import candidates, start_point
 from ffplan.planner.planning.request import Request
+from ffplan.planner.planning.trajectory import final_time
 from ffplan.planner.planning.warmstart import SolutionLibrary
+from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
 __all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out",
-           "resolve_with", "sigma_start"]
+           "resolve_with", "sigma_start", "path_joints", "path_sigmas"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
 
@@ -106,6 +110,24 @@ def sigma_knots(ocp: OCP, q) -> np.ndarray:
     return sigma_mins(ocp.robot, q, free_floating=ocp.structure.free_floating)
 
 
+def path_joints(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
+    """The joints [rad] along an NLP point's joint path (``sol``: its unpacked ``q, qd, u`` and
+    duration): every interval's exact double integrator at ``per_interval`` evenly spaced times
+    (the dense check's, :func:`ffplan.planner.results.dense_check.dense_times`), and the last
+    knot. Shape (N per_interval + 1, n)."""
+    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
+    N, n = u.shape
+    tau = (np.arange(per_interval) / per_interval * final_time(ocp, sol) / N)[None, :, None]
+    Q, _ = joint_path(q[:-1, None], qd[:-1, None], u[:, None], tau)             # (N, P, n)
+    return np.concatenate([Q.reshape(-1, n), q[-1:]])
+
+
+def path_sigmas(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
+    """``sigma_min`` of the motion mode's Jacobian along the joint path of :func:`path_joints`
+    [m/rad]: what the dense check measures on the plan. Shape (N per_interval + 1,)."""
+    return sigma_knots(ocp, path_joints(ocp, sol, per_interval))
+
+
 def timed_out(r: solve_mod.SolveResult, what: str = "the singularity margin") -> solve_mod.SolveResult:
     """``r`` marked TIMEOUT: no time was left to add ``what`` (a constraint it violates)."""
     return solve_mod.SolveResult(
@@ -143,33 +165,37 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
 
 def sigma_start(out: Outcome, margin: float) -> tuple[np.ndarray, str]:
     """The start of the margin re-solve and its name: the last attempt's own start point (a
-    seed, or a library solution) when it keeps the margin at every knot (``"attempt start"``),
-    else the solution (``"solution"``).  A solution below the margin has often crossed a
-    singular set (the spatial arm's elbow straight) between two knots; from there the margin
-    rows of the two knots pull against each other and Ipopt crawls in tiny steps, while the seed
-    keeps the margin all along (docs/benchmarks.md)."""
+    seed, or a library solution) when it keeps the margin along its joint path
+    (:func:`path_sigmas`, ``"attempt start"``), else the solution (``"solution"``).  A solution
+    below the margin has often crossed a singular set (the spatial arm's elbow straight) between
+    two knots; from there the margin rows of the two knots pull against each other and Ipopt
+    crawls in tiny steps, while the seed keeps the margin all along (docs/benchmarks.md)."""
     if out.start is not None:
-        q0 = out.transcription.unpack(out.start)["q"]
-        if sigma_knots(out.ocp, q0).min() >= margin - SIGMA_SLACK:
+        if path_sigmas(out.ocp, out.transcription.unpack(out.start)).min() >= margin - SIGMA_SLACK:
             return out.start, "attempt start"
     return out.result.x, "solution"
 
 
 def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict,
                      piw: PIWCache | None = None) -> Outcome:
-    """Re-solve with the margin constraint when the converged solution violates it (in place;
-    keeps the torque and body constraints the solution had; ``piw``: the PIW cache of the OCP's
-    PIW band, default the process's)."""
+    """Re-solve with the margin constraint when the converged solution, solved without it,
+    violates it anywhere along its joint path (:func:`path_sigmas`; in place; keeps the torque
+    and body constraints the solution had; ``piw``: the PIW cache of the OCP's PIW band,
+    default the process's).  ``extra["sigma_resolve"]`` records the least ``sigma_min`` along
+    the path and at the knots before it [m/rad].  A solution of the structure with the margin
+    rows is not re-solved (the same rows again); the dense check gates it."""
     margin = req.problem.solver.sigma_margin
     r = out.result
-    if not (r.converged and margin > 0):
+    if not (r.converged and margin > 0) or out.ocp.structure.sigma:
         return out
-    sig = sigma_knots(out.ocp, out.transcription.unpack(r.x)["q"])
+    sol = out.transcription.unpack(r.x)
+    sig = path_sigmas(out.ocp, sol)
     if sig.min() >= margin - SIGMA_SLACK:
         return out
     s = out.ocp.structure
     x0, start = sigma_start(out, margin)
-    extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "start": start}
+    extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "start": start,
+                              "min_sigma_knots_before": float(sigma_knots(out.ocp, sol["q"]).min())}
     out = resolve_with(req, out, builds, extra, extra["sigma_resolve"], "sigma", "the singularity margin",
                        piw, x0=x0, sigma=True, torque=s.torque, body=s.body)
     out.sigma_resolved = out.ocp.structure.sigma

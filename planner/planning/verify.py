@@ -11,9 +11,11 @@ A plan whose NLP converged is ``"solved"`` only when
   :data:`~ffplan.planner.planning.attempt.SIGMA_SLACK`);
 * between the knots (:func:`ffplan.planner.results.dense_check.dense_check`, dense samples of
   the plan's own interpolant): every link clear of every obstacle, the arm off the spacecraft's
-  body (when the plan keeps a margin, ``limits.body_clearance_m``), and the joints, rates and torques within
-  the problem's limits, each within its named tolerance.  ``verification``
-  records the dense check (``dense_samples``, ``dense_min_clearance_m``, ...).
+  body (when the plan keeps a margin, ``limits.body_clearance_m``), the joints, rates and
+  torques within the problem's limits, and ``sigma_min`` no further below
+  ``solver.sigma_margin`` than :data:`~ffplan.planner.results.dense_check.DENSE_SIGMA_REL_TOL`
+  of it, each within its named tolerance.  ``verification`` records the dense check
+  (``dense_samples``, ``dense_min_clearance_m``, ``dense_min_sigma``, ...).
 
 :func:`verify` puts the replay's figures into ``metrics``
 (:func:`ffplan.planner.planning.metrics.apply_replay`: goal errors, attitude change,

@@ -1,4 +1,5 @@
-"""Dense check of a plan between its knots: obstacle and body clearance, joint limits, rates, torques.
+"""Dense check of a plan between its knots: obstacle and body clearance, joint limits, rates,
+torques, singularity margin.
 
 The OCP enforces its path constraints at a few points per interval; a plan claims
 them for the whole trajectory.  :func:`dense_check` samples the plan's own
@@ -18,10 +19,16 @@ evenly spaced times per knot interval and measures, independently of the OCP:
   (:func:`ffplan.planner.model.body.body_clearances`); the OCP keeps the margin at its nodes,
   the check refuses contact;
 * **joint limits** (when the problem enforces them), **rates** and **torques** (when the
-  problem limits them) against the problem's limits, as the largest excursion beyond them.
+  problem limits them) against the problem's limits, as the largest excursion beyond them;
+* **singularity margin** (when ``solver.sigma_margin`` > 0): ``sigma_min`` of the mode's
+  Jacobian (pinocchio SVD, :func:`ffplan.planner.model.batch.sigma_mins`: J* free-floating, the
+  fixed-base J free-flying) at every sample; the OCP keeps the margin at the interval midpoints
+  and the knots (:class:`ffplan.planner.ocp.path_terms.SigmaMargin`), the check refuses a dip
+  below it by more than :data:`DENSE_SIGMA_REL_TOL` of it between them.
 
 A check passes when every excursion is within its named tolerance
-(:data:`CLEARANCE_TOL_M`, :data:`JOINT_TOL_RAD`, :data:`RATE_TOL`, :data:`TORQUE_REL_TOL`).
+(:data:`CLEARANCE_TOL_M`, :data:`JOINT_TOL_RAD`, :data:`RATE_TOL`, :data:`TORQUE_REL_TOL`,
+:data:`DENSE_SIGMA_REL_TOL`).
 """
 from __future__ import annotations
 
@@ -39,7 +46,7 @@ from ffplan.planner.results.sampling import sample_plan
 
 __all__ = ["DenseReport", "dense_check", "dense_times", "segment_obstacle_distance",
            "SAMPLES_PER_INTERVAL", "CLEARANCE_TOL_M", "JOINT_TOL_RAD", "RATE_TOL", "TORQUE_REL_TOL",
-           "PLANAR_BOX_DEPTH_M"]
+           "PLANAR_BOX_DEPTH_M", "DENSE_SIGMA_REL_TOL"]
 
 SAMPLES_PER_INTERVAL = 10    # evenly spaced samples per knot interval (plus the knots); a divisor of
                              # the replay's RK4 steps per interval, so the samples lie on its grid
@@ -48,6 +55,9 @@ JOINT_TOL_RAD = 1e-6         # joint position beyond its limit [rad] (m for pris
 RATE_TOL = 1e-6              # joint rate beyond its limit [rad/s]
 TORQUE_REL_TOL = 1e-3        # joint torque beyond its limit, relative to the limit [-]
 PLANAR_BOX_DEPTH_M = 1.0     # half depth (z) of a planar box obstacle [m]: a prism through the plane
+DENSE_SIGMA_REL_TOL = 0.25   # sigma_min may sag below solver.sigma_margin between the OCP's points
+                             # by this fraction of the margin [-]: a margin active at points h/2 apart
+                             # sags between them (docs/benchmarks.md), a singular crossing dips to ~0
 
 
 @dataclass
@@ -78,7 +88,7 @@ class DenseReport:
     peak_torque_nm: float = math.nan      # max |tau| over samples and joints [N m]
     peak_rate_rad_s: float = math.nan     # max |qd| over samples and joints [rad/s]
     min_body_clearance_m: float = math.inf   # arm-body distance over the samples [m] (limits.body_clearance_m)
-    min_sigma: float = math.nan     # sigma_min of the mode's Jacobian over the samples [m/rad] (measured only)
+    min_sigma: float = math.nan     # sigma_min of the mode's Jacobian over the samples [m/rad] (solver.sigma_margin)
     min_sigma_t_s: float = math.nan   # its time [s]
     passed: bool = True
     reasons: list = field(default_factory=list)
@@ -215,8 +225,22 @@ def _body(robot: Robot, q, t, rep: DenseReport) -> None:
                            f"(limits.body_clearance_m; dense check, {rep.samples} samples)")
 
 
+def _sigma(robot: Robot, problem, q, t, rep: DenseReport) -> None:
+    """The least ``sigma_min`` of the mode's Jacobian at the samples (into ``rep``); below
+    ``solver.sigma_margin`` by more than :data:`DENSE_SIGMA_REL_TOL` of it: a reason."""
+    sig = sigma_mins(robot, q, free_floating=problem.free_floating)
+    k = int(np.argmin(sig))
+    rep.min_sigma, rep.min_sigma_t_s = float(sig[k]), float(t[k])
+    margin = problem.solver.sigma_margin
+    if margin > 0 and rep.min_sigma < (1.0 - DENSE_SIGMA_REL_TOL) * margin:
+        rep.reasons.append(f"sigma_min {rep.min_sigma:.3g} m/rad at t = {rep.min_sigma_t_s:.4g} s below "
+                           f"solver.sigma_margin = {margin:g} by more than {DENSE_SIGMA_REL_TOL:g} of it "
+                           f"(dense check, {rep.samples} samples)")
+
+
 def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> DenseReport:
-    """Sample ``plan`` densely and check it against ``problem``'s obstacles and limits.
+    """Sample ``plan`` densely and check it against ``problem``'s obstacles, limits and
+    singularity margin.
 
     ``plan``: a :class:`~ffplan.planner.results.plan.Plan` with a trajectory; ``problem``: the
     :class:`~ffplan.planner.problem.spec.Problem` it solves (its obstacles and limits).
@@ -230,8 +254,6 @@ def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> Dens
     _limits(problem.limits, robot, S, rep)
     if problem.limits.body_clearance_m is not None:
         _body(robot, S.q, S.t, rep)
-    sig = sigma_mins(robot, S.q, free_floating=problem.free_floating)
-    k = int(np.argmin(sig))
-    rep.min_sigma, rep.min_sigma_t_s = float(sig[k]), float(S.t[k])
+    _sigma(robot, problem, S.q, S.t, rep)
     rep.passed = not rep.reasons
     return rep

@@ -8,7 +8,8 @@ For planar3-reach and spatial7-reach (both restore the base attitude) it prints
   arrays, replay, dense check) beside the Ipopt solve inside it — median and quartiles of
   each, the median of the per-goal ratio whole / solve, and the whole call's CPU time (the
   machine is shared: wall times grow with its load, which is printed) — the iterations, the
-  success rate and the largest replay deviations (end effector, attitude) of the solved plans;
+  success rate, the largest replay deviations (end effector, attitude) of the solved plans and
+  their least dense-check sigma_min between the knots over ``solver.sigma_margin``;
 * the same goals from the straight-line joint guess (iterations, success);
 * the same goals warm-started from the solution library, filled with the plans of goals
   :data:`NEAR_M` from each of them (nearest solved plan, primal and dual): whole call and
@@ -77,7 +78,9 @@ def _near(goals, rng):
 
 def _run(name, goals, *, guess="ompl", warm=False):
     from ffplan.planner.planning.session import Planner
+    from ffplan.planner.problem.loading import load_problem
     from ffplan.planner.results.replay import replay
+    margin = load_problem(name).solver.sigma_margin
     rows = []
     for g in goals:
         ov = {"goal": {"ee_position": np.asarray(g).tolist()}, "solver": {"initial_guess": guess}}
@@ -90,10 +93,12 @@ def _run(name, goals, *, guess="ompl", warm=False):
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         session.library = filled
         ok = p.solved
-        ee = att = np.nan
+        ee = att = sig = np.nan
         if ok:
             rep = replay(p)
             ee, att = rep.max_ee_dev_m, rep.max_attitude_dev_rad
+            if margin > 0:       # sigma_min between the knots (dense check) against the margin
+                sig = p.verification["dense_min_sigma"] / margin
         rows.append({"ok": ok, "solve": p.metrics.get("solve_time_s") or np.nan,
                      "it": p.metrics.get("ipopt_iterations") or 0, "plan": wall, "cpu": cpu, "ee": ee,
                      "solve_cpu": sum(a.get("cpu_s", np.nan) for a in p.extra.get("attempts", [])),
@@ -103,7 +108,7 @@ def _run(name, goals, *, guess="ompl", warm=False):
                                      if a.get("kind") in GUESS_KINDS),
                      "resolves": [(a.get("kind"), a.get("iterations")) for a in p.extra.get("attempts", [])
                                   if a.get("kind") not in GUESS_KINDS],
-                     "att": att,
+                     "att": att, "sig": sig,
                      "guess": p.metrics.get("guess"), "code": (p.error or {}).get("code")})
     return rows
 
@@ -120,6 +125,7 @@ def _stats(rows):
             "plan_ms": 1e3 * med("plan"), "cpu_ms": 1e3 * med("cpu"), "plan_q": quart("plan"),
             "solve_q": quart("solve"), "ratio": ratio, "solve_cpu_ms": 1e3 * med("solve_cpu"),
             "cpu_ratio": cpu_ratio, "ee": mx("ee"), "att": mx("att"),
+            "sig": float(np.nanmin([r["sig"] for r in ok])) if ok else float("nan"),
             "its": [r["it"] for r in rows], "guesses": [r["guess"] for r in rows],
             "it_guess": med("it_guess"), "its_guess": [r["it_guess"] for r in rows],
             "resolves": [r["resolves"] for r in rows],
@@ -199,8 +205,8 @@ def _print(r):
           f"seed {c['seed_s'] or float('nan'):.2f} s, whole plan {c['plan_s']:.2f} s, solved {c['ok']}")
     print("  (medians [quartiles] over the solved goals; ratio: median of whole call / solve per goal)")
     print(f"  NLP built, new goals, OMPL seed:     {o['ok']}/{o['n']} solved, {_side_by_side(o)}, "
-          f"median {o['it']:.0f} it, max replay dev ee {o['ee']:.1e} m att {o['att']:.1e} rad  "
-          f"fails {o['fails']}")
+          f"median {o['it']:.0f} it, max replay dev ee {o['ee']:.1e} m att {o['att']:.1e} rad, "
+          f"worst dense sigma_min / margin {o['sig']:.3f}  fails {o['fails']}")
     print(f"  NLP built, new goals, straight line: {s['ok']}/{s['n']} solved, median solve "
           f"{s['solve_ms']:.1f} ms, median {s['it']:.0f} it  fails {s['fails']}")
     n_warm = sum(g == "warm" for g in w["guesses"])
