@@ -135,7 +135,9 @@ def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None 
     """Smallest singular value of the mode's Jacobian at each sample (rows default
     :func:`ffplan.planner.model.momentum.singularity_rows`) [m/rad]. Shape (K,)."""
     J = task_jacobians(robot, Q, free_floating=free_floating, rows=rows or singularity_rows(robot))
-    return np.linalg.svd(J, compute_uv=False)[:, -1]
+    # sqrt of the least eigenvalue of J J^T (m x m, symmetric): 3x faster than the SVD of J; off
+    # by ~1e-16 ||J||^2 / sigma [m/rad] (tests/test_batch.py compares with the per-sample SVD)
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(J @ np.swapaxes(J, 1, 2))[:, 0], 0.0))
 
 
 def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:
