@@ -10,15 +10,21 @@ spatial7 they double the constraint rows), so, as
 :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` does for the URDF's torque
 limits, :func:`add_body_clearance` measures the converged solution's clearance along the
 OCP's own joint path (:func:`path_clearances`, at the dense check's sample times) and
-re-solves from it with the rows when it is below the margin.  That re-solve keeps the
-constraints the solution had (singularity margin, torque limits) and adds those its solution
-then needs (:func:`keep_limits`).  The dense check verifies the clearance either way.
+re-solves with the rows when it is below the margin: from the solution, or from the attempt's
+own start when the solution passes through the body and that start keeps the margin
+(:func:`body_start`).  That re-solve keeps the constraints the solution had (singularity
+margin, torque limits) and adds those its solution then needs (:func:`keep_limits`); when it
+fails, its error names the margin (:func:`body_error`).  The dense check verifies the
+clearance either way.
 """
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from ffplan.planner.analysis.piw_cache import PIWCache
+from ffplan.planner.errors import FFPlanError
 from ffplan.planner.model.body import body_clearances
 from ffplan.planner.ocp.gauss import joint_path
 from ffplan.planner.ocp.structure import OCP
@@ -29,7 +35,7 @@ from ffplan.planner.planning.torque_limits import add_torque_limits
 from ffplan.planner.planning.trajectory import final_time
 from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
-__all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "keep_limits"]
+__all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "body_start", "body_error", "keep_limits"]
 
 BODY_SLACK_M = 1e-6   # a solution may come this much inside the margin without a re-solve [m]
 
@@ -57,10 +63,40 @@ def add_body_clearance(req: Request, out: Outcome, builds: BuildCache, extra: di
     if c >= margin - BODY_SLACK_M:
         return out
     s = out.ocp.structure
-    extra["body_resolve"] = {"min_body_clearance_before_m": c}
+    x0, start = body_start(out, c, margin)
+    extra["body_resolve"] = {"min_body_clearance_before_m": c, "start": start}
     out = resolve_with(req, out, builds, extra, extra["body_resolve"], "body", "the body clearance",
-                       piw, sigma=s.sigma, torque=s.torque, body=True)
+                       piw, x0=x0, sigma=s.sigma, torque=s.torque, body=True)
+    if not out.result.converged:
+        if out.result.error is not None:
+            out.result = dataclasses.replace(out.result, error=body_error(out.result.error, c, margin))
+        return out
     return keep_limits(req, out, builds, extra, piw)
+
+
+def body_error(err: FFPlanError, c: float, margin: float) -> FFPlanError:
+    """``err`` (a failed body re-solve's, same type and code) saying that the default arm-body
+    margin is what failed, how close the solution without it came, and how to turn it off."""
+    close = "passed through the spacecraft body" if c <= 0.0 else f"came {c:.3g} m from the spacecraft body"
+    return type(err)(f"{err.message}: the re-solve with the default arm-body margin of {margin:g} m "
+                     f"failed (the solution without it {close})",
+                     field="limits.body_clearance_m", value=margin,
+                     hint="move the goal away from the spacecraft body, or set limits.body_clearance_m "
+                          "= false to let the arm pass through it")
+
+
+def body_start(out: Outcome, c: float, margin: float) -> tuple[np.ndarray, str]:
+    """The start of the body re-solve and its name: the solution (``"solution"``) when it is
+    outside the body box (clearance ``c`` [m] > 0), else the last attempt's own start point (the
+    seed, or a library solution) when its joint path keeps the margin (``"attempt start"``),
+    else the solution.  Inside the box the clearance rows are flat (the distance is 0 there,
+    :class:`~ffplan.planner.ocp.path_terms.BodyClearance`), so from a solution through the body
+    Ipopt finds no way out and crawls to the budget (docs/benchmarks.md)."""
+    if c <= 0.0 and out.start is not None:
+        c0 = float(path_clearances(out.ocp, out.transcription.unpack(out.start)).min())
+        if c0 >= margin - BODY_SLACK_M:
+            return out.start, "attempt start"
+    return out.result.x, "solution"
 
 
 def keep_limits(req: Request, out: Outcome, builds: BuildCache, extra: dict,

@@ -8,7 +8,9 @@ The path (end-effector positions in W) is timed with the minimum-jerk law and tr
 base pose following from momentum) or the fixed-base J_q (free-flying, base held); the
 pseudo-inverse is damped near the singularity margin (:func:`singularity_damping`).  For a
 redundant arm ``h`` (:func:`null_gradient`) keeps the joints centred, away from the
-singularity and the links away from the obstacles.  The integration
+singularity, the links away from the obstacles and, on a spatial robot whose problem keeps an
+arm-body margin (``limits.body_clearance_m``), the links away from the spacecraft's own body
+(:func:`body_cost`: in the base frame, so it depends on the joints only).  The integration
 (:func:`ffplan.planner.model.resolved_rate.integrate_rates`, explicit midpoint,
 :func:`substeps_for` steps per knot interval: at least :data:`SUBSTEPS`, and enough that the
 feedback gain times the step stays below :data:`MAX_GAIN_STEP`, inside the midpoint rule's
@@ -28,6 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.batch import base_frame_points
+from ffplan.planner.model.body import base_box, body_segments, box_distances
 from ffplan.planner.model.geometry import arm_segments, segment_distance
 from ffplan.planner.model.resolved_rate import integrate_rates, sym_inverse, tracking_rate
 from ffplan.planner.model.robot import Robot
@@ -37,7 +41,8 @@ from ffplan.planner.planning.seed_trajectory import EE_CLEARANCE_M
 from ffplan.planner.problem.spec import Problem
 
 __all__ = ["SUBSTEPS", "MAX_GAIN_STEP", "K_TRACK", "K_NULL", "ABORT_LIMIT_RAD", "OBSTACLE_INFLUENCE_M",
-           "singularity_damping", "null_gradient", "substeps_for", "Kinematics", "PathTracking",
+           "BODY_INFLUENCE_M", "BODY_WEIGHT", "singularity_damping", "null_gradient", "body_kept", "body_cost",
+           "substeps_for", "Kinematics", "PathTracking",
            "track_path", "knots_from_fine"]
 
 SUBSTEPS = 2               # resolved-rate steps per knot interval, at least
@@ -47,6 +52,8 @@ K_NULL = 2.0               # null-space gain [1/s]
 ABORT_LIMIT_RAD = 0.05     # abort an attempt this far beyond a joint limit [rad]
 OBSTACLE_INFLUENCE_M = 3 * EE_CLEARANCE_M   # links closer than this to an obstacle are pushed away [m]
 FD_STEP = 1e-5             # finite-difference step of the null-space gradient [rad]
+BODY_INFLUENCE_M = 0.1     # links closer than the body margin plus this to the body are pushed away [m]
+BODY_WEIGHT = 50.0         # weight of the body term of h [1/m^2] (as the obstacles')
 
 
 def singularity_damping(sigma_min: float, margin: float) -> float:
@@ -73,6 +80,8 @@ def null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
     s0 = sigma(q) if sigma0 is None else sigma0
     if s0 < 3 * margin:
         g -= _fd_gradient(sigma, q, s0) / max(s0, 1e-6)              # h += -log(sigma)
+    if body_kept(problem, robot):
+        g += BODY_WEIGHT * _body_gradient(robot, q, problem.limits.body_clearance_m + BODY_INFLUENCE_M)
     if problem.obstacles:
         def obs_cost(qq):
             c = 0.0
@@ -84,6 +93,32 @@ def null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
         if c0 > 0:
             g += 50.0 * obs_gain * _fd_gradient(obs_cost, q, c0)
     return g
+
+
+def body_kept(problem: Problem, robot: Robot) -> bool:
+    """Whether the null-space cost has the body term: a spatial robot and a body margin (the
+    planar seeds' compiled law, :mod:`ffplan.planner.planning.rate_law`, has none; the planar
+    default margin is off, docs/problems.md)."""
+    return problem.limits.body_clearance_m is not None and not robot.planar
+
+
+def body_cost(robot: Robot, Q, influence: float) -> np.ndarray:
+    """``sum_j max(0, influence - d_j(q))^2`` over the body segments
+    (:func:`ffplan.planner.model.body.body_segments`), ``d_j`` the segment's exact distance
+    from the body box [m], at each configuration of ``Q`` (shape (K, n)). Shape (K,)."""
+    box, idx = base_box(robot), list(body_segments(robot))
+    P = base_frame_points(robot, np.atleast_2d(Q))                     # (K, n + 1, 3)
+    d = box_distances(box, P[:, idx], P[:, [j + 1 for j in idx]])      # (K, segments)
+    return np.square(np.maximum(influence - d, 0.0)).sum(axis=1)
+
+
+def _body_gradient(robot: Robot, q, influence: float) -> np.ndarray:
+    """Forward-difference gradient of :func:`body_cost` at ``q`` (one batched call). Shape (n,)."""
+    Q = np.vstack([q, q + FD_STEP * np.eye(len(q))])
+    c = body_cost(robot, Q, influence)
+    if not c.any():
+        return np.zeros(len(q))
+    return (c[1:] - c[0]) / FD_STEP
 
 
 def substeps_for(problem: Problem) -> int:

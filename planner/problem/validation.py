@@ -75,10 +75,11 @@ BODY_CLEARANCE_M = 0.02       # limits.body_clearance_m = true means this [m]
 # its rows added when a solution needs them (ffplan.planner.planning.body_clearance).  Off for
 # both for now.  Planar robots: a planar model's base plate lies in the arm's plane while the
 # arm of such a system moves in a plane above it (the paper's air-bearing set-ups), and the
-# shipped planar3 starts fold the arm over the plate.  Spatial robots: on 20 seeded reachable
-# spatial7-reach goals 17 first solutions came closer than 0.02 m to spatial7's inertia box and
-# the re-solve from them with the rows failed on 10 (tests/bench/bench_body.py; the OMPL seed
-# does not know the body).  docs/problems.md "The spacecraft's own body".
+# shipped planar3 starts fold the arm over the plate.  Spatial robots: most seeded reach goals'
+# first solutions come too close to spatial7's inertia box and the re-solve with the rows often
+# times out (flat rows inside the box, dear iterations; some goals lie inside the box), even
+# with the body-aware seed (tests/bench/bench_body.py, docs/benchmarks.md).  docs/problems.md
+# "The spacecraft's own body".
 DEFAULT_BODY_CLEARANCE_M: dict[str, float | None] = {"free-flyer": None, "planar": None}
 MAX_BODY_CLEARANCE_M = 1.0    # largest limits.body_clearance_m [m]
 LEVER_ARM_RANGE_M = (1e-3, 1e3)   # objective.lever_arm_m [m]: torque / lever arm counts as force

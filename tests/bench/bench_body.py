@@ -9,7 +9,10 @@ Prints, with the NLP built and ``warm_start=False`` (medians of whole ``plan()``
   whether the plan was re-solved;
 * seeded reachable planar3-edm goals (``tests/reach_goals_util.py``, seed 13), and with
   ``--spatial-goals N`` as many spatial7-reach goals, with the default margin off and on: how
-  many first solutions came too close, how many of those the re-solve saved, solved counts.
+  many first solutions came too close, how many of those the re-solve saved (and how many of
+  the re-solves started from the attempt's own start rather than the solution,
+  :func:`ffplan.planner.planning.body_clearance.body_start`), solved counts, and how many goals
+  lie inside the body box at the start base pose (no plan can keep a margin there).
   ``--quick``: 2 planar goals, no spatial7.
 """
 from __future__ import annotations
@@ -72,6 +75,19 @@ def spatial(planner, k: int) -> None:
     _default_margin(False)
 
 
+def _inside_body(name: str, goals) -> int:
+    """How many ``goals`` lie inside the robot's body box with the base at its start pose."""
+    from ffplan.planner.model.body import base_box, box_distances
+    from ffplan.planner.problem.loading import load_problem
+    pr = load_problem(name)
+    robot = pr.robot_model()
+    box, b0 = base_box(robot), np.asarray(pr.start.base, dtype=float)
+    d = 2 if robot.planar else 3
+    X = np.zeros((len(goals), 3))
+    X[:, :d] = (np.asarray(goals, dtype=float) - b0[:d]) @ robot.base_rotation(b0)[:d, :d]
+    return int(np.sum(box_distances(box, X, X) == 0.0))
+
+
 def goals_with_and_without(planner, name: str, n: int) -> None:
     """``n`` seeded reachable goals of ``name`` with the default margin off, then on."""
     from reach_goals_util import reachable_goals
@@ -85,7 +101,7 @@ def goals_with_and_without(planner, name: str, n: int) -> None:
             p = planner.plan(name, {"goal": {"ee_position": list(map(float, g))}},
                              time_budget_s=BUDGET_S if "planar" in name else None, warm_start=False)
             rows.append((p.solved, "body_resolve" in p.extra, time.perf_counter() - t0,
-                         (p.error or {}).get("code")))
+                         (p.error or {}).get("code"), p.extra.get("body_resolve", {}).get("start")))
         out[on] = rows
     _default_margin(False)
     off, on = out[False], out[True]
@@ -94,7 +110,9 @@ def goals_with_and_without(planner, name: str, n: int) -> None:
           f"solved, median call {np.median([r[2] for r in off]) * 1e3:.0f} ms; default margin on "
           f"{sum(r[0] for r in on)}/{n} solved, median call {np.median([r[2] for r in on]) * 1e3:.0f} ms; "
           f"{len(resolved)} first solutions closer than the margin, {sum(r[0] for r in resolved)} of them "
-          f"re-solved to a plan; failures {[r[3] for r in on if not r[0]]}", flush=True)
+          f"re-solved to a plan ({sum(r[4] == 'attempt start' for r in resolved)} re-solves from the attempt's "
+          f"start); failures {[r[3] for r in on if not r[0]]}; {_inside_body(name, goals)} goals inside the "
+          f"body box at the start base pose", flush=True)
 
 
 def main(argv=None) -> int:
