@@ -90,7 +90,7 @@ def test_base_frame_points_of_a_prismatic_joint(tmp_path):
 
 def test_the_kept_mass_blocks_follow_the_samples(samples):
     """The one-entry memo of the crba pass (one entry per robot) serves a second call at
-    the same samples and never a call at other samples (nor a change made in place)."""
+    the same samples and never a call at other samples (one entry moved, or fewer)."""
     robot, Q, _, _, _ = samples
     first = bt.base_rate_maps(robot, Q)
     assert bt.base_rate_maps(robot, Q.copy()) is first          # same samples: one crba pass
@@ -101,3 +101,26 @@ def test_the_kept_mass_blocks_follow_the_samples(samples):
     np.testing.assert_allclose(bt.base_rate_maps(robot, Q[:5]), [mo.base_rate_map(robot, q) for q in Q[:5]],
                                rtol=0, atol=TOL)
     assert not first.flags.writeable
+
+
+SINGULAR_TOL = 1e-12   # sigma_min at an exactly singular configuration, batched vs the SVD [m/rad]
+
+
+@pytest.mark.parametrize("name", ["planar3", "spatial7"])
+def test_sigma_at_singular_configurations_and_with_more_rows_than_joints(name):
+    """Where J* loses rank (the arm straight: planar3 at q = 0; spatial7's elbow straight) the
+    eigenvalue route would be off by ~1e-8; the batched sigma_min still equals the SVD's there,
+    and a Jacobian with more rows than joints (planar2's full rows) is not reported singular."""
+    robot = get_robot(name)
+    rng = np.random.default_rng(5)
+    Q = np.array([robot.random_q(rng) for _ in range(4)])
+    Q[0] = 0.0
+    Q[1, 3 if robot.n > 3 else 0] = 0.0
+    ref = [mo.sigma_min(robot, q) for q in Q]
+    assert min(ref) < 1e-6                                     # a singular sample is in the set
+    np.testing.assert_allclose(bt.sigma_mins(robot, Q), ref, rtol=0, atol=SINGULAR_TOL)
+    two = get_robot("planar2")
+    Q2 = np.array([two.random_q(rng) for _ in range(5)])
+    got = bt.sigma_mins(two, Q2, rows="full")
+    np.testing.assert_allclose(got, [mo.sigma_min(two, q, rows="full") for q in Q2], rtol=0, atol=TOL)
+    assert got.min() > 1e-3

@@ -13,6 +13,7 @@ origin of W).
 """
 from __future__ import annotations
 
+import threading
 import weakref
 
 import numpy as np
@@ -40,6 +41,8 @@ def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
 
 
 _LAST_BLOCKS: dict[int, tuple] = {}    # id(robot) -> (weak reference, samples key, blocks)
+_LAST_LOCK = threading.Lock()          # the service client replays on a verifier thread
+EIG_FLOOR = 1e-8     # sigma_mins: below this x the largest eigenvalue of J J^T, the SVD decides [-]
 
 
 def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -49,15 +52,17 @@ def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     sigma_min at the same samples, and one crba pass serves both (read-only arrays)."""
     QF = np.ascontiguousarray(QF, dtype=float)
     key = (QF.shape, QF.tobytes())
-    last = _LAST_BLOCKS.get(id(robot))
+    with _LAST_LOCK:
+        last = _LAST_BLOCKS.get(id(robot))
     if last is not None and last[0]() is robot and last[1] == key:
         return last[2]
     out = _crba_blocks(robot, QF)
     for a in out:
         a.flags.writeable = False
-    for k in [k for k, v in _LAST_BLOCKS.items() if v[0]() is None]:    # robots gone
-        del _LAST_BLOCKS[k]
-    _LAST_BLOCKS[id(robot)] = (weakref.ref(robot), key, out)
+    with _LAST_LOCK:
+        for k in [k for k, v in _LAST_BLOCKS.items() if v[0]() is None]:    # robots gone
+            del _LAST_BLOCKS[k]
+        _LAST_BLOCKS[id(robot)] = (weakref.ref(robot), key, out)
     return out
 
 
@@ -135,9 +140,18 @@ def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None 
     """Smallest singular value of the mode's Jacobian at each sample (rows default
     :func:`ffplan.planner.model.momentum.singularity_rows`) [m/rad]. Shape (K,)."""
     J = task_jacobians(robot, Q, free_floating=free_floating, rows=rows or singularity_rows(robot))
-    # sqrt of the least eigenvalue of J J^T (m x m, symmetric): 3x faster than the SVD of J; off
-    # by ~1e-16 ||J||^2 / sigma [m/rad] (tests/test_batch.py compares with the per-sample SVD)
-    return np.sqrt(np.maximum(np.linalg.eigvalsh(J @ np.swapaxes(J, 1, 2))[:, 0], 0.0))
+    if J.shape[1] > J.shape[2]:                  # more rows than joints: J J^T is singular
+        return np.linalg.svd(J, compute_uv=False)[:, -1]
+    # sqrt of the least eigenvalue of J J^T (m x m, symmetric), 3x faster than the SVD of J;
+    # its rounding, ~1e-16 ||J||^2 on the eigenvalue, matters only near sigma = 0, where the
+    # samples below EIG_FLOOR x ||J||^2 are taken from the SVD instead (tests/test_batch.py)
+    S = J @ np.swapaxes(J, 1, 2)
+    lam = np.linalg.eigvalsh(S)
+    out = np.sqrt(np.maximum(lam[:, 0], 0.0))
+    small = lam[:, 0] <= EIG_FLOOR * lam[:, -1]
+    if small.any():
+        out[small] = np.linalg.svd(J[small], compute_uv=False)[:, -1]
+    return out
 
 
 def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:

@@ -121,9 +121,9 @@ def closed_hessian(L_phi, z, o, ys, derivs: list, om_all):
         Js.append(Wy @ Y)
         extra += Y.T @ Hy @ Y
         gy = (lj.T @ Wy).T
-        for k in range(y.numel()):
-            if ca.depends_on(y[k], z) and not ca.is_linear(y[k], z):
-                extra += gy[k] * ca.hessian(y[k], z)[0]
+        for i in range(y.numel()):
+            if ca.depends_on(y[i], z) and not ca.is_linear(y[i], z):
+                extra += gy[i] * ca.hessian(y[i], z)[0]
     J = ca.vertcat(*Js)
     HJ = Hzo @ J
     H = Hzz + HJ + HJ.T + J.T @ Hoo @ J + extra

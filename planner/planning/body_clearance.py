@@ -26,13 +26,11 @@ import numpy as np
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.model.body import body_clearances
-from ffplan.planner.ocp.gauss import joint_path
 from ffplan.planner.ocp.structure import OCP
-from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, resolve_with
+from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, path_joints, resolve_with
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.torque_limits import add_torque_limits
-from ffplan.planner.planning.trajectory import final_time
 from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
 __all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "body_start", "body_error", "keep_limits"]
@@ -42,13 +40,9 @@ BODY_SLACK_M = 1e-6   # a solution may come this much inside the margin without 
 
 def path_clearances(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
     """Arm-body clearance [m] (:func:`ffplan.planner.model.body.body_clearances`) along the
-    solution's joint path: every interval's exact double integrator at ``per_interval`` evenly
-    spaced times, and the last knot. Shape (N per_interval + 1,)."""
-    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
-    N, n = u.shape
-    tau = (np.arange(per_interval) / per_interval * final_time(ocp, sol) / N)[None, :, None]
-    Q, _ = joint_path(q[:-1, None], qd[:-1, None], u[:, None], tau)             # (N, P, n)
-    return body_clearances(ocp.robot, np.concatenate([Q.reshape(-1, n), q[-1:]]))
+    solution's joint path (:func:`~ffplan.planner.planning.attempt.path_joints`). Shape
+    (N per_interval + 1,)."""
+    return body_clearances(ocp.robot, path_joints(ocp, sol, per_interval))
 
 
 def add_body_clearance(req: Request, out: Outcome, builds: BuildCache, extra: dict,

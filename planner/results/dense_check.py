@@ -21,7 +21,7 @@ evenly spaced times per knot interval and measures, independently of the OCP:
 * **joint limits** (when the problem enforces them), **rates** and **torques** (when the
   problem limits them) against the problem's limits, as the largest excursion beyond them;
 * **singularity margin** (when ``solver.sigma_margin`` > 0): ``sigma_min`` of the mode's
-  Jacobian (pinocchio SVD, :func:`ffplan.planner.model.batch.sigma_mins`: J* free-floating, the
+  Jacobian (pinocchio, :func:`ffplan.planner.model.batch.sigma_mins`: J* free-floating, the
   fixed-base J free-flying) at every sample; the OCP keeps the margin at the interval midpoints
   and the knots (:class:`ffplan.planner.ocp.path_terms.SigmaMargin`), the check refuses a dip
   below it by more than :data:`DENSE_SIGMA_REL_TOL` of it between them.
