@@ -6,10 +6,10 @@ whatever validation's current default).  The plans' clearances are checked here 
 pinocchio's forward kinematics (ffplan.planner.model.geometry) and coal's segment-box distance."""
 from __future__ import annotations
 
-import coal
 import numpy as np
 import pinocchio as pin
 import pytest
+from body_util import coal_box_distance
 from reach_goals_util import reachable_goals
 
 from ffplan import plan
@@ -58,24 +58,12 @@ def default_on(monkeypatch):
     monkeypatch.setitem(V.DEFAULT_BODY_CLEARANCE_M, "free-flyer", V.BODY_CLEARANCE_M)
 
 
-def _coal_box_distance(box, a, b) -> float:
-    """coal: the segment [a, b] as a zero-radius capsule against the box (both in the base frame)."""
-    L = float(np.linalg.norm(b - a))
-    z = (b - a) / L
-    x = np.cross(z, [0.3, 0.5, 0.8])
-    x /= np.linalg.norm(x)
-    seg = coal.Transform3s(np.column_stack([x, np.cross(z, x), z]), 0.5 * (a + b))
-    shape, tf = coal.Box(*box.size), coal.Transform3s(box.rotation, box.center)
-    return max(0.0, float(coal.distance(coal.Capsule(0.0, L), seg, shape, tf, coal.DistanceRequest(),
-                                        coal.DistanceResult())))
-
-
 def _independent_clearance(robot, p) -> float:
     """The plan's smallest arm-body distance at CHECK_PER_INTERVAL samples per interval: the
     interpolant's joints, pinocchio's segments (arm_segments) and coal's distance [m]."""
     box, idx = base_box(robot), body_segments(robot)
     S = p.sample(np.linspace(0, p.t[-1], CHECK_PER_INTERVAL * (len(p.t) - 1) + 1))
-    return min(_coal_box_distance(box, *arm_segments(robot, robot.identity_base(), q, full=True)[j])
+    return min(coal_box_distance(box, *arm_segments(robot, robot.identity_base(), q, full=True)[j])
                for q in S.q for j in idx)
 
 
@@ -121,7 +109,7 @@ def test_box_distances_equal_coal():
     B[50:100] = A[50:100] + np.cross(rng.uniform(-1, 1, (50, 3)), box.rotation[:, 2])   # in a face's plane
     B[100:110] = A[100:110] + 1e-9                                                 # (nearly) points
     got = box_distances(box, A, B)
-    want = np.array([_coal_box_distance(box, a, b) for a, b in zip(A, B)])
+    want = np.array([coal_box_distance(box, a, b) for a, b in zip(A, B)])
     assert np.abs(got - want).max() < COAL_TOL_M
     assert 20 < np.sum(got == 0.0) < 280            # both branches
 

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from body_util import coal_box_distance
 from reach_goals_util import reachable_goals
-from test_body import _coal_box_distance
 
 from ffplan.planner.errors import InfeasibleError, PlanTimeoutError
 from ffplan.planner.model.body import base_box, body_segments
@@ -41,7 +41,7 @@ def _seed_clearance(problem, seed) -> float:
     box, idx = base_box(robot), body_segments(robot)
     t = np.linspace(seed.t[0], seed.t[-1], SAMPLES * (len(seed.t) - 1) + 1)
     Q = hermite(seed.t, seed.q, seed.qd, t)[0]
-    return min(_coal_box_distance(box, *arm_segments(robot, robot.identity_base(), q, full=True)[j])
+    return min(coal_box_distance(box, *arm_segments(robot, robot.identity_base(), q, full=True)[j])
                for q in Q for j in idx)
 
 
