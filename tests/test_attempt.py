@@ -16,6 +16,7 @@ from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning.attempt import (
     Outcome,
     add_sigma_margin,
+    needs_margin,
     no_start_error,
     path_sigmas,
     sigma_knots,
@@ -23,7 +24,7 @@ from ffplan.planner.planning.attempt import (
 )
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import load_request
-from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
+from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL
 
 
 def test_no_start_is_a_timeout_only_when_the_budget_is_gone():
@@ -139,3 +140,19 @@ def test_margin_is_added_when_the_path_dips_below_it_between_the_knots():
     extra, builds = {"attempts": []}, _StopAtBuild()
     assert add_sigma_margin(req, out, builds, extra) is out
     assert builds.asked is None and "sigma_resolve" not in extra
+
+
+def test_the_re_solve_rule_asks_where_the_rows_would_hold_or_the_check_would_refuse():
+    """needs_margin on synthetic path sigmas (10 samples an interval, 3 intervals, margin 0.05):
+    below the margin at a midpoint or a knot, or below (1 - DENSE_SIGMA_REL_TOL) x margin
+    anywhere, asks for the rows; a sag between the points that the dense check accepts does not."""
+    m, P = 0.05, 10
+    ok = np.full(3 * P + 1, 2 * m)
+    assert not needs_margin(ok, m, P)
+    for idx, value, asks in [(5, 0.9 * m, True),        # the midpoint of interval 0 (a row's point)
+                             (20, 0.9 * m, True),       # a knot
+                             (3, 0.9 * m, False),       # between the points, accepted by the check
+                             (28, (1 - DENSE_SIGMA_REL_TOL) * m * 0.99, True)]:   # refused by the check
+        sig = ok.copy()
+        sig[idx] = value
+        assert needs_margin(sig, m, P) is asks, (idx, value)

@@ -24,16 +24,17 @@ from ffplan.planner.model.batch import sigma_mins
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.gauss import joint_path
+from ffplan.planner.ocp.path_terms import SIGMA_FRACTIONS
 from ffplan.planner.ocp.structure import OCP, build_ocp
 from ffplan.planner.planning.builds import BuildCache, Built
 from ffplan.planner.planning.guess import candidates, start_point
 from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.trajectory import final_time
 from ffplan.planner.planning.warmstart import SolutionLibrary
-from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
+from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL
 
 __all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out",
-           "resolve_with", "sigma_start", "path_joints", "path_sigmas"]
+           "resolve_with", "sigma_start", "path_joints", "path_sigmas", "needs_margin"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
 
@@ -128,6 +129,22 @@ def path_sigmas(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -
     return sigma_knots(ocp, path_joints(ocp, sol, per_interval))
 
 
+def needs_margin(sig, margin: float, per_interval: int = SAMPLES_PER_INTERVAL) -> bool:
+    """Whether a solution without the margin rows needs them, from ``sig`` (:func:`path_sigmas`,
+    shape (N per_interval + 1,)): below the margin (less :data:`SIGMA_SLACK`) where the rows
+    would hold (:data:`~ffplan.planner.ocp.path_terms.SIGMA_FRACTIONS` of each interval, the
+    sample nearest each), or below what the dense check accepts between them
+    ((1 - :data:`~ffplan.planner.results.dense_check.DENSE_SIGMA_REL_TOL`) x the margin).  A
+    sag between the points that the check accepts does not ask for a re-solve whose rows would
+    hold at those same points."""
+    sig = np.asarray(sig, dtype=float)
+    if sig.min() < (1.0 - DENSE_SIGMA_REL_TOL) * margin:
+        return True
+    N = (len(sig) - 1) // per_interval
+    at = np.add.outer(np.arange(N) * per_interval, [round(f * per_interval) for f in SIGMA_FRACTIONS])
+    return bool(sig[at.ravel()].min() < margin - SIGMA_SLACK)
+
+
 def timed_out(r: solve_mod.SolveResult, what: str = "the singularity margin") -> solve_mod.SolveResult:
     """``r`` marked TIMEOUT: no time was left to add ``what`` (a constraint it violates)."""
     return solve_mod.SolveResult(
@@ -190,7 +207,7 @@ def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict
         return out
     sol = out.transcription.unpack(r.x)
     sig = path_sigmas(out.ocp, sol)
-    if sig.min() >= margin - SIGMA_SLACK:
+    if not needs_margin(sig, margin):
         return out
     s = out.ocp.structure
     x0, start = sigma_start(out, margin)
