@@ -25,7 +25,7 @@ from ffplan.planner.model.batch import base_frame_points
 from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import Robot
 
-__all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances",
+__all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances", "body_segment_distances",
            "box_distances", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
 
 MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: at least this [m]
@@ -170,18 +170,26 @@ def _piece_minimisers(a, d, h, T) -> np.ndarray:
     return np.clip(t, lo, hi)
 
 
-def body_clearances(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:
-    """Smallest distance [m] of the :func:`body_segments` to the body box at each joint
+def body_segment_distances(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:
+    """Distance [m] of each of the :func:`body_segments` to the body box at each joint
     configuration of ``Q`` (shape (K, n)): batched forward kinematics
     (:func:`ffplan.planner.model.batch.base_frame_points`) and :func:`box_distances` (0 when a
-    segment touches or enters it; inf when no segment applies). Shape (K,)."""
+    segment touches or enters it). Shape (K, segments)."""
     box = base_box(robot) if box is None else box
     idx = list(body_segments(robot) if segments is None else segments)
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     if not idx:
-        return np.full(len(Q), np.inf)
+        return np.zeros((len(Q), 0))
     P = base_frame_points(robot, Q)                                     # (K, n + 1, 3)
-    return box_distances(box, P[:, idx], P[:, [j + 1 for j in idx]]).min(axis=1)
+    return box_distances(box, P[:, idx], P[:, [j + 1 for j in idx]])
+
+
+def body_clearances(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:
+    """Smallest distance [m] of the :func:`body_segments` to the body box at each joint
+    configuration of ``Q`` (:func:`body_segment_distances`; inf when no segment applies).
+    Shape (K,)."""
+    d = body_segment_distances(robot, Q, box, segments)
+    return d.min(axis=1) if d.shape[1] else np.full(len(d), np.inf)
 
 
 def body_clearance(robot: Robot, q, box: BaseBox | None = None, segments=None) -> float:

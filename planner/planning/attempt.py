@@ -211,8 +211,8 @@ def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict
         return out
     s = out.ocp.structure
     x0, start = sigma_start(out, margin)
-    extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "start": start,
-                              "min_sigma_knots_before": float(sigma_knots(out.ocp, sol["q"]).min())}
+    extra["sigma_resolve"] = {"min_sigma_before": float(sig.min()), "start": start,      # knots: every
+                              "min_sigma_knots_before": float(sig[::SAMPLES_PER_INTERVAL].min())}   # P-th sample
     out = resolve_with(req, out, builds, extra, extra["sigma_resolve"], "sigma", "the singularity margin",
                        piw, x0=x0, sigma=True, torque=s.torque, body=s.body)
     out.sigma_resolved = out.ocp.structure.sigma

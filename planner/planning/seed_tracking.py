@@ -30,8 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.model import momentum as mo
-from ffplan.planner.model.batch import base_frame_points
-from ffplan.planner.model.body import base_box, body_segments, box_distances
+from ffplan.planner.model.body import body_segment_distances
 from ffplan.planner.model.geometry import arm_segments, segment_distance
 from ffplan.planner.model.resolved_rate import integrate_rates, sym_inverse, tracking_rate
 from ffplan.planner.model.robot import Robot
@@ -105,10 +104,9 @@ def body_kept(problem: Problem, robot: Robot) -> bool:
 def body_cost(robot: Robot, Q, influence: float) -> np.ndarray:
     """``sum_j max(0, influence - d_j(q))^2`` over the body segments
     (:func:`ffplan.planner.model.body.body_segments`), ``d_j`` the segment's exact distance
-    from the body box [m], at each configuration of ``Q`` (shape (K, n)). Shape (K,)."""
-    box, idx = base_box(robot), list(body_segments(robot))
-    P = base_frame_points(robot, np.atleast_2d(Q))                     # (K, n + 1, 3)
-    d = box_distances(box, P[:, idx], P[:, [j + 1 for j in idx]])      # (K, segments)
+    from the body box [m] (:func:`ffplan.planner.model.body.body_segment_distances`), at each
+    configuration of ``Q`` (shape (K, n)). Shape (K,)."""
+    d = body_segment_distances(robot, Q)                                # (K, segments)
     return np.square(np.maximum(influence - d, 0.0)).sum(axis=1)
 
 

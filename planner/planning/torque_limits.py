@@ -14,7 +14,6 @@ margin.  The verify step checks the torques densely either way.
 """
 from __future__ import annotations
 
-
 import numpy as np
 import pinocchio as pin
 

@@ -38,9 +38,8 @@ from dataclasses import asdict, dataclass, field
 import coal
 import numpy as np
 
-from ffplan.planner.model.batch import sigma_mins
+from ffplan.planner.model.batch import joint_origins, sigma_mins
 from ffplan.planner.model.body import body_clearances
-from ffplan.planner.model.batch import joint_origins
 from ffplan.planner.model.robot import Robot
 from ffplan.planner.results.sampling import sample_plan
 
