@@ -27,7 +27,6 @@ import casadi as ca
 import numpy as np
 
 from ffplan.planner.costs import WEIGHT_KEYS
-from ffplan.planner.ocp.blocks import Blocks
 from ffplan.planner.ocp.structure import TimeHorizon
 from ffplan.planner.ocp.variables import Variables
 
@@ -139,7 +138,7 @@ def cost_weights(names, w):
 # ---------------------------------------------------------------------------------------------
 # per-interval derivative blocks (SX)
 # ---------------------------------------------------------------------------------------------
-def _hessian_block(ie: IntervalExpressions, blocks: Blocks, n: int, chain: bool):
+def _hessian_block(ie: IntervalExpressions, chain: bool):
     lg = ca.SX.sym("lg", ie.ngi)
     wc = ca.SX.sym("wc", ie.ncost)              # lam_f * cost weights
     if chain:
@@ -150,7 +149,7 @@ def _hessian_block(ie: IntervalExpressions, blocks: Blocks, n: int, chain: bool)
     return ca.Function("hess_interval", [*ie.args, lg, wc], [Hk.nz[:]], CSE), Hk.sparsity()
 
 
-def _jacobian_block(ie: IntervalExpressions, blocks: Blocks, n: int, chain: bool):
+def _jacobian_block(ie: IntervalExpressions, chain: bool):
     if chain:
         Jo = [d(y, ca.SX.zeros(k))[0] @ ca.jacobian(y, ie.z) for y, (k, d) in zip(ie.nodes, ie.derivs)]
         Jk = ca.jacobian(ie.g_phi, ie.z) + ca.jacobian(ie.g_phi, ie.o) @ ca.vertcat(*Jo)
@@ -167,13 +166,13 @@ def _gradient_block(ie: IntervalExpressions):
     return ca.Function("grad_interval", [*ie.args, wv], [gz])
 
 
-def derivative_blocks(ie: IntervalExpressions, terminal: ca.Function, blocks: Blocks, n: int,
+def derivative_blocks(ie: IntervalExpressions, terminal: ca.Function,
                       chain: bool = True) -> DerivativeBlocks:
     """Hessian, Jacobian and gradient blocks of one interval and of the terminal function
     ``terminal(x_N, p)``; ``chain``: the chain rule through a closed base rate."""
     chain = bool(chain and ie.o is not None)
-    H, Hsp = _hessian_block(ie, blocks, n, chain)
-    J, Jsp = _jacobian_block(ie, blocks, n, chain)
+    H, Hsp = _hessian_block(ie, chain)
+    J, Jsp = _jacobian_block(ie, chain)
     xN = ca.SX.sym("xN", terminal.size1_in(0))
     p = ca.SX.sym("p", terminal.size1_in(1))
     gN = terminal(xN, p)

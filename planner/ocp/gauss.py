@@ -351,7 +351,7 @@ def transcribe(s: OCPStructure, blocks: Blocks, terms: TermSet | None = None) ->
     ctx = Interval(s, blocks, var, lay)
     ie, groups = interval_expressions(ctx, terms)
     F_term, tgroups = terminal_function(Terminal(s, blocks, var, lay), terms)
-    db = derivative_blocks(ie, F_term, blocks, s.n, chain=HESSIAN_CHAIN)
+    db = derivative_blocks(ie, F_term, chain=HESSIAN_CHAIN)
     n_hess, n_jac = db.hess.n_instructions(), db.jac.n_instructions()
     deriv = {"hessian": HESSIAN, "jacobian": JACOBIAN, "base_rate_chain_rule": db.chain_rule,
              "eval": "vm"}
