@@ -15,16 +15,28 @@ from ffplan.planner.problem.loading import load_problem
 TOL_HESS = 1e-10           # interval-assembled Hessian vs CasADi's own (relative to max |H|)
 
 
+BODY_MARGIN_M = 0.05       # limits.body_clearance_m of the cases with the arm-body rows
+
+
+def _ocp(name, sigma):
+    """The OCP of ``name`` with the margin rows (``sigma`` True), the arm-body rows
+    (``"body"``), or neither."""
+    if sigma == "body":
+        return build_ocp(load_problem(name, {"limits": {"body_clearance_m": BODY_MARGIN_M}}), body=True)
+    return build_ocp(load_problem(name), sigma=sigma)
+
+
 @pytest.mark.parametrize("name,sigma", [("planar3-reach", False), ("planar3-time", False),
                                         ("planar3-edm", False), ("planar3-obstacle", False),
                                         ("spatial7-reach", False), ("spatial7-reach", True),
-                                        ("planar3-edm", True)])
+                                        ("planar3-edm", True), ("planar3-edm", "body"),
+                                        ("spatial7-reach", "body")])
 def test_interval_hessian_is_the_lagrangian_hessian(name, sigma):
     """The NLP's Hessian of the Lagrangian assembled from per-interval blocks (with the
-    chain rule through the base rate at its nodes) equals CasADi's MX Hessian of
-    ``lam_f f + lam_g . g`` entry by entry at a random point, and has its sparsity."""
-    pr = load_problem(name)
-    ocp = build_ocp(pr, sigma=sigma)
+    chain rule through the base rate at its nodes, the margin and the arm-body gaps inside an
+    interval) equals CasADi's MX Hessian of ``lam_f f + lam_g . g`` entry by entry at a random
+    point, and has its sparsity."""
+    ocp = _ocp(name, sigma)
     tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
     assert tr.solver_options().get("hess_lag") is tr.hess_lag
     lf, lg = ca.MX.sym("lf"), ca.MX.sym("lg", tr.ng)
@@ -46,13 +58,13 @@ def test_interval_hessian_is_the_lagrangian_hessian(name, sigma):
 
 @pytest.mark.parametrize("name,sigma", [("planar3-time", False), ("planar3-edm", False),
                                         ("planar3-obstacle", False), ("spatial7-reach", False),
-                                        ("spatial7-reach", True), ("planar3-edm", True)])
+                                        ("spatial7-reach", True), ("planar3-edm", True),
+                                        ("planar3-edm", "body"), ("spatial7-reach", "body")])
 def test_interval_jacobian_is_the_constraint_jacobian(name, sigma):
     """The constraint Jacobian assembled from per-interval blocks (with the chain rule through
-    the closed values: the base rate, the margin inside an interval) equals CasADi's MX Jacobian
-    of g (and its g the NLP's g) at a random point."""
-    pr = load_problem(name)
-    ocp = build_ocp(pr, sigma=sigma)
+    the closed values: the base rate, the margin and the arm-body gaps inside an interval) equals
+    CasADi's MX Jacobian of g (and its g the NLP's g) at a random point."""
+    ocp = _ocp(name, sigma)
     tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
     assert tr.solver_options().get("jac_g") is tr.jac_g
     ref = ca.Function("ref", [tr.x, tr.p], [tr.g, ca.jacobian(tr.g, tr.x)])

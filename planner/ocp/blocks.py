@@ -32,9 +32,11 @@ from collections import OrderedDict
 import casadi as ca
 import numpy as np
 
+from ffplan.planner.model.body import base_box, body_segments
 from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 from ffplan.planner.model.twin import Twin, get_twin, skew
+from ffplan.planner.ocp.body_gap import body_gap
 
 __all__ = ["Blocks", "BlocksCache", "DEFAULT_BLOCKS_CACHE", "get_blocks", "POINTS_PER_LINK"]
 
@@ -90,6 +92,7 @@ class Blocks:
         self._qdd_sym = (q, qd, qdd)
         self._torque_ff = None
         self._margin_derivs = {}
+        self._body = None
         self.ang = slice(2, 3) if robot.planar else slice(3, 6)
         z2 = self._base_rate(q, qd)
         self._kinematics(q)
@@ -184,6 +187,34 @@ class Blocks:
                 "margin_derivs", [q, eps, lam], [ca.jacobian(v, q), ca.hessian(ca.dot(lam, v), q)[0]],
                 ["q", "eps", "lam"], ["W", "H"])
         return self._margin_derivs[fixed]
+
+    def _body_functions(self) -> tuple[ca.Function, ca.Function]:
+        """``body_gaps`` and ``body_derivs`` (built on first use, as the robot's body box and its
+        segments are needed only with the arm-body rows)."""
+        if self._body is None:
+            box, idx = base_box(self.robot), body_segments(self.robot)
+            q = ca.SX.sym("q", self.robot.n)
+            P = self.segments_local(q)
+            Rt, c = ca.DM(box.rotation.T), ca.DM(box.center)
+            g = ca.vertcat(*[body_gap(Rt @ (P[:, 2 * j] - c), Rt @ (P[:, 2 * j + 1] - c), box.size / 2)
+                             for j in idx])
+            lam = ca.SX.sym("lam", g.numel())
+            gaps = ca.Function("body_gaps", [q], [g], ["q"], ["gaps"])
+            derivs = ca.Function("body_derivs", [q, lam], [ca.jacobian(g, q), ca.hessian(ca.dot(lam, g), q)[0]],
+                                 ["q", "lam"], ["W", "H"])
+            self._body = (gaps, derivs)
+        return self._body
+
+    def body_gaps(self, q):
+        """The arm-body gaps [m] (:func:`ffplan.planner.ocp.body_gap.body_gap`) of the
+        :func:`~ffplan.planner.model.body.body_segments` at joints ``q``, in their order. Shape (S,)."""
+        return self._body_functions()[0](q)
+
+    def body_derivs(self, q, lam):
+        """``(W, H)``: the Jacobian in ``q`` of :meth:`body_gaps` (S, n) and the Hessian of
+        ``lam . body_gaps`` in ``q`` (n, n), for the chain rule
+        (:meth:`ffplan.planner.ocp.gauss.Interval.closed`)."""
+        return self._body_functions()[1](q, lam)
 
     @staticmethod
     def _margin(J, eps):

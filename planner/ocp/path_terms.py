@@ -10,17 +10,17 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ffplan.planner.model.body import base_box, body_segments
 from ffplan.planner.ocp import segment_distance as sd
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.quaternion import attitude_rot
 from ffplan.planner.ocp.term import Constraint
 
 __all__ = ["FuelSlack", "TorqueLimits", "SigmaMargin", "PIWBand", "ObstacleClearance", "BodyClearance",
-           "world_points", "to_world", "attitude_at", "SMOOTH_M", "SIGMA_FRACTIONS"]
+           "world_points", "to_world", "attitude_at", "SMOOTH_M", "SIGMA_FRACTIONS", "SUPPORT_SMOOTH"]
 
 SMOOTH_M = 1e-4   # smoothing of the obstacle distance at 0 [m]: overstates it by <= SMOOTH_M^2 / 2d
 SIGMA_FRACTIONS = (0.5, 1.0)   # where in an interval (fractions of h) SigmaMargin holds: midpoint, end knot
+SUPPORT_SMOOTH = 2e-3   # smoothing of |n_i| in BodyClearance's box support function [1]: conservative
 
 
 class FuelSlack(Constraint):
@@ -201,9 +201,13 @@ class ObstacleClearance(Constraint):
 class BodyClearance(Constraint):
     """Every arm segment not attached at the mount (:func:`ffplan.planner.model.body.body_segments`)
     outside the spacecraft's body box by ``limits.body_clearance_m`` (parameter ``body``) [m], at
-    the interval's Gauss nodes and its end knot.  In base axes, so no attitude enters: the
-    exact segment-box distance (:func:`ffplan.planner.ocp.segment_distance.box_sq`, smoothed at 0
-    as the obstacles').  Rows per interval: segments x (nodes + 1)."""
+    the interval's Gauss nodes and its end knot: one row per segment and point,
+    :func:`ffplan.planner.ocp.body_gap.body_gap` ``- margin >= 0`` (``Blocks.body_gaps``).  In
+    base axes, so no attitude enters.  Unlike the exact distance, which is flat at 0 inside the
+    box, the gap is signed (minus the depth inside), so a solution through the body has a way
+    out.  The rows are closed values (``ctx.closed``, ``Blocks.body_derivs``): their second
+    derivatives are taken in the n joints at each point.  Rows per interval: segments x (nodes +
+    1)."""
 
     name = "body"
     equality = False
@@ -212,15 +216,10 @@ class BodyClearance(Constraint):
         return s.body
 
     def expr(self, ctx):
-        robot = ctx.blocks.robot
-        box, idx = base_box(robot), body_segments(robot)
-        Rt, c, h = ca.DM(box.rotation.T), ca.DM(box.center), ca.DM(box.size / 2)
+        b = ctx.blocks
         margin = ctx.p[ctx.lay["body"]]
-        vals = []
+        rows = []
         for f in [float(x) for x in ctx.gauss_nodes] + [1.0]:
             qq = ctx.q1 if f == 1.0 else ctx.at(f * ctx.h)[0]
-            P = ctx.blocks.segments_local(qq)
-            for j in idx:
-                a, b = Rt @ (P[:, 2 * j] - c), Rt @ (P[:, 2 * j + 1] - c)
-                vals.append(ca.sqrt(sd.box_sq(a, b, ca.DM.zeros(3), h) + SMOOTH_M ** 2) - margin)
-        return ca.vertcat(*vals)
+            rows.append(ctx.closed(b.body_gaps(qq), qq, lambda y, lam: b.body_derivs(y, lam)) - margin)
+        return ca.vertcat(*rows)
