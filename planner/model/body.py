@@ -8,9 +8,9 @@
 * :func:`body_clearance` / :func:`body_clearances` — the smallest distance [m] of those
   segments to the box, at one configuration / many at once (exact, :func:`box_distances`).
 
-The clearance is ``limits.body_clearance_m`` (docs/problems.md); its exact OCP rows are
-expensive, so with the default margin they are added only when a solution needs them
-(:mod:`ffplan.planner.planning.body_clearance`).
+The clearance is ``limits.body_clearance_m`` (docs/problems.md); the OCP keeps it by a signed
+lower bound (:mod:`ffplan.planner.ocp.body_gap`), with the default margin only when a solution
+needs it (:mod:`ffplan.planner.planning.body_clearance`).
 """
 from __future__ import annotations
 

@@ -190,18 +190,28 @@ class Blocks:
 
     def _body_functions(self) -> tuple[ca.Function, ca.Function]:
         """``body_gaps`` and ``body_derivs`` (built on first use, as the robot's body box and its
-        segments are needed only with the arm-body rows)."""
+        segments are needed only with the arm-body rows).  The derivatives in two stages, which
+        keeps their code a fraction of CasADi's Hessian of the composition: the gaps' Jacobian
+        ``G`` and Hessian in the segments' end points ``e`` (box axes), then
+        ``W = G E`` and ``H = E^T H_e E + d^2 (G^T lam) . e / dq^2`` with ``E = de/dq``."""
         if self._body is None:
             box, idx = base_box(self.robot), body_segments(self.robot)
             q = ca.SX.sym("q", self.robot.n)
             P = self.segments_local(q)
             Rt, c = ca.DM(box.rotation.T), ca.DM(box.center)
-            g = ca.vertcat(*[body_gap(Rt @ (P[:, 2 * j] - c), Rt @ (P[:, 2 * j + 1] - c), box.size / 2)
-                             for j in idx])
-            lam = ca.SX.sym("lam", g.numel())
-            gaps = ca.Function("body_gaps", [q], [g], ["q"], ["gaps"])
-            derivs = ca.Function("body_derivs", [q, lam], [ca.jacobian(g, q), ca.hessian(ca.dot(lam, g), q)[0]],
-                                 ["q", "lam"], ["W", "H"])
+            e = ca.vertcat(*[Rt @ (P[:, k] - c) for j in idx for k in (2 * j, 2 * j + 1)])   # (6 S,)
+            ev, lam = ca.SX.sym("e", e.numel()), ca.SX.sym("lam", len(idx))
+            g = ca.vertcat(*[body_gap(ev[6 * i:6 * i + 3], ev[6 * i + 3:6 * i + 6], box.size / 2)
+                             for i in range(len(idx))])
+            stage = ca.Function("body_gap_derivs", [ev, lam],
+                                [g, ca.jacobian(g, ev), ca.hessian(ca.dot(lam, g), ev)[0]])
+            mu = ca.SX.sym("mu", e.numel())
+            fk = ca.Function("body_ends", [q, mu], [e, ca.jacobian(e, q), ca.hessian(ca.dot(mu, e), q)[0]])
+            ee, E, _ = fk(q, ca.DM.zeros(e.numel()))
+            gv, G, He = stage(ee, lam)
+            _, _, Hm = fk(q, G.T @ lam)
+            gaps = ca.Function("body_gaps", [q], [stage(ee, ca.DM.zeros(len(idx)))[0]], ["q"], ["gaps"])
+            derivs = ca.Function("body_derivs", [q, lam], [G @ E, E.T @ He @ E + Hm], ["q", "lam"], ["W", "H"])
             self._body = (gaps, derivs)
         return self._body
 

@@ -18,10 +18,11 @@ import itertools
 import casadi as ca
 import numpy as np
 
-__all__ = ["body_gap", "box_directions", "BODY_SOFT_M", "TINY_SQ_M2"]
+__all__ = ["body_gap", "box_directions", "BODY_SOFT_M", "TINY_SQ_M2", "EXP_FLOOR"]
 
 BODY_SOFT_M = 1e-3   # log-sum-exp scale of body_gap [m]: the rows keep log(32) .. log(64) x this beyond the margin
 TINY_SQ_M2 = 1e-12   # added to |d x e_i|^2 in body_gap's normalisation [m^2] (a segment along e_i)
+EXP_FLOOR = -40.0    # log-sum-exp terms below exp(EXP_FLOOR) are taken at it (no subnormal numbers)
 
 
 def box_directions() -> np.ndarray:
@@ -48,6 +49,14 @@ def body_gap(a, b, h, soft: float = BODY_SOFT_M):
     support = ca.mtimes(ca.fabs(N), ca.DM(np.asarray(h, dtype=float)))
     ga, gb = N @ a - support, N @ b - support
     lo = ca.fmin(ga, gb)
-    ends = lo - soft * ca.log(ca.exp((lo - ga) / soft) + ca.exp((lo - gb) / soft))
+    ends = lo - soft * ca.log(_exp((lo - ga) / soft) + _exp((lo - gb) / soft))
     top = ca.mmax(ends)
-    return top + soft * ca.log(ca.sum1(ca.exp((ends - top) / soft))) - soft * np.log(int(N.shape[0]))
+    return top + soft * ca.log(ca.sum1(_exp((ends - top) / soft))) - soft * np.log(int(N.shape[0]))
+
+
+def _exp(x):
+    """``exp(max(x, EXP_FLOOR))`` for ``x <= 0``: a term below ``exp(EXP_FLOOR)`` adds nothing
+    the bound needs, and far smaller ones are subnormal numbers, whose arithmetic in the
+    derivative code is many times slower (each sum stays <= its count, so the bound keeps below
+    the distance)."""
+    return ca.exp(ca.fmax(x, EXP_FLOOR))

@@ -5,8 +5,8 @@ Every plan keeps its arm ``limits.body_clearance_m`` from the spacecraft's body
 :data:`~ffplan.planner.problem.validation.DEFAULT_BODY_CLEARANCE_M`, ``false`` turns it off,
 docs/problems.md).  A problem that sets the margin is solved with the clearance rows
 (:class:`~ffplan.planner.ocp.path_terms.BodyClearance`) from the start.  With the default
-margin most solutions keep far from the body, and the exact segment-box rows are dear (on
-spatial7 they double the constraint rows), so, as
+margin most solutions keep far from the body, and the rows cost iterations (on spatial7 they
+double the constraint rows), so, as
 :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` does for the URDF's torque
 limits, :func:`add_body_clearance` measures the converged solution's clearance along the
 OCP's own joint path (:func:`path_clearances`, at the dense check's sample times) and
@@ -83,9 +83,10 @@ def body_start(out: Outcome, c: float, margin: float) -> tuple[np.ndarray, str]:
     """The start of the body re-solve and its name: the solution (``"solution"``) when it is
     outside the body box (clearance ``c`` [m] > 0), else the last attempt's own start point (the
     seed, or a library solution) when its joint path keeps the margin (``"attempt start"``),
-    else the solution.  Inside the box the clearance rows are flat (the distance is 0 there,
-    :class:`~ffplan.planner.ocp.path_terms.BodyClearance`), so from a solution through the body
-    Ipopt finds no way out and crawls to the budget (docs/benchmarks.md)."""
+    else the solution.  The rows are signed (:class:`~ffplan.planner.ocp.path_terms.BodyClearance`),
+    but from a solution through the body they must pull a link back across the box, which on
+    spatial7 more often ends at a local infeasibility or the iteration limit than a re-solve
+    from a start that keeps clear (docs/benchmarks.md)."""
     if c <= 0.0 and out.start is not None:
         c0 = float(path_clearances(out.ocp, out.transcription.unpack(out.start)).min())
         if c0 >= margin - BODY_SLACK_M:

@@ -8,7 +8,8 @@ Prints, with the NLP built and ``warm_start=False`` (medians of whole ``plan()``
   them; off in ffplan, docs/problems.md) against ``limits.body_clearance_m = false``, and
   whether the plan was re-solved;
 * seeded reachable planar3-edm goals (``tests/reach_goals_util.py``, seed 13), and with
-  ``--spatial-goals N`` as many spatial7-reach goals, with the default margin off and on: how
+  ``--spatial-goals N`` as many spatial7-reach goals (joint targets whose arm keeps the margin
+  from the body, ``reach_goals_util``), with the default margin off and on: how
   many first solutions came too close, how many of those the re-solve saved (and how many of
   the re-solves started from the attempt's own start rather than the solution,
   :func:`ffplan.planner.planning.body_clearance.body_start`), solved counts, and how many goals
@@ -88,10 +89,12 @@ def _inside_body(name: str, goals) -> int:
     return int(np.sum(box_distances(box, X, X) == 0.0))
 
 
-def goals_with_and_without(planner, name: str, n: int) -> None:
-    """``n`` seeded reachable goals of ``name`` with the default margin off, then on."""
+def goals_with_and_without(planner, name: str, n: int, body_margin: float | None = None) -> None:
+    """``n`` seeded reachable goals of ``name`` with the default margin off, then on
+    (``body_margin`` [m]: only joint targets whose arm keeps it from the body,
+    ``tests/reach_goals_util.py``)."""
     from reach_goals_util import reachable_goals
-    goals = reachable_goals(name, n, GOALS_SEED)
+    goals = reachable_goals(name, n, GOALS_SEED, body_margin=body_margin)
     out = {}
     for on in (False, True):
         _default_margin(on)
@@ -106,7 +109,8 @@ def goals_with_and_without(planner, name: str, n: int) -> None:
     _default_margin(False)
     off, on = out[False], out[True]
     resolved = [r for r in on if r[1]]
-    print(f"{name}, {n} seeded reachable goals (seed {GOALS_SEED}): margin off {sum(r[0] for r in off)}/{n} "
+    drawn = "" if body_margin is None else f", joint targets {body_margin:g} m clear of the body"
+    print(f"{name}, {n} seeded reachable goals (seed {GOALS_SEED}{drawn}): margin off {sum(r[0] for r in off)}/{n} "
           f"solved, median call {np.median([r[2] for r in off]) * 1e3:.0f} ms; default margin on "
           f"{sum(r[0] for r in on)}/{n} solved, median call {np.median([r[2] for r in on]) * 1e3:.0f} ms; "
           f"{len(resolved)} first solutions closer than the margin, {sum(r[0] for r in resolved)} of them "
@@ -121,6 +125,9 @@ def main(argv=None) -> int:
     ap.add_argument("--goals", type=int, default=20, help="planar3-edm goals")
     ap.add_argument("--spatial-goals", type=int, default=0, help="spatial7-reach goals (each "
                     "failed re-solve spends the problem's 30 s budget)")
+    ap.add_argument("--any-targets", action="store_true", help="spatial7 goals from any joint "
+                    "targets, also those whose arm is in or near the body (as before 2026-12-23, third session)")
+    ap.add_argument("--skip-planar", action="store_true", help="no planar3-edm goals")
     args = ap.parse_args(argv)
     import logging
     logging.basicConfig(level=logging.ERROR)
@@ -135,9 +142,12 @@ def main(argv=None) -> int:
         print(f"dense check, body clearance of {name}'s plan: {ms:.1f} ms for {k} samples")
     if not args.quick:
         spatial(planner, 3)
-    goals_with_and_without(planner, "planar3-edm", 2 if args.quick else args.goals)
+    if not args.skip_planar:
+        goals_with_and_without(planner, "planar3-edm", 2 if args.quick else args.goals)
     if args.spatial_goals and not args.quick:
-        goals_with_and_without(planner, "spatial7-reach", args.spatial_goals)
+        from ffplan.planner.problem.validation import BODY_CLEARANCE_M
+        goals_with_and_without(planner, "spatial7-reach", args.spatial_goals,
+                               body_margin=None if args.any_targets else BODY_CLEARANCE_M)
     print(f"load average {os.getloadavg()[0]:.2f} after")
     return 0
 
