@@ -19,6 +19,7 @@ from ffplan.planner.model.body import body_clearance
 from ffplan.planner.problem.loading import load_problem
 
 MIN_DISTANCE_M = 0.05      # goals closer than this to the start end effector are redrawn [m]
+MAX_DRAWS_PER_GOAL = 100   # joint targets drawn per goal asked for, at most
 
 
 def reachable_goals(problem: str, n: int, seed: int, min_distance: float = MIN_DISTANCE_M,
@@ -31,11 +32,16 @@ def reachable_goals(problem: str, n: int, seed: int, min_distance: float = MIN_D
     p0 = robot.ee_position(base0, q0)
     rng = np.random.default_rng(seed)
     goals = []
-    while len(goals) < n:
+    for _ in range(MAX_DRAWS_PER_GOAL * n):
+        if len(goals) == n:
+            break
         q = rng.uniform(robot.lower, robot.upper)
         g = reachable_goal(robot, base0, q0, q, pr.mode)
         if body_margin is not None and body_clearance(robot, q) < body_margin:
             continue
         if np.linalg.norm(g - p0) >= min_distance:
             goals.append([float(x) for x in g])
+    if len(goals) < n:
+        raise ValueError(f"reachable_goals({problem!r}): {len(goals)} of {n} goals in "
+                         f"{MAX_DRAWS_PER_GOAL * n} draws (min_distance {min_distance}, body_margin {body_margin})")
     return goals

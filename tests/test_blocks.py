@@ -1,15 +1,20 @@
 """ffplan.planner.ocp.blocks: the symbolic building blocks against pinocchio, and their cache."""
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
 
 from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.body import body_segment_distances
 from ffplan.planner.model.robot import get_robot, load_robot
 from ffplan.planner.ocp.blocks import DEFAULT_BLOCKS_CACHE, Blocks, BlocksCache, get_blocks
 
 TOL_TWIN = 1e-9            # symbolic blocks vs pinocchio (both double precision)
+TOL_CHAIN = 1e-10          # body_derivs' two-stage derivatives vs CasADi's own (relative)
+BODY_FAR_M = 0.05          # beyond this distance from the body the gap keeps BODY_RATIO of it [m]
+BODY_RATIO = 0.75         # (the least seen: 0.80 on spatial7, 0.82 on random segments)
 ROBOTS = ["planar2", "planar3", "spatial6", "spatial7"]
 
 
@@ -125,6 +130,40 @@ def _fresh_planar2():
     """Another robot object of the shipped planar2 (not the get_robot cache's)."""
     from_cat = get_robot("planar2")
     return load_robot(from_cat.urdf_path, from_cat.root, from_cat.ee_frame, name="planar2")
+
+
+@pytest.mark.parametrize("name", ["planar3", "spatial7"])
+def test_body_gaps_are_below_the_exact_distances_at_each_segment(name):
+    """``body_gaps`` against the numpy model's exact distances of the same segments
+    (:func:`ffplan.planner.model.body.body_segment_distances`), at seeded joint angles: never
+    above, and most of the distance away from the body (a wrong segment order or frame fails)."""
+    robot = get_robot(name)
+    b = get_blocks(robot)
+    rng = np.random.default_rng(11)
+    Q = np.array([robot.random_q(rng) for _ in range(40)])
+    G = np.array([_dm(b.body_gaps(q)) for q in Q])
+    D = body_segment_distances(robot, Q)
+    assert G.shape == D.shape
+    assert np.all(G <= D + 1e-12)
+    far = D > BODY_FAR_M
+    assert far.sum() > 20 and np.all(G[far] >= BODY_RATIO * D[far])
+    assert np.all(G[D == 0] < 0)
+
+
+@pytest.mark.parametrize("name", ["planar3", "spatial7"])
+def test_body_derivs_are_casadis_derivatives_of_body_gaps(name):
+    robot = get_robot(name)
+    b = get_blocks(robot)
+    q, lam = ca.SX.sym("q", robot.n), ca.SX.sym("lam", int(b.body_gaps(np.zeros(robot.n)).numel()))
+    g = b.body_gaps(q)
+    ref = ca.Function("ref", [q, lam], [ca.jacobian(g, q), ca.hessian(ca.dot(lam, g), q)[0]])
+    rng = np.random.default_rng(12)
+    for _ in range(5):
+        qq, ll = robot.random_q(rng), rng.normal(size=lam.numel())
+        for A, B in zip(ref(qq, ll), b.body_derivs(qq, ll)):
+            A, B = np.asarray(A), np.asarray(B)
+            assert np.abs(A).max() > 0
+            assert np.abs(A - B).max() <= TOL_CHAIN * np.abs(A).max()
 
 
 def test_cache_is_by_robot_object_and_bounded():

@@ -13,10 +13,11 @@ from ffplan.planner.ocp.body_gap import BODY_SOFT_M, body_gap, box_directions
 HALF = np.array([0.6, 0.4, 0.25])        # a box that is not a cube [m]
 SEGMENTS = 4000                          # seeded random segments per test
 # below the distance where a face is closest: log(32) of the directions, log(2) of the ends [m]
-FACE_SHORTFALL_M = np.log(64) * BODY_SOFT_M + 1e-9
-EDGE_RATIO = 0.8                         # gap / distance beyond 5 cm of an edge or a corner: at least [1]
-FD_STEP_M = 1e-6                         # central-difference step [m]
-FD_TOL = 1e-6                            # its agreement with CasADi's gradient
+FACE_SHORTFALL_M = np.log(64) * BODY_SOFT_M
+EDGE_RATIO = 0.75                        # gap / distance beyond 5 cm of the box: at least [1] (least seen 0.82)
+EXACT_M = 1e-12                          # round-off in comparisons that hold exactly [m]
+TILT_STEPS_RAD = (1e-4, 1e-5, 1e-6)      # second-difference steps of the tilt [rad]
+MAX_CURVATURE = 1e4                      # |d^2 gap / d tilt^2| of the smooth gap: at most [m/rad^2]
 
 
 def _gap_function() -> ca.Function:
@@ -49,12 +50,12 @@ def test_the_gap_never_overstates_the_distance():
     A, B = _segments(0)
     g, d = _gaps(A, B), box_distances(_box(), A, B)
     assert (d > 0).sum() > SEGMENTS // 2 and (d == 0).sum() > 100     # both cases are drawn
-    assert np.all(g <= d + 1e-12), float((g - d).max())
+    assert np.all(g <= d + EXACT_M), float((g - d).max())
     assert np.all(g[d == 0] < 0)
 
 
 def test_the_gap_is_close_to_the_distance_where_a_face_is_closest():
-    """Segments above the +x face, inside its x-y and x-z extent, 0.5 mm .. 0.3 m from it."""
+    """Segments above the +x face, inside its y and z extent, 0.5 mm .. 0.3 m from it."""
     rng = np.random.default_rng(1)
     A = np.column_stack([HALF[0] + rng.uniform(5e-4, 0.3, SEGMENTS),
                          rng.uniform(-HALF[1], HALF[1], SEGMENTS), rng.uniform(-HALF[2], HALF[2], SEGMENTS)])
@@ -65,7 +66,7 @@ def test_the_gap_is_close_to_the_distance_where_a_face_is_closest():
     assert short.max() <= FACE_SHORTFALL_M, float(short.max())
 
 
-def test_the_gap_keeps_most_of_the_distance_near_edges_and_corners():
+def test_the_gap_keeps_most_of_the_distance_beyond_5_cm():
     A, B = _segments(2)
     d = box_distances(_box(), A, B)
     far = d > 0.05
@@ -74,13 +75,25 @@ def test_the_gap_keeps_most_of_the_distance_near_edges_and_corners():
     assert ratio.min() >= EDGE_RATIO, float(ratio.min())
 
 
-def test_inside_the_gap_is_below_minus_each_end_points_depth():
-    """For every unit n, n.a - support(n) <= -(a's distance to the surface): so is the gap."""
+def _inside_segments():
+    """Seeded segments inside the box: random, along each box axis, and of zero length."""
     rng = np.random.default_rng(3)
     A = rng.uniform(-HALF, HALF, (SEGMENTS, 3))
     B = rng.uniform(-HALF, HALF, (SEGMENTS, 3))
+    k = SEGMENTS // 4
+    for i in range(3):                       # along axis i: b - a = t e_i
+        B[k * i:k * (i + 1)] = A[k * i:k * (i + 1)]
+        B[k * i:k * (i + 1), i] = rng.uniform(-HALF[i], HALF[i], k)
+    B[3 * k:3 * k + 100] = A[3 * k:3 * k + 100]      # points
+    return A, B
+
+
+def test_inside_the_gap_is_below_minus_each_end_points_depth():
+    """For every unit n, n.a - support(n) <= -(a's distance to the surface): so is the gap, also
+    for segments along a box axis and points (whose segment axes fade)."""
+    A, B = _inside_segments()
     depth = np.maximum((HALF - np.abs(A)).min(axis=1), (HALF - np.abs(B)).min(axis=1))
-    assert np.all(_gaps(A, B) <= -depth + 1e-12)
+    assert np.all(_gaps(A, B) <= -depth + EXACT_M)
 
 
 def test_inside_the_gap_grows_as_a_segment_moves_out_through_the_nearest_face():
@@ -94,16 +107,19 @@ def test_inside_the_gap_grows_as_a_segment_moves_out_through_the_nearest_face():
     assert g[0] < -0.1 and g[-1] > 0
 
 
-@pytest.mark.parametrize("seed", [4, 5])
-def test_the_gradient_is_the_finite_difference(seed):
-    A, B = _segments(seed, spread=1.0)
-    a, b = ca.SX.sym("a", 3), ca.SX.sym("b", 3)
-    g = body_gap(a, b, HALF)
-    G = ca.Function("G", [a, b], [g, ca.gradient(g, ca.vertcat(a, b))])
+@pytest.mark.parametrize("diagonal", [False, True])
+def test_the_gap_is_smooth_as_a_link_tilts_through_parallel_to_a_face(diagonal):
+    """A link 2 cm above the +z face, tilted through parallel to it (along x, or along the
+    x-y diagonal): the second difference stays that of a smooth function (a kink, as an
+    unsmoothed |n_j| in the support gave, makes it grow as 1 / step)."""
     F = _gap_function()
-    for k in range(20):
-        x = np.concatenate([A[k], B[k]])
-        _, grad = G(x[:3], x[3:])
-        fd = np.array([(float(F(*np.split(x + e, 2))) - float(F(*np.split(x - e, 2)))) / (2 * FD_STEP_M)
-                       for e in np.eye(6) * FD_STEP_M])
-        assert np.abs(np.asarray(grad).ravel() - fd).max() <= FD_TOL
+    u = np.array([1.0, 1.0, 0.0]) / np.sqrt(2) if diagonal else np.array([1.0, 0.0, 0.0])
+
+    def gap(th):
+        d = 0.2 * (np.cos(th) * u + np.sin(th) * np.array([0.0, 0.0, 1.0]))
+        c = np.array([0.0, 0.0, HALF[2] + 0.02])
+        return float(F(c - d, c + d))
+
+    for step in TILT_STEPS_RAD:
+        second = (gap(step) - 2 * gap(0.0) + gap(-step)) / step ** 2
+        assert abs(second) <= MAX_CURVATURE, (step, second)

@@ -16,11 +16,10 @@ from ffplan.planner.ocp.quaternion import attitude_rot
 from ffplan.planner.ocp.term import Constraint
 
 __all__ = ["FuelSlack", "TorqueLimits", "SigmaMargin", "PIWBand", "ObstacleClearance", "BodyClearance",
-           "world_points", "to_world", "attitude_at", "SMOOTH_M", "SIGMA_FRACTIONS", "SUPPORT_SMOOTH"]
+           "world_points", "to_world", "attitude_at", "SMOOTH_M", "SIGMA_FRACTIONS"]
 
 SMOOTH_M = 1e-4   # smoothing of the obstacle distance at 0 [m]: overstates it by <= SMOOTH_M^2 / 2d
 SIGMA_FRACTIONS = (0.5, 1.0)   # where in an interval (fractions of h) SigmaMargin holds: midpoint, end knot
-SUPPORT_SMOOTH = 2e-3   # smoothing of |n_i| in BodyClearance's box support function [1]: conservative
 
 
 class FuelSlack(Constraint):
@@ -204,7 +203,7 @@ class BodyClearance(Constraint):
     the interval's Gauss nodes and its end knot: one row per segment and point,
     :func:`ffplan.planner.ocp.body_gap.body_gap` ``- margin >= 0`` (``Blocks.body_gaps``).  In
     base axes, so no attitude enters.  Unlike the exact distance, which is flat at 0 inside the
-    box, the gap is signed (minus the depth inside), so a solution through the body has a way
+    box, the gap is signed (below minus the depth inside), so a solution through the body has a way
     out.  The rows are closed values (``ctx.closed``, ``Blocks.body_derivs``): their second
     derivatives are taken in the n joints at each point.  Rows per interval: segments x (nodes +
     1)."""
@@ -221,5 +220,5 @@ class BodyClearance(Constraint):
         rows = []
         for f in [float(x) for x in ctx.gauss_nodes] + [1.0]:
             qq = ctx.q1 if f == 1.0 else ctx.at(f * ctx.h)[0]
-            rows.append(ctx.closed(b.body_gaps(qq), qq, lambda y, lam: b.body_derivs(y, lam)) - margin)
+            rows.append(ctx.closed(b.body_gaps(qq), qq, b.body_derivs) - margin)
         return ca.vertcat(*rows)

@@ -145,9 +145,9 @@ def main(argv=None) -> int:
     if not args.skip_planar:
         goals_with_and_without(planner, "planar3-edm", 2 if args.quick else args.goals)
     if args.spatial_goals and not args.quick:
-        from ffplan.planner.problem.validation import BODY_CLEARANCE_M
+        from ffplan.planner.problem import validation as V
         goals_with_and_without(planner, "spatial7-reach", args.spatial_goals,
-                               body_margin=None if args.any_targets else BODY_CLEARANCE_M)
+                               body_margin=None if args.any_targets else V.BODY_CLEARANCE_M)
     print(f"load average {os.getloadavg()[0]:.2f} after")
     return 0
 
