@@ -82,6 +82,8 @@ class Blocks:
       ``[a_1, b_1, a_2, b_2, ...]`` (3, 2 L) [m]: each joint origin to its child joints' origins
       (and the end-effector frame), as :func:`ffplan.planner.model.geometry.arm_segments`
     * ``ee_rot_local(q)`` -> end-effector rotation in base axes (3, 3)
+    * ``body_gaps(q)`` -> the arm-body gaps of the body segments [m] (S,) and ``body_derivs(q,
+      lam)`` their derivatives (:mod:`ffplan.planner.ocp.body_gap`), built on first use
     """
 
     def __init__(self, robot: Robot, twin: Twin):
