@@ -205,15 +205,15 @@ class Blocks:
             ev, lam = ca.SX.sym("e", e.numel()), ca.SX.sym("lam", len(idx))
             g = ca.vertcat(*[body_gap(ev[6 * i:6 * i + 3], ev[6 * i + 3:6 * i + 6], box.size / 2)
                              for i in range(len(idx))])
-            stage = ca.Function("body_gap_derivs", [ev, lam],
-                                [g, ca.jacobian(g, ev), ca.hessian(ca.dot(lam, g), ev)[0]])
+            in_ends = ca.Function("body_gap_derivs", [ev, lam],
+                                  [ca.jacobian(g, ev), ca.hessian(ca.dot(lam, g), ev)[0]])
             mu = ca.SX.sym("mu", e.numel())
-            fk = ca.Function("body_ends", [q, mu], [e, ca.jacobian(e, q), ca.hessian(ca.dot(mu, e), q)[0]])
-            ee, E, _ = fk(q, ca.DM.zeros(e.numel()))
-            gv, G, He = stage(ee, lam)
-            _, _, Hm = fk(q, G.T @ lam)
-            gaps = ca.Function("body_gaps", [q], [stage(ee, ca.DM.zeros(len(idx)))[0]], ["q"], ["gaps"])
-            derivs = ca.Function("body_derivs", [q, lam], [G @ E, E.T @ He @ E + Hm], ["q", "lam"], ["W", "H"])
+            ends_hess = ca.Function("body_ends_hess", [q, mu], [ca.hessian(ca.dot(mu, e), q)[0]])
+            G, He = in_ends(e, lam)
+            E = ca.jacobian(e, q)
+            gaps = ca.Function("body_gaps", [q], [ca.Function("g", [ev], [g])(e)], ["q"], ["gaps"])
+            derivs = ca.Function("body_derivs", [q, lam], [G @ E, E.T @ He @ E + ends_hess(q, G.T @ lam)],
+                                 ["q", "lam"], ["W", "H"])
             self._body = (gaps, derivs)
         return self._body
 

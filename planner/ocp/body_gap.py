@@ -59,7 +59,8 @@ def _gaps(a, b, h):
     ``DEGENERATE_FACTOR sum(h) tiny / (|u|^2 + tiny)``, so it never stands in for the others.
     Every term is at most the distance."""
     D = box_directions()
-    ga, gb = [ca.DM(D) @ a - ca.DM(np.abs(D) @ h)], [ca.DM(D) @ b - ca.DM(np.abs(D) @ h)]
+    N, support = ca.DM(D), ca.DM(np.abs(D) @ h)
+    ga, gb = [N @ a - support], [N @ b - support]
     d = b - a
     for i in range(3):
         j, k = [x for x in range(3) if x != i]
