@@ -22,7 +22,10 @@ def _ocp(name, sigma):
     """The OCP of ``name`` with the margin rows (``sigma`` True), the arm-body rows
     (``"body"``), or neither."""
     if sigma == "body":
-        return build_ocp(load_problem(name, {"limits": {"body_clearance_m": BODY_MARGIN_M}}), body=True)
+        ocp = build_ocp(load_problem(name, {"limits": {"body_clearance_m": BODY_MARGIN_M}}), body=True)
+        sl = ocp.layout["planes"]          # every interval's planes its own (seeded)
+        ocp.p[sl] = np.random.default_rng(9).normal(size=sl.stop - sl.start)
+        return ocp
     return build_ocp(load_problem(name), sigma=sigma)
 
 
@@ -33,8 +36,8 @@ def _ocp(name, sigma):
                                         ("spatial7-reach", "body")])
 def test_interval_hessian_is_the_lagrangian_hessian(name, sigma):
     """The NLP's Hessian of the Lagrangian assembled from per-interval blocks (with the
-    chain rule through the base rate at its nodes, the margin and the arm-body gaps inside an
-    interval) equals CasADi's MX Hessian of ``lam_f f + lam_g . g`` entry by entry at a random
+    chain rule through the base rate at its nodes, the margin and the arm-body segment ends inside
+    an interval) equals CasADi's MX Hessian of ``lam_f f + lam_g . g`` entry by entry at a random
     point, and has its sparsity."""
     ocp = _ocp(name, sigma)
     tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
@@ -62,7 +65,8 @@ def test_interval_hessian_is_the_lagrangian_hessian(name, sigma):
                                         ("planar3-edm", "body"), ("spatial7-reach", "body")])
 def test_interval_jacobian_is_the_constraint_jacobian(name, sigma):
     """The constraint Jacobian assembled from per-interval blocks (with the chain rule through
-    the closed values: the base rate, the margin and the arm-body gaps inside an interval) equals
+    the closed values: the base rate, the margin and the arm-body segment ends inside an
+    interval) equals
     CasADi's MX Jacobian of g (and its g the NLP's g) at a random point."""
     ocp = _ocp(name, sigma)
     tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))

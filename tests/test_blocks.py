@@ -7,14 +7,15 @@ import pinocchio as pin
 import pytest
 
 from ffplan.planner.model import momentum as mo
-from ffplan.planner.model.body import body_segment_distances
+from ffplan.planner.model.body import body_segments
 from ffplan.planner.model.robot import get_robot, load_robot
 from ffplan.planner.ocp.blocks import DEFAULT_BLOCKS_CACHE, Blocks, BlocksCache, get_blocks
+from ffplan.planner.planning.body_rows import row_ends
 
 TOL_TWIN = 1e-9            # symbolic blocks vs pinocchio (both double precision)
-TOL_CHAIN = 1e-10          # body_derivs' two-stage derivatives vs CasADi's own (relative)
-BODY_FAR_M = 0.05          # beyond this distance from the body the gap keeps BODY_RATIO of it [m]
-BODY_RATIO = 0.75         # (the least seen: 0.80 on spatial7, 0.82 on random segments)
+FD_STEP = 1e-6             # central-difference step in the joints [rad]
+TOL_FD_JAC = 1e-8          # body_end_derivs' Jacobian vs central differences [m/rad]
+TOL_FD_HESS = 1e-6         # its Hessian vs central differences of the Jacobian (relative)
 ROBOTS = ["planar2", "planar3", "spatial6", "spatial7"]
 
 
@@ -133,37 +134,38 @@ def _fresh_planar2():
 
 
 @pytest.mark.parametrize("name", ["planar3", "spatial7"])
-def test_body_gaps_are_below_the_exact_distances_at_each_segment(name):
-    """``body_gaps`` against the numpy model's exact distances of the same segments
-    (:func:`ffplan.planner.model.body.body_segment_distances`), at seeded joint angles: never
-    above, and most of the distance away from the body (a wrong segment order or frame fails)."""
+def test_body_ends_are_the_numpy_models_segment_ends(name):
+    """``body_ends`` (the twin) against the numpy forward kinematics of the same segments in the
+    box's axes (:func:`ffplan.planner.planning.body_rows.row_ends`) at seeded joint angles: a
+    wrong segment order, end or frame fails."""
     robot = get_robot(name)
     b = get_blocks(robot)
     rng = np.random.default_rng(11)
-    Q = np.array([robot.random_q(rng) for _ in range(40)])
-    G = np.array([_dm(b.body_gaps(q)) for q in Q])
-    D = body_segment_distances(robot, Q)
-    assert G.shape == D.shape
-    assert np.all(G <= D + 1e-12)
-    far = D > BODY_FAR_M
-    assert far.sum() > 20 and np.all(G[far] >= BODY_RATIO * D[far])
-    assert np.all(G[D == 0] < 0)
+    Q = np.array([robot.random_q(rng) for _ in range(20)])
+    E = row_ends(robot, Q)                                              # (K, S, 2, 3)
+    assert E.shape[1] == len(body_segments(robot)) > 0
+    for q, e in zip(Q, E):
+        assert np.abs(_dm(b.body_ends(q)) - e.ravel()).max() < TOL_TWIN
 
 
 @pytest.mark.parametrize("name", ["planar3", "spatial7"])
-def test_body_derivs_are_casadis_derivatives_of_body_gaps(name):
+def test_body_end_derivs_are_finite_differences_of_the_numpy_ends(name):
+    """``body_end_derivs``: its Jacobian against central differences of the numpy ends
+    (:func:`~ffplan.planner.planning.body_rows.row_ends`), its Hessian of ``lam . ends``
+    against central differences of that Jacobian."""
     robot = get_robot(name)
     b = get_blocks(robot)
-    q, lam = ca.SX.sym("q", robot.n), ca.SX.sym("lam", int(b.body_gaps(np.zeros(robot.n)).numel()))
-    g = b.body_gaps(q)
-    ref = ca.Function("ref", [q, lam], [ca.jacobian(g, q), ca.hessian(ca.dot(lam, g), q)[0]])
     rng = np.random.default_rng(12)
-    for _ in range(5):
-        qq, ll = robot.random_q(rng), rng.normal(size=lam.numel())
-        for A, B in zip(ref(qq, ll), b.body_derivs(qq, ll)):
-            A, B = np.asarray(A), np.asarray(B)
-            assert np.abs(A).max() > 0
-            assert np.abs(A - B).max() <= TOL_CHAIN * np.abs(A).max()
+    for _ in range(3):
+        q = robot.random_q(rng)
+        lam = rng.normal(size=6 * len(body_segments(robot)))
+        W, H = (np.asarray(x) for x in b.body_end_derivs(q, lam))
+        I = np.eye(robot.n) * FD_STEP
+        Wfd = np.stack([(row_ends(robot, q + d) - row_ends(robot, q - d)).ravel() / (2 * FD_STEP) for d in I], axis=1)
+        assert np.abs(W - Wfd).max() <= TOL_FD_JAC
+        Hfd = np.stack([(lam @ np.asarray(b.body_end_derivs(q + d, lam)[0])
+                         - lam @ np.asarray(b.body_end_derivs(q - d, lam)[0])) / (2 * FD_STEP) for d in I])
+        assert np.abs(H).max() > 0 and np.abs(H - Hfd).max() <= TOL_FD_HESS * np.abs(H).max()
 
 
 def test_cache_is_by_robot_object_and_bounded():

@@ -210,8 +210,7 @@ def _ng_without_rows() -> int:
 
 def test_the_body_re_solve_keeps_the_constraints_the_solution_had(default_on):
     """A crossing plan with given torque limits, solved with the singularity margin from the start:
-    the body re-solve keeps both (and starts from that solution unless it passes through the body
-    and the attempt's start keeps the margin)."""
+    the body re-solve from that solution keeps both."""
     req = load_request("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL}, "limits": {"torque": 20.0}},
                        time_budget_s=BUDGET_S, warm_start=False)
     ocp, builds = build_ocp(req.problem, sigma=True), BuildCache()
@@ -223,7 +222,6 @@ def test_the_body_re_solve_keeps_the_constraints_the_solution_had(default_on):
     before = path_clearances(out.ocp, out.transcription.unpack(out.result.x))
     assert before.shape == (10 * ocp.structure.N + 1,) and before.min() < V.BODY_CLEARANCE_M
     out = add_body_clearance(req, out, builds, extra)
-    assert extra["body_resolve"]["start"] in ("attempt start", "solution")   # the rule: test_body_clearance
     s = out.ocp.structure
     assert out.result.converged and s.body and s.torque and s.sigma
     assert extra["body_resolve"]["min_body_clearance_before_m"] == before.min()

@@ -78,28 +78,3 @@ def test_a_failed_body_re_solve_says_the_margin_failed(cls):
     assert type(e) is cls and e.code == cls.code and e.field == "limits.body_clearance_m" and e.value == 0.02
     assert "0.02 m" in e.message and "passed through" in e.message and "limits.body_clearance_m = false" in e.hint
     assert "0.005 m from" in body_error(cls("Ipopt stopped"), 0.005, 0.02).message
-
-
-class _Solved:
-    """The parts of an Outcome that body_start reads: the solution point and the attempt's start."""
-
-    def __init__(self, start):
-        self.result = type("R", (), {"x": np.array([1.0])})()
-        self.start = start
-        self.ocp, self.transcription = None, type("T", (), {"unpack": staticmethod(lambda x: x)})()
-
-
-@pytest.mark.parametrize("c, start_clearance, want", [
-    (0.005, 0.5, "solution"),          # outside the box: the solution (its rows have a gradient)
-    (0.0, 0.5, "attempt start"),       # through the box, the start keeps the margin
-    (0.0, 0.01, "solution"),           # through the box, the start does not keep it either
-])
-def test_the_body_re_solve_start_for_each_case(monkeypatch, c, start_clearance, want):
-    """body_start's three cases, the start's clearance along its path given (path_clearances
-    replaced): the margin 0.02 m."""
-    monkeypatch.setattr(BC, "path_clearances", lambda ocp, sol: np.array([0.3, start_clearance]))
-    out = _Solved(np.array([2.0]))
-    x0, name = BC.body_start(out, c, 0.02)
-    assert name == want
-    assert x0 is (out.start if want == "attempt start" else out.result.x)
-    assert BC.body_start(_Solved(None), 0.0, 0.02)[1] == "solution"       # no start to go back to

@@ -8,8 +8,8 @@
 * :func:`body_clearance` / :func:`body_clearances` — the smallest distance [m] of those
   segments to the box, at one configuration / many at once (exact, :func:`box_distances`).
 
-The clearance is ``limits.body_clearance_m`` (docs/problems.md); the OCP keeps it by a signed
-lower bound (:mod:`ffplan.planner.ocp.body_gap`), with the default margin only when a solution
+The clearance is ``limits.body_clearance_m`` (docs/problems.md); the OCP keeps it by separating
+planes (:mod:`ffplan.planner.ocp.body_planes`), with the default margin only when a solution
 needs it (:mod:`ffplan.planner.planning.body_clearance`).
 """
 from __future__ import annotations
@@ -25,8 +25,8 @@ from ffplan.planner.model.batch import base_frame_points
 from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import Robot
 
-__all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances", "body_segment_distances",
-           "box_distances", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
+__all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances", "body_segment_distances", "body_half",
+           "box_distances", "closest_points", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
 
 MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: at least this [m]
 MOUNT_TOL_M = 1e-9        # a segment starting this close to the mount is attached at it [m]
@@ -120,6 +120,11 @@ def base_box(robot: Robot) -> BaseBox:
     return BaseBox(np.asarray(inert.lever, dtype=float).copy(), axes, size, "inertia")
 
 
+def body_half(robot: Robot) -> np.ndarray:
+    """Half the side lengths of the body box (:func:`base_box`) [m]. Shape (3,)."""
+    return base_box(robot).size / 2
+
+
 def segments_in_base(robot: Robot, q) -> np.ndarray:
     """The arm's segments (:func:`ffplan.planner.model.geometry.arm_segments`) in the base frame,
     base at the origin [m]. Shape (n, 2, 3)."""
@@ -138,21 +143,34 @@ def body_segments(robot: Robot) -> tuple[int, ...]:
 
 def box_distances(box: BaseBox, a, b) -> np.ndarray:
     """Distances [m] from segments ``[a, b]`` (base frame, shapes (..., 3)) to the box, exact
-    (0 when they meet). Shape (...).
+    (0 when they meet; :func:`closest_points` in the box's axes). Shape (...)."""
+    a = (np.asarray(a, dtype=float) - box.center) @ box.rotation       # box axes
+    b = (np.asarray(b, dtype=float) - box.center) @ box.rotation
+    x, y = closest_points(a, b, box.size / 2)
+    return np.linalg.norm(x - y, axis=-1)
+
+
+def closest_points(a, b, half) -> tuple[np.ndarray, np.ndarray]:
+    """The closest points ``(x, y)`` [m] of segments ``[a, b]`` and the box of half extents
+    ``half`` centred at 0 (all in the box's axes, ``a, b`` shapes (..., 3)): ``x`` on the
+    segment, ``y`` in the box (``x = y`` where they meet).  Shapes (..., 3), (..., 3).
 
     Along a segment the squared distance to the box is a convex piecewise quadratic in its
     parameter ``t``, with pieces bounded by the ``t`` where a coordinate crosses a face plane:
     its minimum is the least of the pieces' minima (:func:`_piece_minimisers`)."""
-    h = box.size / 2
-    a = (np.asarray(a, dtype=float) - box.center) @ box.rotation       # box axes
-    d = (np.asarray(b, dtype=float) - box.center) @ box.rotation - a
+    h = np.asarray(half, dtype=float)
+    a = np.asarray(a, dtype=float)
+    d = np.asarray(b, dtype=float) - a
     with np.errstate(divide="ignore", invalid="ignore"):
         planes = np.concatenate([(h - a) / d, (-h - a) / d], axis=-1)    # (..., 6)
     ends = np.broadcast_to([0.0, 1.0], a.shape[:-1] + (2,))
     T = np.sort(np.concatenate([ends, np.clip(np.nan_to_num(planes), 0.0, 1.0)], axis=-1), axis=-1)
     t = _piece_minimisers(a, d, h, T)                                   # (..., 7)
     x = a[..., None, :] + t[..., None] * d[..., None, :]
-    return np.sqrt(np.square(np.maximum(np.abs(x) - h, 0.0)).sum(axis=-1).min(axis=-1))
+    sq = np.square(np.maximum(np.abs(x) - h, 0.0)).sum(axis=-1)
+    best = np.argmin(sq, axis=-1)[..., None, None]
+    xb = np.take_along_axis(x, best, axis=-2)[..., 0, :]
+    return xb, np.clip(xb, -h, h)
 
 
 def _piece_minimisers(a, d, h, T) -> np.ndarray:

@@ -6,7 +6,7 @@
 * :mod:`.terms`: the registry of cost, constraint and bound terms (families in
   :mod:`.cost_terms`, :mod:`.dynamics_terms`, :mod:`.path_terms`, :mod:`.boundary_terms`;
   the interface in :mod:`.term`; the link-obstacle distances in :mod:`.segment_distance`, the
-  arm-body gap in :mod:`.body_gap`);
+  arm-body separating planes in :mod:`.body_planes`);
 * :mod:`.gauss`: the transcription scheme; :mod:`.variables`, :mod:`.transcription` and
   :mod:`.assembly`: the NLP's variables, graph and assembled derivatives;
   :mod:`.compiled`: optional C compilation of the interval functions;

@@ -31,7 +31,7 @@ from ffplan.planner.ocp.structure import TimeHorizon
 from ffplan.planner.ocp.variables import Variables
 
 __all__ = ["IntervalExpressions", "DerivativeBlocks", "closed_hessian", "cost_weights",
-           "derivative_blocks", "assemble_gradient", "assemble_jacobian", "assemble_hessian",
+           "derivative_blocks", "interval_inputs", "assemble_gradient", "assemble_jacobian", "assemble_hessian",
            "CSE"]
 
 # CasADi's common-subexpression elimination on the interval derivative functions
@@ -198,6 +198,17 @@ def _nlp_symbols(var: Variables, lay: dict, time: TimeHorizon):
     return X, P, XK, UK, time.final_time(X, P, lay)
 
 
+def interval_inputs(XK, UK, T, P, lay: dict, N: int) -> list:
+    """The inputs of an interval function mapped over the ``N`` intervals: knots ``k`` and
+    ``k+1``, the interval variables, ``h = T/N``, the parameters and, when there are any, each
+    interval's own parameters (``lay["planes"]``, one column an interval)."""
+    ins = [XK[:, :N], XK[:, 1:], UK, T / N, P]
+    if "planes" in lay:
+        sl = lay["planes"]
+        ins.append(ca.reshape(P[sl], (sl.stop - sl.start) // N, N))
+    return ins
+
+
 def _placement(R, C, V, shape, nnz_in: int):
     """``(sparsity, S)``: the sparsity of the entries ``(R, C)`` and the constant matrix that maps
     the blocks' nonzeros (value factors ``V``) onto its nonzeros (summing duplicates)."""
@@ -219,7 +230,7 @@ def assemble_gradient(var: Variables, lay: dict, time: TimeHorizon, grad: ca.Fun
                          ca.DM(np.tile(zf, N)), nx, N * nzv)
     X, P, XK, UK, T = _nlp_symbols(var, lay, time)
     w = P[lay["w"]]
-    Gb = grad.map(N)(XK[:, :N], XK[:, 1:], UK, T / N, P, cost_weights(cost_names, w))
+    Gb = grad.map(N)(*interval_inputs(XK, UK, T, P, lay, N), cost_weights(cost_names, w))
     f = ca.sum2(Gb[0, :])
     g = ca.mtimes(Smat, ca.vec(Gb[1:, :]))
     for name in duration_names:
@@ -247,7 +258,7 @@ def assemble_jacobian(var: Variables, lay: dict, time: TimeHorizon,
     ng = N * ngi + db.jac_term.size1_out(0)
     sp, Smat = _placement(R, C, V, (ng, nx), R.size)
     X, P, XK, UK, T = _nlp_symbols(var, lay, time)
-    G, Jb = db.jac.map(N)(XK[:, :N], XK[:, 1:], UK, T / N, P)
+    G, Jb = db.jac.map(N)(*interval_inputs(XK, UK, T, P, lay, N))
     gN, JNv = db.jac_term(XK[:, N], P)
     nz = ca.mtimes(Smat, ca.vertcat(ca.vec(Jb), JNv))
     return ca.Function("nlp_jac_g", [X, P], [ca.vertcat(ca.vec(G), gN), ca.MX(sp, nz)],
@@ -283,7 +294,7 @@ def assemble_hessian(var: Variables, lay: dict, time: TimeHorizon, db: Derivativ
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", N * ngi + db.hess_term.size1_in(2))
     wc = lam_f * cost_weights(cost_names, P[lay["w"]])
-    Hb = db.hess.map(N)(XK[:, :N], XK[:, 1:], UK, T / N, P, ca.reshape(lam_g[:N * ngi], ngi, N), wc)
+    Hb = db.hess.map(N)(*interval_inputs(XK, UK, T, P, lay, N), ca.reshape(lam_g[:N * ngi], ngi, N), wc)
     HNv = db.hess_term(XK[:, N], P, lam_g[N * ngi:])
     nz = ca.mtimes(Smat, ca.vertcat(ca.vec(Hb), HNv))
     return ca.Function("nlp_hess_l", [X, P, lam_f, lam_g], [ca.MX(sp, nz)],

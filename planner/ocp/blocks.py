@@ -36,7 +36,6 @@ from ffplan.planner.model.body import base_box, body_segments
 from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 from ffplan.planner.model.twin import Twin, get_twin, skew
-from ffplan.planner.ocp.body_gap import body_gap
 
 __all__ = ["Blocks", "BlocksCache", "DEFAULT_BLOCKS_CACHE", "get_blocks", "POINTS_PER_LINK"]
 
@@ -82,8 +81,9 @@ class Blocks:
       ``[a_1, b_1, a_2, b_2, ...]`` (3, 2 L) [m]: each joint origin to its child joints' origins
       (and the end-effector frame), as :func:`ffplan.planner.model.geometry.arm_segments`
     * ``ee_rot_local(q)`` -> end-effector rotation in base axes (3, 3)
-    * ``body_gaps(q)`` -> the arm-body gaps of the body segments [m] (S,) and ``body_derivs(q,
-      lam)`` their derivatives (:mod:`ffplan.planner.ocp.body_gap`), built on first use
+    * ``body_ends(q)`` -> the body segments' end points in the body box's axes [m] (6 S,) and
+      ``body_end_derivs(q, lam)`` their derivatives (:mod:`ffplan.planner.ocp.body_faces`),
+      built on first use
     """
 
     def __init__(self, robot: Robot, twin: Twin):
@@ -191,40 +191,31 @@ class Blocks:
         return self._margin_derivs[fixed]
 
     def _body_functions(self) -> tuple[ca.Function, ca.Function]:
-        """``body_gaps`` and ``body_derivs`` (built on first use, as the robot's body box and its
-        segments are needed only with the arm-body rows).  The derivatives in two stages, which
-        keeps their code a fraction of CasADi's Hessian of the composition: the gaps' Jacobian
-        ``G`` and Hessian in the segments' end points ``e`` (box axes), then
-        ``W = G E`` and ``H = E^T H_e E + d^2 (G^T lam) . e / dq^2`` with ``E = de/dq``."""
+        """``body_ends`` and ``body_end_derivs`` (built on first use, as the robot's body box and
+        its segments are needed only with the arm-body rows)."""
         if self._body is None:
             box, idx = base_box(self.robot), body_segments(self.robot)
             q = ca.SX.sym("q", self.robot.n)
             P = self.segments_local(q)
             Rt, c = ca.DM(box.rotation.T), ca.DM(box.center)
             e = ca.vertcat(*[Rt @ (P[:, k] - c) for j in idx for k in (2 * j, 2 * j + 1)])   # (6 S,)
-            ev, lam = ca.SX.sym("e", e.numel()), ca.SX.sym("lam", len(idx))
-            g = ca.vertcat(*[body_gap(ev[6 * i:6 * i + 3], ev[6 * i + 3:6 * i + 6], box.size / 2)
-                             for i in range(len(idx))])
-            in_ends = ca.Function("body_gap_derivs", [ev, lam],
-                                  [ca.jacobian(g, ev), ca.hessian(ca.dot(lam, g), ev)[0]])
-            mu = ca.SX.sym("mu", e.numel())
-            ends_hess = ca.Function("body_ends_hess", [q, mu], [ca.hessian(ca.dot(mu, e), q)[0]])
-            G, He = in_ends(e, lam)
-            E = ca.jacobian(e, q)
-            gaps = ca.Function("body_gaps", [q], [ca.Function("g", [ev], [g])(e)], ["q"], ["gaps"])
-            derivs = ca.Function("body_derivs", [q, lam], [G @ E, E.T @ He @ E + ends_hess(q, G.T @ lam)],
+            lam = ca.SX.sym("lam", e.numel())
+            ends = ca.Function("body_ends", [q], [e], ["q"], ["ends"])
+            derivs = ca.Function("body_end_derivs", [q, lam],
+                                 [ca.jacobian(e, q), ca.hessian(ca.dot(lam, e), q)[0]],
                                  ["q", "lam"], ["W", "H"])
-            self._body = (gaps, derivs)
+            self._body = (ends, derivs)
         return self._body
 
-    def body_gaps(self, q):
-        """The arm-body gaps [m] (:func:`ffplan.planner.ocp.body_gap.body_gap`) of the
-        :func:`~ffplan.planner.model.body.body_segments` at joints ``q``, in their order. Shape (S,)."""
+    def body_ends(self, q):
+        """The end points of the :func:`~ffplan.planner.model.body.body_segments` at joints ``q``
+        in the body box's axes, centre at 0 [m], as rows (segment, end ``a`` then ``b``,
+        coordinate): what :mod:`ffplan.planner.ocp.body_faces` bounds. Shape (6 S,)."""
         return self._body_functions()[0](q)
 
-    def body_derivs(self, q, lam):
-        """``(W, H)``: the Jacobian in ``q`` of :meth:`body_gaps` (S, n) and the Hessian of
-        ``lam . body_gaps`` in ``q`` (n, n), for the chain rule
+    def body_end_derivs(self, q, lam):
+        """``(W, H)``: the Jacobian in ``q`` of :meth:`body_ends` (6 S, n) and the Hessian of
+        ``lam . body_ends`` in ``q`` (n, n), for the chain rule
         (:meth:`ffplan.planner.ocp.gauss.Interval.closed`)."""
         return self._body_functions()[1](q, lam)
 

@@ -64,7 +64,7 @@ from ffplan.planner.ocp.assembly import (
 )
 from ffplan.planner.ocp.blocks import Blocks
 from ffplan.planner.ocp.quaternion import attitude_rot, quat_exp, quat_mul
-from ffplan.planner.ocp.structure import OCPStructure, param_layout
+from ffplan.planner.ocp.structure import OCPStructure, interval_param_size, param_layout
 from ffplan.planner.ocp.terms import COST_TERMS, TermSet, for_structure
 from ffplan.planner.ocp.transcription import Transcription, nlp_graph
 from ffplan.planner.ocp.variables import Variables
@@ -173,6 +173,8 @@ class Interval(_Frame):
         self.var = var
         self.xk, self.xk1 = ca.SX.sym("xk", var.nxs), ca.SX.sym("xk1", var.nxs)
         self.uk, self.h = ca.SX.sym("uk", var.nus), ca.SX.sym("h")
+        npk = interval_param_size(s)
+        self.pk = ca.SX.sym("pk", npk) if npk else None
         self.q, self.qd, self.att = self.xk[:n], self.xk[n:2 * n], self.xk[2 * n:]
         self.q1, self.qd1, self.att1 = self.xk1[:n], self.xk1[n:2 * n], self.xk1[2 * n:]
         sl = var.interval_slices()
@@ -191,8 +193,10 @@ class Interval(_Frame):
 
     @property
     def args(self) -> tuple:
-        """The interval function's inputs ``(x_k, x_k+1, u_k, h, p)``."""
-        return (self.xk, self.xk1, self.uk, self.h, self.p)
+        """The interval function's inputs ``(x_k, x_k+1, u_k, h, p[, p_k])`` (``p_k``: the
+        interval's own parameters, :func:`~ffplan.planner.ocp.structure.interval_param_size`,
+        when there are any)."""
+        return (self.xk, self.xk1, self.uk, self.h, self.p) + (() if self.pk is None else (self.pk,))
 
     @property
     def z(self):

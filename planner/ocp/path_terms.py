@@ -10,6 +10,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ffplan.planner.ocp.body_planes import PLANE_VALUES
 from ffplan.planner.ocp import segment_distance as sd
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.quaternion import attitude_rot
@@ -199,26 +200,30 @@ class ObstacleClearance(Constraint):
 
 class BodyClearance(Constraint):
     """Every arm segment not attached at the mount (:func:`ffplan.planner.model.body.body_segments`)
-    outside the spacecraft's body box by ``limits.body_clearance_m`` (parameter ``body``) [m], at
-    the interval's Gauss nodes and its end knot: one row per segment and point,
-    :func:`ffplan.planner.ocp.body_gap.body_gap` ``- margin >= 0`` (``Blocks.body_gaps``).  In
-    base axes, so no attitude enters.  Unlike the exact distance, which is flat at 0 inside the
-    box, the gap is signed (below minus the depth inside), so a solution through the body has a way
-    out.  The rows are closed values (``ctx.closed``, ``Blocks.body_derivs``): their second
-    derivatives are taken in the n joints at each point.  Rows per interval: segments x (nodes +
-    1)."""
+    ``limits.body_clearance_m`` [m] from the spacecraft's body box, at the interval's Gauss
+    nodes and its end knot: both ends of each segment beyond its separating plane there,
+    ``n . a - w >= 0`` and ``n . b - w >= 0`` (:mod:`ffplan.planner.ocp.body_planes`; the
+    planes, with the margin in ``w``, are the interval's own parameters ``ctx.pk``, chosen from
+    the start of each solve by :func:`ffplan.planner.planning.body_rows.set_body_planes`).  The
+    end points in the box's axes are closed values (``ctx.closed``, ``Blocks.body_ends``,
+    ``Blocks.body_end_derivs``): the rows' second derivatives are the forward kinematics',
+    taken in the n joints at each point.  In base axes, so no attitude enters.  Rows per
+    interval: (nodes + 1) x segments x 2 ends."""
 
     name = "body"
     equality = False
 
     def active(self, s):
-        return s.body
+        return bool(s.body)
 
     def expr(self, ctx):
-        b = ctx.blocks
-        margin = ctx.p[ctx.lay["body"]]
+        b, S = ctx.blocks, ctx.s.body
+        planes = ca.reshape(ctx.pk, PLANE_VALUES, -1)                 # (4, (nodes + 1) S)
         rows = []
-        for f in [float(x) for x in ctx.gauss_nodes] + [1.0]:
+        for i, f in enumerate([float(x) for x in ctx.gauss_nodes] + [1.0]):
             qq = ctx.q1 if f == 1.0 else ctx.at(f * ctx.h)[0]
-            rows.append(ctx.closed(b.body_gaps(qq), qq, b.body_derivs) - margin)
+            e = ctx.closed(b.body_ends(qq), qq, b.body_end_derivs)       # (6 S,): a, b per segment
+            for j in range(S):
+                n, w = planes[:3, i * S + j], planes[3, i * S + j]
+                rows += [ca.dot(n, e[6 * j + 3 * k:6 * j + 3 * k + 3]) - w for k in range(2)]
         return ca.vertcat(*rows)

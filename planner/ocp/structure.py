@@ -57,10 +57,12 @@ from ffplan.planner.analysis import piw as piw_analysis
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.costs import DEFAULT_WEIGHTS, WEIGHT_KEYS
 from ffplan.planner.errors import ProblemError
+from ffplan.planner.model.body import body_segments
 from ffplan.planner.model.robot import Robot
 from ffplan.planner.ocp.blocks import Blocks, get_blocks
+from ffplan.planner.ocp.body_planes import PLANE_VALUES as BODY_PLANE_VALUES
 
-__all__ = ["OCPStructure", "TimeHorizon", "OCP", "build_ocp", "param_layout", "weights",
+__all__ = ["OCPStructure", "TimeHorizon", "OCP", "build_ocp", "param_layout", "interval_param_size", "weights",
            "robot_key", "default_substeps", "piw_band", "obstacle_parameters", "WEIGHT_KEYS", "DEFAULT_WEIGHTS",
            "OBSTACLE_MARGIN_M", "OBSTACLE_PARAMS", "MAGNUS_STEP_S", "MIN_DURATION_S"]
 
@@ -127,7 +129,8 @@ class OCPStructure:
     piw: bool
     sigma: bool
     obstacles: tuple            # obstacle types in order
-    body: bool = False          # arm-body clearance rows (limits.body_clearance_m)
+    body: int = 0               # arm-body clearance rows (limits.body_clearance_m): the number of
+                                # body segments that keep clear, 0 without the rows
     scheme: str = "gauss"
     nodes: int = 3              # Gauss-Legendre nodes per interval (quadrature / Magnus points)
     substeps: int = 1           # Magnus steps per interval (spatial free-floating)
@@ -167,6 +170,13 @@ class OCPStructure:
 # ---------------------------------------------------------------------------------------------
 # parameter vector layout
 # ---------------------------------------------------------------------------------------------
+def interval_param_size(s: OCPStructure) -> int:
+    """How many parameters each interval has of its own (the ``pk`` input of the interval
+    function): with the arm-body rows, a plane (:data:`BODY_PLANE_VALUES`) per body segment at
+    each Gauss node and the end knot; else 0."""
+    return (s.nodes + 1) * s.body * BODY_PLANE_VALUES
+
+
 def param_layout(s: OCPStructure) -> dict[str, slice]:
     """Names -> slices of the NLP parameter vector ``p`` for a structure.
 
@@ -174,8 +184,9 @@ def param_layout(s: OCPStructure) -> dict[str, slice]:
     position (2|3); ``goal_att`` (1|4); ``goal_eerot`` (4); ``T`` duration (1,
     unused when free); ``w`` cost weights in :data:`WEIGHT_KEYS` order (5); ``lever`` the
     fuel's lever arm [m] (1, with fuel slacks);
-    ``eps`` singularity margin (1); ``body`` arm-body clearance [m] (1); per obstacle ``obs{i}`` (:func:`obstacle_parameters`) = centre (3) and
-    size (3: radius or half extents) and clearance margin (1).
+    ``eps`` singularity margin (1); per obstacle ``obs{i}`` (:func:`obstacle_parameters`) = centre (3) and
+    size (3: radius or half extents) and clearance margin (1); ``planes`` the intervals' own
+    parameters (:func:`interval_param_size` each, interval ``k`` the ``k``-th run of them).
     """
     sizes = [("c0", 3), ("base0", 3 if s.planar else 7), ("goal", s.ee_dim)]
     if s.attitude_goal:
@@ -187,10 +198,10 @@ def param_layout(s: OCPStructure) -> dict[str, slice]:
         sizes.append(("lever", 1))
     if s.sigma:
         sizes.append(("eps", 1))
-    if s.body:
-        sizes.append(("body", 1))
     for i, _ in enumerate(s.obstacles):
         sizes.append((f"obs{i}", OBSTACLE_PARAMS))
+    if s.body:
+        sizes.append(("planes", s.N * interval_param_size(s)))
     out, k = {}, 0
     for name, m in sizes:
         out[name] = slice(k, k + m)
@@ -296,14 +307,14 @@ def _torque_on(problem) -> bool:
     return L.torque is not None and not L.torque_default
 
 
-def _body_on(problem, body: bool | None) -> bool:
-    """Whether the OCP has the arm-body clearance rows: ``body`` (when the problem keeps a
-    clearance), by default when the problem sets ``limits.body_clearance_m`` (the default
-    margin's rows are added when a solution needs them)."""
+def _body_on(problem, body: bool | None) -> int:
+    """The number of body segments with arm-body clearance rows (0: none): with ``body`` (when
+    the problem keeps a clearance), by default when the problem sets ``limits.body_clearance_m``
+    (the default margin's rows are added when a solution needs them)."""
     L = problem.limits
-    if body is None:
-        return L.body_clearance_m is not None and not L.body_default
-    return bool(body) and L.body_clearance_m is not None
+    on = (L.body_clearance_m is not None and not L.body_default) if body is None else (
+        bool(body) and L.body_clearance_m is not None)
+    return len(body_segments(problem.robot_model())) if on else 0
 
 
 def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
@@ -370,10 +381,10 @@ def parameter_values(s: OCPStructure, problem, w: dict) -> np.ndarray:
         p[lay["lever"]] = problem.objective.lever_arm_m
     if s.sigma:
         p[lay["eps"]] = problem.solver.sigma_margin
-    if s.body:
-        p[lay["body"]] = problem.limits.body_clearance_m
     for i, o in enumerate(problem.obstacles):
         p[lay[f"obs{i}"]] = obstacle_parameters(o, robot.planar)
+    if s.body:
+        p[lay["planes"]] = np.nan     # set from each solve's start (planning.body_rows)
     return p
 
 

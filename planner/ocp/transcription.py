@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from ffplan.planner.costs import WEIGHT_KEYS
+from ffplan.planner.ocp.assembly import interval_inputs
 from ffplan.planner.ocp.structure import OCP, OCPStructure, TimeHorizon
 from ffplan.planner.ocp.terms import TermSet
 from ffplan.planner.ocp.variables import Variables
@@ -48,7 +49,7 @@ def nlp_graph(var: Variables, lay: dict, time: TimeHorizon, interval: ca.Functio
     P = ca.MX.sym("p", lay["_size"].stop)
     XK, UK = var.split(X)
     T = time.final_time(X, P, lay)
-    G, C = interval.map(N)(XK[:, :N], XK[:, 1:], UK, T / N, P)
+    G, C = interval.map(N)(*interval_inputs(XK, UK, T, P, lay, N))
     g = ca.vertcat(ca.vec(G), terminal(XK[:, N], P))
     csum = ca.sum2(C)
     return X, P, objective(csum, P[lay["w"]], T, terms), g, csum

@@ -26,6 +26,7 @@ from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.gauss import joint_path
 from ffplan.planner.ocp.path_terms import SIGMA_FRACTIONS
 from ffplan.planner.ocp.structure import OCP, build_ocp
+from ffplan.planner.planning.body_rows import set_body_planes
 from ffplan.planner.planning.builds import BuildCache, Built
 from ffplan.planner.planning.guess import candidates, start_point
 from ffplan.planner.planning.request import Request
@@ -34,7 +35,7 @@ from ffplan.planner.planning.warmstart import SolutionLibrary
 from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL
 
 __all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out",
-           "resolve_with", "sigma_start", "path_joints", "path_sigmas", "needs_margin"]
+           "resolve_with", "start_bounds", "sigma_start", "path_joints", "path_sigmas", "needs_margin"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
 
@@ -75,7 +76,8 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
     """Ipopt from each initial guess until one converges or times out (module docstring;
     ``piw``: the PIW cache of the seeds, default the process's)."""
     tr = built.transcription
-    lbx, ubx, lbg, ubg = tr.bounds(ocp)
+    body = ocp.structure.body
+    lbx, ubx, lbg, ubg = (None,) * 4 if body else tr.bounds(ocp)
     out = Outcome(ocp=ocp, transcription=tr)
     seeds: list = []
     for c in candidates(req, ocp.structure, feats, library, extra, piw):
@@ -88,6 +90,8 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
         if remaining <= 0:
             break
         sv = built.warm_solver if c.kind == "warm" else built.solver
+        if body:
+            lbx, ubx, lbg, ubg = start_bounds(ocp, tr, sp.x0)
         r = solve_mod.run(sv, sp.x0, ocp.p, lbx, ubx, lbg, ubg, lam_x0=sp.lam_x0,
                           lam_g0=sp.lam_g0, time_budget_s=remaining)
         out.record(r, extra, sp.info)
@@ -145,6 +149,15 @@ def needs_margin(sig, margin: float, per_interval: int = SAMPLES_PER_INTERVAL) -
     return bool(sig[at.ravel()].min() < margin - SIGMA_SLACK)
 
 
+def start_bounds(ocp: OCP, tr: gauss.Transcription, x0) -> tuple:
+    """``(lbx, ubx, lbg, ubg)`` of a solve from the NLP point ``x0``; with the arm-body rows,
+    their planes are chosen from ``x0`` first (in ``ocp.p``,
+    :func:`~ffplan.planner.planning.body_rows.set_body_planes`)."""
+    if ocp.structure.body:
+        set_body_planes(ocp, tr.unpack(x0))
+    return tr.bounds(ocp)
+
+
 def timed_out(r: solve_mod.SolveResult, what: str = "the singularity margin") -> solve_mod.SolveResult:
     """``r`` marked TIMEOUT: no time was left to add ``what`` (a constraint it violates)."""
     return solve_mod.SolveResult(
@@ -167,13 +180,14 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
     b2, fresh2 = builds.get(ocp2)
     if fresh2:
         req.extend_budget(time.perf_counter() - t_build)
-    bounds = b2.transcription.bounds(ocp2)
+    x0 = r.x if x0 is None else x0
+    bounds = start_bounds(ocp2, b2.transcription, x0)
     record["built_now"] = fresh2
     remaining = req.remaining()
     if remaining <= 0:
         out.result = timed_out(r, what)
         return out
-    r2 = solve_mod.run(b2.solver, r.x if x0 is None else x0, ocp2.p, *bounds,
+    r2 = solve_mod.run(b2.solver, x0, ocp2.p, *bounds,
                        time_budget_s=remaining)
     out.record(r2, extra, {"kind": kind})
     out.ocp, out.transcription = ocp2, b2.transcription

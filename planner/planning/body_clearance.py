@@ -10,9 +10,9 @@ double the constraint rows), so, as
 :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` does for the URDF's torque
 limits, :func:`add_body_clearance` measures the converged solution's clearance along the
 OCP's own joint path (:func:`path_clearances`, at the dense check's sample times) and
-re-solves with the rows when it is below the margin: from the solution, or from the attempt's
-own start when the solution passes through the body and that start keeps the margin
-(:func:`body_start`).  That re-solve keeps the constraints the solution had (singularity
+re-solves with the rows from the solution when it is below the margin: the rows' separating
+planes are chosen around the solution, and where a link passes through the body, its plane is
+the face it leaves by the shortest way (:mod:`ffplan.planner.ocp.body_planes`).  That re-solve keeps the constraints the solution had (singularity
 margin, torque limits) and adds those its solution then needs (:func:`keep_limits`); when it
 fails, its error names the margin (:func:`body_error`).  The dense check verifies the
 clearance either way.
@@ -33,7 +33,7 @@ from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.torque_limits import add_torque_limits
 from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
-__all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "body_start", "body_error", "keep_limits"]
+__all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "body_error", "keep_limits"]
 
 BODY_SLACK_M = 1e-6   # a solution may come this much inside the margin without a re-solve [m]
 
@@ -57,10 +57,9 @@ def add_body_clearance(req: Request, out: Outcome, builds: BuildCache, extra: di
     if c >= margin - BODY_SLACK_M:
         return out
     s = out.ocp.structure
-    x0, start = body_start(out, c, margin)
-    extra["body_resolve"] = {"min_body_clearance_before_m": c, "start": start}
+    extra["body_resolve"] = {"min_body_clearance_before_m": c}
     out = resolve_with(req, out, builds, extra, extra["body_resolve"], "body", "the body clearance",
-                       piw, x0=x0, sigma=s.sigma, torque=s.torque, body=True)
+                       piw, sigma=s.sigma, torque=s.torque, body=True)
     if not out.result.converged:
         if out.result.error is not None:
             out.result = dataclasses.replace(out.result, error=body_error(out.result.error, c, margin))
@@ -77,21 +76,6 @@ def body_error(err: FFPlanError, c: float, margin: float) -> FFPlanError:
                      field="limits.body_clearance_m", value=margin,
                      hint="move the goal away from the spacecraft body, or set limits.body_clearance_m "
                           "= false to let the arm pass through it")
-
-
-def body_start(out: Outcome, c: float, margin: float) -> tuple[np.ndarray, str]:
-    """The start of the body re-solve and its name: the solution (``"solution"``) when it is
-    outside the body box (clearance ``c`` [m] > 0), else the last attempt's own start point (the
-    seed, or a library solution) when its joint path keeps the margin (``"attempt start"``),
-    else the solution.  The rows are signed (:class:`~ffplan.planner.ocp.path_terms.BodyClearance`),
-    but from a solution through the body they must pull a link back across the box, which on
-    spatial7 more often ends at a local infeasibility or the iteration limit than a re-solve
-    from a start that keeps clear (docs/benchmarks.md)."""
-    if c <= 0.0 and out.start is not None:
-        c0 = float(path_clearances(out.ocp, out.transcription.unpack(out.start)).min())
-        if c0 >= margin - BODY_SLACK_M:
-            return out.start, "attempt start"
-    return out.result.x, "solution"
 
 
 def keep_limits(req: Request, out: Outcome, builds: BuildCache, extra: dict,

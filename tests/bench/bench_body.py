@@ -10,10 +10,10 @@ Prints, with the NLP built and ``warm_start=False`` (medians of whole ``plan()``
 * seeded reachable planar3-edm goals (``tests/reach_goals_util.py``, seed 13), and with
   ``--spatial-goals N`` as many spatial7-reach goals (joint targets whose arm keeps the margin
   from the body, ``reach_goals_util``), with the default margin off and on: how
-  many first solutions came too close, how many of those the re-solve saved (and how many of
-  the re-solves started from the attempt's own start rather than the solution,
-  :func:`ffplan.planner.planning.body_clearance.body_start`), solved counts, and how many goals
-  lie inside the body box at the start base pose (no plan can keep a margin there).
+  many first solutions came too close, how many of those the re-solve saved and the median
+  Ipopt iterations of the body re-solves, solved counts, the least dense clearance of the
+  solved plans, and how many goals lie inside the body box at the start base pose (no plan can
+  keep a margin there).
   ``--quick``: 2 planar goals, no spatial7.
 """
 from __future__ import annotations
@@ -103,8 +103,10 @@ def goals_with_and_without(planner, name: str, n: int, body_margin: float | None
             t0 = time.perf_counter()
             p = planner.plan(name, {"goal": {"ee_position": list(map(float, g))}},
                              time_budget_s=BUDGET_S if "planar" in name else None, warm_start=False)
+            its = [a["iterations"] for a in p.extra.get("attempts", []) if a.get("kind") == "body"]
             rows.append((p.solved, "body_resolve" in p.extra, time.perf_counter() - t0,
-                         (p.error or {}).get("code"), p.extra.get("body_resolve", {}).get("start")))
+                         (p.error or {}).get("code"), its[0] if its else None,
+                         p.verification.get("dense_min_body_clearance_m")))
         out[on] = rows
     _default_margin(False)
     off, on = out[False], out[True]
@@ -114,9 +116,20 @@ def goals_with_and_without(planner, name: str, n: int, body_margin: float | None
           f"solved, median call {np.median([r[2] for r in off]) * 1e3:.0f} ms; default margin on "
           f"{sum(r[0] for r in on)}/{n} solved, median call {np.median([r[2] for r in on]) * 1e3:.0f} ms; "
           f"{len(resolved)} first solutions closer than the margin, {sum(r[0] for r in resolved)} of them "
-          f"re-solved to a plan ({sum(r[4] == 'attempt start' for r in resolved)} re-solves from the attempt's "
-          f"start); failures {[r[3] for r in on if not r[0]]}; {_inside_body(name, goals)} goals inside the "
+          f"re-solved to a plan (median {_median([r[4] for r in resolved])} Ipopt iterations of the body re-solve); "
+          f"least dense clearance of the solved plans {_least([r[5] for r in on if r[0]])} m; failures "
+          f"{[r[3] for r in on if not r[0]]}; {_inside_body(name, goals)} goals inside the "
           f"body box at the start base pose", flush=True)
+
+
+def _median(xs):
+    xs = [x for x in xs if x is not None]
+    return f"{np.median(xs):.0f}" if xs else "-"
+
+
+def _least(xs):
+    xs = [x for x in xs if x is not None]
+    return f"{min(xs):.4f}" if xs else "-"
 
 
 def main(argv=None) -> int:

@@ -1,0 +1,61 @@
+"""The planes the arm-body rows keep each segment beyond, chosen from the path a solve starts from.
+
+The OCP's arm-body rows (:class:`~ffplan.planner.ocp.path_terms.BodyClearance`) keep both ends
+of each body segment beyond a separating plane of the body box at every row point (the
+interval's Gauss nodes and its end knot, :mod:`ffplan.planner.ocp.body_planes`).
+:func:`set_body_planes` chooses those planes from the joint path of the NLP point Ipopt starts
+from (:func:`row_joints`) and writes them into the request's parameters.  Every solve of a
+structure with the rows calls it with its start
+(:func:`ffplan.planner.planning.attempt.start_bounds`), so a re-solve from a solution chooses
+the planes again around that solution.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ffplan.planner.model.batch import base_frame_points
+from ffplan.planner.model.body import base_box, body_segments
+from ffplan.planner.ocp.body_planes import plane_faces, separating_planes
+from ffplan.planner.ocp.gauss import gauss_legendre, joint_path
+from ffplan.planner.ocp.structure import OCP
+from ffplan.planner.planning.trajectory import final_time
+
+__all__ = ["row_joints", "row_ends", "set_body_planes"]
+
+
+def row_joints(ocp: OCP, sol: dict) -> np.ndarray:
+    """The joints [rad] at the arm-body rows' points of every interval of an NLP point (``sol``:
+    its unpacked ``q, qd, u`` and duration): the Gauss nodes (the interval's exact double
+    integrator) and the end knot. Shape (N, nodes + 1, n)."""
+    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
+    N = len(u)
+    h = final_time(ocp, sol) / N
+    tau = (np.asarray(gauss_legendre(ocp.structure.nodes)[0]) * h)[None, :, None]
+    Q, _ = joint_path(q[:-1, None], qd[:-1, None], u[:, None], tau)           # (N, nodes, n)
+    return np.concatenate([Q, q[1:, None]], axis=1)
+
+
+def row_ends(robot, Q) -> np.ndarray:
+    """The end points of the body segments in the body box's axes, centre at 0 [m], at joints
+    ``Q`` (shape (..., n)): what the rows are (``Blocks.body_ends``), in numpy.
+    Shape (..., S, 2, 3)."""
+    Q = np.asarray(Q, dtype=float)
+    box, idx = base_box(robot), list(body_segments(robot))
+    P = base_frame_points(robot, Q.reshape(-1, robot.n))                          # (K, n + 1, 3)
+    E = np.stack([P[:, idx], P[:, [j + 1 for j in idx]]], axis=2)                 # (K, S, 2, 3)
+    E = (E - box.center) @ box.rotation
+    return E.reshape(Q.shape[:-1] + E.shape[1:])
+
+
+def set_body_planes(ocp: OCP, sol: dict) -> None:
+    """The arm-body rows' planes in ``ocp.p`` (``planes``, in place) from the NLP point ``sol``
+    (unpacked): at each row point one per body segment
+    (:func:`~ffplan.planner.ocp.body_planes.separating_planes`, with the problem's
+    ``limits.body_clearance_m``; a segment in the box leaves by a face the arm can move beyond,
+    :func:`~ffplan.planner.ocp.body_planes.plane_faces`)."""
+    robot = ocp.robot
+    box = base_box(robot)
+    E = row_ends(robot, row_joints(ocp, sol))                                    # (N, P, S, 2, 3)
+    planes = separating_planes(E, box.size / 2, ocp.problem.limits.body_clearance_m,
+                               plane_faces(box.rotation, robot.planar))
+    ocp.p[ocp.layout["planes"]] = planes.ravel()
