@@ -78,3 +78,21 @@ def test_a_failed_body_re_solve_says_the_margin_failed(cls):
     assert type(e) is cls and e.code == cls.code and e.field == "limits.body_clearance_m" and e.value == 0.02
     assert "0.02 m" in e.message and "passed through" in e.message and "limits.body_clearance_m = false" in e.hint
     assert "0.005 m from" in body_error(cls("Ipopt stopped"), 0.005, 0.02).message
+
+
+class _Solved:
+    """The parts of an Outcome that clear_start reads: the attempt's start and its unpacking."""
+
+    def __init__(self, start):
+        self.start = start
+        self.ocp, self.transcription = None, type("T", (), {"unpack": staticmethod(lambda x: x)})()
+
+
+@pytest.mark.parametrize("start_clearance, kept", [(0.5, True), (0.01, False)])
+def test_the_fallback_start_is_the_attempt_start_only_when_it_keeps_the_margin(monkeypatch, start_clearance, kept):
+    """clear_start with the start's clearance along its path given (path_clearances replaced),
+    margin 0.02 m."""
+    monkeypatch.setattr(BC, "path_clearances", lambda ocp, sol: np.array([0.3, start_clearance]))
+    out = _Solved(np.array([2.0]))
+    assert (BC.clear_start(out, 0.02) is out.start) if kept else BC.clear_start(out, 0.02) is None
+    assert BC.clear_start(_Solved(None), 0.02) is None                 # no start to go back to

@@ -12,7 +12,9 @@ limits, :func:`add_body_clearance` measures the converged solution's clearance a
 OCP's own joint path (:func:`path_clearances`, at the dense check's sample times) and
 re-solves with the rows from the solution when it is below the margin: the rows' separating
 planes are chosen around the solution, and where a link passes through the body, its plane is
-the face it leaves by the shortest way (:mod:`ffplan.planner.ocp.body_planes`).  That re-solve keeps the constraints the solution had (singularity
+the face it leaves by the shortest way (:mod:`ffplan.planner.ocp.body_planes`); when that fails
+(not by the budget), once more from the attempt's own start if it keeps the margin
+(:func:`clear_start`, ``extra["body_resolve"]["from_attempt_start"]``).  That re-solve keeps the constraints the solution had (singularity
 margin, torque limits) and adds those its solution then needs (:func:`keep_limits`); when it
 fails, its error names the margin (:func:`body_error`).  The dense check verifies the
 clearance either way.
@@ -33,7 +35,7 @@ from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.torque_limits import add_torque_limits
 from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
-__all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "body_error", "keep_limits"]
+__all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "clear_start", "body_error", "keep_limits"]
 
 BODY_SLACK_M = 1e-6   # a solution may come this much inside the margin without a re-solve [m]
 
@@ -56,15 +58,31 @@ def add_body_clearance(req: Request, out: Outcome, builds: BuildCache, extra: di
     c = float(path_clearances(out.ocp, out.transcription.unpack(r.x)).min())
     if c >= margin - BODY_SLACK_M:
         return out
-    s = out.ocp.structure
-    extra["body_resolve"] = {"min_body_clearance_before_m": c}
-    out = resolve_with(req, out, builds, extra, extra["body_resolve"], "body", "the body clearance",
+    s, rec = out.ocp.structure, {"min_body_clearance_before_m": c}
+    extra["body_resolve"] = rec
+    fallback = clear_start(out, margin)
+    out = resolve_with(req, out, builds, extra, rec, "body", "the body clearance",
                        piw, sigma=s.sigma, torque=s.torque, body=True)
+    if not out.result.converged and out.result.status != "TIMEOUT" and fallback is not None:
+        rec["from_attempt_start"] = True
+        out = resolve_with(req, out, builds, extra, rec, "body", "the body clearance",
+                           piw, x0=fallback, sigma=s.sigma, torque=s.torque, body=True)
     if not out.result.converged:
         if out.result.error is not None:
             out.result = dataclasses.replace(out.result, error=body_error(out.result.error, c, margin))
         return out
     return keep_limits(req, out, builds, extra, piw)
+
+
+def clear_start(out: Outcome, margin: float) -> np.ndarray | None:
+    """The last attempt's own start (the seed, or a library solution) when its joint path keeps
+    ``margin`` [m] from the body, else None: where the re-solve from the solution fails (a link
+    through the body leaves by faces that pull adjacent points apart), a re-solve from a start
+    that keeps clear begins feasible (:mod:`ffplan.planner.ocp.body_planes`)."""
+    if out.start is None:
+        return None
+    c0 = float(path_clearances(out.ocp, out.transcription.unpack(out.start)).min())
+    return out.start if c0 >= margin - BODY_SLACK_M else None
 
 
 def body_error(err: FFPlanError, c: float, margin: float) -> FFPlanError:

@@ -72,16 +72,12 @@ FREE_TIME_MAX_FACTOR = 3.0   # default horizon.max_duration with a free final ti
 DURATION_RANGE_KEYS = ("min", "max", "guess")
 BODY_CLEARANCE_M = 0.02       # limits.body_clearance_m = true means this [m]
 # The margin of a problem without limits.body_clearance_m, by the robot's root [m] (None: off),
-# its rows added when a solution needs them (ffplan.planner.planning.body_clearance).  Off for
-# both for now.  Planar robots: a planar model's base plate lies in the arm's plane while the
-# arm of such a system moves in a plane above it (the paper's air-bearing set-ups), and the
-# shipped planar3 starts fold the arm over the plate.  Spatial robots: most seeded reach goals'
-# first solutions come too close to spatial7's inertia box, and the re-solve that takes the arm
-# around it is slow (140-220 iterations of the signed rows; median call 14 s against 1.7 s) and
-# fails on 2 of 20 goals whose end pose keeps clear, 9 of 20 from any joint targets
-# (tests/bench/bench_body.py, docs/benchmarks.md).  docs/problems.md "The
-# spacecraft's own body".
-DEFAULT_BODY_CLEARANCE_M: dict[str, float | None] = {"free-flyer": None, "planar": None}
+# its rows added when a solution needs them (ffplan.planner.planning.body_clearance).  Spatial
+# robots (a free-flyer root): on.  Planar robots: off, as a planar model's base plate lies in the
+# arm's plane while the arm of such a system moves in a plane above it (the paper's air-bearing
+# set-ups), and the shipped planar3 starts fold the arm over the plate.  docs/problems.md "The
+# spacecraft's own body", measured in docs/benchmarks.md (tests/bench/bench_body.py).
+DEFAULT_BODY_CLEARANCE_M: dict[str, float | None] = {"free-flyer": BODY_CLEARANCE_M, "planar": None}
 MAX_BODY_CLEARANCE_M = 1.0    # largest limits.body_clearance_m [m]
 LEVER_ARM_RANGE_M = (1e-3, 1e3)   # objective.lever_arm_m [m]: torque / lever arm counts as force
 RANGE_TIME_WEIGHT = 10.0     # default objective.weights.time of a duration range [cost unit / s]

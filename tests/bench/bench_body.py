@@ -4,12 +4,14 @@ Prints, with the NLP built and ``warm_start=False`` (medians of whole ``plan()``
 
 * the dense check's body-clearance part on one plan of planar3-edm and spatial7-reach (the
   exact segment-box distances of every sample, :func:`ffplan.planner.model.body.box_distances`);
-* spatial7-reach with the default margin turned on (0.02 m, rows added when a solution needs
-  them; off in ffplan, docs/problems.md) against ``limits.body_clearance_m = false``, and
+* spatial7-reach with the default margin on (0.02 m, rows added when a solution needs them; on
+  in ffplan for spatial robots, off for planar ones, docs/problems.md) against
+  ``limits.body_clearance_m = false``, and
   whether the plan was re-solved;
 * seeded reachable planar3-edm goals (``tests/reach_goals_util.py``, seed 13), and with
   ``--spatial-goals N`` as many spatial7-reach goals (joint targets whose arm keeps the margin
-  from the body, ``reach_goals_util``), with the default margin off and on: how
+  from the body, ``reach_goals_util``), with the default margin off and on (the bench turns it
+  on and off for both kinds of robot, whatever ffplan's default): how
   many first solutions came too close, how many of those the re-solve saved and the median
   Ipopt iterations of the body re-solves, solved counts, the least dense clearance of the
   solved plans, and how many goals lie inside the body box at the start base pose (no plan can
