@@ -53,7 +53,7 @@ BESIDE_GOALS = 4          # reachable without swinging round the body; the first
 @pytest.fixture
 def default_on(monkeypatch):
     """The default arm-body margin on (limits.body_clearance_m left out = BODY_CLEARANCE_M; off
-    in ffplan for now), so that planar3-edm and spatial7-reach exercise the lazy re-solve."""
+    for planar robots in ffplan), so that planar3-edm and spatial7-reach exercise the lazy re-solve."""
     monkeypatch.setitem(V.DEFAULT_BODY_CLEARANCE_M, "planar", V.BODY_CLEARANCE_M)
     monkeypatch.setitem(V.DEFAULT_BODY_CLEARANCE_M, "free-flyer", V.BODY_CLEARANCE_M)
 
@@ -129,16 +129,15 @@ def test_a_start_inside_the_margin_is_refused(default_on):
     assert load_problem("spatial7-reach", {"limits": {"body_clearance_m": True}}).limits.body_clearance_m > 0
 
 
-def test_the_default_is_validations_per_root():
-    for name in ("spatial7-reach", "planar3-reach"):
-        pr = load_problem(name)
-        L, d = pr.limits, V.DEFAULT_BODY_CLEARANCE_M[pr.robot_model().root]
-        assert L.body_clearance_m == d and L.body_default == (d is not None)
-
-
-def test_the_spatial_default_works_when_turned_on(default_on):
-    L = load_problem("spatial7-reach").limits
-    assert L.body_clearance_m == V.BODY_CLEARANCE_M and L.body_default
+def test_the_default_margin_is_on_for_spatial_robots_and_off_for_planar_ones():
+    """The shipped problems leave the margin out: the spatial ones load with 0.02 m as the
+    default, the planar ones without (docs/problems.md "The default")."""
+    for name in ("spatial6-reach", "spatial7-reach", "spatial7-fuel"):
+        L = load_problem(name).limits
+        assert L.body_clearance_m == 0.02 and L.body_default, name
+    for name in ("planar3-reach", "planar3-edm", "planar2-pdw"):
+        L = load_problem(name).limits
+        assert L.body_clearance_m is None and not L.body_default, name
 
 
 def test_given_margins_have_rows_from_the_start_the_default_not(default_on):

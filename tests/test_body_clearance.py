@@ -31,7 +31,8 @@ GAIN_AT_LEAST_M = 0.01    # ... and the term adds at least this much clearance [
 
 @pytest.fixture
 def default_on(monkeypatch):
-    """The spatial default arm-body margin on (off in ffplan, docs/problems.md)."""
+    """The spatial default arm-body margin on, whatever validation's current default (on in ffplan,
+    docs/problems.md)."""
     monkeypatch.setitem(V.DEFAULT_BODY_CLEARANCE_M, "free-flyer", V.BODY_CLEARANCE_M)
 
 
@@ -96,3 +97,44 @@ def test_the_fallback_start_is_the_attempt_start_only_when_it_keeps_the_margin(m
     out = _Solved(np.array([2.0]))
     assert (BC.clear_start(out, 0.02) is out.start) if kept else BC.clear_start(out, 0.02) is None
     assert BC.clear_start(_Solved(None), 0.02) is None                 # no start to go back to
+
+
+class _Run:
+    """A stand-in Ipopt result: converged or failed with ``status``."""
+
+    def __init__(self, converged: bool, status: str = "converged"):
+        self.converged, self.status, self.x, self.error = converged, status, np.array([1.0]), None
+
+
+class _Req:
+    problem = type("P", (), {"limits": type("L", (), {"body_clearance_m": 0.02})()})()
+
+
+@pytest.mark.parametrize("first, tried_again", [("INFEASIBLE", True), ("TIMEOUT", False), ("RESOURCE_LIMIT", False)])
+def test_a_failed_body_re_solve_is_tried_once_more_from_a_clear_start(monkeypatch, first, tried_again):
+    """add_body_clearance with the re-solves replaced: a re-solve from the solution that fails (not
+    by the budget) is followed by one from the attempt's start that keeps the margin, recorded in
+    ``extra["body_resolve"]`` with the first build's ``built_now``."""
+    calls = []
+
+    def resolve(req, out, builds, extra, rec, kind, what, piw, x0=None, **constraints):
+        calls.append(x0)
+        rec["built_now"] = len(calls) == 1                  # the first builds, the second hits the cache
+        out.result = _Run(len(calls) == 2) if len(calls) == 2 else _Run(False, first)
+        out.ocp = type("O", (), {"structure": type("S", (), {"body": 6})()})()
+        return out
+
+    monkeypatch.setattr(BC, "resolve_with", resolve)
+    monkeypatch.setattr(BC, "path_clearances", lambda ocp, sol: np.array([0.3, 0.005]))   # too close
+    monkeypatch.setattr(BC, "clear_start", lambda out, margin: start)
+    monkeypatch.setattr(BC, "keep_limits", lambda req, out, builds, extra, piw=None: out)
+    start = np.array([2.0])
+    out = _Solved(start)
+    out.result = _Run(True)
+    out.ocp = type("O", (), {"structure": type("S", (), {"body": 0, "sigma": False, "torque": True})()})()
+    extra: dict = {}
+    BC.add_body_clearance(_Req(), out, None, extra)
+    rec = extra["body_resolve"]
+    assert calls == ([None, start] if tried_again else [None])
+    assert rec["from_attempt_start"] is tried_again and rec["built_now"] is True
+    assert rec["min_body_clearance_before_m"] == 0.005

@@ -4,6 +4,7 @@ planes chosen at a point make its rows exactly its clearance less the margin (so
 keeps the margin is feasible)."""
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -16,6 +17,7 @@ from ffplan.planner.problem.loading import load_problem
 
 MARGIN_M = 0.05
 TOL_ROWS_M = 1e-9          # the NLP's rows vs numpy at the same points (twin vs pinocchio FK) [m]
+OUTSIDE_M = 1e-6           # a segment this far from the box has a closest-point plane [m] (TOUCH_M)
 
 
 def _nlp_point(tr, ocp, seed: int) -> np.ndarray:
@@ -48,14 +50,13 @@ def test_the_rows_are_the_numpy_gaps_beyond_each_intervals_planes(name):
     assert np.abs(got - want).max() <= TOL_ROWS_M
     # at the point the planes were chosen from: the least row of a segment is its distance less the margin
     D = body_segment_distances(ocp.robot, row_joints(ocp, sol).reshape(-1, ocp.robot.n)).reshape(want.shape[:3])
-    out = D > 1e-6
+    out = D > OUTSIDE_M
     assert out.sum() > D.size // 2
     np.testing.assert_allclose(got.min(axis=-1)[out], D[out] - MARGIN_M, atol=TOL_ROWS_M)
     assert np.all(got.min(axis=-1)[~out] < -MARGIN_M + TOL_ROWS_M)      # inside: negative beyond the margin
 
 
 def _g(tr, x, p) -> np.ndarray:
-    import casadi as ca
     return np.asarray(ca.Function("g", [tr.x, tr.p], [tr.g])(x, p)).ravel()
 
 

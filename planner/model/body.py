@@ -25,7 +25,7 @@ from ffplan.planner.model.batch import base_frame_points
 from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import Robot
 
-__all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances", "body_segment_distances", "body_half",
+__all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances", "body_segment_distances",
            "box_distances", "closest_points", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
 
 MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: at least this [m]
@@ -118,11 +118,6 @@ def base_box(robot: Robot) -> BaseBox:
     sq = 6.0 * (total - 2.0 * moments) / inert.mass
     size = np.maximum(np.sqrt(np.clip(sq, 0.0, None)), MIN_BOX_SIDE_M)
     return BaseBox(np.asarray(inert.lever, dtype=float).copy(), axes, size, "inertia")
-
-
-def body_half(robot: Robot) -> np.ndarray:
-    """Half the side lengths of the body box (:func:`base_box`) [m]. Shape (3,)."""
-    return base_box(robot).size / 2
 
 
 def segments_in_base(robot: Robot, q) -> np.ndarray:

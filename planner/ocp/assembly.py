@@ -43,7 +43,8 @@ class IntervalExpressions:
     """One interval's constraint rows and costs as SX, built by the scheme from the terms.
 
     Attributes:
-        args: the interval function's inputs ``(x_k, x_k+1, u_k, h, p)``.
+        args: the interval function's inputs ``(x_k, x_k+1, u_k, h, p[, p_k])`` (``p_k``: the
+            interval's own parameters, when it has any).
         z: the interval's variables ``(x_k, x_k+1, u_k[, h])`` stacked. Shape (nz,).
         g, costs: constraint rows (ngi,) and interval costs (ncost,).
         g_phi, costs_phi: the same in the placeholders ``o`` of the closed base rate
@@ -54,7 +55,7 @@ class IntervalExpressions:
         om_all: the closed values stacked, what ``o`` stands for.
         derivs: per node ``(k_j, d_j)``: its number of values and ``d_j(y, lam) -> (W, H)``,
             their Jacobian in ``y`` (k_j, dim y) and the Hessian of ``lam . value`` in ``y``.
-        function: ``interval(x_k, x_k+1, u_k, h, p) -> (g, costs)``.
+        function: ``interval(x_k, x_k+1, u_k, h, p[, p_k]) -> (g, costs)``.
     """
 
     args: tuple

@@ -82,7 +82,7 @@ class Blocks:
       (and the end-effector frame), as :func:`ffplan.planner.model.geometry.arm_segments`
     * ``ee_rot_local(q)`` -> end-effector rotation in base axes (3, 3)
     * ``body_ends(q)`` -> the body segments' end points in the body box's axes [m] (6 S,) and
-      ``body_end_derivs(q, lam)`` their derivatives (:mod:`ffplan.planner.ocp.body_faces`),
+      ``body_end_derivs(q, lam)`` their derivatives (:mod:`ffplan.planner.ocp.body_planes`),
       built on first use
     """
 
@@ -210,7 +210,7 @@ class Blocks:
     def body_ends(self, q):
         """The end points of the :func:`~ffplan.planner.model.body.body_segments` at joints ``q``
         in the body box's axes, centre at 0 [m], as rows (segment, end ``a`` then ``b``,
-        coordinate): what :mod:`ffplan.planner.ocp.body_faces` bounds. Shape (6 S,)."""
+        coordinate): what :mod:`ffplan.planner.ocp.body_planes` keeps beyond its planes. Shape (6 S,)."""
         return self._body_functions()[0](q)
 
     def body_end_derivs(self, q, lam):

@@ -12,10 +12,12 @@ segment with its own plane, chosen from the path the NLP starts from (:func:`sep
 * outside the box, the plane normal to the line of the closest points (its gap is the exact
   distance: the rows are tight where the start is close, and a start that keeps the margin
   is feasible);
-* touching or inside, the face the segment lies farthest beyond (the shortest way out).
+* touching or inside, the face both its ends lie farthest beyond (for a point inside, the
+  nearest face; a segment across an edge may have a nearer oblique plane).
 
 This is the convexification of the signed distance that sequential trajectory optimisers use
-(TrajOpt): a re-solve from a solution chooses the planes again around it.  It is conservative:
+(TrajOpt), without their inner loop: a solve keeps the planes chosen at its start, and a
+re-solve from a solution chooses them again around it.  It is conservative:
 the distance is at least the gap beyond any plane.  The dense check measures the exact
 distance (:func:`ffplan.planner.model.body.box_distances`).
 """
@@ -25,12 +27,13 @@ import numpy as np
 
 from ffplan.planner.model.body import closest_points
 
-__all__ = ["PLANE_VALUES", "TOUCH_M", "IN_PLANE_TOL", "face_gaps", "plane_faces", "separating_planes"]
+__all__ = ["PLANE_VALUES", "TOUCH_M", "IN_PLANE_MIN", "face_gaps", "plane_faces", "separating_planes"]
 
 PLANE_VALUES = 4          # a plane's parameters: unit normal (3, box axes), offset w [m]
 TOUCH_M = 1e-6            # closer than this [m] a segment takes a face's plane (no closest-point line)
-IN_PLANE_TOL = 1e-6       # a box axis whose component in a planar arm's plane is below this is
-                          # normal to the plane: the arm cannot move beyond its faces [1]
+IN_PLANE_MIN = 0.5        # a box axis whose component in a planar arm's plane is below this (more
+                          # than 60 deg out of it) counts as normal to the plane: beyond its faces
+                          # the arm cannot move [1]
 _SIGNS = np.array([1.0, -1.0] * 3)
 _AXES = np.repeat(np.arange(3), 2)
 
@@ -46,11 +49,12 @@ def face_gaps(ends, half) -> np.ndarray:
 
 def plane_faces(rotation, planar: bool) -> np.ndarray:
     """The faces an arm can move beyond (booleans, shape (6,)): all for a spatial arm; for a
-    planar arm (moving in its base's x-y plane) not those of a box axis normal to that plane
-    (``rotation``: the box axes in the base frame as columns, shape (3, 3))."""
+    planar arm (moving in its base's x-y plane) not those of a box axis (near) normal to that
+    plane (:data:`IN_PLANE_MIN`; ``rotation``: the box axes in the base frame as columns, shape
+    (3, 3))."""
     if not planar:
         return np.ones(6, dtype=bool)
-    return np.repeat(np.linalg.norm(np.asarray(rotation, dtype=float)[:2, :], axis=0) > IN_PLANE_TOL, 2)
+    return np.repeat(np.linalg.norm(np.asarray(rotation, dtype=float)[:2, :], axis=0) >= IN_PLANE_MIN, 2)
 
 
 def separating_planes(ends, half, margin: float, faces=None) -> np.ndarray:

@@ -158,7 +158,8 @@ class Interval(_Frame):
     """One interval's symbols (SX) and the Gauss scheme's discretisation on them.
 
     Symbols: ``xk``, ``xk1`` knot states (nxs,), ``uk`` interval variables (nus,), ``h``
-    interval length [s], ``p`` parameters; views ``q, qd, att`` / ``q1, qd1, att1`` (knots k,
+    interval length [s], ``p`` parameters, ``pk`` the interval's own parameters (the arm-body
+    rows' planes; None without them); views ``q, qd, att`` / ``q1, qd1, att1`` (knots k,
     k+1), ``u`` (control), ``node_vars`` (2n, M) node joints, ``lifted_rates`` (nb|na, M)
     node base twists / omegas, ``slacks`` (nb, nodes) fuel slacks (None when absent).
     Scheme: ``at(tau)``, ``node_states`` / ``node_joints`` (q, qd at the base-rate nodes),

@@ -10,8 +10,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ffplan.planner.ocp.body_planes import PLANE_VALUES
 from ffplan.planner.ocp import segment_distance as sd
+from ffplan.planner.ocp.body_planes import PLANE_VALUES
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.quaternion import attitude_rot
 from ffplan.planner.ocp.term import Constraint

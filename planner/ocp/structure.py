@@ -320,7 +320,7 @@ def _body_on(problem, body: bool | None) -> int:
 def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
                  substeps: int | None = None, sigma: bool | None = None,
                  base_rate: str | None = None, node_vars: bool | None = None,
-                 torque: bool | None = None, body: bool | None = None) -> OCPStructure:
+                 torque: bool | None = None, body: bool | int | None = None) -> OCPStructure:
     """The :class:`OCPStructure` of a validated problem (arguments as :func:`build_ocp`)."""
     robot = problem.robot_model()
     ff = problem.mode == "free-floating"
@@ -403,7 +403,7 @@ def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
               substeps: int | None = None, sigma: bool | None = None,
               base_rate: str | None = None, node_vars: bool | None = None,
               piw_cache: PIWCache | None = None, torque: bool | None = None,
-              body: bool | None = None) -> OCP:
+              body: bool | int | None = None) -> OCP:
     """The OCP of a validated problem (structure + parameter values).
 
     ``sigma``: include the singularity-margin constraint (default: when the

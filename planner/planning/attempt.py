@@ -21,6 +21,7 @@ import numpy as np
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.errors import FFPlanError, PlanTimeoutError, SolverFailedError
 from ffplan.planner.model.batch import sigma_mins
+from ffplan.planner.model.body import body_clearances
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.gauss import joint_path
@@ -34,10 +35,11 @@ from ffplan.planner.planning.trajectory import final_time
 from ffplan.planner.planning.warmstart import SolutionLibrary
 from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL
 
-__all__ = ["SIGMA_SLACK", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out",
+__all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out",
            "resolve_with", "start_bounds", "sigma_start", "path_joints", "path_sigmas", "needs_margin"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
+BODY_SLACK_M = 1e-6        # a path may come this much inside the arm-body margin [m]
 
 
 @dataclass
@@ -200,11 +202,23 @@ def sigma_start(out: Outcome, margin: float) -> tuple[np.ndarray, str]:
     (:func:`path_sigmas`, ``"attempt start"``), else the solution (``"solution"``).  A solution
     below the margin has often crossed a singular set (the spatial arm's elbow straight) between
     two knots; from there the margin rows of the two knots pull against each other and Ipopt
-    crawls in tiny steps, while the seed keeps the margin all along (docs/benchmarks.md)."""
+    crawls in tiny steps, while the seed keeps the margin all along (docs/benchmarks.md).  With the
+    arm-body rows the start must also keep the body margin: the attempt's start is often the path
+    that went through the body, which the body re-solve left."""
     if out.start is not None:
-        if path_sigmas(out.ocp, out.transcription.unpack(out.start)).min() >= margin - SIGMA_SLACK:
+        sol = out.transcription.unpack(out.start)
+        if path_sigmas(out.ocp, sol).min() >= margin - SIGMA_SLACK and body_clear(out.ocp, sol):
             return out.start, "attempt start"
     return out.result.x, "solution"
+
+
+def body_clear(ocp: OCP, sol: dict) -> bool:
+    """Whether an NLP point's joint path (:func:`path_joints`) keeps the arm-body margin, when the
+    OCP has the arm-body rows (else True)."""
+    if not ocp.structure.body:
+        return True
+    margin = ocp.problem.limits.body_clearance_m
+    return bool(body_clearances(ocp.robot, path_joints(ocp, sol)).min() >= margin - BODY_SLACK_M)
 
 
 def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict,

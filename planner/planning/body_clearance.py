@@ -12,7 +12,7 @@ limits, :func:`add_body_clearance` measures the converged solution's clearance a
 OCP's own joint path (:func:`path_clearances`, at the dense check's sample times) and
 re-solves with the rows from the solution when it is below the margin: the rows' separating
 planes are chosen around the solution, and where a link passes through the body, its plane is
-the face it leaves by the shortest way (:mod:`ffplan.planner.ocp.body_planes`); when that fails
+the face it lies farthest beyond (:mod:`ffplan.planner.ocp.body_planes`); when that fails
 (not by the budget), once more from the attempt's own start if it keeps the margin
 (:func:`clear_start`, ``extra["body_resolve"]["from_attempt_start"]``).  That re-solve keeps the constraints the solution had (singularity
 margin, torque limits) and adds those its solution then needs (:func:`keep_limits`); when it
@@ -29,15 +29,14 @@ from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.model.body import body_clearances
 from ffplan.planner.ocp.structure import OCP
-from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, path_joints, resolve_with
+from ffplan.planner.planning.attempt import BODY_SLACK_M, Outcome, add_sigma_margin, path_joints, resolve_with
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.torque_limits import add_torque_limits
 from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
-__all__ = ["BODY_SLACK_M", "path_clearances", "add_body_clearance", "clear_start", "body_error", "keep_limits"]
+__all__ = ["path_clearances", "add_body_clearance", "clear_start", "body_error", "keep_limits"]
 
-BODY_SLACK_M = 1e-6   # a solution may come this much inside the margin without a re-solve [m]
 
 
 def path_clearances(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
@@ -58,15 +57,16 @@ def add_body_clearance(req: Request, out: Outcome, builds: BuildCache, extra: di
     c = float(path_clearances(out.ocp, out.transcription.unpack(r.x)).min())
     if c >= margin - BODY_SLACK_M:
         return out
-    s, rec = out.ocp.structure, {"min_body_clearance_before_m": c}
+    s, rec = out.ocp.structure, {"min_body_clearance_before_m": c, "from_attempt_start": False}
     extra["body_resolve"] = rec
     fallback = clear_start(out, margin)
     out = resolve_with(req, out, builds, extra, rec, "body", "the body clearance",
                        piw, sigma=s.sigma, torque=s.torque, body=True)
-    if not out.result.converged and out.result.status != "TIMEOUT" and fallback is not None:
-        rec["from_attempt_start"] = True
+    if not out.result.converged and out.result.status not in ("TIMEOUT", "RESOURCE_LIMIT") and fallback is not None:
+        rec["from_attempt_start"], built = True, rec["built_now"]
         out = resolve_with(req, out, builds, extra, rec, "body", "the body clearance",
                            piw, x0=fallback, sigma=s.sigma, torque=s.torque, body=True)
+        rec["built_now"] = built
     if not out.result.converged:
         if out.result.error is not None:
             out.result = dataclasses.replace(out.result, error=body_error(out.result.error, c, margin))
