@@ -9,7 +9,9 @@ overridden and the problem's own budget, in one planning session (so later goals
 warm-started from earlier ones, as in a service).  Every solved plan was replayed with
 pinocchio by the planner; this script replays it again from its JSON.  It prints the solved
 rate, the failures by code, and the distributions (median, quartiles, max) of the chosen
-duration, the whole call, the Ipopt solve and the iterations.
+duration, the whole call, the Ipopt solve and the iterations, and how many solved plans pass
+through the spacecraft's body box or within 0.02 m of it (``--body-off``: planned with
+``limits.body_clearance_m = false``).
 """
 from __future__ import annotations
 
@@ -23,6 +25,8 @@ import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
+BODY_MARGIN_M = 0.02      # the spatial default arm-body margin (validation.BODY_CLEARANCE_M) [m]
+
 
 def _q(x) -> str:
     x = np.asarray([v for v in x if v is not None], dtype=float)
@@ -32,7 +36,18 @@ def _q(x) -> str:
     return f"median {b:.3g} [q1 {a:.3g}, q3 {c:.3g}], max {x.max():.3g}"
 
 
-def bench(name: str, n: int, seed: int) -> None:
+def _through_body(p) -> float:
+    """The least distance [m] of a plan's arm from its spacecraft's body box over 10 samples a
+    knot interval (joints interpolated linearly), the dense check's measure."""
+    from ffplan.planner.model.body import body_clearances
+    from ffplan.planner.problem.loading import load_problem
+    robot = load_problem(p.problem).robot_model()
+    t = np.linspace(p.t[0], p.t[-1], 10 * (len(p.t) - 1) + 1)
+    Q = np.array([np.interp(t, p.t, p.q[:, j]) for j in range(p.q.shape[1])]).T
+    return float(body_clearances(robot, Q).min())
+
+
+def bench(name: str, n: int, seed: int, body_off: bool = False) -> None:
     from reach_goals_util import reachable_goals
 
     from ffplan.planner.planning.session import Planner
@@ -43,14 +58,15 @@ def bench(name: str, n: int, seed: int) -> None:
     rows, codes = [], {}
     for i, g in enumerate(goals):
         t0 = time.perf_counter()
-        p = planner.plan(name, {"goal": {"ee_position": g}})
+        over = {"goal": {"ee_position": g}} | ({"limits": {"body_clearance_m": False}} if body_off else {})
+        p = planner.plan(name, over)
         wall = time.perf_counter() - t0
         ok = p.solved and replay(Plan.from_dict(json.loads(p.to_json()))).passed
         m = p.metrics
         code = None if ok else (p.error or {}).get("code", "REPLAY")
         codes[code] = codes.get(code, 0) + 1
         rows.append((ok, m.get("duration_s"), wall, m.get("solve_time_s"), m.get("ipopt_iterations"),
-                     p.extra.get("setup_time_s")))
+                     p.extra.get("setup_time_s"), _through_body(p) if ok else None))
         print(f"  {name} #{i}: {'solved' if ok else code} T {m.get('duration_s') or 0:.2f} s, "
               f"call {wall:.2f} s (set-up {p.extra.get('setup_time_s') or 0:.2f} s), "
               f"solve {m.get('solve_time_s') or 0:.2f} s, {m.get('ipopt_iterations')} it, "
@@ -62,6 +78,10 @@ def bench(name: str, n: int, seed: int) -> None:
     print(f"  whole call [s] (all, set-up excluded): {_q([r[2] - (r[5] or 0) for r in rows])}")
     print(f"  Ipopt solve [s] (all): {_q([r[3] for r in rows])}")
     print(f"  Ipopt iterations (all): {_q([r[4] for r in rows])}")
+    cl = [r[6] for r in solved]
+    print(f"  arm-body clearance of the solved plans (dense): {sum(c <= 0 for c in cl)} pass through the body "
+          f"box, {sum(c < BODY_MARGIN_M for c in cl)} come within {BODY_MARGIN_M:g} m"
+          + (" (limits.body_clearance_m = false)" if body_off else ""))
 
 
 def main(argv=None) -> int:
@@ -70,13 +90,15 @@ def main(argv=None) -> int:
     ap.add_argument("--spatial", type=int, default=30)
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--quick", action="store_true", help="2 planar3 goals, no spatial7 (the suite's smoke run)")
+    ap.add_argument("--body-off", action="store_true", help="limits.body_clearance_m = false (the spatial "
+                    "default margin off), to count the plans that then pass through the body")
     a = ap.parse_args(argv)
     if a.quick:
         a.planar, a.spatial = 2, 0
     if a.planar:
-        bench("planar3-reach", a.planar, a.seed)
+        bench("planar3-reach", a.planar, a.seed, a.body_off)
     if a.spatial:
-        bench("spatial7-reach", a.spatial, a.seed)
+        bench("spatial7-reach", a.spatial, a.seed, a.body_off)
     return 0
 
 
