@@ -35,8 +35,9 @@ from ffplan.planner.planning.trajectory import final_time
 from ffplan.planner.planning.warmstart import SolutionLibrary
 from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL
 
-__all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots", "add_sigma_margin", "timed_out",
-           "resolve_with", "start_bounds", "sigma_start", "path_joints", "path_sigmas", "needs_margin"]
+__all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots",
+           "add_sigma_margin", "timed_out", "resolve_with", "start_bounds", "sigma_start", "path_joints",
+           "path_sigmas", "needs_margin"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
 BODY_SLACK_M = 1e-6        # a path may come this much inside the arm-body margin [m]

@@ -14,9 +14,9 @@ re-solves with the rows from the solution when it is below the margin: the rows'
 planes are chosen around the solution, and where a link passes through the body, its plane is
 the face it lies farthest beyond (:mod:`ffplan.planner.ocp.body_planes`); when that fails
 (not by the budget), once more from the attempt's own start if it keeps the margin
-(:func:`clear_start`, ``extra["body_resolve"]["from_attempt_start"]``).  That re-solve keeps the constraints the solution had (singularity
-margin, torque limits) and adds those its solution then needs (:func:`keep_limits`); when it
-fails, its error names the margin (:func:`body_error`).  The dense check verifies the
+(:func:`clear_start`, ``extra["body_resolve"]["from_attempt_start"]``).  That re-solve keeps
+the constraints the solution had (singularity margin, torque limits) and adds those its solution
+then needs (:func:`keep_limits`); when it fails, its error names the margin (:func:`body_error`).  The dense check verifies the
 clearance either way.
 """
 from __future__ import annotations
@@ -62,7 +62,8 @@ def add_body_clearance(req: Request, out: Outcome, builds: BuildCache, extra: di
     fallback = clear_start(out, margin)
     out = resolve_with(req, out, builds, extra, rec, "body", "the body clearance",
                        piw, sigma=s.sigma, torque=s.torque, body=True)
-    if not out.result.converged and out.result.status not in ("TIMEOUT", "RESOURCE_LIMIT") and fallback is not None:
+    retry = out.result.status not in ("TIMEOUT", "RESOURCE_LIMIT")
+    if not out.result.converged and retry and fallback is not None:
         rec["from_attempt_start"], built = True, rec["built_now"]
         out = resolve_with(req, out, builds, extra, rec, "body", "the body clearance",
                            piw, x0=fallback, sigma=s.sigma, torque=s.torque, body=True)
