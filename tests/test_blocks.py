@@ -7,10 +7,9 @@ import pinocchio as pin
 import pytest
 
 from ffplan.planner.model import momentum as mo
-from ffplan.planner.model.body import body_segments
+from ffplan.planner.model.body import body_segment_ends, body_segments
 from ffplan.planner.model.robot import get_robot, load_robot
 from ffplan.planner.ocp.blocks import DEFAULT_BLOCKS_CACHE, Blocks, BlocksCache, get_blocks
-from ffplan.planner.planning.body_rows import row_ends
 
 TOL_TWIN = 1e-9            # symbolic blocks vs pinocchio (both double precision)
 FD_STEP = 1e-6             # central-difference step in the joints [rad]
@@ -136,13 +135,13 @@ def _fresh_planar2():
 @pytest.mark.parametrize("name", ["planar3", "spatial7"])
 def test_body_ends_are_the_numpy_models_segment_ends(name):
     """``body_ends`` (the twin) against the numpy forward kinematics of the same segments in the
-    box's axes (:func:`ffplan.planner.planning.body_rows.row_ends`) at seeded joint angles: a
+    box's axes (:func:`ffplan.planner.model.body.body_segment_ends`) at seeded joint angles: a
     wrong segment order, end or frame fails."""
     robot = get_robot(name)
     b = get_blocks(robot)
     rng = np.random.default_rng(11)
     Q = np.array([robot.random_q(rng) for _ in range(20)])
-    E = row_ends(robot, Q)                                              # (K, S, 2, 3)
+    E = body_segment_ends(robot, Q)                                              # (K, S, 2, 3)
     assert E.shape[1] == len(body_segments(robot)) > 0
     for q, e in zip(Q, E):
         assert np.abs(_dm(b.body_ends(q)) - e.ravel()).max() < TOL_TWIN
@@ -151,7 +150,7 @@ def test_body_ends_are_the_numpy_models_segment_ends(name):
 @pytest.mark.parametrize("name", ["planar3", "spatial7"])
 def test_body_end_derivs_are_finite_differences_of_the_numpy_ends(name):
     """``body_end_derivs``: its Jacobian against central differences of the numpy ends
-    (:func:`~ffplan.planner.planning.body_rows.row_ends`), its Hessian of ``lam . ends``
+    (:func:`~ffplan.planner.model.body.body_segment_ends`), its Hessian of ``lam . ends``
     against central differences of that Jacobian."""
     robot = get_robot(name)
     b = get_blocks(robot)
@@ -161,7 +160,8 @@ def test_body_end_derivs_are_finite_differences_of_the_numpy_ends(name):
         lam = rng.normal(size=6 * len(body_segments(robot)))
         W, H = (np.asarray(x) for x in b.body_end_derivs(q, lam))
         I = np.eye(robot.n) * FD_STEP
-        Wfd = np.stack([(row_ends(robot, q + d) - row_ends(robot, q - d)).ravel() / (2 * FD_STEP) for d in I], axis=1)
+        Wfd = np.stack([(body_segment_ends(robot, q + d) - body_segment_ends(robot, q - d)).ravel() / (2 * FD_STEP)
+                        for d in I], axis=1)
         assert np.abs(W - Wfd).max() <= TOL_FD_JAC
         Hfd = np.stack([(lam @ np.asarray(b.body_end_derivs(q + d, lam)[0])
                          - lam @ np.asarray(b.body_end_derivs(q - d, lam)[0])) / (2 * FD_STEP) for d in I])

@@ -91,9 +91,9 @@ class _Solved:
 
 @pytest.mark.parametrize("start_clearance, kept", [(0.5, True), (0.01, False)])
 def test_the_fallback_start_is_the_attempt_start_only_when_it_keeps_the_margin(monkeypatch, start_clearance, kept):
-    """clear_start with the start's clearance along its path given (path_clearances replaced),
+    """clear_start with the start's clearance along its path given (keeps_body_margin replaced),
     margin 0.02 m."""
-    monkeypatch.setattr(BC, "path_clearances", lambda ocp, sol: np.array([0.3, start_clearance]))
+    monkeypatch.setattr(BC, "keeps_body_margin", lambda ocp, sol, m: min(0.3, start_clearance) >= m)
     out = _Solved(np.array([2.0]))
     assert (BC.clear_start(out, 0.02) is out.start) if kept else BC.clear_start(out, 0.02) is None
     assert BC.clear_start(_Solved(None), 0.02) is None                 # no start to go back to

@@ -8,11 +8,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from ffplan.planner.model.body import body_segment_distances
+from ffplan.planner.model.body import body_segment_distances, body_segment_ends
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.blocks import get_blocks
 from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning.body_rows import row_ends, row_joints, set_body_planes
+from ffplan.planner.planning.body_rows import row_joints, set_body_planes
 from ffplan.planner.problem.loading import load_problem
 
 MARGIN_M = 0.05
@@ -43,7 +43,7 @@ def test_the_rows_are_the_numpy_gaps_beyond_each_intervals_planes(name):
     set_body_planes(ocp, sol)
     planes = ocp.p[ocp.layout["planes"]].reshape(ocp.structure.N, -1, ocp.structure.body, 4)
     assert np.isfinite(planes).all()
-    E = row_ends(ocp.robot, row_joints(ocp, sol))                      # (N, P, S, 2, 3)
+    E = body_segment_ends(ocp.robot, row_joints(ocp, sol))                      # (N, P, S, 2, 3)
     want = np.einsum("kpsi,kpsei->kpse", planes[..., :3], E) - planes[..., 3][..., None]
     g = _g(tr, x, ocp.p)
     got = g[tr.gidx["body"]].reshape(want.shape)

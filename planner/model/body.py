@@ -26,7 +26,7 @@ from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances", "body_segment_distances",
-           "box_distances", "closest_points", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
+           "body_segment_ends", "box_distances", "closest_points", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
 
 MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: at least this [m]
 MOUNT_TOL_M = 1e-9        # a segment starting this close to the mount is attached at it [m]
@@ -183,18 +183,31 @@ def _piece_minimisers(a, d, h, T) -> np.ndarray:
     return np.clip(t, lo, hi)
 
 
+def body_segment_ends(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:
+    """The end points of the :func:`body_segments` (or ``segments``) in the body box's axes,
+    centre at 0 [m], at each joint configuration of ``Q`` (shape (..., n)): batched forward
+    kinematics (:func:`ffplan.planner.model.batch.base_frame_points`). Shape (..., S, 2, 3)."""
+    box = base_box(robot) if box is None else box
+    idx = list(body_segments(robot) if segments is None else segments)
+    Q = np.asarray(Q, dtype=float)
+    P = base_frame_points(robot, Q.reshape(-1, robot.n))               # (K, n + 1, 3)
+    E = np.stack([P[:, idx], P[:, [j + 1 for j in idx]]], axis=2)       # (K, S, 2, 3)
+    E = (E - box.center) @ box.rotation
+    return E.reshape(Q.shape[:-1] + E.shape[1:])
+
+
 def body_segment_distances(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:
     """Distance [m] of each of the :func:`body_segments` to the body box at each joint
-    configuration of ``Q`` (shape (K, n)): batched forward kinematics
-    (:func:`ffplan.planner.model.batch.base_frame_points`) and :func:`box_distances` (0 when a
-    segment touches or enters it). Shape (K, segments)."""
+    configuration of ``Q`` (shape (K, n)): :func:`body_segment_ends` and :func:`closest_points`
+    (0 when a segment touches or enters it). Shape (K, segments)."""
     box = base_box(robot) if box is None else box
     idx = list(body_segments(robot) if segments is None else segments)
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     if not idx:
         return np.zeros((len(Q), 0))
-    P = base_frame_points(robot, Q)                                     # (K, n + 1, 3)
-    return box_distances(box, P[:, idx], P[:, [j + 1 for j in idx]])
+    E = body_segment_ends(robot, Q, box, idx)
+    x, y = closest_points(E[..., 0, :], E[..., 1, :], box.size / 2)
+    return np.linalg.norm(x - y, axis=-1)
 
 
 def body_clearances(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:

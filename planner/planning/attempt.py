@@ -35,7 +35,7 @@ from ffplan.planner.planning.trajectory import final_time
 from ffplan.planner.planning.warmstart import SolutionLibrary
 from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL
 
-__all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots",
+__all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "keeps_body_margin", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots",
            "add_sigma_margin", "timed_out", "resolve_with", "start_bounds", "sigma_start", "path_joints",
            "path_sigmas", "needs_margin"]
 
@@ -79,8 +79,6 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
     """Ipopt from each initial guess until one converges or times out (module docstring;
     ``piw``: the PIW cache of the seeds, default the process's)."""
     tr = built.transcription
-    body = ocp.structure.body
-    lbx, ubx, lbg, ubg = (None,) * 4 if body else tr.bounds(ocp)
     out = Outcome(ocp=ocp, transcription=tr)
     seeds: list = []
     for c in candidates(req, ocp.structure, feats, library, extra, piw):
@@ -93,10 +91,9 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
         if remaining <= 0:
             break
         sv = built.warm_solver if c.kind == "warm" else built.solver
-        if body:
-            lbx, ubx, lbg, ubg = start_bounds(ocp, tr, sp.x0)
-        r = solve_mod.run(sv, sp.x0, ocp.p, lbx, ubx, lbg, ubg, lam_x0=sp.lam_x0,
-                          lam_g0=sp.lam_g0, time_budget_s=remaining)
+        bounds = start_bounds(ocp, tr, sp.x0)          # with the arm-body rows, sets their planes in ocp.p
+        r = solve_mod.run(sv, sp.x0, ocp.p, *bounds, lam_x0=sp.lam_x0, lam_g0=sp.lam_g0,
+                          time_budget_s=remaining)
         out.record(r, extra, sp.info)
         out.guess, out.start = c.kind, sp.x0
         if r.converged or r.status in ("TIMEOUT", "RESOURCE_LIMIT"):   # no other guess helps
@@ -213,13 +210,16 @@ def sigma_start(out: Outcome, margin: float) -> tuple[np.ndarray, str]:
     return out.result.x, "solution"
 
 
-def body_clear(ocp: OCP, sol: dict) -> bool:
-    """Whether an NLP point's joint path (:func:`path_joints`) keeps the arm-body margin, when the
-    OCP has the arm-body rows (else True)."""
-    if not ocp.structure.body:
-        return True
-    margin = ocp.problem.limits.body_clearance_m
+def keeps_body_margin(ocp: OCP, sol: dict, margin: float) -> bool:
+    """Whether an NLP point's joint path (:func:`path_joints`) keeps ``margin`` [m] from the
+    spacecraft body (less :data:`BODY_SLACK_M`)."""
     return bool(body_clearances(ocp.robot, path_joints(ocp, sol)).min() >= margin - BODY_SLACK_M)
+
+
+def body_clear(ocp: OCP, sol: dict) -> bool:
+    """Whether an NLP point's joint path keeps the arm-body margin (:func:`keeps_body_margin`),
+    when the OCP has the arm-body rows (else True)."""
+    return not ocp.structure.body or keeps_body_margin(ocp, sol, ocp.problem.limits.body_clearance_m)
 
 
 def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict,

@@ -29,7 +29,14 @@ from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.model.body import body_clearances
 from ffplan.planner.ocp.structure import OCP
-from ffplan.planner.planning.attempt import BODY_SLACK_M, Outcome, add_sigma_margin, path_joints, resolve_with
+from ffplan.planner.planning.attempt import (
+    BODY_SLACK_M,
+    Outcome,
+    add_sigma_margin,
+    keeps_body_margin,
+    path_joints,
+    resolve_with,
+)
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.torque_limits import add_torque_limits
@@ -80,10 +87,9 @@ def clear_start(out: Outcome, margin: float) -> np.ndarray | None:
     ``margin`` [m] from the body, else None: where the re-solve from the solution fails (a link
     through the body leaves by faces that pull adjacent points apart), a re-solve from a start
     that keeps clear begins feasible (:mod:`ffplan.planner.ocp.body_planes`)."""
-    if out.start is None:
+    if out.start is None or not keeps_body_margin(out.ocp, out.transcription.unpack(out.start), margin):
         return None
-    c0 = float(path_clearances(out.ocp, out.transcription.unpack(out.start)).min())
-    return out.start if c0 >= margin - BODY_SLACK_M else None
+    return out.start
 
 
 def body_error(err: FFPlanError, c: float, margin: float) -> FFPlanError:

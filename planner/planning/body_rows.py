@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ffplan.planner.model.batch import base_frame_points
-from ffplan.planner.model.body import base_box, body_segments
+from ffplan.planner.model.body import base_box, body_segment_ends
 from ffplan.planner.ocp.body_planes import plane_faces, separating_planes
 from ffplan.planner.ocp.gauss import gauss_legendre, joint_path
 from ffplan.planner.ocp.structure import OCP
 from ffplan.planner.planning.trajectory import final_time
 
-__all__ = ["row_joints", "row_ends", "set_body_planes"]
+__all__ = ["row_joints", "set_body_planes"]
 
 
 def row_joints(ocp: OCP, sol: dict) -> np.ndarray:
@@ -35,18 +34,6 @@ def row_joints(ocp: OCP, sol: dict) -> np.ndarray:
     return np.concatenate([Q, q[1:, None]], axis=1)
 
 
-def row_ends(robot, Q) -> np.ndarray:
-    """The end points of the body segments in the body box's axes, centre at 0 [m], at joints
-    ``Q`` (shape (..., n)): what the rows are (``Blocks.body_ends``), in numpy.
-    Shape (..., S, 2, 3)."""
-    Q = np.asarray(Q, dtype=float)
-    box, idx = base_box(robot), list(body_segments(robot))
-    P = base_frame_points(robot, Q.reshape(-1, robot.n))                          # (K, n + 1, 3)
-    E = np.stack([P[:, idx], P[:, [j + 1 for j in idx]]], axis=2)                 # (K, S, 2, 3)
-    E = (E - box.center) @ box.rotation
-    return E.reshape(Q.shape[:-1] + E.shape[1:])
-
-
 def set_body_planes(ocp: OCP, sol: dict) -> None:
     """The arm-body rows' planes in ``ocp.p`` (``planes``, in place) from the NLP point ``sol``
     (unpacked): at each row point one per body segment
@@ -55,7 +42,7 @@ def set_body_planes(ocp: OCP, sol: dict) -> None:
     :func:`~ffplan.planner.ocp.body_planes.plane_faces`)."""
     robot = ocp.robot
     box = base_box(robot)
-    E = row_ends(robot, row_joints(ocp, sol))                                    # (N, P, S, 2, 3)
+    E = body_segment_ends(robot, row_joints(ocp, sol), box)                      # (N, P, S, 2, 3)
     planes = separating_planes(E, box.size / 2, ocp.problem.limits.body_clearance_m,
                                plane_faces(box.rotation, robot.planar))
     ocp.p[ocp.layout["planes"]] = planes.ravel()

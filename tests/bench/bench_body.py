@@ -36,10 +36,11 @@ BUDGET_S = 120.0
 def _dense_body_ms(p, problem) -> tuple[float, int]:
     """Wall time [ms] of the dense check's body-clearance part on plan ``p`` (its samples: 10 a
     knot interval, as the dense check takes them) and the number of samples."""
+    from body_util import dense_joints
+
     from ffplan.planner.model.body import body_clearances
     robot = problem.robot_model()
-    t = np.linspace(p.t[0], p.t[-1], 10 * (len(p.t) - 1) + 1)
-    Q = np.array([np.interp(t, p.t, p.q[:, j]) for j in range(p.q.shape[1])]).T
+    t, Q = dense_joints(p)
     body_clearances(robot, Q)
     t0 = time.perf_counter()
     for _ in range(5):

@@ -39,11 +39,12 @@ def _q(x) -> str:
 def _through_body(p) -> float:
     """The least distance [m] of a plan's arm from its spacecraft's body box over 10 samples a
     knot interval (joints interpolated linearly), the dense check's measure."""
+    from body_util import dense_joints
+
     from ffplan.planner.model.body import body_clearances
     from ffplan.planner.problem.loading import load_problem
     robot = load_problem(p.problem).robot_model()
-    t = np.linspace(p.t[0], p.t[-1], 10 * (len(p.t) - 1) + 1)
-    Q = np.array([np.interp(t, p.t, p.q[:, j]) for j in range(p.q.shape[1])]).T
+    _, Q = dense_joints(p)
     return float(body_clearances(robot, Q).min())
 
 
