@@ -11,6 +11,7 @@ computation wrote, then the in-process memo.  Uses temporary FFPLAN_CACHE_DIRs.
 Then the whole first command of a newcomer, ``ffplan plan planar3-reach`` in a fresh process
 with an empty cache folder, with and without the shipped analyses (wall time of the process:
 imports, analysis, NLP build and its compile where FFPLAN_JIT compiles, seed, solve, replay).
+``--first-plan-only PROBLEM``: only that command, for PROBLEM.
 """
 from __future__ import annotations
 
@@ -47,12 +48,12 @@ def _child(name, jr, env):
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 
-def _first_plan(shipped: bool) -> tuple[float, str]:
-    """Wall time [s] of ``ffplan plan planar3-reach`` in a fresh process, empty cache folder."""
+def _first_plan(shipped: bool, problem: str = "planar3-reach") -> tuple[float, str]:
+    """Wall time [s] of ``ffplan plan PROBLEM`` in a fresh process, empty cache folder."""
     with tempfile.TemporaryDirectory() as d:
         env = dict(os.environ, FFPLAN_CACHE_DIR=d, FFPLAN_PIW_SHIPPED="1" if shipped else "0")
         t0 = time.perf_counter()
-        p = subprocess.run([sys.executable, "-m", "ffplan", "plan", "planar3-reach", "-o",
+        p = subprocess.run([sys.executable, "-m", "ffplan", "plan", problem, "-o",
                             os.path.join(d, "p.json")], env=env, capture_output=True, text=True)
         dt = time.perf_counter() - t0
     first = (p.stdout.strip().splitlines() or ["?"])[0]
@@ -64,7 +65,15 @@ def _first_plan(shipped: bool) -> tuple[float, str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="planar robots only")
+    ap.add_argument("--first-plan-only", metavar="PROBLEM", default=None,
+                    help="only the first plan of PROBLEM in a fresh process with an empty cache folder "
+                         "(spatial7-reach: its NLP and re-solve structures built and compiled)")
     a = ap.parse_args(argv)
+    if a.first_plan_only:
+        dt, first = _first_plan(True, a.first_plan_only)
+        print(f"load average {os.getloadavg()[0]:.2f} (2 cores); first plan of {a.first_plan_only}, fresh "
+              f"process, empty cache folder: {dt:.2f} s  ({first})")
+        return 0
     robots = ["planar2", "planar3"] + ([] if a.quick else ["spatial6", "spatial7"])
     print(f"load average {os.getloadavg()[0]:.2f} (2 cores)")
     print(f"{'robot':9s} {'range':7s} {'shipped [ms]':>12s} {'cold [s]':>9s} {'cached, new process [ms]':>25s} "
