@@ -39,7 +39,7 @@ def test_the_cache_is_bounded_least_recently_used_first_out(monkeypatch):
     itself is stubbed: only the bookkeeping is under test)."""
     from ffplan.planner.planning import builds
     def stub(ocp, blocks=None):
-        return SimpleNamespace(structure=ocp.structure, transcription=SimpleNamespace(nx=1, ng=1),
+        return SimpleNamespace(structure=ocp.structure, transcription=SimpleNamespace(nx=1, ng=1, compile_parts=None),
                                total_time_s=0.0)
     monkeypatch.setattr(builds, "build_nlp", stub)
     cache = BuildCache(BlocksCache(), maxsize=2)

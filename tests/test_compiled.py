@@ -1,6 +1,11 @@
-"""ffplan.planner.ocp.compiled: opt-in C compilation of the interval functions, cached on disk
-by source hash; the compiled functions give the VM's numbers; no silent fallback."""
+"""ffplan.planner.ocp.compiled: C compilation of the interval functions (now, or in the
+background by default), cached on disk by a hash of the function; the compiled functions give
+the VM's numbers; no silent fallback."""
 from __future__ import annotations
+
+import os
+import shutil
+import time
 
 import casadi as ca
 import numpy as np
@@ -10,6 +15,7 @@ from ffplan.planner.ocp.blocks import get_blocks
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.ocp import compiled, gauss, solve
+from ffplan.planner.planning.builds import BuildCache
 
 TOL_COMPILED = 1e-12       # compiled C vs CasADi's VM, same instructions (relative)
 
@@ -122,3 +128,82 @@ def test_cache_dir_follows_the_project_cache(tmp_path, monkeypatch):
     assert compiled.cache_dir() == str(tmp_path / "c" / "jit")
     monkeypatch.setenv("FFPLAN_JIT_DIR", str(tmp_path / "j"))
     assert compiled.cache_dir() == str(tmp_path / "j")
+
+
+@pytest.fixture
+def auto_mode(jit_dir, monkeypatch):
+    """The default mode (``auto``: background compiles), in an empty library folder."""
+    compiled.set_mode(None)
+    monkeypatch.setenv("FFPLAN_JIT", "auto")
+    yield jit_dir
+    assert compiled.wait_pending(WAIT_S)
+
+
+WAIT_S = 600.0     # [s] upper bound on a background compile in these tests (2 shared cores)
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
+def test_auto_mode_compiles_in_the_background_and_the_build_swaps_it_in(auto_mode):
+    """A structure built in ``auto`` mode with no library on disk is evaluated by the VM while a
+    detached process compiles its four libraries; the next BuildCache.get after they are on
+    disk rebuilds it with them, and the compiled derivatives give the VM's numbers."""
+    assert compiled.mode() == "background"
+    ocp = build_ocp(load_problem("planar3-reach"), sigma=False)
+    cache = BuildCache()
+    first, fresh = cache.get(ocp)
+    d = first.transcription.info["derivatives"]
+    assert fresh and d["eval"] == "vm" and len(d["compiling"]) == 4
+    assert first.transcription.compile_parts is not None
+    assert set(compiled.pending()) <= set(d["compiling"])
+    assert compiled.wait_pending(WAIT_S) and not compiled.pending()
+    assert all(os.path.exists(lib) for lib in d["compiling"])
+    assert not list(auto_mode.glob("*.casadi")), "the job files are removed when a compile ends"
+    swapped, fresh2 = cache.get(ocp)
+    d2 = swapped.transcription.info["derivatives"]
+    assert not fresh2 and d2["eval"] == "compiled" and d2["libraries"] == d["compiling"]
+    assert swapped.transcription.compile_parts is None and cache.count == 1
+    assert cache.get(ocp)[0] is swapped
+    vm, cc = first.transcription, swapped.transcription
+    rng = np.random.default_rng(5)
+    x, lam = rng.normal(scale=0.3, size=vm.nx), rng.normal(size=vm.ng)
+    A = ca.DM(vm.hess_lag(x, ocp.p, 0.5, lam)).full()
+    B = ca.DM(cc.hess_lag(x, ocp.p, 0.5, lam)).full()
+    assert np.abs(A).max() > 0 and np.abs(A - B).max() <= TOL_COMPILED * np.abs(A).max()
+    ga, gb = (np.asarray(t.grad_f(x, ocp.p)[1]).ravel() for t in (vm, cc))
+    assert np.abs(ga - gb).max() <= TOL_COMPILED * np.abs(ga).max()
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
+def test_a_failed_background_compile_is_recorded_logged_once_and_not_retried(auto_mode, monkeypatch,
+                                                                               caplog):
+    monkeypatch.setenv("CC", shutil.which("false"))     # a "compiler" that always fails
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f_fails", [x], [ca.sin(x) * x[0]])
+    g, info = compiled.compile_function(f, wait=False)
+    assert g is None and info["pending"] and info["failed"] is None
+    assert compiled.wait_pending(WAIT_S)
+    assert os.path.exists(info["path"] + ".err") and not os.path.exists(info["path"])
+    with caplog.at_level("WARNING", logger=compiled.__name__):
+        g2, info2 = compiled.compile_function(f, wait=False)
+        compiled.compile_function(f, wait=False)
+    assert g2 is None and not info2["pending"] and "failed" in info2["failed"]
+    warned = [r for r in caplog.records if "background compile" in r.getMessage()]
+    assert len(warned) == 1 and info["path"] in warned[0].getMessage()
+    assert not compiled.pending()                         # nothing started again
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
+def test_a_compile_under_way_elsewhere_is_not_started_twice(auto_mode):
+    """Another process's job file (younger than STALE_S) means its compile is under way."""
+    x = ca.SX.sym("x")
+    f = ca.Function("f_busy", [x], [x ** 3])
+    lib = compiled.library_of(f, compiled.compiler())
+    job = lib[:-3] + ".casadi"
+    open(job, "w").close()
+    assert not compiled.start_background(f, lib, compiled.compiler())
+    assert lib not in compiled.pending()
+    old = time.time() - compiled.STALE_S - 1
+    os.utime(job, (old, old))                              # a stale job: tried again
+    assert compiled.start_background(f, lib, compiled.compiler())
+    assert compiled.wait_pending(WAIT_S) and os.path.exists(lib) and not os.path.exists(job)
+

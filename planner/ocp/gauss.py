@@ -47,7 +47,9 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import time
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -69,7 +71,7 @@ from ffplan.planner.ocp.terms import COST_TERMS, TermSet, for_structure
 from ffplan.planner.ocp.transcription import Transcription, nlp_graph
 from ffplan.planner.ocp.variables import Variables
 
-__all__ = ["NAME", "transcribe", "Transcription", "Interval", "Terminal", "gauss_legendre",
+__all__ = ["NAME", "transcribe", "with_compiled", "CompileParts", "Transcription", "Interval", "Terminal", "gauss_legendre",
            "magnus_steps", "magnus_quadrature", "joint_path", "nodes_per_interval",
            "node_fractions", "step_functions", "interval_expressions", "terminal_function",
            "group_indices", "HESSIAN", "JACOBIAN", "HESSIAN_CHAIN", "COST_TERMS", "MAGNUS_C"]
@@ -325,62 +327,114 @@ def group_indices(N: int, groups: list, tgroups: list) -> dict:
     return gidx
 
 
-def _compile(F: ca.Function, db: DerivativeBlocks) -> tuple[ca.Function, DerivativeBlocks, dict]:
+@dataclass
+class CompileParts:
+    """What a transcription keeps while its compiled derivatives are built in the background:
+    the symbolic interval function and blocks, and what assembles the NLP from them
+    (:func:`with_compiled`)."""
+
+    var: Variables
+    lay: dict
+    function: ca.Function          # the interval function (SX)
+    terminal: ca.Function
+    db: DerivativeBlocks           # the SX derivative blocks
+    libraries: list                # the libraries being compiled
+
+
+def _compile(F: ca.Function, db: DerivativeBlocks, wait: bool):
     """The interval function (with its adjoint, which nlpsol needs for ``lam_p``) and the
-    derivative blocks compiled to C (:mod:`ffplan.planner.ocp.compiled`)."""
+    derivative blocks compiled to C (:mod:`ffplan.planner.ocp.compiled`), and the info.
+    ``wait=False``: ``(None, None, info)`` while any library is compiled in the background
+    (``info["compiling"]``: all four libraries) or failed to (``info["failed"]``)."""
     t0 = time.perf_counter()
-    F_c, info = compiled.compile_function(F, with_reverse=True)
-    libs, fresh = [info["path"]], info["compiled_now"]
-    fns = []
-    for fn in (db.hess, db.jac, db.grad):
-        fc, info_c = compiled.compile_function(fn)
-        fns.append(fc)
-        libs.append(info_c["path"])
-        fresh = fresh or info_c["compiled_now"]
-    db.hess, db.jac, db.grad = fns
-    return F_c, db, {"eval": "compiled", "libraries": libs, "compiled_now": fresh,
-                     "compile_s": time.perf_counter() - t0}
+    out, libs, fresh, missing, why = [], [], False, False, None
+    for fn, rev in ((F, True), (db.hess, False), (db.jac, False), (db.grad, False)):
+        fc, info = compiled.compile_function(fn, with_reverse=rev, wait=wait)
+        out.append(fc)
+        libs.append(info["path"])
+        fresh = fresh or info.get("compiled_now", False)
+        missing = missing or fc is None
+        why = why or info.get("failed")
+    if missing:
+        return None, None, ({"eval": "vm", "failed": why} if why else
+                            {"eval": "vm", "compiling": libs})
+    db_c = replace(db, hess=out[1], jac=out[2], grad=out[3])
+    return out[0], db_c, {"eval": "compiled", "libraries": libs, "compiled_now": fresh,
+                          "compile_s": time.perf_counter() - t0}
 
 
 def transcribe(s: OCPStructure, blocks: Blocks, terms: TermSet | None = None) -> Transcription:
     """Build the NLP of a structure over the robot's :class:`~ffplan.planner.ocp.blocks.Blocks`.
 
     ``terms``: the OCP's terms (default: every registered term active in ``s``,
-    :func:`ffplan.planner.ocp.terms.for_structure`).
+    :func:`ffplan.planner.ocp.terms.for_structure`).  With compiled derivatives in the
+    background (:func:`ffplan.planner.ocp.compiled.mode`) and libraries still missing, the VM
+    evaluates them and the transcription keeps its :class:`CompileParts`
+    (``Transcription.compile_parts``) for :func:`with_compiled`.
     """
     if s.scheme != NAME:
         raise FFPlanError(f"structure scheme {s.scheme!r} is not {NAME!r}", field="scheme",
                           value=s.scheme, allowed=NAME)
     terms = for_structure(s) if terms is None else terms
     var, lay = Variables.of(s, nodes_per_interval(s)), param_layout(s)
-    ctx = Interval(s, blocks, var, lay)
-    ie, groups = interval_expressions(ctx, terms)
+    ie, groups = interval_expressions(Interval(s, blocks, var, lay), terms)
     F_term, tgroups = terminal_function(Terminal(s, blocks, var, lay), terms)
     db = derivative_blocks(ie, F_term, chain=HESSIAN_CHAIN)
-    n_hess, n_jac = db.hess.n_instructions(), db.jac.n_instructions()
     deriv = {"hessian": HESSIAN, "jacobian": JACOBIAN, "base_rate_chain_rule": db.chain_rule,
              "eval": "vm"}
-    F_eval = ie.function
+    F_eval, db_eval, parts = ie.function, db, None
     if compiled.enabled() and HESSIAN == "interval" and JACOBIAN == "interval":
-        F_eval, db, info_c = _compile(ie.function, db)
+        F_c, db_c, info_c = _compile(ie.function, db, wait=compiled.mode() == "now")
         deriv.update(info_c)
+        if F_c is not None:
+            F_eval, db_eval = F_c, db_c
+        elif "compiling" in info_c:
+            parts = CompileParts(var, lay, ie.function, F_term, db, info_c["compiling"])
     log.info("interval derivatives: %s", deriv)
+    tr = _assemble(s, terms, var, lay, F_eval, F_term, db_eval, deriv, step_functions(s, blocks))
+    tr.gidx = group_indices(s.N, groups, tgroups)
+    tr.compile_parts = parts
+    tr.info.update({"interval_function_instructions": ie.function.n_instructions(),
+                    "hess_interval_instructions": db.hess.n_instructions(),
+                    "jac_interval_instructions": db.jac.n_instructions(), "ng_interval": ie.ngi})
+    return tr
+
+
+def _assemble(s: OCPStructure, terms: TermSet, var: Variables, lay: dict, F_eval: ca.Function,
+              F_term: ca.Function, db: DerivativeBlocks, deriv: dict, steps) -> Transcription:
+    """The NLP graph and its assembled derivatives from the evaluated interval functions."""
     X, P, f, g, csum = nlp_graph(var, lay, s.time, F_eval, F_term, terms)
-    step_att, node_values = step_functions(s, blocks)
     return Transcription(
-        structure=s, x=X, p=P, f=f, g=g, idx=var.index_maps(),
-        gidx=group_indices(s.N, groups, tgroups), terms=terms,
+        structure=s, x=X, p=P, f=f, g=g, idx=var.index_maps(), gidx={}, terms=terms,
         cost_terms=ca.Function("cost_terms", [X, P], [csum]),
-        step_att=step_att, node_values=node_values,
+        step_att=steps[0], node_values=steps[1],
         hess_lag=assemble_hessian(var, lay, s.time, db, terms.cost_names),
         jac_g=assemble_jacobian(var, lay, s.time, db),
         grad_f=assemble_gradient(var, lay, s.time, db.grad, terms.cost_names,
                                  [t.name for t in terms.duration_costs]),
         hess_parts=(db.hess, db.hess_term),
-        derivatives={"hessian": HESSIAN, "jacobian": JACOBIAN},
-        info={"interval_function_instructions": ie.function.n_instructions(),
-              "hess_interval_instructions": n_hess, "jac_interval_instructions": n_jac,
-              "derivatives": deriv, "ng_interval": ie.ngi})
+        derivatives={"hessian": HESSIAN, "jacobian": JACOBIAN}, info={"derivatives": deriv})
+
+
+def with_compiled(tr: Transcription) -> Transcription | None:
+    """``tr`` with the compiled derivatives once the background compiles of its
+    :class:`CompileParts` are on disk (the same NLP: the graph and its derivatives assembled
+    again, a fraction of a second); None while they are not (or when there are no parts).
+    A failed compile drops the parts: ``tr`` stays on the VM."""
+    parts = tr.compile_parts
+    if parts is None:
+        return None
+    if not all(os.path.exists(lib) for lib in parts.libraries):
+        if any(compiled.failed(lib) for lib in parts.libraries):
+            tr.compile_parts = None       # a failed compile: the VM stays
+        return None
+    F_c, db_c, info_c = _compile(parts.function, parts.db, wait=True)     # loads them
+    deriv = {k: v for k, v in tr.info["derivatives"].items() if k != "compiling"} | info_c
+    new = _assemble(tr.structure, tr.terms, parts.var, parts.lay, F_c, parts.terminal, db_c,
+                    deriv, (tr.step_att, tr.node_values))
+    new.gidx = tr.gidx
+    new.info = {**tr.info, "derivatives": deriv}
+    return new
 
 
 def step_functions(s: OCPStructure, blocks: Blocks):

@@ -77,6 +77,8 @@ class Transcription:
             their users (:mod:`ffplan.planner.planning.guess`).
         derivatives: ``{"hessian", "jacobian"}``: ``"interval"`` (assembled, passed to
             nlpsol) or ``"casadi"`` (nlpsol's own).
+        compile_parts: the symbolic parts kept while the compiled derivatives are built in
+            the background (:func:`ffplan.planner.ocp.gauss.with_compiled`), else None.
     """
 
     structure: OCPStructure
@@ -98,6 +100,7 @@ class Transcription:
                                                        "jacobian": "interval"})
     info: dict = field(default_factory=dict)
     mapped: dict = field(default_factory=dict)   # helpers over all intervals, built on first use
+    compile_parts: object = None   # gauss.CompileParts while compiled derivatives are built
 
     @property
     def nx(self) -> int:

@@ -7,7 +7,10 @@ request's numbers are NLP parameters and bounds), so a :class:`BuildCache` keeps
 bounded (:data:`MAX_BUILDS` structures, least recently used out): a built NLP holds about 3 MB
 on planar3 and more on the spatial robots, and a long-running worker sees many shapes.  Each
 built NLP has two solvers: a cold one (Ipopt's own multiplier initialisation, for seeds)
-and a warm one (warm-start options, for library solutions with their multipliers).
+and a warm one (warm-start options, for library solutions with their multipliers).  A
+structure built while its compiled derivatives were compiled in the background
+(:mod:`ffplan.planner.ocp.compiled`) is rebuilt with them by the first :meth:`BuildCache.get`
+that finds them on disk.
 """
 from __future__ import annotations
 
@@ -22,7 +25,7 @@ from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.blocks import BlocksCache, get_blocks
 from ffplan.planner.ocp.structure import OCP, OCPStructure
 
-__all__ = ["SCHEMES", "MAX_BUILDS", "Built", "build_nlp", "BuildCache"]
+__all__ = ["SCHEMES", "MAX_BUILDS", "Built", "build_nlp", "with_compiled", "BuildCache"]
 
 log = logging.getLogger(__name__)
 
@@ -53,13 +56,32 @@ def build_nlp(ocp: OCP, blocks: BlocksCache | None = None) -> Built:
     s = ocp.structure
     t0 = time.perf_counter()
     tr = SCHEMES[s.scheme].transcribe(s, get_blocks(ocp.robot, blocks))
-    t1 = time.perf_counter()
+    return _solvers(tr, time.perf_counter() - t0)
+
+
+def _solvers(tr: gauss.Transcription, transcribe_time_s: float) -> Built:
+    """The cold and warm solvers of a transcription."""
+    s, t1 = tr.structure, time.perf_counter()
     eq = tr.equality_mask()
     xo = tr.solver_options()
     common = dict(plugin=s.nlpsol, tol=s.tol, max_iter=s.max_iter, equality=eq, extra_options=xo)
     cold = solve_mod.build(tr.x, tr.p, tr.f, tr.g, **common)
     warm = solve_mod.build(tr.x, tr.p, tr.f, tr.g, warm=True, **common)
-    return Built(s, tr, cold, warm, t1 - t0, time.perf_counter() - t1)
+    return Built(s, tr, cold, warm, transcribe_time_s, time.perf_counter() - t1)
+
+
+def with_compiled(built: Built) -> Built | None:
+    """``built`` with the compiled derivatives its background compiles have put on disk
+    (the transcription reassembled, the solvers rebuilt: a fraction of a second), or None
+    while they are not ready (:func:`ffplan.planner.ocp.gauss.with_compiled`)."""
+    t0 = time.perf_counter()
+    tr = SCHEMES[built.structure.scheme].with_compiled(built.transcription)
+    if tr is None:
+        return None
+    b = _solvers(tr, built.transcribe_time_s)
+    log.info("built NLP %s: compiled derivatives swapped in (%.2f s)", built.structure.robot_key[0],
+             time.perf_counter() - t0)
+    return b
 
 
 class BuildCache:
@@ -81,6 +103,8 @@ class BuildCache:
         with self._lock:
             b = self._built.get(s)
             if b is not None:
+                if b.transcription.compile_parts is not None:
+                    b = self._built[s] = with_compiled(b) or b
                 self._built.move_to_end(s)
                 return b, False
             b = build_nlp(ocp, self.blocks)
