@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import json
+import os
 import signal
 import socket
 import subprocess
@@ -22,6 +23,7 @@ import pytest
 import zenoh
 
 from ffplan.planner.errors import InvalidRequestError, UnknownProblemError
+from ffplan.planner.ocp.compiled import compiler
 from ffplan.planner.planning.session import plan as plan_in_process
 from ffplan.planner.problem.loading import list_problems
 from ffplan.planner.results.plan import Plan
@@ -460,12 +462,15 @@ FIRST_CALL_TIMEOUT_S = 240.0   # [s] the request's timeout: generous, the suite 
 
 
 def test_first_query_to_a_fresh_serve_with_an_empty_cache_is_solved(tmp_path, monkeypatch):
-    """A newcomer's first plan: ``ffplan serve`` (no --warm) with an empty cache folder; the PIW
-    analysis comes from the analyses shipped with ffplan (nothing computed, so nothing written
-    to the cache) and the NLP build is the call's set-up, outside the problem's 10 s budget, so
-    the first query is solved (not TIMEOUT) and replays from its JSON."""
+    """A newcomer's first plan: ``ffplan serve`` (no --warm) with an empty cache folder and the
+    default ``FFPLAN_JIT`` (``auto``); the PIW analysis comes from the analyses shipped with
+    ffplan (nothing computed, so nothing written to the cache), the NLP build is the call's
+    set-up, outside the problem's 10 s budget, and its derivatives are compiled in the
+    background (CasADi's VM meanwhile), so the first query is solved (not TIMEOUT) and
+    replays from its JSON; the worker's background compiles then put the libraries on disk."""
     cache = tmp_path / "cache"
     monkeypatch.setenv("FFPLAN_CACHE_DIR", str(cache))
+    monkeypatch.delenv("FFPLAN_JIT", raising=False)
     port = free_port()
     srv = ServeProcess(port, "--workers", "1", node_id="t-first")
     try:
@@ -480,6 +485,13 @@ def test_first_query_to_a_fresh_serve_with_an_empty_cache_is_solved(tmp_path, mo
         assert p.status == "solved" and replay(p).passed
         assert p.extra["setup_time_s"] > 0 and p.metrics["plan_time_s"] > p.extra["setup_time_s"]
         assert not list((cache / "piw").glob("*")), "the PIW analysis was computed, not read from the shipped data"
-        print(f"\nfirst query on an empty cache: {dt:.1f} s, set-up {p.extra['setup_time_s']:.1f} s")
+        deriv = p.extra["derivatives"]
+        if compiler() is not None:
+            assert deriv["eval"] == "vm" and len(deriv["compiling"]) == 4, deriv
+            wait_until(lambda: all(os.path.exists(lib) for lib in deriv["compiling"]), FIRST_CALL_TIMEOUT_S,
+                       interval_s=0.5, what="the background compiles")
+            wait_until(lambda: not list((cache / "jit").glob("*.casadi")), 30, what="the compile jobs' end")
+        print(f"\nfirst query on an empty cache: {dt:.1f} s, set-up {p.extra['setup_time_s']:.1f} s, "
+              f"derivatives {deriv['eval']}")
     finally:
         srv.stop()
