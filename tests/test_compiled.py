@@ -145,25 +145,31 @@ WAIT_S = 600.0     # [s] upper bound on a background compile in these tests (2 s
 @pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
 def test_auto_mode_compiles_in_the_background_and_the_build_swaps_it_in(auto_mode):
     """A structure built in ``auto`` mode with no library on disk is evaluated by the VM while a
-    detached process compiles its four libraries; the next BuildCache.get after they are on
-    disk rebuilds it with them, and the compiled derivatives give the VM's numbers."""
+    detached process compiles its four libraries at each level; the next BuildCache.get
+    after they are on disk rebuilds it with the best level, and the compiled derivatives
+    give the VM's numbers."""
     assert compiled.mode() == "background"
     ocp = build_ocp(load_problem("planar3-reach"), sigma=False)
     cache = BuildCache()
     first, fresh = cache.get(ocp)
     d = first.transcription.info["derivatives"]
-    assert fresh and d["eval"] == "vm" and len(d["compiling"]) == 4
+    assert fresh and d["eval"] == "vm" and len(d["compiling"]) == 4 * len(compiled.LEVELS)
     assert first.transcription.compile_parts is not None
     assert set(compiled.pending()) <= set(d["compiling"])
     assert compiled.wait_pending(WAIT_S) and not compiled.pending()
     assert all(os.path.exists(lib) for lib in d["compiling"])
-    assert not list(auto_mode.glob("*.casadi")), "the job files are removed when a compile ends"
+    assert not list(auto_mode.glob("*.casadi")) and not list(auto_mode.glob("*.json")), \
+        "the job and batch files are removed when the compiles end"
     swapped, fresh2 = cache.get(ocp)
     d2 = swapped.transcription.info["derivatives"]
-    assert not fresh2 and d2["eval"] == "compiled" and d2["libraries"] == d["compiling"]
+    assert not fresh2 and d2["eval"] == "compiled" and d2["flags"] == " ".join(compiled.DEFAULT_FLAGS)
+    assert d2["libraries"] == d["compiling"][-4:] and "compiling" not in d2
     assert swapped.transcription.compile_parts is None and cache.count == 1
     assert cache.get(ocp)[0] is swapped
-    vm, cc = first.transcription, swapped.transcription
+    _same_derivatives(ocp, first.transcription, swapped.transcription)
+
+
+def _same_derivatives(ocp, vm, cc) -> None:
     rng = np.random.default_rng(5)
     x, lam = rng.normal(scale=0.3, size=vm.nx), rng.normal(size=vm.ng)
     A = ca.DM(vm.hess_lag(x, ocp.p, 0.5, lam)).full()
@@ -174,22 +180,43 @@ def test_auto_mode_compiles_in_the_background_and_the_build_swaps_it_in(auto_mod
 
 
 @pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
+def test_a_lower_level_on_disk_is_used_while_the_better_one_compiles(auto_mode, monkeypatch):
+    """Only the -O0 libraries on disk: the transcription evaluates them, compiles the -O1 ones
+    in the background and keeps its parts; once those are on disk it is rebuilt with them."""
+    ocp = build_ocp(load_problem("planar3-reach"), sigma=False)
+    blocks = get_blocks(ocp.robot)
+    low, high = compiled.LEVELS[0], compiled.LEVELS[-1]
+    monkeypatch.setattr(compiled, "LEVELS", (low,))
+    gauss.transcribe(ocp.structure, blocks)              # starts the -O0 compiles only
+    assert compiled.wait_pending(WAIT_S)
+    monkeypatch.setattr(compiled, "LEVELS", (low, high))
+    tr = gauss.transcribe(ocp.structure, blocks)
+    d = tr.info["derivatives"]
+    assert d["eval"] == "compiled" and d["flags"] == " ".join(low) and len(d["compiling"]) == 4
+    assert [f for f, _ in tr.compile_parts.levels] == [high]
+    assert compiled.wait_pending(WAIT_S)
+    up = gauss.with_compiled(tr)
+    assert up.info["derivatives"]["flags"] == " ".join(high) and up.compile_parts is None
+    assert gauss.with_compiled(up) is None
+    _same_derivatives(ocp, tr, up)
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
 def test_a_failed_background_compile_is_recorded_logged_once_and_not_retried(auto_mode, monkeypatch,
                                                                                caplog):
     monkeypatch.setenv("CC", shutil.which("false"))     # a "compiler" that always fails
     x = ca.SX.sym("x", 2)
     f = ca.Function("f_fails", [x], [ca.sin(x) * x[0]])
-    g, info = compiled.compile_function(f, wait=False)
-    assert g is None and info["pending"] and info["failed"] is None
+    libs = compiled.start_background([(f, None, False)])
+    assert len(libs) == 1 and compiled.failed(libs[0]) is None
     assert compiled.wait_pending(WAIT_S)
-    assert os.path.exists(info["path"] + ".err") and not os.path.exists(info["path"])
+    assert os.path.exists(libs[0] + ".err") and not os.path.exists(libs[0])
     with caplog.at_level("WARNING", logger=compiled.__name__):
-        g2, info2 = compiled.compile_function(f, wait=False)
-        compiled.compile_function(f, wait=False)
-    assert g2 is None and not info2["pending"] and "failed" in info2["failed"]
+        assert compiled.start_background([(f, None, False)]) == []      # not tried again
+        assert "failed" in compiled.failed(libs[0])
     warned = [r for r in caplog.records if "background compile" in r.getMessage()]
-    assert len(warned) == 1 and info["path"] in warned[0].getMessage()
-    assert not compiled.pending()                         # nothing started again
+    assert len(warned) == 1 and libs[0] in warned[0].getMessage()
+    assert not compiled.pending()
 
 
 @pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
@@ -200,10 +227,9 @@ def test_a_compile_under_way_elsewhere_is_not_started_twice(auto_mode):
     lib = compiled.library_of(f, compiled.compiler())
     job = lib[:-3] + ".casadi"
     open(job, "w").close()
-    assert not compiled.start_background(f, lib, compiled.compiler())
+    assert compiled.under_way(lib) and compiled.start_background([(f, None, False)]) == []
     assert lib not in compiled.pending()
     old = time.time() - compiled.STALE_S - 1
     os.utime(job, (old, old))                              # a stale job: tried again
-    assert compiled.start_background(f, lib, compiled.compiler())
+    assert compiled.start_background([(f, None, False)]) == [lib]
     assert compiled.wait_pending(WAIT_S) and os.path.exists(lib) and not os.path.exists(job)
-

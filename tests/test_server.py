@@ -23,7 +23,7 @@ import pytest
 import zenoh
 
 from ffplan.planner.errors import InvalidRequestError, UnknownProblemError
-from ffplan.planner.ocp.compiled import compiler
+from ffplan.planner.ocp.compiled import LEVELS, compiler
 from ffplan.planner.planning.session import plan as plan_in_process
 from ffplan.planner.problem.loading import list_problems
 from ffplan.planner.results.plan import Plan
@@ -487,10 +487,10 @@ def test_first_query_to_a_fresh_serve_with_an_empty_cache_is_solved(tmp_path, mo
         assert not list((cache / "piw").glob("*")), "the PIW analysis was computed, not read from the shipped data"
         deriv = p.extra["derivatives"]
         if compiler() is not None:
-            assert deriv["eval"] == "vm" and len(deriv["compiling"]) == 4, deriv
+            assert deriv["eval"] == "vm" and len(deriv["compiling"]) == 4 * len(LEVELS), deriv
             wait_until(lambda: all(os.path.exists(lib) for lib in deriv["compiling"]), FIRST_CALL_TIMEOUT_S,
                        interval_s=0.5, what="the background compiles")
-            wait_until(lambda: not list((cache / "jit").glob("*.casadi")), 30, what="the compile jobs' end")
+            wait_until(lambda: not list((cache / "jit").glob("*.casadi")), 60, what="the compile jobs' end")
         print(f"\nfirst query on an empty cache: {dt:.1f} s, set-up {p.extra['setup_time_s']:.1f} s, "
               f"derivatives {deriv['eval']}")
     finally:

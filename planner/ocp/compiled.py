@@ -6,26 +6,25 @@ Hessian block of the Lagrangian, the constraint Jacobian block; see
 virtual machine evaluates them; generated C code compiled by the system's C
 compiler evaluates the same instructions faster.  Compiling the whole NLP
 takes far too long per request; one interval function compiles in seconds to
-tens of seconds, once per machine: the shared library is kept under
-:func:`cache_dir` named by a hash of the generated C source, the compiler and
-its flags, so a changed expression compiles anew and an unchanged one is loaded.
+minutes, once per machine: the shared library is kept under :func:`cache_dir`.
 
 What is compiled: the interval function (with its adjoint ``adj1_``, which
 nlpsol's ``lam_p`` gradient uses) and the interval Hessian, Jacobian and
-gradient blocks (:mod:`ffplan.planner.ocp.gauss`).  The flags are ``-O0``:
-higher optimisation levels make gcc take minutes on one large interval
-Hessian function for a modest speed-up.
+gradient blocks (:mod:`ffplan.planner.ocp.gauss`), at the optimisation levels of
+:data:`LEVELS`: ``-O0`` compiles quickly, ``-O1`` takes gcc minutes on the largest interval
+Hessians and evaluates faster (docs/benchmarks.md).
 
 Modes (``FFPLAN_JIT``, or :func:`set_mode`):
 
 - ``auto`` (the default, also when the variable is unset): compile where a C compiler is on the
-  PATH, *in the background*.  A library already in the cache is loaded; a missing one is
-  compiled by a detached process (:func:`start_background`: niced, one compile at a time per
-  cache folder, it outlives the process that asked for it) while CasADi's VM evaluates the
-  derivatives, so the first plan of a structure never waits for gcc.  The plan pipeline's
-  build cache swaps the compiled functions in once they are on disk
+  PATH, *in the background*.  The best level already in the cache is loaded; the better
+  ones are compiled by a detached process (:func:`start_background`: niced, one compile at a
+  time per cache folder, it outlives the process that asked for it, each level in turn)
+  while CasADi's VM (or the lower level) evaluates the derivatives, so no plan waits for gcc.
+  The plan pipeline's build cache swaps each level in once it is on disk
   (:func:`ffplan.planner.ocp.gauss.with_compiled`).  No compiler: the VM, logged once.
-- ``1`` (``true``, ``yes``, ``on``): compile now and wait; when no compiler is found or it fails,
+- ``1`` (``true``, ``yes``, ``on``): compile the best level (:data:`DEFAULT_FLAGS`) now and
+  wait; when no compiler is found or it fails,
   :func:`compile_function` raises :class:`JitError` (no silent fallback).  Benchmarks of
   compiled solves use it.
 - ``0`` (anything else): off.
@@ -40,6 +39,7 @@ from __future__ import annotations
 import argparse
 import fcntl
 import hashlib
+import json
 import logging
 import os
 import shutil
@@ -54,12 +54,16 @@ from ffplan.planner.cache import cache_dir as cache_folder
 from ffplan.planner.errors import SolverFailedError
 
 __all__ = ["JitError", "set_mode", "mode", "enabled", "cache_dir", "compiler", "compile_function",
-           "generate_source", "library_path", "library_of", "build_library", "start_background", "failed",
-           "pending", "wait_pending", "DEFAULT_FLAGS", "DEFAULT_MODE", "STALE_S"]
+           "load_library", "generate_source", "library_path", "library_of", "build_library",
+           "start_background", "under_way", "failed", "pending", "wait_pending", "LEVELS",
+           "DEFAULT_FLAGS", "DEFAULT_MODE", "STALE_S"]
 
 log = logging.getLogger(__name__)
 
-DEFAULT_FLAGS = ("-O0", "-fPIC", "-shared")   # -O0: see the module docstring
+# background compiles: -O0 first (seconds to a minute for the largest interval Hessian), then
+# -O1 (minutes; its derivatives evaluate 2-3x faster); FFPLAN_JIT=1 compiles the last level
+LEVELS = (("-O0", "-fPIC", "-shared"), ("-O1", "-fPIC", "-shared"))
+DEFAULT_FLAGS = LEVELS[-1]
 DEFAULT_MODE = "auto"            # FFPLAN_JIT when the variable is unset
 STALE_S = 3600.0                 # [s] a background compile's job file older than this is retried
 _MODE = {"jit": None}            # None: from the environment
@@ -162,32 +166,23 @@ def library_of(f: ca.Function, cc: str, flags=DEFAULT_FLAGS, with_reverse: bool 
     return library_path(f.name(), code, cc, flags)
 
 
-def compile_function(f: ca.Function, flags=DEFAULT_FLAGS, with_reverse: bool = False,
-                     wait: bool = True) -> tuple[ca.Function | None, dict]:
-    """``f`` as a compiled external function, and ``{"path", "compiled_now", "compile_s"}``.
+def compile_function(f: ca.Function, flags=None, with_reverse: bool = False
+                     ) -> tuple[ca.Function, dict]:
+    """``f`` as a compiled external function, and ``{"path", "compiled_now", "compile_s"}``:
+    loaded from the cache, else compiled now.
 
     ``with_reverse``: the library also holds ``f.reverse(1)`` (CasADi's ``adj1_<name>``),
     which the external function then uses for reverse-mode derivatives (one adjoint
-    direction; nothing else is differentiable).  ``wait=False``: a library not yet in the
-    cache is compiled by :func:`start_background` and ``(None, {"path", "pending": True})`` is
-    returned (``"failed"``: a message, when an earlier background compile of it failed).
+    direction; nothing else is differentiable).  ``flags``: default :data:`DEFAULT_FLAGS`.
 
     Raises:
-        JitError: no C compiler, or (``wait``) the compiler failed.
+        JitError: no C compiler, or the compiler failed.
     """
-    cc = compiler()
-    if cc is None:
-        raise JitError("FFPLAN_JIT asks for compiled interval functions but no C compiler "
-                       "(CC, cc, gcc, clang) is on the PATH", field="FFPLAN_JIT", value="1",
-                       allowed="a C compiler on the PATH, or FFPLAN_JIT=0")
+    cc = _compiler_or_raise()
     name, t0 = f.name(), time.perf_counter()
+    flags = DEFAULT_FLAGS if flags is None else tuple(flags)
     lib = library_of(f, cc, flags, with_reverse)
     compiled_now = not os.path.exists(lib)
-    if compiled_now and not wait:
-        why = failed(lib)
-        if why is None:
-            start_background(f, lib, cc, flags, with_reverse)
-        return None, {"path": lib, "pending": why is None, "failed": why}
     if compiled_now:
         with tempfile.TemporaryDirectory(prefix="ffplan-jit-") as tmp:
             build_library(generate_source(f, tmp, with_reverse), lib, cc, flags)
@@ -196,6 +191,23 @@ def compile_function(f: ca.Function, flags=DEFAULT_FLAGS, with_reverse: bool = F
     log.info("%s: compiled library %s (%s, %.1f s)", name, lib,
              "compiled now" if compiled_now else "from the cache", dt)
     return ext, {"path": lib, "compiled_now": compiled_now, "compile_s": dt}
+
+
+def _compiler_or_raise() -> str:
+    cc = compiler()
+    if cc is None:
+        raise JitError("FFPLAN_JIT asks for compiled interval functions but no C compiler "
+                       "(CC, cc, gcc, clang) is on the PATH", field="FFPLAN_JIT", value="1",
+                       allowed="a C compiler on the PATH, or FFPLAN_JIT=0")
+    return cc
+
+
+def load_library(f: ca.Function, flags=None, with_reverse: bool = False
+                 ) -> tuple[ca.Function | None, str]:
+    """``(external function or None, library path)``: ``f``'s library if it is on disk."""
+    flags = DEFAULT_FLAGS if flags is None else tuple(flags)
+    lib = library_of(f, _compiler_or_raise(), flags, with_reverse)
+    return (ca.external(f.name(), lib) if os.path.exists(lib) else None), lib
 
 
 def _job_path(lib: str) -> str:
@@ -212,35 +224,50 @@ def failed(lib: str) -> str | None:
         why = fh.read().strip()[:300]
     if lib not in _FAILED_LOGGED:
         _FAILED_LOGGED.add(lib)
-        log.warning("the background compile of %s failed (%s): CasADi's VM evaluates it; "
-                    "FFPLAN_JIT=1 compiles in the foreground and raises the error", lib, why)
+        log.warning("the background compile of %s failed (%s): it is not used; FFPLAN_JIT=1 "
+                    "compiles in the foreground and raises the error", lib, why)
     return why
 
 
-def start_background(f: ca.Function, lib: str, cc: str, flags=DEFAULT_FLAGS,
-                     with_reverse: bool = False) -> bool:
-    """Compile ``f`` into ``lib`` in a detached, niced process (this module's ``main``); False
-    when a compile of ``lib`` is already under way (its job file is younger than
-    :data:`STALE_S`).  The job file (``f`` serialised) is removed when the compile ends; a
-    failure leaves ``lib + ".err"``."""
+def under_way(lib: str) -> bool:
+    """Whether a compile of ``lib`` is under way: its job file is younger than :data:`STALE_S`."""
     job = _job_path(lib)
-    proc = _PENDING.get(lib)
-    if proc is not None and proc.poll() is None:
-        return False
-    if os.path.exists(job) and time.time() - os.path.getmtime(job) < STALE_S:
-        return False
-    tmp = f"{job}.{os.getpid()}.tmp"
-    with open(tmp, "w") as fh:
-        fh.write(f.serialize())
-    os.replace(tmp, job)
-    cmd = [sys.executable, "-m", __name__, job, lib, "--cc", cc, "--flags", " ".join(flags)]
-    if with_reverse:
-        cmd.append("--with-reverse")
-    _PENDING[lib] = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.DEVNULL, start_new_session=True)
-    log.info("%s: compiling in the background (process %d) into %s; CasADi's VM evaluates it "
-             "meanwhile", f.name(), _PENDING[lib].pid, lib)
-    return True
+    return os.path.exists(job) and time.time() - os.path.getmtime(job) < STALE_S
+
+
+def start_background(jobs) -> list[str]:
+    """Compile ``jobs`` (``(f, flags, with_reverse)`` each) in one detached, niced process
+    (this module's ``main``), in order; the libraries it will write.  Jobs whose library is on
+    disk, under way (:func:`under_way`) or failed (:func:`failed`) are left out.  Each job's
+    file (``f`` serialised) is removed when its compile ends; a failure leaves
+    ``lib + ".err"``."""
+    cc = _compiler_or_raise()
+    todo = []
+    for f, flags, rev in jobs:
+        flags = DEFAULT_FLAGS if flags is None else tuple(flags)
+        lib = library_of(f, cc, flags, rev)
+        if os.path.exists(lib) or under_way(lib) or failed(lib):
+            continue
+        job = _job_path(lib)
+        with open(f"{job}.{os.getpid()}.tmp", "w") as fh:
+            fh.write(f.serialize())
+        os.replace(f"{job}.{os.getpid()}.tmp", job)
+        todo.append({"job": job, "lib": lib, "flags": list(flags), "with_reverse": bool(rev)})
+    if not todo:
+        return []
+    batch = todo[0]["job"] + ".batch.json"
+    with open(batch, "w") as fh:
+        json.dump({"cc": cc, "jobs": todo}, fh)
+    proc = subprocess.Popen([sys.executable, "-m", __name__, batch], stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    libs = [j["lib"] for j in todo]
+    for lib in libs:
+        _PENDING[lib] = proc
+    log.info("compiling %d libraries in the background (process %d: %s); CasADi's VM or an "
+             "earlier library evaluates them meanwhile", len(libs), proc.pid,
+             ", ".join(os.path.basename(x) for x in libs))
+    return libs
 
 
 def pending() -> list[str]:
@@ -260,7 +287,7 @@ def wait_pending(timeout: float | None = None) -> bool:
 
 
 def _run_job(job: str, lib: str, cc: str, flags, with_reverse: bool) -> None:
-    """The background compile: one at a time per cache folder (a lock file beside ``lib``)."""
+    """One background compile: one at a time per cache folder (a lock file beside ``lib``)."""
     with open(os.path.join(os.path.dirname(lib), "compile.lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
@@ -272,24 +299,24 @@ def _run_job(job: str, lib: str, cc: str, flags, with_reverse: bool) -> None:
         except Exception as exc:      # any failure is recorded for the parent, which logs it
             with open(lib + ".err", "w") as fh:
                 fh.write(f"{type(exc).__name__}: {exc}")
-            raise
         finally:
             if os.path.exists(job):
                 os.remove(job)
 
 
 def main(argv: list[str] | None = None) -> None:
-    """``python -m ffplan.planner.ocp.compiled JOB LIB --cc CC --flags "..." [--with-reverse]``:
-    the background compile :func:`start_background` runs."""
+    """``python -m ffplan.planner.ocp.compiled BATCH.json``: the background compiles
+    :func:`start_background` runs, in order (``{"cc", "jobs": [{"job", "lib", "flags",
+    "with_reverse"}]}``; the batch file is removed first)."""
     ap = argparse.ArgumentParser(description=main.__doc__)
-    ap.add_argument("job")
-    ap.add_argument("lib")
-    ap.add_argument("--cc", required=True)
-    ap.add_argument("--flags", default=" ".join(DEFAULT_FLAGS))
-    ap.add_argument("--with-reverse", action="store_true")
+    ap.add_argument("batch")
     a = ap.parse_args(argv)
+    with open(a.batch) as fh:
+        spec = json.load(fh)
+    os.remove(a.batch)
     os.nice(10)
-    _run_job(a.job, a.lib, a.cc, tuple(a.flags.split()), a.with_reverse)
+    for j in spec["jobs"]:
+        _run_job(j["job"], j["lib"], spec["cc"], tuple(j["flags"]), j["with_reverse"])
 
 
 if __name__ == "__main__":

@@ -329,38 +329,67 @@ def group_indices(N: int, groups: list, tgroups: list) -> dict:
 
 @dataclass
 class CompileParts:
-    """What a transcription keeps while its compiled derivatives are built in the background:
-    the symbolic interval function and blocks, and what assembles the NLP from them
-    (:func:`with_compiled`)."""
+    """What a transcription keeps while better compiled derivatives are built in the
+    background: the symbolic interval function and blocks, what assembles the NLP from them
+    (:func:`with_compiled`), and the levels still to come (``[(flags, libraries)]``, worst
+    first)."""
 
     var: Variables
     lay: dict
     function: ca.Function          # the interval function (SX)
     terminal: ca.Function
     db: DerivativeBlocks           # the SX derivative blocks
-    libraries: list                # the libraries being compiled
+    levels: list
 
 
-def _compile(F: ca.Function, db: DerivativeBlocks, wait: bool):
-    """The interval function (with its adjoint, which nlpsol needs for ``lam_p``) and the
-    derivative blocks compiled to C (:mod:`ffplan.planner.ocp.compiled`), and the info.
-    ``wait=False``: ``(None, None, info)`` while any library is compiled in the background
-    (``info["compiling"]``: all four libraries) or failed to (``info["failed"]``)."""
-    t0 = time.perf_counter()
-    out, libs, fresh, missing, why = [], [], False, False, None
-    for fn, rev in ((F, True), (db.hess, False), (db.jac, False), (db.grad, False)):
-        fc, info = compiled.compile_function(fn, with_reverse=rev, wait=wait)
-        out.append(fc)
+def _compiled_functions(F: ca.Function, db: DerivativeBlocks):
+    """The four compiled functions: the interval function (with its adjoint, which nlpsol
+    needs for ``lam_p``) and the Hessian, Jacobian and gradient blocks: ``(f, with_reverse)``."""
+    return ((F, True), (db.hess, False), (db.jac, False), (db.grad, False))
+
+
+def _with_libraries(F: ca.Function, db: DerivativeBlocks, fns: list, libs: list, flags) -> tuple:
+    """``(F_c, db_c, info)`` from the four compiled functions ``fns``."""
+    db_c = replace(db, hess=fns[1], jac=fns[2], grad=fns[3])
+    return fns[0], db_c, {"eval": "compiled", "flags": " ".join(flags), "libraries": libs}
+
+
+def _compile_now(F: ca.Function, db: DerivativeBlocks) -> tuple:
+    """Compile (or load) the four functions at :data:`~ffplan.planner.ocp.compiled.DEFAULT_FLAGS`
+    now (:mod:`ffplan.planner.ocp.compiled`); ``(F_c, db_c, info)``."""
+    t0, fns, libs, fresh = time.perf_counter(), [], [], False
+    for fn, rev in _compiled_functions(F, db):
+        fc, info = compiled.compile_function(fn, with_reverse=rev)
+        fns.append(fc)
         libs.append(info["path"])
-        fresh = fresh or info.get("compiled_now", False)
-        missing = missing or fc is None
-        why = why or info.get("failed")
-    if missing:
-        return None, None, ({"eval": "vm", "failed": why} if why else
-                            {"eval": "vm", "compiling": libs})
-    db_c = replace(db, hess=out[1], jac=out[2], grad=out[3])
-    return out[0], db_c, {"eval": "compiled", "libraries": libs, "compiled_now": fresh,
-                          "compile_s": time.perf_counter() - t0}
+        fresh = fresh or info["compiled_now"]
+    F_c, db_c, info = _with_libraries(F, db, fns, libs, compiled.DEFAULT_FLAGS)
+    return F_c, db_c, info | {"compiled_now": fresh, "compile_s": time.perf_counter() - t0}
+
+
+def _load_level(F: ca.Function, db: DerivativeBlocks, flags) -> tuple[tuple | None, list]:
+    """``((F_c, db_c, info) or None, libraries)``: the level's four libraries if all are on disk."""
+    got = [compiled.load_library(fn, flags, rev) for fn, rev in _compiled_functions(F, db)]
+    libs = [lib for _, lib in got]
+    if any(fc is None for fc, _ in got):
+        return None, libs
+    return _with_libraries(F, db, [fc for fc, _ in got], libs, flags), libs
+
+
+def _compile_background(F: ca.Function, db: DerivativeBlocks) -> tuple[tuple | None, list]:
+    """The best level of :data:`~ffplan.planner.ocp.compiled.LEVELS` on disk (or None) and the
+    better levels still missing, whose compiles are started in the background, worst first:
+    ``(best, [(flags, libraries)])``; a level that failed to compile is left out."""
+    best, missing = None, []
+    for flags in reversed(compiled.LEVELS):
+        best, libs = _load_level(F, db, flags)
+        if best is not None:
+            break
+        if not any(compiled.failed(lib) for lib in libs):
+            missing.insert(0, (flags, libs))
+    compiled.start_background([(fn, flags, rev) for flags, _ in missing
+                               for fn, rev in _compiled_functions(F, db)])
+    return best, missing
 
 
 def transcribe(s: OCPStructure, blocks: Blocks, terms: TermSet | None = None) -> Transcription:
@@ -384,12 +413,16 @@ def transcribe(s: OCPStructure, blocks: Blocks, terms: TermSet | None = None) ->
              "eval": "vm"}
     F_eval, db_eval, parts = ie.function, db, None
     if compiled.enabled() and HESSIAN == "interval" and JACOBIAN == "interval":
-        F_c, db_c, info_c = _compile(ie.function, db, wait=compiled.mode() == "now")
-        deriv.update(info_c)
-        if F_c is not None:
-            F_eval, db_eval = F_c, db_c
-        elif "compiling" in info_c:
-            parts = CompileParts(var, lay, ie.function, F_term, db, info_c["compiling"])
+        if compiled.mode() == "now":
+            best, missing = _compile_now(ie.function, db), []
+        else:
+            best, missing = _compile_background(ie.function, db)
+        if best is not None:
+            F_eval, db_eval, info_c = best
+            deriv.update(info_c)
+        if missing:
+            deriv["compiling"] = [lib for _, libs in missing for lib in libs]
+            parts = CompileParts(var, lay, ie.function, F_term, db, missing)
     log.info("interval derivatives: %s", deriv)
     tr = _assemble(s, terms, var, lay, F_eval, F_term, db_eval, deriv, step_functions(s, blocks))
     tr.gidx = group_indices(s.N, groups, tgroups)
@@ -417,23 +450,34 @@ def _assemble(s: OCPStructure, terms: TermSet, var: Variables, lay: dict, F_eval
 
 
 def with_compiled(tr: Transcription) -> Transcription | None:
-    """``tr`` with the compiled derivatives once the background compiles of its
-    :class:`CompileParts` are on disk (the same NLP: the graph and its derivatives assembled
-    again, a fraction of a second); None while they are not (or when there are no parts).
-    A failed compile drops the parts: ``tr`` stays on the VM."""
+    """``tr`` with the best compiled level of its :class:`CompileParts` that is now on disk
+    (the same NLP: the graph and its derivatives assembled again, a fraction of a second);
+    None while no better level is (or when there are no parts).  The new transcription keeps
+    the parts while a still better level is to come; a level that failed to compile is
+    dropped."""
     parts = tr.compile_parts
     if parts is None:
         return None
-    if not all(os.path.exists(lib) for lib in parts.libraries):
-        if any(compiled.failed(lib) for lib in parts.libraries):
-            tr.compile_parts = None       # a failed compile: the VM stays
+    for i in reversed(range(len(parts.levels))):
+        flags, libs = parts.levels[i]
+        if all(os.path.exists(lib) for lib in libs):
+            break
+        if any(compiled.failed(lib) for lib in libs):
+            parts.levels.pop(i)
+    else:
+        if not parts.levels:
+            tr.compile_parts = None
         return None
-    F_c, db_c, info_c = _compile(parts.function, parts.db, wait=True)     # loads them
-    deriv = {k: v for k, v in tr.info["derivatives"].items() if k != "compiling"} | info_c
+    got, _ = _load_level(parts.function, parts.db, flags)
+    F_c, db_c, info_c = got
+    rest = parts.levels[i + 1:]
+    deriv = {k: v for k, v in tr.info["derivatives"].items() if k not in ("compiling", "libraries")}
+    deriv |= info_c | ({"compiling": [lib for _, ls in rest for lib in ls]} if rest else {})
     new = _assemble(tr.structure, tr.terms, parts.var, parts.lay, F_c, parts.terminal, db_c,
                     deriv, (tr.step_att, tr.node_values))
     new.gidx = tr.gidx
     new.info = {**tr.info, "derivatives": deriv}
+    new.compile_parts = replace(parts, levels=rest) if rest else None
     return new
 
 
