@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ffplan.planner.analysis.piw import planning_piw
+from ffplan.planner.analysis.piw import piw_band, planning_piw
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.robot import get_robot
-from ffplan.planner.planning.ompl_seed import ompl_seed
+from ffplan.planner.planning.ompl_seed import RESOLUTION, WorkspaceRegion, ompl_seed
 from ffplan.planner.planning.seed import straight_seed
 from ffplan.planner.planning.seed_trajectory import SeedError
 from ffplan.planner.problem.loading import load_problem
+from ffplan.planner.problem.reach import reach_radii
 from seed_util import TOL_SEED_EE_M, link_clearance, replay, verify
 
 
@@ -116,3 +117,54 @@ def test_free_flying_ompl_seed_holds_the_base():
     err = verify(p, s, piw=False)
     assert err < TOL_SEED_EE_M
     assert np.allclose(s.base, p.start.base)          # held by the jets
+
+
+def _segment_points(region, resolution=RESOLUTION):
+    lo, hi = region.bounds
+    n = int(np.ceil(np.linalg.norm(region.xg - region.x0) / (resolution * np.linalg.norm(hi - lo)))) + 1
+    return region.x0 + np.linspace(0, 1, n)[:, None] * (region.xg - region.x0)
+
+
+def test_the_straight_segment_is_taken_exactly_when_each_checked_point_is_valid():
+    """Seeded goals about planar3-reach's goal, each with a forbidden ball near the segment's
+    middle: WorkspaceRegion.straight returns the segment iff every point at OMPL's motion
+    resolution passes the region's own (per-point) validity test; a ball on its middle refuses
+    it; the seed names the planner it used."""
+    rng = np.random.default_rng(21)
+    base = load_problem("planar3-reach")
+    robot = base.robot_model()
+    band, _ = piw_band(base)
+    kinds = {True: 0, False: 0}
+    for _ in range(60):
+        g = np.asarray(base.goal.ee_position) + rng.uniform(-1.2, 1.2, size=2)
+        if not _in_reach(robot, base, g):
+            continue
+        p = load_problem("planar3-reach", {"goal": {"ee_position": g.tolist()}})
+        region = WorkspaceRegion(p, robot, band)
+        try:
+            region.admit_ends()
+        except SeedError:
+            continue
+        mid = 0.5 * (region.x0 + region.xg)        # a ball near the segment: on it or not
+        region.forbidden.append((tuple(mid + rng.uniform(-0.3, 0.3, size=2)), 0.06))
+        expect = all(region.valid(tuple(x)) for x in _segment_points(region))
+        got = region.straight()
+        assert (got is not None) == expect
+        kinds[expect] += 1
+        if expect:
+            assert np.array_equal(got, [region.x0, region.xg])
+            region.forbidden.append((tuple(mid), 0.01))
+            assert region.straight() is None
+    print(f"straight segment valid on {kinds[True]} goals, refused on {kinds[False]}")
+    assert kinds[True] >= 5 and kinds[False] >= 5, kinds
+    s = ompl_seed(base)
+    region = WorkspaceRegion(base, robot, band)
+    region.admit_ends()
+    name = "straight segment" if region.straight() is not None else "RRTConnect"
+    assert s.planner_name == f"{name} (workspace)" and name in s.message
+
+
+def _in_reach(robot, problem, g) -> bool:
+    rmin, rmax = reach_radii(robot, "cm", problem.limits.joint)
+    r = float(np.linalg.norm(g - problem.start_com()[:2]))
+    return rmin + 0.03 < r < rmax - 0.03

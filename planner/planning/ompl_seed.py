@@ -1,7 +1,9 @@
 """The OMPL seed: a workspace path inside the PIW, turned into a joint trajectory.
 
-1. **Workspace path** (``RRTConnect`` over the end-effector position in W,
-   :func:`ffplan.planner.planning.ompl_planner.rrt_connect`).  A state ``x`` is valid
+1. **Workspace path**: the straight segment from the start to the goal when all of it is valid
+   (:meth:`WorkspaceRegion.straight`, checked at OMPL's motion resolution in one numpy
+   expression), else ``RRTConnect`` over the end-effector position in W
+   (:func:`ffplan.planner.planning.ompl_planner.rrt_connect`).  A state ``x`` is valid
    (:class:`WorkspaceRegion`) when it is in the reachable shell about the centre
    (free-floating: the system CM ``c0``, fixed under zero momentum; free-flying: the arm
    mount), inside the *PIW interval* that holds the start and the goal
@@ -61,13 +63,14 @@ from ffplan.planner.problem.spec import Problem
 
 log = logging.getLogger(__name__)
 
-__all__ = ["OMPL_TIME_S", "MAX_REPLANS", "WorkspaceRegion", "ompl_seed", "workspace_seed"]
+__all__ = ["OMPL_TIME_S", "MAX_REPLANS", "RESOLUTION", "WorkspaceRegion", "ompl_seed", "workspace_seed"]
 
 OMPL_TIME_S = 2.0          # OMPL time limit per query [s]
 PIW_EDGE_M = 0.01          # keep this far inside the PIW band [m]
 SHELL_EDGE_M = 0.02        # keep this far inside the reachable shell [m]
 FORBID_RADIUS_M = 0.06     # radius of a forbidden ball added after a failed check [m]
 MAX_REPLANS = 5
+RESOLUTION = 0.002         # validity-check step along motions, a fraction of the box's diagonal
 MAX_OBSTACLE_GAIN = 16.0   # the null-space obstacle gain grows x4 per grazing attempt up to this
 SPATIAL_NO_BAND = ("spatial arm: PIW not analysed for the seed (the full-row singular set "
                    "covers almost every radius)")
@@ -112,6 +115,22 @@ class WorkspaceRegion:
             return all(o.distance(xa) >= EE_CLEARANCE_M for o in self.problem.obstacles)
         return True
 
+    def straight(self, resolution: float = RESOLUTION) -> np.ndarray | None:
+        """The segment from the start to the goal (waypoints, shape (2, d)) when each of its
+        points ``resolution`` x the box's diagonal apart is :meth:`valid` (OMPL's motion check),
+        else None."""
+        lo, hi = self.bounds
+        step = resolution * float(np.linalg.norm(hi - lo))
+        n = int(math.ceil(float(np.linalg.norm(self.xg - self.x0)) / step)) + 1
+        X = self.x0 + np.linspace(0.0, 1.0, max(n, 2))[:, None] * (self.xg - self.x0)
+        r = np.linalg.norm(X - self.centre, axis=1)
+        if not np.all((r >= self.lo_r) & (r <= self.hi_r)):
+            return None
+        if (self.forbidden or self.problem.obstacles) and not all(
+                self.valid(tuple(x), strict=False) for x in X):
+            return None
+        return np.array([self.x0, self.xg])
+
     def admit_ends(self) -> None:
         """Check the start and goal; an end point near the band / shell edge widens the band just
         enough to include it. Raises :class:`SeedError` for an end outside the band or too near
@@ -145,20 +164,20 @@ class WorkspaceRegion:
 
 
 def _knot_seed(problem: Problem, robot: Robot, tracking: PathTracking, band, margin: float,
-               used_seed: int) -> tuple[Seed, SeedCheck, KnotReplay]:
+               used_seed: int, planner: str = "RRTConnect") -> tuple[Seed, SeedCheck, KnotReplay]:
     """The knots of a completed tracking, replayed and checked: ``(seed, check, replay)``."""
     t, q, qd = knots_from_fine(problem, tracking)
     rep = replay_knots(problem, robot, t, q, qd)
     check = check_samples(problem, robot, rep, band, margin)
     check.checks["max_rate_ratio"] = rate_ratio(problem, qd)
     seed = Seed(t=t, q=q, qd=qd, base=rep.knot_base, ee=rep.knot_ee, rng_seed=used_seed,
-                planner_name="RRTConnect (workspace)", path_length=0.0, status="", message="")
+                planner_name=f"{planner} (workspace)", path_length=0.0, status="", message="")
     seed.record(check, band)
     return seed, check, rep
 
 
 def _ok_message(problem: Problem, seed: Seed, path: Polyline, P, band, band_msg, margin) -> str:
-    msg = (f"workspace RRTConnect path ({path.length:.3f} m, {len(P)} waypoints), "
+    msg = (f"workspace {seed.planner_name.split(' (')[0]} path ({path.length:.3f} m, {len(P)} waypoints), "
            f"resolved rate over {problem.horizon.duration:g} s; {band_msg}; "
            f"min sigma {seed.min_sigma:.4f} >= {margin:.4f}; "
            f"final ee error {seed.ee_error(problem.goal.ee_position):.2e} m")
@@ -173,12 +192,15 @@ def workspace_seed(problem: Problem, robot: Robot, used_seed: int, time_limit_s:
     region = WorkspaceRegion(problem, robot, band)
     region.admit_ends()
     margin = seed_margin(problem)
-    last_reason, obs_gain, P = "no attempt", 1.0, None
+    last_reason, obs_gain, P, planner = "no attempt", 1.0, None, "RRTConnect"
     max_attempts = MAX_REPLANS + 1 if (band is not None or not (problem.free_floating and robot.planar)) else 2
     for attempt in range(max_attempts):
         if P is None:
-            P = rrt_connect(robot.ee_dim, *region.bounds, region.valid, region.x0, region.xg,
-                            time_limit_s, range_frac=0.05, resolution=0.002, as_tuple=True)
+            P, planner = region.straight(), "straight segment"
+        if P is None:
+            P, planner = rrt_connect(robot.ee_dim, *region.bounds, region.valid, region.x0, region.xg,
+                                     time_limit_s, range_frac=0.05, resolution=RESOLUTION,
+                                     as_tuple=True), "RRTConnect"
         if P is None:
             raise SeedError(f"OMPL RRTConnect found no workspace path in {time_limit_s:g} s "
                             f"({band_msg}; {len(region.forbidden)} forbidden balls; last: {last_reason})",
@@ -195,7 +217,7 @@ def workspace_seed(problem: Problem, robot: Robot, used_seed: int, time_limit_s:
             log.info("seed attempt %d aborted (%s): forbidding a ball at %s", attempt + 1,
                      last_reason, tracking.x_end)
             continue
-        seed, check, rep = _knot_seed(problem, robot, tracking, band, margin, used_seed)
+        seed, check, rep = _knot_seed(problem, robot, tracking, band, margin, used_seed, planner)
         check.checks["attempts"] = attempt + 1
         if check.ok:
             seed.path, seed.path_length = P, path.length

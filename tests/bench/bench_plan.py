@@ -237,11 +237,12 @@ def main(argv=None) -> int:
                     help="derivatives (Hessian of the Lagrangian, constraint Jacobian, gradient): "
                          "'interval' (assembled from interval blocks, the default) and/or 'casadi' "
                          "(CasADi's MX ones); several: compared in one run")
-    ap.add_argument("--jit", nargs="*", default=None, choices=["off", "on"],
+    ap.add_argument("--jit", nargs="*", default=None, choices=["off", "on", "O0", "O1"],
                     help="compiled interval derivatives (ffplan.planner.ocp.compiled): 'off' "
-                         "(CasADi's VM) and/or 'on' (compiled once; the default FFPLAN_JIT=auto "
-                         "compiles when a C compiler is found; "
-                         "cached on disk: the first 'on' build includes the compile time)")
+                         "(CasADi's VM) and/or 'on' (compiled before solving at the best level, "
+                         "DEFAULT_FLAGS), 'O0' / 'O1' (at that level; the default FFPLAN_JIT=auto "
+                         "compiles in the background, both levels in turn; cached on disk: the first "
+                         "build at a level includes its compile time)")
     ap.add_argument("--goals", type=int, default=None, help="goals per problem (default 20 planar, 6 spatial)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the goals")
     args = ap.parse_args(argv)
@@ -260,7 +261,9 @@ def main(argv=None) -> int:
         for jit in jits:
             if hess == "casadi" and jit == "on":
                 continue                 # the compiled functions are the interval ones
-            compiled.set_mode(jit == "on")
+            compiled.set_mode(jit != "off")
+            if jit in ("O0", "O1"):
+                compiled.DEFAULT_FLAGS = (f"-{jit}",) + tuple(compiled.LEVELS[-1][1:])
             for name in args.problems:
                 r = bench(name, k.get(name, 3 if args.quick else 10), seed=args.seed)
                 r["name"] += f" [derivatives {hess}, jit {jit}]"
