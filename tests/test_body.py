@@ -19,6 +19,8 @@ from ffplan.planner.model.body import (
     base_box,
     body_clearance,
     body_clearances,
+    body_distance_gradients,
+    body_segment_distances,
     body_segments,
     box_distances,
     segments_in_base,
@@ -227,3 +229,29 @@ def test_the_body_re_solve_keeps_the_constraints_the_solution_had(default_on):
     after = path_clearances(out.ocp, out.transcription.unpack(out.result.x))
     assert after.min() >= V.BODY_CLEARANCE_M - NODE_GAP_TOL_M
     assert add_body_clearance(req, out, builds, extra) is out and extra["attempts"][-1]["kind"] == "body"
+
+
+FD_H_RAD = 1e-6             # central-difference step [rad]
+TOL_GRAD = 1e-8             # analytic distance gradient vs central differences [m/rad]
+
+
+@pytest.mark.parametrize("name", ["spatial7", "spatial6"])
+def test_body_distance_gradients_are_the_derivatives_of_the_exact_distances(name):
+    """body_distance_gradients at seeded configurations: the distances are
+    body_segment_distances' and the gradients their central differences (segments clear of
+    the box by 1 mm, where the distance is smooth)."""
+    r = get_robot(name)
+    rng = np.random.default_rng(8)
+    checked = 0
+    for _ in range(30):
+        q = r.random_q(rng, margin=0.2)
+        d, G = body_distance_gradients(r, q)
+        assert np.allclose(d, body_segment_distances(r, q[None])[0], rtol=0, atol=1e-12)
+        fd = np.array([(body_segment_distances(r, (q + FD_H_RAD * e)[None])[0]
+                        - body_segment_distances(r, (q - FD_H_RAD * e)[None])[0]) / (2 * FD_H_RAD)
+                       for e in np.eye(r.n)]).T
+        ok = d > 1e-3
+        assert np.abs(G[ok] - fd[ok]).max(initial=0.0) <= TOL_GRAD
+        assert np.all(G[d == 0] == 0)
+        checked += int(ok.sum())
+    assert checked > 50

@@ -8,6 +8,7 @@ from ffplan.planner.model.simulate import free_floating
 from ffplan.planner.planning.path_timing import Polyline
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.planning.seed_tracking import (
+    BODY_INFLUENCE_M,
     SUBSTEPS,
     Kinematics,
     knots_from_fine,
@@ -72,3 +73,27 @@ def test_kinematics_agree_with_the_momentum_functions(name):
     np.testing.assert_allclose(k["Z"], mo.base_rate_map(r, q), rtol=0, atol=TOL_KIN)
     assert k["sigma"] == pytest.approx(mo.sigma_min(r, q, rows="position"), abs=TOL_KIN)
     assert k["sigma_sing"] == pytest.approx(mo.sigma_min(r, q), abs=TOL_KIN)
+
+
+def test_the_body_gradient_is_the_derivative_of_the_body_cost():
+    """body_gradient (analytic) against central differences of body_cost at seeded spatial7
+    configurations, many of them with links inside the influence zone."""
+    from ffplan.planner.planning.seed_tracking import body_cost, body_gradient
+    p = load_problem("spatial7-reach")
+    r = p.robot_model()
+    rng = np.random.default_rng(4)
+    influence = p.limits.body_clearance_m + BODY_INFLUENCE_M
+    near = 0
+    for _ in range(40):
+        q = r.random_q(rng, margin=0.2)
+        Q = np.vstack([q + FD_H * e for e in np.eye(r.n)] + [q - FD_H * e for e in np.eye(r.n)])
+        c = body_cost(r, Q, influence)
+        ref = (c[:r.n] - c[r.n:]) / (2 * FD_H)
+        g = body_gradient(r, q, influence)
+        near += bool(np.any(ref))
+        assert np.abs(g - ref).max() <= TOL_BODY_GRAD * max(1.0, np.abs(ref).max())
+    assert near >= 20
+
+
+FD_H = 1e-6             # central-difference step [rad]
+TOL_BODY_GRAD = 1e-6    # analytic vs central differences (the FD error, ~h^2 and rounding / h)

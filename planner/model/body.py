@@ -26,7 +26,7 @@ from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances", "body_segment_distances",
-           "body_segment_ends", "box_distances", "closest_points", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
+           "body_segment_ends", "body_distance_gradients", "box_distances", "closest_points", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
 
 MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: at least this [m]
 MOUNT_TOL_M = 1e-9        # a segment starting this close to the mount is attached at it [m]
@@ -222,3 +222,34 @@ def body_clearance(robot: Robot, q, box: BaseBox | None = None, segments=None) -
     """Smallest distance [m] of the :func:`body_segments` to the body box at joints ``q``
     (:func:`body_clearances` of one configuration)."""
     return float(body_clearances(robot, np.asarray(q, dtype=float)[None], box, segments)[0])
+
+
+def body_distance_gradients(robot: Robot, q, box: BaseBox | None = None,
+                            segments=None) -> tuple[np.ndarray, np.ndarray]:
+    """The distances ``d`` [m] of the :func:`body_segments` (or ``segments``) to the body box at
+    one joint configuration ``q`` (n,) and their gradients ``dd/dq`` [m/rad], analytic: the
+    segment's closest point ``x`` is fixed on its link (the frame of the segment's first
+    joint), and ``dd/dq = n . dx/dq`` with ``n`` the unit vector from the box's closest point
+    (witness points unique; 0 where a segment touches or enters the box, where ``d`` is flat).
+    One pinocchio pass (joint placements and Jacobians, base at the origin). Shapes (S,), (S, n)."""
+    box = base_box(robot) if box is None else box
+    idx = list(body_segments(robot) if segments is None else segments)
+    if not idx:
+        return np.zeros(0), np.zeros((0, robot.n))
+    model, data, nb = robot.model, robot.data, robot.nb
+    pin.computeJointJacobians(model, data, robot.qfull(robot.identity_base(), np.asarray(q, dtype=float)))
+    P = np.array([data.oMi[j].translation for j in range(2, model.njoints)]
+                 + [pin.updateFramePlacement(model, data, robot.ee_id).translation])   # (n + 1, 3)
+    ends = (np.stack([P[idx], P[[j + 1 for j in idx]]], axis=1) - box.center) @ box.rotation
+    x, y = closest_points(ends[:, 0], ends[:, 1], box.size / 2)           # box axes
+    diff = x - y
+    d = np.linalg.norm(diff, axis=-1)
+    n = np.divide(diff, d[:, None], out=np.zeros_like(diff), where=d[:, None] > 0) @ box.rotation.T
+    r = x @ box.rotation.T + box.center - P[idx]                         # from the link's joint
+    J = np.stack([pin.getJointJacobian(model, data, j + 2, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:, nb:]
+                  for j in idx])                                          # (S, 6, n)
+    lin, w = J[:, :3], J[:, 3:]
+    wxr = np.stack([w[:, 1] * r[:, 2, None] - w[:, 2] * r[:, 1, None],
+                    w[:, 2] * r[:, 0, None] - w[:, 0] * r[:, 2, None],
+                    w[:, 0] * r[:, 1, None] - w[:, 1] * r[:, 0, None]], axis=1)
+    return d, np.einsum("sin,si->sn", lin + wxr, n)

@@ -30,7 +30,7 @@ import numpy as np
 import pinocchio as pin
 
 from ffplan.planner.model import momentum as mo
-from ffplan.planner.model.body import body_segment_distances
+from ffplan.planner.model.body import body_distance_gradients, body_segment_distances
 from ffplan.planner.model.geometry import arm_segments, segment_distance
 from ffplan.planner.model.resolved_rate import integrate_rates, sym_inverse, tracking_rate
 from ffplan.planner.model.robot import Robot
@@ -40,7 +40,7 @@ from ffplan.planner.planning.seed_trajectory import EE_CLEARANCE_M
 from ffplan.planner.problem.spec import Problem
 
 __all__ = ["SUBSTEPS", "MAX_GAIN_STEP", "K_TRACK", "K_NULL", "ABORT_LIMIT_RAD", "OBSTACLE_INFLUENCE_M",
-           "BODY_INFLUENCE_M", "BODY_WEIGHT", "singularity_damping", "null_gradient", "body_kept", "body_cost",
+           "BODY_INFLUENCE_M", "BODY_WEIGHT", "singularity_damping", "null_gradient", "body_kept", "body_cost", "body_gradient",
            "substeps_for", "Kinematics", "PathTracking",
            "track_path", "knots_from_fine"]
 
@@ -66,8 +66,8 @@ def _fd_gradient(f, q, f0) -> np.ndarray:
 
 def null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
                   obs_gain: float = 1.0, sigma0: float | None = None) -> np.ndarray:
-    """Gradient of the null-space cost h(q): joint-limit centring, singularity and obstacles.
-    ``sigma0``: sigma_min at ``q`` when the caller has it. Shape (n,)."""
+    """Gradient of the null-space cost h(q): joint-limit centring, singularity, the body and
+    obstacles.  ``sigma0``: sigma_min at ``q`` when the caller has it. Shape (n,)."""
     lo, hi = robot.lower, robot.upper
     mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     g = 2.0 * (q - mid) / half ** 2 * 0.1
@@ -80,7 +80,7 @@ def null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
     if s0 < 3 * margin:
         g -= _fd_gradient(sigma, q, s0) / max(s0, 1e-6)              # h += -log(sigma)
     if body_kept(problem, robot):
-        g += BODY_WEIGHT * _body_gradient(robot, q, problem.limits.body_clearance_m + BODY_INFLUENCE_M)
+        g += BODY_WEIGHT * body_gradient(robot, q, problem.limits.body_clearance_m + BODY_INFLUENCE_M)
     if problem.obstacles:
         def obs_cost(qq):
             c = 0.0
@@ -110,13 +110,11 @@ def body_cost(robot: Robot, Q, influence: float) -> np.ndarray:
     return np.square(np.maximum(influence - d, 0.0)).sum(axis=1)
 
 
-def _body_gradient(robot: Robot, q, influence: float) -> np.ndarray:
-    """Forward-difference gradient of :func:`body_cost` at ``q`` (one batched call). Shape (n,)."""
-    Q = np.vstack([q, q + FD_STEP * np.eye(len(q))])
-    c = body_cost(robot, Q, influence)
-    if not c.any():
-        return np.zeros(len(q))
-    return (c[1:] - c[0]) / FD_STEP
+def body_gradient(robot: Robot, q, influence: float) -> np.ndarray:
+    """Gradient of :func:`body_cost` at ``q`` (n,), analytic
+    (:func:`ffplan.planner.model.body.body_distance_gradients`) [m^2/rad]. Shape (n,)."""
+    d, G = body_distance_gradients(robot, q)
+    return -2.0 * (np.maximum(influence - d, 0.0) @ G)
 
 
 def substeps_for(problem: Problem) -> int:
