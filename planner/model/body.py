@@ -106,8 +106,20 @@ def _urdf_box(path: str) -> BaseBox | None:
     return box
 
 
+def _memo(robot: Robot, key: str, make):
+    """``make(robot)`` kept on the robot (its kinematics and URDF do not change)."""
+    memo = robot.__dict__.setdefault("_body_memo", {})
+    if key not in memo:
+        memo[key] = make(robot)
+    return memo[key]
+
+
 def base_box(robot: Robot) -> BaseBox:
-    """The spacecraft's box (see the module docstring)."""
+    """The spacecraft's box (see the module docstring; computed once per robot)."""
+    return _memo(robot, "box", _base_box)
+
+
+def _base_box(robot: Robot) -> BaseBox:
     box = _urdf_box(str(robot.urdf_path))
     if box is not None:
         return box
@@ -128,7 +140,11 @@ def segments_in_base(robot: Robot, q) -> np.ndarray:
 
 def body_segments(robot: Robot) -> tuple[int, ...]:
     """Indices of the segments that keep clear of the body: those whose start is not the mount
-    in two configurations (zero and a fixed non-trivial one)."""
+    in two configurations (zero and a fixed non-trivial one; computed once per robot)."""
+    return _memo(robot, "segments", _body_segments)
+
+
+def _body_segments(robot: Robot) -> tuple[int, ...]:
     out = []
     for q in (np.zeros(robot.n), np.linspace(0.3, 0.9, robot.n)):
         S = segments_in_base(robot, q)
