@@ -47,6 +47,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import OrderedDict
 
 import casadi as ca
 
@@ -160,10 +161,27 @@ def build_library(src: str, lib: str, cc: str, flags) -> None:
     os.replace(out, lib)
 
 
+_DIGESTS: OrderedDict = OrderedDict()   # id(f) -> (f, digest of f.serialize()): recent functions
+_DIGESTS_MAX = 32
+
+
+def _digest(f: ca.Function) -> bytes:
+    """SHA-256 of ``f.serialize()``, kept for the last :data:`_DIGESTS_MAX` functions (a spatial
+    interval Hessian takes ~0.5 s to serialise, and each of its libraries is named from it)."""
+    hit = _DIGESTS.get(id(f))
+    if hit is not None and hit[0] is f:
+        _DIGESTS.move_to_end(id(f))
+        return hit[1]
+    d = hashlib.sha256(f.serialize().encode()).digest()
+    _DIGESTS[id(f)] = (f, d)              # the function is kept: its id cannot be reused
+    while len(_DIGESTS) > _DIGESTS_MAX:
+        _DIGESTS.popitem(last=False)
+    return d
+
+
 def library_of(f: ca.Function, cc: str, flags=DEFAULT_FLAGS, with_reverse: bool = False) -> str:
-    """The cached library of ``f`` (:func:`library_path` of its serialisation)."""
-    code = f.serialize().encode() + (b"+reverse" if with_reverse else b"")
-    return library_path(f.name(), code, cc, flags)
+    """The cached library of ``f`` (:func:`library_path` of a digest of its serialisation)."""
+    return library_path(f.name(), _digest(f) + (b"+reverse" if with_reverse else b""), cc, flags)
 
 
 def compile_function(f: ca.Function, flags=None, with_reverse: bool = False
