@@ -3,7 +3,8 @@
 ``python tests/bench/bench_peer.py [--quick] [--peer-python PATH]``
 
 In one run, on the same problem files (spatial6-reach, spatial7-reach), it
-prints for each planner the whole call first (ours: the ``plan()`` call with the NLP built —
+prints for each planner the whole call first (ours: the ``plan()`` call with the NLP built and,
+where a C compiler is found, its derivatives compiled at the best level before the timed calls —
 seed, solve, arrays, replay, dense check; crocoddyl's: its problem set-up plus solve), then
 the solve time and the end-effector residual at the goal *after replay* (ours: the plan's knots re-integrated with pinocchio,
 :func:`ffplan.planner.model.simulate.free_floating`; crocoddyl's: its torques re-integrated
@@ -86,6 +87,9 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--peer-python", default=os.environ.get("FFPLAN_PEER_PYTHON",
                                                             str(REPO / ".venv-peer" / "bin" / "python")))
     args = ap.parse_args(argv)
+    from ffplan.planner.ocp import compiled
+    if compiled.enabled():     # compiled before the timed calls (the default compiles in the background)
+        compiled.set_mode(True)
     names = PROBLEMS[:1] if args.quick else PROBLEMS
     rows = []
     for name in names:
