@@ -233,3 +233,14 @@ def test_a_compile_under_way_elsewhere_is_not_started_twice(auto_mode):
     os.utime(job, (old, old))                              # a stale job: tried again
     assert compiled.start_background([(f, None, False)]) == [lib]
     assert compiled.wait_pending(WAIT_S) and os.path.exists(lib) and not os.path.exists(job)
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
+def test_no_background_process_leaves_the_vm_and_a_warning(auto_mode, monkeypatch, caplog):
+    def no_process(*a, **k):
+        raise OSError("no processes left")
+    monkeypatch.setattr(compiled.subprocess, "Popen", no_process)
+    x = ca.SX.sym("x")
+    with caplog.at_level("WARNING", logger=compiled.__name__):
+        assert compiled.start_background([(ca.Function("f_noproc", [x], [x * 2]), None, False)]) == []
+    assert any("cannot start the background compiles" in r.getMessage() for r in caplog.records)

@@ -260,6 +260,31 @@ def start_background(jobs) -> list[str]:
     file (``f`` serialised) is removed when its compile ends; a failure leaves
     ``lib + ".err"``."""
     cc = _compiler_or_raise()
+    try:
+        todo = _write_jobs(jobs, cc)
+        if not todo:
+            return []
+        batch = todo[0]["job"] + ".batch.json"
+        with open(batch, "w") as fh:
+            json.dump({"cc": cc, "jobs": todo}, fh)
+        proc = subprocess.Popen([sys.executable, "-m", __name__, batch], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
+    except OSError as exc:          # an unwritable cache folder, no process: the VM goes on
+        log.warning("cannot start the background compiles in %s (%s): CasADi's VM evaluates the "
+                    "derivatives", cache_dir(), exc)
+        return []
+    libs = [j["lib"] for j in todo]
+    for lib in libs:
+        _PENDING[lib] = proc
+    log.info("compiling %d libraries in the background (process %d: %s); CasADi's VM or an "
+             "earlier library evaluates them meanwhile", len(libs), proc.pid,
+             ", ".join(os.path.basename(x) for x in libs))
+    return libs
+
+
+def _write_jobs(jobs, cc: str) -> list[dict]:
+    """The job files of the ``jobs`` still to compile (see :func:`start_background`)."""
     todo = []
     for f, flags, rev in jobs:
         flags = DEFAULT_FLAGS if flags is None else tuple(flags)
@@ -271,21 +296,7 @@ def start_background(jobs) -> list[str]:
             fh.write(f.serialize())
         os.replace(f"{job}.{os.getpid()}.tmp", job)
         todo.append({"job": job, "lib": lib, "flags": list(flags), "with_reverse": bool(rev)})
-    if not todo:
-        return []
-    batch = todo[0]["job"] + ".batch.json"
-    with open(batch, "w") as fh:
-        json.dump({"cc": cc, "jobs": todo}, fh)
-    proc = subprocess.Popen([sys.executable, "-m", __name__, batch], stdin=subprocess.DEVNULL,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    libs = [j["lib"] for j in todo]
-    for lib in libs:
-        _PENDING[lib] = proc
-    log.info("compiling %d libraries in the background (process %d: %s); CasADi's VM or an "
-             "earlier library evaluates them meanwhile", len(libs), proc.pid,
-             ", ".join(os.path.basename(x) for x in libs))
-    return libs
+    return todo
 
 
 def pending() -> list[str]:
