@@ -54,12 +54,22 @@ from ffplan.planner.errors import (
     UnknownProblemError,
 )
 
+from ffplan.planner.ocp import compiled
 from ffplan.planner.pool import DEFAULT_TARGET, TaskResult, WorkerPool
 from ffplan.planner.problem.loading import list_problems, load_problem
 from ffplan.service import protocol
 from ffplan.service.responder import JSON, Responder
 
 log = logging.getLogger(__name__)
+
+
+def _compiling() -> int | None:
+    """Background compiles of derivatives under way on this machine (None: the cache folder
+    cannot be read)."""
+    try:
+        return compiled.jobs_under_way()
+    except OSError:
+        return None
 
 DEFAULT_TIMEOUT_S = 60.0        # [s] timeout_s when a request gives none
 DEFAULT_TIMEOUT_MAX_S = 600.0   # [s] largest timeout_s accepted
@@ -295,7 +305,7 @@ class PlanNode:
             "served": c.get("served", 0), "solved": c.get("solved", 0), "failed": c.get("failed", 0),
             "errors": errors, "timeouts": st["timeouts"], "restarts": st["restarts"],
             "crashes": st["crashes"], "worker_pids": st["worker_pids"], "draining": self._draining,
-            "state": self._state, "warm": dict(self._warm),
+            "state": self._state, "warm": dict(self._warm), "compiling": _compiling(),
             "peers": sorted(self._peers), "shared_skipped": c.get("shared_skipped", 0),
             "timeout_default_s": self.timeout_default, "timeout_max_s": self.timeout_max,
             "max_request_bytes": self.max_request_bytes, "uptime_s": round(time.monotonic() - self._t_start, 3),

@@ -228,9 +228,11 @@ def test_a_compile_under_way_elsewhere_is_not_started_twice(auto_mode):
     job = lib[:-3] + ".casadi"
     open(job, "w").close()
     assert compiled.under_way(lib) and compiled.start_background([(f, None, False)]) == []
+    assert compiled.jobs_under_way() == 1
     assert lib not in compiled.pending()
     old = time.time() - compiled.STALE_S - 1
     os.utime(job, (old, old))                              # a stale job: tried again
+    assert compiled.jobs_under_way() == 0
     assert compiled.start_background([(f, None, False)]) == [lib]
     assert compiled.wait_pending(WAIT_S) and os.path.exists(lib) and not os.path.exists(job)
 

@@ -114,6 +114,7 @@ def test_problems_health_and_token(fake_node):
         assert h["node"] == "t-fake" and h["workers"] == 1 and h["ready"] == 1
         for k in ("version", "busy", "queue", "served", "failed"):
             assert k in h
+        assert isinstance(h["compiling"], int) and h["compiling"] >= 0
         assert dt < PROMPT_S
     toks = [str(r.ok.key_expr) for r in fake_node.session.liveliness().get("ffplan/nodes/*", timeout=1)
             if r.ok is not None]

@@ -56,7 +56,7 @@ from ffplan.planner.errors import SolverFailedError
 
 __all__ = ["JitError", "set_mode", "mode", "enabled", "cache_dir", "compiler", "compile_function",
            "load_library", "generate_source", "library_path", "library_of", "build_library",
-           "start_background", "under_way", "failed", "pending", "wait_pending", "LEVELS",
+           "start_background", "under_way", "jobs_under_way", "failed", "pending", "wait_pending", "LEVELS",
            "DEFAULT_FLAGS", "DEFAULT_MODE", "STALE_S"]
 
 log = logging.getLogger(__name__)
@@ -297,6 +297,16 @@ def _write_jobs(jobs, cc: str) -> list[dict]:
         os.replace(f"{job}.{os.getpid()}.tmp", job)
         todo.append({"job": job, "lib": lib, "flags": list(flags), "with_reverse": bool(rev)})
     return todo
+
+
+def jobs_under_way() -> int:
+    """Background compiles under way in this machine's cache folder (:func:`cache_dir`), by any
+    process: job files younger than :data:`STALE_S`."""
+    now, n = time.time(), 0
+    for entry in os.scandir(cache_dir()):
+        if entry.name.endswith(".casadi") and now - entry.stat().st_mtime < STALE_S:
+            n += 1
+    return n
 
 
 def pending() -> list[str]:
