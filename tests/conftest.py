@@ -6,6 +6,7 @@ import os
 import pytest
 
 from ffplan.planner.model.robot import get_robot, robot_catalog
+from ffplan.planner.ocp import compiled
 
 ROBOT_NAMES = sorted(robot_catalog())
 
@@ -24,14 +25,19 @@ def robot(request):
 
 @pytest.fixture(scope="session", autouse=True)
 def _jit_off():
-    """The suite evaluates derivatives with CasADi's VM (``FFPLAN_JIT=0`` unless set): every
-    structure would otherwise be compiled anew in the session's empty cache folder, seconds
-    each; tests/test_compiled.py tests the default (``auto``) and the compiled path."""
+    """The suite evaluates derivatives with CasADi's VM (``FFPLAN_JIT=0``, whatever the shell
+    exports; ``FFPLAN_TEST_JIT`` sets another mode): every structure would otherwise be
+    compiled anew in the session's empty cache folder, in processes that outlive the tests;
+    tests/test_compiled.py tests the default (``auto``) and the compiled path.  At the end, the
+    background compiles this process started are stopped."""
     old = os.environ.get("FFPLAN_JIT")
-    os.environ.setdefault("FFPLAN_JIT", "0")
+    os.environ["FFPLAN_JIT"] = os.environ.get("FFPLAN_TEST_JIT", "0")
     yield
+    compiled.stop_pending()
     if old is None:
         os.environ.pop("FFPLAN_JIT", None)
+    else:
+        os.environ["FFPLAN_JIT"] = old
 
 
 @pytest.fixture(scope="session", autouse=True)

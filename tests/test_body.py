@@ -233,6 +233,8 @@ def test_the_body_re_solve_keeps_the_constraints_the_solution_had(default_on):
 
 FD_H_RAD = 1e-6             # central-difference step [rad]
 TOL_GRAD = 1e-8             # analytic distance gradient vs central differences [m/rad]
+TOL_SAME_M = 1e-12          # the same distances by two numpy paths (rounding) [m]
+SMOOTH_M = 1e-3             # segments this far from the box: the distance is smooth there [m]
 
 
 @pytest.mark.parametrize("name", ["spatial7", "spatial6"])
@@ -246,11 +248,11 @@ def test_body_distance_gradients_are_the_derivatives_of_the_exact_distances(name
     for _ in range(30):
         q = r.random_q(rng, margin=0.2)
         d, G = body_distance_gradients(r, q)
-        assert np.allclose(d, body_segment_distances(r, q[None])[0], rtol=0, atol=1e-12)
+        assert np.allclose(d, body_segment_distances(r, q[None])[0], rtol=0, atol=TOL_SAME_M)
         fd = np.array([(body_segment_distances(r, (q + FD_H_RAD * e)[None])[0]
                         - body_segment_distances(r, (q - FD_H_RAD * e)[None])[0]) / (2 * FD_H_RAD)
                        for e in np.eye(r.n)]).T
-        ok = d > 1e-3
+        ok = d > SMOOTH_M
         assert np.abs(G[ok] - fd[ok]).max(initial=0.0) <= TOL_GRAD
         assert np.all(G[d == 0] == 0)
         checked += int(ok.sum())

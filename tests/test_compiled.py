@@ -3,6 +3,7 @@ background by default), cached on disk by a hash of the function; the compiled f
 the VM's numbers; no silent fallback."""
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import time
@@ -155,7 +156,6 @@ def test_auto_mode_compiles_in_the_background_and_the_build_swaps_it_in(auto_mod
     d = first.transcription.info["derivatives"]
     assert fresh and d["eval"] == "vm" and len(d["compiling"]) == 4 * len(compiled.LEVELS)
     assert first.transcription.compile_parts is not None
-    assert set(compiled.pending()) <= set(d["compiling"])
     assert compiled.wait_pending(WAIT_S) and not compiled.pending()
     assert all(os.path.exists(lib) for lib in d["compiling"])
     assert not list(auto_mode.glob("*.casadi")) and not list(auto_mode.glob("*.json")), \
@@ -215,26 +215,30 @@ def test_a_failed_background_compile_is_recorded_logged_once_and_not_retried(aut
         assert compiled.start_background([(f, None, False)]) == []      # not tried again
         assert "failed" in compiled.failed(libs[0])
     warned = [r for r in caplog.records if "background compile" in r.getMessage()]
-    assert len(warned) == 1 and libs[0] in warned[0].getMessage()
+    assert len(warned) == 1 and libs[0] in warned[0].getMessage() and "exit 1" in compiled.failed(libs[0])
     assert not compiled.pending()
+    old = time.time() - compiled.RETRY_S - 1               # an old failure is tried again
+    os.utime(libs[0] + ".err", (old, old))
+    assert compiled.failed(libs[0]) is None and not os.path.exists(libs[0] + ".err")
 
 
 @pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
 def test_a_compile_under_way_elsewhere_is_not_started_twice(auto_mode):
-    """Another process's job file (younger than STALE_S) means its compile is under way."""
+    """A job file whose lock another process holds is a compile under way; once nobody holds
+    it (that process died), the compile is started again."""
     x = ca.SX.sym("x")
     f = ca.Function("f_busy", [x], [x ** 3])
     lib = compiled.library_of(f, compiled.compiler())
     job = lib[:-3] + ".casadi"
-    open(job, "w").close()
-    assert compiled.under_way(lib) and compiled.start_background([(f, None, False)]) == []
-    assert compiled.jobs_under_way() == 1
-    assert lib not in compiled.pending()
-    old = time.time() - compiled.STALE_S - 1
-    os.utime(job, (old, old))                              # a stale job: tried again
-    assert compiled.jobs_under_way() == 0
+    with open(job, "w") as fh:                 # "another process": a lock held on its job file
+        fcntl.flock(fh, fcntl.LOCK_SH)
+        assert compiled.under_way(lib) and compiled.start_background([(f, None, False)]) == []
+        assert compiled.jobs_under_way() == 1 and lib not in compiled.pending()
+    assert not compiled.under_way(lib) and compiled.jobs_under_way() == 0    # it died
     assert compiled.start_background([(f, None, False)]) == [lib]
+    assert compiled.under_way(lib) or os.path.exists(lib)
     assert compiled.wait_pending(WAIT_S) and os.path.exists(lib) and not os.path.exists(job)
+    assert not list(auto_mode.glob("*.json")) and not list(auto_mode.glob("*.tmp"))
 
 
 @pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
@@ -243,6 +247,12 @@ def test_no_background_process_leaves_the_vm_and_a_warning(auto_mode, monkeypatc
         raise OSError("no processes left")
     monkeypatch.setattr(compiled.subprocess, "Popen", no_process)
     x = ca.SX.sym("x")
+    f = ca.Function("f_noproc", [x], [x * 2])
     with caplog.at_level("WARNING", logger=compiled.__name__):
-        assert compiled.start_background([(ca.Function("f_noproc", [x], [x * 2]), None, False)]) == []
+        assert compiled.start_background([(f, None, False)]) == []
     assert any("cannot start the background compiles" in r.getMessage() for r in caplog.records)
+    assert not list(auto_mode.glob("*.casadi")) and not list(auto_mode.glob("*.json")), "jobs left"
+    monkeypatch.undo()
+    monkeypatch.setenv("FFPLAN_JIT_DIR", str(auto_mode))
+    monkeypatch.setenv("FFPLAN_JIT", "auto")
+    assert compiled.start_background([(f, None, False)]) == [compiled.library_of(f, compiled.compiler())]

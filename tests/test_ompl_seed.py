@@ -153,6 +153,9 @@ def test_the_straight_segment_is_taken_exactly_when_each_checked_point_is_valid(
         kinds[expect] += 1
         if expect:
             assert np.array_equal(got, [region.x0, region.xg])
+            dense = _segment_points(region, RESOLUTION / 10)          # 10x denser than checked
+            bad = sum(not region.valid(tuple(x)) for x in dense)
+            assert bad <= 2, f"{bad} of {len(dense)} points between the checked ones are invalid"
             region.forbidden.append((tuple(mid), 0.01))
             assert region.straight() is None
     print(f"straight segment valid on {kinds[True]} goals, refused on {kinds[False]}")

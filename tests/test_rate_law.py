@@ -9,7 +9,8 @@ from ffplan.planner.model.base_motion import zero_momentum_motion
 from ffplan.planner.model.geometry import arm_segments, segment_distance
 from ffplan.planner.model.momentum import sigma_min
 from ffplan.planner.planning.path_timing import Polyline
-from ffplan.planner.planning.rate_law import supported, track_path_compiled
+from ffplan.planner.ocp import compiled
+from ffplan.planner.planning.rate_law import TrackingLaw, supported, track_path_compiled
 from ffplan.planner.planning.seed_tracking import track_path
 from ffplan.planner.planning.seed_trajectory import seed_margin
 from ffplan.planner.problem.loading import load_problem
@@ -131,3 +132,25 @@ def test_a_box_pushes_the_links_away(link):
 def test_supported_robots():
     assert supported(load_problem("planar3-reach").robot_model())
     assert not supported(load_problem("spatial7-reach").robot_model())
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
+def test_the_step_is_compiled_in_the_background_in_the_default_mode(tmp_path, monkeypatch):
+    """FFPLAN_JIT=auto, no library on disk: the seed's step is evaluated by CasADi's VM (no
+    plan waits for gcc) while both levels compile in the background; then the best level is
+    used, and the integrated nodes are the VM's to rounding."""
+    monkeypatch.setenv("FFPLAN_JIT_DIR", str(tmp_path))
+    monkeypatch.setenv("FFPLAN_JIT", "auto")
+    compiled.set_mode(None)
+    p = load_problem("planar3-reach")
+    law = TrackingLaw(p.robot_model(), True, ())
+    vm, level = law.evaluated_step()
+    assert level == "vm" and vm is law.step and len(compiled.pending()) >= 1
+    assert compiled.wait_pending(600.0)
+    best, level2 = law.evaluated_step()
+    assert level2 == " ".join(compiled.LEVELS[-1]) and best is not law.step
+    x0 = np.concatenate([np.asarray(p.start.q), np.asarray(p.start.base)])
+    ref = np.tile([0.5, 0.5, 0.1, 0.0, 0.5, 0.5, 0.1, 0.0], (1, 1)).T
+    par = np.array([0.01, 0.05, 1.0])
+    a, b = (np.asarray(f(x0, ref, par)[0]).ravel() for f in (vm, best))
+    assert np.abs(a - b).max() <= 1e-12

@@ -10,6 +10,8 @@ from ffplan.planner.model import momentum as mo
 from ffplan.planner.planning.seed_tracking import (
     BODY_INFLUENCE_M,
     SUBSTEPS,
+    body_cost,
+    body_gradient,
     Kinematics,
     knots_from_fine,
     null_gradient,
@@ -78,7 +80,6 @@ def test_kinematics_agree_with_the_momentum_functions(name):
 def test_the_body_gradient_is_the_derivative_of_the_body_cost():
     """body_gradient (analytic) against central differences of body_cost at seeded spatial7
     configurations, many of them with links inside the influence zone."""
-    from ffplan.planner.planning.seed_tracking import body_cost, body_gradient
     p = load_problem("spatial7-reach")
     r = p.robot_model()
     rng = np.random.default_rng(4)

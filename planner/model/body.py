@@ -247,7 +247,9 @@ def body_distance_gradients(robot: Robot, q, box: BaseBox | None = None,
     segment's closest point ``x`` is fixed on its link (the frame of the segment's first
     joint), and ``dd/dq = n . dx/dq`` with ``n`` the unit vector from the box's closest point
     (witness points unique; 0 where a segment touches or enters the box, where ``d`` is flat).
-    One pinocchio pass (joint placements and Jacobians, base at the origin). Shapes (S,), (S, n)."""
+    One pinocchio pass (joint placements and Jacobians, base at the origin).  The arm is a
+    serial chain (segment ``j`` from arm joint ``j``'s origin to the next one's, or to the end
+    effector, on joint ``j``'s link), as :func:`body_segment_ends` takes it. Shapes (S,), (S, n)."""
     box = base_box(robot) if box is None else box
     idx = list(body_segments(robot) if segments is None else segments)
     if not idx:

@@ -43,11 +43,11 @@ import json
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
 import time
-from collections import OrderedDict
 
 import casadi as ca
 
@@ -56,8 +56,8 @@ from ffplan.planner.errors import SolverFailedError
 
 __all__ = ["JitError", "set_mode", "mode", "enabled", "cache_dir", "compiler", "compile_function",
            "load_library", "generate_source", "library_path", "library_of", "build_library",
-           "start_background", "under_way", "jobs_under_way", "failed", "pending", "wait_pending", "LEVELS",
-           "DEFAULT_FLAGS", "DEFAULT_MODE", "STALE_S"]
+           "start_background", "under_way", "jobs_under_way", "failed", "pending", "wait_pending",
+           "stop_pending", "LEVELS", "DEFAULT_FLAGS", "DEFAULT_MODE", "RETRY_S"]
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +66,7 @@ log = logging.getLogger(__name__)
 LEVELS = (("-O0", "-fPIC", "-shared"), ("-O1", "-fPIC", "-shared"))
 DEFAULT_FLAGS = LEVELS[-1]
 DEFAULT_MODE = "auto"            # FFPLAN_JIT when the variable is unset
-STALE_S = 3600.0                 # [s] a background compile's job file older than this is retried
+RETRY_S = 3600.0                 # [s] a failed background compile is tried again after this
 _MODE = {"jit": None}            # None: from the environment
 _LOGGED = {"vm": False, "cc": False}   # the auto mode's choice is logged once per process
 _FAILED_LOGGED: set[str] = set()
@@ -156,26 +156,23 @@ def build_library(src: str, lib: str, cc: str, flags) -> None:
              os.path.getsize(src) // 1024, cc, " ".join(flags))
     r = subprocess.run([cc, *flags, src, "-o", out, "-lm"], capture_output=True, text=True)
     if r.returncode != 0:
-        raise JitError(f"compiling {os.path.basename(src)} failed: {r.stderr.strip()[:300]}",
-                       field="FFPLAN_JIT", value="1", allowed="FFPLAN_JIT=0")
+        if os.path.exists(out):
+            os.remove(out)
+        err = JitError(f"compiling {os.path.basename(src)} failed (exit {r.returncode}): "
+                       f"{r.stderr.strip()[:300]}", field="FFPLAN_JIT",
+                       value=os.environ.get("FFPLAN_JIT", DEFAULT_MODE), allowed="FFPLAN_JIT=0")
+        err.returncode = r.returncode
+        raise err
     os.replace(out, lib)
 
 
-_DIGESTS: OrderedDict = OrderedDict()   # id(f) -> (f, digest of f.serialize()): recent functions
-_DIGESTS_MAX = 32
-
-
 def _digest(f: ca.Function) -> bytes:
-    """SHA-256 of ``f.serialize()``, kept for the last :data:`_DIGESTS_MAX` functions (a spatial
-    interval Hessian takes ~0.5 s to serialise, and each of its libraries is named from it)."""
-    hit = _DIGESTS.get(id(f))
-    if hit is not None and hit[0] is f:
-        _DIGESTS.move_to_end(id(f))
-        return hit[1]
-    d = hashlib.sha256(f.serialize().encode()).digest()
-    _DIGESTS[id(f)] = (f, d)              # the function is kept: its id cannot be reused
-    while len(_DIGESTS) > _DIGESTS_MAX:
-        _DIGESTS.popitem(last=False)
+    """SHA-256 of ``f.serialize()``, kept on ``f`` (a spatial interval Hessian takes ~0.5 s to
+    serialise, and each of its libraries is named from it)."""
+    d = getattr(f, "_ffplan_digest", None)
+    if d is None:
+        d = hashlib.sha256(f.serialize().encode()).digest()
+        f._ffplan_digest = d
     return d
 
 
@@ -205,7 +202,11 @@ def compile_function(f: ca.Function, flags=None, with_reverse: bool = False
         with tempfile.TemporaryDirectory(prefix="ffplan-jit-") as tmp:
             build_library(generate_source(f, tmp, with_reverse), lib, cc, flags)
     dt = time.perf_counter() - t0
-    ext = ca.external(name, lib)
+    ext = _external(name, lib)
+    if ext is None:
+        raise JitError(f"the compiled library {lib} cannot be loaded ({failed(lib)})",
+                       field="FFPLAN_JIT", value=os.environ.get("FFPLAN_JIT", DEFAULT_MODE),
+                       allowed=f"FFPLAN_JIT=0, or delete {lib}")
     log.info("%s: compiled library %s (%s, %.1f s)", name, lib,
              "compiled now" if compiled_now else "from the cache", dt)
     return ext, {"path": lib, "compiled_now": compiled_now, "compile_s": dt}
@@ -220,26 +221,46 @@ def _compiler_or_raise() -> str:
     return cc
 
 
+def _external(name: str, lib: str) -> ca.Function | None:
+    """The external function of ``lib``, or None (and a ``.err`` beside it) when it cannot be
+    loaded (a broken library, or one built for another machine)."""
+    try:
+        return ca.external(name, lib)
+    except RuntimeError as exc:
+        _record_failure(lib, f"cannot load: {str(exc).splitlines()[0][:200] if str(exc) else exc}")
+        return None
+
+
 def load_library(f: ca.Function, flags=None, with_reverse: bool = False
                  ) -> tuple[ca.Function | None, str]:
-    """``(external function or None, library path)``: ``f``'s library if it is on disk."""
+    """``(external function or None, library path)``: ``f``'s library if it is on disk and loads."""
     flags = DEFAULT_FLAGS if flags is None else tuple(flags)
     lib = library_of(f, _compiler_or_raise(), flags, with_reverse)
-    return (ca.external(f.name(), lib) if os.path.exists(lib) else None), lib
+    return (_external(f.name(), lib) if os.path.exists(lib) else None), lib
 
 
 def _job_path(lib: str) -> str:
     return lib[:-len(".so")] + ".casadi"
 
 
+def _record_failure(lib: str, why: str) -> None:
+    with open(lib + ".err", "w") as fh:
+        fh.write(why)
+
+
 def failed(lib: str) -> str | None:
-    """The error of an earlier background compile of ``lib`` (logged once), else None.  Delete
-    the ``.err`` file beside it to try again."""
+    """The error of an earlier background compile (or load) of ``lib`` (logged once), else
+    None.  The ``.err`` file beside it expires after :data:`RETRY_S` (then it is tried again);
+    delete it to try at once."""
     err = lib + ".err"
-    if not os.path.exists(err):
+    try:
+        if time.time() - os.path.getmtime(err) > RETRY_S:
+            os.remove(err)
+            return None
+        with open(err) as fh:
+            why = fh.read().strip()[:300]
+    except FileNotFoundError:
         return None
-    with open(err) as fh:
-        why = fh.read().strip()[:300]
     if lib not in _FAILED_LOGGED:
         _FAILED_LOGGED.add(lib)
         log.warning("the background compile of %s failed (%s): it is not used; FFPLAN_JIT=1 "
@@ -248,32 +269,52 @@ def failed(lib: str) -> str | None:
 
 
 def under_way(lib: str) -> bool:
-    """Whether a compile of ``lib`` is under way: its job file is younger than :data:`STALE_S`."""
-    job = _job_path(lib)
-    return os.path.exists(job) and time.time() - os.path.getmtime(job) < STALE_S
+    """Whether a compile of ``lib`` is under way: its job file exists and a live compile process
+    holds its lock (the kernel drops the lock when that process dies, however it dies)."""
+    try:
+        fd = os.open(_job_path(lib), os.O_RDONLY)
+    except FileNotFoundError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def start_background(jobs) -> list[str]:
     """Compile ``jobs`` (``(f, flags, with_reverse)`` each) in one detached, niced process
     (this module's ``main``), in order; the libraries it will write.  Jobs whose library is on
     disk, under way (:func:`under_way`) or failed (:func:`failed`) are left out.  Each job's
-    file (``f`` serialised) is removed when its compile ends; a failure leaves
-    ``lib + ".err"``."""
+    file (``f`` serialised) is locked (shared) from before it appears until the compile process
+    ends, and removed when its compile ends; a failure leaves ``lib + ".err"``; the process's
+    messages go to ``compile.log`` in the cache folder."""
     cc = _compiler_or_raise()
+    _prune_pending()
+    fds, todo, batch = [], [], None
     try:
-        todo = _write_jobs(jobs, cc)
+        todo = _write_jobs(jobs, cc, fds)
         if not todo:
             return []
-        batch = todo[0]["job"] + ".batch.json"
-        with open(batch, "w") as fh:
+        batch = f"{todo[0]['job']}.{os.getpid()}.batch.json"
+        with open(f"{batch}.tmp", "w") as fh:
             json.dump({"cc": cc, "jobs": todo}, fh)
-        proc = subprocess.Popen([sys.executable, "-m", __name__, batch], stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
+        os.replace(f"{batch}.tmp", batch)
+        with open(os.path.join(cache_dir(), "compile.log"), "ab") as logf:
+            proc = subprocess.Popen([sys.executable, "-m", __name__, batch], stdin=subprocess.DEVNULL,
+                                    stdout=logf, stderr=logf, start_new_session=True, pass_fds=fds)
     except OSError as exc:          # an unwritable cache folder, no process: the VM goes on
         log.warning("cannot start the background compiles in %s (%s): CasADi's VM evaluates the "
                     "derivatives", cache_dir(), exc)
+        for path in [j["job"] for j in todo] + ([batch] if batch else []):
+            if os.path.exists(path):
+                os.remove(path)
         return []
+    finally:
+        for fd in fds:                   # the child holds the locks now (or nobody)
+            os.close(fd)
     libs = [j["lib"] for j in todo]
     for lib in libs:
         _PENDING[lib] = proc
@@ -283,8 +324,14 @@ def start_background(jobs) -> list[str]:
     return libs
 
 
-def _write_jobs(jobs, cc: str) -> list[dict]:
-    """The job files of the ``jobs`` still to compile (see :func:`start_background`)."""
+def _prune_pending() -> None:
+    for lib in [lib for lib, proc in _PENDING.items() if proc.poll() is not None]:
+        del _PENDING[lib]          # ended (and reaped by poll)
+
+
+def _write_jobs(jobs, cc: str, fds: list) -> list[dict]:
+    """The job files of the ``jobs`` still to compile, each locked (shared) before it appears
+    under its name; their descriptors are appended to ``fds`` (see :func:`start_background`)."""
     todo = []
     for f, flags, rev in jobs:
         flags = DEFAULT_FLAGS if flags is None else tuple(flags)
@@ -292,19 +339,23 @@ def _write_jobs(jobs, cc: str) -> list[dict]:
         if os.path.exists(lib) or under_way(lib) or failed(lib):
             continue
         job = _job_path(lib)
-        with open(f"{job}.{os.getpid()}.tmp", "w") as fh:
+        tmp = f"{job}.{os.getpid()}.tmp"
+        with open(tmp, "w") as fh:
             fh.write(f.serialize())
-        os.replace(f"{job}.{os.getpid()}.tmp", job)
+        fd = os.open(tmp, os.O_RDONLY)
+        fcntl.flock(fd, fcntl.LOCK_SH)
+        fds.append(fd)
+        os.replace(tmp, job)
         todo.append({"job": job, "lib": lib, "flags": list(flags), "with_reverse": bool(rev)})
     return todo
 
 
 def jobs_under_way() -> int:
-    """Background compiles under way in this machine's cache folder (:func:`cache_dir`), by any
-    process: job files younger than :data:`STALE_S`."""
-    now, n = time.time(), 0
+    """Background compiles under way (or queued) in this machine's cache folder
+    (:func:`cache_dir`), by any process: job files whose lock a live process holds."""
+    n = 0
     for entry in os.scandir(cache_dir()):
-        if entry.name.endswith(".casadi") and now - entry.stat().st_mtime < STALE_S:
+        if entry.name.endswith(".casadi") and under_way(entry.path[:-len(".casadi")] + ".so"):
             n += 1
     return n
 
@@ -325,8 +376,24 @@ def wait_pending(timeout: float | None = None) -> bool:
     return True
 
 
+def stop_pending() -> None:
+    """Stop the background compiles this process started (their process groups; the test
+    suite's clean-up: a compile killed mid-way leaves no library, and its job is retried)."""
+    for proc in set(_PENDING.values()):
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+            proc.wait()
+    _PENDING.clear()
+
+
 def _run_job(job: str, lib: str, cc: str, flags, with_reverse: bool) -> None:
-    """One background compile: one at a time per cache folder (a lock file beside ``lib``)."""
+    """One background compile: one at a time per cache folder (a lock file beside ``lib``).
+    A compiler killed by a signal, or an OSError (a full disk), leaves no ``.err``: transient."""
+    if not os.path.exists(job):
+        return                          # done by another process meanwhile
     with open(os.path.join(os.path.dirname(lib), "compile.lock"), "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
@@ -335,9 +402,15 @@ def _run_job(job: str, lib: str, cc: str, flags, with_reverse: bool) -> None:
                     f = ca.Function.deserialize(fh.read())
                 with tempfile.TemporaryDirectory(prefix="ffplan-jit-") as tmp:
                     build_library(generate_source(f, tmp, with_reverse), lib, cc, flags)
-        except Exception as exc:      # any failure is recorded for the parent, which logs it
-            with open(lib + ".err", "w") as fh:
-                fh.write(f"{type(exc).__name__}: {exc}")
+        except JitError as exc:
+            if getattr(exc, "returncode", 1) > 0:
+                _record_failure(lib, str(exc))
+            log.warning("%s", exc)
+        except OSError as exc:
+            log.warning("compiling %s: %s", lib, exc)
+        except RuntimeError as exc:    # CasADi could not read the job or generate its source
+            _record_failure(lib, f"{type(exc).__name__}: {exc}")
+            log.warning("compiling %s: %s", lib, exc)
         finally:
             if os.path.exists(job):
                 os.remove(job)
@@ -350,6 +423,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("batch")
     a = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s ffplan compile [%(process)d] %(message)s")
     with open(a.batch) as fh:
         spec = json.load(fh)
     os.remove(a.batch)

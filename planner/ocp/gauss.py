@@ -71,8 +71,8 @@ from ffplan.planner.ocp.terms import COST_TERMS, TermSet, for_structure
 from ffplan.planner.ocp.transcription import Transcription, nlp_graph
 from ffplan.planner.ocp.variables import Variables
 
-__all__ = ["NAME", "transcribe", "with_compiled", "CompileParts", "Transcription", "Interval", "Terminal", "gauss_legendre",
-           "magnus_steps", "magnus_quadrature", "joint_path", "nodes_per_interval",
+__all__ = ["NAME", "transcribe", "with_compiled", "CompileParts", "Transcription", "Interval",
+           "Terminal", "gauss_legendre", "magnus_steps", "magnus_quadrature", "joint_path", "nodes_per_interval",
            "node_fractions", "step_functions", "interval_expressions", "terminal_function",
            "group_indices", "HESSIAN", "JACOBIAN", "HESSIAN_CHAIN", "COST_TERMS", "MAGNUS_C"]
 
@@ -461,14 +461,18 @@ def with_compiled(tr: Transcription) -> Transcription | None:
     for i in reversed(range(len(parts.levels))):
         flags, libs = parts.levels[i]
         if all(os.path.exists(lib) for lib in libs):
-            break
+            got, _ = _load_level(parts.function, parts.db, flags)
+            if got is not None:
+                break
         if any(compiled.failed(lib) for lib in libs):
             parts.levels.pop(i)
+        elif not any(compiled.under_way(lib) for lib in libs):      # its compile died: again
+            compiled.start_background([(fn, flags, rev)
+                                       for fn, rev in _compiled_functions(parts.function, parts.db)])
     else:
         if not parts.levels:
             tr.compile_parts = None
         return None
-    got, _ = _load_level(parts.function, parts.db, flags)
     F_c, db_c, info_c = got
     rest = parts.levels[i + 1:]
     deriv = {k: v for k, v in tr.info["derivatives"].items() if k not in ("compiling", "libraries")}

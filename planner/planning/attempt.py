@@ -170,16 +170,15 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
                  kind: str, what: str, piw: PIWCache | None = None, x0=None,
                  **constraints) -> Outcome:
     """Re-solve from ``x0`` (default the converged solution) with the OCP of ``build_ocp(problem,
-    **constraints)`` (built once, cached; a first build is one-time set-up, not charged to the
-    budget), in place: ``record`` (the ``extra`` entry of this re-solve) gets ``built_now``,
+    **constraints)`` (built once, cached; its set-up, a first build or a compiled level swapped
+    in, is not charged to the budget), in place: ``record`` (the ``extra`` entry of this re-solve) gets ``built_now``,
     ``extra["attempts"]`` the run as ``kind``; no time left: ``out.result`` is
     :func:`timed_out` for ``what``."""
     r = out.result
     t_build = time.perf_counter()
     ocp2 = build_ocp(req.problem, piw_cache=piw, **constraints)
     b2, fresh2 = builds.get(ocp2)
-    if fresh2:
-        req.extend_budget(time.perf_counter() - t_build)
+    req.extend_budget(time.perf_counter() - t_build)     # set-up (a build, or a compiled level swapped in)
     x0 = r.x if x0 is None else x0
     bounds = start_bounds(ocp2, b2.transcription, x0)
     record["built_now"] = fresh2

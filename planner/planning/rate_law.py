@@ -23,7 +23,8 @@ compares the two.
 
 Each function is built once per robot and structure (free-floating or not, obstacle types)
 and kept on the robot; the step is compiled to C when the NLP's derivatives are
-(:func:`ffplan.planner.ocp.compiled.enabled`, ``FFPLAN_JIT``; cached on disk like them).  The
+(:func:`ffplan.planner.ocp.compiled.enabled`, ``FFPLAN_JIT``; cached on disk like them, and in
+the default mode compiled in the background while CasADi's VM evaluates it).  The
 references along the path (minimum-jerk timing of the polyline) are computed in numpy.
 """
 from __future__ import annotations
@@ -110,8 +111,8 @@ class TrackingLaw:
         qd, brate, sigma = self._rate(q, base, xr, xdr, p)
         self.rate = ca.Function("seed_rate", [q, base, xr, xdr, p], [qd, brate, sigma])
         self.step = self._step_function()
-        self._maps: dict[int, ca.Function] = {}
-        self._compiled: ca.Function | None = None
+        self._maps: dict[tuple, ca.Function] = {}
+        self._compiled: tuple | None = None     # (the step's final evaluation, its level)
 
     def _rate(self, q, base, xr, xdr, p):
         robot, tw = self.robot, get_twin(self.robot)
@@ -172,18 +173,34 @@ class TrackingLaw:
         """``steps`` midpoint steps in one call: ``(x0, REF (8, steps), P (np, steps)) -> (X
         (nx, steps), OUT (n + 1, steps))``."""
         with _LOCK:
-            F = self._maps.get(steps)
+            step, level = self.evaluated_step()
+            F = self._maps.get((steps, level))
             if F is None:
-                F = self._maps[steps] = self._step_evaluated().mapaccum("seed_track", steps)
+                F = self._maps[(steps, level)] = step.mapaccum("seed_track", steps)
             return F
 
-    def _step_evaluated(self) -> ca.Function:
-        """The step compiled to C when :func:`ffplan.planner.ocp.compiled.enabled` (cached on
-        disk, a fraction of a second to build), else the SX function (CasADi's VM); called
-        with the module's lock held."""
-        if self._compiled is None:
-            self._compiled = compiled.compile_function(self.step)[0] if compiled.enabled() else self.step
-        return self._compiled
+    def evaluated_step(self) -> tuple[ca.Function, str]:
+        """The step and its evaluation (``"vm"`` or the flags): compiled to C when
+        :func:`ffplan.planner.ocp.compiled.enabled` (cached on disk); in the background mode
+        the best level on disk, the others compiled in the background meanwhile (the SX
+        function, CasADi's VM, until one is there).  Called with the module's lock held."""
+        if self._compiled is not None:
+            return self._compiled
+        mode = compiled.mode()
+        if mode == "off":
+            self._compiled = (self.step, "vm")
+            return self._compiled
+        if mode == "now":
+            self._compiled = (compiled.compile_function(self.step)[0], " ".join(compiled.DEFAULT_FLAGS))
+            return self._compiled
+        for i, flags in reversed(list(enumerate(compiled.LEVELS))):
+            fc, _ = compiled.load_library(self.step, flags)
+            if fc is not None:
+                if i == len(compiled.LEVELS) - 1:
+                    self._compiled = (fc, " ".join(flags))          # the best: final
+                return fc, " ".join(flags)
+        compiled.start_background([(self.step, flags, False) for flags in compiled.LEVELS])
+        return self.step, "vm"
 
 
 _LOCK = threading.Lock()     # one build / compile of a law at a time (the service plans in threads)

@@ -259,11 +259,11 @@ def main(argv=None) -> int:
     for hess in args.hessian or [gauss.HESSIAN]:
         gauss.HESSIAN = gauss.JACOBIAN = hess
         for jit in jits:
-            if hess == "casadi" and jit == "on":
+            if hess == "casadi" and jit != "off":
                 continue                 # the compiled functions are the interval ones
             compiled.set_mode(jit != "off")
-            if jit in ("O0", "O1"):
-                compiled.DEFAULT_FLAGS = (f"-{jit}",) + tuple(compiled.LEVELS[-1][1:])
+            compiled.DEFAULT_FLAGS = (tuple(compiled.LEVELS[-1]) if jit in ("on", "off")
+                                      else (f"-{jit}",) + tuple(compiled.LEVELS[-1][1:]))
             for name in args.problems:
                 r = bench(name, k.get(name, 3 if args.quick else 10), seed=args.seed)
                 r["name"] += f" [derivatives {hess}, jit {jit}]"
