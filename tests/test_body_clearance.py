@@ -110,31 +110,78 @@ class _Req:
     problem = type("P", (), {"limits": type("L", (), {"body_clearance_m": 0.02})()})()
 
 
-@pytest.mark.parametrize("first, tried_again", [("INFEASIBLE", True), ("TIMEOUT", False), ("RESOURCE_LIMIT", False)])
-def test_a_failed_body_re_solve_is_tried_once_more_from_a_clear_start(monkeypatch, first, tried_again):
-    """add_body_clearance with the re-solves replaced: a re-solve from the solution that fails (not
-    by the budget) is followed by one from the attempt's start that keeps the margin, recorded in
-    ``extra["body_resolve"]`` with the first build's ``built_now``."""
+def _fake_resolves(monkeypatch, first: str, second_converges: bool = True) -> list:
+    """Replace the re-solves of add_body_clearance: the first ends ``first`` (converged or a failed
+    status), the second converges when ``second_converges``; returns the list of their starts."""
     calls = []
 
     def resolve(req, out, builds, extra, rec, kind, what, piw, x0=None, **constraints):
         calls.append(x0)
         rec["built_now"] = len(calls) == 1                  # the first builds, the second hits the cache
-        out.result = _Run(len(calls) == 2) if len(calls) == 2 else _Run(False, first)
+        ok = (first == "converged") if len(calls) == 1 else second_converges
+        out.result = _Run(True) if ok else _Run(False, first if len(calls) == 1 else "INFEASIBLE")
         out.ocp = type("O", (), {"structure": type("S", (), {"body": 6})()})()
         return out
 
     monkeypatch.setattr(BC, "resolve_with", resolve)
-    monkeypatch.setattr(BC, "path_clearances", lambda ocp, sol: np.array([0.3, 0.005]))   # too close
-    monkeypatch.setattr(BC, "clear_start", lambda out, margin: start)
     monkeypatch.setattr(BC, "keep_limits", lambda req, out, builds, extra, piw=None: out)
-    start = np.array([2.0])
+    return calls
+
+
+def _solved(start, clearance: float, monkeypatch) -> _Solved:
+    """An outcome whose converged solution comes ``clearance`` [m] from the body, with a clear
+    attempt start ``start``."""
+    monkeypatch.setattr(BC, "path_clearances", lambda ocp, sol: np.array([0.3, clearance]))
+    monkeypatch.setattr(BC, "clear_start", lambda out, margin: start)
     out = _Solved(start)
     out.result = _Run(True)
     out.ocp = type("O", (), {"structure": type("S", (), {"body": 0, "sigma": False, "torque": True})()})()
+    return out
+
+
+@pytest.mark.parametrize("first, tried_again", [("INFEASIBLE", True), ("TIMEOUT", False), ("RESOURCE_LIMIT", False)])
+def test_a_failed_body_re_solve_is_tried_once_more_from_a_clear_start(monkeypatch, first, tried_again):
+    """add_body_clearance with the re-solves replaced, a solution 0.005 m from the body (inside the
+    0.02 m margin, outside the body): a re-solve from the solution that fails (not by the budget)
+    is followed by one from the attempt's start that keeps the margin, recorded in
+    ``extra["body_resolve"]`` with the first build's ``built_now``."""
+    calls = _fake_resolves(monkeypatch, first)
+    start = np.array([2.0])
+    out = _solved(start, 0.005, monkeypatch)
+    sol = out.result.x
     extra: dict = {}
     BC.add_body_clearance(_Req(), out, None, extra)
     rec = extra["body_resolve"]
-    assert calls == ([None, start] if tried_again else [None])
+    assert [id(x) for x in calls] == [id(x) for x in ([sol, start] if tried_again else [sol])]
     assert rec["from_attempt_start"] is tried_again and rec["built_now"] is True
     assert rec["min_body_clearance_before_m"] == 0.005
+    assert rec["starts"] == (["solution", "attempt start"] if tried_again else ["solution"])
+
+
+@pytest.mark.parametrize("first, want", [("converged", ["attempt start"]),
+                                         ("INFEASIBLE", ["attempt start", "solution"]),
+                                         ("TIMEOUT", ["attempt start"])])
+def test_a_solution_through_the_body_is_re_solved_from_the_clear_start_first(monkeypatch, first, want):
+    """A solution that touches or enters the body (clearance 0) starts its body re-solve from the
+    attempt's clear start; from the solution only when that fails, not by the budget."""
+    calls = _fake_resolves(monkeypatch, first)
+    start = np.array([2.0])
+    out = _solved(start, 0.0, monkeypatch)
+    sol = out.result.x
+    extra: dict = {}
+    res = BC.add_body_clearance(_Req(), out, None, extra)
+    rec = extra["body_resolve"]
+    assert rec["starts"] == want and [id(x) for x in calls] == [id({"attempt start": start, "solution": sol}[w])
+                                                                for w in want]
+    assert rec["built_now"] is True and rec["from_attempt_start"] is (want[-1] == "attempt start")
+    assert res.result.converged is (first != "TIMEOUT")
+
+
+def test_without_a_clear_start_the_body_re_solve_starts_from_the_solution(monkeypatch):
+    calls = _fake_resolves(monkeypatch, "INFEASIBLE")
+    out = _solved(None, 0.0, monkeypatch)
+    sol = out.result.x
+    extra: dict = {}
+    res = BC.add_body_clearance(_Req(), out, None, extra)
+    assert len(calls) == 1 and calls[0] is sol
+    assert extra["body_resolve"]["starts"] == ["solution"] and not res.result.converged

@@ -1,12 +1,12 @@
-"""The default arm-body clearance, added to the OCP when a solution needs it.
+"""The arm-body clearance rows added to an OCP built without them, when a solution needs them.
 
 Every plan keeps its arm ``limits.body_clearance_m`` from the spacecraft's body
 (:mod:`ffplan.planner.model.body`; default
 :data:`~ffplan.planner.problem.validation.DEFAULT_BODY_CLEARANCE_M`, ``false`` turns it off,
-docs/problems.md).  A problem that sets the margin is solved with the clearance rows
-(:class:`~ffplan.planner.ocp.path_terms.BodyClearance`) from the start.  With the default
-margin most solutions keep far from the body, and the rows cost iterations (on spatial7 they
-double the constraint rows), so, as
+docs/problems.md).  A problem that keeps a margin, its own or the default, is solved with the
+clearance rows (:class:`~ffplan.planner.ocp.path_terms.BodyClearance`) from the start
+(:func:`ffplan.planner.ocp.structure.build_ocp`).  For an OCP built without them
+(``build_ocp(problem, body=False)``), as
 :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` does for the URDF's torque
 limits, :func:`add_body_clearance` measures the converged solution's clearance along the
 OCP's own joint path (:func:`path_clearances`, at the dense check's sample times) and
@@ -14,7 +14,9 @@ re-solves with the rows from the solution when it is below the margin: the rows'
 planes are chosen around the solution, and where a link passes through the body, its plane is
 the face it lies farthest beyond (:mod:`ffplan.planner.ocp.body_planes`); when that fails
 (not by the budget), once more from the attempt's own start if it keeps the margin
-(:func:`clear_start`, ``extra["body_resolve"]["from_attempt_start"]``).  That re-solve keeps
+(:func:`clear_start`, ``extra["body_resolve"]["from_attempt_start"]``).  A solution that
+passes through the body is re-solved from that clear start first, then from itself
+(:func:`resolve_starts`; ``extra["body_resolve"]["starts"]`` names the starts tried).  That re-solve keeps
 the constraints the solution had (singularity margin, torque limits) and adds those its solution
 then needs (:func:`keep_limits`); when it fails, its error names the margin (:func:`body_error`).  The dense check verifies the
 clearance either way.
@@ -42,7 +44,10 @@ from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.torque_limits import add_torque_limits
 from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
-__all__ = ["path_clearances", "add_body_clearance", "clear_start", "body_error", "keep_limits"]
+__all__ = ["THROUGH_M", "path_clearances", "add_body_clearance", "resolve_starts", "clear_start", "body_error",
+           "keep_limits"]
+
+THROUGH_M = 0.0           # a solution this close to the body [m] (0: touching or inside) passes through it
 
 
 
@@ -64,22 +69,40 @@ def add_body_clearance(req: Request, out: Outcome, builds: BuildCache, extra: di
     c = float(path_clearances(out.ocp, out.transcription.unpack(r.x)).min())
     if c >= margin - BODY_SLACK_M:
         return out
-    s, rec = out.ocp.structure, {"min_body_clearance_before_m": c, "from_attempt_start": False}
+    s, rec = out.ocp.structure, {"min_body_clearance_before_m": c, "from_attempt_start": False, "starts": []}
     extra["body_resolve"] = rec
-    fallback = clear_start(out, margin)
-    out = resolve_with(req, out, builds, extra, rec, "body", "the body clearance",
-                       piw, sigma=s.sigma, torque=s.torque, body=True)
-    retry = out.result.status not in ("TIMEOUT", "RESOURCE_LIMIT")
-    if not out.result.converged and retry and fallback is not None:
-        rec["from_attempt_start"], built = True, rec["built_now"]
+    for k, (x0, name) in enumerate(resolve_starts(out, c, margin)):
+        if k and out.result.status in ("TIMEOUT", "RESOURCE_LIMIT"):      # no time for another start
+            break
+        built = rec.get("built_now")
+        rec["from_attempt_start"] = name == "attempt start"
+        rec["starts"].append(name)
         out = resolve_with(req, out, builds, extra, rec, "body", "the body clearance",
-                           piw, x0=fallback, sigma=s.sigma, torque=s.torque, body=True)
-        rec["built_now"] = built
+                           piw, x0=x0, sigma=s.sigma, torque=s.torque, body=True)
+        rec["built_now"] = rec["built_now"] if built is None else built    # the first run's build
+        if out.result.converged:
+            break
     if not out.result.converged:
         if out.result.error is not None:
             out.result = dataclasses.replace(out.result, error=body_error(out.result.error, c, margin))
         return out
     return keep_limits(req, out, builds, extra, piw)
+
+
+def resolve_starts(out: Outcome, c: float, margin: float) -> list[tuple[np.ndarray, str]]:
+    """The starts of the body re-solve in the order they are tried, ``(x0, name)``: the solution
+    (``"solution"``) and the attempt's own start when it keeps the margin (:func:`clear_start`,
+    ``"attempt start"``).  A solution whose least clearance ``c`` [m] is at most
+    :data:`THROUGH_M` passes through the body: its links inside the box take the planes of
+    faces they lie deep behind, and a re-solve from it mostly fails after hundreds of
+    iterations (INFEASIBLE, max_iter; tests/bench/bench_duration_range.py), so the clear start
+    goes first."""
+    x, clear = out.result.x, clear_start(out, margin)
+    if clear is None:
+        return [(x, "solution")]
+    if c <= THROUGH_M:
+        return [(clear, "attempt start"), (x, "solution")]
+    return [(x, "solution"), (clear, "attempt start")]
 
 
 def clear_start(out: Outcome, margin: float) -> np.ndarray | None:

@@ -63,6 +63,11 @@ def goal_margin(name: str, any_targets: bool) -> float | None:
     return None if any_targets else DEFAULT_BODY_CLEARANCE_M.get(load_problem(name).robot_model().root)
 
 
+def _runs(attempts) -> str:
+    """The Ipopt runs of a plan, ``kind:status/iterations`` each."""
+    return ", ".join(f"{a.get('kind')}:{a.get('status')}/{a.get('iterations')}" for a in attempts)
+
+
 def failed_step(p, replayed: bool) -> str:
     """Which step of a failed plan failed: its last Ipopt run's kind (the first solve: a seed,
     warm or straight start), the verify step's checks, or this script's replay."""
@@ -102,7 +107,8 @@ def bench(name: str, n: int, seed: int, body_off: bool = False, any_targets: boo
         print(f"  {name} #{i}: {'solved' if ok else code} T {m.get('duration_s') or 0:.2f} s, "
               f"call {wall:.2f} s (set-up {p.extra.get('setup_time_s') or 0:.2f} s), "
               f"solve {m.get('solve_time_s') or 0:.2f} s, {m.get('ipopt_iterations')} it, "
-              f"guess {m.get('guess')}" + ("" if ok else f" [{(p.error or {}).get('message', '')[:240]}]"), flush=True)
+              f"guess {m.get('guess')}, runs [{_runs(p.extra.get('attempts', []))}]"
+              + ("" if ok else f" [{(p.error or {}).get('message', '')[:240]}]"), flush=True)
     solved = [r for r in rows if r[0]]
     print(f"{name}: {len(solved)}/{n} solved and replayed ({100 * len(solved) / n:.0f} %); "
           f"outcomes {codes}; load {os.getloadavg()[0]:.1f}")
@@ -116,7 +122,7 @@ def bench(name: str, n: int, seed: int, body_off: bool = False, any_targets: boo
           + (" (limits.body_clearance_m = false)" if body_off else ""))
     for i, step, code, rec, att, msg in fails:
         c = rec.get("min_body_clearance_before_m")
-        runs = ", ".join(f"{a.get('kind')}:{a.get('status')}/{a.get('iterations')}" for a in att)
+        runs = _runs(att)
         print(f"  failure #{i}: {step}, {code}, body clearance before the body re-solve "
               f"{'-' if c is None else f'{c:.3g} m'}{', from the attempt start' if rec.get('from_attempt_start') else ''}; "
               f"runs [{runs}]; {msg[:300]}")
