@@ -142,15 +142,16 @@ def test_the_default_margin_is_on_for_spatial_robots_and_off_for_planar_ones():
         assert L.body_clearance_m is None and not L.body_default, name
 
 
-def test_given_margins_have_rows_from_the_start_the_default_not(default_on):
+def test_every_kept_margin_has_rows_from_the_start(default_on):
     default = load_problem("planar3-edm")
     given = load_problem("planar3-edm", {"limits": {"body_clearance_m": 0.02}})
     off = load_problem("planar3-edm", {"limits": {"body_clearance_m": False}})
     assert default.limits.body_default and default.limits.body_clearance_m == V.BODY_CLEARANCE_M
     assert not given.limits.body_default and not off.limits.body_default and off.limits.body_clearance_m is None
-    assert build_ocp(given).structure.body and not build_ocp(default).structure.body
-    assert build_ocp(default, body=True).structure.body and not build_ocp(off, body=True).structure.body
-    assert default.structure_key() == off.structure_key() != given.structure_key()
+    assert build_ocp(given).structure.body and build_ocp(default).structure.body
+    assert not build_ocp(default, body=False).structure.body and not build_ocp(off).structure.body
+    assert not build_ocp(off, body=True).structure.body
+    assert default.structure_key() == given.structure_key() != off.structure_key()
     lims = [x.to_dict()["limits"] for x in (default, given, off)]
     assert "body_clearance_m" not in lims[0] and lims[1]["body_clearance_m"] == 0.02
     assert lims[2]["body_clearance_m"] is False
@@ -179,28 +180,25 @@ def test_the_rows_keep_a_plan_out_of_the_body_and_the_dense_check_catches_one_th
     assert "limits.body_clearance_m" in " ".join(rep.reasons)
 
 
-def test_the_default_margin_is_added_when_a_plan_needs_it(default_on):
-    """Seeded goals beside the body: each plan keeps the default margin; those whose first solution
-    came closer (the same goal planned with the margin off does) were re-solved with the rows."""
+def test_the_default_margin_has_rows_from_the_start(default_on):
+    """Seeded goals beside the body: each plan keeps the default margin, solved with the rows
+    from the start (no body re-solve); planned with the margin off, some of the same goals come
+    closer than the margin (the rows matter)."""
     r, margin = get_robot("planar3"), V.BODY_CLEARANCE_M
     goals = [g for g in reachable_goals("planar3-edm", GOALS_DRAWN, GOALS_SEED) if g[0] > BESIDE_X_M]
-    resolved, ng = 0, _ng_without_rows()
+    closer, ng = 0, _ng_without_rows()
     for g in goals[:BESIDE_GOALS]:
         p = plan("planar3-edm", {"goal": {"ee_position": g}}, time_budget_s=BUDGET_S, warm_start=False)
         assert p.status == "solved", (g, p.error)
         assert _independent_clearance(r, p) >= margin - NODE_GAP_TOL_M, g
         assert p.verification["dense_min_body_clearance_m"] >= margin - NODE_GAP_TOL_M
-        assert p.metrics["limits_body_clearance_m"] == margin and p.extra["ng"] == ng
-        kinds = [a.get("kind") for a in p.extra["attempts"]]
-        if "body_resolve" not in p.extra:
-            assert "body" not in kinds
-            continue
-        resolved += 1
+        assert p.metrics["limits_body_clearance_m"] == margin and p.extra["ng"] > ng
+        assert "body_resolve" not in p.extra and "body" not in [a.get("kind") for a in p.extra["attempts"]]
         off = plan("planar3-edm", {"goal": {"ee_position": g}, "limits": {"body_clearance_m": False}},
                    time_budget_s=BUDGET_S, warm_start=False)
-        assert off.status == "solved" and _independent_clearance(r, off) < margin      # it matters
-        assert p.extra["body_resolve"]["min_body_clearance_before_m"] < margin and kinds.count("body") == 1
-    assert resolved >= 1
+        assert off.status == "solved" and off.extra["ng"] == ng
+        closer += _independent_clearance(r, off) < margin
+    assert closer >= 1
 
 
 def _ng_without_rows() -> int:
@@ -210,11 +208,12 @@ def _ng_without_rows() -> int:
 
 
 def test_the_body_re_solve_keeps_the_constraints_the_solution_had(default_on):
-    """A crossing plan with given torque limits, solved with the singularity margin from the start:
-    the body re-solve from that solution keeps both."""
+    """A crossing plan with given torque limits, solved with the singularity margin from the start
+    and without the body rows (``build_ocp(body=False)``): the body re-solve from that solution
+    keeps both."""
     req = load_request("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL}, "limits": {"torque": 20.0}},
                        time_budget_s=BUDGET_S, warm_start=False)
-    ocp, builds = build_ocp(req.problem, sigma=True), BuildCache()
+    ocp, builds = build_ocp(req.problem, sigma=True, body=False), BuildCache()   # the lazy rows
     built, _ = builds.get(ocp)
     req.start_budget()
     extra: dict = {"attempts": []}

@@ -309,10 +309,11 @@ def _torque_on(problem) -> bool:
 
 def _body_on(problem, body: bool | None) -> int:
     """The number of body segments with arm-body clearance rows (0: none): with ``body`` (when
-    the problem keeps a clearance), by default when the problem sets ``limits.body_clearance_m``
-    (the default margin's rows are added when a solution needs them)."""
+    the problem keeps a clearance), by default whenever it keeps one (its own or the default
+    margin: solved with the rows from the start, a solution never passes through the body and
+    needs no re-solve around it, docs/benchmarks.md)."""
     L = problem.limits
-    on = (L.body_clearance_m is not None and not L.body_default) if body is None else (
+    on = L.body_clearance_m is not None if body is None else (
         bool(body) and L.body_clearance_m is not None)
     return len(body_segments(problem.robot_model())) if on else 0
 
@@ -412,9 +413,9 @@ def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
     ``piw_cache``: the PIW cache of the PIW band (default: the process's).
     ``torque``: include the torque constraint (default: when the problem sets ``limits.torque``;
     :mod:`ffplan.planner.planning.torque_limits` adds the URDF's when a solution needs them).
-    ``body``: include the arm-body clearance rows (default: when the problem sets
-    ``limits.body_clearance_m``; :mod:`ffplan.planner.planning.body_clearance` adds the default
-    margin's when a solution needs them).
+    ``body``: include the arm-body clearance rows (default: when the problem keeps a
+    ``limits.body_clearance_m``, its own or the default; with ``body=False``,
+    :mod:`ffplan.planner.planning.body_clearance` adds them when a solution needs them).
     """
     robot = problem.robot_model()
     w = weights(problem)

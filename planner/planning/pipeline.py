@@ -13,9 +13,10 @@
    margin when the solution violates it, and
    :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` with the URDF's torque
    limits when the solution needs them, and last
-   :func:`~ffplan.planner.planning.body_clearance.add_body_clearance` with the default
-   arm-body clearance when the solution comes too close to the spacecraft's body (keeping the
-   constraints the earlier re-solves added);
+   :func:`~ffplan.planner.planning.body_clearance.add_body_clearance` with the arm-body rows
+   when the OCP was built without them and the solution comes too close to the spacecraft's
+   body (keeping the constraints the earlier re-solves added; a margin the problem keeps has
+   its rows from the start);
 5. **plan arrays** — :func:`ffplan.planner.planning.trajectory.trajectory` and
    :func:`ffplan.planner.planning.metrics.plan_metrics`;
 6. **verify** — :func:`ffplan.planner.planning.verify.verify` (replay, goal, margin,

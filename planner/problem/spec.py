@@ -330,6 +330,6 @@ class Problem:
             self.objective.type, tuple(sorted((k, float(v)) for k, v in self.objective.weights.items())),
             self.goal.base_attitude is not None, self.goal.ee_orientation is not None,
             self.limits.joint, self.limits.torque is not None and not self.limits.torque_default,
-            self.limits.piw, self.limits.body_clearance_m is not None and not self.limits.body_default,
+            self.limits.piw, self.limits.body_clearance_m is not None,
             self.solver.sigma_margin > 0, tuple(o.type for o in self.obstacles),
         )
