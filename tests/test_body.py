@@ -31,7 +31,9 @@ from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning.attempt import attempt
 from ffplan.planner.planning.body_clearance import add_body_clearance, path_clearances
 from ffplan.planner.planning.builds import BuildCache
+from ffplan.planner.planning.pipeline import set_up
 from ffplan.planner.planning.request import load_request
+from ffplan.planner.planning.session import Planner
 from ffplan.planner.planning.warmstart import SolutionLibrary, features
 from ffplan.planner.problem import validation as V
 from ffplan.planner.problem.loading import load_problem
@@ -148,9 +150,10 @@ def test_every_kept_margin_has_rows_from_the_start(default_on):
     off = load_problem("planar3-edm", {"limits": {"body_clearance_m": False}})
     assert default.limits.body_default and default.limits.body_clearance_m == V.BODY_CLEARANCE_M
     assert not given.limits.body_default and not off.limits.body_default and off.limits.body_clearance_m is None
-    assert build_ocp(given).structure.body and build_ocp(default).structure.body
-    assert not build_ocp(default, body=False).structure.body and not build_ocp(off).structure.body
-    assert not build_ocp(off, body=True).structure.body
+    assert build_ocp(given).structure.body and not build_ocp(default).structure.body
+    assert build_ocp(default, body=True).structure.body and not build_ocp(off, body=True).structure.body
+    for pr in (default, given):             # the pipeline builds both with the rows from the start
+        assert set_up(Planner(), load_request(pr))[0].structure.body
     assert default.structure_key() == given.structure_key() != off.structure_key()
     lims = [x.to_dict()["limits"] for x in (default, given, off)]
     assert "body_clearance_m" not in lims[0] and lims[1]["body_clearance_m"] == 0.02
@@ -213,7 +216,7 @@ def test_the_body_re_solve_keeps_the_constraints_the_solution_had(default_on):
     keeps both."""
     req = load_request("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL}, "limits": {"torque": 20.0}},
                        time_budget_s=BUDGET_S, warm_start=False)
-    ocp, builds = build_ocp(req.problem, sigma=True, body=False), BuildCache()   # the lazy rows
+    ocp, builds = build_ocp(req.problem, sigma=True), BuildCache()     # without the default's rows
     built, _ = builds.get(ocp)
     req.start_budget()
     extra: dict = {"attempts": []}

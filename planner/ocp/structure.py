@@ -62,7 +62,7 @@ from ffplan.planner.model.robot import Robot
 from ffplan.planner.ocp.blocks import Blocks, get_blocks
 from ffplan.planner.ocp.body_planes import PLANE_VALUES as BODY_PLANE_VALUES
 
-__all__ = ["OCPStructure", "TimeHorizon", "OCP", "build_ocp", "param_layout", "interval_param_size", "weights",
+__all__ = ["OCPStructure", "TimeHorizon", "OCP", "build_ocp", "first_ocp", "param_layout", "interval_param_size", "weights",
            "robot_key", "default_substeps", "piw_band", "obstacle_parameters", "WEIGHT_KEYS", "DEFAULT_WEIGHTS",
            "OBSTACLE_MARGIN_M", "OBSTACLE_PARAMS", "MAGNUS_STEP_S", "MIN_DURATION_S"]
 
@@ -309,13 +309,22 @@ def _torque_on(problem) -> bool:
 
 def _body_on(problem, body: bool | None) -> int:
     """The number of body segments with arm-body clearance rows (0: none): with ``body`` (when
-    the problem keeps a clearance), by default whenever it keeps one (its own or the default
-    margin: solved with the rows from the start, a solution never passes through the body and
-    needs no re-solve around it, docs/benchmarks.md)."""
+    the problem keeps a clearance), by default when the problem sets ``limits.body_clearance_m``
+    (the plan pipeline asks for the default margin's rows too, ``body=True``)."""
     L = problem.limits
-    on = L.body_clearance_m is not None if body is None else (
+    on = (L.body_clearance_m is not None and not L.body_default) if body is None else (
         bool(body) and L.body_clearance_m is not None)
     return len(body_segments(problem.robot_model())) if on else 0
+
+
+def first_ocp(problem, *, piw_cache: PIWCache | None = None) -> OCP:
+    """The OCP a plan is first solved with: without the singularity-margin rows and the URDF's
+    default torque limits (added when a solution needs them), with the arm-body rows whenever
+    the problem keeps a margin, its own or the default (a first solution through the body
+    makes a poor start for a re-solve around it: docs/benchmarks.md, "Duration-range goals
+    with the body kept")."""
+    return build_ocp(problem, sigma=False, piw_cache=piw_cache,
+                     body=problem.limits.body_clearance_m is not None)
 
 
 def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
@@ -413,9 +422,10 @@ def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
     ``piw_cache``: the PIW cache of the PIW band (default: the process's).
     ``torque``: include the torque constraint (default: when the problem sets ``limits.torque``;
     :mod:`ffplan.planner.planning.torque_limits` adds the URDF's when a solution needs them).
-    ``body``: include the arm-body clearance rows (default: when the problem keeps a
-    ``limits.body_clearance_m``, its own or the default; with ``body=False``,
-    :mod:`ffplan.planner.planning.body_clearance` adds them when a solution needs them).
+    ``body``: include the arm-body clearance rows (default: when the problem sets
+    ``limits.body_clearance_m``; ``True``: also for the default margin, as the plan pipeline
+    builds it; without them :mod:`ffplan.planner.planning.body_clearance` adds the rows when a
+    solution needs them).
     """
     robot = problem.robot_model()
     w = weights(problem)

@@ -21,7 +21,7 @@ import numpy as np
 
 from ffplan.planner.costs import DEFAULT_WEIGHTS
 from ffplan.planner.errors import FFPlanError
-from ffplan.planner.ocp.structure import build_ocp
+from ffplan.planner.ocp.structure import first_ocp
 from ffplan.planner.planning.guess import seed_from_plan
 from ffplan.planner.planning.request import Request
 from ffplan.planner.problem.loading import deep_merge, load_problem
@@ -81,7 +81,7 @@ def _free_time_need_s(planner, req: Request, ft: dict, failed: Plan, diag: dict)
     when its NLP is not built yet (inf when the variant is not a valid problem)."""
     need = DIAG_MIN_STEP_S
     try:
-        ocp = build_ocp(load_problem(req.spec, ft), sigma=False, piw_cache=planner.piw)
+        ocp = first_ocp(load_problem(req.spec, ft), piw_cache=planner.piw)
         if ocp.structure not in planner.builds:
             need += float(failed.extra.get("build_time_s") or 0.0)   # a new NLP to build: as long again
     except FFPlanError as exc:

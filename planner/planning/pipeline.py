@@ -3,7 +3,7 @@
 1. **load / validate** — :func:`ffplan.planner.planning.request.load_request` (typed errors
    for bad input, nothing is built or solved);
 2. **set up** — :func:`set_up`: the PIW analysis the seeds need (session's PIW cache),
-   :func:`ffplan.planner.ocp.structure.build_ocp`, then the built NLP of its structure from the
+   :func:`ffplan.planner.ocp.structure.first_ocp`, then the built NLP of its structure from the
    session's :class:`~ffplan.planner.planning.builds.BuildCache` (a second plan of the same
    shape does not rebuild).  This one-time work is outside the budget: the budget starts
    after it (``extra["setup_time_s"]``), so the first call of a process is an ordinary call;
@@ -32,7 +32,7 @@ import numpy as np
 
 from ffplan.planner.analysis.piw import piw_band
 from ffplan.planner.errors import FFPlanError
-from ffplan.planner.ocp.structure import OCP, build_ocp
+from ffplan.planner.ocp.structure import OCP, first_ocp
 from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, attempt, no_start_error
 from ffplan.planner.planning.body_clearance import add_body_clearance
 from ffplan.planner.planning.builds import Built
@@ -118,7 +118,7 @@ def set_up(planner, req: Request) -> tuple[OCP, Built, bool]:
     (:meth:`~ffplan.planner.planning.request.Request.start_budget`)."""
     if needs_piw(req.problem):
         piw_band(req.problem, cache=planner.piw)
-    ocp = build_ocp(req.problem, sigma=False, piw_cache=planner.piw)
+    ocp = first_ocp(req.problem, piw_cache=planner.piw)
     built, fresh = planner.builds.get(ocp)
     req.start_budget()
     return ocp, built, fresh
