@@ -5,8 +5,8 @@ Every plan keeps its arm ``limits.body_clearance_m`` from the spacecraft's body
 :data:`~ffplan.planner.problem.validation.DEFAULT_BODY_CLEARANCE_M`, ``false`` turns it off,
 docs/problems.md).  A problem that keeps a margin, its own or the default, is solved with the
 clearance rows (:class:`~ffplan.planner.ocp.path_terms.BodyClearance`) from the start
-(:func:`ffplan.planner.ocp.structure.build_ocp`).  For an OCP built without them
-(``build_ocp(problem, body=False)``), as
+(:func:`ffplan.planner.ocp.structure.first_ocp`).  For an OCP built without them
+(``build_ocp(problem)`` leaves the default margin's out, ``body=False`` any), as
 :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` does for the URDF's torque
 limits, :func:`add_body_clearance` measures the converged solution's clearance along the
 OCP's own joint path (:func:`path_clearances`, at the dense check's sample times) and
