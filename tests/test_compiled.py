@@ -193,7 +193,7 @@ def test_a_lower_level_on_disk_is_used_while_the_better_one_compiles(auto_mode, 
     tr = gauss.transcribe(ocp.structure, blocks)
     d = tr.info["derivatives"]
     assert d["eval"] == "compiled" and d["flags"] == " ".join(low) and len(d["compiling"]) == 4
-    assert [f for f, _ in tr.compile_parts.levels] == [high]
+    assert compiled.LEVELS[tr.compile_parts.level] == low       # evaluates -O0, -O1 to come
     assert compiled.wait_pending(WAIT_S)
     up = gauss.with_compiled(tr)
     assert up.info["derivatives"]["flags"] == " ".join(high) and up.compile_parts is None

@@ -55,7 +55,7 @@ from ffplan.planner.cache import cache_dir as cache_folder
 from ffplan.planner.errors import SolverFailedError
 
 __all__ = ["JitError", "set_mode", "mode", "enabled", "cache_dir", "compiler", "compile_function",
-           "load_library", "generate_source", "library_path", "library_of", "build_library",
+           "load_library", "best_available", "generate_source", "library_path", "library_of", "build_library",
            "start_background", "under_way", "jobs_under_way", "failed", "pending", "wait_pending",
            "stop_pending", "LEVELS", "DEFAULT_FLAGS", "DEFAULT_MODE", "RETRY_S"]
 
@@ -239,6 +239,29 @@ def load_library(f: ca.Function, flags=None, with_reverse: bool = False
     return (_external(f.name(), lib) if os.path.exists(lib) else None), lib
 
 
+def best_available(functions, above: int = -1) -> tuple[tuple | None, list]:
+    """The best compiled level of a group of functions (``[(f, with_reverse)]``) above
+    ``LEVELS[above]``: ``(index, flags, external functions, libraries)`` of the best level whose
+    libraries are all on disk and load, or None; and the better levels still missing
+    (``[(index, flags, libraries)]``, worst first; levels that failed are left out), whose
+    compiles are started in the background (:func:`start_background` leaves out those on disk
+    or under way, so a compile that died is started again)."""
+    cc = _compiler_or_raise()
+    best, missing = None, []
+    for i in reversed(range(above + 1, len(LEVELS))):
+        flags = LEVELS[i]
+        libs = [library_of(f, cc, flags, rev) for f, rev in functions]
+        if all(os.path.exists(lib) for lib in libs):
+            fns = [_external(f.name(), lib) for (f, _), lib in zip(functions, libs)]
+            if all(fn is not None for fn in fns):
+                best = (i, flags, fns, libs)
+                break
+        if not any(failed(lib) for lib in libs):
+            missing.insert(0, (i, flags, libs))
+    start_background([(f, flags, rev) for _, flags, _ in missing for f, rev in functions])
+    return best, missing
+
+
 def _job_path(lib: str) -> str:
     return lib[:-len(".so")] + ".casadi"
 
@@ -271,8 +294,13 @@ def failed(lib: str) -> str | None:
 def under_way(lib: str) -> bool:
     """Whether a compile of ``lib`` is under way: its job file exists and a live compile process
     holds its lock (the kernel drops the lock when that process dies, however it dies)."""
+    return _held(_job_path(lib))
+
+
+def _held(job: str) -> bool:
+    """Whether a live process holds a lock on the job file ``job`` (False when there is none)."""
     try:
-        fd = os.open(_job_path(lib), os.O_RDONLY)
+        fd = os.open(job, os.O_RDONLY)
     except FileNotFoundError:
         return False
     try:
@@ -355,7 +383,7 @@ def jobs_under_way() -> int:
     (:func:`cache_dir`), by any process: job files whose lock a live process holds."""
     n = 0
     for entry in os.scandir(cache_dir()):
-        if entry.name.endswith(".casadi") and under_way(entry.path[:-len(".casadi")] + ".so"):
+        if entry.name.endswith(".casadi") and _held(entry.path):
             n += 1
     return n
 

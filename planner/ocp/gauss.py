@@ -331,15 +331,15 @@ def group_indices(N: int, groups: list, tgroups: list) -> dict:
 class CompileParts:
     """What a transcription keeps while better compiled derivatives are built in the
     background: the symbolic interval function and blocks, what assembles the NLP from them
-    (:func:`with_compiled`), and the levels still to come (``[(flags, libraries)]``, worst
-    first)."""
+    (:func:`with_compiled`), and the index in :data:`~ffplan.planner.ocp.compiled.LEVELS` of
+    the level it evaluates (-1: CasADi's VM)."""
 
     var: Variables
     lay: dict
     function: ca.Function          # the interval function (SX)
     terminal: ca.Function
     db: DerivativeBlocks           # the SX derivative blocks
-    levels: list
+    level: int = -1
 
 
 def _compiled_functions(F: ca.Function, db: DerivativeBlocks):
@@ -367,29 +367,15 @@ def _compile_now(F: ca.Function, db: DerivativeBlocks) -> tuple:
     return F_c, db_c, info | {"compiled_now": fresh, "compile_s": time.perf_counter() - t0}
 
 
-def _load_level(F: ca.Function, db: DerivativeBlocks, flags) -> tuple[tuple | None, list]:
-    """``((F_c, db_c, info) or None, libraries)``: the level's four libraries if all are on disk."""
-    got = [compiled.load_library(fn, flags, rev) for fn, rev in _compiled_functions(F, db)]
-    libs = [lib for _, lib in got]
-    if any(fc is None for fc, _ in got):
-        return None, libs
-    return _with_libraries(F, db, [fc for fc, _ in got], libs, flags), libs
-
-
-def _compile_background(F: ca.Function, db: DerivativeBlocks) -> tuple[tuple | None, list]:
-    """The best level of :data:`~ffplan.planner.ocp.compiled.LEVELS` on disk (or None) and the
-    better levels still missing, whose compiles are started in the background, worst first:
-    ``(best, [(flags, libraries)])``; a level that failed to compile is left out."""
-    best, missing = None, []
-    for flags in reversed(compiled.LEVELS):
-        best, libs = _load_level(F, db, flags)
-        if best is not None:
-            break
-        if not any(compiled.failed(lib) for lib in libs):
-            missing.insert(0, (flags, libs))
-    compiled.start_background([(fn, flags, rev) for flags, _ in missing
-                               for fn, rev in _compiled_functions(F, db)])
-    return best, missing
+def _compile_background(F: ca.Function, db: DerivativeBlocks, above: int = -1) -> tuple:
+    """:func:`ffplan.planner.ocp.compiled.best_available` for the four functions: ``(level,
+    (F_c, db_c, info) or None, info of the levels still compiling)``."""
+    best, missing = compiled.best_available(_compiled_functions(F, db), above)
+    rest = {"compiling": [lib for _, _, libs in missing for lib in libs]} if missing else {}
+    if best is None:
+        return above, None, rest
+    i, flags, fns, libs = best
+    return i, _with_libraries(F, db, fns, libs, flags), rest
 
 
 def transcribe(s: OCPStructure, blocks: Blocks, terms: TermSet | None = None) -> Transcription:
@@ -414,15 +400,15 @@ def transcribe(s: OCPStructure, blocks: Blocks, terms: TermSet | None = None) ->
     F_eval, db_eval, parts = ie.function, db, None
     if compiled.enabled() and HESSIAN == "interval" and JACOBIAN == "interval":
         if compiled.mode() == "now":
-            best, missing = _compile_now(ie.function, db), []
+            level, best, rest = len(compiled.LEVELS) - 1, _compile_now(ie.function, db), {}
         else:
-            best, missing = _compile_background(ie.function, db)
+            level, best, rest = _compile_background(ie.function, db)
         if best is not None:
             F_eval, db_eval, info_c = best
             deriv.update(info_c)
-        if missing:
-            deriv["compiling"] = [lib for _, libs in missing for lib in libs]
-            parts = CompileParts(var, lay, ie.function, F_term, db, missing)
+        deriv.update(rest)
+        if rest:
+            parts = CompileParts(var, lay, ie.function, F_term, db, level)
     log.info("interval derivatives: %s", deriv)
     tr = _assemble(s, terms, var, lay, F_eval, F_term, db_eval, deriv, step_functions(s, blocks))
     tr.gidx = group_indices(s.N, groups, tgroups)
@@ -450,38 +436,27 @@ def _assemble(s: OCPStructure, terms: TermSet, var: Variables, lay: dict, F_eval
 
 
 def with_compiled(tr: Transcription) -> Transcription | None:
-    """``tr`` with the best compiled level of its :class:`CompileParts` that is now on disk
-    (the same NLP: the graph and its derivatives assembled again, a fraction of a second);
-    None while no better level is (or when there are no parts).  The new transcription keeps
-    the parts while a still better level is to come; a level that failed to compile is
-    dropped."""
+    """``tr`` with the best compiled level of its :class:`CompileParts` that is now on disk,
+    better than the one it evaluates (the same NLP: the graph and its derivatives assembled
+    again, a fraction of a second); None while there is none (or when there are no parts).
+    The new transcription keeps the parts while a still better level is to come; when every
+    better level failed, ``tr`` drops its parts."""
     parts = tr.compile_parts
     if parts is None:
         return None
-    for i in reversed(range(len(parts.levels))):
-        flags, libs = parts.levels[i]
-        if all(os.path.exists(lib) for lib in libs):
-            got, _ = _load_level(parts.function, parts.db, flags)
-            if got is not None:
-                break
-        if any(compiled.failed(lib) for lib in libs):
-            parts.levels.pop(i)
-        elif not any(compiled.under_way(lib) for lib in libs):      # its compile died: again
-            compiled.start_background([(fn, flags, rev)
-                                       for fn, rev in _compiled_functions(parts.function, parts.db)])
-    else:
-        if not parts.levels:
+    level, best, rest = _compile_background(parts.function, parts.db, parts.level)
+    if best is None:
+        if not rest:
             tr.compile_parts = None
         return None
-    F_c, db_c, info_c = got
-    rest = parts.levels[i + 1:]
+    F_c, db_c, info_c = best
     deriv = {k: v for k, v in tr.info["derivatives"].items() if k not in ("compiling", "libraries")}
-    deriv |= info_c | ({"compiling": [lib for _, ls in rest for lib in ls]} if rest else {})
+    deriv |= info_c | rest
     new = _assemble(tr.structure, tr.terms, parts.var, parts.lay, F_c, parts.terminal, db_c,
                     deriv, (tr.step_att, tr.node_values))
     new.gidx = tr.gidx
     new.info = {**tr.info, "derivatives": deriv}
-    new.compile_parts = replace(parts, levels=rest) if rest else None
+    new.compile_parts = replace(parts, level=level) if rest else None
     return new
 
 

@@ -113,6 +113,8 @@ class TrackingLaw:
         self.step = self._step_function()
         self._maps: dict[tuple, ca.Function] = {}
         self._compiled: tuple | None = None     # (the step's final evaluation, its level)
+        self._current: tuple = (self.step, "vm")  # the best evaluation so far (background mode)
+        self._level = -1                        # its index in compiled.LEVELS (-1: the VM)
 
     def _rate(self, q, base, xr, xdr, p):
         robot, tw = self.robot, get_twin(self.robot)
@@ -193,14 +195,12 @@ class TrackingLaw:
         if mode == "now":
             self._compiled = (compiled.compile_function(self.step)[0], " ".join(compiled.DEFAULT_FLAGS))
             return self._compiled
-        for i, flags in reversed(list(enumerate(compiled.LEVELS))):
-            fc, _ = compiled.load_library(self.step, flags)
-            if fc is not None:
-                if i == len(compiled.LEVELS) - 1:
-                    self._compiled = (fc, " ".join(flags))          # the best: final
-                return fc, " ".join(flags)
-        compiled.start_background([(self.step, flags, False) for flags in compiled.LEVELS])
-        return self.step, "vm"
+        best, missing = compiled.best_available([(self.step, False)], self._level)
+        if best is not None:
+            self._level, self._current = best[0], (best[2][0], " ".join(best[1]))
+        if not missing:                     # the best level (or the last that did not fail)
+            self._compiled = self._current
+        return self._current
 
 
 _LOCK = threading.Lock()     # one build / compile of a law at a time (the service plans in threads)
