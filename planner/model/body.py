@@ -206,10 +206,15 @@ def body_segment_ends(robot: Robot, Q, box: BaseBox | None = None, segments=None
     box = base_box(robot) if box is None else box
     idx = list(body_segments(robot) if segments is None else segments)
     Q = np.asarray(Q, dtype=float)
-    P = base_frame_points(robot, Q.reshape(-1, robot.n))               # (K, n + 1, 3)
-    E = np.stack([P[:, idx], P[:, [j + 1 for j in idx]]], axis=2)       # (K, S, 2, 3)
-    E = (E - box.center) @ box.rotation
+    E = _ends_in_box(base_frame_points(robot, Q.reshape(-1, robot.n)), idx, box)   # (K, S, 2, 3)
     return E.reshape(Q.shape[:-1] + E.shape[1:])
+
+
+def _ends_in_box(P: np.ndarray, idx: list, box: BaseBox) -> np.ndarray:
+    """The ends of segments ``idx`` of the chain points ``P`` (base frame, shape (..., n + 1, 3))
+    in the box's axes, centre at 0 [m]. Shape (..., S, 2, 3)."""
+    E = np.stack([P[..., idx, :], P[..., [j + 1 for j in idx], :]], axis=-2)
+    return (E - box.center) @ box.rotation
 
 
 def body_segment_distances(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:
@@ -258,7 +263,7 @@ def body_distance_gradients(robot: Robot, q, box: BaseBox | None = None,
     pin.computeJointJacobians(model, data, robot.qfull(robot.identity_base(), np.asarray(q, dtype=float)))
     P = np.array([data.oMi[j].translation for j in range(2, model.njoints)]
                  + [pin.updateFramePlacement(model, data, robot.ee_id).translation])   # (n + 1, 3)
-    ends = (np.stack([P[idx], P[[j + 1 for j in idx]]], axis=1) - box.center) @ box.rotation
+    ends = _ends_in_box(P, idx, box)
     x, y = closest_points(ends[:, 0], ends[:, 1], box.size / 2)           # box axes
     diff = x - y
     d = np.linalg.norm(diff, axis=-1)

@@ -176,8 +176,9 @@ def _knot_seed(problem: Problem, robot: Robot, tracking: PathTracking, band, mar
     return seed, check, rep
 
 
-def _ok_message(problem: Problem, seed: Seed, path: Polyline, P, band, band_msg, margin) -> str:
-    msg = (f"workspace {seed.planner_name.split(' (')[0]} path ({path.length:.3f} m, {len(P)} waypoints), "
+def _ok_message(problem: Problem, seed: Seed, path: Polyline, P, band, band_msg, margin,
+                planner: str) -> str:
+    msg = (f"workspace {planner} path ({path.length:.3f} m, {len(P)} waypoints), "
            f"resolved rate over {problem.horizon.duration:g} s; {band_msg}; "
            f"min sigma {seed.min_sigma:.4f} >= {margin:.4f}; "
            f"final ee error {seed.ee_error(problem.goal.ee_position):.2e} m")
@@ -221,7 +222,7 @@ def workspace_seed(problem: Problem, robot: Robot, used_seed: int, time_limit_s:
         check.checks["attempts"] = attempt + 1
         if check.ok:
             seed.path, seed.path_length = P, path.length
-            seed.message = _ok_message(problem, seed, path, P, band, band_msg, margin)
+            seed.message = _ok_message(problem, seed, path, P, band, band_msg, margin, planner)
             return seed
         last_reason = check.reason
         if ("obstacle clearance" in check.reason and obs_gain < MAX_OBSTACLE_GAIN and robot.n > robot.ee_dim
