@@ -72,7 +72,7 @@ FREE_TIME_MAX_FACTOR = 3.0   # default horizon.max_duration with a free final ti
 DURATION_RANGE_KEYS = ("min", "max", "guess")
 BODY_CLEARANCE_M = 0.02       # limits.body_clearance_m = true means this [m]
 # The margin of a problem without limits.body_clearance_m, by the robot's root [m] (None: off),
-# its rows added when a solution needs them (ffplan.planner.planning.body_clearance).  Spatial
+# its rows in the plan's first solve (ffplan.planner.ocp.structure.first_ocp).  Spatial
 # robots (a free-flyer root): on.  Planar robots: off, as a planar model's base plate lies in the
 # arm's plane while the arm of such a system moves in a plane above it (the paper's air-bearing
 # set-ups), and the shipped planar3 starts fold the arm over the plate.  docs/problems.md "The
