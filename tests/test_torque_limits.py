@@ -2,8 +2,11 @@
 
 The knot torques are checked against RNEA with the base acceleration that zeroes the base rows
 (free-floating) or with the base held (free-flying), computed here from pinocchio's full
-inertia, not from the package's H*, c*.  A planar3 copy whose URDF allows 1 N m (planar3-edm's
-plan asks about 1.4 N m) shows the re-solve (free-flying: no PIW analysis of the new robot).
+inertia, not from the package's H*, c*, and so are the torques between the knots along the
+interval's double integrator (written out here).  A planar3 copy whose URDF allows 1 N m
+(planar3-edm's plan asks about 1.4 N m) shows the re-solve (free-flying: no PIW analysis of the
+new robot); a generated spatial7 goal whose torques bulge past the limit between the knots with
+the rows at the knots shows the tightened re-solve.
 """
 from __future__ import annotations
 
@@ -12,14 +15,16 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from indep_util import base_twist
+from reach_goals_util import reachable_goals
 
 from ffplan.planner.model.robot import get_robot
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.blocks import get_blocks
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning.session import plan
-from ffplan.planner.planning.torque_limits import knot_torques
+from ffplan.planner.planning import torque_limits
+from ffplan.planner.planning.session import Planner, plan
+from ffplan.planner.planning.torque_limits import MIN_SCALE, knot_torques, lowered_scale, path_torques
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.results.dense_check import TORQUE_REL_TOL
 
@@ -27,6 +32,9 @@ TAU_TOL = 1e-9           # knot torques vs this test's RNEA [N m]
 ROWS_TOL = 1e-9          # the NLP's torque rows (CasADi twin) vs the knot torques (pinocchio) [N m]
 LOW_EFFORT_NM = 1.0      # the copy's URDF effort limit [N m]
 BUDGET_S = 120.0         # planner budget on a loaded 2-core machine [s]
+BOUND_TOL = 1e-12        # the torque rows' bounds vs scale x limit x (1 - headroom) [N m]
+BULGE_SEED, BULGE_GOAL = 2027, 5   # tests/reach_goals_util.py spatial7-reach goal (body margin 0.02 m) whose
+                                   # torques exceed the limit by ~2 % between the knots of the torque re-solve
 
 
 def _sol(robot, rng, N=4):
@@ -114,3 +122,90 @@ def test_spatial7_torque_rows_are_the_knot_torques():
     want = knot_torques(ocp, tr.unpack(x))
     assert np.abs(want).max() > 1.0
     assert np.allclose(rows, want, atol=ROWS_TOL, rtol=0), np.abs(rows - want).max()
+
+
+@pytest.mark.parametrize("name", ["spatial7-reach", "planar3-edm"])
+def test_path_torques_are_the_dynamics_between_the_knots(name):
+    """Both ends of each interval are its knot torques; the inner samples are the dynamics at
+    ``q + qd t + u t^2 / 2``, ``qd + u t`` (this test's RNEA)."""
+    ocp = build_ocp(load_problem(name))
+    robot, P = ocp.robot, 4
+    sol = {**_sol(robot, np.random.default_rng(9)), "T": [2.0]}
+    N = len(sol["u"])
+    h = (sol["T"][0] if ocp.time.free else ocp.time.duration) / N
+    for k in range(N):                           # knots on the double integrator, as a solution's
+        sol["q"][k + 1] = sol["q"][k] + sol["qd"][k] * h + 0.5 * sol["u"][k] * h ** 2
+        sol["qd"][k + 1] = sol["qd"][k] + sol["u"][k] * h
+    tau = path_torques(ocp, sol, per_interval=P)
+    assert tau.shape == (N, P + 1, robot.n)
+    knots = knot_torques(ocp, sol).reshape(N, 2, robot.n)
+    assert np.allclose(tau[:, [0, -1]], knots, atol=TAU_TOL, rtol=0)
+    k, i = 2, 3
+    t = i / P * h
+    q = sol["q"][k] + sol["qd"][k] * t + 0.5 * sol["u"][k] * t ** 2
+    qd = sol["qd"][k] + sol["u"][k] * t
+    if ocp.structure.free_floating:
+        want = _tau_free_floating(robot, q, qd, sol["u"][k])
+    else:
+        z = np.zeros(robot.nb)
+        want = pin.rnea(robot.model, robot.data, robot.qfull(robot.identity_base(), q),
+                        np.concatenate([z, qd]), np.concatenate([z, sol["u"][k]]))[robot.nb:]
+    assert np.allclose(tau[k, i], want, atol=TAU_TOL, rtol=0)
+
+
+def test_torque_scale_sets_each_intervals_bounds():
+    """``OCP.torque_scale[k, j]`` scales joint j's bound at both knots of interval k."""
+    ocp = build_ocp(load_problem("planar3-time"))
+    tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
+    N, n = ocp.structure.N, ocp.robot.n
+    lim = np.broadcast_to(np.asarray(ocp.problem.limits.torque, dtype=float), (n,)) * (1 - TORQUE_HEADROOM)
+    _, _, _, ub0 = tr.bounds(ocp)
+    assert np.allclose(ub0[tr.gidx["torque"]].reshape(N, 2, n), lim, atol=BOUND_TOL, rtol=0)
+    ocp.torque_scale = np.random.default_rng(3).uniform(0.5, 1.0, (N, n))
+    lb, ub, lbg, ubg = tr.bounds(ocp)
+    rows = ubg[tr.gidx["torque"]].reshape(N, 2, n)
+    assert np.allclose(rows, ocp.torque_scale[:, None, :] * lim, atol=BOUND_TOL, rtol=0)
+    assert np.array_equal(lbg[tr.gidx["torque"]], -ubg[tr.gidx["torque"]])
+    other = np.setdiff1d(np.arange(len(ubg)), tr.gidx["torque"])
+    assert np.array_equal(ubg[other], ub0[other])
+
+
+def test_lowered_scale_lowers_only_the_bulging_rows_by_their_bulge():
+    ocp = build_ocp(load_problem("planar3-time"))
+    N, n, P = ocp.structure.N, ocp.robot.n, 10
+    lim = np.broadcast_to(np.asarray(ocp.problem.limits.torque, dtype=float), (n,))
+    row = lim * (1 - TORQUE_HEADROOM)
+    T = np.tile(0.5 * lim, (N, P + 1, 1))
+    assert lowered_scale(ocp, T) is None
+    T[2, :, 1] = row[1]                          # at the bound at both knots ...
+    T[2, 5, 1] = 1.03 * lim[1]                   # ... and 3 % past the limit between them
+    T[4, 3, 0] = -0.99 * lim[0]                  # past the rows' bound, inside the limit: kept
+    scale = lowered_scale(ocp, T)
+    want = np.ones((N, n))
+    want[2, 1] = (row[1] - (1.03 * lim[1] - row[1])) / row[1]
+    assert np.allclose(scale, want, atol=1e-12, rtol=0)
+    ocp.torque_scale = scale
+    T[2, 5, 1] = 3.0 * lim[1]                    # a huge bulge stops at MIN_SCALE of the last scale
+    assert lowered_scale(ocp, T)[2, 1] == pytest.approx(MIN_SCALE * want[2, 1], abs=1e-12)
+
+
+def test_a_bulge_between_the_knots_is_re_solved_with_lowered_bounds(monkeypatch):
+    """The generated goal's torque re-solve keeps the rows at the knots but exceeds the limit
+    between them; without tightening the dense check refuses the plan, with it the plan keeps
+    the limit along the path (and replays)."""
+    goal = reachable_goals("spatial7-reach", BULGE_GOAL + 1, BULGE_SEED, body_margin=0.02)[BULGE_GOAL]
+    over = {"goal": {"ee_position": goal}}
+    planner = Planner()
+    monkeypatch.setattr(torque_limits, "MAX_TIGHTENINGS", 0)
+    loose = planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S)
+    monkeypatch.undo()
+    tight = planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)
+    print(f"\nspatial7 goal {np.round(goal, 3).tolist()}: rows at the knots only: "
+          f"{loose.status}, peak {loose.metrics['peak_torque_ratio']:.4f}; tightened: {tight.status}, "
+          f"peak {tight.metrics['peak_torque_ratio']:.4f}, {tight.extra.get('torque_resolve_tightened')}")
+    assert "torque_resolve" in loose.extra
+    assert loose.metrics["peak_torque_ratio"] > 1.0 + TORQUE_REL_TOL and not loose.solved
+    assert tight.solved, tight.error
+    assert tight.extra["torque_resolve_tightened"]["peak_torque_ratio_before"][0] > 1.0 + TORQUE_REL_TOL
+    assert tight.metrics["peak_torque_ratio"] <= 1.0 + TORQUE_REL_TOL
+    assert tight.verification["passed"]

@@ -45,7 +45,9 @@ class TorqueLimits(Constraint):
     """``|tau| <= (1 - TORQUE_HEADROOM) tau_max`` [N m] at both knots of the interval, with the
     interval's acceleration (free-floating: ``H* qdd + c*``; free-flying: base held); the
     headroom (:data:`ffplan.planner.ocp.limit_terms.TORQUE_HEADROOM`) is the feedback's share
-    when the plan is flown."""
+    when the plan is flown.  ``ocp.torque_scale`` (shape (N, n), default all ones) scales the
+    bound of joint j on interval k, where the torques between the knots exceed the limit
+    (:func:`ffplan.planner.planning.torque_limits.tighten_torque_rows`)."""
 
     name = "torque"
     equality = False
@@ -61,7 +63,11 @@ class TorqueLimits(Constraint):
     def bounds(self, ocp, rows):
         n = ocp.robot.n
         tmax = np.broadcast_to(np.asarray(ocp.problem.limits.torque, dtype=float), (n,))
-        tt = np.tile(tmax * (1.0 - TORQUE_HEADROOM), rows // n)
+        tt = tmax * (1.0 - TORQUE_HEADROOM)
+        if ocp.torque_scale is None:
+            tt = np.tile(tt, rows // n)
+        else:             # rows (interval k, its two knots, joint j): scale[k, j] at both knots
+            tt = np.repeat(np.asarray(ocp.torque_scale, dtype=float) * tt, 2, axis=0).ravel()
         return -tt, tt
 
 

@@ -239,6 +239,8 @@ class OCP:
         weights: cost weights by name.
         piw_band: ``(R_lo, R_hi)`` [m] when the PIW band is constrained.
         time: the :class:`TimeHorizon` with this request's duration and bounds [s].
+        torque_scale: factors [-] of the torque rows' bounds per interval and joint
+            (:class:`~ffplan.planner.ocp.path_terms.TorqueLimits`; None: all ones). Shape (N, n).
     """
 
     problem: object
@@ -251,6 +253,7 @@ class OCP:
     time: TimeHorizon
     piw_band: tuple | None = None
     info: dict = field(default_factory=dict)
+    torque_scale: np.ndarray | None = None
 
     @property
     def blocks(self) -> Blocks:

@@ -167,16 +167,19 @@ def timed_out(r: solve_mod.SolveResult, what: str = "the singularity margin") ->
 
 
 def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, record: dict,
-                 kind: str, what: str, piw: PIWCache | None = None, x0=None,
+                 kind: str, what: str, piw: PIWCache | None = None, x0=None, ocp: OCP | None = None,
                  **constraints) -> Outcome:
-    """Re-solve from ``x0`` (default the converged solution) with the OCP of ``build_ocp(problem,
-    **constraints)`` (built once, cached; its set-up, a first build or a compiled level swapped
+    """Re-solve from ``x0`` (default the converged solution) with ``ocp`` (default the OCP of
+    ``build_ocp(problem, **constraints)``, keeping the tightened torque rows of the solution's,
+    ``OCP.torque_scale``; built once, cached; its set-up, a first build or a compiled level swapped
     in, is not charged to the budget), in place: ``record`` (the ``extra`` entry of this re-solve) gets ``built_now``,
     ``extra["attempts"]`` the run as ``kind``; no time left: ``out.result`` is
     :func:`timed_out` for ``what``."""
     r = out.result
     t_build = time.perf_counter()
-    ocp2 = build_ocp(req.problem, piw_cache=piw, **constraints)
+    ocp2 = ocp if ocp is not None else build_ocp(req.problem, piw_cache=piw, **constraints)
+    if ocp2 is not out.ocp and ocp2.structure.torque and ocp2.structure.N == out.ocp.structure.N:
+        ocp2.torque_scale = out.ocp.torque_scale
     b2, fresh2 = builds.get(ocp2)
     req.extend_budget(time.perf_counter() - t_build)     # set-up (a build, or a compiled level swapped in)
     x0 = r.x if x0 is None else x0

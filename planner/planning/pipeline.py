@@ -139,7 +139,7 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
         return failed_plan(req, no_start_error(req, extra), metrics, extra)
     out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
     out = add_torque_limits(req, out, planner.builds, extra, piw=planner.piw)
-    if "torque_resolve" in extra:     # the torque re-solve may move a knot into the margin
+    if "torque_resolve" in extra or "torque_resolve_tightened" in extra:   # may move a knot into the margin
         out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
     out = add_body_clearance(req, out, planner.builds, extra, piw=planner.piw)   # keeps sigma, torque
     extra["setup_time_s"] = req.setup_s          # with a first build of the margin structure
