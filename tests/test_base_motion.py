@@ -79,3 +79,46 @@ def test_output_times_are_on_the_grid(case):
     ref = simulate.free_floating(robot, t, q, qd, b0, substeps=REF_SUBSTEPS, t_out=tt)
     np.testing.assert_allclose(ref.t, tt, rtol=0, atol=1e-12)
     assert _error(robot, m.at(tt), ref.base) < ESTIMATE_SLACK * 1e-9
+
+
+def _from_scratch(robot, t, q, qd, b0, grid):
+    """RK4 on ``grid`` and its halved grid with every twist from pinocchio (no reuse):
+    ``(poses at grid, error estimate)``."""
+    fine = np.empty(2 * len(grid) - 1)
+    fine[::2], fine[1::2] = grid, 0.5 * (grid[:-1] + grid[1:])
+    stages = np.empty(2 * len(fine) - 1)
+    stages[::2], stages[1::2] = fine, 0.5 * (fine[:-1] + fine[1:])
+    qq, qqd, _ = simulate.hermite(t, q, qd, stages)
+    vb = base_twists(robot, qq, qqd)
+    b_fine = bm.integrate_twists(robot, b0, np.diff(fine), vb[::2], vb[1::2])
+    b_coarse = bm.integrate_twists(robot, b0, np.diff(grid), vb[::4], vb[2::4])
+    nlin = 2 if robot.planar else 3
+    est = max(np.abs(b_fine[::2, :nlin] - b_coarse[:, :nlin]).max(),
+              max(attitude_distance(robot, x, y) for x, y in zip(b_fine[::2], b_coarse))) / bm.RICHARDSON
+    return b_fine[::2], est
+
+
+def test_a_doubled_grid_reuses_the_twists_to_the_bit(case):
+    """After doublings (the grid halved, the coarser level's twists and halved-step result
+    reused) the result is the one computed from scratch on the final grid."""
+    robot, t, q, qd, b0, _ = case
+    m = bm.zero_momentum_motion(robot, t, q, qd, b0, tol=TOLS[-1])
+    assert m.substeps >= 8                                   # at least two doublings
+    base, est = _from_scratch(robot, t, q, qd, b0, m.t)
+    np.testing.assert_array_equal(m.base, base)
+    assert m.error == pytest.approx(est, rel=1e-9, abs=1e-18)
+    np.testing.assert_allclose(m.t, bm.refined_grid(t, m.substeps // 2), rtol=0, atol=1e-15)
+
+
+def test_even_times_are_the_first_stage_times(case):
+    """``even_times(t, 4)``: the stage times of the first level, to the bit; other counts the
+    evenly spaced times."""
+    robot, t, q, qd, b0, _ = case
+    stages = np.empty(4 * (len(t) - 1) + 1)
+    fine = np.empty(2 * len(t) - 1)
+    fine[::2], fine[1::2] = t, 0.5 * (t[:-1] + t[1:])
+    stages[::2], stages[1::2] = fine, 0.5 * (fine[:-1] + fine[1:])
+    np.testing.assert_array_equal(bm.even_times(t, 4), stages)
+    for k in (1, 3, 4, 8, 10):
+        np.testing.assert_allclose(bm.even_times(t, k), np.linspace(t[0], t[-1], k * (len(t) - 1) + 1),
+                                   rtol=0, atol=1e-14)

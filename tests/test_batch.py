@@ -89,8 +89,8 @@ def test_base_frame_points_of_a_prismatic_joint(tmp_path):
 
 
 def test_the_kept_mass_blocks_follow_the_samples(samples):
-    """The one-entry memo of the crba pass (one entry per robot) serves a second call at
-    the same samples and never a call at other samples (one entry moved, or fewer)."""
+    """The memo of the crba passes (per robot) serves a second call at the same samples and
+    never a call at other samples (one entry moved, or fewer)."""
     robot, Q, _, _, _ = samples
     first = bt.base_rate_maps(robot, Q)
     assert bt.base_rate_maps(robot, Q.copy()) is first          # same samples: one crba pass
@@ -101,6 +101,21 @@ def test_the_kept_mass_blocks_follow_the_samples(samples):
     np.testing.assert_allclose(bt.base_rate_maps(robot, Q[:5]), [mo.base_rate_map(robot, q) for q in Q[:5]],
                                rtol=0, atol=TOL)
     assert not first.flags.writeable
+
+
+def test_the_memo_keeps_the_last_few_passes(samples):
+    """:data:`~ffplan.planner.model.batch.BLOCK_CACHE` passes are kept per robot: the first
+    samples are still served after other ones, and dropped after that many more."""
+    robot, Q, _, _, _ = samples
+    first = bt.base_rate_maps(robot, Q)
+    for k in range(bt.BLOCK_CACHE - 1):
+        bt.base_rate_maps(robot, Q[: k + 2])
+    assert bt.base_rate_maps(robot, Q) is first
+    for k in range(bt.BLOCK_CACHE):
+        bt.base_rate_maps(robot, Q[: k + 2] + 0.01)
+    again = bt.base_rate_maps(robot, Q)
+    assert again is not first
+    np.testing.assert_array_equal(again, first)
 
 
 SINGULAR_TOL = 1e-12   # sigma_min at an exactly singular configuration, batched vs the SVD [m/rad]

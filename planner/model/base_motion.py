@@ -14,7 +14,8 @@ is that RK4, equal to ``integrate_base`` to rounding.
 knot interval (refined by requested output times) and on the grid with every step halved,
 takes the finer result and estimates its error by Richardson's rule ``|fine - coarse| / 15``
 (RK4 is 4th order); while the estimate exceeds ``tol`` [m for the position, rad for the
-attitude] ``m`` doubles.  The twists come from pinocchio (:func:`ffplan.planner.model.batch.base_twists`),
+attitude] ``m`` doubles; without output times the doubled grid is the last one halved, whose
+twists and halved-step result it reuses (one new twist per new stage time).  The twists come from pinocchio (:func:`ffplan.planner.model.batch.base_twists`),
 not from the OCP's CasADi expressions.  tests/test_base_motion.py checks the estimate
 against a fine reference.
 """
@@ -32,7 +33,7 @@ from ffplan.planner.model.simulate import hermite
 log = logging.getLogger(__name__)
 
 __all__ = ["INTEGRATION_TOL", "MAX_SUBSTEPS", "RICHARDSON", "integrate_twists", "BaseMotion",
-           "zero_momentum_motion", "refined_grid"]
+           "zero_momentum_motion", "refined_grid", "even_times"]
 
 INTEGRATION_TOL = 1e-8     # default target of the error estimate [m, rad]
 MAX_SUBSTEPS = 64          # steps per knot interval at most (then the estimate is reported as is)
@@ -139,17 +140,49 @@ def _pose_error(robot: Robot, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.maximum(dp, ang)
 
 
-def _on_grid(robot: Robot, t_knots, q, qd, base0, grid):
-    """``(poses at grid, error estimate per grid point)``: RK4 on ``grid`` and on the grid
-    halved (its twists are a subset of the halved grid's), Richardson's estimate."""
+@dataclass
+class _Level:
+    """One grid's RK4 (:func:`_on_grid`): the grid [s] shape (M,), the stage times (nodes and
+    midpoints of the halved grid) [s] shape (4M-3,), their base twists shape (4M-3, nb), and
+    the poses on the halved grid shape (2M-1, 3|7)."""
+
+    grid: np.ndarray
+    stages: np.ndarray
+    vb: np.ndarray
+    fine: np.ndarray
+
+
+def _stage_twists(robot: Robot, t_knots, q, qd, stages: np.ndarray, prev: _Level | None) -> np.ndarray:
+    """Base twists at ``stages`` [s] (sorted): those at a stage time of ``prev`` (the coarser
+    level) are its own, the others from pinocchio (each sample's twist depends on its time
+    alone, so the result equals the twists of all the stages). Shape (len(stages), nb)."""
+    vb = np.empty((len(stages), robot.nb))
+    known = np.zeros(len(stages), dtype=bool)
+    if prev is not None:
+        i = np.clip(np.searchsorted(prev.stages, stages), 0, len(prev.stages) - 1)
+        known = prev.stages[i] == stages
+        vb[known] = prev.vb[i[known]]
+    if not known.all():
+        qq, qqd, _ = hermite(t_knots, q, qd, stages[~known])
+        vb[~known] = base_twists(robot, qq, qqd)
+    return vb
+
+
+def _on_grid(robot: Robot, t_knots, q, qd, base0, grid, prev: _Level | None = None):
+    """``(level, error estimate per grid point)``: RK4 on ``grid`` and on the grid halved (its
+    twists are a subset of the halved grid's), Richardson's estimate.  ``prev``: the level
+    before (its twists are reused where the stage times agree; its halved-grid poses are the
+    coarse result when ``grid`` is its halved grid)."""
     fine = _halve(grid)
     stages = _halve(fine)                        # nodes and midpoints of the halved grid
-    qq, qqd, _ = hermite(t_knots, q, qd, stages)
-    vb = base_twists(robot, qq, qqd)
+    vb = _stage_twists(robot, t_knots, q, qd, stages, prev)
     b_fine = integrate_twists(robot, base0, np.diff(fine), vb[::2], vb[1::2])
-    b_coarse = integrate_twists(robot, base0, np.diff(grid), vb[::4], vb[2::4])
+    if prev is not None and np.array_equal(grid, _halve(prev.grid)):
+        b_coarse = prev.fine                     # the same RK4 on the same twists
+    else:
+        b_coarse = integrate_twists(robot, base0, np.diff(grid), vb[::4], vb[2::4])
     est = _pose_error(robot, b_fine[::2], b_coarse) / RICHARDSON
-    return b_fine[::2], est
+    return _Level(grid, stages, vb, b_fine), est
 
 
 def refined_grid(t_knots, substeps: int, t_out=None) -> np.ndarray:
@@ -166,6 +199,21 @@ def refined_grid(t_knots, substeps: int, t_out=None) -> np.ndarray:
     j = np.clip(i - 1, 0, len(tt) - 1)
     near = np.minimum(np.abs(tt[i] - grid), np.abs(tt[j] - grid)) < tol
     return np.union1d(grid[~near], tt)
+
+
+def even_times(t_knots, per_interval: int) -> np.ndarray:
+    """``per_interval`` evenly spaced times in each knot interval and the last knot [s]; a
+    power of two >= 4 by halving the intervals, so that they are the stage times of
+    :func:`zero_momentum_motion` (without output times, from one step per interval) at
+    ``per_interval / 4`` steps per interval, to the bit. Shape (N per_interval + 1,)."""
+    tk = np.asarray(t_knots, dtype=float)
+    m = int(per_interval)
+    if m < 4 or m & (m - 1):
+        return refined_grid(tk, m)
+    out = tk
+    while len(out) < m * (len(tk) - 1) + 1:
+        out = _halve(out)
+    return out
 
 
 @dataclass
@@ -210,13 +258,14 @@ def zero_momentum_motion(robot: Robot, t_knots, q, qd, base0, *, t_out=None,
     tk = np.asarray(t_knots, dtype=float)
     base0 = np.asarray(base0, dtype=float)
     m = max(1, int(substeps))
+    level = None
     while True:
-        grid = refined_grid(tk, m, t_out)
-        base, est = _on_grid(robot, tk, q, qd, base0, grid)
+        grid = _halve(level.grid) if level is not None and t_out is None else refined_grid(tk, m, t_out)
+        level, est = _on_grid(robot, tk, q, qd, base0, grid, level)
         err = float(est.max()) if len(est) else 0.0
         if err <= tol or 2 * m > max_substeps:
             break
         m *= 2
     if err > tol:
         log.info("base motion: error estimate %.2e > %.2e at %d steps per interval", err, tol, m)
-    return BaseMotion(t=grid, base=base, substeps=2 * m, error=err)
+    return BaseMotion(t=grid, base=level.fine[::2], substeps=2 * m, error=err)

@@ -40,30 +40,56 @@ def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
     return np.column_stack([B[:, :3], quat, Q])
 
 
-_LAST_BLOCKS: dict[int, tuple] = {}    # id(robot) -> (weak reference, samples key, blocks)
+_LAST_BLOCKS: dict[int, tuple] = {}    # id(robot) -> (weak reference, [(samples key, blocks), ...])
 _LAST_LOCK = threading.Lock()          # the service client replays on a verifier thread
+BLOCK_CACHE = 4      # crba results kept per robot (the last ones asked for)
 EIG_FLOOR = 1e-8     # sigma_mins: below this x the largest eigenvalue of J J^T, the SVD decides [-]
 
 
 def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``A = M_bb`` (K, nb, nb) symmetric, ``B = M_bq`` (K, nb, n), ``M`` (K, nv, nv, upper
-    triangle) from crba, and the base rate maps ``Z = -A^-1 B`` (K, nb, n).  The last result
-    per robot is kept (:data:`_LAST_BLOCKS`): the dense check asks for the torques and then
-    sigma_min at the same samples, and one crba pass serves both (read-only arrays)."""
+    triangle) from crba, and the base rate maps ``Z = -A^-1 B`` (K, nb, n).  The last
+    :data:`BLOCK_CACHE` results asked for per robot are kept (:data:`_LAST_BLOCKS`, read-only arrays):
+    the dense check asks for the torques and then sigma_min at the same samples, a seed's
+    check for sigma_min at its base motion's stage times, and one crba pass serves both."""
     QF = np.ascontiguousarray(QF, dtype=float)
     key = (QF.shape, QF.tobytes())
     with _LAST_LOCK:
-        last = _LAST_BLOCKS.get(id(robot))
-    if last is not None and last[0]() is robot and last[1] == key:
-        return last[2]
+        hit = _kept(robot, key)
+    if hit is not None:
+        return hit
     out = _crba_blocks(robot, QF)
     for a in out:
         a.flags.writeable = False
     with _LAST_LOCK:
         for k in [k for k, v in _LAST_BLOCKS.items() if v[0]() is None]:    # robots gone
             del _LAST_BLOCKS[k]
-        _LAST_BLOCKS[id(robot)] = (weakref.ref(robot), key, out)
+        last = _LAST_BLOCKS.get(id(robot))
+        kept = last[1][-(BLOCK_CACHE - 1):] if last is not None and last[0]() is robot else []
+        _LAST_BLOCKS[id(robot)] = (weakref.ref(robot), kept + [(key, out)])
     return out
+
+
+def _kept(robot: Robot, key):
+    """The kept blocks of ``robot`` at the samples ``key``, moved to the newest place; None
+    when not kept (call with :data:`_LAST_LOCK` held)."""
+    last = _LAST_BLOCKS.get(id(robot))
+    if last is None or last[0]() is not robot:
+        return None
+    entries = last[1]
+    for i, (k, blocks) in enumerate(entries):
+        if k == key:
+            entries.append(entries.pop(i))
+            return blocks
+    return None
+
+
+def _symmetric(U: np.ndarray) -> np.ndarray:
+    """Symmetric matrices from their upper triangles (crba fills only those). Shape (K, m, m)."""
+    S = U.copy()
+    i, j = np.triu_indices(U.shape[-1], 1)
+    S[:, j, i] = U[:, i, j]
+    return S
 
 
 def _crba_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -71,7 +97,7 @@ def _crba_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     M = np.empty((len(QF), model.nv, model.nv))
     for k, qf in enumerate(QF):
         M[k] = pin.crba(model, data, qf)
-    A = np.triu(M[:, :nb, :nb]) + np.swapaxes(np.triu(M[:, :nb, :nb], 1), 1, 2)
+    A = _symmetric(M[:, :nb, :nb])
     B = M[:, :nb, nb:]
     return A, B, M, -np.linalg.solve(A, B)
 
@@ -164,16 +190,15 @@ def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:
     QF = qfull_batch(robot, None, Q)
     A, B, M, Z = _mass_blocks(robot, QF)
     nb, n = robot.nb, robot.n
-    Mqq = np.triu(M[:, nb:, nb:]) + np.swapaxes(np.triu(M[:, nb:, nb:], 1), 1, 2)
+    Mqq = _symmetric(M[:, nb:, nb:])
     V = np.concatenate([np.einsum("kij,kj->ki", Z, QD), QD], axis=1)
     h = np.empty((len(Q), nb + n))
     for k in range(len(Q)):
         h[k] = pin.nonLinearEffects(robot.model, robot.data, QF[k], V[k])
-    # tau = H* qdd + c*,  H* = Mqq - B^T A^-1 B = Mqq + B^T Z,  c* = h_q - B^T A^-1 h_b
+    # tau = H* qdd + c*,  H* = Mqq - B^T A^-1 B = Mqq + B^T Z,  c* = h_q - B^T A^-1 h_b = h_q + Z^T h_b
     Bt = np.swapaxes(B, 1, 2)
-    Ainv_hb = np.linalg.solve(A, h[:, :nb, None])[:, :, 0]
     return (np.einsum("kij,kj->ki", Mqq + Bt @ Z, QDD) + h[:, nb:]
-            - np.einsum("kij,kj->ki", Bt, Ainv_hb))
+            + np.einsum("kji,kj->ki", Z, h[:, :nb]))
 
 
 def joint_origins(robot: Robot, bases, Q, full: bool = False) -> np.ndarray:

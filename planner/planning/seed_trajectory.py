@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ffplan.planner.errors import FFPlanError
-from ffplan.planner.model.base_motion import zero_momentum_motion
+from ffplan.planner.model.base_motion import even_times, zero_momentum_motion
 from ffplan.planner.model.batch import ee_cm_vectors, ee_positions, sigma_mins
 from ffplan.planner.model.geometry import min_clearance
 from ffplan.planner.model.robot import Robot
@@ -133,7 +133,7 @@ def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_
     """
     base0 = np.array(problem.start.base, dtype=float)
     N = len(t) - 1
-    tt = np.linspace(t[0], t[-1], N * samples + 1)
+    tt = even_times(t, samples)            # the replay's stage times: its pinocchio pass is reused
     qs, _, _ = hermite(t, q, qd, tt)
     if problem.free_floating:
         exact = bool(problem.obstacles)

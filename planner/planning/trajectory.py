@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ffplan.planner.model.batch import coms, ee_positions
 from ffplan.planner.model.robot import normalize_quaternion
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.structure import OCP
@@ -22,21 +23,22 @@ def final_time(ocp: OCP, sol: dict) -> float:
 
 
 def _free_floating_base(ocp: OCP, sol: dict, q, base) -> None:
-    """Base poses from the CM relation ``c0 = p_b + R c_loc(q)`` (in place)."""
+    """Base poses from the CM relation ``c0 = p_b + R c_loc(q)`` (in place; ``c_loc`` the CM
+    in the base frame, all knots in one pinocchio pass)."""
     robot = ocp.robot
-    ident = robot.identity_base()
+    c_loc = coms(robot, None, q)                                   # (N+1, 3) [m]
+    att = np.asarray(sol["att"], dtype=float)
+    if robot.planar:
+        th = att[:, 0]
+        c, s = np.cos(th), np.sin(th)
+        base[:, 0] = ocp.c0[0] - (c * c_loc[:, 0] - s * c_loc[:, 1])
+        base[:, 1] = ocp.c0[1] - (s * c_loc[:, 0] + c * c_loc[:, 1])
+        base[:, 2] = th
+        return
     for k in range(len(q)):
-        c_loc = robot.com(ident, q[k])
-        if robot.planar:
-            th = float(sol["att"][k, 0])
-            R = robot.base_rotation([0, 0, th])
-            pos = ocp.c0 - R @ c_loc
-            base[k] = [pos[0], pos[1], th]
-        else:
-            quat = normalize_quaternion(sol["att"][k])
-            R = robot.base_rotation(np.r_[0, 0, 0, quat])
-            base[k, :3] = ocp.c0 - R @ c_loc
-            base[k, 3:7] = quat
+        quat = normalize_quaternion(att[k])
+        base[k, :3] = ocp.c0 - robot.base_rotation(np.r_[0, 0, 0, quat]) @ c_loc[k]
+        base[k, 3:7] = quat
 
 
 def trajectory(ocp: OCP, sol: dict, T: float):
@@ -53,7 +55,7 @@ def trajectory(ocp: OCP, sol: dict, T: float):
     base = np.repeat(base0[None], N + 1, axis=0)
     if s.free_floating:
         _free_floating_base(ocp, sol, q, base)
-    ee = np.array([robot.ee_position(base[k], q[k]) for k in range(N + 1)])
+    ee = ee_positions(robot, base, q)
     return t, q, qd, base, ee
 
 
