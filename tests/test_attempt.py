@@ -18,13 +18,19 @@ from ffplan.planner.planning.attempt import (
     add_sigma_margin,
     needs_margin,
     no_start_error,
+    path_joints,
     path_sigmas,
+    plan_joints,
+    plan_sigmas,
     sigma_knots,
     sigma_start,
 )
 from ffplan.planner.planning.builds import BuildCache
+from ffplan.planner.planning.pipeline import solved_plan
 from ffplan.planner.planning.request import load_request
-from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL
+from ffplan.planner.planning.trajectory import final_time, trajectory
+from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL, dense_times
+from ffplan.planner.results.sampling import sample_plan
 
 
 def test_no_start_is_a_timeout_only_when_the_budget_is_gone():
@@ -140,6 +146,40 @@ def test_margin_is_added_when_the_path_dips_below_it_between_the_knots():
     extra, builds = {"attempts": []}, _StopAtBuild()
     assert add_sigma_margin(req, out, builds, extra) is out
     assert builds.asked is None and "sigma_resolve" not in extra
+
+
+PATH_TOL = 1e-12   # the plan's cubic Hermite vs the interval's double integrator at the same times [rad]
+
+
+def test_the_trigger_samples_the_plan_as_the_dense_check_does():
+    """plan_joints is the dense check's sampling of the solution's plan (sample_plan on the
+    plan's arrays, to the bit), for an integrator-consistent solution the double integrator of
+    path_joints to rounding; every P-th value of plan_sigmas is sigma_min at a knot, to the bit;
+    Outcome.result_sigmas is computed once per result."""
+    req = load_request("planar3-reach")
+    ocp = build_ocp(req.problem, sigma=False)
+    tr = BuildCache().get(ocp)[0].transcription
+    N, T = ocp.structure.N, req.problem.horizon.duration
+    _, q, qd, u = crossing_path(*CROSSINGS["planar3-reach"], N, N // 2, T / N)
+    x = tr.pack({"q": q, "qd": qd, "u": u, "T": T})
+    sol = tr.unpack(x)
+    plan = solved_plan(req, trajectory(ocp, sol, final_time(ocp, sol)), {}, {})
+    got = plan_joints(ocp, sol)
+    np.testing.assert_array_equal(got, sample_plan(plan, dense_times(plan.t), kinematics=False).q)
+    np.testing.assert_allclose(got, path_joints(ocp, sol), rtol=0, atol=PATH_TOL)
+    sig = plan_sigmas(ocp, sol)
+    np.testing.assert_array_equal(sig[::SAMPLES_PER_INTERVAL], sigma_knots(ocp, sol["q"]))
+    ok = SolveResult(x, np.zeros(tr.nx), np.zeros(tr.ng), 0.0, np.zeros(tr.ng), "Solve_Succeeded",
+                     "converged", 3, 0.1)
+    out = Outcome(ocp=ocp, transcription=tr, result=ok)
+    first = out.result_sigmas()
+    np.testing.assert_array_equal(first, sig)
+    assert out.result_sigmas() is first and not first.flags.writeable
+    rest = tr.pack({"q": np.tile(q[0], (N + 1, 1)), "T": T})
+    out.result = SolveResult(rest, np.zeros(tr.nx), np.zeros(tr.ng), 0.0, np.zeros(tr.ng),
+                             "Solve_Succeeded", "converged", 3, 0.1)
+    np.testing.assert_array_equal(out.result_sigmas(), plan_sigmas(ocp, tr.unpack(rest)))
+    assert out.result_sigmas().min() > first.min()
 
 
 def test_the_re_solve_rule_asks_where_the_rows_would_hold_or_the_check_would_refuse():

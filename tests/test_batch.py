@@ -118,6 +118,56 @@ def test_the_memo_keeps_the_last_few_passes(samples):
     np.testing.assert_array_equal(again, first)
 
 
+def test_a_kept_sigma_is_served_only_at_the_same_samples_and_mode(samples, monkeypatch):
+    """sigma_mins keeps its last results under the samples' exact bytes and the mode: the same
+    samples again (another array) give the same values, as a copy the caller may change, without
+    computing; samples moved by one bit, another mode or other rows are computed (pinocchio per
+    sample)."""
+    robot, Q, _, _, _ = samples
+    computed = []
+    compute = bt._sigma_mins
+    monkeypatch.setattr(bt, "_sigma_mins", lambda *a: computed.append(1) or compute(*a))
+    first = bt.sigma_mins(robot, Q + 0.0)
+    assert len(computed) <= 1                                    # an earlier test may have asked
+    computed.clear()
+    again = bt.sigma_mins(robot, Q.copy())
+    np.testing.assert_array_equal(again, first)
+    again[:] = -1.0                                              # the caller's copy
+    np.testing.assert_array_equal(bt.sigma_mins(robot, Q), first)
+    assert not computed
+    Q2 = Q.copy()
+    Q2[3, 1] = np.nextafter(Q2[3, 1], np.inf)                    # one bit off
+    moved = bt.sigma_mins(robot, Q2)
+    assert len(computed) == 1
+    np.testing.assert_allclose(moved, [mo.sigma_min(robot, q) for q in Q2], rtol=0, atol=TOL)
+    Q2[3, 1] += 0.4                                              # moved in place: not the kept array
+    np.testing.assert_allclose(bt.sigma_mins(robot, Q2), [mo.sigma_min(robot, q) for q in Q2],
+                               rtol=0, atol=TOL)
+    Q3 = Q + 0.02                                                # asked for by no other test
+    bt.sigma_mins(robot, Q3)
+    other = "position" if mo.singularity_rows(robot) == "full" else "full"
+    np.testing.assert_allclose(bt.sigma_mins(robot, Q3, free_floating=False),
+                               [mo.sigma_min(robot, q, free_floating=False) for q in Q3], rtol=0, atol=TOL)
+    np.testing.assert_allclose(bt.sigma_mins(robot, Q3, rows=other),
+                               [mo.sigma_min(robot, q, rows=other) for q in Q3], rtol=0, atol=TOL)
+    assert len(computed) == 5
+    for k in range(bt.SIGMA_CACHE):                              # pushed out by as many others
+        bt.sigma_mins(robot, Q[: k + 2] + 0.01)
+    computed.clear()
+    np.testing.assert_array_equal(bt.sigma_mins(robot, Q), first)
+    assert len(computed) == 1
+
+
+def test_sigma_of_a_sample_does_not_depend_on_the_batch(samples):
+    """The plan's metrics take sigma_min at the knots from the dense samples (every P-th one):
+    a sample's value is the same, to the bit, computed alone, in a subset or in the whole batch."""
+    robot, Q, _, _, _ = samples
+    for ff in (True, False):
+        whole = bt.sigma_mins(robot, Q, free_floating=ff)
+        np.testing.assert_array_equal(bt.sigma_mins(robot, Q[::3] + 0.0, free_floating=ff), whole[::3])
+        np.testing.assert_array_equal(bt.sigma_mins(robot, Q[5:6] + 0.0, free_floating=ff), whole[5:6])
+
+
 SINGULAR_TOL = 1e-12   # sigma_min at an exactly singular configuration, batched vs the SVD [m/rad]
 
 

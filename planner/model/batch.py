@@ -40,10 +40,53 @@ def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
     return np.column_stack([B[:, :3], quat, Q])
 
 
-_LAST_BLOCKS: dict[int, tuple] = {}    # id(robot) -> (weak reference, [(samples key, blocks), ...])
-_LAST_LOCK = threading.Lock()          # the service client replays on a verifier thread
 BLOCK_CACHE = 4      # crba results kept per robot (the last ones asked for)
+SIGMA_CACHE = 4      # sigma_mins results kept per robot (the last ones asked for)
 EIG_FLOOR = 1e-8     # sigma_mins: below this x the largest eigenvalue of J J^T, the SVD decides [-]
+
+
+class _LastResults:
+    """The last ``size`` results of a pure function of a robot's samples, per robot, under
+    exact keys (the samples' bytes); thread-safe (the service client replays on a verifier
+    thread).  Robots that are gone are forgotten (weak references)."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self._last: dict[int, tuple] = {}      # id(robot) -> (weak reference, [(key, value), ...])
+        self._lock = threading.Lock()
+
+    def get(self, robot: Robot, key):
+        """The value kept for ``robot`` under ``key``, moved to the newest place; None when
+        not kept."""
+        with self._lock:
+            last = self._last.get(id(robot))
+            if last is None or last[0]() is not robot:
+                return None
+            entries = last[1]
+            for i, (k, value) in enumerate(entries):
+                if k == key:
+                    entries.append(entries.pop(i))
+                    return value
+        return None
+
+    def put(self, robot: Robot, key, value) -> None:
+        """Keep ``value`` for ``robot`` under ``key`` (the oldest of a full list dropped)."""
+        with self._lock:
+            for k in [k for k, v in self._last.items() if v[0]() is None]:    # robots gone
+                del self._last[k]
+            last = self._last.get(id(robot))
+            kept = last[1][-(self.size - 1):] if last is not None and last[0]() is robot else []
+            self._last[id(robot)] = (weakref.ref(robot), kept + [(key, value)])
+
+
+_LAST_BLOCKS = _LastResults(BLOCK_CACHE)
+_LAST_SIGMAS = _LastResults(SIGMA_CACHE)
+
+
+def _samples_key(A: np.ndarray) -> tuple:
+    """The exact key of a float sample array: its shape and bytes (C order)."""
+    A = np.ascontiguousarray(A, dtype=float)
+    return A.shape, A.tobytes()
 
 
 def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -53,35 +96,15 @@ def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     the dense check asks for the torques and then sigma_min at the same samples, a seed's
     check for sigma_min at its base motion's stage times, and one crba pass serves both."""
     QF = np.ascontiguousarray(QF, dtype=float)
-    key = (QF.shape, QF.tobytes())
-    with _LAST_LOCK:
-        hit = _kept(robot, key)
+    key = _samples_key(QF)
+    hit = _LAST_BLOCKS.get(robot, key)
     if hit is not None:
         return hit
     out = _crba_blocks(robot, QF)
     for a in out:
         a.flags.writeable = False
-    with _LAST_LOCK:
-        for k in [k for k, v in _LAST_BLOCKS.items() if v[0]() is None]:    # robots gone
-            del _LAST_BLOCKS[k]
-        last = _LAST_BLOCKS.get(id(robot))
-        kept = last[1][-(BLOCK_CACHE - 1):] if last is not None and last[0]() is robot else []
-        _LAST_BLOCKS[id(robot)] = (weakref.ref(robot), kept + [(key, out)])
+    _LAST_BLOCKS.put(robot, key, out)
     return out
-
-
-def _kept(robot: Robot, key):
-    """The kept blocks of ``robot`` at the samples ``key``, moved to the newest place; None
-    when not kept (call with :data:`_LAST_LOCK` held)."""
-    last = _LAST_BLOCKS.get(id(robot))
-    if last is None or last[0]() is not robot:
-        return None
-    entries = last[1]
-    for i, (k, blocks) in enumerate(entries):
-        if k == key:
-            entries.append(entries.pop(i))
-            return blocks
-    return None
 
 
 def _symmetric(U: np.ndarray) -> np.ndarray:
@@ -164,8 +187,24 @@ def task_jacobians(robot: Robot, Q, bases=None, *, free_floating: bool = True,
 
 def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None = None) -> np.ndarray:
     """Smallest singular value of the mode's Jacobian at each sample (rows default
-    :func:`ffplan.planner.model.momentum.singularity_rows`) [m/rad]. Shape (K,)."""
-    J = task_jacobians(robot, Q, free_floating=free_floating, rows=rows or singularity_rows(robot))
+    :func:`ffplan.planner.model.momentum.singularity_rows`) [m/rad]. Shape (K,).
+
+    The last :data:`SIGMA_CACHE` results per robot are kept under the samples' exact bytes,
+    the mode and the rows (:data:`_LAST_SIGMAS`; a copy is returned): the singularity-margin
+    trigger on a solution and the dense check on its plan ask for the same samples."""
+    Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, dtype=float)))
+    rows = rows or singularity_rows(robot)
+    key = (_samples_key(Q), bool(free_floating), rows)
+    hit = _LAST_SIGMAS.get(robot, key)
+    if hit is None:
+        hit = _sigma_mins(robot, Q, free_floating, rows)
+        hit.flags.writeable = False
+        _LAST_SIGMAS.put(robot, key, hit)
+    return hit.copy()
+
+
+def _sigma_mins(robot: Robot, Q: np.ndarray, free_floating: bool, rows: str) -> np.ndarray:
+    J = task_jacobians(robot, Q, free_floating=free_floating, rows=rows)
     if J.shape[1] > J.shape[2]:                  # more rows than joints: J J^T is singular
         return np.linalg.svd(J, compute_uv=False)[:, -1]
     # sqrt of the least eigenvalue of J J^T (m x m, symmetric), 3x faster than the SVD of J;

@@ -7,14 +7,15 @@ singularity margin lazily: the margin constraint (``sigma_min(J*) >= eps`` at th
 midpoints and the knots, :class:`ffplan.planner.ocp.path_terms.SigmaMargin`) is costly (spatial:
 the leading minors of ``J* J*^T - eps^2 I``, whose Hessian is larger than the dynamics'), and
 for most requests it is inactive.  The OCP is therefore solved without it first; only when the
-solution's ``sigma_min`` along its joint path (:func:`path_sigmas`: the knots and the dense
-check's sample times between them) is below the margin is the structure with the constraint
-built (once, cached; a first build is set-up, not charged to the request's budget) and solved.
+solution's ``sigma_min`` along its plan (:func:`plan_sigmas`: the plan's interpolant at the
+dense check's samples, the knots and the times between them) is below the margin is the
+structure with the constraint built (once, cached; a first build is set-up, not charged to
+the request's budget) and solved.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,13 +32,14 @@ from ffplan.planner.planning.body_rows import set_body_planes
 from ffplan.planner.planning.builds import BuildCache, Built
 from ffplan.planner.planning.guess import candidates, start_point
 from ffplan.planner.planning.request import Request
-from ffplan.planner.planning.trajectory import final_time
+from ffplan.planner.planning.trajectory import final_time, knot_times
 from ffplan.planner.planning.warmstart import SolutionLibrary
-from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL
+from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL, dense_times
+from ffplan.planner.results.sampling import joint_samples
 
 __all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "keeps_body_margin", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots",
            "add_sigma_margin", "timed_out", "resolve_with", "start_bounds", "sigma_start", "path_joints",
-           "path_sigmas", "needs_margin"]
+           "path_sigmas", "plan_joints", "plan_sigmas", "needs_margin"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
 BODY_SLACK_M = 1e-6        # a path may come this much inside the arm-body margin [m]
@@ -57,6 +59,7 @@ class Outcome:
     solve_time_s: float = 0.0
     sigma_resolved: bool = False
     start: np.ndarray | None = None     # the NLP point the last attempt started from (nx,)
+    _sigmas: tuple | None = field(default=None, init=False, repr=False)   # (result, ocp, its plan_sigmas)
 
     def record(self, r: solve_mod.SolveResult, extra: dict, info: dict) -> None:
         """Count one Ipopt run and log it in ``extra["attempts"]``."""
@@ -66,6 +69,16 @@ class Outcome:
                     cpu_s=r.cpu_s)
         extra["attempts"].append(info)
         self.result = r
+
+    def result_sigmas(self) -> np.ndarray:
+        """:func:`plan_sigmas` of the last result's solution [m/rad], computed once per result
+        and OCP (the margin trigger and the plan's metrics ask for it). Shape (N P + 1,)."""
+        memo = self._sigmas
+        if memo is None or memo[0] is not self.result or memo[1] is not self.ocp:
+            sig = plan_sigmas(self.ocp, self.transcription.unpack(self.result.x))
+            sig.flags.writeable = False
+            self._sigmas = memo = (self.result, self.ocp, sig)
+        return memo[2]
 
     def solver_metrics(self) -> dict:
         """The solver figures of the plan's metrics."""
@@ -131,6 +144,26 @@ def path_sigmas(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -
     """``sigma_min`` of the motion mode's Jacobian along the joint path of :func:`path_joints`
     [m/rad]: what the dense check measures on the plan. Shape (N per_interval + 1,)."""
     return sigma_knots(ocp, path_joints(ocp, sol, per_interval))
+
+
+def plan_joints(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
+    """The joints [rad] of the plan of a solution (``sol``: its unpacked ``q, qd`` and
+    duration) at the dense check's times, sampled as the check samples the plan: its cubic
+    Hermite interpolant (:func:`ffplan.planner.results.sampling.joint_samples`) at
+    :func:`~ffplan.planner.results.dense_check.dense_times` of the knot times
+    (:func:`~ffplan.planner.planning.trajectory.knot_times`).  For a converged solution (its
+    knots integrator-consistent) the same path as :func:`path_joints` to rounding; a seed's
+    knots need :func:`path_joints`. Shape (N per_interval + 1, n)."""
+    t = knot_times(ocp, final_time(ocp, sol))
+    return joint_samples(t, sol["q"], sol["qd"], dense_times(t, per_interval))[1]
+
+
+def plan_sigmas(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
+    """``sigma_min`` of the motion mode's Jacobian along :func:`plan_joints` [m/rad]: the dense
+    check's samples of the plan, whose ``sigma_mins`` it then finds computed
+    (:func:`ffplan.planner.model.batch.sigma_mins` keeps the last results); every
+    ``per_interval``-th sample is a knot. Shape (N per_interval + 1,)."""
+    return sigma_knots(ocp, plan_joints(ocp, sol, per_interval))
 
 
 def needs_margin(sig, margin: float, per_interval: int = SAMPLES_PER_INTERVAL) -> bool:
@@ -227,7 +260,7 @@ def body_clear(ocp: OCP, sol: dict) -> bool:
 def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict,
                      piw: PIWCache | None = None) -> Outcome:
     """Re-solve with the margin constraint when the converged solution, solved without it,
-    violates it anywhere along its joint path (:func:`path_sigmas`; in place; keeps the torque
+    violates it anywhere along its plan (:func:`plan_sigmas`; in place; keeps the torque
     and body constraints the solution had; ``piw``: the PIW cache of the OCP's PIW band,
     default the process's).  ``extra["sigma_resolve"]`` records the least ``sigma_min`` along
     the path and at the knots before it [m/rad].  A solution of the structure with the margin
@@ -236,8 +269,7 @@ def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict
     r = out.result
     if not (r.converged and margin > 0) or out.ocp.structure.sigma:
         return out
-    sol = out.transcription.unpack(r.x)
-    sig = path_sigmas(out.ocp, sol)
+    sig = out.result_sigmas()
     if not needs_margin(sig, margin):
         return out
     s = out.ocp.structure

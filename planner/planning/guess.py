@@ -7,8 +7,10 @@ The guesses are tried in order (:func:`candidates`) until Ipopt converges:
    within :func:`~ffplan.planner.planning.warmstart.max_distance`;
 2. ``"seed"`` — the caller's :class:`~ffplan.planner.planning.seed.Seed`, else
    :func:`~ffplan.planner.planning.seed.make_seed` (OMPL inside the PIW or the straight line);
-   when the OMPL seed fails on a problem with obstacles, the joint-space link-obstacle seed
-   (:func:`~ffplan.planner.planning.obstacle_seed.obstacle_seed`) replaces the straight line;
+   the joint-space link-clearance seed
+   (:func:`~ffplan.planner.planning.obstacle_seed.obstacle_seed`) replaces it when the OMPL seed
+   fails on a problem with obstacles or an arm-body margin, or when it passes the spacecraft's
+   body closer than the margin (:func:`needs_clearance_seed`);
 3. ``"straight"`` — the straight joint line, a second chance from another guess (unless the
    caller gave the seed, the problem asks for the straight line, or the seed was it); it is
    tried before the seed when the seed could only be the costly reorientation seed
@@ -26,6 +28,7 @@ import numpy as np
 from ffplan.planner.analysis.piw import piw_band
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.errors import FFPlanError
+from ffplan.planner.model.body import body_clearances
 from ffplan.planner.model.simulate import hermite
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.structure import OCP
@@ -36,8 +39,8 @@ from ffplan.planner.planning.seed_trajectory import SeedError
 from ffplan.planner.planning.warmstart import Entry, SolutionLibrary, max_distance
 from ffplan.planner.results.plan import Plan
 
-__all__ = ["Candidate", "StartPoint", "straight_first", "candidates", "start_point", "guess_from_trajectory",
-           "seed_from_plan"]
+__all__ = ["Candidate", "StartPoint", "straight_first", "needs_clearance_seed", "candidates", "start_point",
+           "guess_from_trajectory", "seed_from_plan"]
 
 log = logging.getLogger(__name__)
 
@@ -94,17 +97,29 @@ def candidates(req: Request, key, feats, library: SolutionLibrary, extra: dict,
     return out + rest
 
 
+def needs_clearance_seed(problem, s: Seed) -> bool:
+    """Whether the joint-space link-clearance seed
+    (:func:`~ffplan.planner.planning.obstacle_seed.obstacle_seed`) replaces seed ``s``: the OMPL
+    seed fell back to the straight line and there are obstacles or an arm-body margin, or the
+    seed's knots come closer to the spacecraft's body than the margin (the workspace seed and
+    the straight line do not see the body)."""
+    m = problem.limits.body_clearance_m
+    if s.status == "fallback" and (problem.obstacles or m is not None):
+        return True
+    return m is not None and bool(body_clearances(problem.robot_model(), s.q).min() < m)
+
+
 def _seed_for(kind: str, req: Request, previous: Seed | None, piw: PIWCache | None) -> Seed | None:
     """The seed of a "seed" / "straight" candidate (None: the straight line was the seed)."""
     if kind == "seed":
         if req.given_seed is not None:
             return req.given_seed
         s = make_seed(req.problem, piw_cache=piw)
-        if s.status == "fallback" and req.problem.obstacles and req.remaining() > 0:
+        if needs_clearance_seed(req.problem, s) and req.remaining() > 0:
             try:
                 return obstacle_seed(req.problem, deadline=req.deadline)
             except SeedError as exc:
-                log.warning("no link-obstacle seed (%s); using the straight seed", exc)
+                log.warning("no link-clearance seed (%s); using the %s seed", exc, s.planner_name)
         return s
     if previous is not None and previous.planner_name == "straight":
         return None

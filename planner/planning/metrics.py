@@ -20,9 +20,10 @@ import pinocchio as pin
 from ffplan.planner.model.geometry import min_clearance
 from ffplan.planner.model.robot import attitude_distance, normalize_base
 from ffplan.planner.model.simulate import hermite
-from ffplan.planner.planning.attempt import Outcome, sigma_knots
+from ffplan.planner.planning.attempt import Outcome
 from ffplan.planner.planning.trajectory import fuel_claim
 from ffplan.planner.problem.spec import Problem
+from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
 
 __all__ = ["plan_metrics", "replayed_metrics", "apply_replay", "peak_metrics", "REPLAYED_KEYS",
            "goal_attitude_error", "ee_orientation_error", "clearance"]
@@ -68,7 +69,8 @@ def clearance(problem: Problem, robot, t, q, qd, base) -> float:
 
 def plan_metrics(problem: Problem, out: Outcome, sol: dict, T: float, arrays) -> dict:
     """``plan.metrics`` of a solved NLP: ``out`` the solves, ``sol`` the unpacked solution,
-    ``T`` the duration [s], ``arrays`` the plan's ``(t, q, qd, base, ee)``."""
+    ``T`` its duration [s] (:func:`~ffplan.planner.planning.trajectory.final_time`), ``arrays``
+    the plan's ``(t, q, qd, base, ee)``."""
     ocp, robot = out.ocp, out.ocp.robot
     t, q, qd, base, ee = arrays
     m = out.solver_metrics()
@@ -84,7 +86,9 @@ def plan_metrics(problem: Problem, out: Outcome, sol: dict, T: float, arrays) ->
         m.update(fuel_claim(ocp, out.transcription, sol, T))
     else:
         m["fuel"] = None
-    m["min_sigma_jstar"] = float(sigma_knots(ocp, q).min())
+    # at the knots: every P-th of the dense check's samples of the plan (the knots themselves,
+    # bitwise), whose sigma_mins the margin trigger has computed or the dense check will ask for
+    m["min_sigma_jstar"] = float(out.result_sigmas()[::SAMPLES_PER_INTERVAL].min())
     m["min_sigma_kind"] = "J*" if ocp.structure.free_floating else "fixed-base J"
     if problem.goal.base_attitude is not None:
         m["base_attitude_goal_error_rad"] = goal_attitude_error(problem, robot, base)

@@ -1,17 +1,21 @@
-"""The link-obstacle seed: a joint-space path that keeps every whole link clear of the obstacles.
+"""The link-clearance seed: a joint-space path that keeps every whole link clear of the
+obstacles and of the spacecraft's own body.
 
 The workspace seed (:mod:`ffplan.planner.planning.ompl_seed`) plans the end effector's path
 and keeps the links away with null-space motion; an obstacle on a link's sweep (a disc the
 elbow has to pass) can need the arm to change its homotopy class, which one degree of
-redundancy cannot find.  This seed plans in joint space instead:
+redundancy cannot find, and it ignores the spacecraft's body, which a goal beside the body
+can ask the arm to go around.  This seed plans in joint space instead:
 
 1. goal configurations: inverse kinematics (:func:`ffplan.planner.planning.seed.ik_goal`)
    from seeded random starts, the distinct solutions whose links clear the obstacles,
    nearest to the start first (:func:`goal_configurations`);
 2. an OMPL ``RRTConnect`` path from ``q0`` to each of the first :data:`PATHS` of them (the
    first whose replay keeps the links clear wins, else the clearest) through states within the limits,
-   above the singularity margin and with every link segment at least
-   :data:`SEED_CLEARANCE_M` from every obstacle.  The base pose of a state is the one that
+   above the singularity margin, with every link segment at least
+   :data:`SEED_CLEARANCE_M` from every obstacle and, when the problem keeps an arm-body margin
+   (``limits.body_clearance_m``), the arm :data:`BODY_SEED_FACTOR` x the margin from the body
+   (:func:`ffplan.planner.model.body.body_clearance`; less when the start is closer).  The base pose of a state is the one that
    keeps the CM at ``c0`` with the start attitude: the attitude drifts along the path
    (free-floating), which the clearance above the OCP's margin absorbs;
 3. minimum-jerk timing over the horizon and the shared replay and checks
@@ -31,6 +35,7 @@ import time
 import numpy as np
 
 from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.body import body_clearance
 from ffplan.planner.model.geometry import min_clearance
 from ffplan.planner.planning.ompl_planner import rrt_connect, set_ompl_seed
 from ffplan.planner.planning.seed import ik_goal
@@ -45,14 +50,16 @@ from ffplan.planner.planning.seed_trajectory import (
 )
 from ffplan.planner.problem.spec import Problem
 
-__all__ = ["SEED_CLEARANCE_M", "GOAL_TRIES", "DISTINCT_RAD", "PLAN_TIME_S", "PATHS", "REFINE",
+__all__ = ["SEED_CLEARANCE_M", "BODY_SEED_FACTOR", "GOAL_TRIES", "body_seed_clearance", "DISTINCT_RAD", "PLAN_TIME_S", "PATHS", "REFINE",
            "REFINE_TOL_M", "CHECK_RESOLUTION", "state_base",
            "goal_configurations", "obstacle_seed"]
 
 log = logging.getLogger(__name__)
 
 SEED_CLEARANCE_M = 0.06   # link-obstacle clearance of the seed's states [m] (2x the OCP margin)
-GOAL_TRIES = 8            # random IK starts for goal configurations
+BODY_SEED_FACTOR = 1.5    # the seed's states keep this x limits.body_clearance_m from the body [-]
+GOAL_TRIES = 16           # random IK starts for goal configurations (8 found none clear of the
+                          # body for some goals beside it, tests/test_obstacle_seed.py)
 DISTINCT_RAD = 0.3        # goal configurations closer than this (max-norm) [rad] are the same
 PLAN_TIME_S = 1.0         # OMPL time per goal configuration [s]
 CHECK_RESOLUTION = 0.01   # OMPL motion-check resolution, a fraction of the joint box's extent
@@ -71,19 +78,34 @@ def state_base(problem: Problem, robot, q) -> np.ndarray:
     return base
 
 
+def body_seed_clearance(problem: Problem, robot) -> float | None:
+    """The arm-body clearance [m] of the seed's states: :data:`BODY_SEED_FACTOR` x
+    ``limits.body_clearance_m``, or the start's own clearance when that is less (None: the
+    problem keeps no margin)."""
+    m = problem.limits.body_clearance_m
+    if m is None:
+        return None
+    return min(BODY_SEED_FACTOR * m, body_clearance(robot, np.array(problem.start.q, dtype=float)))
+
+
 def _valid(problem: Problem, robot, clearance_m: float):
     """The RRT's state test: within the limits, every link ``clearance_m`` from every obstacle
-    (at :func:`state_base`), ``sigma_min >=`` the seed margin."""
+    (at :func:`state_base`), the arm :func:`body_seed_clearance` from the body, ``sigma_min >=``
+    the seed margin."""
     lo, hi = problem.limits.lower, problem.limits.upper
     margin = seed_margin(problem)
     ff = problem.free_floating
+    body = body_seed_clearance(problem, robot)
 
     def valid(q) -> bool:
         if np.any(q < lo) or np.any(q > hi):
             return False
-        base = state_base(problem, robot, q) if ff else np.array(problem.start.base, dtype=float)
-        if min_clearance(problem.obstacles, robot, base, q) < clearance_m:
+        if body is not None and body_clearance(robot, q) < body:
             return False
+        if problem.obstacles:
+            base = state_base(problem, robot, q) if ff else np.array(problem.start.base, dtype=float)
+            if min_clearance(problem.obstacles, robot, base, q) < clearance_m:
+                return False
         return mo.sigma_min(robot, q, free_floating=ff) >= margin
 
     return valid
@@ -139,7 +161,7 @@ def _path_to(problem: Problem, robot, valid, q0, qg, time_limit_s: float, deadli
 
 def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
                   time_limit_s: float = PLAN_TIME_S, deadline: float = math.inf) -> Seed:
-    """A joint-space seed around the obstacles (module docstring).  ``time_limit_s``: OMPL's
+    """A joint-space seed around the obstacles and the body (module docstring).  ``time_limit_s``: OMPL's
     time per path; ``deadline``: ``time.perf_counter()`` [s] after which no further path or
     re-solve is started (the request's budget).
 
@@ -170,17 +192,20 @@ def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
             break
         log.info("link-obstacle seed path %d failed its check (%s)", k + 1, check.reason)
     if best is None:
-        raise SeedError(f"no joint path clear of the obstacles to {len(goals)} goal configurations",
-                        field="obstacles", value=len(problem.obstacles),
-                        allowed="a goal reachable with the links clear of the obstacles")
+        raise SeedError(f"no joint path clear of the obstacles and the body to {len(goals)} goal "
+                        "configurations", field="goal.ee_position",
+                        value=list(map(float, problem.goal.ee_position)),
+                        allowed="a goal reachable with the links clear of the obstacles and the body")
     seed, check, k, npath = best
     check.checks["max_rate_ratio"] = rate_ratio(problem, seed.qd)
     seed.record(check)
     seed.planner_name = "RRTConnect (joint space, link clearance)"
+    body = body_seed_clearance(problem, robot)
     seed.rng_seed = int(problem.solver.seed)
     seed.message = (f"joint-space RRTConnect path of {npath} waypoints to goal configuration "
                     f"{k + 1} of {len(goals)}, links >= {clearance_m} m from the obstacles at the start "
-                    f"attitude; final ee error {seed.ee_error(problem.goal.ee_position):.3e} m"
+                    f"attitude" + ("" if body is None else f", the arm >= {body:.3g} m from the body")
+                    + f"; final ee error {seed.ee_error(problem.goal.ee_position):.3e} m"
                     + ("" if check.ok else f"; check failed at {check.reason}"))
     seed.plan_time_s = time.perf_counter() - t0
     return seed

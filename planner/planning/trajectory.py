@@ -14,12 +14,17 @@ from ffplan.planner.model.robot import normalize_quaternion
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.structure import OCP
 
-__all__ = ["final_time", "trajectory", "fuel_claim"]
+__all__ = ["final_time", "knot_times", "trajectory", "fuel_claim"]
 
 
 def final_time(ocp: OCP, sol: dict) -> float:
     """The plan's duration [s]: the solution's final time when free, else the problem's."""
     return float(sol["T"][0]) if ocp.structure.free_time else ocp.duration
+
+
+def knot_times(ocp: OCP, T: float) -> np.ndarray:
+    """The plan's knot times over duration ``T`` [s] (evenly spaced). Shape (N+1,)."""
+    return np.linspace(0.0, T, ocp.structure.N + 1)
 
 
 def _free_floating_base(ocp: OCP, sol: dict, q, base) -> None:
@@ -49,7 +54,7 @@ def trajectory(ocp: OCP, sol: dict, T: float):
     """
     robot, s = ocp.robot, ocp.structure
     N = s.N
-    t = np.linspace(0.0, T, N + 1)
+    t = knot_times(ocp, T)
     q, qd = sol["q"], sol["qd"]
     base0 = np.asarray(ocp.problem.start.base, dtype=float)
     base = np.repeat(base0[None], N + 1, axis=0)
