@@ -23,6 +23,7 @@ from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.errors import FFPlanError, PlanTimeoutError, SolverFailedError
 from ffplan.planner.model.batch import sigma_mins
 from ffplan.planner.model.body import body_clearances
+from ffplan.planner.model.simulate import hermite
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.gauss import joint_path
@@ -35,7 +36,6 @@ from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.trajectory import final_time, knot_times
 from ffplan.planner.planning.warmstart import SolutionLibrary
 from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL, dense_times
-from ffplan.planner.results.sampling import joint_samples
 
 __all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "keeps_body_margin", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots",
            "add_sigma_margin", "timed_out", "resolve_with", "start_bounds", "sigma_start", "path_joints",
@@ -149,13 +149,14 @@ def path_sigmas(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -
 def plan_joints(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:
     """The joints [rad] of the plan of a solution (``sol``: its unpacked ``q, qd`` and
     duration) at the dense check's times, sampled as the check samples the plan: its cubic
-    Hermite interpolant (:func:`ffplan.planner.results.sampling.joint_samples`) at
+    Hermite interpolant (:func:`ffplan.planner.model.simulate.hermite`) at
     :func:`~ffplan.planner.results.dense_check.dense_times` of the knot times
-    (:func:`~ffplan.planner.planning.trajectory.knot_times`).  For a converged solution (its
-    knots integrator-consistent) the same path as :func:`path_joints` to rounding; a seed's
-    knots need :func:`path_joints`. Shape (N per_interval + 1, n)."""
+    (:func:`~ffplan.planner.planning.trajectory.knot_times`; the sampling's snapping of times
+    onto nearby knots leaves these as they are).  For a converged solution (its knots
+    integrator-consistent) the same path as :func:`path_joints` to rounding; a seed's knots
+    need :func:`path_joints`. Shape (N per_interval + 1, n)."""
     t = knot_times(ocp, final_time(ocp, sol))
-    return joint_samples(t, sol["q"], sol["qd"], dense_times(t, per_interval))[1]
+    return hermite(t, sol["q"], sol["qd"], dense_times(t, per_interval))[0]
 
 
 def plan_sigmas(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:

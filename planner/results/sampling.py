@@ -191,17 +191,6 @@ def joint_torques(robot: Robot, mode: str, base, q, qd, qdd) -> np.ndarray:
     return tau
 
 
-def joint_samples(t_knots, q, qd, t) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The joint interpolant of knots ``t_knots`` [s] shape (N+1,), ``q`` [rad] and ``qd``
-    [rad/s] shape (N+1, n) at times ``t`` [s] as :func:`sample_plan` samples a plan: the times
-    clipped into the knot span and snapped onto nearby knots, then the cubic Hermite
-    (:func:`ffplan.planner.model.simulate.hermite`).  ``(t, q, qd, qdd)``, shapes (K,) and
-    (K, n).  Raises InvalidRequestError for a time outside the knot span, or not finite."""
-    tk = np.asarray(t_knots, dtype=float)
-    ts = _times(tk, t)
-    return (ts, *simulate.hermite(tk, q, qd, ts))
-
-
 def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS, *, kinematics: bool = True) -> PlanSamples:
     """Sample a plan at times ``t`` [s] (shape (K,) or a scalar) inside its knot span.
 
@@ -216,7 +205,8 @@ def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS, *, kinematics: bool =
     """
     robot = plan_robot(plan)
     tk, q, qd, base = _knots(plan, robot)
-    ts, qs, qds, qdds = joint_samples(tk, q, qd, t)
+    ts = _times(tk, t)
+    qs, qds, qdds = simulate.hermite(tk, q, qd, ts)
     if kinematics:
         bs = base_path(robot, plan.mode, tk, q, qd, base[0], ts, substeps=substeps)
         ee, com = ee_positions(robot, bs, qs), coms(robot, bs, qs)
