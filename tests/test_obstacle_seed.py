@@ -1,19 +1,27 @@
 """ffplan.planner.planning.obstacle_seed: a joint-space seed around a disc on a link's sweep, and
-its place in the pipeline (it replaces the straight line when the workspace seed fails)."""
+its place in the pipeline (it replaces the straight line when the workspace seed fails); around
+the spacecraft's body for a generated spatial7 goal beside it, where the workspace seed and the
+straight joint line both pass through the body."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 from obstacle_util import PROBLEM, TIME_BUDGET_S, placements, reference_plan
+from reach_goals_util import reachable_goals
 
+from ffplan.planner.model.body import body_clearance, body_clearances
 from ffplan.planner.model.geometry import min_clearance
 from ffplan.planner.planning import obstacle_seed as os_
+from ffplan.planner.planning.guess import needs_clearance_seed
+from ffplan.planner.planning.seed import make_seed, straight_seed
 from ffplan.planner.planning.seed_trajectory import SeedError
 from ffplan.planner.planning.session import Planner
 from ffplan.planner.problem.loading import load_problem
 
 TOL_START_RAD = 1e-12     # the seed starts at the start configuration [rad]
+BESIDE_SEED, BESIDE_GOAL = 2026, 8   # tests/reach_goals_util.py spatial7-reach goal (body margin 0.02 m)
+                                     # whose IK solution nearest the start is inside the body box
 
 
 @pytest.fixture(scope="module")
@@ -69,3 +77,18 @@ def test_pipeline_uses_it_when_the_workspace_seed_fails(placed):
         assert p.verification["dense_passed"] and p.verification["dense_min_clearance_m"] >= 0
     else:                                      # a detour may need more than the 2 s horizon
         assert p.error["code"] in ("INFEASIBLE", "SOLVER_FAILED"), p.error
+
+
+def test_spatial7_seed_keeps_clear_of_the_body_where_the_others_pass_through_it():
+    goal = reachable_goals("spatial7-reach", BESIDE_GOAL + 1, BESIDE_SEED, body_margin=0.02)[BESIDE_GOAL]
+    pr = load_problem("spatial7-reach", {"goal": {"ee_position": goal}})
+    robot, margin = pr.robot_model(), pr.limits.body_clearance_m
+    assert margin is not None and body_clearance(robot, pr.start.q) > os_.BODY_SEED_FACTOR * margin
+    for other in (make_seed(pr), straight_seed(pr)):
+        assert body_clearances(robot, other.q).min() < margin and needs_clearance_seed(pr, other)
+    s = os_.obstacle_seed(pr)
+    for q in s.path:                 # the planned states keep the seed's body clearance
+        assert body_clearance(robot, q) >= os_.BODY_SEED_FACTOR * margin
+    assert body_clearances(robot, s.q).min() >= margin   # and its timed knots the margin
+    assert not needs_clearance_seed(pr, s)
+    assert "from the body" in s.message
