@@ -23,7 +23,7 @@ from ffplan.planner.ocp.blocks import get_blocks
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning import torque_limits
-from ffplan.planner.planning.session import Planner, plan
+from ffplan.planner.planning.session import plan
 from ffplan.planner.planning.torque_limits import MIN_SCALE, knot_torques, lowered_scale, path_torques
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.results.dense_check import TORQUE_REL_TOL
@@ -195,11 +195,10 @@ def test_a_bulge_between_the_knots_is_re_solved_with_lowered_bounds(monkeypatch)
     the limit along the path (and replays)."""
     goal = reachable_goals("spatial7-reach", BULGE_GOAL + 1, BULGE_SEED, body_margin=0.02)[BULGE_GOAL]
     over = {"goal": {"ee_position": goal}}
-    planner = Planner()
     monkeypatch.setattr(torque_limits, "MAX_TIGHTENINGS", 0)
-    loose = planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S)
+    loose = plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)
     monkeypatch.undo()
-    tight = planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)
+    tight = plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)
     print(f"\nspatial7 goal {np.round(goal, 3).tolist()}: rows at the knots only: "
           f"{loose.status}, peak {loose.metrics['peak_torque_ratio']:.4f}; tightened: {tight.status}, "
           f"peak {tight.metrics['peak_torque_ratio']:.4f}, {tight.extra.get('torque_resolve_tightened')}")
