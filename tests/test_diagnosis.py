@@ -221,3 +221,14 @@ def test_infeasible_duration_range_says_the_shortest_duration_and_the_limiting_j
     assert bound - GRID_SLACK_S <= p2.metrics["duration_s"] <= z
     rep = replay(_roundtrip(p2))
     assert rep.passed, rep.reasons
+
+
+def test_the_hint_names_the_body_margin_only_where_one_is_kept():
+    spatial = load_problem("spatial7-reach")
+    assert spatial.limits.body_clearance_m is not None
+    assert "limits.body_clearance_m" in diagnosis.constraint_hint(spatial)
+    assert "limits.body_clearance_m" not in diagnosis.constraint_hint(load_problem("spatial7-reach",
+                                                           {"limits": {"body_clearance_m": False}}))
+    planar = load_problem("planar3-reach")
+    assert planar.limits.body_clearance_m is None and "limits.body_clearance_m" not in diagnosis.constraint_hint(planar)
+    assert "obstacles" not in diagnosis.constraint_hint(planar)

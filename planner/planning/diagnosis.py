@@ -30,7 +30,7 @@ from ffplan.planner.results.plan import Plan
 
 __all__ = ["DIAG_FACTOR", "DIAG_MIN_BUDGET_S", "DIAG_MIN_STEP_S", "DIAG_MARGIN", "DIAG_ROUND_S",
            "DIAG_MIN_DURATION_FRACTION", "LIMIT_FRACTION", "needs_diagnosis", "diagnose",
-           "diagnose_range", "limiting_joints", "suggested_duration"]
+           "diagnose_range", "limiting_joints", "suggested_duration", "constraint_hint"]
 
 DIAG_FACTOR = 3.0            # the diagnosis re-solves at this multiple of the duration
 DIAG_MIN_BUDGET_S = 2.0      # no diagnosis with less budget left than this [s]
@@ -64,7 +64,19 @@ def _longer_failed_note(p3: Plan, problem: Problem, T: float, T3: float) -> str:
             else "check")
     return (f"; diagnosis: with duration {T3:g} s ({DIAG_FACTOR:g}x {T:g} s) it fails too "
             f"({code}): the goal may not be reachable within {T3:g} s under the problem's "
-            f"constraints; {hint} the limits (limits.rate, limits.joint) and obstacles")
+            f"constraints; {hint} {constraint_hint(problem)}")
+
+
+def constraint_hint(problem: Problem) -> str:
+    """The constraints a user may check when no duration helps: the limits, the obstacles
+    (when there are any) and the arm-body margin (when the problem keeps one)."""
+    parts = ["limits.rate", "limits.joint"]
+    if problem.obstacles:
+        parts.append("the obstacles")
+    m = problem.limits.body_clearance_m
+    if m is not None:
+        parts.append(f"limits.body_clearance_m ({m:g} m from the spacecraft body; false turns it off)")
+    return ", ".join(parts)
 
 
 def _free_time_overrides(problem: Problem, base_over: dict, T: float, T3: float) -> dict:
@@ -199,7 +211,7 @@ def _range_note(pt: Plan, problem: Problem, tmin: float, tmax: float, T3: float)
     if not pt.solved:
         code = (pt.error or {}).get("code")
         return (f"; diagnosis: no plan with any duration in [{tmin:g}, {T3:g}] s either "
-                f"(minimum time: {code}); check limits.rate, limits.joint, the obstacles"
+                f"(minimum time: {code}); check {constraint_hint(problem)}"
                 + (" or goal.base_attitude" if problem.goal.base_attitude is not None else ""))
     t_short = float(pt.metrics["duration_s"])
     why = limiting_joints(pt, problem)
