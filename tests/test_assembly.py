@@ -19,14 +19,14 @@ BODY_MARGIN_M = 0.05       # limits.body_clearance_m of the cases with the arm-b
 
 
 def _ocp(name, sigma):
-    """The OCP of ``name`` with the margin rows (``sigma`` True), the arm-body rows
-    (``"body"``), or neither."""
+    """The OCP of ``name`` with the margin rows (``sigma`` True, without the arm-body rows), the
+    arm-body rows (``"body"``), or neither."""
     if sigma == "body":
         ocp = build_ocp(load_problem(name, {"limits": {"body_clearance_m": BODY_MARGIN_M}}), body=True)
         sl = ocp.layout["planes"]          # every interval's planes its own (seeded)
         ocp.p[sl] = np.random.default_rng(9).normal(size=sl.stop - sl.start)
         return ocp
-    return build_ocp(load_problem(name), sigma=sigma)
+    return build_ocp(load_problem(name), sigma=sigma, body=False)
 
 
 @pytest.mark.parametrize("name,sigma", [("planar3-reach", False), ("planar3-time", False),

@@ -1,8 +1,8 @@
 """ffplan.planner.model.body: the spacecraft body box, which segments keep clear of it, their distance
 to it (against brute force and coal), and ``limits.body_clearance_m``: the OCP's rows keeping a plan
-clear, from the start when the problem sets the margin, added when a solution needs them with the
-default margin (ffplan.planner.planning.body_clearance; the ``default_on`` fixture turns it on
-whatever validation's current default).  The plans' clearances are checked here independently:
+clear, from the start whenever the problem keeps a margin, its own or the default (the
+``default_on`` fixture turns the default on whatever validation's current default), and kept by
+the re-solves.  The plans' clearances are checked here independently:
 pinocchio's forward kinematics (ffplan.planner.model.geometry) and coal's segment-box distance."""
 from __future__ import annotations
 
@@ -28,8 +28,8 @@ from ffplan.planner.model.body import (
 from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import get_robot
 from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning.attempt import attempt
-from ffplan.planner.planning.body_clearance import add_body_clearance, path_clearances
+from ffplan.planner.planning import torque_limits as TL
+from ffplan.planner.planning.attempt import attempt, path_joints
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.pipeline import set_up
 from ffplan.planner.planning.request import load_request
@@ -57,7 +57,7 @@ BESIDE_GOALS = 4          # reachable without swinging round the body; the first
 @pytest.fixture
 def default_on(monkeypatch):
     """The default arm-body margin on (limits.body_clearance_m left out = BODY_CLEARANCE_M; off
-    for planar robots in ffplan), so that planar3-edm and spatial7-reach exercise the lazy re-solve."""
+    for planar robots in ffplan), so that planar3-edm and spatial7-reach exercise it."""
     monkeypatch.setitem(V.DEFAULT_BODY_CLEARANCE_M, "planar", V.BODY_CLEARANCE_M)
     monkeypatch.setitem(V.DEFAULT_BODY_CLEARANCE_M, "free-flyer", V.BODY_CLEARANCE_M)
 
@@ -150,8 +150,8 @@ def test_every_kept_margin_has_rows_from_the_start(default_on):
     off = load_problem("planar3-edm", {"limits": {"body_clearance_m": False}})
     assert default.limits.body_default and default.limits.body_clearance_m == V.BODY_CLEARANCE_M
     assert not given.limits.body_default and not off.limits.body_default and off.limits.body_clearance_m is None
-    assert build_ocp(given).structure.body and not build_ocp(default).structure.body
-    assert build_ocp(default, body=True).structure.body and not build_ocp(off, body=True).structure.body
+    assert build_ocp(given).structure.body and build_ocp(default).structure.body      # any OCP keeps it
+    assert not build_ocp(default, body=False).structure.body and not build_ocp(off, body=True).structure.body
     for pr in (default, given):             # the pipeline builds both with the rows from the start
         assert set_up(Planner(), load_request(pr))[0].structure.body
     assert default.structure_key() == given.structure_key() != off.structure_key()
@@ -169,7 +169,7 @@ def test_the_rows_keep_a_plan_out_of_the_body_and_the_dense_check_catches_one_th
         p = plan("planar3-edm", over, time_budget_s=BUDGET_S, warm_start=False)
         assert p.status == "solved", p.error
         out[lim], plans[lim] = _independent_clearance(r, p), p
-        assert "body_resolve" not in p.extra and p.metrics["limits_body_clearance_m"] == (lim or None)
+        assert p.metrics["limits_body_clearance_m"] == (lim or None)
     assert out[False] == 0.0                                   # without the rows it passes through
     assert out[MARGIN_M] >= MARGIN_M - NODE_GAP_TOL_M, out
     assert plans[MARGIN_M].extra["ng"] > plans[False].extra["ng"]        # the rows from the start
@@ -185,7 +185,7 @@ def test_the_rows_keep_a_plan_out_of_the_body_and_the_dense_check_catches_one_th
 
 def test_the_default_margin_has_rows_from_the_start(default_on):
     """Seeded goals beside the body: each plan keeps the default margin, solved with the rows
-    from the start (no body re-solve); planned with the margin off, some of the same goals come
+    from the start; planned with the margin off, some of the same goals come
     closer than the margin (the rows matter)."""
     r, margin = get_robot("planar3"), V.BODY_CLEARANCE_M
     goals = [g for g in reachable_goals("planar3-edm", GOALS_DRAWN, GOALS_SEED) if g[0] > BESIDE_X_M]
@@ -196,7 +196,6 @@ def test_the_default_margin_has_rows_from_the_start(default_on):
         assert _independent_clearance(r, p) >= margin - NODE_GAP_TOL_M, g
         assert p.verification["dense_min_body_clearance_m"] >= margin - NODE_GAP_TOL_M
         assert p.metrics["limits_body_clearance_m"] == margin and p.extra["ng"] > ng
-        assert "body_resolve" not in p.extra and "body" not in [a.get("kind") for a in p.extra["attempts"]]
         off = plan("planar3-edm", {"goal": {"ee_position": g}, "limits": {"body_clearance_m": False}},
                    time_budget_s=BUDGET_S, warm_start=False)
         assert off.status == "solved" and off.extra["ng"] == ng
@@ -210,27 +209,25 @@ def _ng_without_rows() -> int:
     return BuildCache().get(build_ocp(pr, sigma=False))[0].transcription.ng
 
 
-def test_the_body_re_solve_keeps_the_constraints_the_solution_had(default_on):
-    """A crossing plan with given torque limits, solved with the singularity margin from the start
-    and without the body rows (``build_ocp(body=False)``): the body re-solve from that solution
-    keeps both."""
-    req = load_request("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL}, "limits": {"torque": 20.0}},
+def test_the_torque_re_solve_keeps_the_body_rows(default_on, monkeypatch):
+    """A crossing goal solved with the default margin's rows from the start (the pipeline's
+    set-up), then re-solved with the URDF's torque limits (the trigger replaced: any solution asks
+    for them): the re-solve keeps the rows, and its solution the margin."""
+    req = load_request("planar3-edm", {"goal": {"ee_position": CROSSING_GOAL}},
                        time_budget_s=BUDGET_S, warm_start=False)
-    ocp, builds = build_ocp(req.problem, sigma=True), BuildCache()     # without the default's rows
-    built, _ = builds.get(ocp)
-    req.start_budget()
+    planner = Planner()
+    ocp, built, _ = set_up(planner, req)
     extra: dict = {"attempts": []}
     out = attempt(req, ocp, built, SolutionLibrary(), features(req.problem), extra)
-    assert out.result.converged and out.ocp.structure.torque and out.ocp.structure.sigma
-    before = path_clearances(out.ocp, out.transcription.unpack(out.result.x))
-    assert before.shape == (10 * ocp.structure.N + 1,) and before.min() < V.BODY_CLEARANCE_M
-    out = add_body_clearance(req, out, builds, extra)
+    assert out.result.converged and ocp.structure.body and not ocp.structure.torque
+    monkeypatch.setattr(TL, "path_torque_ratio", lambda ocp, sol: 2.0)
+    out = TL.add_torque_limits(req, out, planner.builds, extra)
     s = out.ocp.structure
-    assert out.result.converged and s.body and s.torque and s.sigma
-    assert extra["body_resolve"]["min_body_clearance_before_m"] == before.min()
-    after = path_clearances(out.ocp, out.transcription.unpack(out.result.x))
-    assert after.min() >= V.BODY_CLEARANCE_M - NODE_GAP_TOL_M
-    assert add_body_clearance(req, out, builds, extra) is out and extra["attempts"][-1]["kind"] == "body"
+    assert out.result.converged and s.torque and s.body == ocp.structure.body
+    assert extra["torque_resolve"]["peak_torque_ratio_before"] == 2.0
+    assert "torque" in [a.get("kind") for a in extra["attempts"]]
+    Q = path_joints(out.ocp, out.transcription.unpack(out.result.x), CHECK_PER_INTERVAL)
+    assert min(body_clearance(out.ocp.robot, q) for q in Q) >= V.BODY_CLEARANCE_M - NODE_GAP_TOL_M
 
 
 FD_H_RAD = 1e-6             # central-difference step [rad]

@@ -149,7 +149,7 @@ def test_nlp_residuals_vanish_at_a_consistent_point(name):
     equality except the goals is zero, and the ee-goal residual is pinocchio's ee - goal."""
     pr = load_problem(name)
     robot = pr.robot_model()
-    ocp = build_ocp(pr, sigma=False)
+    ocp = build_ocp(pr, sigma=False, body=False)     # the dynamics' rows (body rows: test_body_rows)
     s = ocp.structure
     tr = gauss.transcribe(s, get_blocks(robot))
     rng = np.random.default_rng(4)

@@ -28,6 +28,7 @@ def test_structure_from_problems():
     assert o.obstacles == ("sphere",)
     sp = build_ocp(load_problem("spatial7-reach")).structure
     assert sp.att_dim == 4 and sp.attitude_goal and sp.substeps >= 1
+    assert sp.body and not build_ocp(load_problem("spatial7-reach"), body=False).structure.body   # default margin
     # lazy margin: the api asks for the structure without the constraint first
     assert build_ocp(load_problem("planar3-reach"), sigma=False).structure.sigma is False
 

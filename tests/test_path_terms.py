@@ -84,8 +84,9 @@ def test_obstacle_rows_are_exact_link_distances(kind):
 
 def _sigma_rows(problem):
     """``(F, structure, var)``: SigmaMargin's rows of one interval as a function of the interval
-    function's inputs ``(x_k, x_k+1, u_k, h, p)``, on the OCP of ``problem`` with the margin."""
-    ocp = build_ocp(problem, sigma=True)
+    function's inputs ``(x_k, x_k+1, u_k, h, p)``, on the OCP of ``problem`` with the margin
+    (without the arm-body rows)."""
+    ocp = build_ocp(problem, sigma=True, body=False)
     s = ocp.structure
     var = Variables.of(s, gauss.nodes_per_interval(s))
     ctx = gauss.Interval(s, get_blocks(ocp.robot), var, param_layout(s))

@@ -23,6 +23,7 @@ from ffplan.planner.ocp.blocks import get_blocks
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning import torque_limits
+from ffplan.planner.planning.seed import straight_seed
 from ffplan.planner.planning.session import plan
 from ffplan.planner.planning.torque_limits import MIN_SCALE, knot_torques, lowered_scale, path_torques
 from ffplan.planner.problem.loading import load_problem
@@ -35,6 +36,7 @@ BUDGET_S = 120.0         # planner budget on a loaded 2-core machine [s]
 BOUND_TOL = 1e-12        # the torque rows' bounds vs scale x limit x (1 - headroom) [N m]
 BULGE_SEED, BULGE_GOAL = 2027, 5   # tests/reach_goals_util.py spatial7-reach goal (body margin 0.02 m) whose
                                    # torques exceed the limit by ~2 % between the knots of the torque re-solve
+                                   # from the straight seed
 
 
 def _sol(robot, rng, N=4):
@@ -112,7 +114,7 @@ def test_spatial7_torque_rows_are_the_knot_torques():
     """The NLP's torque rows on spatial7 (``Blocks.torque_ff``, the base inertia inverted through
     the CM, no mass matrix) are pinocchio's knot torques of the same point, interval by interval
     (left and right knot)."""
-    ocp = build_ocp(load_problem("spatial7-reach"), sigma=False, torque=True)
+    ocp = build_ocp(load_problem("spatial7-reach"), sigma=False, torque=True, body=False)
     tr = gauss.transcribe(ocp.structure, get_blocks(ocp.robot))
     rng = np.random.default_rng(12)
     sol = _sol(ocp.robot, rng, N=ocp.structure.N)
@@ -195,10 +197,11 @@ def test_a_bulge_between_the_knots_is_re_solved_with_lowered_bounds(monkeypatch)
     the limit along the path (and replays)."""
     goal = reachable_goals("spatial7-reach", BULGE_GOAL + 1, BULGE_SEED, body_margin=0.02)[BULGE_GOAL]
     over = {"goal": {"ee_position": goal}}
+    seed = straight_seed(load_problem("spatial7-reach", over))     # the start the bulge was found from
     monkeypatch.setattr(torque_limits, "MAX_TIGHTENINGS", 0)
-    loose = plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)
+    loose = plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False, seed=seed)
     monkeypatch.undo()
-    tight = plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)
+    tight = plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False, seed=seed)
     print(f"\nspatial7 goal {np.round(goal, 3).tolist()}: rows at the knots only: "
           f"{loose.status}, peak {loose.metrics['peak_torque_ratio']:.4f}; tightened: {tight.status}, "
           f"peak {tight.metrics['peak_torque_ratio']:.4f}, {tight.extra.get('torque_resolve_tightened')}")

@@ -9,8 +9,7 @@
   segments to the box, at one configuration / many at once (exact, :func:`box_distances`).
 
 The clearance is ``limits.body_clearance_m`` (docs/problems.md); the OCP keeps it by separating
-planes (:mod:`ffplan.planner.ocp.body_planes`), with the default margin only when a solution
-needs it (:mod:`ffplan.planner.planning.body_clearance`).
+planes (:mod:`ffplan.planner.ocp.body_planes`), the default margin too.
 """
 from __future__ import annotations
 

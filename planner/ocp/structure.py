@@ -311,12 +311,10 @@ def _torque_on(problem) -> bool:
 
 
 def _body_on(problem, body: bool | None) -> int:
-    """The number of body segments with arm-body clearance rows (0: none): with ``body`` (when
-    the problem keeps a clearance), by default when the problem sets ``limits.body_clearance_m``
-    (the plan pipeline asks for the default margin's rows too, ``body=True``)."""
-    L = problem.limits
-    on = (L.body_clearance_m is not None and not L.body_default) if body is None else (
-        bool(body) and L.body_clearance_m is not None)
+    """The number of body segments with arm-body clearance rows (0: none): whenever the problem
+    keeps a clearance, its own ``limits.body_clearance_m`` or the default, unless ``body`` is
+    false."""
+    on = problem.limits.body_clearance_m is not None and (body is None or bool(body))
     return len(body_segments(problem.robot_model())) if on else 0
 
 
@@ -326,8 +324,7 @@ def first_ocp(problem, *, piw_cache: PIWCache | None = None) -> OCP:
     the problem keeps a margin, its own or the default (a first solution through the body
     makes a poor start for a re-solve around it: docs/benchmarks.md, "Duration-range goals
     with the body kept")."""
-    return build_ocp(problem, sigma=False, piw_cache=piw_cache,
-                     body=problem.limits.body_clearance_m is not None)
+    return build_ocp(problem, sigma=False, piw_cache=piw_cache)
 
 
 def structure_of(problem, *, scheme: str = "gauss", nodes: int | None = None,
@@ -425,10 +422,9 @@ def build_ocp(problem, *, scheme: str = "gauss", nodes: int | None = None,
     ``piw_cache``: the PIW cache of the PIW band (default: the process's).
     ``torque``: include the torque constraint (default: when the problem sets ``limits.torque``;
     :mod:`ffplan.planner.planning.torque_limits` adds the URDF's when a solution needs them).
-    ``body``: include the arm-body clearance rows (default: when the problem sets
-    ``limits.body_clearance_m``; ``True``: also for the default margin, as the plan pipeline
-    builds it; without them :mod:`ffplan.planner.planning.body_clearance` adds the rows when a
-    solution needs them).
+    ``body``: include the arm-body clearance rows (default: whenever the problem keeps a margin,
+    its own ``limits.body_clearance_m`` or the default; ``False``: without them, an OCP that
+    does not keep the margin, for tests of the other rows).
     """
     robot = problem.robot_model()
     w = weights(problem)

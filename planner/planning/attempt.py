@@ -237,8 +237,8 @@ def sigma_start(out: Outcome, margin: float) -> tuple[np.ndarray, str]:
     below the margin has often crossed a singular set (the spatial arm's elbow straight) between
     two knots; from there the margin rows of the two knots pull against each other and Ipopt
     crawls in tiny steps, while the seed keeps the margin all along (docs/benchmarks.md).  With the
-    arm-body rows the start must also keep the body margin: the attempt's start is often the path
-    that went through the body, which the body re-solve left."""
+    arm-body rows the start must also keep the body margin: a seed may pass through the body,
+    which the rows kept the solution out of."""
     if out.start is not None:
         sol = out.transcription.unpack(out.start)
         if path_sigmas(out.ocp, sol).min() >= margin - SIGMA_SLACK and body_clear(out.ocp, sol):

@@ -12,11 +12,8 @@
    :func:`~ffplan.planner.planning.attempt.add_sigma_margin` re-solves with the singularity
    margin when the solution violates it, and
    :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` with the URDF's torque
-   limits when the solution needs them, and last
-   :func:`~ffplan.planner.planning.body_clearance.add_body_clearance` with the arm-body rows
-   when the OCP was built without them and the solution comes too close to the spacecraft's
-   body (keeping the constraints the earlier re-solves added; a margin the problem keeps has
-   its rows from the start);
+   limits when the solution needs them (then the singularity margin again when that re-solve
+   ran); a margin from the spacecraft's body the problem keeps has its rows from the start;
 5. **plan arrays** — :func:`ffplan.planner.planning.trajectory.trajectory` and
    :func:`ffplan.planner.planning.metrics.plan_metrics`;
 6. **verify** — :func:`ffplan.planner.planning.verify.verify` (replay, goal, margin,
@@ -34,7 +31,6 @@ from ffplan.planner.analysis.piw import piw_band
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.ocp.structure import OCP, first_ocp
 from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, attempt, no_start_error
-from ffplan.planner.planning.body_clearance import add_body_clearance
 from ffplan.planner.planning.builds import Built
 from ffplan.planner.planning.diagnosis import diagnose, needs_diagnosis
 from ffplan.planner.planning.metrics import plan_metrics
@@ -141,7 +137,6 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
     out = add_torque_limits(req, out, planner.builds, extra, piw=planner.piw)
     if "torque_resolve" in extra or "torque_resolve_tightened" in extra:   # may move a knot into the margin
         out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
-    out = add_body_clearance(req, out, planner.builds, extra, piw=planner.piw)   # keeps sigma, torque
     extra["setup_time_s"] = req.setup_s          # with a first build of the margin structure
     sol = out.transcription.unpack(out.result.x)
     T = final_time(out.ocp, sol)

@@ -105,25 +105,23 @@ def path_torque_ratio(ocp, sol: dict) -> float:
 
 
 def add_torque_limits(req: Request, out: Outcome, builds: BuildCache, extra: dict,
-                      piw: PIWCache | None = None, record_in: dict | None = None,
-                      key: str = "torque_resolve") -> Outcome:
+                      piw: PIWCache | None = None) -> Outcome:
     """Re-solve with the torque constraint when the converged solution, solved without it,
     asks more than :data:`RESOLVE_RATIO` of the limits anywhere along its path
     (:func:`path_torque_ratio`; in place, keeping the solution's other constraints;
-    ``record_in[key]`` records it, default ``extra["torque_resolve"]``; ``piw``: the PIW cache
-    of the OCP's PIW band); then :func:`tighten_torque_rows` (recorded as ``key + "_tightened"``)."""
+    ``extra["torque_resolve"]`` records it; ``piw``: the PIW cache of the OCP's PIW band); then
+    :func:`tighten_torque_rows` (recorded as ``extra["torque_resolve_tightened"]``)."""
     r, s = out.result, out.ocp.structure
     if not (r.converged and req.problem.limits.torque is not None):
         return out
-    into = extra if record_in is None else record_in
     if not s.torque:
         ratio = path_torque_ratio(out.ocp, out.transcription.unpack(r.x))
         if ratio <= RESOLVE_RATIO:
             return out
-        rec = into[key] = {"peak_torque_ratio_before": ratio}
+        rec = extra["torque_resolve"] = {"peak_torque_ratio_before": ratio}
         out = resolve_with(req, out, builds, extra, rec, "torque", "the torque limits", piw,
                            sigma=s.sigma, torque=True, body=s.body)
-    return tighten_torque_rows(req, out, builds, extra, into, key + "_tightened")
+    return tighten_torque_rows(req, out, builds, extra)
 
 
 def lowered_scale(ocp, T: np.ndarray) -> np.ndarray | None:
@@ -143,12 +141,12 @@ def lowered_scale(ocp, T: np.ndarray) -> np.ndarray | None:
     return np.where(peak > RESOLVE_RATIO * lim, lowered, scale)
 
 
-def tighten_torque_rows(req: Request, out: Outcome, builds: BuildCache, extra: dict,
-                        into: dict, key: str) -> Outcome:
+def tighten_torque_rows(req: Request, out: Outcome, builds: BuildCache, extra: dict) -> Outcome:
     """Re-solve a converged solution of the torque rows whose path exceeds the limits between
     the knots with the bounds of :func:`lowered_scale` (the same NLP: nothing is built), from
-    the solution, at most :data:`MAX_TIGHTENINGS` times (in place; ``into[key]`` records the
-    peak ratios along the path before each round [-])."""
+    the solution, at most :data:`MAX_TIGHTENINGS` times (in place;
+    ``extra["torque_resolve_tightened"]`` records the peak ratios along the path before each
+    round [-])."""
     for _ in range(MAX_TIGHTENINGS):
         r = out.result
         if not (r.converged and out.ocp.structure.torque):
@@ -157,7 +155,7 @@ def tighten_torque_rows(req: Request, out: Outcome, builds: BuildCache, extra: d
         scale = lowered_scale(out.ocp, T)
         if scale is None:
             return out
-        rec = into.setdefault(key, {"peak_torque_ratio_before": []})
+        rec = extra.setdefault("torque_resolve_tightened", {"peak_torque_ratio_before": []})
         rec["peak_torque_ratio_before"].append(float(np.max(np.abs(T) / _limit(out.ocp))))
         out.ocp.torque_scale = scale
         out = resolve_with(req, out, builds, extra, rec, "torque-tighten", "the torque limits",

@@ -128,9 +128,9 @@ class Limits:
     constraint only when a solution needs it
     (:func:`ffplan.planner.planning.torque_limits.add_torque_limits`); ``body_clearance_m``: the
     arm's clearance from its spacecraft body [m] (None: off, ``limits.body_clearance_m =
-    false``); ``body_default``: it is the default one (the problem does not set it), so the OCP
-    adds its rows only when a solution needs them
-    (:func:`ffplan.planner.planning.body_clearance.add_body_clearance`).
+    false``); ``body_default``: it is the default one (the problem does not set it, and
+    :meth:`Problem.to_dict` leaves it out); the OCP keeps either with its rows from the start
+    (:func:`ffplan.planner.ocp.structure.first_ocp`).
     """
 
     joint: bool
@@ -315,7 +315,7 @@ class Problem:
 
         Includes the robot, mode, N, free final time, the objective type and
         weights, which constraints are present (attitude goal, ee orientation
-        goal, joint / torque limits, PIW band, a body clearance the problem sets,
+        goal, joint / torque limits, PIW band, a body clearance kept (the default too),
         sigma margin > 0) and the number and types of obstacles.  Start, goal
         values, duration, rate and torque values, obstacle geometry and the
         margins' values are *not* in

@@ -227,9 +227,9 @@ def validate_limits(lim: dict, robot: Robot) -> Limits:
 def _body_clearance(lim: dict, robot: Robot) -> tuple[float | None, bool]:
     """``(margin [m] or None, default)`` of ``limits.body_clearance_m``, the arm's clearance
     from its spacecraft body (:mod:`ffplan.planner.model.body`): left out,
-    :data:`DEFAULT_BODY_CLEARANCE_M` of the robot's root (``default`` true: the OCP adds its
-    rows only when a solution needs them); ``true`` for :data:`BODY_CLEARANCE_M`; ``false``
-    for none."""
+    :data:`DEFAULT_BODY_CLEARANCE_M` of the robot's root (``default`` true: kept as a given
+    margin is, left out of the problem's ``to_dict``); ``true`` for :data:`BODY_CLEARANCE_M`;
+    ``false`` for none."""
     if "body_clearance_m" not in lim:
         d = DEFAULT_BODY_CLEARANCE_M.get(robot.root)
         return d, d is not None

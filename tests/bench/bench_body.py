@@ -4,17 +4,15 @@ Prints, with the NLP built and ``warm_start=False`` (medians of whole ``plan()``
 
 * the dense check's body-clearance part on one plan of planar3-edm and spatial7-reach (the
   exact segment-box distances of every sample, :func:`ffplan.planner.model.body.box_distances`);
-* spatial7-reach with the default margin on (0.02 m, rows added when a solution needs them; on
+* spatial7-reach with the default margin on (0.02 m, its rows in the OCP from the start; on
   in ffplan for spatial robots, off for planar ones, docs/problems.md) against
-  ``limits.body_clearance_m = false``, and
-  whether the plan was re-solved;
+  ``limits.body_clearance_m = false``;
 * seeded reachable planar3-edm goals (``tests/reach_goals_util.py``, seed 13), and with
   ``--spatial-goals N`` as many spatial7-reach goals (joint targets whose arm keeps the margin
   from the body, ``reach_goals_util``), with the default margin off and on (the bench turns it
-  on and off for both kinds of robot, whatever ffplan's default): how
-  many first solutions came too close, how many of those the re-solve saved and the median
-  Ipopt iterations of the body re-solves, solved counts, the least dense clearance of the
-  solved plans, and how many goals lie inside the body box at the start base pose (no plan can
+  on and off for both kinds of robot, whatever ffplan's default): solved counts, how many
+  plans with the margin off come closer than it, the least dense clearance of the solved plans
+  with it, and how many goals lie inside the body box at the start base pose (no plan can
   keep a margin there).
   ``--quick``: 2 planar goals, no spatial7.
 """
@@ -71,11 +69,9 @@ def spatial(planner, k: int) -> None:
         planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False)   # build
         rows = _calls(planner, "spatial7-reach", over, k)
         p = rows[-1][1]
-        res = p.extra.get("body_resolve")
         print(f"spatial7-reach, {label}: whole call median {np.median([r[0] for r in rows]):.2f} s over {k}, "
-              f"{p.status}, re-solved for the body: {bool(res)}"
-              + (f" (first solution {res['min_body_clearance_before_m'] * 1e3:.1f} mm from the box)" if res else "")
-              + f", dense body clearance {p.verification.get('dense_min_body_clearance_m')}")
+              f"{p.status}, {p.extra['ng']} constraint rows, dense body clearance "
+              f"{p.verification.get('dense_min_body_clearance_m')}")
     _default_margin(False)
 
 
@@ -106,28 +102,29 @@ def goals_with_and_without(planner, name: str, n: int, body_margin: float | None
             t0 = time.perf_counter()
             p = planner.plan(name, {"goal": {"ee_position": list(map(float, g))}},
                              time_budget_s=BUDGET_S if "planar" in name else None, warm_start=False)
-            its = [a["iterations"] for a in p.extra.get("attempts", []) if a.get("kind") == "body"]
-            rows.append((p.solved, "body_resolve" in p.extra, time.perf_counter() - t0,
-                         (p.error or {}).get("code"), its[0] if its else None,
-                         p.verification.get("dense_min_body_clearance_m")))
+            rows.append((p.solved, time.perf_counter() - t0, (p.error or {}).get("code"),
+                         _plan_clearance(p) if p.solved else None))
         out[on] = rows
     _default_margin(False)
     off, on = out[False], out[True]
-    resolved = [r for r in on if r[1]]
+    from ffplan.planner.problem import validation as V
     drawn = "" if body_margin is None else f", joint targets {body_margin:g} m clear of the body"
     print(f"{name}, {n} seeded reachable goals (seed {GOALS_SEED}{drawn}): margin off {sum(r[0] for r in off)}/{n} "
-          f"solved, median call {np.median([r[2] for r in off]) * 1e3:.0f} ms; default margin on "
-          f"{sum(r[0] for r in on)}/{n} solved, median call {np.median([r[2] for r in on]) * 1e3:.0f} ms; "
-          f"{len(resolved)} first solutions closer than the margin, {sum(r[0] for r in resolved)} of them "
-          f"re-solved to a plan (median {_median([r[4] for r in resolved])} Ipopt iterations of the body re-solve); "
-          f"least dense clearance of the solved plans {_least([r[5] for r in on if r[0]])} m; failures "
-          f"{[r[3] for r in on if not r[0]]}; {_inside_body(name, goals)} goals inside the "
+          f"solved, median call {np.median([r[1] for r in off]) * 1e3:.0f} ms, "
+          f"{sum(r[3] < V.BODY_CLEARANCE_M for r in off if r[0])} closer than the margin; default margin on "
+          f"{sum(r[0] for r in on)}/{n} solved, median call {np.median([r[1] for r in on]) * 1e3:.0f} ms; "
+          f"least dense clearance of the solved plans {_least([r[3] for r in on if r[0]])} m; failures "
+          f"{[r[2] for r in on if not r[0]]}; {_inside_body(name, goals)} goals inside the "
           f"body box at the start base pose", flush=True)
 
 
-def _median(xs):
-    xs = [x for x in xs if x is not None]
-    return f"{np.median(xs):.0f}" if xs else "-"
+def _plan_clearance(p) -> float:
+    """A plan's least arm-body clearance [m] at the dense check's samples (also with the margin off)."""
+    from body_util import dense_joints
+
+    from ffplan.planner.model.body import body_clearances
+    from ffplan.planner.problem.loading import load_problem
+    return float(body_clearances(load_problem(p.problem).robot_model(), dense_joints(p)[1]).min())
 
 
 def _least(xs):
@@ -140,7 +137,7 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="2 planar goals, no spatial7")
     ap.add_argument("--goals", type=int, default=20, help="planar3-edm goals")
     ap.add_argument("--spatial-goals", type=int, default=0, help="spatial7-reach goals (each "
-                    "failed re-solve spends the problem's 30 s budget)")
+                    "failed plan spends the problem's 30 s budget)")
     ap.add_argument("--any-targets", action="store_true", help="spatial7 goals from any joint "
                     "targets, also those whose arm is in or near the body (as before 2026-12-23, third session)")
     ap.add_argument("--skip-planar", action="store_true", help="no planar3-edm goals")

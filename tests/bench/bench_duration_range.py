@@ -15,9 +15,8 @@ rate, the failures by code, and the distributions (median, quartiles, max) of th
 duration, the whole call, the Ipopt solve and the iterations, and how many solved plans pass
 through the spacecraft's body box or within 0.02 m of it (``--body-off``: planned with
 ``limits.body_clearance_m = false``).  Every failure is classified: the step that failed
-(first solve, sigma / torque / body re-solve, the verify step's checks, this script's replay),
-its code and message, and the least arm-body clearance of the solution before the body
-re-solve.
+(first solve, sigma / torque re-solve, the verify step's checks, this script's replay), its
+code, its Ipopt runs and its message.
 """
 from __future__ import annotations
 
@@ -32,8 +31,7 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 BODY_MARGIN_M = 0.02      # the spatial default arm-body margin (validation.BODY_CLEARANCE_M) [m]
-STEPS = {"sigma": "sigma re-solve", "torque": "torque re-solve", "torque-tighten": "torque tightening",
-         "body": "body re-solve"}
+STEPS = {"sigma": "sigma re-solve", "torque": "torque re-solve", "torque-tighten": "torque tightening"}
 
 
 def _q(x) -> str:
@@ -101,7 +99,7 @@ def bench(name: str, n: int, seed: int, body_off: bool = False, any_targets: boo
         code = None if ok else (p.error or {}).get("code", "REPLAY")
         codes[code] = codes.get(code, 0) + 1
         if not ok:
-            fails.append((i, failed_step(p, ok), code, p.extra.get("body_resolve", {}), p.extra.get("attempts", []),
+            fails.append((i, failed_step(p, ok), code, p.extra.get("attempts", []),
                           (p.error or {}).get("message", "")))
         rows.append((ok, m.get("duration_s"), wall, m.get("solve_time_s"), m.get("ipopt_iterations"),
                      p.extra.get("setup_time_s"), _through_body(p) if ok else None))
@@ -121,12 +119,8 @@ def bench(name: str, n: int, seed: int, body_off: bool = False, any_targets: boo
     print(f"  arm-body clearance of the solved plans (dense): {sum(c <= 0 for c in cl)} pass through the body "
           f"box, {sum(c < BODY_MARGIN_M for c in cl)} come within {BODY_MARGIN_M:g} m"
           + (" (limits.body_clearance_m = false)" if body_off else ""))
-    for i, step, code, rec, att, msg in fails:
-        c = rec.get("min_body_clearance_before_m")
-        runs = _runs(att)
-        print(f"  failure #{i}: {step}, {code}, body clearance before the body re-solve "
-              f"{'-' if c is None else f'{c:.3g} m'}{', from the attempt start' if rec.get('from_attempt_start') else ''}; "
-              f"runs [{runs}]; {msg[:300]}")
+    for i, step, code, att, msg in fails:
+        print(f"  failure #{i}: {step}, {code}; runs [{_runs(att)}]; {msg[:300]}")
 
 
 def main(argv=None) -> int:
