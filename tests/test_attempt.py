@@ -14,6 +14,9 @@ from ffplan.planner.model import momentum as mo
 from ffplan.planner.ocp.solve import SolveResult
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning.attempt import (
+    MAX_EPS_FACTOR,
+    SIGMA_SLACK,
+    raised_eps,
     Outcome,
     add_sigma_margin,
     needs_margin,
@@ -196,3 +199,15 @@ def test_the_re_solve_rule_asks_where_the_rows_would_hold_or_the_check_would_ref
         sig = ok.copy()
         sig[idx] = value
         assert needs_margin(sig, m, P) is asks, (idx, value)
+
+
+def test_raised_eps_lifts_a_sag_by_its_shortfall_up_to_a_cap():
+    margin = 0.02
+    floor = (1.0 - DENSE_SIGMA_REL_TOL) * margin
+    assert raised_eps(margin, floor, margin) is None                 # what the dense check accepts
+    assert raised_eps(margin, floor + 1e-3, margin) is None
+    e = raised_eps(margin, 0.009, margin)
+    assert e == pytest.approx(margin + (floor - 0.009) + SIGMA_SLACK, abs=1e-15) and e > margin
+    assert raised_eps(margin, 0.0, margin) == pytest.approx(margin + floor + SIGMA_SLACK, abs=1e-15)
+    assert raised_eps(MAX_EPS_FACTOR * margin, 0.0, margin) is None    # already at the cap
+    assert raised_eps(1.9 * margin, 0.0, margin) == MAX_EPS_FACTOR * margin

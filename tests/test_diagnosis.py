@@ -232,3 +232,6 @@ def test_the_hint_names_the_body_margin_only_where_one_is_kept():
     planar = load_problem("planar3-reach")
     assert planar.limits.body_clearance_m is None and "limits.body_clearance_m" not in diagnosis.constraint_hint(planar)
     assert "obstacles" not in diagnosis.constraint_hint(planar)
+    assert "solver.sigma_margin" in diagnosis.constraint_hint(planar)          # on by default
+    assert "limits.torque" not in diagnosis.constraint_hint(planar)            # the URDF's
+    assert "limits.torque" in diagnosis.constraint_hint(load_problem("planar3-time"))   # set: 5 N m

@@ -185,10 +185,12 @@ def test_lowered_scale_lowers_only_the_bulging_rows_by_their_bulge():
     scale = lowered_scale(ocp, T)
     want = np.ones((N, n))
     want[2, 1] = (row[1] - (1.03 * lim[1] - row[1])) / row[1]
-    assert np.allclose(scale, want, atol=1e-12, rtol=0)
+    assert np.allclose(scale, want, atol=BOUND_TOL, rtol=0)
     ocp.torque_scale = scale
-    T[2, 5, 1] = 3.0 * lim[1]                    # a huge bulge stops at MIN_SCALE of the last scale
-    assert lowered_scale(ocp, T)[2, 1] == pytest.approx(MIN_SCALE * want[2, 1], abs=1e-12)
+    T[2, 5, 1] = 3.0 * lim[1]                    # a huge bulge stops at MIN_SCALE of the rows' bound
+    assert lowered_scale(ocp, T)[2, 1] == pytest.approx(MIN_SCALE, abs=BOUND_TOL)
+    T[2, 5, 1] = (1.0 + 0.5 * TORQUE_REL_TOL) * lim[1]    # past the limit by what the dense check accepts
+    assert lowered_scale(ocp, T) is None
 
 
 def test_a_bulge_between_the_knots_is_re_solved_with_lowered_bounds(monkeypatch):

@@ -137,7 +137,7 @@ class OCPStructure:
     base_rate: str = "closed"   # "closed" | "algebraic" | "explicit" (module docstring)
     node_vars: bool = False     # joint angles / rates at the base-rate nodes as variables
     tol: float = 1e-8
-    max_iter: int = 500
+    max_iter: int = 3000          # solver.max_iter's default (problem.spec.SolverOptions)
     nlpsol: str = "ipopt"
 
     @property

@@ -39,9 +39,12 @@ from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_
 
 __all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "keeps_body_margin", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots",
            "add_sigma_margin", "timed_out", "resolve_with", "start_bounds", "sigma_start", "path_joints",
-           "path_sigmas", "plan_joints", "plan_sigmas", "needs_margin"]
+           "path_sigmas", "plan_joints", "plan_sigmas", "needs_margin", "MAX_SIGMA_RAISES", "MAX_EPS_FACTOR",
+           "raised_eps", "raise_sigma_margin"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
+MAX_SIGMA_RAISES = 2       # re-solves with a raised margin row when sigma_min sags between its points [-]
+MAX_EPS_FACTOR = 2.0       # the margin rows' eps is raised to this x solver.sigma_margin at most [-]
 BODY_SLACK_M = 1e-6        # a path may come this much inside the arm-body margin [m]
 
 
@@ -168,8 +171,8 @@ def plan_sigmas(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -
 
 
 def needs_margin(sig, margin: float, per_interval: int = SAMPLES_PER_INTERVAL) -> bool:
-    """Whether a solution without the margin rows needs them, from ``sig`` (:func:`path_sigmas`,
-    shape (N per_interval + 1,)): below the margin (less :data:`SIGMA_SLACK`) where the rows
+    """Whether a solution without the margin rows needs them, from ``sig`` (its ``sigma_min``
+    along the path, :func:`plan_sigmas` or :func:`path_sigmas`, shape (N per_interval + 1,)): below the margin (less :data:`SIGMA_SLACK`) where the rows
     would hold (:data:`~ffplan.planner.ocp.path_terms.SIGMA_FRACTIONS` of each interval, the
     sample nearest each), or below what the dense check accepts between them
     ((1 - :data:`~ffplan.planner.results.dense_check.DENSE_SIGMA_REL_TOL`) x the margin).  A
@@ -280,4 +283,45 @@ def add_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict
     out = resolve_with(req, out, builds, extra, extra["sigma_resolve"], "sigma", "the singularity margin",
                        piw, x0=x0, sigma=True, torque=s.torque, body=s.body)
     out.sigma_resolved = out.ocp.structure.sigma
+    return out
+
+
+def raised_eps(eps: float, sig_min: float, margin: float) -> float | None:
+    """The margin rows' ``eps`` [m/rad] for a re-solve whose path ``sigma_min`` (``sig_min``)
+    sagged below what the dense check accepts, ``(1 - DENSE_SIGMA_REL_TOL) x margin``, between
+    the rows' points: raised by the shortfall, at most :data:`MAX_EPS_FACTOR` x ``margin``
+    (None: no sag, or eps already there)."""
+    floor = (1.0 - DENSE_SIGMA_REL_TOL) * margin
+    if sig_min >= floor or eps >= MAX_EPS_FACTOR * margin:
+        return None
+    return min(eps + (floor - sig_min) + SIGMA_SLACK, MAX_EPS_FACTOR * margin)
+
+
+def raise_sigma_margin(req: Request, out: Outcome, builds: BuildCache, extra: dict) -> Outcome:
+    """Re-solve a converged solution of the margin rows whose ``sigma_min`` sags between the
+    rows' points below what the dense check accepts (:meth:`Outcome.result_sigmas`) with the
+    rows' ``eps`` raised by :func:`raised_eps` (the NLP parameter: the same NLP, nothing
+    built), from the solution, at most :data:`MAX_SIGMA_RAISES` times (in place;
+    ``extra["sigma_raised"]`` records the least ``sigma_min`` before each round and the eps
+    used [m/rad]).  A round that does not converge leaves the solution before it."""
+    margin = req.problem.solver.sigma_margin
+    for _ in range(MAX_SIGMA_RAISES):
+        r, ocp = out.result, out.ocp
+        if not (r.converged and margin > 0 and ocp.structure.sigma):
+            return out
+        i = ocp.layout["eps"].start
+        sig_min = float(out.result_sigmas().min())
+        eps = raised_eps(float(ocp.p[i]), sig_min, margin)
+        if eps is None:
+            return out
+        rec = extra.setdefault("sigma_raised", {"min_sigma_before": [], "eps": []})
+        rec["min_sigma_before"].append(sig_min)
+        rec["eps"].append(eps)
+        before = float(ocp.p[i])
+        ocp.p[i] = eps
+        out = resolve_with(req, out, builds, extra, rec, "sigma-raise", "the singularity margin",
+                           ocp=ocp)
+        if not out.result.converged:           # the solution before it, for the verify step to judge
+            out.result, ocp.p[i] = r, before
+            return out
     return out

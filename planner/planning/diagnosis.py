@@ -68,9 +68,14 @@ def _longer_failed_note(p3: Plan, problem: Problem, T: float, T3: float) -> str:
 
 
 def constraint_hint(problem: Problem) -> str:
-    """The constraints a user may check when no duration helps: the limits, the obstacles
-    (when there are any) and the arm-body margin (when the problem keeps one)."""
+    """The constraints a user may check when no duration helps: the limits (the torque limits
+    when the problem sets them), the singularity margin (when on), the obstacles (when there
+    are any) and the arm-body margin (when the problem keeps one)."""
     parts = ["limits.rate", "limits.joint"]
+    if problem.limits.torque is not None and not problem.limits.torque_default:
+        parts.append("limits.torque")
+    if problem.solver.sigma_margin > 0:
+        parts.append("solver.sigma_margin")
     if problem.obstacles:
         parts.append("the obstacles")
     m = problem.limits.body_clearance_m

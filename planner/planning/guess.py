@@ -102,7 +102,10 @@ def needs_clearance_seed(problem, s: Seed) -> bool:
     (:func:`~ffplan.planner.planning.obstacle_seed.obstacle_seed`) replaces seed ``s``: the OMPL
     seed fell back to the straight line and there are obstacles or an arm-body margin, or the
     seed's knots come closer to the spacecraft's body than the margin (the workspace seed and
-    the straight line do not see the body)."""
+    the straight line do not see the body).  On a fallback whose straight line keeps clear of
+    the body it is a choice, not a need: on seeded spatial7 goals it turned a TIMEOUT into a
+    solve and made another solve slower (docs/benchmarks.md, "Duration-range goals with the body
+    kept")."""
     m = problem.limits.body_clearance_m
     if s.status == "fallback" and (problem.obstacles or m is not None):
         return True

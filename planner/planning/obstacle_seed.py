@@ -176,9 +176,11 @@ def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
     valid = _valid(problem, robot, clearance_m)
     q0 = np.array(problem.start.q, dtype=float)
     if not valid(q0):
-        raise SeedError("the start configuration is not clear of the obstacles by the seed's "
-                        "clearance", field="start.q", value=q0.tolist(),
-                        allowed=f"links >= {clearance_m} m from every obstacle")
+        raise SeedError("the start configuration is not valid for the seed (outside the limits, "
+                        "below the singularity margin or not clear of the obstacles by the seed's "
+                        "clearance)", field="start.q", value=q0.tolist(),
+                        allowed=f"links >= {clearance_m} m from every obstacle, sigma_min >= "
+                                f"{seed_margin(problem):g}")
     goals = goal_configurations(problem, valid, rng)
     best = None
     for k, qg in enumerate(goals[:PATHS]):
@@ -190,7 +192,7 @@ def obstacle_seed(problem: Problem, *, clearance_m: float = SEED_CLEARANCE_M,
             best = (seed, check, k, npath)
         if check.ok:
             break
-        log.info("link-obstacle seed path %d failed its check (%s)", k + 1, check.reason)
+        log.info("link-clearance seed path %d failed its check (%s)", k + 1, check.reason)
     if best is None:
         raise SeedError(f"no joint path clear of the obstacles and the body to {len(goals)} goal "
                         "configurations", field="goal.ee_position",

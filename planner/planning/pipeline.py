@@ -13,7 +13,10 @@
    margin when the solution violates it, and
    :func:`~ffplan.planner.planning.torque_limits.add_torque_limits` with the URDF's torque
    limits when the solution needs them (then the singularity margin again when that re-solve
-   ran); a margin from the spacecraft's body the problem keeps has its rows from the start;
+   ran), and last :func:`~ffplan.planner.planning.attempt.raise_sigma_margin` re-solves with the
+   margin rows' eps raised where sigma_min sags between their points (then the torques are
+   checked between the knots again); a margin from the spacecraft's body the problem keeps has
+   its rows from the start;
 5. **plan arrays** — :func:`ffplan.planner.planning.trajectory.trajectory` and
    :func:`ffplan.planner.planning.metrics.plan_metrics`;
 6. **verify** — :func:`ffplan.planner.planning.verify.verify` (replay, goal, margin,
@@ -30,12 +33,12 @@ import numpy as np
 from ffplan.planner.analysis.piw import piw_band
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.ocp.structure import OCP, first_ocp
-from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, attempt, no_start_error
+from ffplan.planner.planning.attempt import Outcome, add_sigma_margin, attempt, no_start_error, raise_sigma_margin
 from ffplan.planner.planning.builds import Built
 from ffplan.planner.planning.diagnosis import diagnose, needs_diagnosis
 from ffplan.planner.planning.metrics import plan_metrics
 from ffplan.planner.planning.request import Request, load_request
-from ffplan.planner.planning.torque_limits import add_torque_limits
+from ffplan.planner.planning.torque_limits import add_torque_limits, tighten_torque_rows
 from ffplan.planner.planning.trajectory import final_time, trajectory
 from ffplan.planner.planning.verify import mark_failed, verify
 from ffplan.planner.planning.warmstart import SolutionLibrary, features
@@ -137,6 +140,10 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
     out = add_torque_limits(req, out, planner.builds, extra, piw=planner.piw)
     if "torque_resolve" in extra or "torque_resolve_tightened" in extra:   # may move a knot into the margin
         out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
+        out = tighten_torque_rows(req, out, planner.builds, extra)        # and that a torque past its limit
+    out = raise_sigma_margin(req, out, planner.builds, extra)
+    if "sigma_raised" in extra:                  # the raised margin may push a torque past its limit
+        out = tighten_torque_rows(req, out, planner.builds, extra)
     extra["setup_time_s"] = req.setup_s          # with a first build of the margin structure
     sol = out.transcription.unpack(out.result.x)
     T = final_time(out.ocp, sol)

@@ -7,10 +7,10 @@ that sets ``limits.torque`` itself is solved with the torque constraint
 limits (``limits.torque_default``) most solutions are far inside them, and the constraint (the
 free-floating ``H* qdd + c*`` at every knot) is the dearest in the NLP, so it is added only
 when the converged solution needs it: :func:`add_torque_limits` measures the solution's
-torques at the knots (numerically, pinocchio) and re-solves from it with the constraint (which
-keeps ``TORQUE_HEADROOM`` below the limits) when they exceed :data:`RESOLVE_RATIO` of the
-limits, as :func:`~ffplan.planner.planning.attempt.add_sigma_margin` does for the singularity
-margin.
+torques (numerically, pinocchio: at the knots, and along the path when a knot comes near a
+limit) and re-solves from it with the constraint (which keeps ``TORQUE_HEADROOM`` below the
+limits) when they exceed :data:`RESOLVE_RATIO` of the limits, as
+:func:`~ffplan.planner.planning.attempt.add_sigma_margin` does for the singularity margin.
 
 The rows hold at the knots; between them the torque follows the joints and rates of the
 interval's double integrator and can bulge past the limit (by a few per cent on spatial7).  The
@@ -33,7 +33,7 @@ from ffplan.planner.planning.attempt import Outcome, resolve_with
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
 from ffplan.planner.planning.trajectory import final_time
-from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL
+from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL, TORQUE_REL_TOL
 
 __all__ = ["RESOLVE_RATIO", "SCREEN_RATIO", "MAX_TIGHTENINGS", "MIN_SCALE", "knot_torques",
            "path_torques", "torque_ratio", "path_torque_ratio", "add_torque_limits",
@@ -46,7 +46,7 @@ RESOLVE_RATIO = 1.0   # re-solve with the constraint when the knot torques excee
 SCREEN_RATIO = 0.8    # knot torques all below this x the limits: the path between them is not
                       # sampled [-] (the bulge between knots is a few per cent of the limit)
 MAX_TIGHTENINGS = 3   # re-solves with lowered torque bounds, at most [-]
-MIN_SCALE = 0.5       # a torque row's bound is lowered to this x its own at the least [-]
+MIN_SCALE = 0.5       # a torque row's bound is lowered to this x the rows' bound at the least [-]
 
 
 def _torques(ocp, Q, QD, U) -> np.ndarray:
@@ -125,19 +125,20 @@ def add_torque_limits(req: Request, out: Outcome, builds: BuildCache, extra: dic
 
 
 def lowered_scale(ocp, T: np.ndarray) -> np.ndarray | None:
-    """``OCP.torque_scale`` with the bound of every interval and joint whose path torques ``T``
-    (:func:`path_torques`, shape (N, P + 1, n)) pass :data:`RESOLVE_RATIO` x the limit lowered
-    by their bulge above the knots, down to :data:`MIN_SCALE` of its own (None: the path keeps the limits).
+    """``OCP.torque_scale`` for path torques ``T`` (:func:`path_torques`, shape (N, P + 1, n))
+    that pass the limits by more than the dense check accepts (``1 + TORQUE_REL_TOL``; None:
+    they do not): the bound of every interval and joint whose path passes its limit is lowered
+    by the bulge above its knots, to :data:`MIN_SCALE` of the rows' bound at the least.
     Shape (N, n)."""
     lim = _limit(ocp)
     A = np.abs(T)
     peak = A.max(axis=1)                                  # (N, n)
-    if np.max(peak / lim) <= RESOLVE_RATIO:
+    if np.max(peak / lim) <= 1.0 + TORQUE_REL_TOL:
         return None
     bulge = np.maximum(peak - np.maximum(A[:, 0], A[:, -1]), 0.0)
     row = lim * (1.0 - TORQUE_HEADROOM)
     scale = np.ones_like(peak) if ocp.torque_scale is None else np.array(ocp.torque_scale, dtype=float)
-    lowered = np.minimum(scale, np.maximum((row - bulge) / row, MIN_SCALE * scale))
+    lowered = np.minimum(scale, np.maximum((row - bulge) / row, MIN_SCALE))
     return np.where(peak > RESOLVE_RATIO * lim, lowered, scale)
 
 
@@ -146,18 +147,25 @@ def tighten_torque_rows(req: Request, out: Outcome, builds: BuildCache, extra: d
     the knots with the bounds of :func:`lowered_scale` (the same NLP: nothing is built), from
     the solution, at most :data:`MAX_TIGHTENINGS` times (in place;
     ``extra["torque_resolve_tightened"]`` records the peak ratios along the path before each
-    round [-])."""
+    round [-]).  A round that does not converge (or finds no time left) leaves the solution
+    before it, bounds and all, for the verify step to judge."""
     for _ in range(MAX_TIGHTENINGS):
-        r = out.result
-        if not (r.converged and out.ocp.structure.torque):
+        r, ocp = out.result, out.ocp
+        if not (r.converged and ocp.structure.torque):
             return out
-        T = path_torques(out.ocp, out.transcription.unpack(r.x))
-        scale = lowered_scale(out.ocp, T)
+        sol = out.transcription.unpack(r.x)
+        if torque_ratio(ocp, sol) <= SCREEN_RATIO:
+            return out
+        T = path_torques(ocp, sol)
+        scale = lowered_scale(ocp, T)
         if scale is None:
             return out
         rec = extra.setdefault("torque_resolve_tightened", {"peak_torque_ratio_before": []})
-        rec["peak_torque_ratio_before"].append(float(np.max(np.abs(T) / _limit(out.ocp))))
-        out.ocp.torque_scale = scale
-        out = resolve_with(req, out, builds, extra, rec, "torque-tighten", "the torque limits",
-                           ocp=out.ocp)
+        rec["peak_torque_ratio_before"].append(float(np.max(np.abs(T) / _limit(ocp))))
+        before = ocp.torque_scale
+        ocp.torque_scale = scale
+        out = resolve_with(req, out, builds, extra, rec, "torque-tighten", "the torque limits", ocp=ocp)
+        if not out.result.converged:
+            out.result, ocp.torque_scale = r, before
+            return out
     return out

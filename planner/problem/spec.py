@@ -196,7 +196,8 @@ class SolverOptions:
     :mod:`ffplan.planner.planning.diagnosis`).  The defaults here are the problem file's defaults."""
 
     time_budget_s: float = 10.0
-    max_iter: int = 500
+    max_iter: int = 3000      # the wall-time budget is what bounds a solve: at 500 a margin re-solve
+                              # still converging stopped with half its budget left (docs/benchmarks.md)
     tol: float = 1e-8
     seed: int = 0
     initial_guess: str = "ompl"

@@ -31,7 +31,8 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 
 BODY_MARGIN_M = 0.02      # the spatial default arm-body margin (validation.BODY_CLEARANCE_M) [m]
-STEPS = {"sigma": "sigma re-solve", "torque": "torque re-solve", "torque-tighten": "torque tightening"}
+STEPS = {"sigma": "sigma re-solve", "torque": "torque re-solve", "torque-tighten": "torque tightening",
+         "sigma-raise": "raised margin"}
 
 
 def _q(x) -> str:
