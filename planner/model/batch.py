@@ -47,8 +47,11 @@ EIG_FLOOR = 1e-8     # sigma_mins: below this x the largest eigenvalue of J J^T,
 
 class _LastResults:
     """The last ``size`` results of a pure function of a robot's samples, per robot, under
-    exact keys (the samples' bytes); thread-safe (the service client replays on a verifier
-    thread).  Robots that are gone are forgotten (weak references)."""
+    exact keys (the samples' bytes).  The store itself is guarded by a lock (the service
+    client replays on a verifier thread); the computations that fill it use the robot's
+    ``pin.Data`` as before.  Robots that are gone are forgotten (weak references).  A robot's
+    model is taken as fixed once loaded: one changed in place (its inertias, say) would be
+    served its old results."""
 
     def __init__(self, size: int):
         self.size = size
