@@ -42,11 +42,17 @@ def case(request):
     return robot, t, q, qd, b0, ref
 
 
+def _halved(grid):
+    """``grid`` [s] with the midpoint of every step added (written out here). Shape (2 M - 1,)."""
+    out = np.empty(2 * len(grid) - 1)
+    out[::2], out[1::2] = grid, 0.5 * (grid[:-1] + grid[1:])
+    return out
+
+
 def test_vectorised_rk4_is_integrate_base(case):
     robot, t, q, qd, b0, _ = case
     grid = bm.refined_grid(t, 3)
-    stages = np.empty(2 * len(grid) - 1)
-    stages[::2], stages[1::2] = grid, 0.5 * (grid[:-1] + grid[1:])
+    stages = _halved(grid)
     qq, qqd, _ = simulate.hermite(t, q, qd, stages)
     vb = base_twists(robot, qq, qqd)
     fast = bm.integrate_twists(robot, b0, np.diff(grid), vb[::2], vb[1::2])
@@ -84,10 +90,8 @@ def test_output_times_are_on_the_grid(case):
 def _from_scratch(robot, t, q, qd, b0, grid):
     """RK4 on ``grid`` and its halved grid with every twist from pinocchio (no reuse):
     ``(poses at grid, error estimate)``."""
-    fine = np.empty(2 * len(grid) - 1)
-    fine[::2], fine[1::2] = grid, 0.5 * (grid[:-1] + grid[1:])
-    stages = np.empty(2 * len(fine) - 1)
-    stages[::2], stages[1::2] = fine, 0.5 * (fine[:-1] + fine[1:])
+    fine = _halved(grid)
+    stages = _halved(fine)
     qq, qqd, _ = simulate.hermite(t, q, qd, stages)
     vb = base_twists(robot, qq, qqd)
     b_fine = bm.integrate_twists(robot, b0, np.diff(fine), vb[::2], vb[1::2])
