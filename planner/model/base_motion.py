@@ -152,10 +152,13 @@ class _Level:
     fine: np.ndarray
 
 
-def _stage_twists(robot: Robot, t_knots, q, qd, stages: np.ndarray, prev: _Level | None) -> np.ndarray:
+def _stage_twists(robot: Robot, t_knots, q, qd, stages: np.ndarray, prev: _Level | None,
+                  states=None) -> np.ndarray:
     """Base twists at ``stages`` [s] (sorted): those at a stage time of ``prev`` (the coarser
     level) are its own, the others from pinocchio (each sample's twist depends on its time
-    alone, so the result equals the twists of all the stages). Shape (len(stages), nb)."""
+    alone, so the result equals the twists of all the stages); the joint states of the others
+    are ``states`` (:func:`zero_momentum_motion`) when its times are theirs, else the
+    Hermite interpolant's. Shape (len(stages), nb)."""
     vb = np.empty((len(stages), robot.nb))
     known = np.zeros(len(stages), dtype=bool)
     if prev is not None:
@@ -163,19 +166,23 @@ def _stage_twists(robot: Robot, t_knots, q, qd, stages: np.ndarray, prev: _Level
         known = prev.stages[i] == stages
         vb[known] = prev.vb[i[known]]
     if not known.all():
-        qq, qqd, _ = hermite(t_knots, q, qd, stages[~known])
+        times = stages[~known]
+        if states is not None and np.array_equal(states[0], times):
+            qq, qqd = states[1], states[2]
+        else:
+            qq, qqd, _ = hermite(t_knots, q, qd, times)
         vb[~known] = base_twists(robot, qq, qqd)
     return vb
 
 
-def _on_grid(robot: Robot, t_knots, q, qd, base0, grid, prev: _Level | None = None):
+def _on_grid(robot: Robot, t_knots, q, qd, base0, grid, prev: _Level | None = None, states=None):
     """``(level, error estimate per grid point)``: RK4 on ``grid`` and on the grid halved (its
     twists are a subset of the halved grid's), Richardson's estimate.  ``prev``: the level
     before (its twists are reused where the stage times agree; its halved-grid poses are the
-    coarse result when ``grid`` is its halved grid)."""
+    coarse result when ``grid`` is its halved grid); ``states``: as :func:`_stage_twists`."""
     fine = _halve(grid)
     stages = _halve(fine)                        # nodes and midpoints of the halved grid
-    vb = _stage_twists(robot, t_knots, q, qd, stages, prev)
+    vb = _stage_twists(robot, t_knots, q, qd, stages, prev, states)
     b_fine = integrate_twists(robot, base0, np.diff(fine), vb[::2], vb[1::2])
     if prev is not None and np.array_equal(grid, _halve(prev.grid)):
         b_coarse = prev.fine                     # the same RK4 on the same twists
@@ -244,7 +251,7 @@ class BaseMotion:
 
 def zero_momentum_motion(robot: Robot, t_knots, q, qd, base0, *, t_out=None,
                          tol: float = INTEGRATION_TOL, substeps: int = 1,
-                         max_substeps: int = MAX_SUBSTEPS) -> BaseMotion:
+                         max_substeps: int = MAX_SUBSTEPS, states=None) -> BaseMotion:
     """The base motion of a joint trajectory under zero momentum, error-controlled (module doc).
 
     Args:
@@ -254,6 +261,11 @@ def zero_momentum_motion(robot: Robot, t_knots, q, qd, base0, *, t_out=None,
         t_out: times inside the span that must be grid points [s]. Shape (K,).
         tol: target of the error estimate [m, rad].
         substeps: steps per knot interval to start with (doubled while the estimate exceeds tol).
+        states: ``(t, q, qd)``, the knots' :func:`~ffplan.planner.model.simulate.hermite`
+            interpolant already evaluated at times ``t`` [s] (shapes (K,), (K, n), (K, n)); used
+            as the joint states of a level's new stage times when these are ``t`` exactly (the
+            caller's check samples :func:`even_times` ``(t_knots, 4 substeps)`` are the first
+            level's stage times), instead of interpolating them again.
     """
     tk = np.asarray(t_knots, dtype=float)
     base0 = np.asarray(base0, dtype=float)
@@ -261,7 +273,7 @@ def zero_momentum_motion(robot: Robot, t_knots, q, qd, base0, *, t_out=None,
     level = None
     while True:
         grid = _halve(level.grid) if level is not None and t_out is None else refined_grid(tk, m, t_out)
-        level, est = _on_grid(robot, tk, q, qd, base0, grid, level)
+        level, est = _on_grid(robot, tk, q, qd, base0, grid, level, states)
         err = float(est.max()) if len(est) else 0.0
         if err <= tol or 2 * m > max_substeps:
             break

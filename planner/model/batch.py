@@ -23,7 +23,8 @@ from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms", "ee_cm_vectors",
-           "task_jacobians", "sigma_mins", "reduced_torques", "joint_origins", "base_frame_points"]
+           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "joint_origins",
+           "base_frame_points"]
 
 
 def _identity(robot: Robot, K: int) -> np.ndarray:
@@ -176,16 +177,33 @@ def task_jacobians(robot: Robot, Q, bases=None, *, free_floating: bool = True,
                    rows: str = "position") -> np.ndarray:
     """J* (free-floating) or the fixed-base J_q (free-flying) at each sample, rows as
     :func:`ffplan.planner.model.momentum.generalized_jacobian`. Shape (K, m, n)."""
+    return _task_jacobians(robot, Q, bases, free_floating, rows, False)[0]
+
+
+def _task_jacobians(robot: Robot, Q, bases, free_floating: bool, rows: str,
+                    ee_cm: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`task_jacobians` and, with ``ee_cm``, :func:`ee_cm_vectors` from the same pass
+    over the samples (the same pinocchio calls per sample, so the same numbers; ``bases``
+    must then be None)."""
     QF = qfull_batch(robot, bases, Q)
     model, data, fid, nb = robot.model, robot.data, robot.ee_id, robot.nb
     J = np.empty((len(QF), 6, model.nv))
-    for k, qf in enumerate(QF):
-        J[k] = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
+    V = None
+    if ee_cm:
+        P, C = np.empty((len(QF), 3)), np.empty((len(QF), 3))
+        for k, qf in enumerate(QF):
+            J[k] = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
+            C[k] = pin.centerOfMass(model, data, qf)          # runs the forward kinematics
+            P[k] = pin.updateFramePlacement(model, data, fid).translation
+        V = (P - C)[:, :robot.ee_dim]
+    else:
+        for k, qf in enumerate(QF):
+            J[k] = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
     J = J[:, _row_index(robot, rows)]
     if not free_floating:
-        return J[:, :, nb:]
+        return J[:, :, nb:], V
     Z = base_rate_maps(robot, Q)
-    return J[:, :, nb:] + J[:, :, :nb] @ Z
+    return J[:, :, nb:] + J[:, :, :nb] @ Z, V
 
 
 def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None = None) -> np.ndarray:
@@ -206,8 +224,26 @@ def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None 
     return hit.copy()
 
 
+def sigma_mins_and_ee_cm(robot: Robot, Q, *, free_floating: bool = True,
+                         rows: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(sigma_mins(robot, Q, ...), ee_cm_vectors(robot, Q))`` in one pass over the samples
+    (a seed's check needs both at its samples). Shapes (K,), (K, 2|3)."""
+    Q = np.ascontiguousarray(np.atleast_2d(np.asarray(Q, dtype=float)))
+    rows = rows or singularity_rows(robot)
+    J, V = _task_jacobians(robot, Q, None, free_floating, rows, True)
+    sig = _smallest_singular_values(J)
+    kept = sig.copy()
+    kept.flags.writeable = False
+    _LAST_SIGMAS.put(robot, (_samples_key(Q), bool(free_floating), rows), kept)
+    return sig, V
+
+
 def _sigma_mins(robot: Robot, Q: np.ndarray, free_floating: bool, rows: str) -> np.ndarray:
-    J = task_jacobians(robot, Q, free_floating=free_floating, rows=rows)
+    return _smallest_singular_values(task_jacobians(robot, Q, free_floating=free_floating, rows=rows))
+
+
+def _smallest_singular_values(J: np.ndarray) -> np.ndarray:
+    """The smallest singular value of each of the Jacobians ``J`` (K, m, n). Shape (K,)."""
     if J.shape[1] > J.shape[2]:                  # more rows than joints: J J^T is singular
         return np.linalg.svd(J, compute_uv=False)[:, -1]
     # sqrt of the least eigenvalue of J J^T (m x m, symmetric), 3x faster than the SVD of J;

@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
 from ffplan.planner.analysis.piw import piw_band
@@ -170,7 +171,7 @@ def _twist_guess(s, tr, qq, qqd, u, h) -> tuple[np.ndarray, np.ndarray]:
     """Node base twists and jet-wrench slacks from the transcription's own node values (all
     intervals in one mapped call). Shapes (N, ...)."""
     N = s.N
-    V, W = _mapped(tr, "node_values", N)(qq[:-1].T, qqd[:-1].T, u.T, np.full((1, N), h))
+    V, W = _mapped(tr, "node_values", N)(_interval_inputs(qq, qqd, u, h))
     V, W = np.asarray(V), np.abs(np.asarray(W))
     ang = slice(2, 3) if s.planar else slice(3, 6)
     if s.base_rate != "algebraic":
@@ -183,14 +184,29 @@ def _twist_guess(s, tr, qq, qqd, u, h) -> tuple[np.ndarray, np.ndarray]:
 
 def _mapped(tr: gauss.Transcription, name: str, N: int):
     """``tr``'s per-interval helper ``name`` over all ``N`` intervals in one call (cached on
-    ``tr``): ``step_att`` accumulates the attitude (``mapaccum``), ``node_values`` is mapped."""
+    ``tr``): ``step_att`` accumulates the attitude (``mapaccum``), ``node_values`` is mapped.
+    Its per-interval inputs ``(q, qd, u, h)`` come as one matrix, :func:`_interval_inputs`
+    (each numpy argument of a CasADi call costs a conversion, ~20 us); ``step_att``'s start
+    attitude follows."""
     cache = tr.mapped
-    F = cache.get((name, N))
+    key = (name, N, "stacked")
+    F = cache.get(key)
     if F is None:
         f = getattr(tr, name)
-        F = cache[(name, N)] = (f.mapaccum(f"{name}_all", N, [4], [0]) if name == "step_att"
-                                else f.map(N))
+        M = f.mapaccum(f"{name}_all", N, [4], [0]) if name == "step_att" else f.map(N)
+        sizes = [f.size1_in(i) for i in range(4)]
+        Z = ca.MX.sym("z", sum(sizes), N)
+        rest = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(4, f.n_in())]
+        parts = ca.vertsplit(Z, np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist())
+        F = cache[key] = ca.Function(f"{name}_stacked", [Z, *rest], M.call(parts + rest))
     return F
+
+
+def _interval_inputs(qq, qqd, u, h: float) -> np.ndarray:
+    """The stacked per-interval inputs of :func:`_mapped`: ``[q; qd; u; h]`` at the start of
+    each interval. Shape (3n+1, N)."""
+    N = len(u)
+    return np.vstack([qq[:-1].T, qqd[:-1].T, u.T, np.full((1, N), h)])
 
 
 def guess_from_trajectory(ocp: OCP, tr: gauss.Transcription, t, q, qd, T: float | None = None) -> dict:
@@ -217,7 +233,7 @@ def guess_from_trajectory(ocp: OCP, tr: gauss.Transcription, t, q, qd, T: float 
     guess = {"q": qq, "qd": qqd, "u": u, "T": [T]}
     if s.att_dim:
         att0 = np.atleast_1d(np.asarray(ocp.att0, dtype=float))
-        A = _mapped(tr, "step_att", N)(qq[:-1].T, qqd[:-1].T, u.T, np.full((1, N), h), att0)
+        A = _mapped(tr, "step_att", N)(_interval_inputs(qq, qqd, u, h), att0)
         guess["att"] = np.vstack([att0, np.asarray(A).T])
     if s.free_floating and s.node_vars:
         guess["qn"] = _node_guess(s, tr, qq, qqd, u, h)

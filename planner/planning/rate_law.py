@@ -172,13 +172,17 @@ class TrackingLaw:
                                                       ca.vertcat(k1, s1)])
 
     def integrator(self, steps: int) -> ca.Function:
-        """``steps`` midpoint steps in one call: ``(x0, REF (8, steps), P (np, steps)) -> (X
-        (nx, steps), OUT (n + 1, steps))``."""
+        """``steps`` midpoint steps in one call: ``(x0, [REF (8, steps); P (np, steps)]) -> (X
+        (nx, steps), OUT (n + 1, steps))`` (the references and parameters stacked: each numpy
+        argument of a CasADi call costs a conversion, ~20 us)."""
         with _LOCK:
             step, level = self.evaluated_step()
             F = self._maps.get((steps, level))
             if F is None:
-                F = self._maps[(steps, level)] = step.mapaccum("seed_track", steps)
+                acc = step.mapaccum("seed_track", steps)
+                x0, rp = ca.MX.sym("x0", self.nx), ca.MX.sym("ref_p", self.nref + self.np, steps)
+                F = self._maps[(steps, level)] = ca.Function(
+                    "seed_track_stacked", [x0, rp], acc.call([x0, rp[:self.nref, :], rp[self.nref:, :]]))
             return F
 
     def evaluated_step(self) -> tuple[ca.Function, str]:
@@ -258,7 +262,7 @@ def track_path_compiled(problem: Problem, robot: Robot, path: Polyline, margin: 
                          + [obstacle_parameters(o, True) for o in problem.obstacles])
     base0 = np.asarray(problem.start.base, dtype=float)
     x0 = np.concatenate([problem.start.q, base0])
-    X, OUT = law.integrator(steps)(x0, REF, np.tile(par[:, None], (1, steps)))
+    X, OUT = law.integrator(steps)(x0, np.vstack([REF, np.tile(par[:, None], (1, steps))]))
     X, OUT = np.asarray(X), np.asarray(OUT)
     n = robot.n
     Q = np.vstack([problem.start.q, X[:n].T])

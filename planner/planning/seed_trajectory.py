@@ -19,7 +19,7 @@ import numpy as np
 
 from ffplan.planner.errors import FFPlanError
 from ffplan.planner.model.base_motion import even_times, zero_momentum_motion
-from ffplan.planner.model.batch import ee_cm_vectors, ee_positions, sigma_mins
+from ffplan.planner.model.batch import ee_positions, sigma_mins, sigma_mins_and_ee_cm
 from ffplan.planner.model.geometry import min_clearance
 from ffplan.planner.model.robot import Robot
 from ffplan.planner.model.simulate import free_floating, hermite
@@ -133,12 +133,12 @@ def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_
     """
     base0 = np.array(problem.start.base, dtype=float)
     N = len(t) - 1
-    tt = even_times(t, samples)            # the replay's stage times: its pinocchio pass is reused
-    qs, _, _ = hermite(t, q, qd, tt)
+    tt = even_times(t, samples)            # the replay's stage times: its states and pinocchio pass reused
+    qs, qds, _ = hermite(t, q, qd, tt)
     if problem.free_floating:
         exact = bool(problem.obstacles)
         bm = zero_momentum_motion(robot, t, q, qd, base0, t_out=tt if exact else None,
-                                  tol=REPLAY_TOL, substeps=1)
+                                  tol=REPLAY_TOL, substeps=1, states=(tt, qs, qds))
         kb = bm.at(t)
         bs = bm.at(tt) if exact else _interpolated(robot, t, kb, tt)
         return KnotReplay(kb, ee_positions(robot, kb, q), tt, qs, bs)
@@ -169,17 +169,18 @@ def check_samples(problem: Problem, robot: Robot, rep: KnotReplay, band, margin:
     """Check the dense samples of a replay: sigma_min, joint limits, clearance, PIW band."""
     qs, bases = rep.q, rep.base
     ff = problem.free_floating
-    sig = sigma_mins(robot, qs, free_floating=ff)
+    if band is not None:            # sigma_min and R(q) from one pinocchio pass
+        sig, v = sigma_mins_and_ee_cm(robot, qs, free_floating=ff)
+        R = np.linalg.norm(v, axis=1)
+        piw = (R >= band[0]) & (R <= band[1])
+    else:
+        sig = sigma_mins(robot, qs, free_floating=ff)
+        R = None
+        piw = np.ones(len(qs), dtype=bool)
     lim = problem.limits
     within = np.all((qs >= lim.lower - JOINT_TOL_RAD) & (qs <= lim.upper + JOINT_TOL_RAD), axis=1)
     clear = (np.array([min_clearance(problem.obstacles, robot, b, qq) for b, qq in zip(bases, qs)])
              if problem.obstacles else np.full(len(qs), np.inf))
-    if band is not None:
-        R = np.linalg.norm(ee_cm_vectors(robot, qs), axis=1)
-        piw = (R >= band[0]) & (R <= band[1])
-    else:
-        R = None
-        piw = np.ones(len(qs), dtype=bool)
     checks = {"min_sigma": float(sig.min()), "sigma_required": float(margin),
               "joint_limits_ok": bool(within.all()), "min_clearance_m": float(clear.min()),
               "in_piw": None if band is None else bool(piw.all()), "samples": int(len(qs)),
