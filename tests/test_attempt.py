@@ -14,6 +14,7 @@ from ffplan.planner.model import momentum as mo
 from ffplan.planner.ocp.solve import SolveResult
 from ffplan.planner.ocp.structure import build_ocp
 from ffplan.planner.planning.attempt import (
+    CROSSING_FRACTION,
     MAX_EPS_FACTOR,
     SIGMA_SLACK,
     raised_eps,
@@ -208,6 +209,8 @@ def test_raised_eps_lifts_a_sag_by_its_shortfall_up_to_a_cap():
     assert raised_eps(margin, floor + 1e-3, margin) is None
     e = raised_eps(margin, 0.009, margin)
     assert e == pytest.approx(margin + (floor - 0.009) + SIGMA_SLACK, abs=1e-15) and e > margin
-    assert raised_eps(margin, 0.0, margin) == pytest.approx(margin + floor + SIGMA_SLACK, abs=1e-15)
-    assert raised_eps(MAX_EPS_FACTOR * margin, 0.0, margin) is None    # already at the cap
-    assert raised_eps(1.9 * margin, 0.0, margin) == MAX_EPS_FACTOR * margin
+    low = CROSSING_FRACTION * margin                                  # the deepest sag it lifts
+    assert raised_eps(margin, low, margin) == pytest.approx(margin + floor - low + SIGMA_SLACK, abs=1e-15)
+    assert raised_eps(margin, 0.5 * low, margin) is None             # a crossing: no raise
+    assert raised_eps(MAX_EPS_FACTOR * margin, low, margin) is None   # already at the cap
+    assert raised_eps(1.9 * margin, low, margin) == MAX_EPS_FACTOR * margin

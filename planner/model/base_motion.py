@@ -64,18 +64,26 @@ def _rotate(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def _rot2(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
     c, s = np.cos(theta), np.sin(theta)
-    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1]], axis=-1)
+    out = np.empty(v.shape)
+    v0, v1 = v[..., 0], v[..., 1]
+    np.subtract(c * v0, s * v1, out=out[..., 0])
+    np.add(s * v0, c * v1, out=out[..., 1])
+    return out
 
 
 def _planar(base0, h, vb, vm) -> np.ndarray:
     w1, wm, w4 = vb[:-1, 2], vm[:, 2], vb[1:, 2]
-    dth = h / 6 * (w1 + 4 * wm + w4)
-    th = base0[2] + np.concatenate([[0.0], np.cumsum(dth)])
+    K = len(h)
+    out = np.empty((K + 1, 3))             # [p, th]; the sums as base0 + [0, cumsum(...)]
+    out[0] = 0.0
+    np.cumsum(h / 6 * (w1 + 4 * wm + w4), out=out[1:, 2])
+    out[:, 2] += base0[2]
     # stage angles relative to the step's start: h/2 w1, h/2 wm, h wm (k2, k3, k4)
     d = h[:, None] / 6 * (vb[:-1, :2] + 2 * _rot2(h / 2 * w1, vm[:, :2])
                           + 2 * _rot2(h / 2 * wm, vm[:, :2]) + _rot2(h * wm, vb[1:, :2]))
-    p = base0[:2] + np.concatenate([[np.zeros(2)], np.cumsum(_rot2(th[:-1], d), axis=0)])
-    return np.column_stack([p, th])
+    np.cumsum(_rot2(out[:-1, 2], d), axis=0, out=out[1:, :2])
+    out[:, :2] += base0[:2]
+    return out
 
 
 def _spatial(base0, h, vb, vm) -> np.ndarray:

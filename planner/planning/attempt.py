@@ -40,11 +40,14 @@ from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_
 __all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "keeps_body_margin", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots",
            "add_sigma_margin", "timed_out", "resolve_with", "start_bounds", "sigma_start", "path_joints",
            "path_sigmas", "plan_joints", "plan_sigmas", "needs_margin", "MAX_SIGMA_RAISES", "MAX_EPS_FACTOR",
-           "raised_eps", "raise_sigma_margin"]
+           "CROSSING_FRACTION", "raised_eps", "raise_sigma_margin"]
 
 SIGMA_SLACK = 1e-6         # sigma_min may undershoot the margin by this [m/rad]
 MAX_SIGMA_RAISES = 2       # re-solves with a raised margin row when sigma_min sags between its points [-]
 MAX_EPS_FACTOR = 2.0       # the margin rows' eps is raised to this x solver.sigma_margin at most [-]
+CROSSING_FRACTION = 0.1    # sigma_min below this x the margin between the rows' points is a crossing of
+                           # the singular set, not a sag: no raised margin lifts it [-] (seen: crossings
+                           # 3e-4 and 6e-4, sags 0.004 and 0.009 for a 0.02 margin; docs/benchmarks.md)
 BODY_SLACK_M = 1e-6        # a path may come this much inside the arm-body margin [m]
 
 
@@ -290,9 +293,9 @@ def raised_eps(eps: float, sig_min: float, margin: float) -> float | None:
     """The margin rows' ``eps`` [m/rad] for a re-solve whose path ``sigma_min`` (``sig_min``)
     sagged below what the dense check accepts, ``(1 - DENSE_SIGMA_REL_TOL) x margin``, between
     the rows' points: raised by the shortfall, at most :data:`MAX_EPS_FACTOR` x ``margin``
-    (None: no sag, or eps already there)."""
+    (None: no sag, a crossing (:data:`CROSSING_FRACTION`), or eps already at the cap)."""
     floor = (1.0 - DENSE_SIGMA_REL_TOL) * margin
-    if sig_min >= floor or eps >= MAX_EPS_FACTOR * margin:
+    if sig_min >= floor or sig_min < CROSSING_FRACTION * margin or eps >= MAX_EPS_FACTOR * margin:
         return None
     return min(eps + (floor - sig_min) + SIGMA_SLACK, MAX_EPS_FACTOR * margin)
 
