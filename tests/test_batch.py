@@ -55,6 +55,25 @@ def test_jacobians_and_sigma(samples):
                                    [mo.sigma_min(robot, q, free_floating=ff) for q in Q], rtol=0, atol=TOL)
 
 
+def test_sigma_and_ee_cm_in_one_pass(samples):
+    """The seed check's one pass gives the per-sample functions' sigma_min and p_E - c, the
+    same numbers, to the bit, as the two batched functions, and keeps its sigma_min."""
+    robot, Q, _, _, _ = samples
+    for ff in (True, False):
+        Qs = Q + (0.01 if ff else 0.02)        # samples not asked for before: no kept result
+        sig, v = bt.sigma_mins_and_ee_cm(robot, Qs, free_floating=ff)
+        np.testing.assert_allclose(sig, [mo.sigma_min(robot, q, free_floating=ff) for q in Qs],
+                                   rtol=0, atol=TOL)
+        np.testing.assert_allclose(v, [mo.ee_cm_vector(robot, q) for q in Qs], rtol=0, atol=TOL)
+        np.testing.assert_array_equal(v, bt.ee_cm_vectors(robot, Qs))
+        kept = bt.sigma_mins(robot, Qs, free_floating=ff)                 # served from the memo
+        np.testing.assert_array_equal(kept, sig)
+        bt._LAST_SIGMAS.put(robot, ("other",), np.zeros(1))               # push it out ...
+        for _ in range(bt.SIGMA_CACHE):
+            bt._LAST_SIGMAS.put(robot, (object(),), np.zeros(1))
+        np.testing.assert_array_equal(bt.sigma_mins(robot, Qs, free_floating=ff), sig)   # ... recomputed
+
+
 def test_reduced_torques(samples):
     robot, Q, QD, QDD, _ = samples
     ref = np.array([mo.reduced_inertia(robot, q) @ a + mo.reduced_bias(robot, q, v)
