@@ -126,3 +126,23 @@ def test_even_times_are_the_first_stage_times(case):
     for k in (1, 3, 4, 8, 10):
         np.testing.assert_allclose(bm.even_times(t, k), np.linspace(t[0], t[-1], k * (len(t) - 1) + 1),
                                    rtol=0, atol=1e-14)
+
+
+def test_given_states_at_the_first_stage_times_are_used(case, monkeypatch):
+    """Joint states given at the first level's stage times (a seed's check samples) replace
+    its interpolation, with the same result to the bit; states at other times are not used."""
+    robot, t, q, qd, b0, _ = case
+    plain = bm.zero_momentum_motion(robot, t, q, qd, b0, tol=TOLS[1])
+    tt = bm.even_times(t, 4)
+    qs, qds, _ = simulate.hermite(t, q, qd, tt)
+    asked = []
+    interpolate = bm.hermite
+    monkeypatch.setattr(bm, "hermite", lambda *a: asked.append(len(a[3])) or interpolate(*a))
+    given = bm.zero_momentum_motion(robot, t, q, qd, b0, tol=TOLS[1], states=(tt, qs, qds))
+    np.testing.assert_array_equal(given.base, plain.base)
+    assert given.substeps == plain.substeps >= 4             # a second level was needed
+    assert len(tt) not in asked and len(asked) == int(np.log2(plain.substeps)) - 1
+    asked.clear()
+    other = bm.zero_momentum_motion(robot, t, q, qd, b0, tol=TOLS[1], states=(tt[::2], qs[::2], qds[::2]))
+    np.testing.assert_array_equal(other.base, plain.base)
+    assert asked[0] == len(tt)                               # the first level interpolated

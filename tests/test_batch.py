@@ -55,23 +55,26 @@ def test_jacobians_and_sigma(samples):
                                    [mo.sigma_min(robot, q, free_floating=ff) for q in Q], rtol=0, atol=TOL)
 
 
-def test_sigma_and_ee_cm_in_one_pass(samples):
+def test_sigma_and_ee_cm_in_one_pass(samples, monkeypatch):
     """The seed check's one pass gives the per-sample functions' sigma_min and p_E - c, the
-    same numbers, to the bit, as the two batched functions, and keeps its sigma_min."""
+    same p_E - c, to the bit, as ee_cm_vectors, and keeps its sigma_min for sigma_mins."""
     robot, Q, _, _, _ = samples
-    for ff in (True, False):
-        Qs = Q + (0.01 if ff else 0.02)        # samples not asked for before: no kept result
+    computed = []
+    compute = bt._sigma_mins
+    monkeypatch.setattr(bt, "_sigma_mins", lambda *a: computed.append(1) or compute(*a))
+    for ff, shift in ((True, 0.013), (False, 0.017)):      # samples asked for by no other test
+        Qs = Q + shift
         sig, v = bt.sigma_mins_and_ee_cm(robot, Qs, free_floating=ff)
         np.testing.assert_allclose(sig, [mo.sigma_min(robot, q, free_floating=ff) for q in Qs],
                                    rtol=0, atol=TOL)
         np.testing.assert_allclose(v, [mo.ee_cm_vector(robot, q) for q in Qs], rtol=0, atol=TOL)
         np.testing.assert_array_equal(v, bt.ee_cm_vectors(robot, Qs))
-        kept = bt.sigma_mins(robot, Qs, free_floating=ff)                 # served from the memo
-        np.testing.assert_array_equal(kept, sig)
-        bt._LAST_SIGMAS.put(robot, ("other",), np.zeros(1))               # push it out ...
-        for _ in range(bt.SIGMA_CACHE):
-            bt._LAST_SIGMAS.put(robot, (object(),), np.zeros(1))
-        np.testing.assert_array_equal(bt.sigma_mins(robot, Qs, free_floating=ff), sig)   # ... recomputed
+        np.testing.assert_array_equal(bt.sigma_mins(robot, Qs.copy(), free_floating=ff), sig)
+    assert not computed                                     # both served from the memo
+    np.testing.assert_allclose(bt.sigma_mins(robot, Q + 0.013, free_floating=False),
+                               [mo.sigma_min(robot, q, free_floating=False) for q in Q + 0.013],
+                               rtol=0, atol=TOL)
+    assert len(computed) == 1                               # the other mode is computed
 
 
 def test_reduced_torques(samples):

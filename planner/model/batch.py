@@ -13,6 +13,7 @@ origin of W).
 """
 from __future__ import annotations
 
+import functools
 import threading
 import weakref
 
@@ -114,9 +115,18 @@ def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
 def _symmetric(U: np.ndarray) -> np.ndarray:
     """Symmetric matrices from their upper triangles (crba fills only those). Shape (K, m, m)."""
     S = U.copy()
-    i, j = np.triu_indices(U.shape[-1], 1)
+    i, j = _upper_indices(U.shape[-1])
     S[:, j, i] = U[:, i, j]
     return S
+
+
+@functools.lru_cache(maxsize=None)
+def _upper_indices(m: int) -> tuple[np.ndarray, np.ndarray]:
+    """``np.triu_indices(m, 1)``, kept per size (building them costs more than using them)."""
+    i, j = np.triu_indices(m, 1)
+    i.flags.writeable = False
+    j.flags.writeable = False
+    return i, j
 
 
 def _crba_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

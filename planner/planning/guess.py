@@ -186,7 +186,7 @@ def _mapped(tr: gauss.Transcription, name: str, N: int):
     """``tr``'s per-interval helper ``name`` over all ``N`` intervals in one call (cached on
     ``tr``): ``step_att`` accumulates the attitude (``mapaccum``), ``node_values`` is mapped.
     Its per-interval inputs ``(q, qd, u, h)`` come as one matrix, :func:`_interval_inputs`
-    (each numpy argument of a CasADi call costs a conversion, ~20 us); ``step_att``'s start
+    (each numpy argument of a CasADi call costs a conversion); ``step_att``'s start
     attitude follows."""
     cache = tr.mapped
     key = (name, N, "stacked")

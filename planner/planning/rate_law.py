@@ -174,7 +174,7 @@ class TrackingLaw:
     def integrator(self, steps: int) -> ca.Function:
         """``steps`` midpoint steps in one call: ``(x0, [REF (8, steps); P (np, steps)]) -> (X
         (nx, steps), OUT (n + 1, steps))`` (the references and parameters stacked: each numpy
-        argument of a CasADi call costs a conversion, ~20 us)."""
+        argument of a CasADi call costs a conversion)."""
         with _LOCK:
             step, level = self.evaluated_step()
             F = self._maps.get((steps, level))
