@@ -26,14 +26,13 @@ from ffplan.planner.model.body import body_clearances
 from ffplan.planner.model.simulate import hermite
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp import solve as solve_mod
-from ffplan.planner.ocp.gauss import joint_path
 from ffplan.planner.ocp.path_terms import SIGMA_FRACTIONS
 from ffplan.planner.ocp.structure import OCP, build_ocp
 from ffplan.planner.planning.body_rows import set_body_planes
 from ffplan.planner.planning.builds import BuildCache, Built
 from ffplan.planner.planning.guess import candidates, start_point
 from ffplan.planner.planning.request import Request
-from ffplan.planner.planning.trajectory import final_time, knot_times
+from ffplan.planner.planning.trajectory import final_time, interval_states, knot_times
 from ffplan.planner.planning.warmstart import SolutionLibrary
 from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL, dense_times
 
@@ -139,11 +138,8 @@ def path_joints(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -
     duration): every interval's exact double integrator at ``per_interval`` evenly spaced times
     (the dense check's, :func:`ffplan.planner.results.dense_check.dense_times`), and the last
     knot. Shape (N per_interval + 1, n)."""
-    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
-    N, n = u.shape
-    tau = (np.arange(per_interval) / per_interval * final_time(ocp, sol) / N)[None, :, None]
-    Q, _ = joint_path(q[:-1, None], qd[:-1, None], u[:, None], tau)             # (N, P, n)
-    return np.concatenate([Q.reshape(-1, n), q[-1:]])
+    Q, _ = interval_states(ocp, sol, np.arange(per_interval) / per_interval)    # (N, P, n)
+    return np.concatenate([Q.reshape(-1, Q.shape[-1]), np.asarray(sol["q"], dtype=float)[-1:]])
 
 
 def path_sigmas(ocp: OCP, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray:

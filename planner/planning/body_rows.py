@@ -15,9 +15,9 @@ import numpy as np
 
 from ffplan.planner.model.body import base_box, body_segment_ends
 from ffplan.planner.ocp.body_planes import plane_faces, separating_planes
-from ffplan.planner.ocp.gauss import gauss_legendre, joint_path
+from ffplan.planner.ocp.gauss import gauss_legendre
 from ffplan.planner.ocp.structure import OCP
-from ffplan.planner.planning.trajectory import final_time
+from ffplan.planner.planning.trajectory import interval_states
 
 __all__ = ["row_joints", "set_body_planes"]
 
@@ -26,12 +26,8 @@ def row_joints(ocp: OCP, sol: dict) -> np.ndarray:
     """The joints [rad] at the arm-body rows' points of every interval of an NLP point (``sol``:
     its unpacked ``q, qd, u`` and duration): the Gauss nodes (the interval's exact double
     integrator) and the end knot. Shape (N, nodes + 1, n)."""
-    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
-    N = len(u)
-    h = final_time(ocp, sol) / N
-    tau = (np.asarray(gauss_legendre(ocp.structure.nodes)[0]) * h)[None, :, None]
-    Q, _ = joint_path(q[:-1, None], qd[:-1, None], u[:, None], tau)           # (N, nodes, n)
-    return np.concatenate([Q, q[1:, None]], axis=1)
+    Q, _ = interval_states(ocp, sol, gauss_legendre(ocp.structure.nodes)[0])   # (N, nodes, n)
+    return np.concatenate([Q, np.asarray(sol["q"], dtype=float)[1:, None]], axis=1)
 
 
 def set_body_planes(ocp: OCP, sol: dict) -> None:

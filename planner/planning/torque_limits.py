@@ -27,12 +27,11 @@ import pinocchio as pin
 
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.model import batch
-from ffplan.planner.ocp.gauss import joint_path
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.planning.attempt import Outcome, resolve_with
 from ffplan.planner.planning.builds import BuildCache
 from ffplan.planner.planning.request import Request
-from ffplan.planner.planning.trajectory import final_time
+from ffplan.planner.planning.trajectory import interval_states
 from ffplan.planner.results.dense_check import SAMPLES_PER_INTERVAL, TORQUE_REL_TOL
 
 __all__ = ["RESOLVE_RATIO", "SCREEN_RATIO", "MAX_TIGHTENINGS", "MIN_SCALE", "knot_torques",
@@ -78,11 +77,9 @@ def path_torques(ocp, sol: dict, per_interval: int = SAMPLES_PER_INTERVAL) -> np
     """Joint torques [N m] along every interval's double integrator at ``per_interval + 1``
     evenly spaced times, both knots included (the dense check's samples), as
     :func:`knot_torques`. Shape (N, per_interval + 1, n)."""
-    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
-    N, n = u.shape
-    tau = (np.arange(per_interval + 1) / per_interval * final_time(ocp, sol) / N)[None, :, None]
-    Q, QD = joint_path(q[:-1, None], qd[:-1, None], u[:, None], tau)           # (N, P+1, n)
-    U = np.broadcast_to(u[:, None], Q.shape)
+    Q, QD = interval_states(ocp, sol, np.arange(per_interval + 1) / per_interval)   # (N, P+1, n)
+    n = Q.shape[-1]
+    U = np.broadcast_to(np.asarray(sol["u"], dtype=float)[:, None], Q.shape)
     return _torques(ocp, Q.reshape(-1, n), QD.reshape(-1, n), U.reshape(-1, n)).reshape(Q.shape)
 
 

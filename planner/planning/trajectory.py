@@ -14,7 +14,7 @@ from ffplan.planner.model.robot import normalize_quaternion
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.structure import OCP
 
-__all__ = ["final_time", "knot_times", "trajectory", "fuel_claim"]
+__all__ = ["final_time", "knot_times", "interval_states", "trajectory", "fuel_claim"]
 
 
 def final_time(ocp: OCP, sol: dict) -> float:
@@ -25,6 +25,17 @@ def final_time(ocp: OCP, sol: dict) -> float:
 def knot_times(ocp: OCP, T: float) -> np.ndarray:
     """The plan's knot times over duration ``T`` [s] (evenly spaced). Shape (N+1,)."""
     return np.linspace(0.0, T, ocp.structure.N + 1)
+
+
+def interval_states(ocp: OCP, sol: dict, fractions) -> tuple[np.ndarray, np.ndarray]:
+    """The joints [rad] and rates [rad/s] of an NLP point (``sol``: its unpacked ``q, qd, u``
+    and duration) at ``fractions`` of every interval (shape (F,), 0 its start, 1 its end): the
+    interval's exact double integrator (:func:`ffplan.planner.ocp.gauss.joint_path`).
+    Shapes (N, F, n)."""
+    q, qd, u = (np.asarray(sol[k], dtype=float) for k in ("q", "qd", "u"))
+    h = final_time(ocp, sol) / len(u)
+    tau = (np.asarray(fractions, dtype=float) * h)[None, :, None]
+    return gauss.joint_path(q[:-1, None], qd[:-1, None], u[:, None], tau)
 
 
 def _free_floating_base(ocp: OCP, sol: dict, q, base) -> None:
