@@ -9,7 +9,7 @@ from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import get_robot, load_robot
 
-TOL = 1e-12          # the same pinocchio calls, batched linear algebra: rounding only
+TOL = 1e-12          # batched pinocchio calls, batched linear algebra, closed-form planar Jacobians: rounding only
 FK_TOL = 1e-12       # numpy forward kinematics vs pinocchio's [m]: rounding only
 TORQUE_REL_TOL = 1e-12
 K = 12
@@ -108,6 +108,32 @@ def test_base_frame_points_of_a_prismatic_joint(tmp_path):
     Q = np.array([robot.random_q(np.random.default_rng(k)) for k in range(K)])
     np.testing.assert_allclose(bt.base_frame_points(robot, Q), bt.joint_origins(robot, None, Q, full=True),
                                rtol=0, atol=FK_TOL)
+    assert bt._planar_arm(robot) is None                  # its Jacobians: pinocchio per sample
+    for rows in ("position", "full"):
+        np.testing.assert_allclose(bt.task_jacobians(robot, Q, rows=rows),
+                                   [mo.generalized_jacobian(robot, q, None, rows) for q in Q], rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("name", ["planar2", "planar3", "spatial7"])
+def test_jacobians_at_the_origin_are_pinocchios(name):
+    """With the base at the origin the planar robots' frame Jacobians and p_E - c are in closed
+    form (all samples at once); J*, J_q, p_E - c and sigma_min equal the per-sample pinocchio
+    functions' to rounding, for both row sets; spatial7 takes pinocchio per sample."""
+    robot = get_robot(name)
+    assert (bt._planar_arm(robot) is not None) == robot.planar
+    rng = np.random.default_rng(17)
+    Q = np.array([robot.random_q(rng) for _ in range(K)])
+    for rows in ("position", "full"):
+        np.testing.assert_allclose(bt.task_jacobians(robot, Q, rows=rows),
+                                   [mo.generalized_jacobian(robot, q, None, rows) for q in Q], rtol=0, atol=TOL)
+        np.testing.assert_allclose(bt.task_jacobians(robot, Q, free_floating=False, rows=rows),
+                                   [mo.fixed_base_jacobian(robot, q, rows) for q in Q], rtol=0, atol=TOL)
+        for ff in (True, False):
+            np.testing.assert_allclose(bt.sigma_mins(robot, Q + 0.0, free_floating=ff, rows=rows),
+                                       [mo.sigma_min(robot, q, free_floating=ff, rows=rows) for q in Q],
+                                       rtol=0, atol=TOL)
+    sig, v = bt.sigma_mins_and_ee_cm(robot, Q + 0.001)
+    np.testing.assert_allclose(v, [mo.ee_cm_vector(robot, q) for q in Q + 0.001], rtol=0, atol=TOL)
 
 
 def test_the_kept_mass_blocks_follow_the_samples(samples):

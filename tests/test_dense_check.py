@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 from sigma_util import CROSSINGS, crossing_plan
 
+from ffplan.planner.model import batch as bt
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.geometry import arm_segments, min_clearance, segment_distance
+from ffplan.planner.model.robot import load_robot
 from ffplan.planner.model.simulate import hermite
 from ffplan.planner.ocp.structure import OBSTACLE_MARGIN_M
 from ffplan.planner.planning.session import plan
@@ -135,6 +137,27 @@ def test_sigma_min_between_the_knots_is_measured(solved):
     assert rep.min_sigma_t_s == pytest.approx(t[int(np.argmin(ref))])
     assert rep.min_sigma <= p.metrics["min_sigma_jstar"] + 1e-12
     assert rep.to_dict()["dense_min_sigma"] == rep.min_sigma
+
+
+def test_the_dense_torques_reuse_the_margin_triggers_mass_matrices(solved, monkeypatch):
+    """The singularity-margin trigger takes sigma_min at the dense samples of a solution's plan
+    (the problem's robot); the dense check then finds crba at those samples done (it samples with
+    the problem's robot) and its torques are those of a fresh crba pass."""
+    problem, p = solved
+    robot = problem.robot_model()
+    t = dc.dense_times(p.t)
+    q, qd, qdd = hermite(np.asarray(p.t), np.asarray(p.q), np.asarray(p.qd), t)
+    bt.sigma_mins(robot, q + 0.0, free_floating=problem.free_floating)      # the trigger's pass
+    passes = []
+    crba = bt._crba_blocks
+    monkeypatch.setattr(bt, "_crba_blocks", lambda r, QF: passes.append(len(QF)) or crba(r, QF))
+    rep = dc.dense_check(p, problem)
+    assert len(t) not in passes                  # the base motion's own passes are at other times
+    S = dc.sample_plan(p, t, kinematics=False, robot=robot)
+    monkeypatch.setattr(bt, "_LAST_BLOCKS", bt._LastResults(bt.BLOCK_CACHE))   # forget the passes
+    np.testing.assert_array_equal(S.tau, bt.reduced_torques(load_robot(robot.urdf_path, robot.root,
+                                                                       robot.ee_frame), q, qd, qdd))
+    assert rep.peak_torque_nm == float(np.max(np.abs(S.tau)))
 
 
 @pytest.mark.parametrize("name", sorted(CROSSINGS))

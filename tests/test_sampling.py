@@ -9,6 +9,7 @@ from plan_util import make_plan
 
 from ffplan.planner.errors import InvalidRequestError, PlanFileError
 from ffplan.planner.model import simulate
+from ffplan.planner.model.robot import load_robot
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.replay import robot_for_plan
 from ffplan.planner.results.sampling import INTEGRATION_TOL, PlanSamples, sample_plan, uniform_times
@@ -111,6 +112,18 @@ def test_torques_match_an_independent_pinocchio_computation(plan):
             tau = M[robot.nb:, robot.nb:] @ s.qdd[k] + h[robot.nb:]
             np.testing.assert_allclose(s.tau[k], tau, rtol=0, atol=TORQUE_TOL)
     assert np.abs(s.tau).max() > 1e-3          # the motion needs torque: not a trivially zero check
+
+
+def test_a_given_robot_samples_as_the_plans_own(plan):
+    """sample_plan with the robot the caller loaded (another instance of the plan's robot, as
+    the dense check passes its problem's) gives the same samples to the bit."""
+    robot = robot_for_plan(plan)
+    other = load_robot(robot.urdf_path, robot.root, robot.ee_frame)
+    assert other is not robot
+    t = np.linspace(0.0, 2.0, 23)
+    a, b = sample_plan(plan, t), sample_plan(plan, t, robot=other)
+    for f in ("q", "qd", "qdd", "tau", "base", "ee", "com"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
 
 
 def test_scalar_time_and_times_near_knots(plan):

@@ -322,6 +322,36 @@ def test_hermite_exact_for_piecewise_constant_acceleration():
     assert np.allclose(simulate.hermite(tk, q, qd, tk[-1] + 5.0)[0], q[-1], atol=1e-13)
 
 
+def _hermite_written_out(tk, q, qd, t):
+    """The cubic Hermite basis written out term by term (the textbook polynomials, per sample)."""
+    k = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, len(tk) - 2)
+    h = (tk[k + 1] - tk[k])[:, None]
+    s = ((t - tk[k])[:, None]) / h
+    p0, p1, m0, m1 = q[k], q[k + 1], qd[k] * h, qd[k + 1] * h
+    s2, s3 = s * s, s * s * s
+    pos = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1
+    vel = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0 + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1) / h
+    acc = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / h ** 2
+    return pos, vel, acc
+
+
+def test_hermite_is_the_basis_written_out_to_the_bit():
+    """hermite evaluates all basis functions at once; its numbers are the written-out
+    polynomials' to the bit (the same operations in the same order), on seeded random knots of
+    several sizes and scales, and it returns C-ordered (K, n) arrays."""
+    rng = np.random.default_rng(SEED + 7)
+    for _ in range(200):
+        N, n = int(rng.integers(1, 25)), int(rng.integers(1, 8))
+        tk = np.cumsum(np.r_[rng.uniform(-2, 2), rng.uniform(1e-3, 2, N)])
+        q = rng.normal(size=(N + 1, n)) * 10 ** rng.uniform(-3, 3)
+        qd = rng.normal(size=(N + 1, n)) * 10 ** rng.uniform(-3, 3)
+        t = np.concatenate([rng.uniform(tk[0], tk[-1], int(rng.integers(1, 200))), tk])
+        got = simulate.hermite(tk, q, qd, t)
+        for a, b in zip(got, _hermite_written_out(tk, q, qd, t)):
+            np.testing.assert_array_equal(a, b)
+            assert a.shape == (len(t), n) and a.flags.c_contiguous
+
+
 # ---------------------------------------------------------------------------------------------
 # (e) free-flying fuel
 # ---------------------------------------------------------------------------------------------

@@ -8,6 +8,10 @@ are built for all samples in one numpy expression, pinocchio runs once per sampl
 small solves / SVDs run batched.  Results agree with the per-sample functions to rounding
 (tests/test_batch.py).
 
+For a planar arm (revolute joints about z) the end effector's frame Jacobian and ``p_E - c``
+with the base at the origin are closed-form numpy over pinocchio's placements and inertias
+(:func:`_planar_jacobians`), as :func:`base_frame_points` is forward kinematics in numpy.
+
 Shapes: ``Q`` (K, n) joint angles [rad], ``bases`` (K, 3|7) base poses (None: the base at the
 origin of W).
 """
@@ -16,6 +20,7 @@ from __future__ import annotations
 import functools
 import threading
 import weakref
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -28,21 +33,29 @@ __all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms
            "base_frame_points"]
 
 
-def _identity(robot: Robot, K: int) -> np.ndarray:
-    return np.tile(robot.identity_base(), (K, 1))
-
-
 def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
-    """pinocchio configurations of K samples (quaternions normalised). Shape (K, nq)."""
+    """pinocchio configurations of K samples (quaternions normalised; ``bases`` None: the base
+    at the origin, the same numbers as the identity pose given for each). Shape (K, nq)."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
-    B = _identity(robot, len(Q)) if bases is None else np.atleast_2d(np.asarray(bases, dtype=float))
+    if bases is None:                         # one identity row, broadcast
+        out = np.empty((len(Q), robot.nbq + Q.shape[1]))
+        out[:, :robot.nbq] = _base_configurations(robot, robot.identity_base()[None])
+        out[:, robot.nbq:] = Q
+        return out
+    return np.column_stack([_base_configurations(robot, np.atleast_2d(np.asarray(bases, dtype=float))), Q])
+
+
+def _base_configurations(robot: Robot, B: np.ndarray) -> np.ndarray:
+    """pinocchio's base configurations of base poses ``B`` (K, 3|7). Shape (K, 4|7)."""
     if robot.planar:
-        return np.column_stack([B[:, 0], B[:, 1], np.cos(B[:, 2]), np.sin(B[:, 2]), Q])
+        return np.column_stack([B[:, 0], B[:, 1], np.cos(B[:, 2]), np.sin(B[:, 2])])
     quat = B[:, 3:7] / np.linalg.norm(B[:, 3:7], axis=1, keepdims=True)
-    return np.column_stack([B[:, :3], quat, Q])
+    return np.column_stack([B[:, :3], quat])
 
 
-BLOCK_CACHE = 4      # crba results kept per robot (the last ones asked for)
+BLOCK_CACHE = 8      # crba results kept per robot (the last ones asked for): the margin trigger's
+                     # pass at a plan's dense samples outlives the torque check's and the replay's
+                     # passes (one per level) until the dense check asks for those samples again
 SIGMA_CACHE = 4      # sigma_mins results kept per robot (the last ones asked for)
 EIG_FLOOR = 1e-8     # sigma_mins: below this x the largest eigenvalue of J J^T, the SVD decides [-]
 
@@ -98,8 +111,9 @@ def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     """``A = M_bb`` (K, nb, nb) symmetric, ``B = M_bq`` (K, nb, n), ``M`` (K, nv, nv, upper
     triangle) from crba, and the base rate maps ``Z = -A^-1 B`` (K, nb, n).  The last
     :data:`BLOCK_CACHE` results asked for per robot are kept (:data:`_LAST_BLOCKS`, read-only arrays):
-    the dense check asks for the torques and then sigma_min at the same samples, a seed's
-    check for sigma_min at its base motion's stage times, and one crba pass serves both."""
+    the singularity-margin trigger asks for sigma_min at a solution's dense samples and the
+    dense check, after the replay, for the torques there, a seed's check for sigma_min at its
+    base motion's stage times, and one crba pass serves both."""
     QF = np.ascontiguousarray(QF, dtype=float)
     key = _samples_key(QF)
     hit = _LAST_BLOCKS.get(robot, key)
@@ -167,7 +181,11 @@ def coms(robot: Robot, bases, Q) -> np.ndarray:
 
 
 def ee_cm_vectors(robot: Robot, Q) -> np.ndarray:
-    """``p_E - c`` in the base frame (base at the origin of W) [m]. Shape (K, 2|3)."""
+    """``p_E - c`` in the base frame (base at the origin of W) [m]: in closed form for a
+    :func:`_planar_arm`, else pinocchio per sample. Shape (K, 2|3)."""
+    arm = _planar_arm(robot)
+    if arm is not None:
+        return _planar_jacobians(arm, np.atleast_2d(np.asarray(Q, dtype=float)), True)[1]
     QF = qfull_batch(robot, None, Q)
     out = np.empty((len(QF), robot.ee_dim))
     model, data, fid, d = robot.model, robot.data, robot.ee_id, robot.ee_dim
@@ -193,27 +211,162 @@ def task_jacobians(robot: Robot, Q, bases=None, *, free_floating: bool = True,
 def _task_jacobians(robot: Robot, Q, bases, free_floating: bool, rows: str,
                     ee_cm: bool) -> tuple[np.ndarray, np.ndarray | None]:
     """:func:`task_jacobians` and, with ``ee_cm``, :func:`ee_cm_vectors` from the same pass
-    over the samples (the same pinocchio calls per sample, so the same numbers; ``bases``
-    must then be None)."""
-    QF = qfull_batch(robot, bases, Q)
-    model, data, fid, nb = robot.model, robot.data, robot.ee_id, robot.nb
-    J = np.empty((len(QF), 6, model.nv))
-    V = None
-    if ee_cm:
-        P, C = np.empty((len(QF), 3)), np.empty((len(QF), 3))
-        for k, qf in enumerate(QF):
-            J[k] = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
-            C[k] = pin.centerOfMass(model, data, qf)          # runs the forward kinematics
-            P[k] = pin.updateFramePlacement(model, data, fid).translation
-        V = (P - C)[:, :robot.ee_dim]
+    over the samples (the same numbers; ``bases`` must then be None).  The frame Jacobians
+    with the base at the origin of a :func:`_planar_arm` are in closed form for all samples at
+    once (:func:`_planar_jacobians`, pinocchio's to rounding), the others pinocchio's per
+    sample; ``Z`` is pinocchio's (crba, :func:`base_rate_maps`)."""
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    arm = _planar_arm(robot) if bases is None else None
+    if arm is not None:
+        J, V = _planar_jacobians(arm, Q, ee_cm)
     else:
-        for k, qf in enumerate(QF):
-            J[k] = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
+        J, V = _pinocchio_jacobians(robot, qfull_batch(robot, bases, Q), ee_cm)
+    nb = robot.nb
     J = J[:, _row_index(robot, rows)]
     if not free_floating:
         return J[:, :, nb:], V
     Z = base_rate_maps(robot, Q)
     return J[:, :, nb:] + J[:, :, :nb] @ Z, V
+
+
+def _pinocchio_jacobians(robot: Robot, QF, ee_cm: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """pinocchio's end-effector frame Jacobians (LOCAL_WORLD_ALIGNED, shape (K, 6, nv)) at the
+    configurations ``QF`` and, with ``ee_cm``, ``p_E - c`` (shape (K, 2|3))."""
+    model, data, fid = robot.model, robot.data, robot.ee_id
+    J = np.empty((len(QF), 6, model.nv))
+    if not ee_cm:
+        for k, qf in enumerate(QF):
+            J[k] = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
+        return J, None
+    P, C = np.empty((len(QF), 3)), np.empty((len(QF), 3))
+    for k, qf in enumerate(QF):
+        J[k] = pin.computeFrameJacobian(model, data, qf, fid, pin.LOCAL_WORLD_ALIGNED)
+        C[k] = pin.centerOfMass(model, data, qf)          # runs the forward kinematics
+        P[k] = pin.updateFramePlacement(model, data, fid).translation
+    return J, (P - C)[:, :robot.ee_dim]
+
+
+@dataclass(frozen=True)
+class _PlanarArm:
+    """A planar robot's arm as :func:`_planar_jacobians` reads it (:func:`_planar_arm`), per arm
+    joint (pinocchio index 2, 3, ...): parent index, placement in the parent (angle about z
+    [rad], xy offset [m]), axis sign (+1: about +z), whether it moves the end effector, its
+    body's mass [kg] and xy centre of mass in the joint frame [m]; the end effector's joint and
+    xy offset in it; the base body's mass and xy centre of mass; the total mass [kg]."""
+
+    parents: tuple
+    angles: tuple
+    offsets: tuple
+    signs: tuple
+    moves_ee: tuple
+    masses: tuple
+    levers: tuple
+    ee_joint: int
+    ee_offset: np.ndarray
+    base_mass: float
+    base_lever: np.ndarray
+    total_mass: float
+    nv: int
+
+
+_PLANAR_ARMS: dict[int, tuple] = {}       # id(robot) -> (weak reference, its _PlanarArm or None)
+_PLANAR_LOCK = threading.Lock()
+PLANAR_AXIS_TOL = 1e-12    # a joint axis / placement this close to z (in-plane) takes the planar path [-]
+
+
+def _planar_arm(robot: Robot) -> _PlanarArm | None:
+    """The :class:`_PlanarArm` of a planar robot whose base joint sits at the origin of its
+    parent and whose arm joints are revolute about z with placements rotated about z only (every
+    planar robot shipped), else None (pinocchio per sample); read once per robot (its model
+    taken as fixed once loaded, as :class:`_LastResults`)."""
+    with _PLANAR_LOCK:
+        kept = _PLANAR_ARMS.get(id(robot))
+        if kept is not None and kept[0]() is robot:
+            return kept[1]
+    arm = _read_planar_arm(robot) if robot.planar else None
+    with _PLANAR_LOCK:
+        for k in [k for k, v in _PLANAR_ARMS.items() if v[0]() is None]:      # robots gone
+            del _PLANAR_ARMS[k]
+        _PLANAR_ARMS[id(robot)] = (weakref.ref(robot), arm)
+    return arm
+
+
+def _read_planar_arm(robot: Robot) -> _PlanarArm | None:
+    """The :class:`_PlanarArm` of ``robot`` from its model, None when it has none (:func:`_planar_arm`)."""
+    model = robot.model
+    motions = _axis_motions(robot)
+    if motions is None or robot.nb != 3:
+        return None
+    signs = []
+    for col, w, _ in motions:
+        if w is None or np.abs(w[:2]).max() > PLANAR_AXIS_TOL or abs(abs(w[2]) - 1.0) > PLANAR_AXIS_TOL:
+            return None
+        signs.append(float(np.sign(w[2])))
+    if [col for col, _, _ in motions] != list(range(len(motions))):
+        return None
+    joints = range(2, model.njoints)
+    angles = []
+    for i in joints:
+        Rp = np.asarray(model.jointPlacements[i].rotation)
+        if np.abs(Rp[2, :2]).max() > PLANAR_AXIS_TOL or np.abs(Rp[:2, 2]).max() > PLANAR_AXIS_TOL:
+            return None
+        angles.append(float(np.arctan2(Rp[1, 0], Rp[0, 0])))
+    if not model.jointPlacements[1].isIdentity():
+        return None
+    f = model.frames[robot.ee_id]
+    support = set(model.supports[f.parentJoint])
+    inert = [model.inertias[i] for i in range(model.njoints)]
+    return _PlanarArm(parents=tuple(model.parents[i] for i in joints), angles=tuple(angles),
+                      offsets=tuple(np.array(model.jointPlacements[i].translation[:2]) for i in joints),
+                      signs=tuple(signs), moves_ee=tuple(i in support for i in joints),
+                      masses=tuple(inert[i].mass for i in joints),
+                      levers=tuple(np.array(inert[i].lever[:2]) for i in joints), ee_joint=f.parentJoint,
+                      ee_offset=np.array(f.placement.translation[:2]), base_mass=inert[1].mass,
+                      base_lever=np.array(inert[1].lever[:2]), total_mass=sum(x.mass for x in inert[1:]),
+                      nv=model.nv)
+
+
+def _planar_fk(arm: _PlanarArm, Q: np.ndarray) -> tuple[dict, dict, dict]:
+    """Each joint frame's world angle [rad] and origin x, y [m] (shape (K,) each, by joint
+    index, 1: the base at the origin) of a :class:`_PlanarArm` at joint angles ``Q``."""
+    K = len(Q)
+    th = {1: np.zeros(K)}
+    px, py = {1: np.zeros(K)}, {1: np.zeros(K)}
+    for j, (par, ang, off, sg) in enumerate(zip(arm.parents, arm.angles, arm.offsets, arm.signs), start=2):
+        c, s = np.cos(th[par]), np.sin(th[par])
+        px[j], py[j] = px[par] + (c * off[0] - s * off[1]), py[par] + (s * off[0] + c * off[1])
+        th[j] = th[par] + ang + sg * Q[:, j - 2]
+    return th, px, py
+
+
+def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    """pinocchio's end-effector frame Jacobian (LOCAL_WORLD_ALIGNED, rows vx vy vz wx wy wz,
+    shape (K, 6, nv)) of a :class:`_PlanarArm` with the base at the origin, and with ``ee_cm``
+    ``p_E - c`` (shape (K, 2)), in closed form for all samples at once: the world angle of each
+    joint frame is its parent's plus the placement's angle plus ``sign q``, the joint origin its
+    parent's plus the offset rotated by the parent's angle; a joint moving the end effector has
+    the column ``sign (-(y_E - y_j), x_E - x_j, 0, 0, 0, 1)``, the base's vx, vy, wz the columns
+    ``e_x``, ``e_y`` and ``(-y_E, x_E, 0, 0, 0, 1)`` (its origin at the origin of W)."""
+    K = len(Q)
+    th, px, py = _planar_fk(arm, Q)
+    e = arm.ee_joint
+    c, s = np.cos(th[e]), np.sin(th[e])
+    ox, oy = arm.ee_offset
+    xe, ye = px[e] + (c * ox - s * oy), py[e] + (s * ox + c * oy)
+    J = np.zeros((K, 6, arm.nv))
+    J[:, 0, 0] = J[:, 1, 1] = J[:, 5, 2] = 1.0
+    J[:, 0, 2], J[:, 1, 2] = -ye, xe
+    for j, (sg, moves) in enumerate(zip(arm.signs, arm.moves_ee), start=2):
+        if moves:
+            J[:, 0, j + 1], J[:, 1, j + 1], J[:, 5, j + 1] = -sg * (ye - py[j]), sg * (xe - px[j]), sg
+    if not ee_cm:
+        return J, None
+    cx, cy = arm.base_mass * arm.base_lever[0], arm.base_mass * arm.base_lever[1]
+    for j, (m, lv) in enumerate(zip(arm.masses, arm.levers), start=2):
+        c, s = np.cos(th[j]), np.sin(th[j])
+        cx = cx + m * (px[j] + (c * lv[0] - s * lv[1]))
+        cy = cy + m * (py[j] + (s * lv[0] + c * lv[1]))
+    return J, np.stack([xe - cx / arm.total_mass, ye - cy / arm.total_mass], axis=1)
 
 
 def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None = None) -> np.ndarray:
@@ -281,8 +434,9 @@ def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:
     Mqq = _symmetric(M[:, nb:, nb:])
     V = np.concatenate([np.einsum("kij,kj->ki", Z, QD), QD], axis=1)
     h = np.empty((len(Q), nb + n))
-    for k in range(len(Q)):
-        h[k] = pin.nonLinearEffects(robot.model, robot.data, QF[k], V[k])
+    model, data = robot.model, robot.data
+    for k, (qf, v) in enumerate(zip(QF, V)):
+        h[k] = pin.nonLinearEffects(model, data, qf, v)
     # tau = H* qdd + c*,  H* = Mqq - B^T A^-1 B = Mqq + B^T Z,  c* = h_q - B^T A^-1 h_b = h_q + Z^T h_b
     Bt = np.swapaxes(B, 1, 2)
     return (np.einsum("kij,kj->ki", Mqq + Bt @ Z, QDD) + h[:, nb:]

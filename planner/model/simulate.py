@@ -24,6 +24,18 @@ from ffplan.planner.model.robot import Robot, normalize_base
 log = logging.getLogger(__name__)
 
 
+# The cubic Hermite basis functions of the interval fraction s and their derivatives, each
+# ``a s^3 + b s^2 + c s + d``: rows (a, b, c, d); columns the factors of p0, m0, p1, m1 (the knot
+# positions and the knot rates x h) for the position, the rate x h and the acceleration x h^2.
+# Evaluated as ((a s^3 + b s^2) + c s) + d, whose zero terms add exact zeros: the rounding of
+# the polynomials written out term by term.
+_HERMITE = np.array([[[2, 0, 0], [1, 0, 0], [-2, 0, 0], [1, 0, 0]],          # s^3
+                     [[-3, 6, 0], [-2, 3, 0], [3, -6, 0], [-1, 3, 0]],       # s^2
+                     [[0, -6, 12], [1, -4, 6], [0, 6, -12], [0, -2, 6]],     # s
+                     [[1, 0, -6], [0, 1, -4], [0, 0, 6], [0, 0, -2]]],       # 1
+                    dtype=float)[..., None, None]                             # (4, 4, 3, 1, 1)
+
+
 def hermite(t_knots, q, qd, t):
     """Cubic Hermite interpolant of joint knots.
 
@@ -36,18 +48,27 @@ def hermite(t_knots, q, qd, t):
         ``(q(t), qd(t), qdd(t))``, each shape (K, n) (or (n,) for scalar t).
     """
     tk = np.asarray(t_knots, dtype=float)
-    Q = np.asarray(q, dtype=float)
-    Qd = np.asarray(qd, dtype=float)
+    QT = np.asarray(q, dtype=float).T
+    QdT = np.asarray(qd, dtype=float).T
     scalar = np.ndim(t) == 0
-    tt = np.clip(np.atleast_1d(np.asarray(t, dtype=float)), tk[0], tk[-1])
-    k = np.clip(np.searchsorted(tk, tt, side="right") - 1, 0, len(tk) - 2)
-    h = (tk[k + 1] - tk[k])[:, None]
-    s = ((tt - tk[k])[:, None]) / h
-    p0, p1, m0, m1 = Q[k], Q[k + 1], Qd[k] * h, Qd[k + 1] * h
-    s2, s3 = s * s, s * s * s
-    pos = (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * m0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * m1
-    vel = ((6 * s2 - 6 * s) * p0 + (3 * s2 - 4 * s + 1) * m0 + (-6 * s2 + 6 * s) * p1 + (3 * s2 - 2 * s) * m1) / h
-    acc = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / h ** 2
+    tt = np.minimum(np.maximum(np.atleast_1d(np.asarray(t, dtype=float)), tk[0]), tk[-1])
+    k = np.minimum(np.maximum(np.searchsorted(tk, tt, side="right") - 1, 0), len(tk) - 2)
+    t0 = tk.take(k)
+    h = tk.take(k + 1) - t0
+    s = (tt - t0) / h
+    s2 = s * s
+    a, b, c, d = _HERMITE
+    C = ((a * (s2 * s) + b * s2) + c * s) + d                # (4, 3, 1, K): the basis at s
+    X = np.empty((4, len(QT), len(k)))                        # p0, m0, p1, m1, shape (n, K) each
+    QT.take(k, axis=1, out=X[0])
+    QT.take(k + 1, axis=1, out=X[2])
+    np.multiply(QdT.take(k, axis=1), h, out=X[1])
+    np.multiply(QdT.take(k + 1, axis=1), h, out=X[3])
+    W = C * X[:, None]                                       # (4, 3, n, K)
+    S = ((W[0] + W[1]) + W[2]) + W[3]                        # the order of the sums written out
+    S[1] /= h
+    S[2] /= h ** 2
+    pos, vel, acc = np.ascontiguousarray(S.transpose(0, 2, 1))
     if scalar:
         return pos[0], vel[0], acc[0]
     return pos, vel, acc

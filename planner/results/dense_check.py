@@ -21,10 +21,11 @@ evenly spaced times per knot interval and measures, independently of the OCP:
 * **joint limits** (when the problem enforces them), **rates** and **torques** (when the
   problem limits them) against the problem's limits, as the largest excursion beyond them;
 * **singularity margin** (when ``solver.sigma_margin`` > 0): ``sigma_min`` of the mode's
-  Jacobian (pinocchio, :func:`ffplan.planner.model.batch.sigma_mins`: J* free-floating, the
-  fixed-base J free-flying) at every sample; the OCP keeps the margin at the interval midpoints
-  and the knots (:class:`ffplan.planner.ocp.path_terms.SigmaMargin`), the check refuses a dip
-  below it by more than :data:`DENSE_SIGMA_REL_TOL` of it between them.
+  Jacobian (pinocchio's model, :func:`ffplan.planner.model.batch.sigma_mins`: J* free-floating,
+  the fixed-base J free-flying; a planar arm's frame Jacobian in closed form) at every sample;
+  the OCP keeps the margin at the interval midpoints and the knots
+  (:class:`ffplan.planner.ocp.path_terms.SigmaMargin`), the check refuses a dip below it by more
+  than :data:`DENSE_SIGMA_REL_TOL` of it between them.
 
 A check passes when every excursion is within its named tolerance
 (:data:`CLEARANCE_TOL_M`, :data:`JOINT_TOL_RAD`, :data:`RATE_TOL`, :data:`TORQUE_REL_TOL`,
@@ -246,7 +247,9 @@ def dense_check(plan, problem, per_interval: int = SAMPLES_PER_INTERVAL) -> Dens
     """
     robot = problem.robot_model()
     t = dense_times(plan.t, per_interval)
-    S = sample_plan(plan, t, kinematics=bool(problem.obstacles))   # the base: for the clearance only
+    # the base: for the clearance only; the problem's robot, whose crba passes at these samples the
+    # singularity-margin trigger (ffplan.planner.planning.attempt.plan_sigmas) may have left
+    S = sample_plan(plan, t, kinematics=bool(problem.obstacles), robot=robot)
     rep = DenseReport(samples=len(t))
     if problem.obstacles:
         _clearance(problem.obstacles, robot, S.base, S.q, S.t, rep)

@@ -191,19 +191,22 @@ def joint_torques(robot: Robot, mode: str, base, q, qd, qdd) -> np.ndarray:
     return tau
 
 
-def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS, *, kinematics: bool = True) -> PlanSamples:
+def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS, *, kinematics: bool = True,
+                robot: Robot | None = None) -> PlanSamples:
     """Sample a plan at times ``t`` [s] (shape (K,) or a scalar) inside its knot span.
 
     See the module docstring for the interpolant, the base motion and the torques.
     ``kinematics=False``: the joints and torques only (which need no base motion); ``base``,
-    ``ee`` and ``com`` are then NaN.
+    ``ee`` and ``com`` are then NaN.  ``robot``: the plan's robot when the caller has it
+    loaded (the dense check: its problem's, whose crba passes at the same samples
+    :mod:`ffplan.planner.model.batch` keeps per robot); default :func:`plan_robot`.
 
     Raises:
         PlanFileError: the plan has no trajectory or does not fit its robot (the field is named).
         InvalidRequestError: a time outside the plan's span, or not finite.
         RobotError (subclasses): the plan's robot cannot be loaded.
     """
-    robot = plan_robot(plan)
+    robot = plan_robot(plan) if robot is None else robot
     tk, q, qd, base = _knots(plan, robot)
     ts = _times(tk, t)
     qs, qds, qdds = simulate.hermite(tk, q, qd, ts)
