@@ -1,4 +1,5 @@
-"""ffplan.planner.ocp.solve: Ipopt options, status mapping, typed errors, wall-time budget (small NLPs)."""
+"""ffplan.planner.ocp.solve: Ipopt options, status mapping, typed errors, wall-time budget (small
+NLPs), and the early restoration on a generated spatial7 goal whose seed misses it."""
 from __future__ import annotations
 
 import math
@@ -6,9 +7,11 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from reach_goals_util import reachable_goals
 
-from ffplan.planner.ocp import solve
 from ffplan.planner.errors import InfeasibleError, PlanTimeoutError, ResourceLimitError, SolverFailedError
+from ffplan.planner.ocp import solve
+from ffplan.planner.planning.session import plan
 
 # Every ApplicationReturnStatus of Ipopt 3.14 as CasADi reports it, plus CasADi's fallback.
 IPOPT_STATUSES = [
@@ -22,6 +25,10 @@ IPOPT_STATUSES = [
 ]
 CODES = {"INFEASIBLE": InfeasibleError, "SOLVER_FAILED": SolverFailedError, "TIMEOUT": PlanTimeoutError,
          "RESOURCE_LIMIT": ResourceLimitError}
+TOL_SAME_X = 1e-9       # the same solve but for round-off in the search directions
+FAR_SEED_GOAL = (2027, 28)     # (seed, index) of a generated spatial7 goal whose straight seed misses
+                              # it by 0.8 m: 196 iterations without early restoration, 85 with
+FAR_SEED_ITERS = 150           # the seed solve converges within this many iterations
 TOL_X = 1e-4            # Rosenbrock is flat at its optimum: tol 1e-8 on f leaves ~2e-5 in x
 
 
@@ -60,11 +67,13 @@ def test_error_for_is_typed(code):
 def test_options_follow_design():
     o = solve.ipopt_options()
     assert o["print_time"] == 0 and o["ipopt.print_level"] == 0 and o["ipopt.sb"] == "yes"
-    assert o["ipopt.mumps_scaling"] == 0
+    assert o["ipopt.mumps_scaling"] == 0 and o["ipopt.min_refinement_steps"] == 0
     assert o["ipopt.max_wall_time"] > 0
     assert "ipopt.warm_start_init_point" not in o
+    assert o["ipopt.expect_infeasible_problem"] == "yes"      # the cold solver only
     w = solve.ipopt_options(warm=True)
     assert w["ipopt.warm_start_init_point"] == "yes" and w["ipopt.mumps_scaling"] == 0
+    assert "ipopt.expect_infeasible_problem" not in w
 
 
 def _rosenbrock(extra_g=None):
@@ -86,6 +95,20 @@ def test_converges_and_reports():
     r2 = solve.run(S, r.x, [1.0], [-10, -10], [10, 10], [0.0], [0.0])
     assert r2.converged and abs(r2.x[0] + r2.x[1] - 1.0) < TOL_X
     assert S.solves == 2
+
+
+def test_no_forced_refinement_keeps_the_iterates():
+    # min_refinement_steps 0 skips a refinement step Ipopt's residual test does not ask for:
+    # the same iterations and the same solution as with Ipopt's default of one step
+    x, p, f, g = _rosenbrock(lambda x, p: ca.vertcat(x[0] ** 2 + x[1] ** 2 - p[0], x[0] - x[1] ** 3))
+    runs = {}
+    for steps in (0, 1):
+        S = solve.build(x, p, f, g, extra_options={"ipopt.min_refinement_steps": steps})
+        runs[steps] = solve.run(S, [-1.2, 1.0], [1.5], [-10, -10], [10, 10], [-math.inf, -0.5],
+                                [0.0, math.inf])
+    assert runs[0].converged and runs[1].converged
+    assert runs[0].iterations == runs[1].iterations
+    assert np.allclose(runs[0].x, runs[1].x, atol=TOL_SAME_X)
 
 
 def test_infeasible_is_infeasible():
@@ -134,3 +157,20 @@ def test_warm_start_multipliers_cut_iterations():
     assert cold.converged and warm.converged
     print(f"cold {cold.iterations} iterations, warm (primal + dual) {warm.iterations}")
     assert warm.iterations < cold.iterations
+
+
+def test_a_seed_far_from_the_goal_converges_with_early_restoration():
+    """The straight seed of a generated spatial7 goal misses it by 0.8 m (the base turns the
+    arm away); without ``expect_infeasible_problem`` Ipopt's filter line search took ~200 tiny
+    steps before converging, with it the restoration phase comes early (module docstring)."""
+    seed, i = FAR_SEED_GOAL
+    goal = reachable_goals("spatial7-reach", i + 1, seed, body_margin=0.02)[i]
+    p = plan("spatial7-reach", {"goal": {"ee_position": goal},
+                                # no re-solves after it: no margin, no torque limit (the same first NLP)
+                                "solver": {"initial_guess": "straight", "max_iter": FAR_SEED_ITERS,
+                                           "sigma_margin": 0.0}, "limits": {"ignore": ["effort"]}},
+             time_budget_s=300.0, warm_start=False)
+    first = p.extra["attempts"][0]
+    print(f"\nseed solve of spatial7 goal {seed}#{i}: {first['status']}, {first['iterations']} iterations")
+    assert first["kind"] == "seed" and first["status"] == "Solve_Succeeded"
+    assert first["iterations"] < FAR_SEED_ITERS

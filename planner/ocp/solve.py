@@ -5,6 +5,16 @@ Options (chosen on these NLPs):
 * ``ipopt.mumps_scaling = 0``: with MUMPS' default scaling the inertia
   correction fails in most factorisations of these NLPs, and the solve is
   many times slower.
+* ``ipopt.min_refinement_steps = 0``: no iterative refinement of a search direction whose
+  residual is already small (Ipopt still refines one that is not, ``residual_ratio_max``):
+  one backsolve and one KKT product less an iteration, the same iterates to round-off.
+* ``ipopt.expect_infeasible_problem = yes`` (the cold solver): Ipopt calls its feasibility
+  restoration sooner (when the constraint multipliers exceed ``expect_infeasible_problem_ytol``
+  while the violation is above ``expect_infeasible_problem_ctol``).  From a seed far from the
+  goal (the free-floating base turns the arm away from it) the filter line search otherwise
+  takes hundreds of tiny steps while the multipliers grow to 1e8 before restoration helps;
+  docs/benchmarks.md gives the generated goals it was measured on.  The warm solver starts
+  near a solution, below that violation.
 * exact Hessian (L-BFGS needs about twice the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).
 * Two solvers per structure, built together: a *cold* one (Ipopt's own
@@ -212,6 +222,7 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False) ->
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
         "ipopt.mumps_scaling": 0,
+        "ipopt.min_refinement_steps": 0,
         "ipopt.tol": tol,
         "ipopt.acceptable_tol": max(tol * 100, 1e-6),
         "ipopt.acceptable_iter": 10,
@@ -220,16 +231,18 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False) ->
         "ipopt.mu_init": 1e-3,
         "ipopt.bound_relax_factor": 1e-10,
     }
-    if warm:
-        o.update({
-            "ipopt.warm_start_init_point": "yes",
-            "ipopt.warm_start_bound_push": 1e-9,
-            "ipopt.warm_start_bound_frac": 1e-9,
-            "ipopt.warm_start_slack_bound_frac": 1e-9,
-            "ipopt.warm_start_slack_bound_push": 1e-9,
-            "ipopt.warm_start_mult_bound_push": 1e-9,
-            "ipopt.mu_init": 1e-6,       # the start is (nearly) optimal: a small barrier
-        })
+    if not warm:
+        o["ipopt.expect_infeasible_problem"] = "yes"      # restoration sooner from a far seed
+        return o
+    o.update({
+        "ipopt.warm_start_init_point": "yes",
+        "ipopt.warm_start_bound_push": 1e-9,
+        "ipopt.warm_start_bound_frac": 1e-9,
+        "ipopt.warm_start_slack_bound_frac": 1e-9,
+        "ipopt.warm_start_slack_bound_push": 1e-9,
+        "ipopt.warm_start_mult_bound_push": 1e-9,
+        "ipopt.mu_init": 1e-6,       # the start is (nearly) optimal: a small barrier
+    })
     return o
 
 
