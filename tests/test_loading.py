@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import tomllib
 
 import numpy as np
 import pytest
@@ -18,7 +19,7 @@ from ffplan.planner.errors import ProblemError, UnknownProblemError
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.robot import PROBLEMS_DIR
 from ffplan.planner.model.simulate import torque_driven
-from ffplan.planner.problem.loading import deep_merge, list_problems, load_problem, parse_set
+from ffplan.planner.problem.loading import deep_merge, list_problems, load_problem, parse_set, read_toml
 from ffplan.planner.problem.spec import Problem
 from ffplan.planner.sim.control import TransposedJacobian
 
@@ -174,3 +175,24 @@ def test_planar2_pdw_goal_in_pdw_and_missed_by_transposed_jacobian():
           f"PDW {ws.pdw_intervals}); transposed Jacobian ends at {np.round(ee, 3)}, "
           f"{miss:.3f} m away, sigma_min(J*) = {sig:.2e}, |v| = {np.linalg.norm(res.v[-1]):.2e}")
     assert miss > PDW_MISS_M and sig < PDW_SIGMA
+
+
+def test_parsed_file_memo_is_not_changed_by_requests():
+    """A shipped problem's parsed table is shared by the requests (not copied for each) but
+    never changed by them: after overrides, and after a caller changes the table read_toml
+    returned, a load equals the file parsed independently (tomllib) and validated."""
+    path = PROBLEMS_DIR / "planar3-reach.toml"
+    with open(path, "rb") as f:
+        ref = tomllib.load(f)
+    first = load_problem("planar3-reach").to_dict()
+    load_problem("planar3-reach", {"goal": {"ee_position": [1.1, 0.2]}, "solver": {"seed": 7},
+                                   "horizon": {"intervals": 12}, "name": "other"})
+    mine = read_toml(path)
+    assert mine == ref
+    mine["goal"]["ee_position"][0] = 99.0
+    mine["horizon"]["intervals"] = 3
+    mine.pop("solver", None)
+    assert read_toml(path) == ref
+    again = load_problem("planar3-reach")
+    assert again.to_dict() == first and again.name == ref.get("name", "planar3-reach")
+    assert again.goal.ee_position.tolist() == ref["goal"]["ee_position"]

@@ -11,6 +11,7 @@ import pytest
 
 from ffplan.planner.analysis.jacobians import joint_box
 from ffplan.planner.analysis.piw import PLANNING_MARGIN_M, analyze_workspace, piw_band, planning_piw
+from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.analysis.vm import VirtualManipulator
 from ffplan.planner.errors import InvalidRequestError
 from ffplan.planner.model import momentum as mo
@@ -225,3 +226,27 @@ def test_piw_band_of_problems():
     assert band is None and "free-flying" in why
     band, why = piw_band(load_problem("planar2-pdw"))
     assert band is None and "not in" in why
+
+
+def test_piw_band_kept_per_problem_and_cache(tmp_path):
+    """A request's set-up, seed order and seeds ask for the band of one problem: the analysis is
+    looked up once per problem and cache; a newly loaded problem (another goal) looks it up
+    again, and its band is the PIW interval holding its start and goal radii (pinocchio's CM)."""
+    cache = PIWCache(tmp_path / "piw", shipped=True)     # empty folder: the shipped analysis
+    p = load_problem("planar3-reach")
+    first = piw_band(p, cache=cache)
+    lookups = dict(cache.stats)
+    assert sum(lookups.values()) == 1
+    assert piw_band(p, cache=cache) == first and cache.stats == lookups   # kept on the problem
+    assert piw_band(p) == first                                           # another cache: same band
+    r = p.robot_model()
+    intervals = planning_piw(r, p.limits.joint, cache=cache).piw_intervals
+    lookups = dict(cache.stats)
+    g = np.asarray(p.goal.ee_position) + np.array([0.05, -0.03])
+    q = load_problem("planar3-reach", {"goal": {"ee_position": g.tolist()}})
+    band, _ = piw_band(q, cache=cache)
+    assert cache.stats["memory"] == lookups["memory"] + 1                 # a new problem: a new lookup
+    c = r.com(q.start.base, q.start.q)[:2]
+    R0, Rg = mo.ee_cm_distance(r, q.start.q), float(np.linalg.norm(g - c))
+    holding = [iv for iv in intervals if iv[0] <= R0 <= iv[1] and iv[0] <= Rg <= iv[1]]
+    assert band == (tuple(float(x) for x in holding[0]) if holding else None), (band, R0, Rg)

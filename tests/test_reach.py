@@ -17,6 +17,8 @@ from ffplan.planner.analysis.piw import planning_piw
 from ffplan.planner.errors import UnreachableGoalError
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.robot import load_robot
+from ffplan.planner.planning.ompl_seed import WorkspaceRegion
+from ffplan.planner.problem import reach as problem_reach
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.problem.reach import reach_radii
 
@@ -151,3 +153,24 @@ def test_goal_beyond_reach_free_flying_uses_mount():
     with pytest.raises(UnreachableGoalError) as ei:
         load_problem("planar3-edm", {"goal": {"ee_position": [2.7, 0.0]}})
     assert ei.value.field == "goal.ee_position" and "mount" in str(ei.value)
+
+
+def test_problem_reach_radii_kept_per_problem(monkeypatch):
+    """The goal check of the validation and the OMPL seed's workspace region of one request read
+    the radii once: kept on the problem, equal to reach_radii; a new problem computes them anew."""
+    calls = []
+
+    def counted(robot, about="cm", joint_limits=True):
+        calls.append(about)
+        return reach_radii(robot, about, joint_limits)
+    monkeypatch.setattr(problem_reach, "reach_radii", counted)
+    for name, about in (("planar3-reach", "cm"), ("planar3-edm", "mount")):
+        calls.clear()
+        p = load_problem(name)                       # check_goal_reachable reads them
+        assert calls == [about]
+        r = p.robot_model()
+        region = WorkspaceRegion(p, r, None)
+        assert calls == [about]                      # the region reused them
+        assert (region.rmin, region.rmax) == reach_radii(r, about, p.limits.joint)
+        load_problem(name)
+        assert calls == [about, about]               # a new problem: read again

@@ -161,7 +161,20 @@ def piw_band(problem, cache: PIWCache | None = None):
     ``problem``: a :class:`ffplan.planner.problem.spec.Problem` (its robot, mode, joint-limit
     switch, start and goal are read).  With joint limits the singular set is searched inside the
     URDF limits (every state of a plan and a seed is inside them), otherwise over [-pi, pi].
+
+    Kept on the problem object per cache (a request asks for its band in the set-up, the seed
+    order and the seeds; a problem is frozen and each request validates its own): the band
+    depends only on the problem's robot, joint-limit switch, start and goal.
     """
+    memo = problem.__dict__.setdefault("_piw_bands", {})
+    key = id(cache if cache is not None else default_cache())
+    hit = memo.get(key)
+    if hit is None:
+        hit = memo[key] = _piw_band(problem, cache)
+    return hit
+
+
+def _piw_band(problem, cache: PIWCache | None):
     if not problem.free_floating:
         return None, "free-flying: the base is held, no dynamic singularities (PIW not used)"
     robot = problem.robot_model()

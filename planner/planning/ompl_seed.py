@@ -58,7 +58,7 @@ from ffplan.planner.planning.seed_trajectory import (
     replay_knots,
     seed_margin,
 )
-from ffplan.planner.problem.reach import reach_radii
+from ffplan.planner.problem.reach import problem_reach_radii
 from ffplan.planner.problem.spec import Problem
 
 log = logging.getLogger(__name__)
@@ -84,10 +84,10 @@ class WorkspaceRegion:
         self.problem, self.band = problem, band
         if problem.free_floating:
             self.centre = problem.start_com()[:d]
-            self.rmin, self.rmax = reach_radii(robot, "cm", problem.limits.joint)
+            self.rmin, self.rmax = problem_reach_radii(problem, robot, "cm")
         else:
             self.centre = mount_point(robot, problem.start.base)
-            self.rmin, self.rmax = reach_radii(robot, "mount", problem.limits.joint)
+            self.rmin, self.rmax = problem_reach_radii(problem, robot, "mount")
         self.x0 = robot.ee_position(problem.start.base, problem.start.q)
         self.xg = np.asarray(problem.goal.ee_position, dtype=float)
         self.lo_r, self.hi_r = self.rmin + SHELL_EDGE_M, self.rmax - SHELL_EDGE_M

@@ -15,7 +15,8 @@ from ffplan.planner.analysis.reach import reachable_radii
 from ffplan.planner.errors import UnreachableGoalError
 from ffplan.planner.model.robot import Robot
 
-__all__ = ["REACH_TOL", "joint_range_of", "reach_radii", "reach_centre", "check_goal_reachable"]
+__all__ = ["REACH_TOL", "joint_range_of", "reach_radii", "problem_reach_radii", "reach_centre",
+           "check_goal_reachable"]
 
 REACH_TOL = 1e-6   # [m] slack on the reachable radius range
 
@@ -29,6 +30,18 @@ def reach_radii(robot: Robot, about: str = "cm", joint_limits: bool = True) -> t
     """Reachable radius range ``(r_min, r_max)`` [m] of the end effector about the system CM
     (``about="cm"``) or the arm mount (``"mount"``), over the problem's joint box (cached)."""
     return reachable_radii(robot, joint_range_of(joint_limits), about=about)
+
+
+def problem_reach_radii(problem, robot: Robot, about: str) -> tuple[float, float]:
+    """:func:`reach_radii` of ``robot`` over ``problem``'s joint box, kept on the problem object
+    (the validation and the OMPL seed of one request both read them; a problem is frozen and
+    each request validates its own, so the memo lives as long as the request)."""
+    memo = problem.__dict__.setdefault("_reach_radii", {})
+    key = (id(robot), about, bool(problem.limits.joint))
+    hit = memo.get(key)
+    if hit is None:
+        hit = memo[key] = reach_radii(robot, about, problem.limits.joint)
+    return hit
 
 
 def reach_centre(problem, robot: Robot) -> tuple[str, np.ndarray, str]:
@@ -46,7 +59,7 @@ def check_goal_reachable(problem, robot: Robot) -> None:
     """Raise :class:`UnreachableGoalError` when ``goal.ee_position`` is outside the shell."""
     g = problem.goal.ee_position
     about, centre, what = reach_centre(problem, robot)
-    rmin, rmax = reach_radii(robot, about, problem.limits.joint)
+    rmin, rmax = problem_reach_radii(problem, robot, about)
     d = float(np.linalg.norm(g - centre))
     if not (rmin - REACH_TOL <= d <= rmax + REACH_TOL):
         raise UnreachableGoalError(
