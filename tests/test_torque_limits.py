@@ -34,9 +34,11 @@ ROWS_TOL = 1e-9          # the NLP's torque rows (CasADi twin) vs the knot torqu
 LOW_EFFORT_NM = 1.0      # the copy's URDF effort limit [N m]
 BUDGET_S = 120.0         # planner budget on a loaded 2-core machine [s]
 BOUND_TOL = 1e-12        # the torque rows' bounds vs scale x limit x (1 - headroom) [N m]
-BULGE_SEED, BULGE_GOAL = 2027, 5   # tests/reach_goals_util.py spatial7-reach goal (body margin 0.02 m) whose
-                                   # torques exceed the limit by ~2 % between the knots of the torque re-solve
-                                   # from the straight seed
+BULGE_SEED, BULGE_GOAL = 2028, 5   # tests/reach_goals_util.py spatial7-reach goal (body margin 0.02 m) whose
+                                   # torques exceed the limit by ~0.4 % between the knots of the torque re-solve
+                                   # from the straight seed (found by a search over the first 12 goals of seeds
+                                   # 2026-2028; 2027 #5, the goal before the cold solver's early restoration,
+                                   # no longer bulges)
 
 
 def _sol(robot, rng, N=4):
