@@ -114,6 +114,40 @@ def test_base_frame_points_of_a_prismatic_joint(tmp_path):
                                    [mo.generalized_jacobian(robot, q, None, rows) for q in Q], rtol=0, atol=TOL)
 
 
+PLANAR_VARIANTS = {      # planar3's joint2 / joint3 lines replaced: (old, new, closed form served)
+    "mirrored": ([('<origin xyz="0.8 0 0" rpy="0 0 0"/>', '<origin xyz="0.8 0 0" rpy="3.141592653589793 0 0"/>')], False),
+    "yawed, offset, about -z": ([('<origin xyz="0.8 0 0" rpy="0 0 0"/>', '<origin xyz="0.8 0.1 0" rpy="0 0 0.4"/>'),
+                                 ('<axis xyz="0 0 1"/>', '<axis xyz="0 0 -1"/>')], True),
+}
+
+
+@pytest.mark.parametrize("variant", sorted(PLANAR_VARIANTS))
+def test_planar_variants_are_pinocchios_or_left_to_it(variant, tmp_path):
+    """planar3 with joint2 placed mirrored (its frame turned by pi about x: the closed form,
+    which follows turns about +z, must not serve it) or turned about z, offset in y and turning
+    about -z (served): J*, J_q and p_E - c equal pinocchio's per-sample functions either way."""
+    src = get_robot("planar3").urdf_path.read_text()
+    j2 = src[src.index('<joint name="joint2"'):]
+    j2 = j2[: j2.index("</joint>")]
+    edits, served = PLANAR_VARIANTS[variant]
+    new = j2
+    for old, rep in edits:
+        assert new.count(old) == 1
+        new = new.replace(old, rep)
+    path = tmp_path / "planar3_variant.urdf"
+    path.write_text(src.replace(j2, new))
+    robot = load_robot(path, "planar", "ee", name="planar3_variant")
+    assert (bt._planar_arm(robot) is not None) == served
+    Q = np.array([robot.random_q(np.random.default_rng(k)) for k in range(K)])
+    for rows in ("position", "full"):
+        np.testing.assert_allclose(bt.task_jacobians(robot, Q, rows=rows),
+                                   [mo.generalized_jacobian(robot, q, None, rows) for q in Q], rtol=0, atol=TOL)
+        np.testing.assert_allclose(bt.task_jacobians(robot, Q, free_floating=False, rows=rows),
+                                   [mo.fixed_base_jacobian(robot, q, rows) for q in Q], rtol=0, atol=TOL)
+    _, v = bt.sigma_mins_and_ee_cm(robot, Q)
+    np.testing.assert_allclose(v, [mo.ee_cm_vector(robot, q) for q in Q], rtol=0, atol=TOL)
+
+
 @pytest.mark.parametrize("name", ["planar2", "planar3", "spatial7"])
 def test_jacobians_at_the_origin_are_pinocchios(name):
     """With the base at the origin the planar robots' frame Jacobians and p_E - c are in closed
@@ -134,6 +168,7 @@ def test_jacobians_at_the_origin_are_pinocchios(name):
                                        rtol=0, atol=TOL)
     sig, v = bt.sigma_mins_and_ee_cm(robot, Q + 0.001)
     np.testing.assert_allclose(v, [mo.ee_cm_vector(robot, q) for q in Q + 0.001], rtol=0, atol=TOL)
+    np.testing.assert_allclose(sig, [mo.sigma_min(robot, q) for q in Q + 0.001], rtol=0, atol=TOL)
 
 
 def test_the_kept_mass_blocks_follow_the_samples(samples):

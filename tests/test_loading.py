@@ -178,9 +178,9 @@ def test_planar2_pdw_goal_in_pdw_and_missed_by_transposed_jacobian():
 
 
 def test_parsed_file_memo_is_not_changed_by_requests():
-    """A shipped problem's parsed table is shared by the requests (not copied for each) but
-    never changed by them: after overrides, and after a caller changes the table read_toml
-    returned, a load equals the file parsed independently (tomllib) and validated."""
+    """A shipped problem's parsed table is kept between requests (read_toml's memo) but never
+    changed by them: after overrides, and after a caller changes the table read_toml returned,
+    a load equals the file parsed independently (tomllib) and validated."""
     path = PROBLEMS_DIR / "planar3-reach.toml"
     with open(path, "rb") as f:
         ref = tomllib.load(f)

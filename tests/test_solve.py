@@ -27,7 +27,7 @@ CODES = {"INFEASIBLE": InfeasibleError, "SOLVER_FAILED": SolverFailedError, "TIM
          "RESOURCE_LIMIT": ResourceLimitError}
 TOL_SAME_X = 1e-9       # the same solve but for round-off in the search directions
 FAR_SEED_GOAL = (2027, 28)     # (seed, index) of a generated spatial7 goal whose straight seed misses
-                              # it by 0.8 m: 196 iterations without early restoration, 85 with
+                              # it far (docs/benchmarks.md, the duration-range section)
 FAR_SEED_ITERS = 150           # the seed solve converges within this many iterations
 TOL_X = 1e-4            # Rosenbrock is flat at its optimum: tol 1e-8 on f leaves ~2e-5 in x
 
@@ -108,7 +108,7 @@ def test_no_forced_refinement_keeps_the_iterates():
                                 [0.0, math.inf])
     assert runs[0].converged and runs[1].converged
     assert runs[0].iterations == runs[1].iterations
-    assert np.allclose(runs[0].x, runs[1].x, atol=TOL_SAME_X)
+    np.testing.assert_allclose(runs[0].x, runs[1].x, rtol=0, atol=TOL_SAME_X)
 
 
 def test_infeasible_is_infeasible():
@@ -160,9 +160,9 @@ def test_warm_start_multipliers_cut_iterations():
 
 
 def test_a_seed_far_from_the_goal_converges_with_early_restoration():
-    """The straight seed of a generated spatial7 goal misses it by 0.8 m (the base turns the
-    arm away); without ``expect_infeasible_problem`` Ipopt's filter line search took ~200 tiny
-    steps before converging, with it the restoration phase comes early (module docstring)."""
+    """The straight seed of a generated spatial7 goal misses it far (the base turns the arm
+    away); without ``expect_infeasible_problem`` Ipopt's filter line search takes more than
+    FAR_SEED_ITERS tiny steps, with it the restoration phase comes early (module docstring)."""
     seed, i = FAR_SEED_GOAL
     goal = reachable_goals("spatial7-reach", i + 1, seed, body_margin=0.02)[i]
     p = plan("spatial7-reach", {"goal": {"ee_position": goal},

@@ -167,11 +167,11 @@ def piw_band(problem, cache: PIWCache | None = None):
     depends only on the problem's robot, joint-limit switch, start and goal.
     """
     memo = problem.__dict__.setdefault("_piw_bands", {})
-    key = id(cache if cache is not None else default_cache())
-    hit = memo.get(key)
-    if hit is None:
-        hit = memo[key] = _piw_band(problem, cache)
-    return hit
+    c = cache if cache is not None else default_cache()
+    hit = memo.get(id(c))
+    if hit is None or hit[0] is not c:         # the entry holds its cache: its id is not reused
+        hit = memo[id(c)] = (c, _piw_band(problem, cache))
+    return hit[1]
 
 
 def _piw_band(problem, cache: PIWCache | None):

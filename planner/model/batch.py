@@ -8,7 +8,8 @@ are built for all samples in one numpy expression, pinocchio runs once per sampl
 small solves / SVDs run batched.  Results agree with the per-sample functions to rounding
 (tests/test_batch.py).
 
-For a planar arm (revolute joints about z) the end effector's frame Jacobian and ``p_E - c``
+For a planar arm (revolute joints about +-z, joint placements turned about +z only) the end
+effector's frame Jacobian and ``p_E - c``
 with the base at the origin are closed-form numpy over pinocchio's placements and inertias
 (:func:`_planar_jacobians`), as :func:`base_frame_points` is forward kinematics in numpy.
 
@@ -308,7 +309,8 @@ def _read_planar_arm(robot: Robot) -> _PlanarArm | None:
     angles = []
     for i in joints:
         Rp = np.asarray(model.jointPlacements[i].rotation)
-        if np.abs(Rp[2, :2]).max() > PLANAR_AXIS_TOL or np.abs(Rp[:2, 2]).max() > PLANAR_AXIS_TOL:
+        if (np.abs(Rp[2, :2]).max() > PLANAR_AXIS_TOL or np.abs(Rp[:2, 2]).max() > PLANAR_AXIS_TOL
+                or abs(Rp[2, 2] - 1.0) > PLANAR_AXIS_TOL):          # a turn about +z only (not mirrored)
             return None
         angles.append(float(np.arctan2(Rp[1, 0], Rp[0, 0])))
     if not model.jointPlacements[1].isIdentity():

@@ -12,8 +12,9 @@ Options (chosen on these NLPs):
   restoration sooner (when the constraint multipliers exceed ``expect_infeasible_problem_ytol``
   while the violation is above ``expect_infeasible_problem_ctol``).  From a seed far from the
   goal (the free-floating base turns the arm away from it) the filter line search otherwise
-  takes hundreds of tiny steps while the multipliers grow to 1e8 before restoration helps;
-  docs/benchmarks.md gives the generated goals it was measured on.  The warm solver starts
+  takes many tiny steps while the multipliers grow before restoration helps (docs/benchmarks.md,
+  the duration-range section: the generated goals it was measured on, and its cost on near
+  goals).  The warm solver starts
   near a solution, below that violation.
 * exact Hessian (L-BFGS needs about twice the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).

@@ -199,7 +199,9 @@ def sample_plan(plan: "Plan", t, substeps: int = SUBSTEPS, *, kinematics: bool =
     ``kinematics=False``: the joints and torques only (which need no base motion); ``base``,
     ``ee`` and ``com`` are then NaN.  ``robot``: the plan's robot when the caller has it
     loaded (the dense check: its problem's, whose crba passes at the same samples
-    :mod:`ffplan.planner.model.batch` keeps per robot); default :func:`plan_robot`.
+    :mod:`ffplan.planner.model.batch` keeps per robot); default :func:`plan_robot`.  The caller
+    guarantees it is the plan's robot (its URDF, root and end-effector frame): only the arrays'
+    shapes are checked against it.
 
     Raises:
         PlanFileError: the plan has no trajectory or does not fit its robot (the field is named).
