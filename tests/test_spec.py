@@ -2,6 +2,9 @@
 read-only arrays, robots from their spec)."""
 from __future__ import annotations
 
+import pickle
+import threading
+
 import numpy as np
 import pytest
 
@@ -39,3 +42,18 @@ def test_arrays_are_read_only_and_robots_cached():
     assert robot_from_spec(table) is robot_from_spec(dict(table))
     assert np.allclose(p.t_knots(), np.linspace(0, p.horizon.duration, p.horizon.intervals + 1))
     assert p.horizon.dt == pytest.approx(p.horizon.duration / p.horizon.intervals)
+
+
+def test_memo_computes_once_per_owner_and_is_not_pickled():
+    """Problem.memo: one computation per name and owner (another owner computes again); a
+    pickled problem (the entries hold a lock here) leaves its entries behind and equals the
+    original."""
+    p = load_problem("planar3-reach")
+    calls = []
+    owner, other = threading.Lock(), threading.Lock()       # unpicklable, as a cache is
+    for o in (owner, owner, other):
+        assert p.memo("x", o, lambda: calls.append(o) or len(calls)) == (1 if o is owner else 2)
+    assert calls == [owner, other]
+    q = pickle.loads(pickle.dumps(p))
+    assert q.to_dict() == p.to_dict()
+    assert q.memo("x", owner, lambda: "again") == "again"

@@ -162,16 +162,11 @@ def piw_band(problem, cache: PIWCache | None = None):
     switch, start and goal are read).  With joint limits the singular set is searched inside the
     URDF limits (every state of a plan and a seed is inside them), otherwise over [-pi, pi].
 
-    Kept on the problem object per cache (a request asks for its band in the set-up, the seed
-    order and the seeds; a problem is frozen and each request validates its own): the band
-    depends only on the problem's robot, joint-limit switch, start and goal.
+    Kept on the problem per cache (:meth:`~ffplan.planner.problem.spec.Problem.memo`: a request
+    asks for its band in the set-up, the seed order and the seeds).
     """
-    memo = problem.__dict__.setdefault("_piw_bands", {})
     c = cache if cache is not None else default_cache()
-    hit = memo.get(id(c))
-    if hit is None or hit[0] is not c:         # the entry holds its cache: its id is not reused
-        hit = memo[id(c)] = (c, _piw_band(problem, cache))
-    return hit[1]
+    return problem.memo("piw_band", c, lambda: _piw_band(problem, cache))
 
 
 def _piw_band(problem, cache: PIWCache | None):

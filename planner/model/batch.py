@@ -270,8 +270,7 @@ class _PlanarArm:
     nv: int
 
 
-_PLANAR_ARMS: dict[int, tuple] = {}       # id(robot) -> (weak reference, its _PlanarArm or None)
-_PLANAR_LOCK = threading.Lock()
+_PLANAR_ARMS = _LastResults(1)            # per robot: (its _PlanarArm or None,)
 PLANAR_AXIS_TOL = 1e-12    # a joint axis / placement this close to z (in-plane) takes the planar path [-]
 
 
@@ -280,16 +279,11 @@ def _planar_arm(robot: Robot) -> _PlanarArm | None:
     parent and whose arm joints are revolute about z with placements rotated about z only (every
     planar robot shipped), else None (pinocchio per sample); read once per robot (its model
     taken as fixed once loaded, as :class:`_LastResults`)."""
-    with _PLANAR_LOCK:
-        kept = _PLANAR_ARMS.get(id(robot))
-        if kept is not None and kept[0]() is robot:
-            return kept[1]
-    arm = _read_planar_arm(robot) if robot.planar else None
-    with _PLANAR_LOCK:
-        for k in [k for k, v in _PLANAR_ARMS.items() if v[0]() is None]:      # robots gone
-            del _PLANAR_ARMS[k]
-        _PLANAR_ARMS[id(robot)] = (weakref.ref(robot), arm)
-    return arm
+    kept = _PLANAR_ARMS.get(robot, "arm")
+    if kept is None:
+        kept = (_read_planar_arm(robot) if robot.planar else None,)
+        _PLANAR_ARMS.put(robot, "arm", kept)
+    return kept[0]
 
 
 def _read_planar_arm(robot: Robot) -> _PlanarArm | None:

@@ -34,15 +34,11 @@ def reach_radii(robot: Robot, about: str = "cm", joint_limits: bool = True) -> t
 
 def problem_reach_radii(problem, robot: Robot, about: str) -> tuple[float, float]:
     """:func:`reach_radii` [m] of ``robot`` over ``problem``'s joint box (a
-    :class:`~ffplan.planner.problem.spec.Problem`), kept on the problem object (the validation
-    and the OMPL seed of one request both read them; a problem is frozen and each request
-    validates its own, so the memo lives as long as the request)."""
-    memo = problem.__dict__.setdefault("_reach_radii", {})
-    key = (id(robot), about)
-    hit = memo.get(key)
-    if hit is None or hit[0] is not robot:     # the entry holds its robot: its id is not reused
-        hit = memo[key] = (robot, reach_radii(robot, about, problem.limits.joint))
-    return hit[1]
+    :class:`~ffplan.planner.problem.spec.Problem`), kept on the problem
+    (:meth:`~ffplan.planner.problem.spec.Problem.memo`: the validation and the OMPL seed of one
+    request both read them)."""
+    return problem.memo(("reach_radii", about), robot,
+                        lambda: reach_radii(robot, about, problem.limits.joint))
 
 
 def reach_centre(problem, robot: Robot) -> tuple[str, np.ndarray, str]:

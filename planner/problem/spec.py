@@ -8,6 +8,7 @@ files, dicts, overrides).  Arrays are read-only numpy arrays.
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -229,6 +230,24 @@ class Problem:
     source: str | None = None   # file the problem came from (not part of to_dict)
 
     # --- convenience --------------------------------------------------------------------
+    def memo(self, name, owner, compute: Callable[[], Any]) -> Any:
+        """``compute()`` kept on this problem under ``name`` for ``owner``, the object the result
+        also depends on (a cache, a robot): a problem is frozen and each request validates its
+        own, so what a request asks for several times is computed once and lives as long as the
+        request.  The entry holds ``owner``, so its ``id`` is not reused while kept."""
+        memo = self.__dict__.setdefault("_memo", {})
+        hit = memo.get((name, id(owner)))
+        if hit is None or hit[0] is not owner:
+            hit = memo[(name, id(owner))] = (owner, compute())
+        return hit[1]
+
+    def __getstate__(self) -> dict:
+        """The fields without :meth:`memo`'s entries (they hold caches with locks): a pickled or
+        copied problem computes them again."""
+        state = dict(self.__dict__)
+        state.pop("_memo", None)
+        return state
+
     def robot_model(self) -> Robot:
         """The robot (cached get_robot / load_robot)."""
         return robot_from_spec(self.robot)
