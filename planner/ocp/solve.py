@@ -8,14 +8,13 @@ Options (chosen on these NLPs):
 * ``ipopt.min_refinement_steps = 0``: no iterative refinement of a search direction whose
   residual is already small (Ipopt still refines one that is not, ``residual_ratio_max``):
   one backsolve and one KKT product less an iteration, the same iterates to round-off.
-* ``ipopt.expect_infeasible_problem = yes`` (the cold solver): Ipopt calls its feasibility
-  restoration sooner (when the constraint multipliers exceed ``expect_infeasible_problem_ytol``
-  while the violation is above ``expect_infeasible_problem_ctol``).  From a seed far from the
-  goal (the free-floating base turns the arm away from it) the filter line search otherwise
-  takes many tiny steps while the multipliers grow before restoration helps (docs/benchmarks.md,
-  the duration-range section: the generated goals it was measured on, and its cost on near
-  goals).  The warm solver starts
-  near a solution, below that violation.
+* ``ipopt.expect_infeasible_problem = yes`` (the cold solver): the filter line search calls
+  the feasibility restoration sooner and leaves it after a larger cut of the violation (while
+  the violation is above ``expect_infeasible_problem_ctol``).  From a seed far from the goal
+  (the free-floating base turns the arm away from it) the line search otherwise takes many
+  tiny steps while the multipliers grow before restoration helps (docs/benchmarks.md, the
+  duration-range section: the generated goals it was measured on, and its cost on near
+  goals).  The warm solver starts near a solution and keeps Ipopt's default.
 * exact Hessian (L-BFGS needs about twice the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).
 * Two solvers per structure, built together: a *cold* one (Ipopt's own
