@@ -28,7 +28,8 @@ def test_one_build_per_structure_and_thread_safe():
     assert cache.count == 1 and len(cache) == 1 and a.structure in cache
     bt, fresh = cache.get(a)
     assert not fresh and bt.structure == a.structure
-    assert bt.solver is not bt.warm_solver and bt.total_time_s > 0
+    assert len({id(bt.solver), id(bt.warm_solver), id(bt.resolve_solver)}) == 3 and bt.total_time_s > 0
+    assert bt.resolve_solver.options["ipopt.warm_start_init_point"] == "yes"
     assert bt.transcription.nx > 0 and bt.transcription.ng > 0
     cache.clear()
     assert len(cache) == 0 and cache.count == 1 and a.structure not in cache

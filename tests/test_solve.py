@@ -74,6 +74,11 @@ def test_options_follow_design():
     w = solve.ipopt_options(warm=True)
     assert w["ipopt.warm_start_init_point"] == "yes" and w["ipopt.mumps_scaling"] == 0
     assert "ipopt.expect_infeasible_problem" not in w
+    r = solve.ipopt_options(warm=True, resolve=True)       # the re-solve: multipliers, the cold barrier
+    assert r["ipopt.warm_start_init_point"] == "yes" and r["ipopt.mu_init"] == o["ipopt.mu_init"]
+    pushes = [k for k in r if k.startswith("ipopt.warm_start_") and k != "ipopt.warm_start_init_point"]
+    assert len(pushes) == 5 and all(r[k] == solve.RESOLVE_PUSH for k in pushes)
+    assert all(w[k] < solve.RESOLVE_PUSH for k in pushes)
 
 
 def _rosenbrock(extra_g=None):

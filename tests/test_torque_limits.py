@@ -22,7 +22,7 @@ from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp.blocks import get_blocks
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning import torque_limits
+from ffplan.planner.planning import attempt, torque_limits
 from ffplan.planner.planning.seed import straight_seed
 from ffplan.planner.planning.session import plan
 from ffplan.planner.planning.torque_limits import MIN_SCALE, knot_torques, lowered_scale, path_torques
@@ -33,6 +33,8 @@ TAU_TOL = 1e-9           # knot torques vs this test's RNEA [N m]
 ROWS_TOL = 1e-9          # the NLP's torque rows (CasADi twin) vs the knot torques (pinocchio) [N m]
 LOW_EFFORT_NM = 1.0      # the copy's URDF effort limit [N m]
 BUDGET_S = 120.0         # planner budget on a loaded 2-core machine [s]
+RESOLVE_GOAL_SEED = 0     # the joint perturbation of the spatial7 goal whose first solution exceeds the limit
+RESOLVE_SLACK_ITERATIONS = 2   # the re-solve solver may take this many more iterations than the cold one
 BOUND_TOL = 1e-12        # the torque rows' bounds vs scale x limit x (1 - headroom) [N m]
 BULGE_SEED, BULGE_GOAL = 2028, 5   # tests/reach_goals_util.py spatial7-reach goal (body margin 0.02 m) whose
                                    # torques exceed the limit by ~0.4 % between the knots of the torque re-solve
@@ -110,6 +112,41 @@ def test_a_solution_over_the_urdf_limit_is_re_solved_within_it(tmp_path):
     assert m["peak_torque_ratio"] <= 1.0 - TORQUE_HEADROOM + TORQUE_REL_TOL
     assert m["fuel"] >= strong.metrics["fuel"]             # the limit costs fuel
     assert [a["kind"] for a in weak.extra["attempts"] if a.get("kind") == "torque"] == ["torque"]
+
+
+def _torque_re_solves(problem, over, monkeypatch):
+    """The torque re-solves of a plan from the re-solve solver and of one from the cold solver
+    (attempt.solution_start patched), both from the same first solution."""
+    runs = []
+    for cold in (False, True):
+        if cold:
+            monkeypatch.setattr(attempt, "solution_start", lambda out, built: (built.solver, out.result.x, {}))
+        p = plan(problem, over, time_budget_s=BUDGET_S, warm_start=False)
+        assert p.solved, p.error
+        runs.append([a for a in p.extra["attempts"] if a.get("kind") == "torque"])
+    monkeypatch.undo()
+    assert len(runs[0]) == len(runs[1]) == 1 and runs[0][0]["warm"] and not runs[1][0]["warm"]
+    return runs[0][0]["iterations"], runs[1][0]["iterations"]
+
+
+def test_the_re_solve_from_the_solution_starts_from_its_multipliers(tmp_path, monkeypatch):
+    """The torque re-solve starts from the solution's multipliers with the re-solve solver
+    (attempt.solution_start) and converges; on a generated spatial7 goal (the start's joints
+    perturbed, seeded) in fewer Ipopt iterations than the cold solver from the same point.  The
+    planar3 copy's first solution asks 1.4 x the limit: there the two are on a par (the warm
+    solver's small barrier took twice the cold solver's iterations)."""
+    weak = {**load_problem("planar3-edm").to_dict(), "robot": _weak_planar3(tmp_path)}
+    p3 = _torque_re_solves(weak, None, monkeypatch)
+    pr = load_problem("spatial7-reach")
+    robot = pr.robot_model()
+    q = np.clip(pr.start.q + np.random.default_rng(RESOLVE_GOAL_SEED).normal(scale=0.35, size=robot.n),
+                robot.lower, robot.upper)
+    s7 = _torque_re_solves("spatial7-reach", {"goal": {"ee_position": robot.ee_position(pr.start.base, q).tolist()}},
+                           monkeypatch)
+    print(f"\ntorque re-solve iterations from the solution, re-solve solver vs cold: planar3 copy {p3}, "
+          f"spatial7 {s7}")
+    assert p3[0] <= p3[1] + RESOLVE_SLACK_ITERATIONS
+    assert s7[0] < s7[1]
 
 
 def test_spatial7_torque_rows_are_the_knot_torques():

@@ -80,3 +80,17 @@ def test_solver_options_follow_the_derivatives_choice():
     assert set(tr.solver_options()) == {"jac_g", "grad_f"}
     tr.derivatives = {"hessian": "casadi", "jacobian": "casadi"}
     assert tr.solver_options() == {}
+
+
+def test_carried_multipliers_keep_each_shared_groups_rows():
+    ocp, tr = _transcribe("planar3-time", torque=False)
+    ocp2, tr2 = _transcribe("planar3-time", torque=True)
+    assert "torque" in tr2.gidx and "torque" not in tr.gidx and tr2.ng > tr.ng
+    lam = np.random.default_rng(3).normal(size=tr.ng)
+    out = tr2.carried_multipliers(tr, lam)
+    assert out.shape == (tr2.ng,)
+    for name, ii in tr.gidx.items():                       # every row of a shared group, by name
+        assert np.array_equal(out[tr2.gidx[name]], lam[ii]), name
+    assert np.all(out[tr2.gidx["torque"]] == 0)             # the new rows start at 0
+    back = tr.carried_multipliers(tr2, out)                 # and back: the shared rows only
+    assert np.array_equal(back, lam)

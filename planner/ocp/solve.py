@@ -25,6 +25,11 @@ Options (chosen on these NLPs):
   builds a solver, and one solver cannot do both well: warm-start options
   with zero multipliers need about twice the iterations of Ipopt's own
   initialisation from a seed.
+* A third, *re-solve* solver (``resolve``) starts from a solution of the plan's own request
+  with its multipliers (``warm_start_init_point``) but the cold solver's barrier ``mu_init``
+  1e-3 and pushes of :data:`RESOLVE_PUSH`: a re-solve adds rows or lowers bounds the solution
+  violates, by 15-40 % (torques), which the warm solver's ``mu_init`` 1e-6 handles badly and
+  Ipopt's own initialisation forgets (docs/benchmarks.md, "Re-solves from the solution").
 * fatrop (in the casadi wheel, ``casadi.has_nlpsol('fatrop')``, cheaper
   iterations of its own than Ipopt's) can be built here (structure detection
   "auto" with the transcription's equality mask; its integer status is mapped
@@ -65,11 +70,12 @@ from ffplan.planner.errors import (
 )
 
 __all__ = ["Solver", "SolveResult", "DeadlineCallback", "build", "run", "ipopt_options",
-           "map_status", "error_for", "STATUS_MAP", "CONVERGED", "WALL_TIME_CEILING_S"]
+           "map_status", "error_for", "STATUS_MAP", "CONVERGED", "WALL_TIME_CEILING_S", "RESOLVE_PUSH"]
 
 log = logging.getLogger(__name__)
 
 WALL_TIME_CEILING_S = 600.0
+RESOLVE_PUSH = 1e-3      # the re-solve solver's warm-start bound and multiplier pushes (Ipopt's own: 1e-2)
 CONVERGED = "converged"
 
 # Ipopt return_status -> outcome: "converged" or an error code (docs/plan-format.md).
@@ -215,8 +221,11 @@ class SolveResult:
         return self.status == CONVERGED
 
 
-def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False) -> dict:
-    """The Ipopt options ffplan uses (see the module docstring); ``warm``: warm-start options."""
+def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False,
+                  resolve: bool = False) -> dict:
+    """The Ipopt options ffplan uses (see the module docstring); ``warm``: warm-start options;
+    ``resolve`` (with ``warm``): the re-solve's warm start, Ipopt's default barrier and pushes
+    (:data:`RESOLVE_PUSH`)."""
     o = {
         "print_time": 0,
         "ipopt.print_level": 0,
@@ -243,18 +252,22 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False) ->
         "ipopt.warm_start_mult_bound_push": 1e-9,
         "ipopt.mu_init": 1e-6,       # the start is (nearly) optimal: a small barrier
     })
+    if resolve:                      # a solution of other rows or bounds: the cold solver's barrier
+        o.update({k: RESOLVE_PUSH for k in o if k.startswith("ipopt.warm_start_") and k != "ipopt.warm_start_init_point"})
+        o["ipopt.mu_init"] = 1e-3
     return o
 
 
 def build(x, p, f, g, *, plugin: str = "ipopt", tol: float = 1e-8, max_iter: int = 500,
-          warm: bool = False, equality: list | None = None,
+          warm: bool = False, resolve: bool = False, equality: list | None = None,
           extra_options: dict | None = None) -> Solver:
-    """Construct an ``nlpsol`` for an NLP (SX expressions in ``x``, ``p``)."""
+    """Construct an ``nlpsol`` for an NLP (SX expressions in ``x``, ``p``); ``warm``,
+    ``resolve``: :func:`ipopt_options`'."""
     t0 = time.perf_counter()
     nx, ng, np_ = int(x.numel()), int(g.numel()), int(p.numel())
     cb = DeadlineCallback(nx, ng, np_)
     if plugin == "ipopt":
-        opts = ipopt_options(tol, max_iter, warm)
+        opts = ipopt_options(tol, max_iter, warm, resolve)
     elif plugin == "fatrop":
         opts = {"print_time": 0, "fatrop.print_level": 0, "structure_detection": "auto",
                 "fatrop.tol": tol, "fatrop.max_iter": max_iter,

@@ -155,6 +155,18 @@ class Transcription:
                 x[ii] = np.broadcast_to(np.asarray(guess[k], dtype=float), ii.shape)
         return x
 
+    def carried_multipliers(self, other: "Transcription", lam_g) -> np.ndarray:
+        """``lam_g`` of a point of ``other`` (another structure of the same problem) laid out
+        for this NLP: each constraint group both have with the same number of rows keeps its
+        multipliers, the others start at 0. Shape (ng,)."""
+        lam_g = np.asarray(lam_g, dtype=float).ravel()
+        out = np.zeros(self.ng)
+        for name, ii in self.gidx.items():
+            jj = other.gidx.get(name)
+            if jj is not None and len(jj) == len(ii):
+                out[ii] = lam_g[jj]
+        return out
+
     def unpack(self, x) -> dict:
         """Solution arrays keyed like :attr:`idx` from a variable vector."""
         x = np.asarray(x, dtype=float).ravel()

@@ -37,7 +37,7 @@ from ffplan.planner.planning.warmstart import SolutionLibrary
 from ffplan.planner.results.dense_check import DENSE_SIGMA_REL_TOL, SAMPLES_PER_INTERVAL, dense_times
 
 __all__ = ["SIGMA_SLACK", "BODY_SLACK_M", "keeps_body_margin", "body_clear", "Outcome", "attempt", "no_start_error", "sigma_knots",
-           "add_sigma_margin", "timed_out", "resolve_with", "start_bounds", "sigma_start", "path_joints",
+           "add_sigma_margin", "timed_out", "resolve_with", "solution_start", "start_bounds", "sigma_start", "path_joints",
            "path_sigmas", "plan_joints", "plan_sigmas", "needs_margin", "MAX_SIGMA_RAISES", "MAX_EPS_FACTOR",
            "CROSSING_FRACTION", "raised_eps", "raise_sigma_margin"]
 
@@ -210,7 +210,8 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
     ``OCP.torque_scale``; built once, cached; its set-up, a first build or a compiled level swapped
     in, is not charged to the budget), in place: ``record`` (the ``extra`` entry of this re-solve) gets ``built_now``,
     ``extra["attempts"]`` the run as ``kind``; no time left: ``out.result`` is
-    :func:`timed_out` for ``what``."""
+    :func:`timed_out` for ``what``.  From the solution (``x0`` None) the re-solve solver starts
+    from its multipliers too (:func:`solution_start`); from another point the cold one."""
     r = out.result
     t_build = time.perf_counter()
     ocp2 = ocp if ocp is not None else build_ocp(req.problem, piw_cache=piw, **constraints)
@@ -218,18 +219,31 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
         ocp2.torque_scale = out.ocp.torque_scale
     b2, fresh2 = builds.get(ocp2)
     req.extend_budget(time.perf_counter() - t_build)     # set-up (a build, or a compiled level swapped in)
-    x0 = r.x if x0 is None else x0
+    sv, x0, lam = solution_start(out, b2) if x0 is None else (b2.solver, x0, {})
     bounds = start_bounds(ocp2, b2.transcription, x0)
     record["built_now"] = fresh2
     remaining = req.remaining()
     if remaining <= 0:
         out.result = timed_out(r, what)
         return out
-    r2 = solve_mod.run(b2.solver, x0, ocp2.p, *bounds,
-                       time_budget_s=remaining)
-    out.record(r2, extra, {"kind": kind})
+    r2 = solve_mod.run(sv, x0, ocp2.p, *bounds, time_budget_s=remaining, **lam)
+    out.record(r2, extra, {"kind": kind, "warm": bool(lam)})
     out.ocp, out.transcription = ocp2, b2.transcription
     return out
+
+
+def solution_start(out: Outcome, built: Built) -> tuple:
+    """``(solver, x0, multipliers)`` of a re-solve from the last result's solution in the NLP
+    of ``built``: its re-solve solver (:func:`ffplan.planner.ocp.solve.ipopt_options`,
+    ``resolve``) from the solution's ``x`` and multipliers (``lam_x``, and ``lam_g`` of the
+    constraint groups both NLPs have,
+    :meth:`~ffplan.planner.ocp.transcription.Transcription.carried_multipliers`; new rows from
+    0); the cold solver from ``x`` alone when the NLPs' variables differ."""
+    r, tr = out.result, built.transcription
+    if tr.nx != out.transcription.nx:
+        return built.solver, r.x, {}
+    lam = {"lam_x0": r.lam_x, "lam_g0": tr.carried_multipliers(out.transcription, r.lam_g)}
+    return built.resolve_solver, r.x, lam
 
 
 def sigma_start(out: Outcome, margin: float) -> tuple[np.ndarray, str]:

@@ -41,6 +41,7 @@ class Built:
     transcription: gauss.Transcription
     solver: solve_mod.Solver          # cold: Ipopt's own multiplier initialisation (seeds)
     warm_solver: solve_mod.Solver     # warm-start options (library solutions, primal + dual)
+    resolve_solver: solve_mod.Solver  # re-solves from the request's own solution (solve.ipopt_options)
     transcribe_time_s: float
     build_time_s: float
 
@@ -67,7 +68,8 @@ def _solvers(tr: gauss.Transcription, transcribe_time_s: float) -> Built:
     common = dict(plugin=s.nlpsol, tol=s.tol, max_iter=s.max_iter, equality=eq, extra_options=xo)
     cold = solve_mod.build(tr.x, tr.p, tr.f, tr.g, **common)
     warm = solve_mod.build(tr.x, tr.p, tr.f, tr.g, warm=True, **common)
-    return Built(s, tr, cold, warm, transcribe_time_s, time.perf_counter() - t1)
+    resolve = solve_mod.build(tr.x, tr.p, tr.f, tr.g, warm=True, resolve=True, **common)
+    return Built(s, tr, cold, warm, resolve, transcribe_time_s, time.perf_counter() - t1)
 
 
 def with_compiled(built: Built) -> Built | None:
