@@ -85,6 +85,20 @@ def test_reduced_torques(samples):
     assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
 
 
+def test_reduced_torques_of_shared_states(samples):
+    """Rows taken at given samples (``at``: the knots two intervals share) are, to the bit,
+    the torques of those states repeated, and pinocchio's per-sample torques to rounding."""
+    robot, Q, QD, QDD, _ = samples
+    at = np.array([0, 1, 1, 2, 2, 5, 5, K - 1])
+    A = np.random.default_rng(3).normal(size=(len(at), robot.n))
+    got = bt.reduced_torques(robot, Q, QD, A, at=at)
+    assert got.shape == (len(at), robot.n)
+    np.testing.assert_array_equal(got, bt.reduced_torques(robot, Q[at], QD[at], A))
+    ref = np.array([mo.reduced_inertia(robot, Q[k]) @ a + mo.reduced_bias(robot, Q[k], QD[k])
+                    for k, a in zip(at, A)])
+    assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
+
+
 def test_base_frame_points_are_pinocchios_forward_kinematics(samples):
     robot, Q, _, _, _ = samples
     S = np.array([arm_segments(robot, robot.identity_base(), q, full=True) for q in Q])

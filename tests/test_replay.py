@@ -8,6 +8,7 @@ Tampered copies change one claim each.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -294,3 +295,19 @@ def test_console_subprocess(honest, tmp_path):
                               capture_output=True, text=True, timeout=120)
         assert proc.returncode == want, proc.stdout + proc.stderr
         assert "Traceback" not in proc.stderr
+
+
+def test_planar_attitude_is_wrapped_per_knot(honest):
+    """A planar plan whose claimed theta is its own plus whole turns (and, at two knots, a
+    tamper across the +-pi seam) is measured knot by knot as attitude_distance measures it:
+    the turns are no deviation, the tamper is."""
+    plan, _ = honest["planar3"]
+    turned = dataclasses.replace(plan, base=plan.base.copy())
+    turned.base[:, 2] += 2 * np.pi * (np.arange(len(plan.t)) % 3)
+    rep = rp.replay(turned)
+    assert rep.passed and rep.max_attitude_dev_rad < TOL_HONEST
+    turned.base[[3, 7], 2] += np.array([-2 * np.pi + TAMPER_RAD, 2 * np.pi - 2 * TAMPER_RAD])
+    rep = rp.replay(turned)
+    per_knot = [attitude_distance(get_robot("planar3"), a, b) for a, b in zip(rep.base_replayed, turned.base)]
+    assert rep.max_attitude_dev_rad == max(per_knot) and rep.worst_attitude_knot == 7
+    assert rep.max_attitude_dev_rad == pytest.approx(2 * TAMPER_RAD, rel=1e-6) and not rep.passed

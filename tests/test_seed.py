@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from ffplan.planner.planning.seed import SeedError, ik_goal, make_seed, ompl_seed, straight_seed
+from ffplan.planner.planning.seed import IK_TOL_M, SeedError, ik_goal, make_seed, ompl_seed, straight_seed
 from ffplan.planner.problem.loading import load_problem
 from seed_util import TOL_IK_M, TOL_SEED_EE_M, verify
 
@@ -63,3 +63,51 @@ def test_ik_goal_puts_the_end_effector_on_the_goal():
     with pytest.raises(SeedError) as ei:
         ik_goal(far, restarts=2)
     assert ei.value.field == "goal.ee_position"
+
+
+PINNED_GOAL = [0.26094282196003954, 2.3871782326351232e-05]   # planar3-reach: restarts end pinned at the limits
+
+
+def _ik_without_early_stop(problem, q_init, restarts=20, max_iter=200, tol=1e-9):
+    """ik_goal's damped least squares run for all its iterations (the loop before the stop at
+    a fixed point), for comparison. Returns ``(q, residual)`` of every restart."""
+    from ffplan.planner.model import momentum as mo
+    robot = problem.robot_model()
+    rng = np.random.default_rng(problem.solver.seed)
+    target = (robot.base_rotation(problem.start.base)[:2, :2].T
+              @ (np.asarray(problem.goal.ee_position) - problem.start_com()[:2]))
+    f = (lambda q: mo.ee_cm_vector(robot, q) - target)
+    out = []
+    for r in range(restarts + 1):
+        q = np.array(q_init, dtype=float) if r == 0 else rng.uniform(robot.lower, robot.upper)
+        for _ in range(max_iter):
+            e = f(q)
+            if np.linalg.norm(e) < tol:
+                break
+            J = np.array([(f(q + 1e-7 * ei) - e) / 1e-7 for ei in np.eye(robot.n)]).T
+            q = np.clip(q - J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(2), e), robot.lower, robot.upper)
+        out.append((q, float(np.linalg.norm(f(q)))))
+    return out
+
+
+def test_ik_stops_a_restart_pinned_at_the_limits(monkeypatch):
+    """A restart whose clipped step leaves q unchanged is at a fixed point: stopping there gives,
+    to the bit, what the full iteration count gives (every restart's end compared through the
+    restart ik_goal picks), with far fewer residual evaluations."""
+    from ffplan.planner.model import momentum as mo
+    p = load_problem("planar3-reach", {"goal": {"ee_position": PINNED_GOAL}})
+    robot = p.robot_model()
+    q_init = np.random.default_rng(p.solver.seed).uniform(robot.lower, robot.upper)   # pinned: all restarts run
+    ref = _ik_without_early_stop(p, q_init)
+    pinned = [res for _, res in ref if res > IK_TOL_M]
+    assert len(pinned) >= 5                                   # the case is exercised
+    calls = []
+    real = mo.ee_cm_vector
+    monkeypatch.setattr(mo, "ee_cm_vector", lambda robot, q: calls.append(1) or real(robot, q))
+    q, res = ik_goal(p, q_init=q_init)
+    sig = [mo.sigma_min(robot, qq) if rr <= IK_TOL_M else -np.inf for qq, rr in ref]
+    score = [float(np.linalg.norm(qq - q_init)) - 0.5 * s for (qq, _), s in zip(ref, sig)]
+    best = int(np.argmin([s if rr <= IK_TOL_M else np.inf for s, (_, rr) in zip(score, ref)]))
+    assert q.tobytes() == ref[best][0].tobytes() and res == ref[best][1]
+    full = (robot.n + 1) * 200 * len(pinned)                  # the pinned restarts alone, run to the end
+    assert len(calls) < full / 10

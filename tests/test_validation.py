@@ -250,3 +250,24 @@ def test_field_readers():
     with pytest.raises(ProblemError) as ei:
         fields.string("free-floatin", "mode", ("free-floating", "free-flying"))
     assert "free-floating" in ei.value.hint
+
+
+def test_start_sigma_is_computed_once_per_robot_and_start(monkeypatch):
+    """The start's sigma_min (the margin check) is kept per robot and configuration: a second
+    request with the same start reads it (equal to momentum's), another start computes its own,
+    and a start inside the margin is refused every time."""
+    from ffplan.planner.model import momentum as mo
+    from ffplan.planner.problem import validation as val
+    calls = []
+    real = mo.sigma_min
+    monkeypatch.setattr(mo, "sigma_min", lambda robot, q, **kw: calls.append(tuple(q)) or real(robot, q, **kw))
+    start = [0.4321, -0.9876, 0.5555]          # a start no other test validates
+    for _ in range(3):
+        p = load_problem("planar3-reach", {"start": {"q": start}})
+    assert len(calls) == 1
+    assert val.start_sigma(p.robot_model(), p.start.q) == real(p.robot_model(), np.array(start))
+    load_problem("planar3-reach", {"start": {"q": [start[0] + 0.01, start[1], start[2]]}})
+    assert len(calls) == 2
+    for _ in range(2):
+        _expect(ProblemError, {"start": {"q": [0.0, 0.0, 0.0]}}, "start.q")
+    assert calls.count((0.0, 0.0, 0.0)) <= 1

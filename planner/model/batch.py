@@ -40,10 +40,23 @@ def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     if bases is None:                         # one identity row, broadcast
         out = np.empty((len(Q), robot.nbq + Q.shape[1]))
-        out[:, :robot.nbq] = _base_configurations(robot, robot.identity_base()[None])
+        out[:, :robot.nbq] = _identity_configuration(robot)
         out[:, robot.nbq:] = Q
         return out
     return np.column_stack([_base_configurations(robot, np.atleast_2d(np.asarray(bases, dtype=float))), Q])
+
+
+_IDENTITY = None     # _LastResults of the identity base's configuration per robot (set below)
+
+
+def _identity_configuration(robot: Robot) -> np.ndarray:
+    """pinocchio's base configuration of the identity pose (read-only, kept per robot). Shape (1, 4|7)."""
+    kept = _IDENTITY.get(robot, "identity")
+    if kept is None:
+        kept = _base_configurations(robot, robot.identity_base()[None])
+        kept.flags.writeable = False
+        _IDENTITY.put(robot, "identity", kept)
+    return kept
 
 
 def _base_configurations(robot: Robot, B: np.ndarray) -> np.ndarray:
@@ -99,6 +112,7 @@ class _LastResults:
 
 
 _LAST_BLOCKS = _LastResults(BLOCK_CACHE)
+_IDENTITY = _LastResults(1)
 _LAST_SIGMAS = _LastResults(SIGMA_CACHE)
 
 
@@ -145,10 +159,9 @@ def _upper_indices(m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _crba_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    nb, model, data = robot.nb, robot.model, robot.data
-    M = np.empty((len(QF), model.nv, model.nv))
-    for k, qf in enumerate(QF):
-        M[k] = pin.crba(model, data, qf)
+    nb, model, data, crba = robot.nb, robot.model, robot.data, pin.crba
+    # one array from the list of pinocchio's results: cheaper than assigning each into an empty one
+    M = np.array([crba(model, data, qf) for qf in QF]).reshape(len(QF), model.nv, model.nv)
     A = _symmetric(M[:, :nb, :nb])
     B = M[:, :nb, nb:]
     return A, B, M, -np.linalg.solve(A, B)
@@ -417,11 +430,14 @@ def _smallest_singular_values(J: np.ndarray) -> np.ndarray:
     return out
 
 
-def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:
+def reduced_torques(robot: Robot, Q, QD, QDD, *, at=None) -> np.ndarray:
     """Free-floating joint torques ``H* qdd + c*`` (base unactuated, zero momentum) [N m].
 
     Equivalent to :func:`ffplan.planner.model.momentum.reduced_inertia` /
-    :func:`~ffplan.planner.model.momentum.reduced_bias` per sample. Shape (K, n).
+    :func:`~ffplan.planner.model.momentum.reduced_bias` per sample.  ``at``: the sample of
+    ``Q, QD`` (shape (K, n)) each row of ``QDD`` (shape (R, n)) is taken at, shape (R,) (a
+    state with several accelerations, the knots shared by two intervals: one pinocchio pass per
+    state); default one row per sample. Shape (R, n).
     """
     Q, QD, QDD = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, QDD))
     QF = qfull_batch(robot, None, Q)
@@ -429,14 +445,14 @@ def reduced_torques(robot: Robot, Q, QD, QDD) -> np.ndarray:
     nb, n = robot.nb, robot.n
     Mqq = _symmetric(M[:, nb:, nb:])
     V = np.concatenate([np.einsum("kij,kj->ki", Z, QD), QD], axis=1)
-    h = np.empty((len(Q), nb + n))
-    model, data = robot.model, robot.data
-    for k, (qf, v) in enumerate(zip(QF, V)):
-        h[k] = pin.nonLinearEffects(model, data, qf, v)
+    model, data, nle = robot.model, robot.data, pin.nonLinearEffects
+    h = np.array([nle(model, data, qf, v) for qf, v in zip(QF, V)]).reshape(len(Q), nb + n)
     # tau = H* qdd + c*,  H* = Mqq - B^T A^-1 B = Mqq + B^T Z,  c* = h_q - B^T A^-1 h_b = h_q + Z^T h_b
-    Bt = np.swapaxes(B, 1, 2)
-    return (np.einsum("kij,kj->ki", Mqq + Bt @ Z, QDD) + h[:, nb:]
-            + np.einsum("kji,kj->ki", Z, h[:, :nb]))
+    H = Mqq + np.swapaxes(B, 1, 2) @ Z
+    hq, zh = h[:, nb:], np.einsum("kji,kj->ki", Z, h[:, :nb])
+    if at is not None:
+        H, hq, zh = H[at], hq[at], zh[at]
+    return np.einsum("kij,kj->ki", H, QDD) + hq + zh
 
 
 def joint_origins(robot: Robot, bases, Q, full: bool = False) -> np.ndarray:

@@ -34,6 +34,7 @@ _HERMITE = np.array([[[2, 0, 0], [1, 0, 0], [-2, 0, 0], [1, 0, 0]],          # s
                      [[0, -6, 12], [1, -4, 6], [0, 6, -12], [0, -2, 6]],     # s
                      [[1, 0, -6], [0, 1, -4], [0, 0, 6], [0, 0, -2]]],       # 1
                     dtype=float)[..., None, None]                             # (4, 4, 3, 1, 1)
+_HERMITE_ROWS = _HERMITE.reshape(4, 12, 1)      # the same, each coefficient's 12 polynomials as rows
 
 
 def hermite(t_knots, q, qd, t):
@@ -57,8 +58,8 @@ def hermite(t_knots, q, qd, t):
     h = tk.take(k + 1) - t0
     s = (tt - t0) / h
     s2 = s * s
-    a, b, c, d = _HERMITE
-    C = ((a * (s2 * s) + b * s2) + c * s) + d                # (4, 3, 1, K): the basis at s
+    a, b, c, d = _HERMITE_ROWS                               # (12, 1) each: 2-D is cheaper to broadcast
+    C = (((a * (s2 * s) + b * s2) + c * s) + d).reshape(4, 3, 1, len(k))   # the basis at s
     X = np.empty((4, len(QT), len(k)))                        # p0, m0, p1, m1, shape (n, K) each
     QT.take(k, axis=1, out=X[0])
     QT.take(k + 1, axis=1, out=X[2])

@@ -93,7 +93,10 @@ def ik_goal(problem: Problem, q_init=None, rng: np.random.Generator | None = Non
                 break
             J = np.array([(f(q + 1e-7 * ei) - e) / 1e-7 for ei in np.eye(robot.n)]).T
             dq = J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(robot.ee_dim), e)
-            q = np.clip(q - dq, lo, hi)
+            q_next = np.clip(q - dq, lo, hi)
+            if q_next.tobytes() == q.tobytes():     # pinned at the limits: every further step is this one
+                break
+            q = q_next
         return q, float(np.linalg.norm(f(q)))
 
     best = None

@@ -70,6 +70,8 @@ def knot_torques(ocp, sol: dict) -> np.ndarray:
     N = len(u)
     # knot j of interval k: j = k (left) and k + 1 (right), interleaved
     J = np.repeat(np.arange(N), 2) + np.tile([0, 1], N)
+    if ocp.structure.free_floating:        # one pinocchio pass per knot, two accelerations each
+        return batch.reduced_torques(ocp.robot, q, qd, np.repeat(u, 2, axis=0), at=J)
     return _torques(ocp, q[J], qd[J], np.repeat(u, 2, axis=0))
 
 

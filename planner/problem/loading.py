@@ -74,6 +74,12 @@ def read_toml(path: Path) -> dict:
     A ``.json`` file is read as JSON (the form ``ffplan problems --show --json`` prints).
     Parsed TOML is kept by path, modification time and size (:data:`MAX_PARSED` files; a
     request for a shipped problem then skips the parse) and returned as a copy."""
+    return copy.deepcopy(_parsed(path))
+
+
+def _parsed(path: Path) -> dict:
+    """:func:`read_toml`'s table itself, not a copy: a TOML file's is the one kept (callers
+    copy it before changing anything, as :func:`deep_merge` does); a JSON file's is new."""
     if Path(path).suffix.lower() == ".json":
         return _read_json(Path(path))
     try:
@@ -87,7 +93,7 @@ def read_toml(path: Path) -> dict:
                 while len(_PARSED) >= MAX_PARSED:
                     _PARSED.pop(next(iter(_PARSED)), None)
                 _PARSED[key] = hit
-        return copy.deepcopy(hit)
+        return hit
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"problem file {path} is not valid TOML: {exc}", field="file",
                            value=str(path), allowed="TOML") from exc
@@ -119,7 +125,7 @@ def _from_file(s: str, p: Path, as_path: bool) -> tuple[dict, str, Path]:
             raise UnknownProblemError(f"problem file not found: {s}", field="problem", value=s,
                                       allowed="a problem name or an existing .toml file",
                                       hint=f"known problems: {', '.join(n for n, _ in list_problems())}")
-        raw = read_toml(p)
+        raw = dict(_parsed(p))          # a shallow copy: load_problem's deep_merge copies the rest
         raw.setdefault("name", p.stem)
         return raw, str(p), p.resolve().parent
     p = PROBLEMS_DIR / f"{s}.toml"
@@ -130,7 +136,7 @@ def _from_file(s: str, p: Path, as_path: bool) -> tuple[dict, str, Path]:
                                   allowed=", ".join(names),
                                   hint=f"did you mean {close[0]!r}?" if close else
                                   "or give a path to a .toml file")
-    raw = read_toml(p)
+    raw = dict(_parsed(p))              # a shallow copy: load_problem's deep_merge copies the rest
     raw.setdefault("name", s)
     return raw, str(p), p.parent
 

@@ -48,7 +48,7 @@ __all__ = ["SCHEMA", "ROBOT_TABLE_KEYS", "OBSTACLE_KEYS", "SOLVER_DEFAULTS", "FR
            "BODY_CLEARANCE_M", "DEFAULT_BODY_CLEARANCE_M", "MAX_BODY_CLEARANCE_M",
            "DURATION_RANGE_KEYS", "RANGE_TIME_WEIGHT", "MAX_INTERVALS", "MAX_OBSTACLES",
            "MAX_OBSTACLE_INTERVALS", "DURATION_RANGE_S", "TIME_BUDGET_RANGE_S", "MAX_ITER", "TOL_RANGE",
-           "MAX_SEED", "UNSUPPORTED_NLPSOLS", "check_size", "check_counts",
+           "MAX_SEED", "UNSUPPORTED_NLPSOLS", "START_SIGMAS_KEPT", "start_sigma", "check_size", "check_counts",
            "validate", "validate_robot", "validate_limits", "validate_start", "validate_goal",
            "validate_horizon", "validate_objective", "validate_obstacles", "validate_solver",
            "check_physics"]
@@ -533,12 +533,33 @@ def check_obstacles_clear(p: Problem, robot: Robot) -> None:
                                allowed=f"points outside obstacles[{i}]")
 
 
+START_SIGMAS_KEPT = 64    # start configurations whose sigma_min a robot keeps (the requests of a
+                          # problem file share their start; the oldest is dropped past this)
+
+
+def start_sigma(robot: Robot, q) -> float:
+    """``sigma_min(J*)`` at ``q`` [m/rad] (:func:`ffplan.planner.model.momentum.sigma_min`), kept
+    on the robot per configuration (its exact bytes): every request of a problem file validates
+    the same start.  A robot's model is taken as fixed once loaded (as
+    :mod:`ffplan.planner.model.batch` does)."""
+    q = np.ascontiguousarray(q, dtype=float)
+    kept = robot.__dict__.setdefault("_start_sigmas", {})
+    key = (q.shape, q.tobytes())
+    s0 = kept.get(key)
+    if s0 is None:
+        s0 = mo.sigma_min(robot, q)
+        while len(kept) >= START_SIGMAS_KEPT:
+            kept.pop(next(iter(kept)), None)
+        kept[key] = s0
+    return s0
+
+
 def check_start_margin(p: Problem, robot: Robot) -> None:
     """The start keeps ``sigma_min(J*) >= solver.sigma_margin`` [m/rad] (when the margin is > 0)."""
     margin = p.solver.sigma_margin
     if margin <= 0:
         return
-    s0 = mo.sigma_min(robot, p.start.q)
+    s0 = start_sigma(robot, p.start.q)
     if s0 < margin:
         raise ProblemError(f"the start configuration is within the singularity margin: "
                            f"sigma_min(J*) = {s0:.4g} < solver.sigma_margin = {margin:.4g}",

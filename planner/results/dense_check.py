@@ -34,7 +34,7 @@ A check passes when every excursion is within its named tolerance
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 
 import coal
 import numpy as np
@@ -97,7 +97,8 @@ class DenseReport:
         """The plan JSON ``verification`` entries: every field but ``reasons`` (which join the
         verification's own), keys prefixed ``dense_``, non-finite numbers as None."""
         out = {}
-        for k, v in asdict(self).items():
+        for f in fields(self):              # the fields as they are: scalars, nothing to deep-copy
+            k, v = f.name, getattr(self, f.name)
             if k == "reasons":
                 continue
             if isinstance(v, float) and not math.isfinite(v):

@@ -36,7 +36,7 @@ from ffplan.planner.errors import PlanFileError
 from ffplan.planner.results.plan import Plan
 from ffplan.planner.results.sampling import INTEGRATION_TOL as SAMPLING_TOL
 from ffplan.planner.results.sampling import plan_robot
-from ffplan.planner.model.robot import Robot, attitude_distance
+from ffplan.planner.model.robot import Robot, attitude_distance, wrap_angle
 
 log = logging.getLogger(__name__)
 
@@ -181,7 +181,10 @@ def replay(plan: Plan, *, ee_tol: float = EE_TOL_M, att_tol: float = ATT_TOL_RAD
             reasons.append(f"free-flying plan claims no fuel (metrics.fuel = {claimed!r}); replayed "
                            f"{fuel_rep:.6g}")
 
-    att = np.array([attitude_distance(robot, base_rep[k], base[k]) for k in range(N1)])
+    if robot.planar:            # attitude_distance's wrapped theta difference, all knots at once
+        att = np.abs(wrap_angle(base_rep[:, 2] - base[:, 2]))
+    else:
+        att = np.array([attitude_distance(robot, base_rep[k], base[k]) for k in range(N1)])
     nlin = 2 if robot.planar else 3
     bpos = np.linalg.norm(base_rep[:, :nlin] - base[:, :nlin], axis=1)
     eed = np.linalg.norm(ee_rep - ee, axis=1)
