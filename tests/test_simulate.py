@@ -352,6 +352,30 @@ def test_hermite_is_the_basis_written_out_to_the_bit():
             assert a.shape == (len(t), n) and a.flags.c_contiguous
 
 
+def test_hermite_repeats_its_last_result_as_copies():
+    """A second call with the same knots and times gets the first call's numbers, new arrays a
+    caller may change without changing the next call's; other knots or times are computed."""
+    rng = np.random.default_rng(SEED + 8)
+    tk = np.linspace(0.0, 2.0, 6)
+    q, qd = rng.normal(size=(6, 3)), rng.normal(size=(6, 3))
+    t = np.linspace(0.0, 2.0, 31)
+    first = simulate.hermite(tk, q, qd, t)
+    ref = [a.copy() for a in first]
+    first[0][:] = 0.0                                       # a caller changes its result
+    again = simulate.hermite(tk, q, qd, t)
+    for a, b in zip(again, ref):
+        np.testing.assert_array_equal(a, b)
+    assert not any(a is b for a, b in zip(again, first))
+    q2 = q.copy()
+    q2[2, 1] += 0.1
+    moved = simulate.hermite(tk, q2, qd, t)
+    for a, b in zip(moved, _hermite_written_out(tk, q2, qd, t)):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(moved[0], ref[0])
+    for a, b in zip(simulate.hermite(tk, q, qd, t[:-1]), _hermite_written_out(tk, q, qd, t[:-1])):
+        np.testing.assert_array_equal(a, b)
+
+
 # ---------------------------------------------------------------------------------------------
 # (e) free-flying fuel
 # ---------------------------------------------------------------------------------------------

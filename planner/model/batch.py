@@ -335,17 +335,20 @@ def _read_planar_arm(robot: Robot) -> _PlanarArm | None:
                       nv=model.nv)
 
 
-def _planar_fk(arm: _PlanarArm, Q: np.ndarray) -> tuple[dict, dict, dict]:
-    """Each joint frame's world angle [rad] and origin x, y [m] (shape (K,) each, by joint
-    index, 1: the base at the origin) of a :class:`_PlanarArm` at joint angles ``Q``."""
+def _planar_fk(arm: _PlanarArm, Q: np.ndarray) -> tuple[dict, dict, dict, dict]:
+    """Each joint frame's world angle [rad], origin x, y [m] and the angle's ``(cos, sin)``
+    (shape (K,) each, by joint index, 1: the base at the origin) of a :class:`_PlanarArm` at
+    joint angles ``Q``."""
     K = len(Q)
     th = {1: np.zeros(K)}
     px, py = {1: np.zeros(K)}, {1: np.zeros(K)}
+    cs = {1: (np.cos(th[1]), np.sin(th[1]))}
     for j, (par, ang, off, sg) in enumerate(zip(arm.parents, arm.angles, arm.offsets, arm.signs), start=2):
-        c, s = np.cos(th[par]), np.sin(th[par])
+        c, s = cs[par]
         px[j], py[j] = px[par] + (c * off[0] - s * off[1]), py[par] + (s * off[0] + c * off[1])
         th[j] = th[par] + ang + sg * Q[:, j - 2]
-    return th, px, py
+        cs[j] = (np.cos(th[j]), np.sin(th[j]))
+    return th, px, py, cs
 
 
 def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool) -> tuple[np.ndarray, np.ndarray | None]:
@@ -357,9 +360,9 @@ def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool) -> tuple[np.n
     the column ``sign (-(y_E - y_j), x_E - x_j, 0, 0, 0, 1)``, the base's vx, vy, wz the columns
     ``e_x``, ``e_y`` and ``(-y_E, x_E, 0, 0, 0, 1)`` (its origin at the origin of W)."""
     K = len(Q)
-    th, px, py = _planar_fk(arm, Q)
+    th, px, py, cs = _planar_fk(arm, Q)
     e = arm.ee_joint
-    c, s = np.cos(th[e]), np.sin(th[e])
+    c, s = cs[e]
     ox, oy = arm.ee_offset
     xe, ye = px[e] + (c * ox - s * oy), py[e] + (s * ox + c * oy)
     J = np.zeros((K, 6, arm.nv))
@@ -372,7 +375,7 @@ def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool) -> tuple[np.n
         return J, None
     cx, cy = arm.base_mass * arm.base_lever[0], arm.base_mass * arm.base_lever[1]
     for j, (m, lv) in enumerate(zip(arm.masses, arm.levers), start=2):
-        c, s = np.cos(th[j]), np.sin(th[j])
+        c, s = cs[j]
         cx = cx + m * (px[j] + (c * lv[0] - s * lv[1]))
         cy = cy + m * (py[j] + (s * lv[0] + c * lv[1]))
     return J, np.stack([xe - cx / arm.total_mass, ye - cy / arm.total_mass], axis=1)
