@@ -376,6 +376,27 @@ def test_hermite_repeats_its_last_result_as_copies():
         np.testing.assert_array_equal(a, b)
 
 
+def test_hermite_keeps_a_result_across_one_other_call(monkeypatch):
+    """The margin trigger's samples survive the replay's call in between (HERMITE_KEPT = 2):
+    the third call is not computed again; a third set of inputs pushes the oldest out."""
+    rng = np.random.default_rng(SEED + 9)
+    tk = np.linspace(0.0, 1.0, 5)
+    q, qd = rng.normal(size=(5, 2)), rng.normal(size=(5, 2))
+    computed = []
+    real = simulate._hermite
+    monkeypatch.setattr(simulate, "_hermite", lambda *a: computed.append(1) or real(*a))
+    dense, stages = np.linspace(0.0, 1.0, 41), np.linspace(0.0, 1.0, 17)
+    first = simulate.hermite(tk, q, qd, dense)
+    simulate.hermite(tk, q, qd, stages)
+    again = simulate.hermite(tk, q, qd, dense)
+    assert len(computed) == 2 and simulate.HERMITE_KEPT == 2
+    for a, b in zip(again, first):
+        np.testing.assert_array_equal(a, b)
+    simulate.hermite(tk, q, qd, stages[:-1])             # kept now: these and the stages
+    simulate.hermite(tk, q, qd, dense)
+    assert len(computed) == 4
+
+
 # ---------------------------------------------------------------------------------------------
 # (e) free-flying fuel
 # ---------------------------------------------------------------------------------------------

@@ -37,7 +37,9 @@ _HERMITE = np.array([[[2, 0, 0], [1, 0, 0], [-2, 0, 0], [1, 0, 0]],          # s
 _HERMITE_ROWS = _HERMITE.reshape(4, 12, 1)      # the same, each coefficient's 12 polynomials as rows
 
 
-_LAST_HERMITE: list = [None]    # (key, read-only result) of the last call at an array of times
+HERMITE_KEPT = 2     # results of hermite at arrays of times kept (the newest first): the replay's
+                     # samples come between the margin trigger's and the dense check's
+_LAST_HERMITE: list = []    # [(key, result), ...] of the last calls at arrays of times
 
 
 def hermite(t_knots, q, qd, t):
@@ -51,20 +53,22 @@ def hermite(t_knots, q, qd, t):
     Returns:
         ``(q(t), qd(t), qdd(t))``, each shape (K, n) (or (n,) for scalar t).
 
-    The last result at an array of times is kept under the inputs' exact bytes and a second call
-    with the same inputs gets a copy of it: the singularity-margin trigger samples a solution at
-    the dense check's times, and the dense check then samples the plan, the same knots, there.
+    The last :data:`HERMITE_KEPT` results at arrays of times are kept under the inputs' exact
+    bytes and a call with the same inputs gets a copy: the singularity-margin trigger samples a
+    solution at the dense check's times, and the dense check then samples the plan, the same
+    knots, there.
     """
     tk = np.asarray(t_knots, dtype=float)
     if np.ndim(t) == 0:
         return _hermite(tk, q, qd, t)
     Q, Qd, tt = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, t))
     key = (tk.tobytes(), Q.shape, Q.tobytes(), Qd.tobytes(), tt.tobytes())
-    last = _LAST_HERMITE[0]
-    if last is not None and last[0] == key:
-        return tuple(a.copy() for a in last[1])
+    kept = list(_LAST_HERMITE)          # a snapshot (its contents are replaced in one assignment)
+    for k, res in kept:
+        if k == key:
+            return tuple(a.copy() for a in res)
     out = _hermite(tk, Q, Qd, tt)
-    _LAST_HERMITE[0] = (key, tuple(a.copy() for a in out))     # callers may change theirs
+    _LAST_HERMITE[:] = [(key, tuple(a.copy() for a in out))] + kept[:HERMITE_KEPT - 1]   # callers may change theirs
     return out
 
 
