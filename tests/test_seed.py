@@ -104,10 +104,34 @@ def test_ik_stops_a_restart_pinned_at_the_limits(monkeypatch):
     calls = []
     real = mo.ee_cm_vector
     monkeypatch.setattr(mo, "ee_cm_vector", lambda robot, q: calls.append(1) or real(robot, q))
-    q, res = ik_goal(p, q_init=q_init)
+    q, res = ik_goal(p, q_init=q_init, rng=np.random.default_rng(p.solver.seed))   # computed, not kept
     sig = [mo.sigma_min(robot, qq) if rr <= IK_TOL_M else -np.inf for qq, rr in ref]
     score = [float(np.linalg.norm(qq - q_init)) - 0.5 * s for (qq, _), s in zip(ref, sig)]
     best = int(np.argmin([s if rr <= IK_TOL_M else np.inf for s, (_, rr) in zip(score, ref)]))
     assert q.tobytes() == ref[best][0].tobytes() and res == ref[best][1]
     full = (robot.n + 1) * 200 * len(pinned)                  # the pinned restarts alone, run to the end
     assert len(calls) < full / 10
+
+
+def test_ik_goal_is_kept_for_the_same_goal(monkeypatch):
+    """Without an rng the solution is kept: the same request (or the diagnosis' re-plan at
+    another duration) gets it again without an evaluation, to the bit; another goal or seed is
+    solved; an rng given is used (the same seeded restarts: the same solution)."""
+    from ffplan.planner.model import momentum as mo
+    over = {"goal": {"ee_position": PINNED_GOAL}, "solver": {"seed": 4321}}    # a key no other test uses
+    p = load_problem("planar3-reach", over)
+    q0, r0 = ik_goal(p)
+    calls = []
+    real = mo.ee_cm_vector
+    monkeypatch.setattr(mo, "ee_cm_vector", lambda robot, q: calls.append(1) or real(robot, q))
+    longer = load_problem("planar3-reach", {**over, "horizon": {"duration": 1.5 * p.horizon.duration}})
+    for prob in (p, longer):
+        q, r = ik_goal(prob)
+        assert not calls and q.tobytes() == q0.tobytes() and r == r0
+        q[:] = 0.0                                    # the caller's copy
+    assert ik_goal(p)[0].tobytes() == q0.tobytes()
+    q, r = ik_goal(p, rng=np.random.default_rng(4321))
+    assert calls and q.tobytes() == q0.tobytes() and r == r0
+    n = len(calls)
+    ik_goal(load_problem("planar3-reach", {**over, "solver": {"seed": 4322}}))
+    assert len(calls) > n

@@ -46,6 +46,7 @@ log = logging.getLogger(__name__)
 __all__ = ["Seed", "SeedError", "make_seed", "straight_seed", "ik_goal", "ompl_seed"]
 
 IK_TOL_M = 1e-6            # an IK solution counts when its residual is below this [m]
+IK_KEPT = 32               # ik_goal solutions kept per robot (the oldest dropped past this)
 
 
 def _ik_residual(problem: Problem):
@@ -78,13 +79,39 @@ def ik_goal(problem: Problem, q_init=None, rng: np.random.Generator | None = Non
     least squares from ``q_init`` (default the start) and seeded random restarts; the solution
     within the limits with the largest sigma_min wins among the converged ones closest to
     ``q_init``.  Returns ``(q, residual [m])``.
+
+    Without ``rng`` (the restarts seeded from ``solver.seed``) a solution is kept on the robot
+    under everything it depends on (:data:`IK_KEPT` of them; a robot's model is taken as fixed
+    once loaded): the diagnosis of an INFEASIBLE request re-plans it at other durations, and
+    the straight seed of each asks for the same goal again.
     """
+    q_init = np.array(problem.start.q if q_init is None else q_init, dtype=float)
+    if rng is not None:
+        return _ik_search(problem, q_init, rng, tol, max_iter, restarts)
+    ba = problem.goal.base_attitude
+    key = (problem.mode, np.asarray(problem.goal.ee_position, dtype=float).tobytes(),
+           None if ba is None else np.asarray(ba, dtype=float).tobytes(),
+           np.asarray(problem.start.base, dtype=float).tobytes(),
+           np.asarray(problem.start.q, dtype=float).tobytes(), q_init.tobytes(),
+           int(problem.solver.seed), float(seed_margin(problem)), float(tol), int(max_iter), int(restarts))
+    kept = problem.robot_model().__dict__.setdefault("_ik_goals", {})
+    hit = kept.get(key)
+    if hit is None:
+        hit = _ik_search(problem, q_init, np.random.default_rng(problem.solver.seed), tol, max_iter, restarts)
+        while len(kept) >= IK_KEPT:
+            kept.pop(next(iter(kept)), None)
+        kept[key] = hit
+    return hit[0].copy(), hit[1]
+
+
+def _ik_search(problem: Problem, q_init: np.ndarray, rng: np.random.Generator, tol: float,
+               max_iter: int, restarts: int) -> tuple[np.ndarray, float]:
+    """:func:`ik_goal`'s damped least squares and restarts (raises :class:`SeedError` when none
+    converges)."""
     robot = problem.robot_model()
-    rng = rng or np.random.default_rng(problem.solver.seed)
     f = _ik_residual(problem)
     ff = problem.free_floating
     lo, hi = robot.lower, robot.upper
-    q_init = np.array(problem.start.q if q_init is None else q_init, dtype=float)
 
     def solve(q):
         for _ in range(max_iter):
