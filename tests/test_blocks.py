@@ -15,6 +15,8 @@ TOL_TWIN = 1e-9            # symbolic blocks vs pinocchio (both double precision
 FD_STEP = 1e-6             # central-difference step in the joints [rad]
 TOL_FD_JAC = 1e-8          # body_end_derivs' Jacobian vs central differences [m/rad]
 TOL_FD_HESS = 1e-6         # its Hessian vs central differences of the Jacobian (relative)
+TOL_OMEGA_AD = 1e-10       # omega_derivs vs CasADi's AD of the twin's z2(q) qd (relative to max |.|)
+TOL_FD_OMEGA = 1e-7        # omega_derivs' W vs central differences of pinocchio's z2 qd (relative)
 ROBOTS = ["planar2", "planar3", "spatial6", "spatial7"]
 
 
@@ -38,6 +40,38 @@ def test_base_rate_and_momentum_match_pinocchio(name):
         # zero generalised momentum at the right base twist, not at another
         assert np.abs(_dm(b.momentum_b(q, vb, qd))).max() < 1e-9
         assert np.abs(_dm(b.momentum_b(q, vb + 0.1, qd))).max() > 1e-3
+
+
+@pytest.mark.parametrize("name", ["spatial6", "spatial7"])
+def test_omega_derivs_match_ad_of_the_twins_z2_and_finite_differences(name):
+    """``omega_derivs`` (the implicit-function form, spatial robots): ``W`` and the Hessian of
+    ``lam . omega`` in ``(q, qd)`` against CasADi's AD of the twin's centroidal map
+    ``z2(q) qd`` (a linear solve, not the blocks' adjugate), ``W`` against central differences
+    of pinocchio's ``z2 qd`` and ``H`` against central differences of ``lam . W``."""
+    robot = get_robot(name)
+    b, tw, n = get_blocks(robot), get_blocks(robot).twin, robot.n
+    q, qd, lam = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("lam", 3)
+    y, om = ca.vertcat(q, qd), tw.z2(q) @ qd
+    ref = ca.Function("ref", [q, qd, lam], [ca.jacobian(om, y), ca.hessian(ca.dot(lam, om), y)[0]])
+    rng = np.random.default_rng(13)
+    for _ in range(4):
+        qv, qdv, lv = robot.random_q(rng), rng.normal(size=n), rng.normal(size=3)
+        W, H = (np.asarray(ca.DM(x).full()) for x in b.omega_derivs(qv, qdv, lv))
+        Wr, Hr = (np.asarray(ca.DM(x).full()) for x in ref(qv, qdv, lv))
+        assert np.abs(Hr).max() > 0 and np.abs(W - Wr).max() <= TOL_OMEGA_AD * np.abs(Wr).max()
+        assert np.abs(H - Hr).max() <= TOL_OMEGA_AD * np.abs(Hr).max(), np.abs(H - Hr).max()
+        I = np.eye(2 * n) * FD_STEP
+        yv = np.concatenate([qv, qdv])
+
+        def om_pin(yy):
+            return mo.edm_matrix(robot, yy[:n]) @ yy[n:]
+
+        Wfd = np.stack([(om_pin(yv + d) - om_pin(yv - d)) / (2 * FD_STEP) for d in I], axis=1)
+        assert np.abs(W - Wfd).max() <= TOL_FD_OMEGA * np.abs(W).max()
+        Hfd = np.stack([(lv @ np.asarray(b.omega_derivs((yv + d)[:n], (yv + d)[n:], lv)[0])
+                         - lv @ np.asarray(b.omega_derivs((yv - d)[:n], (yv - d)[n:], lv)[0]))
+                        / (2 * FD_STEP) for d in I])
+        assert np.abs(H - Hfd).max() <= TOL_FD_HESS * np.abs(H).max()
 
 
 @pytest.mark.parametrize("name", ROBOTS)

@@ -112,16 +112,19 @@ class Blocks:
         """``omega``, its derivatives, ``z2``, the base momentum and twist; returns ``z2`` (SX)."""
         robot, twin, nb = self.robot, self.twin, self.robot.nb
         ident = ca.DM(robot.identity_base())
-        om = self._omega_expr(q, qd)
+        om, implicit = self._omega_expr(q, qd)
         self.omega = ca.Function("omega", [q, qd], [om], ["q", "qd"], ["omega"])
         z2 = ca.jacobian(om, qd)                            # (1|3, n), omega is linear in qd
         lam = ca.SX.sym("lam", om.numel())
         y = ca.vertcat(q, qd)
         # omega's Jacobian in (q, qd) and the Hessian of lam . omega (the transcription's
         # chain-rule Hessian of the Lagrangian, ffplan.planner.ocp.assembly.closed_hessian)
-        self.omega_derivs = ca.Function(
-            "omega_derivs", [q, qd, lam],
-            [ca.jacobian(om, y), ca.hessian(ca.dot(lam, om), y)[0]], ["q", "qd", "lam"], ["W", "H"])
+        if implicit is None:
+            W, H = ca.jacobian(om, y), ca.hessian(ca.dot(lam, om), y)[0]
+        else:
+            W, H = self._implicit_omega_derivs(y, lam, om, *implicit)
+        self.omega_derivs = ca.Function("omega_derivs", [q, qd, lam], [W, H],
+                                        ["q", "qd", "lam"], ["W", "H"])
         self.z2 = ca.Function("z2", [q], [z2])
         vb = ca.SX.sym("vb", nb)
         # base rows of the generalised momentum M v = rnea(q, 0, v): A vb + B qd (eq. 6-7)
@@ -229,35 +232,56 @@ class Blocks:
         return ca.vertcat(*[ca.det(S[:k, :k]) for k in range(1, m + 1)])
 
     def _omega_expr(self, q, qd):
-        """Base angular velocity under zero momentum, closed form, in base axes.
+        """Base angular velocity under zero momentum, closed form, in base axes [rad/s], and
+        what its derivatives need: ``(omega, None)`` planar, ``(omega, (w, F, adj, det))`` spatial.
 
         Planar robots: the twin's ``z2(q) qd`` (angular momentum about the CM,
-        one scalar division).  Spatial robots: from the generalised momentum
-        ``M v = rnea(q, 0, v)`` of the twin's O(n) recursion: with ``B qd`` its base
-        rows at ``vb = 0`` and ``I_o`` the locked system's inertia about the
-        base origin (its columns for unit base angular velocities), the angular
-        momentum about the CM is ``K_w omega + h`` with ``K_w = I_o - m [c]x^T [c]x``
-        (parallel axes) and ``h = (B qd)_ang - c x (B qd)_lin``; ``omega = -K_w^-1 h``
-        with the 3x3 inverse written out (adjugate / determinant).  Its Hessian is
-        1.7x smaller than that of the twin's centroidal-map ``z2`` (instructions a
-        quadrature node), which dominates the NLP.
+        one scalar division).  Spatial robots: ``F(q, qd, w) = K_w(q) w + h(q, qd)``,
+        :meth:`_cm_momentum` (one pass of the twin's O(n) recursion, ``w`` an SX (3,) symbol
+        for the base angular velocity), vanishes under zero momentum, so ``omega = -K_w^-1 h``
+        with ``K_w = dF/dw`` (3, 3), ``h = F(q, qd, 0)`` and the 3x3 inverse written out as
+        ``adj / det`` (:func:`_adjugate3`).  Its derivatives are taken through this implicit
+        relation (:meth:`_implicit_omega_derivs`), not through the adjugate.
         """
         robot, tw = self.robot, self.twin
         if robot.planar:
-            return tw.z2(q) @ qd
-        n, nb = robot.n, robot.nb
-        nv = nb + n
-        ident = ca.DM(robot.identity_base())
-        zero = ca.SX.zeros(nv)
-        Bqd = tw.rnea(ident, q, zero, ca.vertcat(ca.SX.zeros(nb), qd))[:nb]
-        cols = [tw.rnea(ident, q, zero, ca.vertcat(ca.SX.zeros(3), ca.DM(np.eye(3)[:, i]),
-                                                   ca.SX.zeros(n)))[3:6] for i in range(3)]
-        Io = ca.horzcat(*cols)
-        c = tw.com_local(q)
-        a = Io - robot.total_mass * (ca.dot(c, c) * ca.SX.eye(3) - c @ c.T)
-        h = Bqd[3:6] - ca.cross(c, Bqd[0:3])
-        adj, det = _adjugate3(a)
-        return -(adj @ h) / det
+            return tw.z2(q) @ qd, None
+        w = ca.SX.sym("w", 3)
+        F = self._cm_momentum(q, qd, w)
+        adj, det = _adjugate3(ca.jacobian(F, w))
+        om = -(adj @ ca.substitute(F, w, ca.SX.zeros(3))) / det
+        return om, (w, F, adj, det)
+
+    def _cm_momentum(self, q, qd, w):
+        """Angular momentum about the system CM in base axes [kg m^2/s] of the motion with the base
+        twist ``(0, w)`` (``w`` [rad/s], base axes) and joint rates ``qd`` [rad/s], base at the
+        origin: from the generalised momentum ``M v = rnea(q, 0, v)``, ``v = [0; w; qd]``, its
+        angular base rows less ``c x`` its linear ones (``c`` the CM in base axes).  Linear in
+        ``(w, qd)``: ``K_w(q) w + h(q, qd)`` with ``K_w = I_o - m [c]x^T [c]x`` the locked
+        system's inertia about the CM. Shape (3,)."""
+        robot, tw = self.robot, self.twin
+        nb = robot.nb
+        pi = tw.rnea(ca.DM(robot.identity_base()), q, ca.SX.zeros(nb + robot.n),
+                     ca.vertcat(ca.SX.zeros(3), w, qd))[:nb]
+        return pi[3:6] - ca.cross(tw.com_local(q), pi[0:3])
+
+    @staticmethod
+    def _implicit_omega_derivs(y, lam, om, w, F, adj, det):
+        """``(W, H)`` of the spatial base rate by the implicit function theorem on
+        ``F(y, omega(y)) = 0`` (:meth:`_omega_expr`), ``y = (q, qd)`` (2n,):
+        ``W = d omega / dy = -K_w^-1 F_y`` (3, 2n) and the Hessian of ``lam . omega``
+        ``H = G_yy + G_yw W + W^T G_wy`` (2n, 2n), with ``G(y, w) = mu . F(y, w)`` for the
+        fixed ``mu = -K_w^-T lam`` (3,), evaluated at ``w = omega`` (``G_ww = 0``: ``F`` is
+        linear in ``w``).  ``G_yy`` is the Hessian of one scalar pass of the recursion, which
+        costs a fraction of the adjugate quotient's (instruction counts in docs/benchmarks.md)."""
+        mu = ca.SX.sym("mu", 3)
+        Gyy, Gy = ca.hessian(ca.dot(mu, F), y)
+        Gyw = ca.jacobian(Gy, w)                            # (2n, 3), depends on q and mu only
+        W = -(adj @ ca.jacobian(F, y)) / det
+        GW = Gyw @ W
+        H = Gyy + GW + GW.T
+        W, H = ca.substitute([W, H], [w, mu], [om, -(adj.T @ lam) / det])
+        return W, H
 
     @property
     def torque_ff(self) -> ca.Function:
