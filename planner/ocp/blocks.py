@@ -60,7 +60,9 @@ class Blocks:
     Attributes (``casadi.Function``):
 
     * ``omega(q, qd)`` -> base angular velocity in base axes (1,) planar / (3,) [rad/s],
-      closed form ``-K_w(q)^-1 h(q, qd)`` (see :meth:`_omega_expr`)
+      closed form ``-K_w(q)^-1 h(q, qd)`` (see :meth:`_omega_expr`); ``omega_derivs(q, qd, lam)``
+      -> ``(W, H)``: its Jacobian in ``(q, qd)`` (1|3, 2n) and the Hessian of ``lam . omega``
+      (2n, 2n), spatial robots through the implicit relation (:meth:`_implicit_omega_derivs`)
     * ``momentum_b(q, vb, qd)`` -> base rows of the generalised momentum ``A vb + B qd``
       (zero under free floating), as ``rnea(q, 0, [vb; qd])[:nb]`` (the algebraic
       alternative, ``OCPStructure.base_rate = "algebraic"``)
