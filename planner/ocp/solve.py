@@ -28,8 +28,8 @@ Options (chosen on these NLPs):
 * A third, *re-solve* solver (``resolve``) starts from a solution of the plan's own request
   with its multipliers (``warm_start_init_point``) but the cold solver's barrier ``mu_init``
   1e-3 and pushes of :data:`RESOLVE_PUSH`: a re-solve adds rows or lowers bounds the solution
-  violates, by 15-40 % (torques), which the warm solver's ``mu_init`` 1e-6 handles badly and
-  Ipopt's own initialisation forgets (docs/benchmarks.md, "Re-solves from the solution").
+  violates, which the warm solver's small barrier handles badly and Ipopt's own initialisation
+  forgets (docs/benchmarks.md, "Re-solves from the solution").
 * fatrop (in the casadi wheel, ``casadi.has_nlpsol('fatrop')``, cheaper
   iterations of its own than Ipopt's) can be built here (structure detection
   "auto" with the transcription's equality mask; its integer status is mapped
