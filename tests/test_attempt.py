@@ -214,3 +214,23 @@ def test_raised_eps_lifts_a_sag_by_its_shortfall_up_to_a_cap():
     assert raised_eps(margin, 0.5 * low, margin) is None             # a crossing: no raise
     assert raised_eps(MAX_EPS_FACTOR * margin, low, margin) is None   # already at the cap
     assert raised_eps(1.9 * margin, low, margin) == MAX_EPS_FACTOR * margin
+
+
+def test_a_re_solve_in_another_variable_layout_is_refused():
+    """solution_start hands the solution's x and multipliers to a re-solve only in an NLP with
+    the same variables; another layout is a typed error, not a CasADi size error."""
+    from types import SimpleNamespace
+
+    from ffplan.planner.errors import SolverFailedError
+    from ffplan.planner.planning.attempt import solution_start
+    lay = {"q": np.arange(4).reshape(2, 2), "T": np.array([4])}
+    res = SimpleNamespace(x=np.ones(5), lam_x=np.zeros(5), lam_g=np.zeros(3))
+    same = SimpleNamespace(idx=dict(lay), gidx={"a": np.arange(3)}, ng=3, nx=5,
+                           carried_multipliers=lambda other, lam: np.asarray(lam))
+    out = SimpleNamespace(result=res, transcription=same)
+    built = SimpleNamespace(transcription=same, solver="cold", resolve_solver="resolve", structure="s")
+    sv, x0, lam = solution_start(out, built)
+    assert sv == "resolve" and x0 is res.x and set(lam) == {"lam_x0", "lam_g0"}
+    other = SimpleNamespace(**{**vars(same), "idx": {**lay, "T": np.array([3])}})
+    with pytest.raises(SolverFailedError, match="lays out its variables"):
+        solution_start(out, SimpleNamespace(**{**vars(built), "transcription": other}))

@@ -11,6 +11,7 @@ from sigma_util import CROSSINGS, crossing_plan
 
 from ffplan.planner.model import batch as bt
 from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.kept import RobotResults
 from ffplan.planner.model.geometry import arm_segments, min_clearance, segment_distance
 from ffplan.planner.model.robot import load_robot
 from ffplan.planner.model.simulate import hermite
@@ -154,7 +155,7 @@ def test_the_dense_torques_reuse_the_margin_triggers_mass_matrices(solved, monke
     rep = dc.dense_check(p, problem)
     assert len(t) not in passes                  # the base motion's own passes are at other times
     S = dc.sample_plan(p, t, kinematics=False, robot=robot)
-    monkeypatch.setattr(bt, "_LAST_BLOCKS", bt._LastResults(bt.BLOCK_CACHE))   # forget the passes
+    monkeypatch.setattr(bt, "_LAST_BLOCKS", RobotResults(bt.BLOCK_CACHE))   # forget the passes
     np.testing.assert_array_equal(S.tau, bt.reduced_torques(load_robot(robot.urdf_path, robot.root,
                                                                        robot.ee_frame), q, qd, qdd))
     assert rep.peak_torque_nm == float(np.max(np.abs(S.tau)))

@@ -70,7 +70,8 @@ PINNED_GOAL = [0.26094282196003954, 2.3871782326351232e-05]   # planar3-reach: r
 
 def _ik_without_early_stop(problem, q_init, restarts=20, max_iter=200, tol=1e-9):
     """ik_goal's damped least squares run for all its iterations (the loop before the stop at
-    a fixed point), for comparison. Returns ``(q, residual)`` of every restart."""
+    a fixed point), for comparison: a copy of its step, to be changed with it (a changed step
+    in ik_goal alone makes the comparison fail). Returns ``(q, residual)`` of every restart."""
     from ffplan.planner.model import momentum as mo
     robot = problem.robot_model()
     rng = np.random.default_rng(problem.solver.seed)

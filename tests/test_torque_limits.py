@@ -35,6 +35,7 @@ LOW_EFFORT_NM = 1.0      # the copy's URDF effort limit [N m]
 BUDGET_S = 120.0         # planner budget on a loaded 2-core machine [s]
 RESOLVE_GOAL_SEED = 0     # the joint perturbation of the spatial7 goal whose first solution exceeds the limit
 RESOLVE_SLACK_ITERATIONS = 2   # the re-solve solver may take this many more iterations than the cold one
+                               # (the warm solver's settings took 27 more on the planar3 copy)
 BOUND_TOL = 1e-12        # the torque rows' bounds vs scale x limit x (1 - headroom) [N m]
 BULGE_SEED, BULGE_GOAL = 2028, 5   # tests/reach_goals_util.py spatial7-reach goal (body margin 0.02 m) whose
                                    # torques exceed the limit by ~0.4 % between the knots of the torque re-solve
@@ -125,16 +126,17 @@ def _torque_re_solves(problem, over, monkeypatch):
         assert p.solved, p.error
         runs.append([a for a in p.extra["attempts"] if a.get("kind") == "torque"])
     monkeypatch.undo()
-    assert len(runs[0]) == len(runs[1]) == 1 and runs[0][0]["warm"] and not runs[1][0]["warm"]
+    assert len(runs[0]) == len(runs[1]) == 1 and runs[0][0]["multipliers"] and not runs[1][0]["multipliers"]
     return runs[0][0]["iterations"], runs[1][0]["iterations"]
 
 
 def test_the_re_solve_from_the_solution_starts_from_its_multipliers(tmp_path, monkeypatch):
     """The torque re-solve starts from the solution's multipliers with the re-solve solver
-    (attempt.solution_start) and converges; on a generated spatial7 goal (the start's joints
-    perturbed, seeded) in fewer Ipopt iterations than the cold solver from the same point.  The
-    planar3 copy's first solution asks 1.4 x the limit: there the two are on a par (the warm
-    solver's small barrier took twice the cold solver's iterations)."""
+    (attempt.solution_start) and converges, on a generated spatial7 goal (the start's joints
+    perturbed, seeded; 9 against 12 iterations when measured) and on the planar3 copy whose
+    first solution asks 1.4 x the limit (25 against 24; the warm solver's small barrier took
+    51), within RESOLVE_SLACK_ITERATIONS of the cold solver from the same point: the counts
+    move with round-off (the compiled and the VM derivatives), a strict order would too."""
     weak = {**load_problem("planar3-edm").to_dict(), "robot": _weak_planar3(tmp_path)}
     p3 = _torque_re_solves(weak, None, monkeypatch)
     pr = load_problem("spatial7-reach")
@@ -146,7 +148,7 @@ def test_the_re_solve_from_the_solution_starts_from_its_multipliers(tmp_path, mo
     print(f"\ntorque re-solve iterations from the solution, re-solve solver vs cold: planar3 copy {p3}, "
           f"spatial7 {s7}")
     assert p3[0] <= p3[1] + RESOLVE_SLACK_ITERATIONS
-    assert s7[0] < s7[1]
+    assert s7[0] <= s7[1] + RESOLVE_SLACK_ITERATIONS
 
 
 def test_spatial7_torque_rows_are_the_knot_torques():

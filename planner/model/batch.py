@@ -19,13 +19,12 @@ origin of W).
 from __future__ import annotations
 
 import functools
-import threading
-import weakref
 from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
+from ffplan.planner.model.kept import RobotResults
 from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 
@@ -46,7 +45,7 @@ def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
     return np.column_stack([_base_configurations(robot, np.atleast_2d(np.asarray(bases, dtype=float))), Q])
 
 
-_IDENTITY = None     # _LastResults of the identity base's configuration per robot (set below)
+_IDENTITY = RobotResults(1)      # the identity base's configuration per robot
 
 
 def _identity_configuration(robot: Robot) -> np.ndarray:
@@ -74,46 +73,8 @@ SIGMA_CACHE = 4      # sigma_mins results kept per robot (the last ones asked fo
 EIG_FLOOR = 1e-8     # sigma_mins: below this x the largest eigenvalue of J J^T, the SVD decides [-]
 
 
-class _LastResults:
-    """The last ``size`` results of a pure function of a robot's samples, per robot, under
-    exact keys (the samples' bytes).  The store itself is guarded by a lock (the service
-    client replays on a verifier thread); the computations that fill it use the robot's
-    ``pin.Data`` as before.  Robots that are gone are forgotten (weak references).  A robot's
-    model is taken as fixed once loaded: one changed in place (its inertias, say) would be
-    served its old results."""
-
-    def __init__(self, size: int):
-        self.size = size
-        self._last: dict[int, tuple] = {}      # id(robot) -> (weak reference, [(key, value), ...])
-        self._lock = threading.Lock()
-
-    def get(self, robot: Robot, key):
-        """The value kept for ``robot`` under ``key``, moved to the newest place; None when
-        not kept."""
-        with self._lock:
-            last = self._last.get(id(robot))
-            if last is None or last[0]() is not robot:
-                return None
-            entries = last[1]
-            for i, (k, value) in enumerate(entries):
-                if k == key:
-                    entries.append(entries.pop(i))
-                    return value
-        return None
-
-    def put(self, robot: Robot, key, value) -> None:
-        """Keep ``value`` for ``robot`` under ``key`` (the oldest of a full list dropped)."""
-        with self._lock:
-            for k in [k for k, v in self._last.items() if v[0]() is None]:    # robots gone
-                del self._last[k]
-            last = self._last.get(id(robot))
-            kept = last[1][-(self.size - 1):] if last is not None and last[0]() is robot else []
-            self._last[id(robot)] = (weakref.ref(robot), kept + [(key, value)])
-
-
-_LAST_BLOCKS = _LastResults(BLOCK_CACHE)
-_IDENTITY = _LastResults(1)
-_LAST_SIGMAS = _LastResults(SIGMA_CACHE)
+_LAST_BLOCKS = RobotResults(BLOCK_CACHE)
+_LAST_SIGMAS = RobotResults(SIGMA_CACHE)
 
 
 def _samples_key(A: np.ndarray) -> tuple:
@@ -283,7 +244,7 @@ class _PlanarArm:
     nv: int
 
 
-_PLANAR_ARMS = _LastResults(1)            # per robot: (its _PlanarArm or None,)
+_PLANAR_ARMS = RobotResults(1)            # per robot: (its _PlanarArm or None,)
 PLANAR_AXIS_TOL = 1e-12    # a joint axis / placement this close to z (in-plane) takes the planar path [-]
 
 
@@ -291,7 +252,7 @@ def _planar_arm(robot: Robot) -> _PlanarArm | None:
     """The :class:`_PlanarArm` of a planar robot whose base joint sits at the origin of its
     parent and whose arm joints are revolute about z with placements rotated about z only (every
     planar robot shipped), else None (pinocchio per sample); read once per robot (its model
-    taken as fixed once loaded, as :class:`_LastResults`)."""
+    taken as fixed once loaded, as :class:`~ffplan.planner.model.kept.RobotResults`)."""
     kept = _PLANAR_ARMS.get(robot, "arm")
     if kept is None:
         kept = (_read_planar_arm(robot) if robot.planar else None,)
@@ -360,7 +321,7 @@ def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool) -> tuple[np.n
     the column ``sign (-(y_E - y_j), x_E - x_j, 0, 0, 0, 1)``, the base's vx, vy, wz the columns
     ``e_x``, ``e_y`` and ``(-y_E, x_E, 0, 0, 0, 1)`` (its origin at the origin of W)."""
     K = len(Q)
-    th, px, py, cs = _planar_fk(arm, Q)
+    _, px, py, cs = _planar_fk(arm, Q)
     e = arm.ee_joint
     c, s = cs[e]
     ox, oy = arm.ee_offset

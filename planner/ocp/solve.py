@@ -17,7 +17,7 @@ Options (chosen on these NLPs):
   goals).  The warm solver starts near a solution and keeps Ipopt's default.
 * exact Hessian (L-BFGS needs about twice the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).
-* Two solvers per structure, built together: a *cold* one (Ipopt's own
+* Three solvers per structure, built together: a *cold* one (Ipopt's own
   initial multipliers: bound multipliers 1, constraint multipliers by least
   squares) for a seed, and a *warm* one (``ipopt.warm_start_init_point =
   yes``, tiny bound pushes) that starts from the multipliers of the nearest
@@ -70,12 +70,15 @@ from ffplan.planner.errors import (
 )
 
 __all__ = ["Solver", "SolveResult", "DeadlineCallback", "build", "run", "ipopt_options",
-           "map_status", "error_for", "STATUS_MAP", "CONVERGED", "WALL_TIME_CEILING_S", "RESOLVE_PUSH"]
+           "map_status", "error_for", "STATUS_MAP", "CONVERGED", "WALL_TIME_CEILING_S", "RESOLVE_PUSH",
+           "COLD_MU_INIT"]
 
 log = logging.getLogger(__name__)
 
 WALL_TIME_CEILING_S = 600.0
-RESOLVE_PUSH = 1e-3      # the re-solve solver's warm-start bound and multiplier pushes (Ipopt's own: 1e-2)
+RESOLVE_PUSH = 1e-3      # the re-solve solver's warm-start bound and multiplier pushes (the warm
+                         # solver's: 1e-9)
+COLD_MU_INIT = 1e-3      # the cold and the re-solve solvers' initial barrier parameter (Ipopt's own: 0.1)
 CONVERGED = "converged"
 
 # Ipopt return_status -> outcome: "converged" or an error code (docs/plan-format.md).
@@ -224,8 +227,8 @@ class SolveResult:
 def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False,
                   resolve: bool = False) -> dict:
     """The Ipopt options ffplan uses (see the module docstring); ``warm``: warm-start options;
-    ``resolve`` (with ``warm``): the re-solve's warm start, Ipopt's default barrier and pushes
-    (:data:`RESOLVE_PUSH`)."""
+    ``resolve``: the re-solve's warm start (implies ``warm``), the cold solver's barrier
+    :data:`COLD_MU_INIT` and pushes :data:`RESOLVE_PUSH`."""
     o = {
         "print_time": 0,
         "ipopt.print_level": 0,
@@ -237,10 +240,10 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False,
         "ipopt.acceptable_iter": 10,
         "ipopt.max_iter": max_iter,
         "ipopt.max_wall_time": WALL_TIME_CEILING_S,
-        "ipopt.mu_init": 1e-3,
+        "ipopt.mu_init": COLD_MU_INIT,
         "ipopt.bound_relax_factor": 1e-10,
     }
-    if not warm:
+    if not (warm or resolve):
         o["ipopt.expect_infeasible_problem"] = "yes"      # restoration sooner from a far seed
         return o
     o.update({
@@ -254,7 +257,7 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False,
     })
     if resolve:                      # a solution of other rows or bounds: the cold solver's barrier
         o.update({k: RESOLVE_PUSH for k in o if k.startswith("ipopt.warm_start_") and k != "ipopt.warm_start_init_point"})
-        o["ipopt.mu_init"] = 1e-3
+        o["ipopt.mu_init"] = COLD_MU_INIT
     return o
 
 

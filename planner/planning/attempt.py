@@ -227,7 +227,7 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
         out.result = timed_out(r, what)
         return out
     r2 = solve_mod.run(sv, x0, ocp2.p, *bounds, time_budget_s=remaining, **lam)
-    out.record(r2, extra, {"kind": kind, "warm": bool(lam)})
+    out.record(r2, extra, {"kind": kind, "multipliers": bool(lam)})
     out.ocp, out.transcription = ocp2, b2.transcription
     return out
 
@@ -238,10 +238,13 @@ def solution_start(out: Outcome, built: Built) -> tuple:
     ``resolve``) from the solution's ``x`` and multipliers (``lam_x``, and ``lam_g`` of the
     constraint groups both NLPs have,
     :meth:`~ffplan.planner.ocp.transcription.Transcription.carried_multipliers`; new rows from
-    0); the cold solver from ``x`` alone when the NLPs' variables differ."""
+    0).  Raises :class:`~ffplan.planner.errors.SolverFailedError` when the NLPs' variables are
+    laid out differently (structures of one problem share them)."""
     r, tr = out.result, built.transcription
-    if tr.nx != out.transcription.nx:
-        return built.solver, r.x, {}
+    if any(not np.array_equal(ii, out.transcription.idx.get(k)) for k, ii in tr.idx.items()):
+        raise SolverFailedError("a re-solve's NLP lays out its variables unlike the solution's",
+                                field="structure", value=str(built.structure),
+                                allowed="structures of one problem (the same variables)")
     lam = {"lam_x0": r.lam_x, "lam_g0": tr.carried_multipliers(out.transcription, r.lam_g)}
     return built.resolve_solver, r.x, lam
 

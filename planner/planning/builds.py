@@ -6,8 +6,9 @@ request's numbers are NLP parameters and bounds), so a :class:`BuildCache` keeps
 :class:`Built` per structure and a second request of the same shape reuses it.  The cache is
 bounded (:data:`MAX_BUILDS` structures, least recently used out): a built NLP holds about 3 MB
 on planar3 and more on the spatial robots, and a long-running worker sees many shapes.  Each
-built NLP has two solvers: a cold one (Ipopt's own multiplier initialisation, for seeds)
-and a warm one (warm-start options, for library solutions with their multipliers).  A
+built NLP has three solvers: a cold one (Ipopt's own multiplier initialisation, for seeds),
+a warm one (warm-start options, for library solutions with their multipliers) and a re-solve
+one (a request's own solution with its multipliers, :func:`ffplan.planner.ocp.solve.ipopt_options`).  A
 structure built while its compiled derivatives were compiled in the background
 (:mod:`ffplan.planner.ocp.compiled`) is rebuilt with them by the first :meth:`BuildCache.get`
 that finds them on disk.
@@ -52,7 +53,7 @@ class Built:
 
 
 def build_nlp(ocp: OCP, blocks: BlocksCache | None = None) -> Built:
-    """Transcribe ``ocp.structure`` and build its cold and warm solvers (``blocks``: the
+    """Transcribe ``ocp.structure`` and build its cold, warm and re-solve solvers (``blocks``: the
     cache of the robot's symbolic blocks, default :data:`ffplan.planner.ocp.blocks.DEFAULT_BLOCKS_CACHE`)."""
     s = ocp.structure
     t0 = time.perf_counter()
@@ -61,7 +62,7 @@ def build_nlp(ocp: OCP, blocks: BlocksCache | None = None) -> Built:
 
 
 def _solvers(tr: gauss.Transcription, transcribe_time_s: float) -> Built:
-    """The cold and warm solvers of a transcription."""
+    """The cold, warm and re-solve solvers of a transcription."""
     s, t1 = tr.structure, time.perf_counter()
     eq = tr.equality_mask()
     xo = tr.solver_options()

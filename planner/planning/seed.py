@@ -29,6 +29,7 @@ import numpy as np
 from ffplan.planner.analysis.piw import piw_band
 from ffplan.planner.analysis.piw_cache import PIWCache
 from ffplan.planner.model import momentum as mo
+from ffplan.planner.model.kept import RobotResults
 from ffplan.planner.planning.ompl_seed import OMPL_TIME_S, ompl_seed
 from ffplan.planner.planning.seed_trajectory import (
     Seed,
@@ -47,6 +48,7 @@ __all__ = ["Seed", "SeedError", "make_seed", "straight_seed", "ik_goal", "ompl_s
 
 IK_TOL_M = 1e-6            # an IK solution counts when its residual is below this [m]
 IK_KEPT = 32               # ik_goal solutions kept per robot (the oldest dropped past this)
+_IK_GOALS = RobotResults(IK_KEPT)
 
 
 def _ik_residual(problem: Problem):
@@ -80,7 +82,7 @@ def ik_goal(problem: Problem, q_init=None, rng: np.random.Generator | None = Non
     within the limits with the largest sigma_min wins among the converged ones closest to
     ``q_init``.  Returns ``(q, residual [m])``.
 
-    Without ``rng`` (the restarts seeded from ``solver.seed``) a solution is kept on the robot
+    Without ``rng`` (the restarts seeded from ``solver.seed``) a solution is kept per robot
     under everything it depends on (:data:`IK_KEPT` of them; a robot's model is taken as fixed
     once loaded): the diagnosis of an INFEASIBLE request re-plans it at other durations, and
     the straight seed of each asks for the same goal again.
@@ -94,13 +96,8 @@ def ik_goal(problem: Problem, q_init=None, rng: np.random.Generator | None = Non
            np.asarray(problem.start.base, dtype=float).tobytes(),
            np.asarray(problem.start.q, dtype=float).tobytes(), q_init.tobytes(),
            int(problem.solver.seed), float(seed_margin(problem)), float(tol), int(max_iter), int(restarts))
-    kept = problem.robot_model().__dict__.setdefault("_ik_goals", {})
-    hit = kept.get(key)
-    if hit is None:
-        hit = _ik_search(problem, q_init, np.random.default_rng(problem.solver.seed), tol, max_iter, restarts)
-        while len(kept) >= IK_KEPT:
-            kept.pop(next(iter(kept)), None)
-        kept[key] = hit
+    hit = _IK_GOALS.fetch(problem.robot_model(), key, lambda: _ik_search(
+        problem, q_init, np.random.default_rng(problem.solver.seed), tol, max_iter, restarts))
     return hit[0].copy(), hit[1]
 
 

@@ -20,6 +20,7 @@ from ffplan.planner.costs import WEIGHT_KEYS
 from ffplan.planner.errors import ProblemError
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.body import body_clearance
+from ffplan.planner.model.kept import RobotResults
 from ffplan.planner.model.robot import Robot, get_robot, robot_catalog
 from ffplan.planner.problem import fields as F
 from ffplan.planner.problem.reach import check_goal_reachable
@@ -535,23 +536,16 @@ def check_obstacles_clear(p: Problem, robot: Robot) -> None:
 
 START_SIGMAS_KEPT = 64    # start configurations whose sigma_min a robot keeps (the requests of a
                           # problem file share their start; the oldest is dropped past this)
+_START_SIGMAS = RobotResults(START_SIGMAS_KEPT)
 
 
 def start_sigma(robot: Robot, q) -> float:
-    """``sigma_min(J*)`` at ``q`` [m/rad] (:func:`ffplan.planner.model.momentum.sigma_min`), kept
-    on the robot per configuration (its exact bytes): every request of a problem file validates
-    the same start.  A robot's model is taken as fixed once loaded (as
-    :mod:`ffplan.planner.model.batch` does)."""
+    """``sigma_min(J*)`` at ``q`` [m/rad] (:func:`ffplan.planner.model.momentum.sigma_min`),
+    kept per robot and configuration (its exact bytes,
+    :class:`~ffplan.planner.model.kept.RobotResults`): every request of a problem file
+    validates the same start."""
     q = np.ascontiguousarray(q, dtype=float)
-    kept = robot.__dict__.setdefault("_start_sigmas", {})
-    key = (q.shape, q.tobytes())
-    s0 = kept.get(key)
-    if s0 is None:
-        s0 = mo.sigma_min(robot, q)
-        while len(kept) >= START_SIGMAS_KEPT:
-            kept.pop(next(iter(kept)), None)
-        kept[key] = s0
-    return s0
+    return _START_SIGMAS.fetch(robot, (q.shape, q.tobytes()), lambda: mo.sigma_min(robot, q))
 
 
 def check_start_margin(p: Problem, robot: Robot) -> None:
