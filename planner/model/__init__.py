@@ -7,6 +7,8 @@ CasADi twin, simulation, resolved-rate motion and the arm's clearance geometry.
 - :mod:`~ffplan.planner.model.simulate` — forward simulation (free-floating, free-flying, torques).
 - :mod:`~ffplan.planner.model.resolved_rate` — the resolved-rate law and its integration.
 - :mod:`~ffplan.planner.model.geometry` — arm segments and obstacle clearance.
+- :mod:`~ffplan.planner.model.kept` — results kept per robot (the memos of batched passes and
+  of the start's sigma_min and goal IK).
 """
 
 __all__: list[str] = []
