@@ -241,11 +241,12 @@ def solution_start(out: Outcome, built: Built) -> tuple:
     0).  Raises :class:`~ffplan.planner.errors.SolverFailedError` when the NLPs' variables are
     laid out differently (structures of one problem share them)."""
     r, tr = out.result, built.transcription
-    if any(not np.array_equal(ii, out.transcription.idx.get(k)) for k, ii in tr.idx.items()):
+    old = out.transcription
+    if tr.nx != old.nx or any(not np.array_equal(ii, old.idx.get(k)) for k, ii in tr.idx.items()):
         raise SolverFailedError("a re-solve's NLP lays out its variables unlike the solution's",
                                 field="structure", value=str(built.structure),
                                 allowed="structures of one problem (the same variables)")
-    lam = {"lam_x0": r.lam_x, "lam_g0": tr.carried_multipliers(out.transcription, r.lam_g)}
+    lam = {"lam_x0": r.lam_x, "lam_g0": tr.carried_multipliers(old, r.lam_g)}
     return built.resolve_solver, r.x, lam
 
 
