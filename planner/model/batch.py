@@ -50,12 +50,11 @@ _IDENTITY = RobotResults(1)      # the identity base's configuration per robot
 
 def _identity_configuration(robot: Robot) -> np.ndarray:
     """pinocchio's base configuration of the identity pose (read-only, kept per robot). Shape (1, 4|7)."""
-    kept = _IDENTITY.get(robot, "identity")
-    if kept is None:
-        kept = _base_configurations(robot, robot.identity_base()[None])
-        kept.flags.writeable = False
-        _IDENTITY.put(robot, "identity", kept)
-    return kept
+    def compute():
+        out = _base_configurations(robot, robot.identity_base()[None])
+        out.flags.writeable = False
+        return out
+    return _IDENTITY.fetch(robot, "identity", compute)
 
 
 def _base_configurations(robot: Robot, B: np.ndarray) -> np.ndarray:
@@ -253,11 +252,7 @@ def _planar_arm(robot: Robot) -> _PlanarArm | None:
     parent and whose arm joints are revolute about z with placements rotated about z only (every
     planar robot shipped), else None (pinocchio per sample); read once per robot (its model
     taken as fixed once loaded, as :class:`~ffplan.planner.model.kept.RobotResults`)."""
-    kept = _PLANAR_ARMS.get(robot, "arm")
-    if kept is None:
-        kept = (_read_planar_arm(robot) if robot.planar else None,)
-        _PLANAR_ARMS.put(robot, "arm", kept)
-    return kept[0]
+    return _PLANAR_ARMS.fetch(robot, "arm", lambda: (_read_planar_arm(robot) if robot.planar else None,))[0]
 
 
 def _read_planar_arm(robot: Robot) -> _PlanarArm | None:
