@@ -21,7 +21,7 @@ EXPECT = {
     "bench_peer.py": ["ffplan OCP", "crocoddyl FDDP", "replayed ee residual"],
     "bench_piw_cache.py": ["cold [s]", "cached, new process", "shipped [ms]", "first plan, fresh process"],
     "bench_analysis.py": ["in_piw", "analyze_workspace"],
-    "bench_plan.py": ["planar3-reach", "cold: build", "warm start from the library"],   # quick: planar3 only
+    "bench_plan.py": ["planar3-reach", "cold: build", "warm start from the library", "outside the solve"],   # quick: planar3 only
     "bench_batch.py": ["1 worker", "2 workers", "speed-up 2 vs 1"],
     "bench_service.py": ["service overhead per request", "speed-up"],
     "bench_duration_range.py": ["planar3-reach:", "solved and replayed", "Ipopt iterations"],

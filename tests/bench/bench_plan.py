@@ -9,7 +9,10 @@ For planar3-reach and spatial7-reach (both restore the base attitude) it prints
   each, the median of the per-goal ratio whole / solve, and the whole call's CPU time (the
   machine is shared: wall times grow with its load, which is printed) — the iterations, the
   success rate, the largest replay deviations (end effector, attitude) of the solved plans and
-  their least dense-check sigma_min between the knots over ``solver.sigma_margin``;
+  their least dense-check sigma_min between the knots over ``solver.sigma_margin``, and where
+  the time outside the solve goes (medians: the seeds made, ``extra.seeds[].time_s``; the
+  replay and its checks, ``metrics.replay_time_s``; the rest: request, re-solve triggers,
+  arrays);
 * the same goals from the straight-line joint guess (iterations, success);
 * the same goals warm-started from the solution library, filled with the plans of goals
   :data:`NEAR_M` from each of them (nearest solved plan, primal and dual): whole call and
@@ -109,6 +112,9 @@ def _run(name, goals, *, guess="ompl", warm=False):
                      "resolves": [(a.get("kind"), a.get("iterations")) for a in p.extra.get("attempts", [])
                                   if a.get("kind") not in GUESS_KINDS],
                      "att": att, "sig": sig,
+                     # the non-solve part of the whole call: the seeds made, the replay and its checks
+                     "seed": sum(x.get("time_s", 0.0) for x in p.extra.get("seeds", [])),
+                     "replay": p.metrics.get("replay_time_s") or 0.0,
                      "guess": p.metrics.get("guess"), "code": (p.error or {}).get("code")})
     return rows
 
@@ -124,7 +130,10 @@ def _stats(rows):
     return {"n": len(rows), "ok": len(ok), "solve_ms": 1e3 * med("solve"), "it": med("it"),
             "plan_ms": 1e3 * med("plan"), "cpu_ms": 1e3 * med("cpu"), "plan_q": quart("plan"),
             "solve_q": quart("solve"), "ratio": ratio, "solve_cpu_ms": 1e3 * med("solve_cpu"),
-            "cpu_ratio": cpu_ratio, "ee": mx("ee"), "att": mx("att"),
+            "cpu_ratio": cpu_ratio, "seed_ms": 1e3 * med("seed"), "replay_ms": 1e3 * med("replay"),
+            "other_ms": 1e3 * (float(np.median([r["plan"] - r["solve"] - r["seed"] - r["replay"] for r in ok]))
+                               if ok else float("nan")),
+            "ee": mx("ee"), "att": mx("att"),
             "sig": float(np.nanmin([r["sig"] for r in ok])) if ok else float("nan"),
             "its": [r["it"] for r in rows], "guesses": [r["guess"] for r in rows],
             "it_guess": med("it_guess"), "its_guess": [r["it_guess"] for r in rows],
@@ -194,7 +203,8 @@ def _side_by_side(x) -> str:
     return (f"whole call {x['plan_ms']:.1f} ms [{x['plan_q'][0]:.1f}, {x['plan_q'][1]:.1f}] | solve "
             f"{x['solve_ms']:.1f} ms [{x['solve_q'][0]:.1f}, {x['solve_q'][1]:.1f}] | ratio "
             f"{x['ratio']:.2f}x | CPU: whole call {x['cpu_ms']:.1f} ms, solve {x['solve_cpu_ms']:.1f} ms, "
-            f"ratio {x['cpu_ratio']:.2f}x")
+            f"ratio {x['cpu_ratio']:.2f}x; outside the solve (medians): seed {x['seed_ms']:.1f} ms, replay "
+            f"and checks {x['replay_ms']:.1f} ms, the rest {x['other_ms']:.1f} ms")
 
 
 def _print(r):
