@@ -131,7 +131,8 @@ def test_a_box_pushes_the_links_away(link):
 
 def test_supported_robots():
     assert supported(load_problem("planar3-reach").robot_model())
-    assert not supported(load_problem("spatial7-reach").robot_model())
+    assert supported(load_problem("spatial7-reach").robot_model())
+    assert supported(load_problem("spatial6-reach").robot_model())
 
 
 @pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")

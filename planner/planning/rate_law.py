@@ -34,19 +34,24 @@ import threading
 import casadi as ca
 import numpy as np
 
+from ffplan.planner.model.batch import sigma_mins
+from ffplan.planner.model.body import base_box, body_segments
 from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
-from ffplan.planner.model.twin import get_twin
+from ffplan.planner.model.twin import get_twin, quat_to_rot
 from ffplan.planner.ocp import compiled
 from ffplan.planner.ocp import segment_distance as sd
 from ffplan.planner.ocp.structure import OBSTACLE_PARAMS, obstacle_parameters
 from ffplan.planner.planning.path_timing import Polyline, minimum_jerk
 from ffplan.planner.planning.seed_tracking import (
     ABORT_LIMIT_RAD,
+    BODY_INFLUENCE_M,
+    BODY_WEIGHT,
     K_NULL,
     K_TRACK,
     OBSTACLE_INFLUENCE_M,
     PathTracking,
+    body_kept,
     substeps_for,
     track_path,
 )
@@ -60,12 +65,16 @@ BOX_SAMPLES = 21       # points along a link for its depth inside a box
 LIMIT_CENTRING = 0.1   # weight of the joint-centring term of h (as in null_gradient) [-]
 SIGMA_NULL_RANGE = 3.0  # the -log(sigma) term of h is on below this x the margin (as in null_gradient)
 OBSTACLE_WEIGHT = 50.0  # weight of the obstacle term of h (as in null_gradient) [1/m^2]
+SOFTMIN_SQUARINGS = 4   # spatial -log sigma_min surrogate: p = 2^this (soft_neg_log_sigma) [-]
 
 
 def supported(robot: Robot) -> bool:
     """The compiled law covers this robot: a planar task (2 position rows) whose singularity
-    rows are the position rows."""
-    return robot.ee_dim == 2 and singularity_rows(robot) == "position"
+    rows are the position rows, or a spatial one (3 position rows; singularity rows of either
+    kind)."""
+    if robot.planar:
+        return robot.ee_dim == 2 and singularity_rows(robot) == "position"
+    return robot.ee_dim == 3
 
 
 def _sigma_2rows(J):
@@ -75,13 +84,84 @@ def _sigma_2rows(J):
     return ca.sqrt(ca.fmax(lam, SIGMA_TINY))
 
 
+def _sigma_3rows(J):
+    """Smallest singular value of a (3, n) SX matrix [m/rad]: the least eigenvalue of the 3x3
+    ``J J^T`` in closed form (the trigonometric solution of its characteristic cubic)."""
+    A = J @ J.T
+    m = ca.trace(A) / 3
+    off = A[0, 1] ** 2 + A[0, 2] ** 2 + A[1, 2] ** 2
+    p = ca.sqrt(((A[0, 0] - m) ** 2 + (A[1, 1] - m) ** 2 + (A[2, 2] - m) ** 2 + 2 * off) / 6
+                + SIGMA_TINY ** 2)
+    r = ca.det((A - m * ca.SX.eye(3)) / p) / 2
+    phi = ca.acos(ca.fmin(ca.fmax(r, -1), 1)) / 3
+    return ca.sqrt(ca.fmax(m + 2 * p * ca.cos(phi + 2 * np.pi / 3), SIGMA_TINY))
+
+
+def _spd_inverse(G):
+    """Inverse of a symmetric positive definite (m, m) SX matrix by its Cholesky factor
+    (``L^-T L^-1``; only the lower triangle of ``G`` is read)."""
+    m = G.shape[0]
+    L = [[None] * m for _ in range(m)]
+    for j in range(m):
+        L[j][j] = ca.sqrt(G[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0)))
+        for i in range(j + 1, m):
+            L[i][j] = (G[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
+    X = [[ca.SX(0)] * m for _ in range(m)]            # X = L^-1, lower triangular
+    for i in range(m):
+        X[i][i] = 1 / L[i][i]
+        for j in range(i):
+            X[i][j] = -sum((L[i][k] * X[k][j] for k in range(j, i)), ca.SX(0)) / L[i][i]
+    Xm = ca.vertcat(*[ca.horzcat(*row) for row in X])
+    return Xm.T @ Xm
+
+
+def soft_neg_log_sigma(Js):
+    """Smooth surrogate of ``-log sigma_min(Js)`` for an (m, n) SX matrix of full row rank:
+    ``log tr(G^-p) / (2 p)``, ``G = Js Js^T``, ``p = 2^SOFTMIN_SQUARINGS``.  Since
+    ``lambda_min^-p <= tr(G^-p) <= m lambda_min^-p`` it lies in ``[-log sigma_min, -log
+    sigma_min + log(m) / (2 p)]``, and its gradient is that of ``-log sigma_min`` up to the
+    weights ``(sigma_min / sigma_i)^(2p)`` of the other singular values (smooth where two of
+    them meet).  The powers are normalised squarings (``V <- V^2 / tr V^2``), so nothing
+    overflows near a singularity."""
+    V = _spd_inverse(Js @ Js.T)
+    k = SOFTMIN_SQUARINGS
+    t = ca.trace(V)
+    log_tr = 2 ** k * ca.log(t)
+    V = V / t
+    for i in range(1, k + 1):
+        V = V @ V
+        t = ca.trace(V)
+        log_tr = log_tr + 2 ** (k - i) * ca.log(t)
+        V = V / t
+    return log_tr / 2 ** (k + 1)
+
+
+def body_cost_sx(robot: Robot, q, influence):
+    """``sum_j max(0, influence - d_j(q))^2`` over the body segments
+    (:func:`ffplan.planner.model.body.body_segments`), ``d_j`` the segment's exact distance
+    from the body box [m] (:func:`ffplan.planner.ocp.segment_distance.box_sq` in the box's
+    axes, 0 when they meet), as SX of the joint angles ``q`` (n,) [rad]: the twin of
+    :func:`ffplan.planner.planning.seed_tracking.body_cost` [m^2]."""
+    tw, box = get_twin(robot), base_box(robot)
+    ident = ca.DM(robot.identity_base())
+    P = ca.horzcat(tw.joint_origins(ident, q), tw.ee_pos(ident, q))          # base frame (3, n + 1)
+    E = ca.DM(box.rotation).T @ (P - ca.repmat(ca.DM(box.center), 1, P.shape[1]))
+    zero, half = ca.DM.zeros(3), ca.DM(box.size / 2)
+    cost = 0
+    for j in body_segments(robot):
+        d = ca.sqrt(sd.box_sq(E[:, j], E[:, j + 1], zero, half) + DIST_TINY)
+        cost = cost + ca.fmax(0, influence - d) ** 2
+    return cost
+
+
 def _distance(typ: str, a, b, par):
-    """Signed distance [m] of the segment ``[a, b]`` (2,) to an obstacle with the
+    """Signed distance [m] of the segment ``[a, b]`` (2|3,) to an obstacle with the
     :func:`~ffplan.planner.ocp.structure.obstacle_parameters` ``par`` (< 0: they meet).  A box:
     the exact distance outside; when the segment meets it, the deepest of
     :data:`BOX_SAMPLES` points along the segment (``max_i |p_i - c_i| - h_i``), so the null-space
     term pushes a link out of a box as the reference's sampled distance does."""
-    c, size, radius = par[0:2], par[3:5], par[7]
+    dim = int(a.numel())
+    c, size, radius = par[0:dim], par[3:3 + dim], par[7]
     if typ == "sphere":
         return ca.sqrt(sd.point_sq(a, b, c) + DIST_TINY) - size[0]
     if typ == "capsule":
@@ -95,20 +175,28 @@ def _distance(typ: str, a, b, par):
 class TrackingLaw:
     """The rate law and one midpoint step of it, as CasADi functions, for one structure.
 
-    ``step(x, ref, p) -> (x_next, out)``: ``x = [q (n); base (3)]``; ``ref = [x_ref, xd_ref]``
-    at the step's start and midpoint (8,) [m, m/s]; ``p = [h [s], margin [m/rad], obstacle
-    gain [-], obstacle parameters (OBSTACLE_PARAMS each)]``; ``out = [qd (n) at the start
-    [rad/s], sigma_min at the start [m/rad]]``.
+    ``step(x, ref, p) -> (x_next, out)``: ``x = [q (n); base (3|7)]``; ``ref = [x_ref,
+    xd_ref]`` at the step's start and midpoint (4 d) [m, m/s], ``d = robot.ee_dim``; ``p =
+    [h [s], margin [m/rad], obstacle gain [-], body influence [m] (only with ``body``),
+    obstacle parameters (OBSTACLE_PARAMS each)]``; ``out = [qd (n) at the start [rad/s],
+    sigma_min of the singularity rows at the start [m/rad]]`` (spatial: the surrogate's,
+    :func:`soft_neg_log_sigma`, within a factor ``m^(-1/2p)`` below it).  ``body``: the
+    null-space cost has the body term (:func:`body_cost_sx`; spatial robots).
     """
 
-    def __init__(self, robot: Robot, free_floating: bool, obstacle_types: tuple[str, ...]):
+    def __init__(self, robot: Robot, free_floating: bool, obstacle_types: tuple[str, ...],
+                 body: bool = False):
         self.robot, self.free_floating, self.obstacle_types = robot, free_floating, obstacle_types
-        n = robot.n
-        self.nx, self.nref, self.np = n + 3, 8, 3 + OBSTACLE_PARAMS * len(obstacle_types)
-        q, base = ca.SX.sym("q", n), ca.SX.sym("base", 3)
-        xr, xdr = ca.SX.sym("x_ref", 2), ca.SX.sym("xd_ref", 2)
+        self.body = bool(body) and not robot.planar
+        n, d = robot.n, robot.ee_dim
+        self._obs0 = 4 if self.body else 3              # first obstacle parameter
+        self.nx, self.nref = n + robot.pose_dim, 4 * d
+        self.np = self._obs0 + OBSTACLE_PARAMS * len(obstacle_types)
+        q, base = ca.SX.sym("q", n), ca.SX.sym("base", robot.pose_dim)
+        xr, xdr = ca.SX.sym("x_ref", d), ca.SX.sym("xd_ref", d)
         p = ca.SX.sym("p", self.np)
-        qd, brate, sigma = self._rate(q, base, xr, xdr, p)
+        rate = self._rate if robot.planar else self._rate_spatial
+        qd, brate, sigma = rate(q, base, xr, xdr, p)
         self.rate = ca.Function("seed_rate", [q, base, xr, xdr, p], [qd, brate, sigma])
         self.step = self._step_function()
         self._maps: dict[tuple, ca.Function] = {}
@@ -139,36 +227,74 @@ class TrackingLaw:
         brate = ca.vertcat(c * vb[0] - s * vb[1], s * vb[0] + c * vb[1], vb[2])
         return qd, brate, sigma
 
-    def _null_cost(self, q, base, sigma, margin, gain, p):
+    def _rate_spatial(self, q, base, xr, xdr, p):
+        """The spatial law: J* (or J_q) from one twin frame Jacobian and ``Z(q)``; the damping
+        from the position rows' exact sigma_min (:func:`_sigma_3rows`), the null-space
+        ``-log sigma_min`` of the singularity rows by :func:`soft_neg_log_sigma`; the base
+        pose rate with the quaternion's ``0.5 q (x) (omega, 0)``."""
+        robot, tw = self.robot, get_twin(self.robot)
+        nb, margin, gain = robot.nb, p[1], p[2]
+        Jee = tw.ee_jacobian(base, q)
+        Z = tw.Z(q) if self.free_floating else None
+        Jall = Jee[:, nb:] + Jee[:, :nb] @ Z if self.free_floating else Jee[:, nb:]
+        J = Jall[0:3, :]
+        sigma = _sigma_3rows(J)
+        damp = ca.if_else(sigma > margin, 0, margin - sigma + 1e-4)
+        Jp = J.T @ ca.inv(J @ J.T + damp ** 2 * ca.SX.eye(3))
+        qd = Jp @ (xdr + K_TRACK * (xr - tw.ee_pos(base, q)))
+        neg_log = soft_neg_log_sigma(Jall if singularity_rows(robot) == "full" else J)
+        if robot.n > robot.ee_dim:
+            h = self._null_cost(q, base, ca.exp(-neg_log), margin, gain, p, neg_log)
+            null = -K_NULL * ca.gradient(h, q)
+            qd = qd + null - Jp @ (J @ null)
+        if not self.free_floating:
+            return qd, ca.SX.zeros(robot.pose_dim), ca.exp(-neg_log)
+        vb = Z @ qd
+        x, y, z, w = base[3], base[4], base[5], base[6]
+        wx, wy, wz = vb[3], vb[4], vb[5]
+        dquat = 0.5 * ca.vertcat(w * wx + y * wz - z * wy, w * wy + z * wx - x * wz,
+                                 w * wz + x * wy - y * wx, -x * wx - y * wy - z * wz)
+        return qd, ca.vertcat(quat_to_rot(base[3:7]) @ vb[0:3], dquat), ca.exp(-neg_log)
+
+    def _null_cost(self, q, base, sigma, margin, gain, p, neg_log=None):
         """h(q) of :func:`~ffplan.planner.planning.seed_tracking.null_gradient`: joint centring,
-        ``-log sigma`` near the margin (its value frozen where it is off), links near obstacles."""
+        ``-log sigma`` near the margin (its value frozen where it is off; ``neg_log``: the
+        spatial surrogate of it), links near obstacles, the body term (:attr:`body`)."""
         robot = self.robot
         lo, hi = robot.lower, robot.upper
         mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
         h = LIMIT_CENTRING * ca.sumsqr((q - mid) / half)
         s0 = ca.if_else(sigma < SIGMA_NULL_RANGE * margin, 1, 0)
         # d(-log sigma)/dq = -grad(sigma)/sigma; sigma >= sqrt(SIGMA_TINY) here
-        h = h - s0 * ca.log(sigma)
+        h = h - s0 * ca.log(sigma) if neg_log is None else h + s0 * neg_log
         if self.obstacle_types:
             tw = get_twin(robot)
-            P = ca.horzcat(tw.joint_origins(base, q)[0:2, :], tw.ee_pos(base, q))
+            P = ca.horzcat(tw.joint_origins(base, q)[0:robot.ee_dim, :], tw.ee_pos(base, q))
             cost = 0
             for i, typ in enumerate(self.obstacle_types):
-                par = p[3 + OBSTACLE_PARAMS * i: 3 + OBSTACLE_PARAMS * (i + 1)]
+                par = p[self._obs0 + OBSTACLE_PARAMS * i: self._obs0 + OBSTACLE_PARAMS * (i + 1)]
                 for j in range(robot.n):
                     d = _distance(typ, P[:, j], P[:, j + 1], par)
                     cost = cost + ca.fmax(0, OBSTACLE_INFLUENCE_M - d) ** 2
             h = h + OBSTACLE_WEIGHT * gain * cost
+        if self.body:
+            h = h + BODY_WEIGHT * body_cost_sx(robot, q, p[3])
         return h
+
+    def _normalized(self, b):
+        """The base pose with its quaternion of unit norm (planar: unchanged; as
+        :func:`ffplan.planner.model.robot.normalize_base` after every stage)."""
+        return b if self.robot.planar else ca.vertcat(b[0:3], b[3:7] / ca.norm_2(b[3:7]))
 
     def _step_function(self) -> ca.Function:
         n = self.robot.n
         x, ref, p = ca.SX.sym("x", self.nx), ca.SX.sym("ref", self.nref), ca.SX.sym("p", self.np)
         q, b, hh = x[:n], x[n:], p[0]
-        k1, b1, s1 = self.rate(q, b, ref[0:2], ref[2:4], p)
-        qm, bm = q + hh / 2 * k1, b + hh / 2 * b1
-        k2, b2, _ = self.rate(qm, bm, ref[4:6], ref[6:8], p)
-        return ca.Function("seed_step", [x, ref, p], [ca.vertcat(q + hh * k2, b + hh * b2),
+        d = self.nref // 4
+        k1, b1, s1 = self.rate(q, b, ref[0:d], ref[d:2 * d], p)
+        qm, bm = q + hh / 2 * k1, self._normalized(b + hh / 2 * b1)
+        k2, b2, _ = self.rate(qm, bm, ref[2 * d:3 * d], ref[3 * d:4 * d], p)
+        return ca.Function("seed_step", [x, ref, p], [ca.vertcat(q + hh * k2, self._normalized(b + hh * b2)),
                                                       ca.vertcat(k1, s1)])
 
     def integrator(self, steps: int) -> ca.Function:
@@ -210,14 +336,15 @@ class TrackingLaw:
 _LOCK = threading.Lock()     # one build / compile of a law at a time (the service plans in threads)
 
 
-def tracking_law(robot: Robot, free_floating: bool, obstacle_types: tuple[str, ...]) -> TrackingLaw:
+def tracking_law(robot: Robot, free_floating: bool, obstacle_types: tuple[str, ...],
+                 body: bool = False) -> TrackingLaw:
     """The (cached on ``robot``) :class:`TrackingLaw` of a structure."""
     with _LOCK:
         laws = robot.__dict__.setdefault("_tracking_laws", {})
-        key = (bool(free_floating), tuple(obstacle_types))
+        key = (bool(free_floating), tuple(obstacle_types), bool(body))
         law = laws.get(key)
         if law is None:
-            law = laws[key] = TrackingLaw(robot, free_floating, tuple(obstacle_types))
+            law = laws[key] = TrackingLaw(robot, free_floating, tuple(obstacle_types), body)
         return law
 
 
@@ -255,11 +382,13 @@ def track_path_compiled(problem: Problem, robot: Robot, path: Polyline, margin: 
     h = T / steps
     t = np.arange(steps + 1) * h
     t[-1] = T
-    law = tracking_law(robot, problem.free_floating, tuple(o.type for o in problem.obstacles))
+    body = body_kept(problem, robot)
+    law = tracking_law(robot, problem.free_floating, tuple(o.type for o in problem.obstacles), body)
     R = _references(path, T, np.concatenate([t[:-1], t[:-1] + h / 2]))
     REF = np.hstack([R[:steps], R[steps:]]).T
     par = np.concatenate([[h, margin, obs_gain]]
-                         + [obstacle_parameters(o, True) for o in problem.obstacles])
+                         + ([[problem.limits.body_clearance_m + BODY_INFLUENCE_M]] if body else [])
+                         + [obstacle_parameters(o, robot.planar) for o in problem.obstacles])
     base0 = np.asarray(problem.start.base, dtype=float)
     x0 = np.concatenate([problem.start.q, base0])
     X, OUT = law.integrator(steps)(x0, np.vstack([REF, np.tile(par[:, None], (1, steps))]))
@@ -268,7 +397,8 @@ def track_path_compiled(problem: Problem, robot: Robot, path: Polyline, margin: 
     Q = np.vstack([problem.start.q, X[:n].T])
     B = np.vstack([base0, X[n:].T])
     QD = np.vstack([OUT[:n].T, np.zeros((1, n))])
-    k = _first_abort(robot, Q, OUT[n], margin, sub)
+    sigma = OUT[n] if robot.planar else _knot_sigmas(problem, robot, Q, sub)
+    k = _first_abort(robot, Q, sigma, margin, sub)
     aborted = k is not None
     if aborted:
         Q, B, QD = Q[: k + 1], B[: k + 1], QD[: k + 1].copy()
@@ -277,6 +407,18 @@ def track_path_compiled(problem: Problem, robot: Robot, path: Polyline, margin: 
         QD[0] = 0.0
     return PathTracking(q=Q, qd=QD, x_end=robot.ee_position(B[-1], Q[-1]), t_end=float(t[len(Q) - 1]),
                         aborted=aborted, substeps=sub)
+
+
+def _knot_sigmas(problem: Problem, robot: Robot, Q, sub: int) -> np.ndarray:
+    """sigma_min of the singularity rows at the knot nodes (every ``sub``-th) of ``Q[:-1]`` that
+    are finite, exact (:func:`ffplan.planner.model.batch.sigma_mins`, one batched pass), inf at
+    the other nodes (the abort test reads the knots only) [m/rad]. Shape (len(Q) - 1,)."""
+    out = np.full(len(Q) - 1, np.inf)
+    idx = np.arange(0, len(Q) - 1, sub)
+    idx = idx[np.all(np.isfinite(Q[idx]), axis=1)]
+    if len(idx):
+        out[idx] = sigma_mins(robot, Q[idx], free_floating=problem.free_floating)
+    return out
 
 
 def track(problem: Problem, robot: Robot, path: Polyline, margin: float,
