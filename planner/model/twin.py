@@ -278,6 +278,23 @@ class Twin:
         lin = I.mass * (m[:3] - ca.cross(c, m[3:]))
         return ca.vertcat(lin, ca.SX(I.inertia) @ m[3:] + ca.cross(c, lin))
 
+    def z_centroidal(self, q):
+        """``Z(q)`` (nb, n) as an SX expression of ``q`` from the centroidal momentum map at
+        the origin of W (zero momentum: ``A_g [v_b; qd] = 0``), block-triangular since the
+        base's linear velocity moves no angular momentum about the CM: ``z2 = -K_w^-1 K_q``
+        (:attr:`z2`), then the linear rows from the linear momentum ``m v + A_lin,w z2 qd +
+        A_lin,q qd = 0``.  The same map as :attr:`Z` (``-A^-1 B`` from the mass matrix's RNEA
+        columns) in about half its operations, and half its reverse derivative's."""
+        nb = self.nb
+        model = self.robot.model
+        Ag = self._centroidal_map(self._fk(ca.DM(self.robot.identity_base()), q))
+        m = sum(model.inertias[j].mass for j in range(1, model.njoints))
+        if self.planar:
+            z2 = -Ag[5, nb:] / Ag[5, 2]
+            return ca.vertcat(-(Ag[0:2, nb:] + Ag[0:2, 2] @ z2) / m, z2)
+        z2 = -ca.solve(Ag[3:, 3:6], Ag[3:, nb:])
+        return ca.vertcat(-(Ag[0:3, nb:] + Ag[0:3, 3:6] @ z2) / m, z2)
+
     # ---------------------------------------------------------------- build
     def _build(self):
         nb, n, nv = self.nb, self.n, self.nv

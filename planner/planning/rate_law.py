@@ -42,11 +42,11 @@ from ffplan.planner.model.twin import get_twin, quat_to_rot
 from ffplan.planner.ocp import compiled
 from ffplan.planner.ocp import segment_distance as sd
 from ffplan.planner.ocp.structure import OBSTACLE_PARAMS, obstacle_parameters
+from ffplan.planner.planning import seed_tracking as reference
 from ffplan.planner.planning.path_timing import Polyline, minimum_jerk
 from ffplan.planner.planning.seed_tracking import (
     ABORT_LIMIT_RAD,
     BODY_INFLUENCE_M,
-    BODY_WEIGHT,
     K_NULL,
     K_TRACK,
     OBSTACLE_INFLUENCE_M,
@@ -65,7 +65,9 @@ BOX_SAMPLES = 21       # points along a link for its depth inside a box
 LIMIT_CENTRING = 0.1   # weight of the joint-centring term of h (as in null_gradient) [-]
 SIGMA_NULL_RANGE = 3.0  # the -log(sigma) term of h is on below this x the margin (as in null_gradient)
 OBSTACLE_WEIGHT = 50.0  # weight of the obstacle term of h (as in null_gradient) [1/m^2]
-SOFTMIN_SQUARINGS = 4   # spatial -log sigma_min surrogate: p = 2^this (soft_neg_log_sigma) [-]
+SORT6_NETWORK = ((0, 5), (1, 3), (2, 4), (1, 2), (3, 4), (0, 3), (2, 5), (0, 1), (2, 3), (4, 5),
+                 (1, 2), (3, 4))   # comparators of a 6-input sorting network (Knuth 5.3.4)
+SOFTMIN_SQUARINGS = 6   # spatial -log sigma_min surrogate: p = 2^this (soft_neg_log_sigma) [-]
 
 
 def supported(robot: Robot) -> bool:
@@ -136,20 +138,57 @@ def soft_neg_log_sigma(Js):
     return log_tr / 2 ** (k + 1)
 
 
+def _sort6(v: list) -> list:
+    """Six SX scalars in ascending order (a 12-comparator sorting network of fmin / fmax)."""
+    v = list(v)
+    for i, j in SORT6_NETWORK:
+        v[i], v[j] = ca.fmin(v[i], v[j]), ca.fmax(v[i], v[j])
+    return v
+
+
+def box_sq_centred(a, b, half):
+    """Squared distance [m^2] of the segment ``[a, b]`` (3,) (SX) from the box of half extents
+    ``half`` (3,) centred at 0 (0 when they meet): the piecewise-quadratic minimisation of
+    :func:`ffplan.planner.model.body.closest_points` (the face-plane crossings sorted, here by
+    a sorting network; on each of the 7 pieces the stationary point of the quadratic of the
+    coordinates outside at its middle, clipped to it).  Exact as
+    :func:`ffplan.planner.ocp.segment_distance.box_sq`, which tries all 26 sign choices, with
+    half its operations; ``f`` is C1 along the segment, so the gradient (the minimiser held) is
+    exact too."""
+    d = b - a
+    planes = []
+    for i in range(3):
+        inv = 1 / (d[i] + ca.if_else(d[i] >= 0, DIST_TINY, -DIST_TINY))
+        planes += [ca.fmin(ca.fmax((s * half[i] - a[i]) * inv, 0), 1) for s in (1, -1)]
+    T = [ca.SX(0)] + _sort6(planes) + [ca.SX(1)]
+    out = None
+    for lo, hi in zip(T[:-1], T[1:]):
+        mid = 0.5 * (lo + hi)
+        num, den = 0, 0
+        for i in range(3):
+            x = a[i] + mid * d[i]
+            outside = ca.fabs(x) > half[i]
+            num = num + ca.if_else(outside, (ca.sign(x) * half[i] - a[i]) * d[i], 0)
+            den = den + ca.if_else(outside, d[i] ** 2, 0)
+        t = ca.fmin(ca.fmax(ca.if_else(den > 0, num / (den + DIST_TINY), mid), lo), hi)
+        f = ca.sumsqr(ca.fmax(ca.fabs(a + t * d) - half, 0))
+        out = f if out is None else ca.fmin(out, f)
+    return out
+
+
 def body_cost_sx(robot: Robot, q, influence):
     """``sum_j max(0, influence - d_j(q))^2`` over the body segments
     (:func:`ffplan.planner.model.body.body_segments`), ``d_j`` the segment's exact distance
-    from the body box [m] (:func:`ffplan.planner.ocp.segment_distance.box_sq` in the box's
-    axes, 0 when they meet), as SX of the joint angles ``q`` (n,) [rad]: the twin of
+    from the body box [m] (:func:`box_sq_centred` in the box's axes, 0 when they meet), as SX of the joint angles ``q`` (n,) [rad]: the twin of
     :func:`ffplan.planner.planning.seed_tracking.body_cost` [m^2]."""
     tw, box = get_twin(robot), base_box(robot)
     ident = ca.DM(robot.identity_base())
     P = ca.horzcat(tw.joint_origins(ident, q), tw.ee_pos(ident, q))          # base frame (3, n + 1)
     E = ca.DM(box.rotation).T @ (P - ca.repmat(ca.DM(box.center), 1, P.shape[1]))
-    zero, half = ca.DM.zeros(3), ca.DM(box.size / 2)
+    half = ca.DM(box.size / 2)
     cost = 0
     for j in body_segments(robot):
-        d = ca.sqrt(sd.box_sq(E[:, j], E[:, j + 1], zero, half) + DIST_TINY)
+        d = ca.sqrt(box_sq_centred(E[:, j], E[:, j + 1], half) + DIST_TINY)
         cost = cost + ca.fmax(0, influence - d) ** 2
     return cost
 
@@ -177,8 +216,8 @@ class TrackingLaw:
 
     ``step(x, ref, p) -> (x_next, out)``: ``x = [q (n); base (3|7)]``; ``ref = [x_ref,
     xd_ref]`` at the step's start and midpoint (4 d) [m, m/s], ``d = robot.ee_dim``; ``p =
-    [h [s], margin [m/rad], obstacle gain [-], body influence [m] (only with ``body``),
-    obstacle parameters (OBSTACLE_PARAMS each)]``; ``out = [qd (n) at the start [rad/s],
+    [h [s], margin [m/rad], obstacle gain [-], (only with ``body``:) body influence [m] and
+    weight [1/m^2], obstacle parameters (OBSTACLE_PARAMS each)]``; ``out = [qd (n) at the start [rad/s],
     sigma_min of the singularity rows at the start [m/rad]]`` (spatial: the surrogate's,
     :func:`soft_neg_log_sigma`, within a factor ``m^(-1/2p)`` below it).  ``body``: the
     null-space cost has the body term (:func:`body_cost_sx`; spatial robots).
@@ -189,7 +228,7 @@ class TrackingLaw:
         self.robot, self.free_floating, self.obstacle_types = robot, free_floating, obstacle_types
         self.body = bool(body) and not robot.planar
         n, d = robot.n, robot.ee_dim
-        self._obs0 = 4 if self.body else 3              # first obstacle parameter
+        self._obs0 = 5 if self.body else 3              # first obstacle parameter
         self.nx, self.nref = n + robot.pose_dim, 4 * d
         self.np = self._obs0 + OBSTACLE_PARAMS * len(obstacle_types)
         q, base = ca.SX.sym("q", n), ca.SX.sym("base", robot.pose_dim)
@@ -235,7 +274,7 @@ class TrackingLaw:
         robot, tw = self.robot, get_twin(self.robot)
         nb, margin, gain = robot.nb, p[1], p[2]
         Jee = tw.ee_jacobian(base, q)
-        Z = tw.Z(q) if self.free_floating else None
+        Z = tw.z_centroidal(q) if self.free_floating else None
         Jall = Jee[:, nb:] + Jee[:, :nb] @ Z if self.free_floating else Jee[:, nb:]
         J = Jall[0:3, :]
         sigma = _sigma_3rows(J)
@@ -278,7 +317,7 @@ class TrackingLaw:
                     cost = cost + ca.fmax(0, OBSTACLE_INFLUENCE_M - d) ** 2
             h = h + OBSTACLE_WEIGHT * gain * cost
         if self.body:
-            h = h + BODY_WEIGHT * body_cost_sx(robot, q, p[3])
+            h = h + p[4] * body_cost_sx(robot, q, p[3])
         return h
 
     def _normalized(self, b):
@@ -387,7 +426,8 @@ def track_path_compiled(problem: Problem, robot: Robot, path: Polyline, margin: 
     R = _references(path, T, np.concatenate([t[:-1], t[:-1] + h / 2]))
     REF = np.hstack([R[:steps], R[steps:]]).T
     par = np.concatenate([[h, margin, obs_gain]]
-                         + ([[problem.limits.body_clearance_m + BODY_INFLUENCE_M]] if body else [])
+                         + ([[problem.limits.body_clearance_m + BODY_INFLUENCE_M, reference.BODY_WEIGHT]]
+                            if body else [])
                          + [obstacle_parameters(o, robot.planar) for o in problem.obstacles])
     base0 = np.asarray(problem.start.base, dtype=float)
     x0 = np.concatenate([problem.start.q, base0])
