@@ -2,16 +2,45 @@
 (ffplan.planner.planning.seed_tracking.track_path) on seeded generated paths."""
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
 from ffplan.planner.model.base_motion import zero_momentum_motion
+from ffplan.planner.model.body import body_segments, closest_points
 from ffplan.planner.model.geometry import arm_segments, segment_distance
-from ffplan.planner.model.momentum import sigma_min
-from ffplan.planner.planning.path_timing import Polyline
+from ffplan.planner.model.momentum import sigma_min, task_jacobian
+from ffplan.planner.model.resolved_rate import tracking_rate
+from ffplan.planner.model.twin import get_twin
 from ffplan.planner.ocp import compiled
-from ffplan.planner.planning.rate_law import TrackingLaw, supported, track_path_compiled
-from ffplan.planner.planning.seed_tracking import track_path
+from ffplan.planner.ocp.segment_distance import box_sq
+from ffplan.planner.ocp.structure import obstacle_parameters
+from ffplan.planner.planning.path_timing import Polyline
+from ffplan.planner.planning import seed_tracking as ST
+from ffplan.planner.planning.rate_law import (
+    DIST_TINY,
+    SIGMA_NULL_RANGE,
+    SOFTMIN_SQUARINGS,
+    TrackingLaw,
+    body_cost_sx,
+    box_sq_centred,
+    sigma_3rows,
+    soft_neg_log_sigma,
+    supported,
+    track_path_compiled,
+)
+from ffplan.planner.planning.seed_tracking import (
+    BODY_INFLUENCE_M,
+    BODY_WEIGHT,
+    K_NULL,
+    K_TRACK,
+    Kinematics,
+    body_cost,
+    body_gradient,
+    null_gradient,
+    singularity_damping,
+    track_path,
+)
 from ffplan.planner.planning.seed_trajectory import seed_margin
 from ffplan.planner.problem.loading import load_problem
 
@@ -155,3 +184,188 @@ def test_the_step_is_compiled_in_the_background_in_the_default_mode(tmp_path, mo
     par = np.array([0.01, 0.05, 1.0])
     a, b = (np.asarray(f(x0, ref, par)[0]).ravel() for f in (vm, best))
     assert np.abs(a - b).max() <= 1e-12
+
+
+# ---------------------------------------------------------------- spatial robots
+
+SPATIAL_REACH_M = 0.3     # spatial waypoints drawn this far about the start's end effector [m]
+SPATIAL_PATHS = 3         # seeded paths per spatial problem
+REFERENCE_FD_STEP = 1e-8  # the reference's null-gradient differences in the rate comparison [rad]
+TOL_RATE_REL = 1e-5       # compiled rate vs the reference's (its forward differences), relative
+TOL_SOFTMIN = 1e-12       # rounding of the surrogate's bounds [-]
+SOFTMIN_GAP = 1.2         # the gradient is compared where sigma_2 / sigma_min exceeds this [-]
+TOL_SOFTMIN_GRAD_REL = 1e-5   # surrogate vs central differences of -log sigma_min (weights gap^-128)
+TOL_BOX_SQ_M2 = 1e-12     # the box distances: rounding [m^2]
+TOL_BODY_GRAD = 1e-6      # AD against the analytic body gradient and central differences [m^2/rad]
+FD_H = 1e-6               # central-difference step [rad]
+
+
+def _spatial_paths(pr, seed: int, k: int = SPATIAL_PATHS):
+    r = pr.robot_model()
+    x0 = r.ee_position(pr.start.base, pr.start.q)
+    rng = np.random.default_rng(seed)
+    return [Polyline(np.vstack([x0] + [x0 + rng.uniform(-SPATIAL_REACH_M, SPATIAL_REACH_M, size=3)
+                                       for _ in range(rng.integers(1, 3))])) for _ in range(k)]
+
+
+@pytest.mark.parametrize("name, near_body", [("spatial7-reach", True), ("spatial6-reach", False),
+                                             ("spatial7-fuel", True)])
+def test_spatial_same_motion_as_the_reference_with_the_body_term(name, near_body):
+    """Free-floating 7 and 6 joints, free-flying 7 (spatial7-fuel), body margin on: at the seed's
+    margin the -log sigma term is off along the whole motion (checked), so both laws are the
+    same law (the body gradient analytic in the reference, AD here) and move the same.
+    ``near_body``: a link enters the body term's influence on some path (spatial6's stay
+    beyond it)."""
+    pr = load_problem(name)
+    r = pr.robot_model()
+    m = seed_margin(pr)
+    body_on = 0
+    for path in _spatial_paths(pr, seed=5):
+        a, b = _compare(pr, path, m)
+        sig = min(sigma_min(r, q, free_floating=pr.free_floating) for q in a.q)
+        assert sig > SIGMA_NULL_RANGE * m and not a.aborted
+        body_on += int(np.any(body_cost(r, a.q, pr.limits.body_clearance_m + BODY_INFLUENCE_M) > 0))
+        assert np.abs(a.q - b.q).max() < TOL_SAME_RAD and np.abs(a.x_end - b.x_end).max() < TOL_SAME_RAD
+    assert body_on >= 1 or not near_body
+
+
+def _reference_rate(pr, r, q, base, xr, xdr, margin):
+    kin = Kinematics(pr, r)
+    k = kin.at(q, base)
+    g = null_gradient(pr, r, q, base, margin, 1.0, sigma0=k["sigma_sing"])
+    return tracking_rate(k["J"], xdr, xr - k["x"], K_TRACK, damping=singularity_damping(k["sigma"], margin),
+                         null_rate=-K_NULL * g, full_rank=True), k
+
+
+@pytest.mark.parametrize("name", ["spatial7-reach", "spatial6-reach"])
+def test_spatial_rate_with_the_sigma_term_and_an_obstacle_agrees_with_the_reference(name, monkeypatch):
+    """The rate at seeded configurations and tilted bases, with a margin that turns the -log sigma
+    term on (every other one above sigma_min of the position rows: damped) and a sphere near the
+    forearm: the compiled rate against the reference's, to its forward differences.  (Along a
+    whole motion the two drift apart in the null space, as the reference does with another
+    FD_STEP: the term is switched on and off by a threshold.)  The reference differences with
+    REFERENCE_FD_STEP (its default's truncation error, ~1e-3 of the rate here, would hide the
+    comparison).  Compared where sigma_2 > SOFTMIN_GAP sigma_min of the singularity rows: closer,
+    the surrogate's gradient averages the two (test_the_surrogate_brackets...)."""
+    monkeypatch.setattr(ST, "FD_STEP", REFERENCE_FD_STEP)
+    pr0 = load_problem(name)
+    r = pr0.robot_model()
+    rng = np.random.default_rng(7)
+    damped = compared = 0
+    for i in range(12):
+        q = np.clip(pr0.start.q + rng.normal(scale=0.3, size=r.n), r.lower, r.upper)
+        base = np.concatenate([rng.normal(scale=0.05, size=3), rng.normal(scale=0.1, size=3), [1.0]])
+        base[3:] /= np.linalg.norm(base[3:])
+        seg = arm_segments(r, base, q)[r.n - 3]
+        c = seg.mean(axis=0) + np.array([0.0, 0.0, 0.08])
+        pr = load_problem(name, {"obstacles": [{"type": "sphere", "center": c.tolist(), "radius": 0.03}]})
+        margin = (0.8 if i % 2 else 1.2) * sigma_min(r, q, free_floating=True, rows="position")
+        xr, xdr = r.ee_position(base, q) + rng.normal(scale=0.01, size=3), rng.normal(scale=0.1, size=3)
+        ref, k = _reference_rate(pr, r, q, base, xr, xdr, margin)
+        assert k["sigma_sing"] < SIGMA_NULL_RANGE * margin
+        law = TrackingLaw(r, True, ("sphere",), True)
+        par = np.concatenate([[0.0, margin, 1.0, pr.limits.body_clearance_m + BODY_INFLUENCE_M, BODY_WEIGHT],
+                              obstacle_parameters(pr.obstacles[0], False)])
+        qd = np.ravel(law.rate(q, base, xr, xdr, par)[0])
+        damped += k["sigma"] < margin
+        s = np.linalg.svd(task_jacobian(r, q, free_floating=True, rows="full"), compute_uv=False)
+        if s[-2] > SOFTMIN_GAP * s[-1]:
+            assert np.linalg.norm(qd - ref) <= TOL_RATE_REL * np.linalg.norm(ref)
+            compared += 1
+    assert damped == 6 and compared >= 8
+
+
+def test_the_surrogate_brackets_minus_log_sigma_min_and_has_its_gradient():
+    """soft_neg_log_sigma of J* (6 x 7, spatial7) at seeded configurations: in [-log sigma_min,
+    -log sigma_min + log(6) / (2p)] (SVD), and where sigma_2 > SOFTMIN_GAP sigma_min its
+    gradient is that of -log sigma_min (central differences of the SVD)."""
+    r = load_problem("spatial7-reach").robot_model()
+    q = ca.SX.sym("q", r.n)
+    nl = soft_neg_log_sigma(get_twin(r).jstar_full(r.identity_base(), q))
+    F = ca.Function("F", [q], [nl, ca.gradient(nl, q)])
+    p = 2 ** SOFTMIN_SQUARINGS
+    rng = np.random.default_rng(3)
+    compared = 0
+    for _ in range(20):
+        qq = r.random_q(rng, margin=0.1)
+        s = np.linalg.svd(task_jacobian(r, qq, free_floating=True, rows="full"), compute_uv=False)
+        v, g = (np.ravel(np.asarray(x)) for x in F(qq))
+        assert -np.log(s[-1]) - TOL_SOFTMIN <= v[0] <= -np.log(s[-1]) + np.log(6) / (2 * p) + TOL_SOFTMIN
+        if s[-2] > SOFTMIN_GAP * s[-1]:
+            f = lambda x: -np.log(sigma_min(r, x, free_floating=True))
+            fd = np.array([(f(qq + FD_H * e) - f(qq - FD_H * e)) / (2 * FD_H) for e in np.eye(r.n)])
+            assert np.linalg.norm(g - fd) <= TOL_SOFTMIN_GRAD_REL * np.linalg.norm(fd)
+            compared += 1
+    assert compared >= 10
+
+
+def test_the_position_rows_sigma_is_the_svd():
+    r = load_problem("spatial7-reach").robot_model()
+    J = ca.SX.sym("J", 3, r.n)
+    F = ca.Function("F", [J], [sigma_3rows(J)])
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        qq = r.random_q(rng)
+        Jq = task_jacobian(r, qq, free_floating=True, rows="position")
+        assert float(F(Jq)) == pytest.approx(np.linalg.svd(Jq, compute_uv=False)[-1], rel=1e-9)
+
+
+def test_the_centred_box_distance_is_the_exact_one():
+    """box_sq_centred against body.closest_points (sorted pieces, numpy) and
+    segment_distance.box_sq (all sign choices), segments near, across and inside a box."""
+    a, b = ca.SX.sym("a", 3), ca.SX.sym("b", 3)
+    half = np.array([0.3, 0.5, 0.2])
+    F = ca.Function("F", [a, b], [box_sq_centred(a, b, ca.DM(half)), box_sq(a, b, ca.DM.zeros(3), ca.DM(half))])
+    rng = np.random.default_rng(9)
+    inside = 0
+    for _ in range(500):
+        A = rng.uniform(-0.8, 0.8, 3)
+        B = A + rng.normal(scale=0.4, size=3)
+        x, y = closest_points(A, B, half)
+        ref = float(np.sum((x - y) ** 2))
+        v, w = (float(z) for z in F(A, B))
+        inside += ref == 0.0
+        assert abs(v - ref) <= TOL_BOX_SQ_M2 and abs(w - ref) <= TOL_BOX_SQ_M2
+    assert inside >= 50
+
+
+def test_the_body_cost_and_its_gradient_are_the_reference_ones():
+    """body_cost_sx and its AD gradient at seeded spatial7 configurations (many with links in the
+    influence zone) against seed_tracking.body_cost, body_gradient (analytic) and central
+    differences of body_cost."""
+    p = load_problem("spatial7-reach")
+    r = p.robot_model()
+    influence = p.limits.body_clearance_m + BODY_INFLUENCE_M
+    q = ca.SX.sym("q", r.n)
+    c = body_cost_sx(r, q, influence)
+    F = ca.Function("F", [q], [c, ca.gradient(c, q)])
+    tol_cost = 2 * influence * np.sqrt(DIST_TINY) * len(body_segments(r))   # sqrt(d^2 + DIST_TINY) vs d
+    rng = np.random.default_rng(4)
+    near = 0
+    for _ in range(30):
+        qq = r.random_q(rng, margin=0.2)
+        v, g = (np.ravel(np.asarray(x)) for x in F(qq))
+        Q = np.vstack([qq + FD_H * e for e in np.eye(r.n)] + [qq - FD_H * e for e in np.eye(r.n)])
+        cq = body_cost(r, Q, influence)
+        fd = (cq[:r.n] - cq[r.n:]) / (2 * FD_H)
+        assert abs(v[0] - body_cost(r, qq[None], influence)[0]) <= tol_cost
+        assert np.abs(g - body_gradient(r, qq, influence)).max() <= TOL_BODY_GRAD * max(1.0, np.abs(fd).max())
+        assert np.abs(g - fd).max() <= TOL_BODY_GRAD * max(1.0, np.abs(fd).max())
+        near += bool(np.any(fd))
+    assert near >= 10
+
+
+def test_spatial_abort_at_the_same_node_as_the_reference():
+    """A path far beyond the reach: sigma_min drops below half the margin on the way, and both
+    laws stop at the same knot node, the nodes before it the same to the reference's differencing
+    (the -log sigma term is on there)."""
+    pr = load_problem("spatial7-reach")
+    r = pr.robot_model()
+    x0 = r.ee_position(pr.start.base, pr.start.q)
+    far = Polyline(np.vstack([x0, x0 + 3.0 * (x0 - pr.start_com())]))
+    m = 0.05
+    assert sigma_min(r, pr.start.q) > 0.5 * m
+    a, b = _compare(pr, far, m)
+    print(f"\naborted at t = {a.t_end:.3f} s of {pr.horizon.duration:.3f} s (both)")
+    assert a.aborted and b.aborted and 0 < a.t_end < pr.horizon.duration
+    assert np.abs(a.q - b.q).max() < TOL_FD_RAD

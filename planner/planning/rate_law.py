@@ -57,7 +57,8 @@ from ffplan.planner.planning.seed_tracking import (
 )
 from ffplan.planner.problem.spec import Problem
 
-__all__ = ["supported", "TrackingLaw", "tracking_law", "track_path_compiled", "track"]
+__all__ = ["supported", "TrackingLaw", "tracking_law", "track_path_compiled", "track", "sigma_3rows",
+           "soft_neg_log_sigma", "box_sq_centred", "body_cost_sx", "SOFTMIN_SQUARINGS"]
 
 SIGMA_TINY = 1e-12     # floor of sigma_min^2 under the square root (its gradient at 0) [m^2/rad^2]
 DIST_TINY = 1e-12      # added to squared distances under the square root (a link through a centre) [m^2]
@@ -86,7 +87,7 @@ def _sigma_2rows(J):
     return ca.sqrt(ca.fmax(lam, SIGMA_TINY))
 
 
-def _sigma_3rows(J):
+def sigma_3rows(J):
     """Smallest singular value of a (3, n) SX matrix [m/rad]: the least eigenvalue of the 3x3
     ``J J^T`` in closed form (the trigonometric solution of its characteristic cubic)."""
     A = J @ J.T
@@ -268,7 +269,7 @@ class TrackingLaw:
 
     def _rate_spatial(self, q, base, xr, xdr, p):
         """The spatial law: J* (or J_q) from one twin frame Jacobian and ``Z(q)``; the damping
-        from the position rows' exact sigma_min (:func:`_sigma_3rows`), the null-space
+        from the position rows' exact sigma_min (:func:`sigma_3rows`), the null-space
         ``-log sigma_min`` of the singularity rows by :func:`soft_neg_log_sigma`; the base
         pose rate with the quaternion's ``0.5 q (x) (omega, 0)``."""
         robot, tw = self.robot, get_twin(self.robot)
@@ -277,7 +278,7 @@ class TrackingLaw:
         Z = tw.z_centroidal(q) if self.free_floating else None
         Jall = Jee[:, nb:] + Jee[:, :nb] @ Z if self.free_floating else Jee[:, nb:]
         J = Jall[0:3, :]
-        sigma = _sigma_3rows(J)
+        sigma = sigma_3rows(J)
         damp = ca.if_else(sigma > margin, 0, margin - sigma + 1e-4)
         Jp = J.T @ ca.inv(J @ J.T + damp ** 2 * ca.SX.eye(3))
         qd = Jp @ (xdr + K_TRACK * (xr - tw.ee_pos(base, q)))
