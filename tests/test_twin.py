@@ -6,6 +6,7 @@ Tolerance TOL_TWIN is on the error scaled by max(1, |reference|_max): an
 absolute bound for entries of order one or smaller, a relative one for the
 heavy spatial robots whose inertias reach 10^3 kg m^2.
 """
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -31,6 +32,8 @@ def test_twin_matches_pinocchio(name):
     tw = get_twin(r)
     rng = np.random.default_rng(1234)
     worst = {}
+    qs = ca.SX.sym("q", r.n)
+    z_centroidal = ca.Function("z_centroidal", [qs], [tw.z_centroidal(qs)])
 
     def check(key, x, ref):
         worst[key] = max(worst.get(key, 0.0), scaled_err(x, ref))
@@ -51,6 +54,7 @@ def test_twin_matches_pinocchio(name):
         check("ee rotation", tw.ee_rot(b, q), oMf.rotation)
         check("com", tw.com(b, q), pin.centerOfMass(r.model, r.data, qf))
         check("Z", tw.Z(q), mo.base_rate_map(r, q))
+        check("Z from the centroidal map", z_centroidal(q), mo.base_rate_map(r, q))
         check("z2", tw.z2(q), mo.edm_matrix(r, q))
         check("J*", tw.jstar_full(b, q), mo.generalized_jacobian(r, q, base=b, rows="full"))
         check("H*", tw.hstar(q), mo.reduced_inertia(r, q))

@@ -1,4 +1,4 @@
-"""The seed's resolved-rate tracking as one compiled CasADi call (planar robots).
+"""The seed's resolved-rate tracking as one compiled CasADi call (planar and spatial robots).
 
 :func:`ffplan.planner.planning.seed_tracking.track_path` is the reference: the rate law
 
@@ -12,17 +12,33 @@ integration one ``mapaccum`` call; the abort test (joints beyond their limits by
 margin, at the knots) is applied to the integrated nodes afterwards, which gives the same
 nodes up to the abort point since the integration is deterministic.
 
-Supported (:func:`supported`): robots whose task Jacobian has 2 rows and whose singularity
-rows are the position rows (the planar robots), free-floating or free-flying, with obstacles
-of every type; others use the reference.  Two differences from the reference, both within
-its own approximations: the null-space gradient is exact (the reference differences it with
-:data:`~ffplan.planner.planning.seed_tracking.FD_STEP`), and a link's distance to a box is
-the exact outside distance (:func:`ffplan.planner.ocp.segment_distance.box_sq`, 0 inside)
-where the reference samples the signed distance along the link.  tests/test_rate_law.py
-compares the two.
+Supported (:func:`supported`): the planar robots (2 position rows, the singularity rows
+those) and the spatial ones (3 position rows; singularity rows the position rows or all six
+of J*), free-floating or free-flying, with obstacles of every type and, on a spatial robot
+whose problem keeps an arm-body margin, the body term
+(:func:`~ffplan.planner.planning.seed_tracking.body_kept`, :func:`body_cost_sx`: the exact
+segment-box distance, so the same term as the reference's).  Differences from the reference,
+within its own approximations:
 
-Each function is built once per robot and structure (free-floating or not, obstacle types)
-and kept on the robot; the step is compiled to C when the NLP's derivatives are
+* the null-space gradient is exact (the reference differences it with
+  :data:`~ffplan.planner.planning.seed_tracking.FD_STEP`);
+* a link's distance to an obstacle box is the exact outside distance
+  (:func:`ffplan.planner.ocp.segment_distance.box_sq`, 0 inside) where the reference samples
+  the signed distance along the link;
+* spatial: ``sigma_min`` of the singularity rows (6 x n, no closed form) enters the
+  ``-log sigma`` term and its switch (below
+  :data:`SIGMA_NULL_RANGE` x the margin) by the surrogate :func:`soft_neg_log_sigma`
+  (``log tr((J J^T)^-64) / 128``): at most ``log(6) / 128`` above ``-log sigma_min``, with its
+  gradient where the two smallest singular values differ by more than a few per cent (closer,
+  the average of theirs, where the reference's differences jump between them), so the switch
+  may turn on up to 1.4 % above the reference's sigma; the damping reads the position rows'
+  sigma_min in closed form (:func:`sigma_3rows`), the abort the exact sigma_min of the knots
+  (:func:`ffplan.planner.model.batch.sigma_mins`, one batched pass afterwards).
+
+tests/test_rate_law.py compares the two.
+
+Each function is built once per robot and structure (free-floating or not, obstacle types,
+the body term) and kept on the robot; the step is compiled to C when the NLP's derivatives are
 (:func:`ffplan.planner.ocp.compiled.enabled`, ``FFPLAN_JIT``; cached on disk like them, and in
 the default mode compiled in the background while CasADi's VM evaluates it).  The
 references along the path (minimum-jerk timing of the polyline) are computed in numpy.

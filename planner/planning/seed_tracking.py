@@ -17,6 +17,9 @@ feedback gain times the step stays below :data:`MAX_GAIN_STEP`, inside the midpo
 stability region) stops early when the joints leave their limits by :data:`ABORT_LIMIT_RAD`
 or ``sigma_min`` drops below half the margin: that attempt would fail its checks anyway.
 
+This is the reference: the seeds track by its compiled twin,
+:func:`ffplan.planner.planning.rate_law.track` (tests/test_rate_law.py compares the two).
+
 Every rate evaluation needs the task Jacobian, the end effector, ``Z(q)`` and
 ``sigma_min``: :class:`Kinematics` gets them from one pinocchio frame Jacobian and one CRBA
 per (q, base) and keeps them for the base rate and the abort test at the same point.
@@ -96,8 +99,8 @@ def null_gradient(problem: Problem, robot: Robot, q, base, margin: float,
 
 def body_kept(problem: Problem, robot: Robot) -> bool:
     """Whether the null-space cost has the body term: a spatial robot and a body margin (the
-    planar seeds' compiled law, :mod:`ffplan.planner.planning.rate_law`, has none; the planar
-    default margin is off, docs/problems.md)."""
+    compiled law, :mod:`ffplan.planner.planning.rate_law`, has it for spatial robots only; the
+    planar default margin is off, docs/problems.md)."""
     return problem.limits.body_clearance_m is not None and not robot.planar
 
 
