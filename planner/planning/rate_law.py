@@ -196,7 +196,8 @@ def box_sq_centred(a, b, half):
 def body_cost_sx(robot: Robot, q, influence):
     """``sum_j max(0, influence - d_j(q))^2`` over the body segments
     (:func:`ffplan.planner.model.body.body_segments`), ``d_j`` the segment's exact distance
-    from the body box [m] (:func:`box_sq_centred` in the box's axes, 0 when they meet), as SX of the joint angles ``q`` (n,) [rad]: the twin of
+    from the body box [m] (:func:`box_sq_centred` in the box's axes, 0 when they meet), as SX
+    of the joint angles ``q`` (n,) [rad]: the twin of
     :func:`ffplan.planner.planning.seed_tracking.body_cost` [m^2]."""
     tw, box = get_twin(robot), base_box(robot)
     ident = ca.DM(robot.identity_base())
@@ -234,8 +235,8 @@ class TrackingLaw:
     ``step(x, ref, p) -> (x_next, out)``: ``x = [q (n); base (3|7)]``; ``ref = [x_ref,
     xd_ref]`` at the step's start and midpoint (4 d) [m, m/s], ``d = robot.ee_dim``; ``p =
     [h [s], margin [m/rad], obstacle gain [-], (only with ``body``:) body influence [m] and
-    weight [1/m^2], obstacle parameters (OBSTACLE_PARAMS each)]``; ``out = [qd (n) at the start [rad/s],
-    sigma_min of the singularity rows at the start [m/rad]]`` (spatial: the surrogate's,
+    weight [1/m^2], obstacle parameters (OBSTACLE_PARAMS each)]``; ``out = [qd (n) at the
+    start [rad/s], sigma_min of the singularity rows at the start [m/rad]]`` (spatial: the surrogate's,
     :func:`soft_neg_log_sigma`, within a factor ``m^(-1/2p)`` below it).  ``body``: the
     null-space cost has the body term (:func:`body_cost_sx`; spatial robots).
     """
@@ -350,8 +351,8 @@ class TrackingLaw:
         k1, b1, s1 = self.rate(q, b, ref[0:d], ref[d:2 * d], p)
         qm, bm = q + hh / 2 * k1, self._normalized(b + hh / 2 * b1)
         k2, b2, _ = self.rate(qm, bm, ref[2 * d:3 * d], ref[3 * d:4 * d], p)
-        return ca.Function("seed_step", [x, ref, p], [ca.vertcat(q + hh * k2, self._normalized(b + hh * b2)),
-                                                      ca.vertcat(k1, s1)])
+        x_next = ca.vertcat(q + hh * k2, self._normalized(b + hh * b2))
+        return ca.Function("seed_step", [x, ref, p], [x_next, ca.vertcat(k1, s1)])
 
     def integrator(self, steps: int) -> ca.Function:
         """``steps`` midpoint steps in one call: ``(x0, [REF (8, steps); P (np, steps)]) -> (X
@@ -443,6 +444,7 @@ def track_path_compiled(problem: Problem, robot: Robot, path: Polyline, margin: 
     R = _references(path, T, np.concatenate([t[:-1], t[:-1] + h / 2]))
     REF = np.hstack([R[:steps], R[steps:]]).T
     par = np.concatenate([[h, margin, obs_gain]]
+                         # the body weight read per call (a test turns the term off by it)
                          + ([[problem.limits.body_clearance_m + BODY_INFLUENCE_M, reference.BODY_WEIGHT]]
                             if body else [])
                          + [obstacle_parameters(o, robot.planar) for o in problem.obstacles])
