@@ -369,3 +369,24 @@ def test_spatial_abort_at_the_same_node_as_the_reference():
     print(f"\naborted at t = {a.t_end:.3f} s of {pr.horizon.duration:.3f} s (both)")
     assert a.aborted and b.aborted and 0 < a.t_end < pr.horizon.duration
     assert np.abs(a.q - b.q).max() < TOL_FD_RAD
+
+
+@pytest.mark.parametrize("kind", ["box", "capsule"])
+def test_a_spatial_obstacle_pushes_the_links_away(kind):
+    """spatial7-reach: an obstacle on the forearm of the obstacle-free motion at mid-path; with
+    its null-space term (3-D distances) the forearm passes farther from it than without."""
+    free = load_problem("spatial7-reach", {"obstacles": []})
+    r = free.robot_model()
+    path = Polyline(np.vstack([r.ee_position(free.start.base, free.start.q), free.goal.ee_position]))
+    a = track_path_compiled(free, r, path, seed_margin(free))
+    k = len(a.q) // 2
+    t = np.linspace(0, a.t_end, len(a.q))
+    base = zero_momentum_motion(r, t, a.q, a.qd, np.asarray(free.start.base), tol=1e-8).at(t)[k]
+    c = arm_segments(r, base, a.q[k])[r.n - 3].mean(axis=0)
+    shape = {"box": {"half_extents": [0.03, 0.03, 0.03]},
+             "capsule": {"radius": 0.02, "half_axis": [0.03, 0.0, 0.0]}}[kind]
+    pr = load_problem("spatial7-reach", {"obstacles": [{"type": kind, "center": c.tolist(), **shape}]})
+    b = track_path_compiled(pr, r, path, seed_margin(pr))
+    without, with_term = _min_distance(pr, a, pr.obstacles[0]), _min_distance(pr, b, pr.obstacles[0])
+    print(f"\n{kind}: min distance {without:.4f} m without its term, {with_term:.4f} m with")
+    assert not b.aborted and with_term > without + PUSH_M
