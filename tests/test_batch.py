@@ -286,3 +286,29 @@ def test_sigma_at_singular_configurations_and_with_more_rows_than_joints(name):
     got = bt.sigma_mins(two, Q2, rows="full")
     np.testing.assert_allclose(got, [mo.sigma_min(two, q, rows="full") for q in Q2], rtol=0, atol=TOL)
     assert got.min() > 1e-3
+
+
+def test_bias_forces_are_pinocchios_nonlinear_effects(samples):
+    """The batched RNEA at zero acceleration is pinocchio's nonLinearEffects per sample, to
+    rounding, for every sample of the batch (and an empty batch gives no rows)."""
+    import pinocchio as pin
+    robot, Q, QD, _, B = samples
+    QF = bt.qfull_batch(robot, B, Q)
+    V = np.concatenate([np.random.default_rng(4).normal(size=(K, robot.nb)), QD], axis=1)
+    ref = np.array([pin.nonLinearEffects(robot.model, robot.data, qf, v) for qf, v in zip(QF, V)])
+    got = bt.bias_forces(robot, QF, V)
+    assert got.shape == (K, robot.model.nv)
+    assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
+    assert bt.bias_forces(robot, QF[:0], V[:0]).shape == (0, robot.model.nv)
+
+
+def test_the_planar_base_solve_is_lapacks_and_refuses_a_singular_block():
+    """The 3 x 3 base blocks are solved by their adjugate: LAPACK's solution to rounding on
+    random blocks; a singular block is LAPACK's error, not a silent inf."""
+    rng = np.random.default_rng(8)
+    A, Bm = rng.normal(size=(40, 3, 3)) + 3 * np.eye(3), rng.normal(size=(40, 3, 4))
+    ref = -np.linalg.solve(A, Bm)
+    assert np.abs(bt._neg_solve(A, Bm) - ref).max() <= TOL * np.abs(ref).max()
+    A[7] = 0.0
+    with pytest.raises(np.linalg.LinAlgError):
+        bt._neg_solve(A, Bm)

@@ -29,7 +29,7 @@ from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms", "ee_cm_vectors",
-           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "joint_origins",
+           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "bias_forces", "joint_origins",
            "base_frame_points"]
 
 
@@ -124,7 +124,29 @@ def _crba_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     M = np.array([crba(model, data, qf) for qf in QF]).reshape(len(QF), model.nv, model.nv)
     A = _symmetric(M[:, :nb, :nb])
     B = M[:, :nb, nb:]
-    return A, B, M, -np.linalg.solve(A, B)
+    return A, B, M, _neg_solve(A, B)
+
+
+# the adjugate of a 3 x 3 matrix a (row-major a0 .. a8): adj_ij = a[L1] a[L2] - a[R1] a[R2] at 3 i + j
+_ADJ3 = tuple(np.array(v) for v in ([4, 2, 1, 5, 0, 2, 3, 1, 0], [8, 7, 5, 6, 8, 3, 7, 6, 4],
+                                    [5, 1, 2, 3, 2, 0, 4, 0, 1], [7, 8, 4, 8, 6, 5, 6, 7, 3]))
+
+
+def _neg_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``-A^-1 B`` for the stacked ``A`` (K, m, m) and ``B`` (K, m, n): the adjugate over the
+    determinant for m = 3 (a planar base; LAPACK's batched LU costs twice as much at these sizes,
+    both to rounding: tests/test_batch.py), else LAPACK. Shape (K, m, n)."""
+    if A.shape[1:] != (3, 3) or not len(A):
+        return -np.linalg.solve(A, B)
+    F = A.reshape(len(A), 9)
+    l1, l2, r1, r2 = _ADJ3
+    C = F[:, l1] * F[:, l2] - F[:, r1] * F[:, r2]
+    det = (F[:, 0] * C[:, 0] + F[:, 1] * C[:, 3]) + F[:, 2] * C[:, 6]
+    if not np.all(np.abs(det) > 0):            # LAPACK says which is singular
+        return -np.linalg.solve(A, B)
+    X = np.matmul(C.reshape(len(A), 3, 3), B)
+    X /= -det[:, None, None]
+    return X
 
 
 def base_rate_maps(robot: Robot, Q) -> np.ndarray:
@@ -381,12 +403,24 @@ def _smallest_singular_values(J: np.ndarray) -> np.ndarray:
     # its rounding, ~1e-16 ||J||^2 on the eigenvalue, matters only near sigma = 0, where the
     # samples below EIG_FLOOR x ||J||^2 are taken from the SVD instead (tests/test_batch.py)
     S = J @ np.swapaxes(J, 1, 2)
-    lam = np.linalg.eigvalsh(S)
-    out = np.sqrt(np.maximum(lam[:, 0], 0.0))
-    small = lam[:, 0] <= EIG_FLOOR * lam[:, -1]
+    lo, hi = _least_and_largest(S)
+    out = np.sqrt(np.maximum(lo, 0.0))
+    small = lo <= EIG_FLOOR * hi
     if small.any():
         out[small] = np.linalg.svd(J[small], compute_uv=False)[:, -1]
     return out
+
+
+def _least_and_largest(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least and the largest eigenvalue of each symmetric ``S`` (K, m, m): for m = 2 in closed
+    form, ``(a + c) / 2 -+ hypot((a - c) / 2, b)`` (LAPACK's batched call costs five times as much
+    there; both round to ~1e-16 of the largest), else LAPACK's. Shapes (K,), (K,)."""
+    if S.shape[1] != 2:
+        lam = np.linalg.eigvalsh(S)
+        return lam[:, 0], lam[:, -1]
+    a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+    mid, rad = 0.5 * (a + c), np.hypot(0.5 * (a - c), b)
+    return mid - rad, mid + rad
 
 
 def reduced_torques(robot: Robot, Q, QD, QDD, *, at=None) -> np.ndarray:
@@ -404,14 +438,31 @@ def reduced_torques(robot: Robot, Q, QD, QDD, *, at=None) -> np.ndarray:
     nb, n = robot.nb, robot.n
     Mqq = _symmetric(M[:, nb:, nb:])
     V = np.concatenate([np.einsum("kij,kj->ki", Z, QD), QD], axis=1)
-    model, data, nle = robot.model, robot.data, pin.nonLinearEffects
-    h = np.array([nle(model, data, qf, v) for qf, v in zip(QF, V)]).reshape(len(Q), nb + n)
+    h = bias_forces(robot, QF, V)
     # tau = H* qdd + c*,  H* = Mqq - B^T A^-1 B = Mqq + B^T Z,  c* = h_q - B^T A^-1 h_b = h_q + Z^T h_b
     H = Mqq + np.swapaxes(B, 1, 2) @ Z
     hq, zh = h[:, nb:], np.einsum("kji,kj->ki", Z, h[:, :nb])
     if at is not None:
         H, hq, zh = H[at], hq[at], zh[at]
     return np.einsum("kij,kj->ki", H, QDD) + hq + zh
+
+
+_POOLS = RobotResults(1)          # per robot: the pinocchio ModelPool of bias_forces
+
+
+def bias_forces(robot: Robot, QF, V) -> np.ndarray:
+    """pinocchio's bias forces ``h(q, v)`` (Coriolis, centrifugal, gravity: RNEA at zero
+    acceleration, the quantity of ``pin.nonLinearEffects``) at configurations ``QF`` (K, nq) and
+    velocities ``V`` (K, nv), all samples in one call (``pin.rneaInParallel`` on one thread, over
+    a ModelPool kept per robot: half the time of a Python loop of ``nonLinearEffects`` calls,
+    the same to rounding). Shape (K, nv)."""
+    QF, V = np.ascontiguousarray(QF, dtype=float), np.ascontiguousarray(V, dtype=float)
+    nv, K = robot.model.nv, len(QF)
+    tau = np.empty((nv, K), order="F")
+    if K:
+        pool = _POOLS.fetch(robot, "pool", lambda: pin.ModelPool(robot.model, 1))
+        pin.rneaInParallel(1, pool, QF.T, V.T, np.zeros((nv, K), order="F"), tau)
+    return tau.T
 
 
 def joint_origins(robot: Robot, bases, Q, full: bool = False) -> np.ndarray:
