@@ -114,6 +114,19 @@ def test_a_doubled_grid_reuses_the_twists_to_the_bit(case):
     np.testing.assert_allclose(m.t, bm.refined_grid(t, m.substeps // 2), rtol=0, atol=1e-15)
 
 
+def test_a_doubled_grid_asks_pinocchio_only_for_its_new_stages(case, monkeypatch):
+    """Each doubling (no output times) evaluates the twists at the new stage times only, the
+    midpoints between the last level's: 4 N, then 4 N, 8 N, ... samples."""
+    robot, t, q, qd, b0, _ = case
+    asked = []
+    twists = bm.base_twists
+    monkeypatch.setattr(bm, "base_twists", lambda r, Q, QD: asked.append(len(Q)) or twists(r, Q, QD))
+    m = bm.zero_momentum_motion(robot, t, q, qd, b0, tol=TOLS[-1])
+    N, levels = len(t) - 1, int(np.log2(m.substeps))
+    assert levels >= 3
+    assert asked == [4 * N + 1] + [4 * N * 2 ** k for k in range(levels - 1)]
+
+
 def test_even_times_are_the_first_stage_times(case):
     """``even_times(t, 4)``: the stage times of the first level, to the bit; other counts the
     evenly spaced times."""

@@ -72,16 +72,30 @@ def _rot2(theta: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def _planar(base0, h, vb, vm) -> np.ndarray:
-    w1, wm, w4 = vb[:-1, 2], vm[:, 2], vb[1:, 2]
     K = len(h)
     out = np.empty((K + 1, 3))             # [p, th]; the sums as base0 + [0, cumsum(...)]
     out[0] = 0.0
-    np.cumsum(h / 6 * (w1 + 4 * wm + w4), out=out[1:, 2])
+    w1, wm = vb[:-1, 2], vm[:, 2]
+    np.add.accumulate(h / 6 * (w1 + 4 * wm + vb[1:, 2]), out=out[1:, 2])
     out[:, 2] += base0[2]
-    # stage angles relative to the step's start: h/2 w1, h/2 wm, h wm (k2, k3, k4)
-    d = h[:, None] / 6 * (vb[:-1, :2] + 2 * _rot2(h / 2 * w1, vm[:, :2])
-                          + 2 * _rot2(h / 2 * wm, vm[:, :2]) + _rot2(h * wm, vb[1:, :2]))
-    np.cumsum(_rot2(out[:-1, 2], d), axis=0, out=out[1:, :2])
+    # the angles of the rotations: the stages' relative to the step's start, h/2 w1, h/2 wm,
+    # h wm (k2, k3, k4), then the step's start angle; cos and sin of all at once
+    ang = np.empty((4, K))
+    half = h / 2
+    np.multiply(half, w1, out=ang[0])
+    np.multiply(half, wm, out=ang[1])
+    np.multiply(h, wm, out=ang[2])
+    ang[3] = out[:-1, 2]
+    c, s = np.cos(ang), np.sin(ang)
+    x, y = np.empty((3, K)), np.empty((3, K))   # the vectors the stage angles turn
+    x[:2], y[:2] = vm[:, 0], vm[:, 1]
+    x[2], y[2] = vb[1:, 0], vb[1:, 1]
+    rx, ry = c[:3] * x - s[:3] * y, s[:3] * x + c[:3] * y
+    h6 = h / 6
+    dx = h6 * (((vb[:-1, 0] + 2 * rx[0]) + 2 * rx[1]) + rx[2])
+    dy = h6 * (((vb[:-1, 1] + 2 * ry[0]) + 2 * ry[1]) + ry[2])
+    np.add.accumulate(c[3] * dx - s[3] * dy, out=out[1:, 0])
+    np.add.accumulate(s[3] * dx + c[3] * dy, out=out[1:, 1])
     out[:, :2] += base0[:2]
     return out
 
@@ -125,7 +139,9 @@ def integrate_twists(robot: Robot, base0, h, vb, vb_mid) -> np.ndarray:
         Base poses at the nodes. Shape (K, 3|7).
     """
     vb, vb_mid = np.asarray(vb, dtype=float), np.asarray(vb_mid, dtype=float)
-    h = np.broadcast_to(np.asarray(h, dtype=float), (len(vb) - 1,)).astype(float)
+    h = np.asarray(h, dtype=float)
+    if h.shape != (len(vb) - 1,):
+        h = np.broadcast_to(h, (len(vb) - 1,)).astype(float)
     base0 = np.asarray(base0, dtype=float)
     return _planar(base0, h, vb, vb_mid) if robot.planar else _spatial(base0, h, vb, vb_mid)
 
@@ -168,18 +184,25 @@ def _stage_twists(robot: Robot, t_knots, q, qd, stages: np.ndarray, prev: _Level
     are ``states`` (:func:`zero_momentum_motion`) when its times are theirs, else the
     Hermite interpolant's. Shape (len(stages), nb)."""
     vb = np.empty((len(stages), robot.nb))
-    known = np.zeros(len(stages), dtype=bool)
-    if prev is not None:
-        i = np.clip(np.searchsorted(prev.stages, stages), 0, len(prev.stages) - 1)
-        known = prev.stages[i] == stages
-        vb[known] = prev.vb[i[known]]
-    if not known.all():
-        times = stages[~known]
+    halved = (prev is not None and len(stages) == 2 * len(prev.stages) - 1
+              and np.array_equal(stages[::2], prev.stages))
+    if halved:                                   # prev's stages halved (no output times): every other
+        new = slice(1, None, 2)
+        vb[::2] = prev.vb
+    else:
+        known = np.zeros(len(stages), dtype=bool)
+        if prev is not None:
+            i = np.clip(np.searchsorted(prev.stages, stages), 0, len(prev.stages) - 1)
+            known = prev.stages[i] == stages
+            vb[known] = prev.vb[i[known]]
+        new = ~known if known.any() else slice(None)
+    times = stages[new]
+    if len(times):
         if states is not None and np.array_equal(states[0], times):
             qq, qqd = states[1], states[2]
         else:
             qq, qqd, _ = hermite(t_knots, q, qd, times)
-        vb[~known] = base_twists(robot, qq, qqd)
+        vb[new] = base_twists(robot, qq, qqd)
     return vb
 
 
@@ -191,11 +214,11 @@ def _on_grid(robot: Robot, t_knots, q, qd, base0, grid, prev: _Level | None = No
     fine = _halve(grid)
     stages = _halve(fine)                        # nodes and midpoints of the halved grid
     vb = _stage_twists(robot, t_knots, q, qd, stages, prev, states)
-    b_fine = integrate_twists(robot, base0, np.diff(fine), vb[::2], vb[1::2])
+    b_fine = integrate_twists(robot, base0, fine[1:] - fine[:-1], vb[::2], vb[1::2])
     if prev is not None and np.array_equal(grid, _halve(prev.grid)):
         b_coarse = prev.fine                     # the same RK4 on the same twists
     else:
-        b_coarse = integrate_twists(robot, base0, np.diff(grid), vb[::4], vb[2::4])
+        b_coarse = integrate_twists(robot, base0, grid[1:] - grid[:-1], vb[::4], vb[2::4])
     est = _pose_error(robot, b_fine[::2], b_coarse) / RICHARDSON
     return _Level(grid, stages, vb, b_fine), est
 
@@ -204,8 +227,13 @@ def refined_grid(t_knots, substeps: int, t_out=None) -> np.ndarray:
     """Each knot interval in ``substeps`` equal steps, refined by the times ``t_out`` (times within
     :data:`SNAP_REL` of a grid point replace it). Shape (M,)."""
     tk = np.asarray(t_knots, dtype=float)
-    f = np.arange(substeps) / substeps
-    grid = np.append((tk[:-1, None] + f[None, :] * np.diff(tk)[:, None]).ravel(), tk[-1])
+    if substeps == 1:                      # the knots (as tk[:-1] + 0 (tk[1:] - tk[:-1]) gives them)
+        grid = np.empty(len(tk))
+        np.add(tk[:-1], 0.0, out=grid[:-1])
+        grid[-1] = tk[-1]
+    else:
+        f = np.arange(substeps) / substeps
+        grid = np.append((tk[:-1, None] + f[None, :] * (tk[1:] - tk[:-1])[:, None]).ravel(), tk[-1])
     if t_out is None:
         return grid
     tt = np.unique(np.asarray(t_out, dtype=float))
