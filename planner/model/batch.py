@@ -213,12 +213,12 @@ def _task_jacobians(robot: Robot, Q, bases, free_floating: bool, rows: str,
     sample; ``Z`` is pinocchio's (crba, :func:`base_rate_maps`)."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     arm = _planar_arm(robot) if bases is None else None
-    if arm is not None:
-        J, V = _planar_jacobians(arm, Q, ee_cm)
+    if arm is not None:                   # the rows asked for only
+        J, V = _planar_jacobians(arm, Q, ee_cm, _row_index(robot, rows))
     else:
         J, V = _pinocchio_jacobians(robot, qfull_batch(robot, bases, Q), ee_cm)
+        J = J[:, _row_index(robot, rows)]
     nb = robot.nb
-    J = J[:, _row_index(robot, rows)]
     if not free_floating:
         return J[:, :, nb:], V
     Z = base_rate_maps(robot, Q)
@@ -313,50 +313,79 @@ def _read_planar_arm(robot: Robot) -> _PlanarArm | None:
                       nv=model.nv)
 
 
-def _planar_fk(arm: _PlanarArm, Q: np.ndarray) -> tuple[dict, dict, dict, dict]:
-    """Each joint frame's world angle [rad], origin x, y [m] and the angle's ``(cos, sin)``
-    (shape (K,) each, by joint index, 1: the base at the origin) of a :class:`_PlanarArm` at
-    joint angles ``Q``."""
-    K = len(Q)
-    th = {1: np.zeros(K)}
-    px, py = {1: np.zeros(K)}, {1: np.zeros(K)}
-    cs = {1: (np.cos(th[1]), np.sin(th[1]))}
-    for j, (par, ang, off, sg) in enumerate(zip(arm.parents, arm.angles, arm.offsets, arm.signs), start=2):
-        c, s = cs[par]
+def _planar_fk(arm: _PlanarArm, Q: np.ndarray) -> tuple[dict, dict, np.ndarray, np.ndarray]:
+    """Each joint frame's origin x, y [m] (by joint index, 1: the base at the origin, a float
+    where it does not depend on ``Q``, else shape (K,)) and the ``cos``, ``sin`` of its world
+    angle (shape (n, K), row ``j - 2`` for joint ``j``) of a :class:`_PlanarArm` at joint
+    angles ``Q``: the angles first (parents come before their children), their cos and sin in
+    one call each."""
+    K, n = len(Q), len(arm.parents)
+    th = np.empty((n, K))
+    for j, (par, ang, sg) in enumerate(zip(arm.parents, arm.angles, arm.signs), start=2):
+        np.add((0.0 if par == 1 else th[par - 2]) + ang, sg * Q[:, j - 2], out=th[j - 2])
+    C, S = np.cos(th), np.sin(th)
+    px, py = {1: 0.0}, {1: 0.0}
+    for j, (par, off) in enumerate(zip(arm.parents, arm.offsets), start=2):
+        c, s = (1.0, 0.0) if par == 1 else (C[par - 2], S[par - 2])
         px[j], py[j] = px[par] + (c * off[0] - s * off[1]), py[par] + (s * off[0] + c * off[1])
-        th[j] = th[par] + ang + sg * Q[:, j - 2]
-        cs[j] = (np.cos(th[j]), np.sin(th[j]))
-    return th, px, py, cs
+    return px, py, C, S
 
 
-def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool) -> tuple[np.ndarray, np.ndarray | None]:
+PLANAR_ROWS = (0, 1, 2, 3, 4, 5)    # the frame Jacobian's rows vx vy vz wx wy wz
+
+
+def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool,
+                      rows=PLANAR_ROWS) -> tuple[np.ndarray, np.ndarray | None]:
     """pinocchio's end-effector frame Jacobian (LOCAL_WORLD_ALIGNED, rows vx vy vz wx wy wz,
-    shape (K, 6, nv)) of a :class:`_PlanarArm` with the base at the origin, and with ``ee_cm``
-    ``p_E - c`` (shape (K, 2)), in closed form for all samples at once: the world angle of each
-    joint frame is its parent's plus the placement's angle plus ``sign q``, the joint origin its
-    parent's plus the offset rotated by the parent's angle; a joint moving the end effector has
-    the column ``sign (-(y_E - y_j), x_E - x_j, 0, 0, 0, 1)``, the base's vx, vy, wz the columns
-    ``e_x``, ``e_y`` and ``(-y_E, x_E, 0, 0, 0, 1)`` (its origin at the origin of W)."""
+    those of ``rows`` only, shape (K, len(rows), nv)) of a :class:`_PlanarArm` with the base at
+    the origin, and with ``ee_cm`` ``p_E - c`` (shape (K, 2)), in closed form for all samples at
+    once: the world angle of each joint frame is its parent's plus the placement's angle plus
+    ``sign q``, the joint origin its parent's plus the offset rotated by the parent's angle; a
+    joint moving the end effector has the column ``sign (-(y_E - y_j), x_E - x_j, 0, 0, 0, 1)``,
+    the base's vx, vy, wz the columns ``e_x``, ``e_y`` and ``(-y_E, x_E, 0, 0, 0, 1)`` (its
+    origin at the origin of W)."""
     K = len(Q)
-    _, px, py, cs = _planar_fk(arm, Q)
+    px, py, C, S = _planar_fk(arm, Q)
     e = arm.ee_joint
-    c, s = cs[e]
+    c, s = (1.0, 0.0) if e == 1 else (C[e - 2], S[e - 2])
     ox, oy = arm.ee_offset
     xe, ye = px[e] + (c * ox - s * oy), py[e] + (s * ox + c * oy)
-    J = np.zeros((K, 6, arm.nv))
-    J[:, 0, 0] = J[:, 1, 1] = J[:, 5, 2] = 1.0
-    J[:, 0, 2], J[:, 1, 2] = -ye, xe
+    J = np.zeros((K, len(rows), arm.nv))
+    for i, r in enumerate(rows):
+        if r == 0:
+            J[:, i, 0], J[:, i, 2] = 1.0, -ye
+        elif r == 1:
+            J[:, i, 1], J[:, i, 2] = 1.0, xe
+        elif r == 5:
+            J[:, i, 2] = 1.0
     for j, (sg, moves) in enumerate(zip(arm.signs, arm.moves_ee), start=2):
         if moves:
-            J[:, 0, j + 1], J[:, 1, j + 1], J[:, 5, j + 1] = -sg * (ye - py[j]), sg * (xe - px[j]), sg
+            for i, r in enumerate(rows):
+                if r == 0:
+                    J[:, i, j + 1] = -sg * (ye - py[j])
+                elif r == 1:
+                    J[:, i, j + 1] = sg * (xe - px[j])
+                elif r == 5:
+                    J[:, i, j + 1] = sg
     if not ee_cm:
         return J, None
+    return J, _planar_ee_cm(arm, px, py, C, S, xe, ye)
+
+
+def _planar_ee_cm(arm: _PlanarArm, px: dict, py: dict, C: np.ndarray, S: np.ndarray, xe, ye) -> np.ndarray:
+    """``p_E - c`` [m] of :func:`_planar_jacobians` from :func:`_planar_fk`'s frames: every
+    link's centre of mass at once, their mass-weighted sum joint by joint. Shape (K, 2)."""
+    n = len(arm.masses)
+    m = np.array(arm.masses)[:, None]
+    lx, ly = (np.array([lv[k] for lv in arm.levers])[:, None] for k in (0, 1))
+    X, Y = np.empty(C.shape), np.empty(C.shape)
+    for j in range(2, n + 2):
+        X[j - 2], Y[j - 2] = px[j], py[j]
+    MX, MY = m * (X + (C * lx - S * ly)), m * (Y + (S * lx + C * ly))
     cx, cy = arm.base_mass * arm.base_lever[0], arm.base_mass * arm.base_lever[1]
-    for j, (m, lv) in enumerate(zip(arm.masses, arm.levers), start=2):
-        c, s = cs[j]
-        cx = cx + m * (px[j] + (c * lv[0] - s * lv[1]))
-        cy = cy + m * (py[j] + (s * lv[0] + c * lv[1]))
-    return J, np.stack([xe - cx / arm.total_mass, ye - cy / arm.total_mass], axis=1)
+    for k in range(n):
+        cx, cy = cx + MX[k], cy + MY[k]
+    return np.stack([xe - cx / arm.total_mass, ye - cy / arm.total_mass], axis=1)
 
 
 def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None = None) -> np.ndarray:
