@@ -159,3 +159,19 @@ def test_given_states_at_the_first_stage_times_are_used(case, monkeypatch):
     other = bm.zero_momentum_motion(robot, t, q, qd, b0, tol=TOLS[1], states=(tt[::2], qs[::2], qds[::2]))
     np.testing.assert_array_equal(other.base, plain.base)
     assert asked[0] == len(tt)                               # the first level interpolated
+
+
+def test_poses_at_grid_times_are_the_grid_rows(case):
+    """``at`` returns the grid's rows at its grid times: every m-th (the knots), any subset,
+    and times within SNAP_REL of a grid point; each call a new array."""
+    robot, t, q, qd, b0, _ = case
+    m = bm.zero_momentum_motion(robot, t, q, qd, b0, tol=TOLS[1])
+    step = (len(m.t) - 1) // (len(t) - 1)
+    assert step >= 2
+    knots = m.at(t)
+    np.testing.assert_array_equal(knots, m.base[::step])
+    knots[0] += 1.0
+    assert not np.array_equal(m.at(t), knots)               # a copy, not a view of the grid
+    idx = np.array([0, 3, 4, 11, len(m.t) - 1])
+    np.testing.assert_array_equal(m.at(m.t[idx]), m.base[idx])
+    np.testing.assert_array_equal(m.at(m.t[idx] + 0.1 * bm.SNAP_REL), m.base[idx])

@@ -280,6 +280,9 @@ class BaseMotion:
     def at(self, t) -> np.ndarray:
         """Poses at grid times ``t`` (each within :data:`SNAP_REL` of a grid point). Shape (K, 3|7)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        M, K = len(self.t), len(t)
+        if K > 1 and (M - 1) % (K - 1) == 0 and np.array_equal(self.t[::(M - 1) // (K - 1)], t):
+            return self.base[::(M - 1) // (K - 1)].copy()    # every m-th grid point (the knots of a grid)
         i = np.clip(np.searchsorted(self.t, t), 1, len(self.t) - 1)
         i = np.where(np.abs(self.t[i - 1] - t) < np.abs(self.t[i] - t), i - 1, i)
         return self.base[i]

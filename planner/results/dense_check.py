@@ -33,6 +33,7 @@ A check passes when every excursion is within its named tolerance
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields
 
@@ -111,9 +112,19 @@ def dense_times(t_knots, per_interval: int = SAMPLES_PER_INTERVAL) -> np.ndarray
     """The knots and ``per_interval - 1`` evenly spaced times inside each knot interval [s].
     Shape ((N) per_interval + 1,)."""
     t = np.asarray(t_knots, dtype=float)
+    f = _fractions(int(per_interval))
+    out = np.empty(len(f) * (len(t) - 1) + 1)
+    np.add(t[:-1, None], f * (t[1:] - t[:-1])[:, None], out=out[:-1].reshape(len(t) - 1, len(f)))
+    out[-1] = t[-1]
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _fractions(per_interval: int) -> np.ndarray:
+    """``arange(per_interval) / per_interval``, kept per count (read-only). Shape (per_interval,)."""
     f = np.arange(per_interval) / per_interval
-    inner = (t[:-1, None] + f[None, :] * np.diff(t)[:, None]).ravel()
-    return np.append(inner, t[-1])
+    f.flags.writeable = False
+    return f
 
 
 def _frame(a3: np.ndarray, b3: np.ndarray) -> coal.Transform3s:
@@ -193,21 +204,21 @@ def _clearance(obstacles, robot: Robot, base, q, t, rep: DenseReport) -> None:
 def _limits(limits, robot: Robot, S, rep: DenseReport) -> None:
     """Joint, rate and torque excursions at the samples (into ``rep``)."""
     if limits.joint:
-        rep.joint_excursion_rad = float(np.max(np.maximum(limits.lower - S.q, S.q - limits.upper)))
+        rep.joint_excursion_rad = float(np.maximum(limits.lower - S.q, S.q - limits.upper).max())
         if rep.joint_excursion_rad > JOINT_TOL_RAD:
             rep.reasons.append(f"a joint is {rep.joint_excursion_rad:.3g} rad beyond its limit "
                                f"between knots > {JOINT_TOL_RAD:g}")
     rate = np.asarray(limits.rate, dtype=float)
-    rep.rate_excursion = float(np.max(np.abs(S.qd) - rate))
-    rep.peak_rate_ratio = float(np.max(np.abs(S.qd) / rate))
-    rep.peak_rate_rad_s = float(np.max(np.abs(S.qd)))
-    rep.peak_torque_nm = float(np.max(np.abs(S.tau)))
+    aqd, atau = np.abs(S.qd), np.abs(S.tau)
+    rep.rate_excursion = float((aqd - rate).max())
+    rep.peak_rate_ratio = float((aqd / rate).max())
+    rep.peak_rate_rad_s = float(aqd.max())
+    rep.peak_torque_nm = float(atau.max())
     if rep.rate_excursion > RATE_TOL:
         rep.reasons.append(f"a joint rate is {rep.rate_excursion:.3g} rad/s beyond its limit "
                            f"between knots > {RATE_TOL:g}")
     tmax = robot.effort_limit if limits.torque is None else np.asarray(limits.torque, dtype=float)
-    tmax = np.broadcast_to(tmax, (robot.n,))
-    rep.peak_torque_ratio = float(np.max(np.abs(S.tau) / tmax))
+    rep.peak_torque_ratio = float((atau / tmax).max())       # tmax: a float or shape (n,)
     if limits.torque is not None:
         rep.torque_excursion_rel = rep.peak_torque_ratio - 1.0
         if rep.torque_excursion_rel > TORQUE_REL_TOL:

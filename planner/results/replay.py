@@ -103,11 +103,12 @@ def _check_arrays(plan: Plan, robot: Robot) -> None:
         if a.shape != shape:
             raise PlanFileError(f"plan field {k} has shape {a.shape} for robot with n = {robot.n}",
                                 field=k, value=list(a.shape), allowed=str(shape))
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             bad = np.argwhere(~np.isfinite(a))[0].tolist()
             raise PlanFileError(f"plan field {k} has a null / non-finite entry at index {bad}", field=k,
                                 allowed="finite numbers")
-    if N1 >= 2 and not np.all(np.diff(plan.t) > 0):
+    t = np.asarray(plan.t, dtype=float)
+    if N1 >= 2 and not (t[1:] > t[:-1]).all():
         raise PlanFileError("plan knot times are not strictly increasing", field="t")
     if not robot.planar:
         nq = np.linalg.norm(np.asarray(plan.base)[:, 3:7], axis=1)

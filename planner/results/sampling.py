@@ -20,6 +20,7 @@ used, at the last knot the last interval).
 """
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -78,6 +79,7 @@ class PlanSamples:
 
 
 _ROBOTS: dict[tuple, Robot] = {}
+_DATA_ROOT = str(DATA_ROOT)
 
 
 def plan_robot(plan: "Plan") -> Robot:
@@ -94,17 +96,17 @@ def plan_robot(plan: "Plan") -> Robot:
         if not isinstance(r.get(k), str) or not r.get(k):
             raise PlanFileError(f"plan field robot.{k} is missing or not a string", field=f"robot.{k}",
                                 value=r.get(k), allowed="a non-empty string")
-    p = Path(r["urdf"])
-    if not p.is_absolute():
-        p = DATA_ROOT / p
+    u = r["urdf"]
+    path = u if os.path.isabs(u) else os.path.join(_DATA_ROOT, u)    # str: cheaper than pathlib per plan
     try:
-        mtime = p.stat().st_mtime_ns
+        mtime = os.stat(path).st_mtime_ns
     except OSError:
         mtime = None            # load_robot raises URDFNotFoundError
-    key = (str(p), r["root"], r["ee_frame"], mtime)
-    if key not in _ROBOTS:
-        _ROBOTS[key] = load_robot(p, r["root"], r["ee_frame"])
-    return _ROBOTS[key]
+    key = (path, r["root"], r["ee_frame"], mtime)
+    robot = _ROBOTS.get(key)
+    if robot is None:
+        robot = _ROBOTS[key] = load_robot(Path(path), r["root"], r["ee_frame"])
+    return robot
 
 
 def _knots(plan: "Plan", robot: Robot):
@@ -124,9 +126,9 @@ def _knots(plan: "Plan", robot: Robot):
         if a.shape != shape:
             raise PlanFileError(f"plan field {k} has shape {a.shape} for robot with n = {robot.n}",
                                 field=k, value=list(a.shape), allowed=str(shape))
-        if not np.all(np.isfinite(a)):
+        if not np.isfinite(a).all():
             raise PlanFileError(f"plan field {k} has a non-finite entry", field=k, allowed="finite numbers")
-    if not np.all(np.diff(t) > 0):
+    if not (t[1:] > t[:-1]).all():
         raise PlanFileError("plan knot times are not strictly increasing", field="t")
     return t, q, qd, base
 
@@ -142,9 +144,10 @@ def _times(t_knots: np.ndarray, t) -> np.ndarray:
     if ts.min() < t0 - eps or ts.max() > T + eps:
         raise InvalidRequestError("sample time outside the plan", field="t",
                                   value=[float(ts.min()), float(ts.max())], allowed=f"[{t0:g}, {T:g}] s")
-    ts = np.clip(ts, t0, T)
-    k = np.clip(np.searchsorted(t_knots, ts), 1, len(t_knots) - 1)
-    near = np.where(ts - t_knots[k - 1] < t_knots[k] - ts, t_knots[k - 1], t_knots[k])
+    ts = np.minimum(np.maximum(ts, t0), T)
+    k = np.minimum(np.maximum(np.searchsorted(t_knots, ts), 1), len(t_knots) - 1)
+    lo, hi = t_knots.take(k - 1), t_knots.take(k)
+    near = np.where(ts - lo < hi - ts, lo, hi)
     snap = np.abs(ts - near) < SNAP_REL * max(1.0, abs(T))
     return np.where(snap, near, ts)
 
