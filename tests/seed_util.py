@@ -11,10 +11,12 @@ import pinocchio as pin
 from ffplan.planner.analysis.piw import planning_piw
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model.simulate import free_floating, hermite
+from ffplan.planner.planning.ompl_seed import WORKSPACE_REPLAY_TOL
 
 TOL_SEED_EE_M = 1e-3        # OMPL seed: final end effector within this of the goal [m]
 TOL_REPLAY = 1e-7           # seed base/ee vs an independent replay of its knots (RK4 with other
                             # substeps: their discretisation errors are far below this)
+TOL_REPLAY_WORKSPACE = 2 * WORKSPACE_REPLAY_TOL   # the same for the workspace seed (replayed to that)
 TOL_IK_M = 1e-9             # straight seed, free-flying: IK end point on the goal [m]
 SAMPLES = 8                 # check samples per knot interval
 MIN_LINK_CLEARANCE_M = 0.0  # link points outside every obstacle
@@ -60,8 +62,9 @@ def verify(p, s, *, piw: bool):
     assert np.allclose(s.q[0], p.start.q) and not s.qd[0].any() and not s.qd[-1].any()
     qs, bases, ees = replay(p, s)
     # the seed's own base / ee are those of a replay of its knots
-    assert np.abs(bases[::SAMPLES] - s.base).max() < TOL_REPLAY
-    assert np.abs(ees[::SAMPLES] - s.ee).max() < TOL_REPLAY
+    tol = TOL_REPLAY_WORKSPACE if "(workspace)" in s.planner_name else TOL_REPLAY
+    assert np.abs(bases[::SAMPLES] - s.base).max() < tol
+    assert np.abs(ees[::SAMPLES] - s.ee).max() < tol
     margin = max(p.solver.sigma_margin, 0.02)
     if p.free_floating:
         sig = np.array([mo.sigma_min(r, qq) for qq in qs])

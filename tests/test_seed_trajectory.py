@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ffplan.planner.model.simulate import free_floating
+from ffplan.planner.planning import seed_trajectory as st
 from ffplan.planner.planning.seed_trajectory import (
     REPLAY_TOL,
     SIGMA_FLOOR,
@@ -39,6 +40,29 @@ def test_time_joint_path_rest_to_rest_and_replayed(reach):
     assert np.abs(ff.base - s.base).max() < TOL_REF and np.abs(ff.ee - s.ee).max() < TOL_REF
     quick = time_joint_path(reach, r, np.vstack([q0, q1]), substeps=6)
     assert np.abs(quick.base - s.base).max() < 1e-6           # a coarser replay, same motion
+
+
+def test_a_looser_replay_tolerance_takes_fewer_steps_and_keeps_it(reach, monkeypatch):
+    """``replay_knots(tol=...)``: the knots' base within that tolerance of a fine reference (the
+    error estimate's slack allowed) in fewer RK4 steps than at REPLAY_TOL, on a joint path with
+    corners (minimum-jerk along three segments); the check samples are the same either way."""
+    r = reach.robot_model()
+    q0 = np.array(reach.start.q, dtype=float)
+    corners = np.array([[0.6, -0.5, 0.4], [-0.4, 0.6, -0.5], [0.5, 0.3, 0.6]])
+    s = time_joint_path(reach, r, np.vstack([q0, q0 + corners]))
+    ff = free_floating(r, s.t, s.q, s.qd, reach.start.base, substeps=REF_SUBSTEPS)
+    steps = []
+    motion = st.zero_momentum_motion
+    monkeypatch.setattr(st, "zero_momentum_motion", lambda *a, **k: steps.append(motion(*a, **k).substeps)
+                        or motion(*a, **k))
+    tight = replay_knots(reach, r, s.t, s.q, s.qd)
+    loose_tol = 20 * REPLAY_TOL
+    loose = replay_knots(reach, r, s.t, s.q, s.qd, tol=loose_tol)
+    assert steps[1] < steps[0]
+    np.testing.assert_array_equal(loose.q, tight.q)
+    assert np.abs(ff.base - loose.knot_base).max() < 2 * loose_tol
+    assert np.abs(ff.base - tight.knot_base).max() < TOL_REF
+    np.testing.assert_array_equal(tight.knot_base, s.base)
 
 
 def test_check_samples_names_the_first_failure(reach):

@@ -15,7 +15,8 @@
    planar robots, else :func:`ffplan.planner.planning.seed_tracking.track_path`): the path,
    timed with the minimum-jerk law over the horizon, is tracked through J* (free-flying: the
    fixed-base J_q) with the base from momentum; the knots are sampled from that motion and
-   the seed's base and end effector come from a free-floating replay of the knots.
+   the seed's base and end effector come from a free-floating replay of the knots (to
+   :data:`WORKSPACE_REPLAY_TOL`: reported, not used).
 3. **Checks, lazily** (:func:`ffplan.planner.planning.seed_trajectory.check_samples`).  A
    violation adds a forbidden ball about the end effector where it happened and step 1 is
    repeated (at most :data:`MAX_REPLANS` times); a link that grazes an obstacle first gets a
@@ -63,7 +64,8 @@ from ffplan.planner.problem.spec import Problem
 
 log = logging.getLogger(__name__)
 
-__all__ = ["OMPL_TIME_S", "MAX_REPLANS", "RESOLUTION", "WorkspaceRegion", "ompl_seed", "workspace_seed"]
+__all__ = ["OMPL_TIME_S", "MAX_REPLANS", "RESOLUTION", "WORKSPACE_REPLAY_TOL", "WorkspaceRegion", "ompl_seed",
+           "workspace_seed"]
 
 OMPL_TIME_S = 2.0          # OMPL time limit per query [s]
 PIW_EDGE_M = 0.01          # keep this far inside the PIW band [m]
@@ -72,6 +74,10 @@ FORBID_RADIUS_M = 0.06     # radius of a forbidden ball added after a failed che
 MAX_REPLANS = 5
 RESOLUTION = 0.002         # validity-check step along motions, a fraction of the box's diagonal
 MAX_OBSTACLE_GAIN = 16.0   # the null-space obstacle gain grows x4 per grazing attempt up to this
+WORKSPACE_REPLAY_TOL = 1e-6  # error-estimate target of the seed's knot base [m, rad], looser than
+                             # REPLAY_TOL: its base and end effector are reported, not used (the OCP
+                             # starts from the joints, the checks read the joints and, with obstacles,
+                             # place the links to far less than LINK_CLEARANCE_M)
 SPATIAL_NO_BAND = ("spatial arm: PIW not analysed for the seed (the full-row singular set "
                    "covers almost every radius)")
 
@@ -167,7 +173,7 @@ def _knot_seed(problem: Problem, robot: Robot, tracking: PathTracking, band, mar
                used_seed: int, planner: str = "RRTConnect") -> tuple[Seed, SeedCheck, KnotReplay]:
     """The knots of a completed tracking, replayed and checked: ``(seed, check, replay)``."""
     t, q, qd = knots_from_fine(problem, tracking)
-    rep = replay_knots(problem, robot, t, q, qd)
+    rep = replay_knots(problem, robot, t, q, qd, tol=WORKSPACE_REPLAY_TOL)
     check = check_samples(problem, robot, rep, band, margin)
     check.checks["max_rate_ratio"] = rate_ratio(problem, qd)
     seed = Seed(t=t, q=q, qd=qd, base=rep.knot_base, ee=rep.knot_ee, rng_seed=used_seed,

@@ -122,10 +122,12 @@ class KnotReplay:
     base: np.ndarray
 
 
-def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_SAMPLES) -> KnotReplay:
+def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_SAMPLES,
+                 tol: float = REPLAY_TOL) -> KnotReplay:
     """Base and ee at the knots, and the dense check samples of the knot trajectory (its cubic
     Hermite interpolant; free-floating: the base by
-    :func:`ffplan.planner.model.base_motion.zero_momentum_motion` to :data:`REPLAY_TOL`).
+    :func:`ffplan.planner.model.base_motion.zero_momentum_motion` to ``tol`` [m, rad], default
+    :data:`REPLAY_TOL`).
 
     The samples' base poses are integrated too when the problem has obstacles (the clearance
     check places the links with them); otherwise only the forbidden ball of a failed check
@@ -138,7 +140,7 @@ def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_
     if problem.free_floating:
         exact = bool(problem.obstacles)
         bm = zero_momentum_motion(robot, t, q, qd, base0, t_out=tt if exact else None,
-                                  tol=REPLAY_TOL, substeps=1, states=(tt, qs, qds))
+                                  tol=tol, substeps=1, states=(tt, qs, qds))
         kb = bm.at(t)
         bs = bm.at(tt) if exact else _interpolated(robot, t, kb, tt)
         return KnotReplay(kb, ee_positions(robot, kb, q), tt, qs, bs)
