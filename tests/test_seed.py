@@ -7,6 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from ffplan.planner.planning import seed_trajectory
 from ffplan.planner.planning.seed import IK_TOL_M, SeedError, ik_goal, make_seed, ompl_seed, straight_seed
 from ffplan.planner.problem.loading import load_problem
 from seed_util import TOL_IK_M, TOL_SEED_EE_M, verify
@@ -136,3 +137,16 @@ def test_ik_goal_is_kept_for_the_same_goal(monkeypatch):
     n = len(calls)
     ik_goal(load_problem("planar3-reach", {**over, "solver": {"seed": 4322}}))
     assert len(calls) > n
+
+
+def test_the_straight_seed_replays_its_knots_once(reach, monkeypatch):
+    """The straight seed's base, ee and checks come from one replay of its knots (the seed's
+    own and the check's samples), not two."""
+    calls = []
+    replay = seed_trajectory.replay_knots
+    monkeypatch.setattr(seed_trajectory, "replay_knots", lambda *a, **k: calls.append(len(a[2])) or replay(*a, **k))
+    s = straight_seed(reach)
+    assert calls == [reach.horizon.intervals + 1]
+    rep = replay(reach, reach.robot_model(), s.t, s.q, s.qd)
+    np.testing.assert_array_equal(s.base, rep.knot_base)
+    assert s.checks["samples"] == len(rep.t) and s.min_sigma > 0

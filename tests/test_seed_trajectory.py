@@ -16,6 +16,7 @@ from ffplan.planner.planning.seed_trajectory import (
     replay_knots,
     seed_margin,
     time_joint_path,
+    timed_joint_path,
 )
 from ffplan.planner.problem.loading import load_problem
 
@@ -88,3 +89,18 @@ def test_check_samples_names_the_first_failure(reach):
     assert out.status == "unchecked"
     slow = dataclasses.replace(reach.limits, rate=np.full(r.n, 1e3))
     assert rate_ratio(dataclasses.replace(reach, limits=slow), inside.qd) < rate_ratio(reach, inside.qd)
+
+
+def test_timed_joint_path_is_time_joint_path_with_its_replay(reach):
+    """``timed_joint_path``: the seed of ``time_joint_path`` to the bit and the replay of its
+    knots, whose check samples ``check_samples`` reads."""
+    r = reach.robot_model()
+    q0 = np.array(reach.start.q, dtype=float)
+    Q = np.vstack([q0, q0 + [0.2, 0.1, -0.1]])
+    s, rep = timed_joint_path(reach, r, Q)
+    ref = time_joint_path(reach, r, Q)
+    for k in ("t", "q", "qd", "base", "ee", "path"):
+        np.testing.assert_array_equal(getattr(s, k), getattr(ref, k))
+    again = replay_knots(reach, r, s.t, s.q, s.qd)
+    for k in ("knot_base", "knot_ee", "t", "q", "base"):
+        np.testing.assert_array_equal(getattr(rep, k), getattr(again, k))

@@ -44,9 +44,8 @@ from ffplan.planner.planning.seed_trajectory import (
     SeedError,
     check_samples,
     rate_ratio,
-    replay_knots,
     seed_margin,
-    time_joint_path,
+    timed_joint_path,
 )
 from ffplan.planner.problem.spec import Problem
 
@@ -141,9 +140,8 @@ def _path_to(problem: Problem, robot, valid, q0, qg, time_limit_s: float, deadli
                            time_limit_s, resolution=CHECK_RESOLUTION)
         if path is None:
             return found
-        seed = time_joint_path(problem, robot, path)
-        check = check_samples(problem, robot, replay_knots(problem, robot, seed.t, seed.q, seed.qd),
-                              None, seed_margin(problem))
+        seed, rep = timed_joint_path(problem, robot, path)
+        check = check_samples(problem, robot, rep, None, seed_margin(problem))
         found = (seed, check, len(path))
         if not problem.free_floating or seed.ee_error(problem.goal.ee_position) < REFINE_TOL_M:
             return found

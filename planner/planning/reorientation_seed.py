@@ -28,9 +28,9 @@ from ffplan.planner.planning.seed_trajectory import (
     SeedError,
     check_samples,
     rate_ratio,
-    replay_knots,
     seed_margin,
     time_joint_path,
+    timed_joint_path,
 )
 from ffplan.planner.problem.spec import Problem
 
@@ -261,11 +261,10 @@ def reorientation_seed(problem: Problem, robot: Robot, used_seed: int, time_limi
     jp = joint_path(task, cands, time_limit_s)
     lp = best_loop(task, jp.mismatch)
     rho, Qp = tune_loop_radius(task, lp, jp)
-    seed = time_joint_path(problem, robot, Qp)
+    seed, rep = timed_joint_path(problem, robot, Qp)
     seed.rng_seed, seed.path = used_seed, Qp
     seed.planner_name = "RRTConnect (joint space) + reorientation"
-    check = check_samples(problem, robot, replay_knots(problem, robot, seed.t, seed.q, seed.qd),
-                          None, task.margin)
+    check = check_samples(problem, robot, rep, None, task.margin)
     check.checks.update(max_rate_ratio=rate_ratio(problem, seed.qd), loops=lp.k,
                         loop_radius_rad=float(rho))
     seed.record(check)

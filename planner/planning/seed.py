@@ -36,9 +36,8 @@ from ffplan.planner.planning.seed_trajectory import (
     SeedError,
     check_samples,
     rate_ratio,
-    replay_knots,
     seed_margin,
-    time_joint_path,
+    timed_joint_path,
 )
 from ffplan.planner.problem.spec import Problem
 
@@ -150,10 +149,9 @@ def straight_seed(problem: Problem, *, piw_cache: PIWCache | None = None) -> See
     robot = problem.robot_model()
     qg, res = ik_goal(problem)
     q0 = np.array(problem.start.q, dtype=float)
-    seed = time_joint_path(problem, robot, np.vstack([q0, qg]))
+    seed, rep = timed_joint_path(problem, robot, np.vstack([q0, qg]))
     band = piw_band(problem, cache=piw_cache)[0] if problem.free_floating else None
-    check = check_samples(problem, robot, replay_knots(problem, robot, seed.t, seed.q, seed.qd),
-                          band, seed_margin(problem))
+    check = check_samples(problem, robot, rep, band, seed_margin(problem))
     check.checks["max_rate_ratio"] = rate_ratio(problem, seed.qd)
     seed.planner_name = "straight"
     seed.record(check, band)

@@ -28,7 +28,7 @@ from ffplan.planner.problem.spec import Problem
 
 __all__ = ["EE_CLEARANCE_M", "LINK_CLEARANCE_M", "SIGMA_FLOOR", "CHECK_SAMPLES", "REPLAY_TOL", "SeedError", "Seed", "seed_margin",
            "KnotReplay", "replay_knots", "SeedCheck", "check_samples", "rate_ratio",
-           "time_joint_path"]
+           "time_joint_path", "timed_joint_path"]
 
 EE_CLEARANCE_M = 0.04      # end-effector clearance from obstacles along a workspace path [m]
 LINK_CLEARANCE_M = 0.005   # arm-segment clearance required on the final seed [m]
@@ -212,9 +212,33 @@ def time_joint_path(problem: Problem, robot: Robot, Qpath, substeps: int | None 
     """Minimum-jerk timing of a joint polyline over the horizon; knots, replayed base and ee.
 
     ``substeps``: RK4 steps per interval of a quick free-floating replay (the reorientation
-    seed's tuning loop); None: the replay of :func:`replay_knots`.  The seed's status, name
-    and message are left for the caller.
+    seed's tuning loop); None: the replay of :func:`replay_knots` (:func:`timed_joint_path`
+    also returns it, for the checks).  The seed's status, name and message are left for the
+    caller.
     """
+    if substeps is None:
+        return timed_joint_path(problem, robot, Qpath)[0]
+    Ps, t, q, qd = _minimum_jerk_knots(problem, robot, Qpath)
+    if problem.free_floating:
+        res = free_floating(robot, t, q, qd, np.array(problem.start.base, dtype=float),
+                            substeps=substeps)
+        kb, kee = res.base, res.ee
+    else:
+        rep = replay_knots(problem, robot, t, q, qd)
+        kb, kee = rep.knot_base, rep.knot_ee
+    return _joint_seed(t, q, qd, kb, kee, Ps, Qpath)
+
+
+def timed_joint_path(problem: Problem, robot: Robot, Qpath) -> tuple[Seed, KnotReplay]:
+    """:func:`time_joint_path`'s seed (its base and ee from :func:`replay_knots`) and that
+    replay, whose dense samples :func:`check_samples` checks (one replay of the knots)."""
+    Ps, t, q, qd = _minimum_jerk_knots(problem, robot, Qpath)
+    rep = replay_knots(problem, robot, t, q, qd)
+    return _joint_seed(t, q, qd, rep.knot_base, rep.knot_ee, Ps, Qpath), rep
+
+
+def _minimum_jerk_knots(problem: Problem, robot: Robot, Qpath):
+    """``(polyline, t, q, qd)``: the knots of the minimum-jerk timing of a joint polyline."""
     Ps = Polyline(Qpath)
     t = problem.t_knots()
     T = problem.horizon.duration
@@ -225,12 +249,9 @@ def time_joint_path(problem: Problem, robot: Robot, Qpath, substeps: int | None 
         p, tan = Ps.at(Ps.length * s)
         q[i], qd[i] = p, tan * Ps.length * ds / T
     qd[0] = qd[-1] = 0.0
-    if substeps is not None and problem.free_floating:
-        res = free_floating(robot, t, q, qd, np.array(problem.start.base, dtype=float),
-                            substeps=substeps)
-        kb, kee = res.base, res.ee
-    else:
-        rep = replay_knots(problem, robot, t, q, qd)
-        kb, kee = rep.knot_base, rep.knot_ee
+    return Ps, t, q, qd
+
+
+def _joint_seed(t, q, qd, kb, kee, Ps: Polyline, Qpath) -> Seed:
     return Seed(t=t, q=q, qd=qd, base=kb, ee=kee, rng_seed=None, planner_name="",
                 path_length=Ps.length, status="", message="", path=np.asarray(Qpath))
