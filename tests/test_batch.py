@@ -312,3 +312,23 @@ def test_the_planar_base_solve_is_lapacks_and_refuses_a_singular_block():
     A[7] = 0.0
     with pytest.raises(np.linalg.LinAlgError):
         bt._neg_solve(A, Bm)
+
+
+def test_every_mth_sample_of_a_kept_pass_is_served_from_it(samples, monkeypatch):
+    """A pass at every m-th configuration of a kept one (a plan's knots among its dense
+    samples) takes the kept rows, to the bit what pinocchio gives at those samples alone, and
+    runs no crba; other samples are computed."""
+    robot, Q, _, _, _ = samples
+    dense = np.concatenate([Q, Q[:1] + 0.5])                       # K + 1 samples: m = 3 for 1 + K // 3
+    QF = bt.qfull_batch(robot, None, dense)
+    bt._mass_blocks(robot, QF)
+    passes = []
+    crba = bt._crba_blocks
+    monkeypatch.setattr(bt, "_crba_blocks", lambda r, X: passes.append(len(X)) or crba(r, X))
+    sub = QF[::3].copy()
+    got = bt._mass_blocks(robot, sub)
+    assert passes == []
+    for a, b in zip(got, crba(robot, sub)):
+        np.testing.assert_array_equal(a, b)
+    bt._mass_blocks(robot, QF[1::3].copy())                         # not every m-th from the first
+    assert passes == [len(QF[1::3])]

@@ -71,3 +71,15 @@ def test_fetch_computes_once_per_key_across_threads():
 def test_a_store_keeps_at_least_one_value():
     with pytest.raises(ValueError):
         RobotResults(0)
+
+
+def test_items_lists_a_robots_values_oldest_first_as_a_snapshot():
+    r1, r2 = _Robot(), _Robot()
+    k = RobotResults(3)
+    for i in range(4):
+        k.put(r1, i, f"v{i}")
+    k.get(r1, 1)                                   # asked for: now the newest
+    items = k.items(r1)
+    assert items == [(2, "v2"), (3, "v3"), (1, "v1")] and k.items(r2) == []
+    items.clear()                                  # a copy: the store keeps its values
+    assert len(k) == 3

@@ -94,11 +94,31 @@ def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     hit = _LAST_BLOCKS.get(robot, key)
     if hit is not None:
         return hit
-    out = _crba_blocks(robot, QF)
+    out = _kept_rows(robot, QF)
+    if out is None:
+        out = _crba_blocks(robot, QF)
     for a in out:
         a.flags.writeable = False
     _LAST_BLOCKS.put(robot, key, out)
     return out
+
+
+def _kept_rows(robot: Robot, QF: np.ndarray) -> tuple | None:
+    """The blocks of :func:`_mass_blocks` at ``QF`` (K, nq) from a kept pass whose every m-th
+    configuration is ``QF``'s, to the bit (the knots among a plan's dense samples: the torque
+    check's knots after the margin trigger's pass; pinocchio's results per sample do not depend
+    on the batch), else None."""
+    K = len(QF)
+    if K < 2:
+        return None
+    for (shape, raw), blocks in reversed(_LAST_BLOCKS.items(robot)):
+        M = shape[0]
+        if shape[1:] != QF.shape[1:] or M <= K or (M - 1) % (K - 1):
+            continue
+        m = (M - 1) // (K - 1)
+        if np.array_equal(np.frombuffer(raw, dtype=float).reshape(shape)[::m], QF):
+            return tuple(np.ascontiguousarray(b[::m]) for b in blocks)
+    return None
 
 
 def _symmetric(U: np.ndarray) -> np.ndarray:

@@ -52,6 +52,12 @@ class RobotResults:
             kept = kept[max(0, len(kept) - self.size + 1):]
             self._last[id(robot)] = (weakref.ref(robot), kept + [(key, value)])
 
+    def items(self, robot) -> list:
+        """The ``(key, value)`` pairs kept for ``robot``, oldest first (a snapshot)."""
+        with self._lock:
+            last = self._last.get(id(robot))
+            return list(last[1]) if last is not None and last[0]() is robot else []
+
     def fetch(self, robot, key, compute: Callable[[], object]):
         """The value kept under ``key``, else ``compute()``'s, kept (under the lock)."""
         with self._lock:
