@@ -397,6 +397,25 @@ def test_hermite_keeps_a_result_across_one_other_call(monkeypatch):
     assert len(computed) == 4
 
 
+def test_a_kept_basis_serves_other_knot_values_at_the_same_times(monkeypatch):
+    """The basis (intervals and polynomials at the samples' fractions) is kept by the knot and
+    sample times alone: other knot values at those times reuse it with the written-out numbers
+    to the bit; other knot times or sample times get their own."""
+    rng = np.random.default_rng(SEED + 10)
+    tk = np.linspace(0.0, 2.0, 6)
+    t = np.linspace(0.0, 2.0, 33)
+    monkeypatch.setattr(simulate, "_LAST_BASES", [])
+    for _ in range(3):                                     # new knot values, the same times
+        q, qd = rng.normal(size=(6, 2)), rng.normal(size=(6, 2))
+        for a, b in zip(simulate.hermite(tk, q, qd, t), _hermite_written_out(tk, q, qd, t)):
+            np.testing.assert_array_equal(a, b)
+    assert len(simulate._LAST_BASES) == 1
+    for tk2, t2 in ((tk * 1.5, t * 1.5), (tk, t[:-1])):
+        for a, b in zip(simulate.hermite(tk2, q, qd, t2), _hermite_written_out(tk2, q, qd, t2)):
+            np.testing.assert_array_equal(a, b)
+    assert len(simulate._LAST_BASES) == 3
+
+
 # ---------------------------------------------------------------------------------------------
 # (e) free-flying fuel
 # ---------------------------------------------------------------------------------------------

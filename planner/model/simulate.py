@@ -72,11 +72,27 @@ def hermite(t_knots, q, qd, t):
     return out
 
 
-def _hermite(tk: np.ndarray, q, qd, t):
-    QT = np.asarray(q, dtype=float).T
-    QdT = np.asarray(qd, dtype=float).T
+BASES_KEPT = 6       # Hermite bases kept (the one asked for last first): a basis depends on the knot
+                     # and sample times alone, which requests share (a fixed duration's seed check
+                     # samples and knots)
+_LAST_BASES: list = []      # [(key, (k, h, C)), ...]
+
+
+def _basis(tk: np.ndarray, t) -> tuple:
+    """``(k, k + 1, h, h^2, C)``: each sample's knot interval, its length [s] and the Hermite
+    basis at its fraction of it (shape (4, 3, 1, K): position, rate x h, acceleration x h^2 rows
+    per factor of p0, m0, p1, m1).  The last :data:`BASES_KEPT` for arrays of times are kept
+    (read-only)."""
     scalar = np.ndim(t) == 0
-    tt = np.minimum(np.maximum(np.atleast_1d(np.asarray(t, dtype=float)), tk[0]), tk[-1])
+    tt = np.atleast_1d(np.asarray(t, dtype=float))
+    key = None if scalar else (tk.tobytes(), tt.tobytes())
+    if key is not None:
+        kept = list(_LAST_BASES)        # a snapshot (its contents are replaced in one assignment)
+        for i, (kk, res) in enumerate(kept):
+            if kk == key:               # asked for last: kept longest
+                _LAST_BASES[:] = [kept[i]] + kept[:i] + kept[i + 1:]
+                return res
+    tt = np.minimum(np.maximum(tt, tk[0]), tk[-1])
     k = np.minimum(np.maximum(np.searchsorted(tk, tt, side="right") - 1, 0), len(tk) - 2)
     t0 = tk.take(k)
     h = tk.take(k + 1) - t0
@@ -84,15 +100,28 @@ def _hermite(tk: np.ndarray, q, qd, t):
     s2 = s * s
     a, b, c, d = _HERMITE_ROWS                               # (12, 1) each: 2-D is cheaper to broadcast
     C = (((a * (s2 * s) + b * s2) + c * s) + d).reshape(4, 3, 1, len(k))   # the basis at s
+    res = (k, k + 1, h, h ** 2, C)
+    if key is not None:
+        for a in res:
+            a.flags.writeable = False
+        _LAST_BASES[:] = [(key, res)] + kept[:BASES_KEPT - 1]
+    return res
+
+
+def _hermite(tk: np.ndarray, q, qd, t):
+    QT = np.asarray(q, dtype=float).T
+    QdT = np.asarray(qd, dtype=float).T
+    scalar = np.ndim(t) == 0
+    k, k1, h, h2, C = _basis(tk, t)
     X = np.empty((4, len(QT), len(k)))                        # p0, m0, p1, m1, shape (n, K) each
     QT.take(k, axis=1, out=X[0])
-    QT.take(k + 1, axis=1, out=X[2])
+    QT.take(k1, axis=1, out=X[2])
     np.multiply(QdT.take(k, axis=1), h, out=X[1])
-    np.multiply(QdT.take(k + 1, axis=1), h, out=X[3])
+    np.multiply(QdT.take(k1, axis=1), h, out=X[3])
     W = C * X[:, None]                                       # (4, 3, n, K)
     S = ((W[0] + W[1]) + W[2]) + W[3]                        # the order of the sums written out
     S[1] /= h
-    S[2] /= h ** 2
+    S[2] /= h2
     pos, vel, acc = np.ascontiguousarray(S.transpose(0, 2, 1))
     if scalar:
         return pos[0], vel[0], acc[0]
