@@ -288,6 +288,20 @@ def test_sigma_at_singular_configurations_and_with_more_rows_than_joints(name):
     assert got.min() > 1e-3
 
 
+def test_inverse_dynamics_is_pinocchios_rnea(samples):
+    """The batched RNEA is pinocchio's per-sample rnea to rounding, at random accelerations."""
+    import pinocchio as pin
+    robot, Q, QD, QDD, B = samples
+    QF = bt.qfull_batch(robot, B, Q)
+    rng = np.random.default_rng(6)
+    V = np.concatenate([rng.normal(size=(K, robot.nb)), QD], axis=1)
+    A = np.concatenate([rng.normal(size=(K, robot.nb)), QDD], axis=1)
+    ref = np.array([pin.rnea(robot.model, robot.data, qf, v, a) for qf, v, a in zip(QF, V, A)])
+    got = bt.inverse_dynamics(robot, QF, V, A)
+    assert got.shape == (K, robot.model.nv)
+    assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
+
+
 def test_bias_forces_are_pinocchios_nonlinear_effects(samples):
     """The batched RNEA at zero acceleration is pinocchio's nonLinearEffects per sample, to
     rounding, for every sample of the batch (and an empty batch gives no rows)."""

@@ -29,7 +29,7 @@ from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms", "ee_cm_vectors",
-           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "bias_forces", "joint_origins",
+           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "bias_forces", "inverse_dynamics", "joint_origins",
            "base_frame_points"]
 
 
@@ -478,39 +478,47 @@ def reduced_torques(robot: Robot, Q, QD, QDD, *, at=None) -> np.ndarray:
     Equivalent to :func:`ffplan.planner.model.momentum.reduced_inertia` /
     :func:`~ffplan.planner.model.momentum.reduced_bias` per sample.  ``at``: the sample of
     ``Q, QD`` (shape (K, n)) each row of ``QDD`` (shape (R, n)) is taken at, shape (R,) (a
-    state with several accelerations, the knots shared by two intervals: one pinocchio pass per
-    state); default one row per sample. Shape (R, n).
+    state with several accelerations, the knots shared by two intervals: one crba pass per
+    state); default one row per sample. One batched RNEA (:func:`inverse_dynamics`) at the
+    rows' accelerations with the base's at zero gives the rest. Shape (R, n).
     """
     Q, QD, QDD = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, QDD))
     QF = qfull_batch(robot, None, Q)
-    A, B, M, Z = _mass_blocks(robot, QF)
-    nb, n = robot.nb, robot.n
-    Mqq = _symmetric(M[:, nb:, nb:])
+    Z = _mass_blocks(robot, QF)[3]
+    nb = robot.nb
     V = np.concatenate([np.einsum("kij,kj->ki", Z, QD), QD], axis=1)
-    h = bias_forces(robot, QF, V)
-    # tau = H* qdd + c*,  H* = Mqq - B^T A^-1 B = Mqq + B^T Z,  c* = h_q - B^T A^-1 h_b = h_q + Z^T h_b
-    H = Mqq + np.swapaxes(B, 1, 2) @ Z
-    hq, zh = h[:, nb:], np.einsum("kji,kj->ki", Z, h[:, :nb])
     if at is not None:
-        H, hq, zh = H[at], hq[at], zh[at]
-    return np.einsum("kij,kj->ki", H, QDD) + hq + zh
+        QF, V, Z = QF[at], V[at], Z[at]
+    # RNEA with the base acceleration 0: r = M [0; qdd] + h = [B qdd + h_b; Mqq qdd + h_q]; the
+    # unactuated base takes a_b = -A^-1 r_b, so tau = r_q + B^T a_b = r_q + Z^T r_b (= H* qdd + c*)
+    acc = np.zeros((len(QDD), nb + QDD.shape[1]))
+    acc[:, nb:] = QDD
+    r = inverse_dynamics(robot, QF, V, acc)
+    return r[:, nb:] + np.einsum("kji,kj->ki", Z, r[:, :nb])
 
 
-_POOLS = RobotResults(1)          # per robot: the pinocchio ModelPool of bias_forces
+_POOLS = RobotResults(1)          # per robot: the pinocchio ModelPool of inverse_dynamics
 
 
 def bias_forces(robot: Robot, QF, V) -> np.ndarray:
     """pinocchio's bias forces ``h(q, v)`` (Coriolis, centrifugal, gravity: RNEA at zero
     acceleration, the quantity of ``pin.nonLinearEffects``) at configurations ``QF`` (K, nq) and
-    velocities ``V`` (K, nv), all samples in one call (``pin.rneaInParallel`` on one thread, over
-    a ModelPool kept per robot: half the time of a Python loop of ``nonLinearEffects`` calls,
+    velocities ``V`` (K, nv), all samples in one call (:func:`inverse_dynamics`). Shape (K, nv)."""
+    QF = np.asarray(QF, dtype=float)
+    return inverse_dynamics(robot, QF, V, np.zeros((len(QF), robot.model.nv)))
+
+
+def inverse_dynamics(robot: Robot, QF, V, A) -> np.ndarray:
+    """pinocchio's RNEA ``M(q) a + h(q, v)`` at configurations ``QF`` (K, nq), velocities ``V``
+    and accelerations ``A`` (K, nv), all samples in one call (``pin.rneaInParallel`` on one
+    thread, over a ModelPool kept per robot: half the time of a Python loop of per-sample calls,
     the same to rounding). Shape (K, nv)."""
-    QF, V = np.ascontiguousarray(QF, dtype=float), np.ascontiguousarray(V, dtype=float)
+    QF, V, A = (np.ascontiguousarray(a, dtype=float) for a in (QF, V, A))
     nv, K = robot.model.nv, len(QF)
     tau = np.empty((nv, K), order="F")
     if K:
         pool = _POOLS.fetch(robot, "pool", lambda: pin.ModelPool(robot.model, 1))
-        pin.rneaInParallel(1, pool, QF.T, V.T, np.zeros((nv, K), order="F"), tau)
+        pin.rneaInParallel(1, pool, QF.T, V.T, A.T, tau)
     return tau.T
 
 
