@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from ffplan.planner.model import batch as bt
@@ -290,7 +291,6 @@ def test_sigma_at_singular_configurations_and_with_more_rows_than_joints(name):
 
 def test_inverse_dynamics_is_pinocchios_rnea(samples):
     """The batched RNEA is pinocchio's per-sample rnea to rounding, at random accelerations."""
-    import pinocchio as pin
     robot, Q, QD, QDD, B = samples
     QF = bt.qfull_batch(robot, B, Q)
     rng = np.random.default_rng(6)
@@ -305,7 +305,6 @@ def test_inverse_dynamics_is_pinocchios_rnea(samples):
 def test_bias_forces_are_pinocchios_nonlinear_effects(samples):
     """The batched RNEA at zero acceleration is pinocchio's nonLinearEffects per sample, to
     rounding, for every sample of the batch (and an empty batch gives no rows)."""
-    import pinocchio as pin
     robot, Q, QD, _, B = samples
     QF = bt.qfull_batch(robot, B, Q)
     V = np.concatenate([np.random.default_rng(4).normal(size=(K, robot.nb)), QD], axis=1)

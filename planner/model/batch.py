@@ -29,8 +29,8 @@ from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms", "ee_cm_vectors",
-           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "bias_forces", "inverse_dynamics", "joint_origins",
-           "base_frame_points"]
+           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "bias_forces",
+           "inverse_dynamics", "joint_origins", "base_frame_points"]
 
 
 def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
@@ -154,8 +154,8 @@ _ADJ3 = tuple(np.array(v) for v in ([4, 2, 1, 5, 0, 2, 3, 1, 0], [8, 7, 5, 6, 8,
 
 def _neg_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``-A^-1 B`` for the stacked ``A`` (K, m, m) and ``B`` (K, m, n): the adjugate over the
-    determinant for m = 3 (a planar base; LAPACK's batched LU costs twice as much at these sizes,
-    both to rounding: tests/test_batch.py), else LAPACK. Shape (K, m, n)."""
+    determinant for m = 3 (a planar base: cheaper than LAPACK's batched LU at this size, the
+    same to rounding, tests/test_batch.py), else LAPACK. Shape (K, m, n)."""
     if A.shape[1:] != (3, 3) or not len(A):
         return -np.linalg.solve(A, B)
     F = A.reshape(len(A), 9)
@@ -462,8 +462,8 @@ def _smallest_singular_values(J: np.ndarray) -> np.ndarray:
 
 def _least_and_largest(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The least and the largest eigenvalue of each symmetric ``S`` (K, m, m): for m = 2 in closed
-    form, ``(a + c) / 2 -+ hypot((a - c) / 2, b)`` (LAPACK's batched call costs five times as much
-    there; both round to ~1e-16 of the largest), else LAPACK's. Shapes (K,), (K,)."""
+    form, ``(a + c) / 2 -+ hypot((a - c) / 2, b)`` (cheaper than LAPACK's batched call; both
+    round to ~1e-16 of the largest), else LAPACK's. Shapes (K,), (K,)."""
     if S.shape[1] != 2:
         lam = np.linalg.eigvalsh(S)
         return lam[:, 0], lam[:, -1]
@@ -511,7 +511,7 @@ def bias_forces(robot: Robot, QF, V) -> np.ndarray:
 def inverse_dynamics(robot: Robot, QF, V, A) -> np.ndarray:
     """pinocchio's RNEA ``M(q) a + h(q, v)`` at configurations ``QF`` (K, nq), velocities ``V``
     and accelerations ``A`` (K, nv), all samples in one call (``pin.rneaInParallel`` on one
-    thread, over a ModelPool kept per robot: half the time of a Python loop of per-sample calls,
+    thread, over a ModelPool kept per robot: cheaper than a Python loop of per-sample calls,
     the same to rounding). Shape (K, nv)."""
     QF, V, A = (np.ascontiguousarray(a, dtype=float) for a in (QF, V, A))
     nv, K = robot.model.nv, len(QF)
