@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from ffplan.planner.model import batch as bt
@@ -286,3 +287,61 @@ def test_sigma_at_singular_configurations_and_with_more_rows_than_joints(name):
     got = bt.sigma_mins(two, Q2, rows="full")
     np.testing.assert_allclose(got, [mo.sigma_min(two, q, rows="full") for q in Q2], rtol=0, atol=TOL)
     assert got.min() > 1e-3
+
+
+def test_inverse_dynamics_is_pinocchios_rnea(samples):
+    """The batched RNEA is pinocchio's per-sample rnea to rounding, at random accelerations."""
+    robot, Q, QD, QDD, B = samples
+    QF = bt.qfull_batch(robot, B, Q)
+    rng = np.random.default_rng(6)
+    V = np.concatenate([rng.normal(size=(K, robot.nb)), QD], axis=1)
+    A = np.concatenate([rng.normal(size=(K, robot.nb)), QDD], axis=1)
+    ref = np.array([pin.rnea(robot.model, robot.data, qf, v, a) for qf, v, a in zip(QF, V, A)])
+    got = bt.inverse_dynamics(robot, QF, V, A)
+    assert got.shape == (K, robot.model.nv)
+    assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
+
+
+def test_bias_forces_are_pinocchios_nonlinear_effects(samples):
+    """The batched RNEA at zero acceleration is pinocchio's nonLinearEffects per sample, to
+    rounding, for every sample of the batch (and an empty batch gives no rows)."""
+    robot, Q, QD, _, B = samples
+    QF = bt.qfull_batch(robot, B, Q)
+    V = np.concatenate([np.random.default_rng(4).normal(size=(K, robot.nb)), QD], axis=1)
+    ref = np.array([pin.nonLinearEffects(robot.model, robot.data, qf, v) for qf, v in zip(QF, V)])
+    got = bt.bias_forces(robot, QF, V)
+    assert got.shape == (K, robot.model.nv)
+    assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
+    assert bt.bias_forces(robot, QF[:0], V[:0]).shape == (0, robot.model.nv)
+
+
+def test_the_planar_base_solve_is_lapacks_and_refuses_a_singular_block():
+    """The 3 x 3 base blocks are solved by their adjugate: LAPACK's solution to rounding on
+    random blocks; a singular block is LAPACK's error, not a silent inf."""
+    rng = np.random.default_rng(8)
+    A, Bm = rng.normal(size=(40, 3, 3)) + 3 * np.eye(3), rng.normal(size=(40, 3, 4))
+    ref = -np.linalg.solve(A, Bm)
+    assert np.abs(bt._neg_solve(A, Bm) - ref).max() <= TOL * np.abs(ref).max()
+    A[7] = 0.0
+    with pytest.raises(np.linalg.LinAlgError):
+        bt._neg_solve(A, Bm)
+
+
+def test_every_mth_sample_of_a_kept_pass_is_served_from_it(samples, monkeypatch):
+    """A pass at every m-th configuration of a kept one (a plan's knots among its dense
+    samples) takes the kept rows, to the bit what pinocchio gives at those samples alone, and
+    runs no crba; other samples are computed."""
+    robot, Q, _, _, _ = samples
+    dense = np.concatenate([Q, Q[:1] + 0.5])                       # K + 1 samples: m = 3 for 1 + K // 3
+    QF = bt.qfull_batch(robot, None, dense)
+    bt._mass_blocks(robot, QF)
+    passes = []
+    crba = bt._crba_blocks
+    monkeypatch.setattr(bt, "_crba_blocks", lambda r, X: passes.append(len(X)) or crba(r, X))
+    sub = QF[::3].copy()
+    got = bt._mass_blocks(robot, sub)
+    assert passes == []
+    for a, b in zip(got, crba(robot, sub)):
+        np.testing.assert_array_equal(a, b)
+    bt._mass_blocks(robot, QF[1::3].copy())                         # not every m-th from the first
+    assert passes == [len(QF[1::3])]

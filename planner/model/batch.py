@@ -29,8 +29,8 @@ from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms", "ee_cm_vectors",
-           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "joint_origins",
-           "base_frame_points"]
+           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "bias_forces",
+           "inverse_dynamics", "joint_origins", "base_frame_points"]
 
 
 def qfull_batch(robot: Robot, bases, Q) -> np.ndarray:
@@ -94,11 +94,31 @@ def _mass_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     hit = _LAST_BLOCKS.get(robot, key)
     if hit is not None:
         return hit
-    out = _crba_blocks(robot, QF)
+    out = _kept_rows(robot, QF)
+    if out is None:
+        out = _crba_blocks(robot, QF)
     for a in out:
         a.flags.writeable = False
     _LAST_BLOCKS.put(robot, key, out)
     return out
+
+
+def _kept_rows(robot: Robot, QF: np.ndarray) -> tuple | None:
+    """The blocks of :func:`_mass_blocks` at ``QF`` (K, nq) from a kept pass whose every m-th
+    configuration is ``QF``'s, to the bit (the knots among a plan's dense samples: the torque
+    check's knots after the margin trigger's pass; pinocchio's results per sample do not depend
+    on the batch), else None."""
+    K = len(QF)
+    if K < 2:
+        return None
+    for (shape, raw), blocks in reversed(_LAST_BLOCKS.items(robot)):
+        M = shape[0]
+        if shape[1:] != QF.shape[1:] or M <= K or (M - 1) % (K - 1):
+            continue
+        m = (M - 1) // (K - 1)
+        if np.array_equal(np.frombuffer(raw, dtype=float).reshape(shape)[::m], QF):
+            return tuple(np.ascontiguousarray(b[::m]) for b in blocks)
+    return None
 
 
 def _symmetric(U: np.ndarray) -> np.ndarray:
@@ -124,7 +144,29 @@ def _crba_blocks(robot: Robot, QF) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     M = np.array([crba(model, data, qf) for qf in QF]).reshape(len(QF), model.nv, model.nv)
     A = _symmetric(M[:, :nb, :nb])
     B = M[:, :nb, nb:]
-    return A, B, M, -np.linalg.solve(A, B)
+    return A, B, M, _neg_solve(A, B)
+
+
+# the adjugate of a 3 x 3 matrix a (row-major a0 .. a8): adj_ij = a[L1] a[L2] - a[R1] a[R2] at 3 i + j
+_ADJ3 = tuple(np.array(v) for v in ([4, 2, 1, 5, 0, 2, 3, 1, 0], [8, 7, 5, 6, 8, 3, 7, 6, 4],
+                                    [5, 1, 2, 3, 2, 0, 4, 0, 1], [7, 8, 4, 8, 6, 5, 6, 7, 3]))
+
+
+def _neg_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``-A^-1 B`` for the stacked ``A`` (K, m, m) and ``B`` (K, m, n): the adjugate over the
+    determinant for m = 3 (a planar base: cheaper than LAPACK's batched LU at this size, the
+    same to rounding, tests/test_batch.py), else LAPACK. Shape (K, m, n)."""
+    if A.shape[1:] != (3, 3) or not len(A):
+        return -np.linalg.solve(A, B)
+    F = A.reshape(len(A), 9)
+    l1, l2, r1, r2 = _ADJ3
+    C = F[:, l1] * F[:, l2] - F[:, r1] * F[:, r2]
+    det = (F[:, 0] * C[:, 0] + F[:, 1] * C[:, 3]) + F[:, 2] * C[:, 6]
+    if not np.all(np.abs(det) > 0):            # LAPACK says which is singular
+        return -np.linalg.solve(A, B)
+    X = np.matmul(C.reshape(len(A), 3, 3), B)
+    X /= -det[:, None, None]
+    return X
 
 
 def base_rate_maps(robot: Robot, Q) -> np.ndarray:
@@ -191,12 +233,12 @@ def _task_jacobians(robot: Robot, Q, bases, free_floating: bool, rows: str,
     sample; ``Z`` is pinocchio's (crba, :func:`base_rate_maps`)."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     arm = _planar_arm(robot) if bases is None else None
-    if arm is not None:
-        J, V = _planar_jacobians(arm, Q, ee_cm)
+    if arm is not None:                   # the rows asked for only
+        J, V = _planar_jacobians(arm, Q, ee_cm, _row_index(robot, rows))
     else:
         J, V = _pinocchio_jacobians(robot, qfull_batch(robot, bases, Q), ee_cm)
+        J = J[:, _row_index(robot, rows)]
     nb = robot.nb
-    J = J[:, _row_index(robot, rows)]
     if not free_floating:
         return J[:, :, nb:], V
     Z = base_rate_maps(robot, Q)
@@ -291,50 +333,79 @@ def _read_planar_arm(robot: Robot) -> _PlanarArm | None:
                       nv=model.nv)
 
 
-def _planar_fk(arm: _PlanarArm, Q: np.ndarray) -> tuple[dict, dict, dict, dict]:
-    """Each joint frame's world angle [rad], origin x, y [m] and the angle's ``(cos, sin)``
-    (shape (K,) each, by joint index, 1: the base at the origin) of a :class:`_PlanarArm` at
-    joint angles ``Q``."""
-    K = len(Q)
-    th = {1: np.zeros(K)}
-    px, py = {1: np.zeros(K)}, {1: np.zeros(K)}
-    cs = {1: (np.cos(th[1]), np.sin(th[1]))}
-    for j, (par, ang, off, sg) in enumerate(zip(arm.parents, arm.angles, arm.offsets, arm.signs), start=2):
-        c, s = cs[par]
+def _planar_fk(arm: _PlanarArm, Q: np.ndarray) -> tuple[dict, dict, np.ndarray, np.ndarray]:
+    """Each joint frame's origin x, y [m] (by joint index, 1: the base at the origin, a float
+    where it does not depend on ``Q``, else shape (K,)) and the ``cos``, ``sin`` of its world
+    angle (shape (n, K), row ``j - 2`` for joint ``j``) of a :class:`_PlanarArm` at joint
+    angles ``Q``: the angles first (parents come before their children), their cos and sin in
+    one call each."""
+    K, n = len(Q), len(arm.parents)
+    th = np.empty((n, K))
+    for j, (par, ang, sg) in enumerate(zip(arm.parents, arm.angles, arm.signs), start=2):
+        np.add((0.0 if par == 1 else th[par - 2]) + ang, sg * Q[:, j - 2], out=th[j - 2])
+    C, S = np.cos(th), np.sin(th)
+    px, py = {1: 0.0}, {1: 0.0}
+    for j, (par, off) in enumerate(zip(arm.parents, arm.offsets), start=2):
+        c, s = (1.0, 0.0) if par == 1 else (C[par - 2], S[par - 2])
         px[j], py[j] = px[par] + (c * off[0] - s * off[1]), py[par] + (s * off[0] + c * off[1])
-        th[j] = th[par] + ang + sg * Q[:, j - 2]
-        cs[j] = (np.cos(th[j]), np.sin(th[j]))
-    return th, px, py, cs
+    return px, py, C, S
 
 
-def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool) -> tuple[np.ndarray, np.ndarray | None]:
+PLANAR_ROWS = (0, 1, 2, 3, 4, 5)    # the frame Jacobian's rows vx vy vz wx wy wz
+
+
+def _planar_jacobians(arm: _PlanarArm, Q: np.ndarray, ee_cm: bool,
+                      rows=PLANAR_ROWS) -> tuple[np.ndarray, np.ndarray | None]:
     """pinocchio's end-effector frame Jacobian (LOCAL_WORLD_ALIGNED, rows vx vy vz wx wy wz,
-    shape (K, 6, nv)) of a :class:`_PlanarArm` with the base at the origin, and with ``ee_cm``
-    ``p_E - c`` (shape (K, 2)), in closed form for all samples at once: the world angle of each
-    joint frame is its parent's plus the placement's angle plus ``sign q``, the joint origin its
-    parent's plus the offset rotated by the parent's angle; a joint moving the end effector has
-    the column ``sign (-(y_E - y_j), x_E - x_j, 0, 0, 0, 1)``, the base's vx, vy, wz the columns
-    ``e_x``, ``e_y`` and ``(-y_E, x_E, 0, 0, 0, 1)`` (its origin at the origin of W)."""
+    those of ``rows`` only, shape (K, len(rows), nv)) of a :class:`_PlanarArm` with the base at
+    the origin, and with ``ee_cm`` ``p_E - c`` (shape (K, 2)), in closed form for all samples at
+    once: the world angle of each joint frame is its parent's plus the placement's angle plus
+    ``sign q``, the joint origin its parent's plus the offset rotated by the parent's angle; a
+    joint moving the end effector has the column ``sign (-(y_E - y_j), x_E - x_j, 0, 0, 0, 1)``,
+    the base's vx, vy, wz the columns ``e_x``, ``e_y`` and ``(-y_E, x_E, 0, 0, 0, 1)`` (its
+    origin at the origin of W)."""
     K = len(Q)
-    _, px, py, cs = _planar_fk(arm, Q)
+    px, py, C, S = _planar_fk(arm, Q)
     e = arm.ee_joint
-    c, s = cs[e]
+    c, s = (1.0, 0.0) if e == 1 else (C[e - 2], S[e - 2])
     ox, oy = arm.ee_offset
     xe, ye = px[e] + (c * ox - s * oy), py[e] + (s * ox + c * oy)
-    J = np.zeros((K, 6, arm.nv))
-    J[:, 0, 0] = J[:, 1, 1] = J[:, 5, 2] = 1.0
-    J[:, 0, 2], J[:, 1, 2] = -ye, xe
+    J = np.zeros((K, len(rows), arm.nv))
+    for i, r in enumerate(rows):
+        if r == 0:
+            J[:, i, 0], J[:, i, 2] = 1.0, -ye
+        elif r == 1:
+            J[:, i, 1], J[:, i, 2] = 1.0, xe
+        elif r == 5:
+            J[:, i, 2] = 1.0
     for j, (sg, moves) in enumerate(zip(arm.signs, arm.moves_ee), start=2):
         if moves:
-            J[:, 0, j + 1], J[:, 1, j + 1], J[:, 5, j + 1] = -sg * (ye - py[j]), sg * (xe - px[j]), sg
+            for i, r in enumerate(rows):
+                if r == 0:
+                    J[:, i, j + 1] = -sg * (ye - py[j])
+                elif r == 1:
+                    J[:, i, j + 1] = sg * (xe - px[j])
+                elif r == 5:
+                    J[:, i, j + 1] = sg
     if not ee_cm:
         return J, None
+    return J, _planar_ee_cm(arm, px, py, C, S, xe, ye)
+
+
+def _planar_ee_cm(arm: _PlanarArm, px: dict, py: dict, C: np.ndarray, S: np.ndarray, xe, ye) -> np.ndarray:
+    """``p_E - c`` [m] of :func:`_planar_jacobians` from :func:`_planar_fk`'s frames: every
+    link's centre of mass at once, their mass-weighted sum joint by joint. Shape (K, 2)."""
+    n = len(arm.masses)
+    m = np.array(arm.masses)[:, None]
+    lx, ly = (np.array([lv[k] for lv in arm.levers])[:, None] for k in (0, 1))
+    X, Y = np.empty(C.shape), np.empty(C.shape)
+    for j in range(2, n + 2):
+        X[j - 2], Y[j - 2] = px[j], py[j]
+    MX, MY = m * (X + (C * lx - S * ly)), m * (Y + (S * lx + C * ly))
     cx, cy = arm.base_mass * arm.base_lever[0], arm.base_mass * arm.base_lever[1]
-    for j, (m, lv) in enumerate(zip(arm.masses, arm.levers), start=2):
-        c, s = cs[j]
-        cx = cx + m * (px[j] + (c * lv[0] - s * lv[1]))
-        cy = cy + m * (py[j] + (s * lv[0] + c * lv[1]))
-    return J, np.stack([xe - cx / arm.total_mass, ye - cy / arm.total_mass], axis=1)
+    for k in range(n):
+        cx, cy = cx + MX[k], cy + MY[k]
+    return np.stack([xe - cx / arm.total_mass, ye - cy / arm.total_mass], axis=1)
 
 
 def sigma_mins(robot: Robot, Q, *, free_floating: bool = True, rows: str | None = None) -> np.ndarray:
@@ -381,12 +452,24 @@ def _smallest_singular_values(J: np.ndarray) -> np.ndarray:
     # its rounding, ~1e-16 ||J||^2 on the eigenvalue, matters only near sigma = 0, where the
     # samples below EIG_FLOOR x ||J||^2 are taken from the SVD instead (tests/test_batch.py)
     S = J @ np.swapaxes(J, 1, 2)
-    lam = np.linalg.eigvalsh(S)
-    out = np.sqrt(np.maximum(lam[:, 0], 0.0))
-    small = lam[:, 0] <= EIG_FLOOR * lam[:, -1]
+    lo, hi = _least_and_largest(S)
+    out = np.sqrt(np.maximum(lo, 0.0))
+    small = lo <= EIG_FLOOR * hi
     if small.any():
         out[small] = np.linalg.svd(J[small], compute_uv=False)[:, -1]
     return out
+
+
+def _least_and_largest(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least and the largest eigenvalue of each symmetric ``S`` (K, m, m): for m = 2 in closed
+    form, ``(a + c) / 2 -+ hypot((a - c) / 2, b)`` (cheaper than LAPACK's batched call; both
+    round to ~1e-16 of the largest), else LAPACK's. Shapes (K,), (K,)."""
+    if S.shape[1] != 2:
+        lam = np.linalg.eigvalsh(S)
+        return lam[:, 0], lam[:, -1]
+    a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+    mid, rad = 0.5 * (a + c), np.hypot(0.5 * (a - c), b)
+    return mid - rad, mid + rad
 
 
 def reduced_torques(robot: Robot, Q, QD, QDD, *, at=None) -> np.ndarray:
@@ -395,23 +478,48 @@ def reduced_torques(robot: Robot, Q, QD, QDD, *, at=None) -> np.ndarray:
     Equivalent to :func:`ffplan.planner.model.momentum.reduced_inertia` /
     :func:`~ffplan.planner.model.momentum.reduced_bias` per sample.  ``at``: the sample of
     ``Q, QD`` (shape (K, n)) each row of ``QDD`` (shape (R, n)) is taken at, shape (R,) (a
-    state with several accelerations, the knots shared by two intervals: one pinocchio pass per
-    state); default one row per sample. Shape (R, n).
+    state with several accelerations, the knots shared by two intervals: one crba pass per
+    state); default one row per sample. One batched RNEA (:func:`inverse_dynamics`) at the
+    rows' accelerations with the base's at zero gives the rest. Shape (R, n).
     """
     Q, QD, QDD = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Q, QD, QDD))
     QF = qfull_batch(robot, None, Q)
-    A, B, M, Z = _mass_blocks(robot, QF)
-    nb, n = robot.nb, robot.n
-    Mqq = _symmetric(M[:, nb:, nb:])
+    Z = _mass_blocks(robot, QF)[3]
+    nb = robot.nb
     V = np.concatenate([np.einsum("kij,kj->ki", Z, QD), QD], axis=1)
-    model, data, nle = robot.model, robot.data, pin.nonLinearEffects
-    h = np.array([nle(model, data, qf, v) for qf, v in zip(QF, V)]).reshape(len(Q), nb + n)
-    # tau = H* qdd + c*,  H* = Mqq - B^T A^-1 B = Mqq + B^T Z,  c* = h_q - B^T A^-1 h_b = h_q + Z^T h_b
-    H = Mqq + np.swapaxes(B, 1, 2) @ Z
-    hq, zh = h[:, nb:], np.einsum("kji,kj->ki", Z, h[:, :nb])
     if at is not None:
-        H, hq, zh = H[at], hq[at], zh[at]
-    return np.einsum("kij,kj->ki", H, QDD) + hq + zh
+        QF, V, Z = QF[at], V[at], Z[at]
+    # RNEA with the base acceleration 0: r = M [0; qdd] + h = [B qdd + h_b; Mqq qdd + h_q]; the
+    # unactuated base takes a_b = -A^-1 r_b, so tau = r_q + B^T a_b = r_q + Z^T r_b (= H* qdd + c*)
+    acc = np.zeros((len(QDD), nb + QDD.shape[1]))
+    acc[:, nb:] = QDD
+    r = inverse_dynamics(robot, QF, V, acc)
+    return r[:, nb:] + np.einsum("kji,kj->ki", Z, r[:, :nb])
+
+
+_POOLS = RobotResults(1)          # per robot: the pinocchio ModelPool of inverse_dynamics
+
+
+def bias_forces(robot: Robot, QF, V) -> np.ndarray:
+    """pinocchio's bias forces ``h(q, v)`` (Coriolis, centrifugal, gravity: RNEA at zero
+    acceleration, the quantity of ``pin.nonLinearEffects``) at configurations ``QF`` (K, nq) and
+    velocities ``V`` (K, nv), all samples in one call (:func:`inverse_dynamics`). Shape (K, nv)."""
+    QF = np.asarray(QF, dtype=float)
+    return inverse_dynamics(robot, QF, V, np.zeros((len(QF), robot.model.nv)))
+
+
+def inverse_dynamics(robot: Robot, QF, V, A) -> np.ndarray:
+    """pinocchio's RNEA ``M(q) a + h(q, v)`` at configurations ``QF`` (K, nq), velocities ``V``
+    and accelerations ``A`` (K, nv), all samples in one call (``pin.rneaInParallel`` on one
+    thread, over a ModelPool kept per robot: cheaper than a Python loop of per-sample calls,
+    the same to rounding). Shape (K, nv)."""
+    QF, V, A = (np.ascontiguousarray(a, dtype=float) for a in (QF, V, A))
+    nv, K = robot.model.nv, len(QF)
+    tau = np.empty((nv, K), order="F")
+    if K:
+        pool = _POOLS.fetch(robot, "pool", lambda: pin.ModelPool(robot.model, 1))
+        pin.rneaInParallel(1, pool, QF.T, V.T, A.T, tau)
+    return tau.T
 
 
 def joint_origins(robot: Robot, bases, Q, full: bool = False) -> np.ndarray:

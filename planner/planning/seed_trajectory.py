@@ -28,7 +28,7 @@ from ffplan.planner.problem.spec import Problem
 
 __all__ = ["EE_CLEARANCE_M", "LINK_CLEARANCE_M", "SIGMA_FLOOR", "CHECK_SAMPLES", "REPLAY_TOL", "SeedError", "Seed", "seed_margin",
            "KnotReplay", "replay_knots", "SeedCheck", "check_samples", "rate_ratio",
-           "time_joint_path"]
+           "time_joint_path", "timed_joint_path"]
 
 EE_CLEARANCE_M = 0.04      # end-effector clearance from obstacles along a workspace path [m]
 LINK_CLEARANCE_M = 0.005   # arm-segment clearance required on the final seed [m]
@@ -122,10 +122,12 @@ class KnotReplay:
     base: np.ndarray
 
 
-def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_SAMPLES) -> KnotReplay:
+def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_SAMPLES,
+                 tol: float = REPLAY_TOL) -> KnotReplay:
     """Base and ee at the knots, and the dense check samples of the knot trajectory (its cubic
     Hermite interpolant; free-floating: the base by
-    :func:`ffplan.planner.model.base_motion.zero_momentum_motion` to :data:`REPLAY_TOL`).
+    :func:`ffplan.planner.model.base_motion.zero_momentum_motion` to ``tol`` [m, rad], default
+    :data:`REPLAY_TOL`).
 
     The samples' base poses are integrated too when the problem has obstacles (the clearance
     check places the links with them); otherwise only the forbidden ball of a failed check
@@ -138,7 +140,7 @@ def replay_knots(problem: Problem, robot: Robot, t, q, qd, samples: int = CHECK_
     if problem.free_floating:
         exact = bool(problem.obstacles)
         bm = zero_momentum_motion(robot, t, q, qd, base0, t_out=tt if exact else None,
-                                  tol=REPLAY_TOL, substeps=1, states=(tt, qs, qds))
+                                  tol=tol, substeps=1, states=(tt, qs, qds))
         kb = bm.at(t)
         bs = bm.at(tt) if exact else _interpolated(robot, t, kb, tt)
         return KnotReplay(kb, ee_positions(robot, kb, q), tt, qs, bs)
@@ -210,9 +212,33 @@ def time_joint_path(problem: Problem, robot: Robot, Qpath, substeps: int | None 
     """Minimum-jerk timing of a joint polyline over the horizon; knots, replayed base and ee.
 
     ``substeps``: RK4 steps per interval of a quick free-floating replay (the reorientation
-    seed's tuning loop); None: the replay of :func:`replay_knots`.  The seed's status, name
-    and message are left for the caller.
+    seed's tuning loop); None: the replay of :func:`replay_knots` (:func:`timed_joint_path`
+    also returns it, for the checks).  The seed's status, name and message are left for the
+    caller.
     """
+    if substeps is None:
+        return timed_joint_path(problem, robot, Qpath)[0]
+    Ps, t, q, qd = _minimum_jerk_knots(problem, robot, Qpath)
+    if problem.free_floating:
+        res = free_floating(robot, t, q, qd, np.array(problem.start.base, dtype=float),
+                            substeps=substeps)
+        kb, kee = res.base, res.ee
+    else:
+        rep = replay_knots(problem, robot, t, q, qd)
+        kb, kee = rep.knot_base, rep.knot_ee
+    return _joint_seed(t, q, qd, kb, kee, Ps, Qpath)
+
+
+def timed_joint_path(problem: Problem, robot: Robot, Qpath) -> tuple[Seed, KnotReplay]:
+    """:func:`time_joint_path`'s seed (its base and ee from :func:`replay_knots`) and that
+    replay, whose dense samples :func:`check_samples` checks (one replay of the knots)."""
+    Ps, t, q, qd = _minimum_jerk_knots(problem, robot, Qpath)
+    rep = replay_knots(problem, robot, t, q, qd)
+    return _joint_seed(t, q, qd, rep.knot_base, rep.knot_ee, Ps, Qpath), rep
+
+
+def _minimum_jerk_knots(problem: Problem, robot: Robot, Qpath):
+    """``(polyline, t, q, qd)``: the knots of the minimum-jerk timing of a joint polyline."""
     Ps = Polyline(Qpath)
     t = problem.t_knots()
     T = problem.horizon.duration
@@ -223,12 +249,9 @@ def time_joint_path(problem: Problem, robot: Robot, Qpath, substeps: int | None 
         p, tan = Ps.at(Ps.length * s)
         q[i], qd[i] = p, tan * Ps.length * ds / T
     qd[0] = qd[-1] = 0.0
-    if substeps is not None and problem.free_floating:
-        res = free_floating(robot, t, q, qd, np.array(problem.start.base, dtype=float),
-                            substeps=substeps)
-        kb, kee = res.base, res.ee
-    else:
-        rep = replay_knots(problem, robot, t, q, qd)
-        kb, kee = rep.knot_base, rep.knot_ee
+    return Ps, t, q, qd
+
+
+def _joint_seed(t, q, qd, kb, kee, Ps: Polyline, Qpath) -> Seed:
     return Seed(t=t, q=q, qd=qd, base=kb, ee=kee, rng_seed=None, planner_name="",
                 path_length=Ps.length, status="", message="", path=np.asarray(Qpath))
