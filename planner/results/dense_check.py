@@ -49,8 +49,8 @@ __all__ = ["DenseReport", "dense_check", "dense_times", "segment_obstacle_distan
            "SAMPLES_PER_INTERVAL", "CLEARANCE_TOL_M", "JOINT_TOL_RAD", "RATE_TOL", "TORQUE_REL_TOL",
            "PLANAR_BOX_DEPTH_M", "DENSE_SIGMA_REL_TOL"]
 
-SAMPLES_PER_INTERVAL = 10    # evenly spaced samples per knot interval (plus the knots); a divisor of
-                             # the replay's RK4 steps per interval, so the samples lie on its grid
+SAMPLES_PER_INTERVAL = 10    # evenly spaced samples per knot interval (plus the knots); the replay
+                             # integrates through them (base_motion.refined_grid adds them to its grid)
 CLEARANCE_TOL_M = 1e-6       # a link may touch an obstacle by this much [m]
 JOINT_TOL_RAD = 1e-6         # joint position beyond its limit [rad] (m for prismatic joints)
 RATE_TOL = 1e-6              # joint rate beyond its limit [rad/s]
