@@ -12,7 +12,8 @@
    outside the "forbidden balls" that step 3 adds.  Along a PIW path the resolved rate never
    meets a dynamic singularity.
 2. **Resolved rate** (:func:`ffplan.planner.planning.rate_law.track`: one compiled call for
-   planar robots, else :func:`ffplan.planner.planning.seed_tracking.track_path`): the path,
+   the planar and spatial robots, :func:`ffplan.planner.planning.rate_law.supported`, else the
+   reference :func:`ffplan.planner.planning.seed_tracking.track_path`): the path,
    timed with the minimum-jerk law over the horizon, is tracked through J* (free-flying: the
    fixed-base J_q) with the base from momentum; the knots are sampled from that motion and
    the seed's base and end effector come from a free-floating replay of the knots (to
