@@ -20,6 +20,7 @@ from ffplan.planner.planning import seed_tracking as ST
 from ffplan.planner.planning.rate_law import (
     DIST_TINY,
     SIGMA_NULL_RANGE,
+    SIGMA_TINY,
     SOFTMIN_SQUARINGS,
     TrackingLaw,
     body_cost_sx,
@@ -198,6 +199,7 @@ TOL_SOFTMIN_GRAD_REL = 1e-5   # surrogate vs central differences of -log sigma_m
 TOL_BOX_SQ_M2 = 1e-12     # the box distances: rounding [m^2]
 TOL_BODY_GRAD = 1e-6      # AD against the analytic body gradient and central differences [m^2/rad]
 FD_H = 1e-6               # central-difference step [rad]
+TOL_SIGMA3_ABS = 1e-9     # sigma_3rows against prescribed singular values [m/rad]
 
 
 def _spatial_paths(pr, seed: int, k: int = SPATIAL_PATHS):
@@ -310,6 +312,51 @@ def test_the_position_rows_sigma_is_the_svd():
         assert float(F(Jq)) == pytest.approx(np.linalg.svd(Jq, compute_uv=False)[-1], rel=1e-9)
 
 
+def _with_singular_values(J, s):
+    """``J`` (m, n) with its singular values replaced by ``s`` (m,) (same singular vectors)."""
+    U, _, Vt = np.linalg.svd(J, full_matrices=False)
+    return U @ np.diag(s) @ Vt
+
+
+def test_the_position_rows_sigma_where_singular_values_meet_or_vanish():
+    """sigma_3rows at prescribed singular values: the smallest (or two, or all three) equal,
+    the two largest equal, the smallest 1e-4 or 0 (then the floor sqrt(SIGMA_TINY)): the clipped
+    acos and the floors, against max(sigma_min, sqrt(SIGMA_TINY))."""
+    r = load_problem("spatial7-reach").robot_model()
+    J = ca.SX.sym("J", 3, r.n)
+    F = ca.Function("F", [J], [sigma_3rows(J)])
+    J0 = task_jacobian(r, r.random_q(np.random.default_rng(8)), free_floating=True, rows="position")
+    for s in ([1.0, 0.3, 0.3], [0.7, 0.7, 0.7], [0.9, 0.9, 0.2], [1e-3, 1e-3, 1e-3], [1.0, 0.5, 1e-4],
+              [1.0, 0.5, 0.0], [1.0, 0.0, 0.0]):
+        v = float(F(_with_singular_values(J0, s)))
+        assert np.isfinite(v) and abs(v - max(min(s), np.sqrt(SIGMA_TINY))) <= TOL_SIGMA3_ABS, s
+
+
+def test_the_surrogate_stays_finite_and_on_at_a_singularity():
+    """J* of spatial7 with its smallest singular value set to 1e-8, 1e-10 or 0: the Cholesky
+    pivots' floor keeps the surrogate finite (unfloored, rounding makes a pivot negative: NaN,
+    whose exp(-.) < threshold test turns the -log sigma term off) and its sigma at most
+    sqrt(6 SIGMA_TINY), so the term is on for any margin above that; and the rate at q = 0
+    (J* rank-deficient there) is finite, with the surrogate's sigma as small."""
+    p = load_problem("spatial7-reach")
+    r = p.robot_model()
+    Js = ca.SX.sym("J", 6, r.n)
+    nl = soft_neg_log_sigma(Js)
+    F = ca.Function("F", [Js], [nl, ca.gradient(nl, Js)])
+    J0 = task_jacobian(r, p.start.q, free_floating=True, rows="full")
+    s0 = np.linalg.svd(J0, compute_uv=False)
+    for smallest in (1e-8, 1e-10, 0.0):
+        v, g = (np.asarray(x) for x in F(_with_singular_values(J0, np.r_[s0[:-1], smallest])))
+        assert np.all(np.isfinite(g)) and np.exp(-v.item()) <= np.sqrt(6 * SIGMA_TINY), smallest
+    q = np.zeros(r.n)
+    assert sigma_min(r, q) < np.sqrt(SIGMA_TINY)
+    law = TrackingLaw(r, True, (), True)
+    par = np.array([0.01, seed_margin(p), 1.0, p.limits.body_clearance_m + BODY_INFLUENCE_M, BODY_WEIGHT])
+    base = np.asarray(p.start.base, dtype=float)
+    qd, brate, sig = (np.asarray(x) for x in law.rate(q, base, r.ee_position(base, q), np.zeros(3), par))
+    assert np.all(np.isfinite(qd)) and np.all(np.isfinite(brate)) and sig.item() <= np.sqrt(6 * SIGMA_TINY)
+
+
 def test_the_centred_box_distance_is_the_exact_one():
     """box_sq_centred against body.closest_points (sorted pieces, numpy) and
     segment_distance.box_sq (all sign choices), segments near, across and inside a box."""
@@ -327,6 +374,25 @@ def test_the_centred_box_distance_is_the_exact_one():
         inside += ref == 0.0
         assert abs(v - ref) <= TOL_BOX_SQ_M2 and abs(w - ref) <= TOL_BOX_SQ_M2
     assert inside >= 50
+
+
+def test_the_centred_box_distance_of_axis_parallel_and_degenerate_segments():
+    """box_sq_centred where the face-plane crossings divide by 0 (d_i = 0 for one or two axes,
+    a point), and segments in a face plane: against body.closest_points."""
+    a, b = ca.SX.sym("a", 3), ca.SX.sym("b", 3)
+    half = np.array([0.3, 0.5, 0.2])
+    F = ca.Function("F", [a, b], [box_sq_centred(a, b, ca.DM(half))])
+    rng = np.random.default_rng(10)
+    for k in range(400):
+        A = rng.uniform(-0.8, 0.8, 3)
+        B = A + rng.normal(scale=0.4, size=3)
+        axes = rng.choice(3, size=k % 4, replace=False)    # none, one, two or all three equal
+        B[axes] = A[axes]
+        if k % 5 == 0:                                      # in the plane of a face
+            i = rng.integers(3)
+            A[i] = B[i] = half[i] * rng.choice([-1.0, 1.0])
+        x, y = closest_points(A, B, half)
+        assert abs(float(F(A, B)) - float(np.sum((x - y) ** 2))) <= TOL_BOX_SQ_M2, (A, B)
 
 
 def test_the_body_cost_and_its_gradient_are_the_reference_ones():

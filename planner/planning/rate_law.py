@@ -118,11 +118,15 @@ def sigma_3rows(J):
 
 def _spd_inverse(G):
     """Inverse of a symmetric positive definite (m, m) SX matrix by its Cholesky factor
-    (``L^-T L^-1``; only the lower triangle of ``G`` is read)."""
+    (``L^-T L^-1``; only the lower triangle of ``G`` is read).  The pivots are floored at
+    :data:`SIGMA_TINY` (they are at least ``lambda_min(G)``, so the floor acts only where
+    ``lambda_min < SIGMA_TINY``): at a singularity, where rounding makes a pivot 0 or
+    negative, the inverse stays finite and large instead of NaN."""
     m = G.shape[0]
     L = [[None] * m for _ in range(m)]
     for j in range(m):
-        L[j][j] = ca.sqrt(G[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0)))
+        pivot = G[j, j] - sum((L[j][k] ** 2 for k in range(j)), ca.SX(0))
+        L[j][j] = ca.sqrt(ca.fmax(pivot, SIGMA_TINY))
         for i in range(j + 1, m):
             L[i][j] = (G[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
     X = [[ca.SX(0)] * m for _ in range(m)]            # X = L^-1, lower triangular
@@ -141,7 +145,9 @@ def soft_neg_log_sigma(Js):
     sigma_min + log(m) / (2 p)]``, and its gradient is that of ``-log sigma_min`` up to the
     weights ``(sigma_min / sigma_i)^(2p)`` of the other singular values (smooth where two of
     them meet).  The powers are normalised squarings (``V <- V^2 / tr V^2``), so nothing
-    overflows near a singularity."""
+    overflows near a singularity; where ``lambda_min(G)`` falls below :data:`SIGMA_TINY`
+    [m^2/rad^2] the Cholesky pivots' floor (:func:`_spd_inverse`) keeps it finite, its
+    ``exp(-.)`` at most ``sqrt(m SIGMA_TINY)``."""
     V = _spd_inverse(Js @ Js.T)
     k = SOFTMIN_SQUARINGS
     t = ca.trace(V)
@@ -355,9 +361,9 @@ class TrackingLaw:
         return ca.Function("seed_step", [x, ref, p], [x_next, ca.vertcat(k1, s1)])
 
     def integrator(self, steps: int) -> ca.Function:
-        """``steps`` midpoint steps in one call: ``(x0, [REF (8, steps); P (np, steps)]) -> (X
-        (nx, steps), OUT (n + 1, steps))`` (the references and parameters stacked: each numpy
-        argument of a CasADi call costs a conversion)."""
+        """``steps`` midpoint steps in one call: ``(x0, [REF (4 d, steps); P (np, steps)]) -> (X
+        (nx, steps), OUT (n + 1, steps))``, ``d = robot.ee_dim`` (the references and parameters
+        stacked: each numpy argument of a CasADi call costs a conversion)."""
         with _LOCK:
             step, level = self.evaluated_step()
             F = self._maps.get((steps, level))
