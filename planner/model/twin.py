@@ -279,8 +279,9 @@ class Twin:
         return ca.vertcat(lin, ca.SX(I.inertia) @ m[3:] + ca.cross(c, lin))
 
     def z_centroidal(self, q):
-        """``Z(q)`` (nb, n) as an SX expression of ``q`` from the centroidal momentum map at
-        the origin of W (zero momentum: ``A_g [v_b; qd] = 0``), block-triangular since the
+        """``Z(q)`` (nb, n) as an SX expression of ``q`` from the centroidal momentum map (the
+        angular rows about the CM) with the base at the origin of W, where its base-linear
+        block is ``m I`` (zero momentum: ``A_g [v_b; qd] = 0``), block-triangular since the
         base's linear velocity moves no angular momentum about the CM: ``z2 = -K_w^-1 K_q``
         (:attr:`z2`), then the linear rows from the linear momentum ``m v + A_lin,w z2 qd +
         A_lin,q qd = 0``.  The same map as :attr:`Z` (``-A^-1 B`` from the mass matrix's RNEA
