@@ -105,7 +105,8 @@ def _sigma_2rows(J):
 
 def sigma_3rows(J):
     """Smallest singular value of a (3, n) SX matrix [m/rad]: the least eigenvalue of the 3x3
-    ``J J^T`` in closed form (the trigonometric solution of its characteristic cubic)."""
+    ``J J^T`` in closed form (the trigonometric solution of its characteristic cubic, the acos
+    argument clipped to [-1, 1] where eigenvalues meet), floored at ``sqrt(SIGMA_TINY)``."""
     A = J @ J.T
     m = ca.trace(A) / 3
     off = A[0, 1] ** 2 + A[0, 2] ** 2 + A[1, 2] ** 2
