@@ -22,6 +22,7 @@ against a fine reference.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,15 +116,29 @@ def _spatial(base0, h, vb, vm) -> np.ndarray:
     phi = _unit(one + hh / 6 * (O1 + 2 * k2 + 2 * k3 + k4))
     d = hh / 6 * (vb[:-1, :3] + 2 * _rotate(s2, vm[:, :3]) + 2 * _rotate(s3, vm[:, :3])
                   + _rotate(s4, vb[1:, :3]))
-    quats = np.empty((K + 1, 4))
-    quats[0] = base0[3:7] / np.linalg.norm(base0[3:7])
-    for k in range(K):                     # the only sequential part: compose the increments
-        quats[k + 1] = _qmul(quats[k], phi[k])
-        quats[k + 1] /= np.linalg.norm(quats[k + 1])
+    quats = _composed(base0[3:7] / np.linalg.norm(base0[3:7]), phi)
     p = base0[:3] + np.concatenate([[np.zeros(3)], np.cumsum(_rotate(quats[:-1], d), axis=0)])
     out = np.column_stack([p, quats])
     out[0] = base0                         # the start pose as given (as integrate_base)
     return out
+
+
+def _composed(q0: np.ndarray, phi: np.ndarray) -> np.ndarray:
+    """The unit quaternions ``q_0, q_0 phi_0, (q_0 phi_0) phi_1, ...``, each product normalised
+    (xyzw layout; ``q0`` unit, shape (4,), ``phi`` the steps' increments, shape (K, 4)): the only
+    sequential part of the spatial RK4, in Python floats (a numpy call per step costs ten times
+    as much at these sizes; the same products as :func:`_qmul`). Shape (K + 1, 4)."""
+    out = [q0.tolist()]
+    ax, ay, az, aw = out[0]
+    for bx, by, bz, bw in phi.tolist():
+        x = aw * bx + bw * ax + ay * bz - az * by
+        y = aw * by + bw * ay + az * bx - ax * bz
+        z = aw * bz + bw * az + ax * by - ay * bx
+        w = aw * bw - ax * bx - ay * by - az * bz
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        ax, ay, az, aw = x / n, y / n, z / n, w / n
+        out.append([ax, ay, az, aw])
+    return np.array(out)
 
 
 def integrate_twists(robot: Robot, base0, h, vb, vb_mid) -> np.ndarray:
