@@ -538,9 +538,18 @@ def joint_origins(robot: Robot, bases, Q, full: bool = False) -> np.ndarray:
     return out
 
 
+_AXIS_MOTIONS = RobotResults(1)           # per robot: (its _axis_motions or None,)
+
+
 def _axis_motions(robot: Robot) -> list | None:
     """Per arm joint ``(q column, rotation axis or None, translation axis or None)`` when every
-    arm joint is a 1-DoF revolute or prismatic one (pinocchio's motion subspace ``S``), else None."""
+    arm joint is a 1-DoF revolute or prismatic one (pinocchio's motion subspace ``S``), else None;
+    read once per robot (its model taken as fixed once loaded, as
+    :class:`~ffplan.planner.model.kept.RobotResults`)."""
+    return _AXIS_MOTIONS.fetch(robot, "motions", lambda: (_read_axis_motions(robot),))[0]
+
+
+def _read_axis_motions(robot: Robot) -> list | None:
     model = robot.model
     nq0, out = model.joints[1].nq, []
     for i in range(2, model.njoints):
