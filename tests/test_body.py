@@ -101,6 +101,20 @@ def test_body_clearance_equals_brute_force(name):
     assert np.any(got > 0.05) and np.any(got == 0.0)
 
 
+@pytest.mark.parametrize("name", ["planar3", "spatial6", "spatial7"])
+def test_body_clearances_are_the_least_segment_distance_to_the_bit(name):
+    """The bounds that skip segments which cannot be the nearest leave the least distance as
+    the exact distances of all segments give it (seeded configurations across the joint range,
+    many with a link at or in the box)."""
+    r = get_robot(name)
+    rng = np.random.default_rng(11)
+    Q = rng.uniform(r.lower, r.upper, (500, r.n))
+    got = body_clearances(r, Q)
+    want = body_segment_distances(r, Q).min(axis=1)
+    np.testing.assert_array_equal(got, want)
+    assert np.any(want == 0.0) and np.any(want > 0.05)
+
+
 def test_box_distances_equal_coal():
     """Seeded segments against a rotated, off-centre box: some crossing it, some parallel to a face
     or a box axis, some points."""

@@ -232,10 +232,30 @@ def body_segment_distances(robot: Robot, Q, box: BaseBox | None = None, segments
 
 def body_clearances(robot: Robot, Q, box: BaseBox | None = None, segments=None) -> np.ndarray:
     """Smallest distance [m] of the :func:`body_segments` to the body box at each joint
-    configuration of ``Q`` (:func:`body_segment_distances`; inf when no segment applies).
-    Shape (K,)."""
-    d = body_segment_distances(robot, Q, box, segments)
-    return d.min(axis=1) if d.shape[1] else np.full(len(d), np.inf)
+    configuration of ``Q`` (the least of :func:`body_segment_distances`; inf when no segment
+    applies). Shape (K,).
+
+    Only the segments that can be the nearest get the exact :func:`closest_points`: a segment's
+    distance is at least its midpoint's distance from the box less its half length, and the
+    nearest segment is at most as far as the nearest segment end; a segment whose lower bound
+    exceeds that is skipped (the same least distances, to the bit)."""
+    box = base_box(robot) if box is None else box
+    idx = list(body_segments(robot) if segments is None else segments)
+    Q = np.atleast_2d(np.asarray(Q, dtype=float))
+    if not idx:
+        return np.full(len(Q), np.inf)
+    E = body_segment_ends(robot, Q, box, idx)                            # (K, S, 2, 3)
+    half = box.size / 2
+    ends = np.linalg.norm(np.maximum(np.abs(E) - half, 0.0), axis=-1)    # (K, S, 2): exact
+    upper = ends.min(axis=(1, 2))                                        # (K,)
+    mid = 0.5 * (E[..., 0, :] + E[..., 1, :])
+    reach = 0.5 * np.linalg.norm(E[..., 1, :] - E[..., 0, :], axis=-1)
+    lower = np.linalg.norm(np.maximum(np.abs(mid) - half, 0.0), axis=-1) - reach   # (K, S)
+    k, j = np.nonzero(lower <= upper[:, None])
+    x, y = closest_points(E[k, j, 0], E[k, j, 1], half)
+    out = np.full(len(Q), np.inf)
+    np.minimum.at(out, k, np.linalg.norm(x - y, axis=-1))
+    return out
 
 
 def body_clearance(robot: Robot, q, box: BaseBox | None = None, segments=None) -> float:
