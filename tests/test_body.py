@@ -115,6 +115,21 @@ def test_body_clearances_are_the_least_segment_distance_to_the_bit(name):
     assert np.any(want == 0.0) and np.any(want > 0.05)
 
 
+@pytest.mark.parametrize("name", ["planar3", "spatial6", "spatial7"])
+def test_body_clearances_where_the_bounds_are_tight(name):
+    """Joint angles at multiples of pi/2 (the home configuration first) put links along a box
+    face's normal, where a segment's lower bound equals the nearest end's distance: rounding
+    must not skip the nearest segment (it gave inf at planar3's and spatial7's home)."""
+    r = get_robot(name)
+    rng = np.random.default_rng(12)
+    Q = np.clip(rng.choice([-np.pi / 2, 0.0, np.pi / 2, np.pi], size=(2000, r.n)), r.lower, r.upper)
+    Q = np.vstack([np.zeros(r.n), Q])
+    got = body_clearances(r, Q)
+    want = body_segment_distances(r, Q).min(axis=1)
+    assert np.isfinite(want).all()
+    np.testing.assert_array_equal(got, want)
+
+
 def test_box_distances_equal_coal():
     """Seeded segments against a rotated, off-centre box: some crossing it, some parallel to a face
     or a box axis, some points."""

@@ -25,10 +25,14 @@ from ffplan.planner.model.geometry import arm_segments
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["BaseBox", "base_box", "body_segments", "body_clearance", "body_clearances", "body_segment_distances",
-           "body_segment_ends", "body_distance_gradients", "box_distances", "closest_points", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M"]
+           "body_segment_ends", "body_distance_gradients", "box_distances", "closest_points", "segments_in_base", "MIN_BOX_SIDE_M", "MOUNT_TOL_M",
+           "BOUND_SLACK_M"]
 
 MIN_BOX_SIDE_M = 0.02     # a flat plate's inertia gives a zero-thickness box: at least this [m]
 MOUNT_TOL_M = 1e-9        # a segment starting this close to the mount is attached at it [m]
+BOUND_SLACK_M = 1e-9      # body_clearances: a segment whose lower bound is within this of the upper
+                          # one is measured (the bounds' rounding, ~1e-16 m per metre, must not
+                          # skip the nearest segment where a bound is tight: a link along a face normal) [m]
 
 
 @dataclass(frozen=True)
@@ -238,7 +242,9 @@ def body_clearances(robot: Robot, Q, box: BaseBox | None = None, segments=None) 
     Only the segments that can be the nearest get the exact :func:`closest_points`: a segment's
     distance is at least its midpoint's distance from the box less its half length, and the
     nearest segment is at most as far as the nearest segment end; a segment whose lower bound
-    exceeds that is skipped (the same least distances, to the bit)."""
+    exceeds that by more than :data:`BOUND_SLACK_M` is skipped (the same least distances, to
+    the bit: both bounds are tight for a segment along a box face's normal, a straight arm at
+    its home configuration, where their rounding alone would skip every segment)."""
     box = base_box(robot) if box is None else box
     idx = list(body_segments(robot) if segments is None else segments)
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
@@ -251,7 +257,7 @@ def body_clearances(robot: Robot, Q, box: BaseBox | None = None, segments=None) 
     mid = 0.5 * (E[..., 0, :] + E[..., 1, :])
     reach = 0.5 * np.linalg.norm(E[..., 1, :] - E[..., 0, :], axis=-1)
     lower = np.linalg.norm(np.maximum(np.abs(mid) - half, 0.0), axis=-1) - reach   # (K, S)
-    k, j = np.nonzero(lower <= upper[:, None])
+    k, j = np.nonzero(lower <= upper[:, None] + BOUND_SLACK_M)
     x, y = closest_points(E[k, j, 0], E[k, j, 1], half)
     out = np.full(len(Q), np.inf)
     np.minimum.at(out, k, np.linalg.norm(x - y, axis=-1))
