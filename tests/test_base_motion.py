@@ -3,6 +3,7 @@ against a fine reference: pinocchio's per-step RK4 (simulate.free_floating) with
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from ffplan.planner.model import base_motion as bm
@@ -175,3 +176,26 @@ def test_poses_at_grid_times_are_the_grid_rows(case):
     idx = np.array([0, 3, 4, 11, len(m.t) - 1])
     np.testing.assert_array_equal(m.at(m.t[idx]), m.base[idx])
     np.testing.assert_array_equal(m.at(m.t[idx] + 0.1 * bm.SNAP_REL), m.base[idx])
+
+
+def test_the_quaternion_composition_is_qmul_step_by_step():
+    """``_composed`` (Python floats): each step the numpy product ``_qmul`` normalised, to the
+    bit, on seeded 96-step sequences; and pinocchio's quaternion products to rounding."""
+    rng = np.random.default_rng(21)
+    for _ in range(20):
+        q0 = rng.normal(size=4)
+        q0 /= np.linalg.norm(q0)
+        phi = np.column_stack([rng.normal(scale=0.05, size=(96, 3)), np.ones(96)])
+        phi /= np.linalg.norm(phi, axis=1, keepdims=True)
+        ref = np.empty((97, 4))
+        ref[0] = q0
+        for k in range(96):
+            ref[k + 1] = bm._qmul(ref[k], phi[k])
+            ref[k + 1] /= np.linalg.norm(ref[k + 1])
+        got = bm._composed(q0, phi)
+        np.testing.assert_array_equal(got, ref)
+        p = pin.Quaternion(q0[3], *q0[:3])
+        for k in range(96):
+            p = p * pin.Quaternion(phi[k, 3], *phi[k, :3])
+            p.normalize()
+        np.testing.assert_allclose(got[-1], p.coeffs(), rtol=0, atol=SAME_TOL)

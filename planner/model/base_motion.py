@@ -126,8 +126,9 @@ def _spatial(base0, h, vb, vm) -> np.ndarray:
 def _composed(q0: np.ndarray, phi: np.ndarray) -> np.ndarray:
     """The unit quaternions ``q_0, q_0 phi_0, (q_0 phi_0) phi_1, ...``, each product normalised
     (xyzw layout; ``q0`` unit, shape (4,), ``phi`` the steps' increments, shape (K, 4)): the only
-    sequential part of the spatial RK4, in Python floats (a numpy call per step costs ten times
-    as much at these sizes; the same products as :func:`_qmul`). Shape (K + 1, 4)."""
+    sequential part of the spatial RK4, in Python floats (a numpy call per step costs more than
+    the arithmetic at these sizes; the same products as :func:`_qmul`, to the bit,
+    tests/test_base_motion.py). Shape (K + 1, 4)."""
     out = [q0.tolist()]
     ax, ay, az, aw = out[0]
     for bx, by, bz, bw in phi.tolist():
