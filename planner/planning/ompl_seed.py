@@ -76,9 +76,11 @@ MAX_REPLANS = 5
 RESOLUTION = 0.002         # validity-check step along motions, a fraction of the box's diagonal
 MAX_OBSTACLE_GAIN = 16.0   # the null-space obstacle gain grows x4 per grazing attempt up to this
 WORKSPACE_REPLAY_TOL = 1e-6  # error-estimate target of the seed's knot base [m, rad], looser than
-                             # REPLAY_TOL: its base and end effector are reported, not used (the OCP
-                             # starts from the joints, the checks read the joints and, with obstacles,
-                             # place the links to far less than LINK_CLEARANCE_M)
+                             # REPLAY_TOL: its base and end effector are reported (the final ee error
+                             # of the seed's message), not used (the OCP starts from the joints, the
+                             # checks read the joints and, with obstacles, place the links to far less
+                             # than LINK_CLEARANCE_M; a forbidden ball's centre, a failed sample's end
+                             # effector, moves far less than FORBID_RADIUS_M)
 SPATIAL_NO_BAND = ("spatial arm: PIW not analysed for the seed (the full-row singular set "
                    "covers almost every radius)")
 
