@@ -75,7 +75,7 @@ def hermite(t_knots, q, qd, t):
 BASES_KEPT = 6       # Hermite bases kept (the one asked for last first): a basis depends on the knot
                      # and sample times alone, which requests share (a fixed duration's seed check
                      # samples and knots)
-_LAST_BASES: list = []      # [(key, (k, h, C)), ...]
+_LAST_BASES: list = []      # [(key, (k, k + 1, h, h^2, C)), ...] (_basis)
 
 
 def _basis(tk: np.ndarray, t) -> tuple:
