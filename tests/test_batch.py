@@ -1,6 +1,8 @@
 """Batched pinocchio quantities (ffplan.planner.model.batch) against the per-sample functions."""
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -345,3 +347,28 @@ def test_every_mth_sample_of_a_kept_pass_is_served_from_it(samples, monkeypatch)
         np.testing.assert_array_equal(a, b)
     bt._mass_blocks(robot, QF[1::3].copy())                         # not every m-th from the first
     assert passes == [len(QF[1::3])]
+
+
+def test_inverse_dynamics_on_threads_sharing_the_robots_pool(samples):
+    """The ModelPool is kept per robot and shared: calls from several threads at once (the
+    service's callback threads) give each its own batch's torques, the single-thread ones to
+    the bit (pinocchio's call holds the GIL, so the pool's one Data is never shared mid-call)."""
+    robot, Q, QD, QDD, B = samples
+    QF = bt.qfull_batch(robot, B, Q)
+    rng = np.random.default_rng(9)
+    jobs = [(rng.normal(size=(K, robot.model.nv)), rng.normal(size=(K, robot.model.nv))) for _ in range(4)]
+    want = [bt.inverse_dynamics(robot, QF, V, A) for V, A in jobs]
+    start, got = threading.Barrier(len(jobs)), [None] * len(jobs)
+
+    def run(i):
+        start.wait()
+        got[i] = [bt.inverse_dynamics(robot, QF, *jobs[i]) for _ in range(50)]
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(len(jobs))]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    for w, g in zip(want, got):
+        for x in g:
+            np.testing.assert_array_equal(x, w)
