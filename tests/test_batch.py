@@ -329,6 +329,20 @@ def test_the_planar_base_solve_is_lapacks_and_refuses_a_singular_block():
         bt._neg_solve(A, Bm)
 
 
+def test_a_planar_base_solve_row_does_not_depend_on_its_batch():
+    """A block that is not finite (or singular) goes to LAPACK alone: the other rows are the
+    adjugate's of a batch without it, to the bit (a kept pass serves its rows to others)."""
+    rng = np.random.default_rng(8)
+    A, Bm = rng.normal(size=(40, 3, 3)) + 3 * np.eye(3), rng.normal(size=(40, 3, 4))
+    ref = bt._neg_solve(A, Bm)
+    A[5] = np.nan
+    got = bt._neg_solve(A, Bm)
+    keep = np.arange(40) != 5
+    np.testing.assert_array_equal(got[keep], ref[keep])
+    assert np.isnan(got[5]).all()
+    np.testing.assert_array_equal(bt._neg_solve(A[keep][::3], Bm[keep][::3]), ref[keep][::3])
+
+
 def test_every_mth_sample_of_a_kept_pass_is_served_from_it(samples, monkeypatch):
     """A pass at every m-th configuration of a kept one (a plan's knots among its dense
     samples) takes the kept rows, to the bit what pinocchio gives at those samples alone, and

@@ -155,17 +155,22 @@ _ADJ3 = tuple(np.array(v) for v in ([4, 2, 1, 5, 0, 2, 3, 1, 0], [8, 7, 5, 6, 8,
 def _neg_solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``-A^-1 B`` for the stacked ``A`` (K, m, m) and ``B`` (K, m, n): the adjugate over the
     determinant for m = 3 (a planar base: cheaper than LAPACK's batched LU at this size, the
-    same to rounding, tests/test_batch.py), else LAPACK. Shape (K, m, n)."""
+    same to rounding, tests/test_batch.py), else LAPACK.  Each row's result depends on that
+    row alone (a block whose determinant is 0 or not finite goes to LAPACK by itself, which
+    raises on a singular one), as :func:`_kept_rows` needs. Shape (K, m, n)."""
     if A.shape[1:] != (3, 3) or not len(A):
         return -np.linalg.solve(A, B)
     F = A.reshape(len(A), 9)
     l1, l2, r1, r2 = _ADJ3
     C = F[:, l1] * F[:, l2] - F[:, r1] * F[:, r2]
     det = (F[:, 0] * C[:, 0] + F[:, 1] * C[:, 3]) + F[:, 2] * C[:, 6]
-    if not np.all(np.abs(det) > 0):            # LAPACK says which is singular
-        return -np.linalg.solve(A, B)
+    ok = np.abs(det) > 0
     X = np.matmul(C.reshape(len(A), 3, 3), B)
-    X /= -det[:, None, None]
+    if ok.all():
+        X /= -det[:, None, None]
+        return X
+    X[ok] /= -det[ok, None, None]
+    X[~ok] = -np.linalg.solve(A[~ok], B[~ok])  # LAPACK says which is singular
     return X
 
 
