@@ -54,8 +54,13 @@ def test_a_looser_replay_tolerance_takes_fewer_steps_and_keeps_it(reach, monkeyp
     ff = free_floating(r, s.t, s.q, s.qd, reach.start.base, substeps=REF_SUBSTEPS)
     steps = []
     motion = st.zero_momentum_motion
-    monkeypatch.setattr(st, "zero_momentum_motion", lambda *a, **k: steps.append(motion(*a, **k).substeps)
-                        or motion(*a, **k))
+
+    def counted(*a, **k):                 # one integration per call, its steps noted
+        m = motion(*a, **k)
+        steps.append(m.substeps)
+        return m
+
+    monkeypatch.setattr(st, "zero_momentum_motion", counted)
     tight = replay_knots(reach, r, s.t, s.q, s.qd)
     loose_tol = 20 * REPLAY_TOL
     loose = replay_knots(reach, r, s.t, s.q, s.qd, tol=loose_tol)
