@@ -517,7 +517,8 @@ def inverse_dynamics(robot: Robot, QF, V, A) -> np.ndarray:
     """pinocchio's RNEA ``M(q) a + h(q, v)`` at configurations ``QF`` (K, nq), velocities ``V``
     and accelerations ``A`` (K, nv), all samples in one call (``pin.rneaInParallel`` on one
     thread, over a ModelPool kept per robot: cheaper than a Python loop of per-sample calls,
-    the same to rounding). Shape (K, nv)."""
+    the same to rounding; threads share the pool's one Data, safely since pinocchio's call
+    holds the GIL, tests/test_batch.py). Shape (K, nv)."""
     QF, V, A = (np.ascontiguousarray(a, dtype=float) for a in (QF, V, A))
     nv, K = robot.model.nv, len(QF)
     tau = np.empty((nv, K), order="F")
