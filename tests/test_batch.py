@@ -302,19 +302,7 @@ def test_inverse_dynamics_is_pinocchios_rnea(samples):
     got = bt.inverse_dynamics(robot, QF, V, A)
     assert got.shape == (K, robot.model.nv)
     assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
-
-
-def test_bias_forces_are_pinocchios_nonlinear_effects(samples):
-    """The batched RNEA at zero acceleration is pinocchio's nonLinearEffects per sample, to
-    rounding, for every sample of the batch (and an empty batch gives no rows)."""
-    robot, Q, QD, _, B = samples
-    QF = bt.qfull_batch(robot, B, Q)
-    V = np.concatenate([np.random.default_rng(4).normal(size=(K, robot.nb)), QD], axis=1)
-    ref = np.array([pin.nonLinearEffects(robot.model, robot.data, qf, v) for qf, v in zip(QF, V)])
-    got = bt.bias_forces(robot, QF, V)
-    assert got.shape == (K, robot.model.nv)
-    assert np.abs(got - ref).max() <= TORQUE_REL_TOL * np.abs(ref).max()
-    assert bt.bias_forces(robot, QF[:0], V[:0]).shape == (0, robot.model.nv)
+    assert bt.inverse_dynamics(robot, QF[:0], V[:0], A[:0]).shape == (0, robot.model.nv)
 
 
 def test_the_planar_base_solve_is_lapacks_and_refuses_a_singular_block():

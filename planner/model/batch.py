@@ -29,7 +29,7 @@ from ffplan.planner.model.momentum import singularity_rows
 from ffplan.planner.model.robot import Robot
 
 __all__ = ["qfull_batch", "base_rate_maps", "base_twists", "ee_positions", "coms", "ee_cm_vectors",
-           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques", "bias_forces",
+           "task_jacobians", "sigma_mins", "sigma_mins_and_ee_cm", "reduced_torques",
            "inverse_dynamics", "joint_origins", "base_frame_points"]
 
 
@@ -503,14 +503,6 @@ def reduced_torques(robot: Robot, Q, QD, QDD, *, at=None) -> np.ndarray:
 
 
 _POOLS = RobotResults(1)          # per robot: the pinocchio ModelPool of inverse_dynamics
-
-
-def bias_forces(robot: Robot, QF, V) -> np.ndarray:
-    """pinocchio's bias forces ``h(q, v)`` (Coriolis, centrifugal, gravity: RNEA at zero
-    acceleration, the quantity of ``pin.nonLinearEffects``) at configurations ``QF`` (K, nq) and
-    velocities ``V`` (K, nv), all samples in one call (:func:`inverse_dynamics`). Shape (K, nv)."""
-    QF = np.asarray(QF, dtype=float)
-    return inverse_dynamics(robot, QF, V, np.zeros((len(QF), robot.model.nv)))
 
 
 def inverse_dynamics(robot: Robot, QF, V, A) -> np.ndarray:
