@@ -31,6 +31,17 @@ def test_one_build_per_structure_and_thread_safe():
     assert len({id(bt.solver), id(bt.warm_solver), id(bt.resolve_solver)}) == 3 and bt.total_time_s > 0
     assert bt.resolve_solver.options["ipopt.warm_start_init_point"] == "yes"
     assert bt.transcription.nx > 0 and bt.transcription.ng > 0
+    # the filter-only solver: built once on first use, from four threads; Ipopt's own line search
+    fs = []
+    th = [threading.Thread(target=lambda: fs.append(bt.filter_solver())) for _ in range(4)]
+    for t in th:
+        t.start()
+    for t in th:
+        t.join()
+    assert len({id(f) for f in fs}) == 1 and fs[0] not in (bt.solver, bt.warm_solver, bt.resolve_solver)
+    assert "ipopt.accept_after_max_steps" not in fs[0].options
+    assert bt.solver.options["ipopt.accept_after_max_steps"] == 1
+    assert fs[0].options["ipopt.expect_infeasible_problem"] == "yes"      # otherwise the cold solver's
     cache.clear()
     assert len(cache) == 0 and cache.count == 1 and a.structure not in cache
 

@@ -134,6 +134,10 @@ def test_infeasible_duration_is_diagnosed_and_the_suggestion_is_solved(infeasibl
     print(f"bound {bound:.3f} s > T = {T:g} s: {p.status} {p.error['code']}; diagnosis {d}; "
           f"message: {p.error['message']}")
     assert p.status == "failed" and not p.solved and p.error["code"] == "INFEASIBLE"
+    runs = p.extra["attempts"]       # every guess failed: the first once more with the filter-only solver
+    retry = [a for a in runs if a.get("line_search") == "filter"]
+    assert len(retry) == 1 and retry[0]["kind"] == runs[0]["kind"]
+    assert retry[0]["status"] != "Solve_Succeeded" and runs.index(retry[0]) > 0
     z = p.error["suggested_duration_s"]
     assert [t["status"] for t in d["tried"]] == ["solved", "solved"]
     assert d["T_min_s"] >= bound - GRID_SLACK_S          # no plan beats the physical bound

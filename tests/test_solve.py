@@ -79,6 +79,7 @@ def test_options_follow_design():
     pushes = [k for k in r if k.startswith("ipopt.warm_start_") and k != "ipopt.warm_start_init_point"]
     assert len(pushes) == 5 and all(r[k] == solve.RESOLVE_PUSH for k in pushes)
     assert all(w[k] < solve.RESOLVE_PUSH for k in pushes)
+    assert all(d["ipopt.accept_after_max_steps"] == solve.ACCEPT_AFTER_MAX_STEPS == 1 for d in (o, w, r))
 
 
 def _rosenbrock(extra_g=None):

@@ -15,6 +15,14 @@ Options (chosen on these NLPs):
   tiny steps while the multipliers grow before restoration helps (docs/benchmarks.md, the
   duration-range section: the generated goals it was measured on, and its cost on near
   goals).  The warm solver starts near a solution and keeps Ipopt's default.
+* ``ipopt.accept_after_max_steps = 1`` (every solver): a trial point is accepted after one
+  backtracking step even when the filter would reject it.  From a seed the first iterations
+  otherwise backtrack 5-11 times to steps of 1e-3 and fall into the restoration phase; the
+  filter's safeguard costs more than it saves here (docs/benchmarks.md, "Accepting the second
+  trial point": the generated goals it was measured on).  On a few goals the safeguard is what
+  finds the plan: when every initial guess ends infeasible or failed, the first is tried once
+  more with a cold solver without the option (``filter_only``,
+  :func:`ffplan.planner.planning.attempt.attempt`).
 * exact Hessian (L-BFGS needs about twice the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).
 * Three solvers per structure, built together: a *cold* one (Ipopt's own
@@ -79,6 +87,7 @@ WALL_TIME_CEILING_S = 600.0
 RESOLVE_PUSH = 1e-3      # the re-solve solver's warm-start bound and multiplier pushes (the warm
                          # solver's: 1e-9)
 COLD_MU_INIT = 1e-3      # the cold and the re-solve solvers' initial barrier parameter (Ipopt's own: 0.1)
+ACCEPT_AFTER_MAX_STEPS = 1  # backtracking steps after which Ipopt takes the trial point (its own: -1, never)
 CONVERGED = "converged"
 
 # Ipopt return_status -> outcome: "converged" or an error code (docs/plan-format.md).
@@ -225,10 +234,11 @@ class SolveResult:
 
 
 def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False,
-                  resolve: bool = False) -> dict:
+                  resolve: bool = False, filter_only: bool = False) -> dict:
     """The Ipopt options ffplan uses (see the module docstring); ``warm``: warm-start options;
     ``resolve``: the re-solve's warm start (implies ``warm``), the cold solver's barrier
-    :data:`COLD_MU_INIT` and pushes :data:`RESOLVE_PUSH`."""
+    :data:`COLD_MU_INIT` and pushes :data:`RESOLVE_PUSH`; ``filter_only``: a cold solver whose
+    line search accepts only what its filter accepts (Ipopt's own ``accept_after_max_steps``)."""
     o = {
         "print_time": 0,
         "ipopt.print_level": 0,
@@ -242,9 +252,12 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False,
         "ipopt.max_wall_time": WALL_TIME_CEILING_S,
         "ipopt.mu_init": COLD_MU_INIT,
         "ipopt.bound_relax_factor": 1e-10,
+        "ipopt.accept_after_max_steps": ACCEPT_AFTER_MAX_STEPS,
     }
     if not (warm or resolve):
         o["ipopt.expect_infeasible_problem"] = "yes"      # restoration sooner from a far seed
+        if filter_only:
+            del o["ipopt.accept_after_max_steps"]
         return o
     o.update({
         "ipopt.warm_start_init_point": "yes",
@@ -262,15 +275,15 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False,
 
 
 def build(x, p, f, g, *, plugin: str = "ipopt", tol: float = 1e-8, max_iter: int = 500,
-          warm: bool = False, resolve: bool = False, equality: list | None = None,
-          extra_options: dict | None = None) -> Solver:
+          warm: bool = False, resolve: bool = False, filter_only: bool = False,
+          equality: list | None = None, extra_options: dict | None = None) -> Solver:
     """Construct an ``nlpsol`` for an NLP (SX expressions in ``x``, ``p``); ``warm``,
-    ``resolve``: :func:`ipopt_options`'."""
+    ``resolve``, ``filter_only``: :func:`ipopt_options`'."""
     t0 = time.perf_counter()
     nx, ng, np_ = int(x.numel()), int(g.numel()), int(p.numel())
     cb = DeadlineCallback(nx, ng, np_)
     if plugin == "ipopt":
-        opts = ipopt_options(tol, max_iter, warm, resolve)
+        opts = ipopt_options(tol, max_iter, warm, resolve, filter_only)
     elif plugin == "fatrop":
         opts = {"print_time": 0, "fatrop.print_level": 0, "structure_detection": "auto",
                 "fatrop.tol": tol, "fatrop.max_iter": max_iter,

@@ -2,7 +2,10 @@
 
 :func:`attempt` runs Ipopt from each initial guess in turn
 (:func:`ffplan.planner.planning.guess.candidates`) within the request's wall-time budget and
-stops at the first that converges (or times out).  :func:`add_sigma_margin` then applies the
+stops at the first that converges (or times out); when none does, the first seed or straight
+line is tried once more with a solver whose line search keeps Ipopt's filter safeguard
+(:meth:`~ffplan.planner.planning.builds.Built.filter_solver`; the others accept the second trial
+point, :data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`).  :func:`add_sigma_margin` then applies the
 singularity margin lazily: the margin constraint (``sigma_min(J*) >= eps`` at the interval
 midpoints and the knots, :class:`ffplan.planner.ocp.path_terms.SigmaMargin`) is costly (spatial:
 the leading minors of ``J* J*^T - eps^2 I``, whose Hessian is larger than the dynamics'), and
@@ -99,6 +102,7 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
     tr = built.transcription
     out = Outcome(ocp=ocp, transcription=tr)
     seeds: list = []
+    first = None                  # the first seed or straight line that ran: (candidate, start point)
     for c in candidates(req, ocp.structure, feats, library, extra, piw):
         if req.remaining() <= 0:
             break
@@ -115,8 +119,25 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
         out.record(r, extra, sp.info)
         out.guess, out.start = c.kind, sp.x0
         if r.converged or r.status in ("TIMEOUT", "RESOURCE_LIMIT"):   # no other guess helps
-            break
+            return out
+        if first is None and c.kind != "warm":
+            first = (c, sp)
+    if first is not None and req.remaining() > 0:
+        _filter_retry(req, ocp, built, out, extra, *first)
     return out
+
+
+def _filter_retry(req: Request, ocp: OCP, built: Built, out: Outcome, extra: dict, c, sp) -> None:
+    """The first seed (or straight line) ``sp`` of candidate ``c`` once more, with the
+    filter-only solver (:meth:`Built.filter_solver`), after every guess failed with the solvers
+    that accept the second trial point (:data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`)."""
+    t_build = time.perf_counter()
+    sv = built.filter_solver()
+    req.extend_budget(time.perf_counter() - t_build)        # set-up, not solving
+    bounds = start_bounds(ocp, built.transcription, sp.x0)
+    r = solve_mod.run(sv, sp.x0, ocp.p, *bounds, time_budget_s=req.remaining())
+    out.record(r, extra, dict(sp.info, line_search="filter"))
+    out.guess, out.start = c.kind, sp.x0
 
 
 def no_start_error(req: Request, extra: dict) -> FFPlanError:

@@ -19,7 +19,7 @@ import logging
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from ffplan.planner.ocp import gauss
 from ffplan.planner.ocp import solve as solve_mod
@@ -45,6 +45,20 @@ class Built:
     resolve_solver: solve_mod.Solver  # re-solves from the request's own solution (solve.ipopt_options)
     transcribe_time_s: float
     build_time_s: float
+    _filter: list = field(default_factory=list, repr=False)        # the filter-only solver, once built
+    _filter_lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    def filter_solver(self) -> solve_mod.Solver:
+        """A cold solver whose line search accepts only what its filter accepts
+        (``solve.ipopt_options(filter_only=True)``), built on first use: the last resort of a
+        first solve whose guesses all failed (:func:`ffplan.planner.planning.attempt.attempt`)."""
+        with self._filter_lock:
+            if not self._filter:
+                tr, s = self.transcription, self.structure
+                self._filter.append(solve_mod.build(
+                    tr.x, tr.p, tr.f, tr.g, plugin=s.nlpsol, tol=s.tol, max_iter=s.max_iter,
+                    filter_only=True, equality=tr.equality_mask(), extra_options=tr.solver_options()))
+            return self._filter[0]
 
     @property
     def total_time_s(self) -> float:
