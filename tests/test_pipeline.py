@@ -355,3 +355,30 @@ def test_plan_json_names_the_planner_and_its_steps():
     assert ex["time_budget_s"] == BUDGET_S and ex["build_time_s"] > 0
     assert d["verification"]["passed"] and d["metrics"]["replay_time_s"] > 0
     assert d["metrics"]["guess"] in ("warm", "seed", "straight")
+
+
+def test_a_failed_plan_is_planned_again_with_the_filter_line_search():
+    """The first solves' solver (accepting the second trial point) is swapped for one that stops
+    after 2 iterations: every guess fails, and the pipeline's retry from the seed with the
+    filter-only solver (its own iteration limit) is the run that solves the plan."""
+    from ffplan.planner.ocp import solve as solve_mod
+    from ffplan.planner.ocp.structure import first_ocp
+
+    planner = Planner()
+    ocp = first_ocp(load_problem("planar3-reach"), piw_cache=planner.piw)
+    built, _ = planner.builds.get(ocp)
+    tr, s = built.transcription, ocp.structure
+    built.solver = solve_mod.build(tr.x, tr.p, tr.f, tr.g, tol=s.tol, max_iter=2,
+                                   equality=tr.equality_mask(), extra_options=tr.solver_options())
+    p = planner.plan("planar3-reach", warm_start=False)
+    runs = p.extra["attempts"]
+    first = [a for a in runs if "line_search" not in a and a["kind"] in ("seed", "straight")]
+    retry = [a for a in runs if a.get("line_search") == "filter"]
+    print([(a["kind"], a["status"], a["iterations"], a.get("line_search")) for a in runs])
+    assert p.solved, p.error
+    assert first and all(a["status"] == "Maximum_Iterations_Exceeded" for a in first)
+    assert len(retry) == 1 and retry[0]["status"] == "Solve_Succeeded" and retry[0]["iterations"] > 2
+    assert p.extra["filter_retry"]["first_failure"]["code"] == "SOLVER_FAILED"
+    assert p.metrics["ipopt_iterations"] == sum(a["iterations"] for a in runs)   # both plans' runs
+    assert p.metrics["solve_time_s"] == pytest.approx(sum(a["time_s"] for a in runs), rel=1e-12)
+    assert replay(p).passed

@@ -79,7 +79,10 @@ def test_options_follow_design():
     pushes = [k for k in r if k.startswith("ipopt.warm_start_") and k != "ipopt.warm_start_init_point"]
     assert len(pushes) == 5 and all(r[k] == solve.RESOLVE_PUSH for k in pushes)
     assert all(w[k] < solve.RESOLVE_PUSH for k in pushes)
-    assert all(d["ipopt.accept_after_max_steps"] == solve.ACCEPT_AFTER_MAX_STEPS == 1 for d in (o, w, r))
+    assert o["ipopt.accept_after_max_steps"] == solve.ACCEPT_AFTER_MAX_STEPS == 1    # the cold solver only
+    assert "ipopt.accept_after_max_steps" not in w and "ipopt.accept_after_max_steps" not in r
+    f = solve.ipopt_options(filter_only=True)           # the cold solver with Ipopt's own line search
+    assert "ipopt.accept_after_max_steps" not in f and f == {k: v for k, v in o.items() if k != "ipopt.accept_after_max_steps"}
 
 
 def _rosenbrock(extra_g=None):

@@ -15,14 +15,15 @@ Options (chosen on these NLPs):
   tiny steps while the multipliers grow before restoration helps (docs/benchmarks.md, the
   duration-range section: the generated goals it was measured on, and its cost on near
   goals).  The warm solver starts near a solution and keeps Ipopt's default.
-* ``ipopt.accept_after_max_steps = 1`` (every solver): a trial point is accepted after one
+* ``ipopt.accept_after_max_steps = 1`` (the cold solver): a trial point is accepted after one
   backtracking step even when the filter would reject it.  From a seed the first iterations
   otherwise backtrack 5-11 times to steps of 1e-3 and fall into the restoration phase; the
   filter's safeguard costs more than it saves here (docs/benchmarks.md, "Accepting the second
-  trial point": the generated goals it was measured on).  On a few goals the safeguard is what
-  finds the plan: when every initial guess ends infeasible or failed, the first is tried once
-  more with a cold solver without the option (``filter_only``,
-  :func:`ffplan.planner.planning.attempt.attempt`).
+  trial point": the generated goals it was measured on).  The warm and re-solve solvers start
+  near a solution and keep the filter (with the option a margin re-solve wandered for 2000
+  iterations on a bench goal).  On a few goals the safeguard is what
+  finds the plan: a plan that fails with budget left is planned once more from its seed with a
+  cold solver without the option (``filter_only``; :mod:`ffplan.planner.planning.pipeline`).
 * exact Hessian (L-BFGS needs about twice the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).
 * Three solvers per structure, built together: a *cold* one (Ipopt's own
@@ -252,12 +253,11 @@ def ipopt_options(tol: float = 1e-8, max_iter: int = 500, warm: bool = False,
         "ipopt.max_wall_time": WALL_TIME_CEILING_S,
         "ipopt.mu_init": COLD_MU_INIT,
         "ipopt.bound_relax_factor": 1e-10,
-        "ipopt.accept_after_max_steps": ACCEPT_AFTER_MAX_STEPS,
     }
     if not (warm or resolve):
         o["ipopt.expect_infeasible_problem"] = "yes"      # restoration sooner from a far seed
-        if filter_only:
-            del o["ipopt.accept_after_max_steps"]
+        if not filter_only:
+            o["ipopt.accept_after_max_steps"] = ACCEPT_AFTER_MAX_STEPS
         return o
     o.update({
         "ipopt.warm_start_init_point": "yes",

@@ -2,10 +2,10 @@
 
 :func:`attempt` runs Ipopt from each initial guess in turn
 (:func:`ffplan.planner.planning.guess.candidates`) within the request's wall-time budget and
-stops at the first that converges (or times out); when none does, the first seed or straight
-line is tried once more with a solver whose line search keeps Ipopt's filter safeguard
-(:meth:`~ffplan.planner.planning.builds.Built.filter_solver`; the others accept the second trial
-point, :data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`).  :func:`add_sigma_margin` then applies the
+stops at the first that converges (or times out); with ``filter_only`` (the pipeline's retry of
+a failed plan) it runs the first seed or straight line with the solver whose line search keeps
+Ipopt's filter safeguard (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`; the first
+solves accept the second trial point, :data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`).  :func:`add_sigma_margin` then applies the
 singularity margin lazily: the margin constraint (``sigma_min(J*) >= eps`` at the interval
 midpoints and the knots, :class:`ffplan.planner.ocp.path_terms.SigmaMargin`) is costly (spatial:
 the leading minors of ``J* J*^T - eps^2 I``, whose Hessian is larger than the dynamics'), and
@@ -67,6 +67,7 @@ class Outcome:
     solve_time_s: float = 0.0
     sigma_resolved: bool = False
     start: np.ndarray | None = None     # the NLP point the last attempt started from (nx,)
+    filter_only: bool = False           # the pipeline's retry: cold starts on the filter-only solvers
     _sigmas: tuple | None = field(default=None, init=False, repr=False)   # (result, ocp, its plan_sigmas)
 
     def record(self, r: solve_mod.SolveResult, extra: dict, info: dict) -> None:
@@ -96,48 +97,43 @@ class Outcome:
 
 
 def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feats,
-            extra: dict, piw: PIWCache | None = None) -> Outcome:
+            extra: dict, piw: PIWCache | None = None, filter_only: bool = False) -> Outcome:
     """Ipopt from each initial guess until one converges or times out (module docstring;
-    ``piw``: the PIW cache of the seeds, default the process's)."""
+    ``piw``: the PIW cache of the seeds, default the process's); ``filter_only``: from the first
+    seed or straight line only, with the solver that keeps Ipopt's filter line search
+    (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`, the pipeline's retry)."""
     tr = built.transcription
-    out = Outcome(ocp=ocp, transcription=tr)
+    out = Outcome(ocp=ocp, transcription=tr, filter_only=filter_only)
     seeds: list = []
-    first = None                  # the first seed or straight line that ran: (candidate, start point)
     for c in candidates(req, ocp.structure, feats, library, extra, piw):
-        if req.remaining() <= 0:
-            break
+        if req.remaining() <= 0 or (filter_only and c.kind == "warm"):
+            continue
         sp = start_point(c, req, ocp, tr, extra, seeds, piw)
         if sp is None:
             continue
+        if filter_only:
+            sv, info = _filter_solver(req, built), dict(sp.info, line_search="filter")
+        else:
+            sv, info = (built.warm_solver if c.kind == "warm" else built.solver), sp.info
         remaining = req.remaining()
         if remaining <= 0:
             break
-        sv = built.warm_solver if c.kind == "warm" else built.solver
         bounds = start_bounds(ocp, tr, sp.x0)          # with the arm-body rows, sets their planes in ocp.p
         r = solve_mod.run(sv, sp.x0, ocp.p, *bounds, lam_x0=sp.lam_x0, lam_g0=sp.lam_g0,
                           time_budget_s=remaining)
-        out.record(r, extra, sp.info)
+        out.record(r, extra, info)
         out.guess, out.start = c.kind, sp.x0
-        if r.converged or r.status in ("TIMEOUT", "RESOURCE_LIMIT"):   # no other guess helps
-            return out
-        if first is None and c.kind != "warm":
-            first = (c, sp)
-    if first is not None and req.remaining() > 0:
-        _filter_retry(req, ocp, built, out, extra, *first)
+        if filter_only or r.converged or r.status in ("TIMEOUT", "RESOURCE_LIMIT"):
+            break                                    # no other guess helps
     return out
 
 
-def _filter_retry(req: Request, ocp: OCP, built: Built, out: Outcome, extra: dict, c, sp) -> None:
-    """The first seed (or straight line) ``sp`` of candidate ``c`` once more, with the
-    filter-only solver (:meth:`Built.filter_solver`), after every guess failed with the solvers
-    that accept the second trial point (:data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`)."""
+def _filter_solver(req: Request, built: Built) -> solve_mod.Solver:
+    """:meth:`Built.filter_solver`; its first build is set-up, not charged to the budget."""
     t_build = time.perf_counter()
     sv = built.filter_solver()
-    req.extend_budget(time.perf_counter() - t_build)        # set-up, not solving
-    bounds = start_bounds(ocp, built.transcription, sp.x0)
-    r = solve_mod.run(sv, sp.x0, ocp.p, *bounds, time_budget_s=req.remaining())
-    out.record(r, extra, dict(sp.info, line_search="filter"))
-    out.guess, out.start = c.kind, sp.x0
+    req.extend_budget(time.perf_counter() - t_build)
+    return sv
 
 
 def no_start_error(req: Request, extra: dict) -> FFPlanError:
@@ -232,7 +228,8 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
     in, is not charged to the budget), in place: ``record`` (the ``extra`` entry of this re-solve) gets ``built_now``,
     ``extra["attempts"]`` the run as ``kind``; no time left: ``out.result`` is
     :func:`timed_out` for ``what``.  From the solution (``x0`` None) the re-solve solver starts
-    from its multipliers too (:func:`solution_start`); from another point the cold one."""
+    from its multipliers too (:func:`solution_start`); from another point the cold one (in the
+    pipeline's retry, ``out.filter_only``, the filter-only one)."""
     r = out.result
     t_build = time.perf_counter()
     ocp2 = ocp if ocp is not None else build_ocp(req.problem, piw_cache=piw, **constraints)
@@ -240,7 +237,10 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
         ocp2.torque_scale = out.ocp.torque_scale
     b2, fresh2 = builds.get(ocp2)
     req.extend_budget(time.perf_counter() - t_build)     # set-up (a build, or a compiled level swapped in)
-    sv, x0, lam = solution_start(out, b2) if x0 is None else (b2.solver, x0, {})
+    if x0 is None:
+        sv, x0, lam = solution_start(out, b2)
+    else:                                                # a cold start
+        sv, lam = (_filter_solver(req, b2) if out.filter_only else b2.solver), {}
     bounds = start_bounds(ocp2, b2.transcription, x0)
     record["built_now"] = fresh2
     remaining = req.remaining()

@@ -21,7 +21,12 @@
    :func:`ffplan.planner.planning.metrics.plan_metrics`;
 6. **verify** — :func:`ffplan.planner.planning.verify.verify` (replay, goal, margin,
    clearance, body clearance);
-7. **diagnose** — an INFEASIBLE fixed duration, :func:`ffplan.planner.planning.diagnosis.diagnose`.
+7. **retry** — a plan that failed (its guesses, a re-solve or its checks) with budget left is
+   planned once more from its seed with the cold solver that keeps Ipopt's filter line search
+   (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`; the first solves accept the
+   second trial point, :data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`); the runs of both
+   are in ``extra["attempts"]``, the first failure in ``extra["filter_retry"]``;
+8. **diagnose** — an INFEASIBLE fixed duration, :func:`ffplan.planner.planning.diagnosis.diagnose`.
 
 A solved plan's NLP point is added to the session's solution library.  :func:`run` takes the
 session (:class:`ffplan.planner.planning.session.Planner`) whose caches it uses.
@@ -94,14 +99,18 @@ def remember(library: SolutionLibrary, key, feats, out: Outcome) -> None:
         library.add(key, feats, r.x, np.zeros(len(r.x)), None)
 
 
-def _unsolved(planner, req: Request, out: Outcome, metrics: dict, extra: dict, arrays) -> Plan:
-    """The failed plan of an NLP that did not converge, diagnosed when INFEASIBLE."""
+def _unsolved(req: Request, out: Outcome, metrics: dict, extra: dict, arrays) -> Plan:
+    """The failed plan of an NLP that did not converge (diagnosed later, :func:`_diagnosed`)."""
     metrics["plan_time_s"] = req.elapsed()
-    failed = failed_plan(req, out.result.error, metrics, extra, arrays)
-    if needs_diagnosis(failed, req.problem):
-        diagnose(planner, failed, req)
-        metrics["plan_time_s"] = req.elapsed()
-    return failed
+    return failed_plan(req, out.result.error, metrics, extra, arrays)
+
+
+def _diagnosed(planner, req: Request, p: Plan) -> Plan:
+    """``p``, diagnosed when it failed INFEASIBLE (:func:`ffplan.planner.planning.diagnosis.diagnose`)."""
+    if not p.solved and needs_diagnosis(p, req.problem):
+        diagnose(planner, p, req)
+        p.metrics["plan_time_s"] = req.elapsed()
+    return p
 
 
 def needs_piw(problem) -> bool:
@@ -130,12 +139,35 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
     ocp, built, fresh = set_up(planner, req)
     extra = build_info(ocp, built, fresh, req.budget_s)
     extra["setup_time_s"] = req.setup_s
-    key, feats = ocp.structure, features(req.problem)
-    out = attempt(req, ocp, built, planner.library, feats, extra, piw=planner.piw)
+    out = attempt(req, ocp, built, planner.library, features(req.problem), extra, piw=planner.piw)
     if out.result is None:
         metrics = out.solver_metrics()
         metrics["plan_time_s"] = req.elapsed()
         return failed_plan(req, no_start_error(req, extra), metrics, extra)
+    p = _solved_or_failed(planner, req, out, ocp.structure, extra)
+    if p.solved or not _filter_retry_due(req, ocp):
+        return _diagnosed(planner, req, p)
+    extra2 = build_info(ocp, built, False, req.budget_s)
+    extra2["attempts"] = list(extra["attempts"])
+    extra2["filter_retry"] = {"first_failure": dict(p.error or {})}
+    out2 = attempt(req, ocp, built, planner.library, features(req.problem), extra2,
+                   piw=planner.piw, filter_only=True)
+    if out2.result is None:
+        return _diagnosed(planner, req, p)
+    out2.iterations += sum(a["iterations"] for a in extra["attempts"])     # the user waited for both
+    out2.solve_time_s += sum(a["time_s"] for a in extra["attempts"])
+    return _diagnosed(planner, req, _solved_or_failed(planner, req, out2, ocp.structure, extra2))
+
+
+def _filter_retry_due(req: Request, ocp: OCP) -> bool:
+    """Whether a failed plan is tried once more from its seed with the filter-only solver
+    (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`): Ipopt plans with budget left."""
+    return ocp.structure.nlpsol == "ipopt" and req.remaining() > 0
+
+
+def _solved_or_failed(planner, req: Request, out: Outcome, key, extra: dict) -> Plan:
+    """The plan of a first solve's outcome (``key``: the first OCP's structure, the library's): the margin and torque re-solves, the plan arrays
+    and metrics, the verification; a solved plan's NLP point goes to the library."""
     out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
     out = add_torque_limits(req, out, planner.builds, extra, piw=planner.piw)
     if "torque_resolve" in extra or "torque_resolve_tightened" in extra:   # may move a knot into the margin
@@ -150,12 +182,12 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
     arrays = trajectory(out.ocp, sol, T)
     metrics = plan_metrics(req.problem, out, sol, T, arrays)
     if not out.result.converged:
-        return _unsolved(planner, req, out, metrics, extra, arrays)
+        return _unsolved(req, out, metrics, extra, arrays)
     p = solved_plan(req, arrays, metrics, extra)
     reasons = verify(p, req.problem)
     metrics["plan_time_s"] = req.elapsed()
     if reasons:
         mark_failed(p, reasons)
         return p
-    remember(planner.library, key, feats, out)
+    remember(planner.library, key, features(req.problem), out)
     return p
