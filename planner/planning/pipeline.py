@@ -25,7 +25,8 @@
    planned once more from its seed with the cold solver that keeps Ipopt's filter line search
    (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`; the first solves accept the
    second trial point, :data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`); the runs of both
-   are in ``extra["attempts"]``, the first failure in ``extra["filter_retry"]``;
+   are in ``extra["attempts"]``; a solved retry names the first failure in
+   ``extra["filter_retry"]``, a failed one returns the first failure with the retry's error there;
 8. **diagnose** — an INFEASIBLE fixed duration, :func:`ffplan.planner.planning.diagnosis.diagnose`.
 
 A solved plan's NLP point is added to the session's solution library.  :func:`run` takes the
@@ -154,9 +155,24 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
                    piw=planner.piw, filter_only=True)
     if out2.result is None:
         return _diagnosed(planner, req, p)
+    n_first = len(extra["attempts"])
     out2.iterations += sum(a["iterations"] for a in extra["attempts"])     # the user waited for both
     out2.solve_time_s += sum(a["time_s"] for a in extra["attempts"])
-    return _diagnosed(planner, req, _solved_or_failed(planner, req, out2, ocp.structure, extra2))
+    p2 = _solved_or_failed(planner, req, out2, ocp.structure, extra2)
+    if p2.solved:
+        return p2
+    return _diagnosed(planner, req, _with_retry(req, p, p2, extra2["attempts"][n_first:]))
+
+
+def _with_retry(req: Request, p: Plan, p2: Plan, runs: list) -> Plan:
+    """The first failure ``p`` with the failed retry's Ipopt ``runs`` and error (``p2``) added:
+    the first plan got as far or further (the retry starts from the same seed)."""
+    p.extra["attempts"] = p.extra["attempts"] + runs
+    p.extra["filter_retry"] = {"failure": dict(p2.error or {})}
+    p.metrics["ipopt_iterations"] += sum(a["iterations"] for a in runs)
+    p.metrics["solve_time_s"] += sum(a["time_s"] for a in runs)
+    p.metrics["plan_time_s"] = req.elapsed()
+    return p
 
 
 def _filter_retry_due(req: Request, ocp: OCP) -> bool:
