@@ -19,12 +19,13 @@ from reach_goals_util import reachable_goals
 
 from ffplan.planner.model.robot import get_robot
 from ffplan.planner.ocp import gauss
+from ffplan.planner.ocp import solve as solve_mod
 from ffplan.planner.ocp.blocks import get_blocks
 from ffplan.planner.ocp.limit_terms import TORQUE_HEADROOM
 from ffplan.planner.ocp.structure import build_ocp
-from ffplan.planner.planning import attempt, torque_limits
+from ffplan.planner.planning import attempt, pipeline, torque_limits
 from ffplan.planner.planning.seed import straight_seed
-from ffplan.planner.planning.session import plan
+from ffplan.planner.planning.session import Planner, plan
 from ffplan.planner.planning.torque_limits import MIN_SCALE, knot_torques, lowered_scale, path_torques
 from ffplan.planner.problem.loading import load_problem
 from ffplan.planner.results.dense_check import TORQUE_REL_TOL
@@ -241,10 +242,16 @@ def test_a_bulge_between_the_knots_is_re_solved_with_lowered_bounds(monkeypatch)
     goal = reachable_goals("spatial7-reach", BULGE_GOAL + 1, BULGE_SEED, body_margin=0.02)[BULGE_GOAL]
     over = {"goal": {"ee_position": goal}}
     seed = straight_seed(load_problem("spatial7-reach", over))     # the start the bulge was found from
+    # ... with Ipopt's filter line search on the cold solver (-1: its default; the second trial
+    # point accepted finds a plan that keeps the limit between the knots from this start)
+    monkeypatch.setattr(solve_mod, "ACCEPT_AFTER_MAX_STEPS", -1)
+    planner = Planner()                                            # its solvers built with that
+    rounds = torque_limits.MAX_TIGHTENINGS
     monkeypatch.setattr(torque_limits, "MAX_TIGHTENINGS", 0)
-    loose = plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False, seed=seed)
-    monkeypatch.undo()
-    tight = plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False, seed=seed)
+    monkeypatch.setattr(pipeline, "RETRY_WITH_FILTER", False)
+    loose = planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False, seed=seed)
+    monkeypatch.setattr(torque_limits, "MAX_TIGHTENINGS", rounds)
+    tight = planner.plan("spatial7-reach", over, time_budget_s=BUDGET_S, warm_start=False, seed=seed)
     print(f"\nspatial7 goal {np.round(goal, 3).tolist()}: rows at the knots only: "
           f"{loose.status}, peak {loose.metrics['peak_torque_ratio']:.4f}; tightened: {tight.status}, "
           f"peak {tight.metrics['peak_torque_ratio']:.4f}, {tight.extra.get('torque_resolve_tightened')}")

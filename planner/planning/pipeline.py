@@ -50,7 +50,10 @@ from ffplan.planner.planning.verify import mark_failed, verify
 from ffplan.planner.planning.warmstart import SolutionLibrary, features
 from ffplan.planner.results.plan import Plan
 
-__all__ = ["run", "set_up", "needs_piw", "build_info", "failed_plan", "solved_plan", "remember"]
+__all__ = ["RETRY_WITH_FILTER", "run", "set_up", "needs_piw", "build_info", "failed_plan",
+           "solved_plan", "remember"]
+
+RETRY_WITH_FILTER = True     # a failed plan is planned once more with the filter line search (step 7)
 
 
 def build_info(ocp: OCP, built: Built, fresh: bool, budget_s: float) -> dict:
@@ -177,8 +180,9 @@ def _with_retry(req: Request, p: Plan, p2: Plan, runs: list) -> Plan:
 
 def _filter_retry_due(req: Request, ocp: OCP) -> bool:
     """Whether a failed plan is tried once more from its seed with the filter-only solver
-    (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`): Ipopt plans with budget left."""
-    return ocp.structure.nlpsol == "ipopt" and req.remaining() > 0
+    (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`): Ipopt plans with budget left,
+    while :data:`RETRY_WITH_FILTER`."""
+    return RETRY_WITH_FILTER and ocp.structure.nlpsol == "ipopt" and req.remaining() > 0
 
 
 def _solved_or_failed(planner, req: Request, out: Outcome, key, extra: dict) -> Plan:
