@@ -5,7 +5,9 @@
 stops at the first that converges (or times out); with ``filter_only`` (the pipeline's retry of
 a failed plan) it runs the first seed or straight line with the solver whose line search keeps
 Ipopt's filter safeguard (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`; the first
-solves accept the second trial point, :data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`).  :func:`add_sigma_margin` then applies the
+solves from a seed accept the second trial point, :data:`ffplan.planner.ocp.solve.ACCEPT_AFTER_MAX_STEPS`;
+re-solves keep the filter: from a first solution, accepting it made a margin re-solve wander for
+2000 iterations).  :func:`add_sigma_margin` then applies the
 singularity margin lazily: the margin constraint (``sigma_min(J*) >= eps`` at the interval
 midpoints and the knots, :class:`ffplan.planner.ocp.path_terms.SigmaMargin`) is costly (spatial:
 the leading minors of ``J* J*^T - eps^2 I``, whose Hessian is larger than the dynamics'), and
@@ -67,7 +69,6 @@ class Outcome:
     solve_time_s: float = 0.0
     sigma_resolved: bool = False
     start: np.ndarray | None = None     # the NLP point the last attempt started from (nx,)
-    filter_only: bool = False           # the pipeline's retry: cold starts on the filter-only solvers
     _sigmas: tuple | None = field(default=None, init=False, repr=False)   # (result, ocp, its plan_sigmas)
 
     def record(self, r: solve_mod.SolveResult, extra: dict, info: dict) -> None:
@@ -103,7 +104,7 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
     seed or straight line only, with the solver that keeps Ipopt's filter line search
     (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`, the pipeline's retry)."""
     tr = built.transcription
-    out = Outcome(ocp=ocp, transcription=tr, filter_only=filter_only)
+    out = Outcome(ocp=ocp, transcription=tr)
     seeds: list = []
     for c in candidates(req, ocp.structure, feats, library, extra, piw):
         if req.remaining() <= 0 or (filter_only and c.kind == "warm"):
@@ -228,8 +229,8 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
     in, is not charged to the budget), in place: ``record`` (the ``extra`` entry of this re-solve) gets ``built_now``,
     ``extra["attempts"]`` the run as ``kind``; no time left: ``out.result`` is
     :func:`timed_out` for ``what``.  From the solution (``x0`` None) the re-solve solver starts
-    from its multipliers too (:func:`solution_start`); from another point the cold one (in the
-    pipeline's retry, ``out.filter_only``, the filter-only one)."""
+    from its multipliers too (:func:`solution_start`); from another point the filter-only cold
+    solver (:meth:`~ffplan.planner.planning.builds.Built.filter_solver`)."""
     r = out.result
     t_build = time.perf_counter()
     ocp2 = ocp if ocp is not None else build_ocp(req.problem, piw_cache=piw, **constraints)
@@ -239,8 +240,8 @@ def resolve_with(req: Request, out: Outcome, builds: BuildCache, extra: dict, re
     req.extend_budget(time.perf_counter() - t_build)     # set-up (a build, or a compiled level swapped in)
     if x0 is None:
         sv, x0, lam = solution_start(out, b2)
-    else:                                                # a cold start
-        sv, lam = (_filter_solver(req, b2) if out.filter_only else b2.solver), {}
+    else:                           # a cold start: the filter line search (module docstring)
+        sv, lam = _filter_solver(req, b2), {}
     bounds = start_bounds(ocp2, b2.transcription, x0)
     record["built_now"] = fresh2
     remaining = req.remaining()
