@@ -19,11 +19,12 @@ Options (chosen on these NLPs):
   backtracking step even when the filter would reject it.  From a seed the first iterations
   otherwise backtrack 5-11 times to steps of 1e-3 and fall into the restoration phase; the
   filter's safeguard costs more than it saves here (docs/benchmarks.md, "Accepting the second
-  trial point": the generated goals it was measured on).  The warm and re-solve solvers start
-  near a solution and keep the filter (with the option a margin re-solve wandered for 2000
-  iterations on a bench goal).  On a few goals the safeguard is what
-  finds the plan: a plan that fails with budget left is planned once more from its seed with a
-  cold solver without the option (``filter_only``; :mod:`ffplan.planner.planning.pipeline`).
+  trial point": the generated goals it was measured on).  Every other solve keeps the filter:
+  the warm and re-solve solvers start near a solution, and a re-solve from a point that is not
+  one runs on a cold solver without the option (``filter_only``; with it a straight-line start's
+  margin re-solve wandered for 1876 iterations).  On a few goals the safeguard is what finds the
+  plan: a plan that fails with budget left is planned once more from its seed on that solver
+  (:mod:`ffplan.planner.planning.pipeline`).
 * exact Hessian (L-BFGS needs about twice the iterations); ``print_time 0``,
   ``ipopt.print_level 0``, ``ipopt.sb yes`` (silent).
 * Three solvers per structure, built together: a *cold* one (Ipopt's own
@@ -39,6 +40,9 @@ Options (chosen on these NLPs):
   1e-3 and pushes of :data:`RESOLVE_PUSH`: a re-solve adds rows or lowers bounds the solution
   violates, which the warm solver's small barrier handles badly and Ipopt's own initialisation
   forgets (docs/benchmarks.md, "Re-solves from the solution").
+* A fourth, the *filter-only* cold solver (``filter_only``: the cold options without
+  ``accept_after_max_steps``), is built on first use
+  (:meth:`ffplan.planner.planning.builds.Built.filter_solver`).
 * fatrop (in the casadi wheel, ``casadi.has_nlpsol('fatrop')``, cheaper
   iterations of its own than Ipopt's) can be built here (structure detection
   "auto" with the transcription's equality mask; its integer status is mapped

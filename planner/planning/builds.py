@@ -8,7 +8,8 @@ bounded (:data:`MAX_BUILDS` structures, least recently used out): a built NLP ho
 on planar3 and more on the spatial robots, and a long-running worker sees many shapes.  Each
 built NLP has three solvers: a cold one (Ipopt's own multiplier initialisation, for seeds),
 a warm one (warm-start options, for library solutions with their multipliers) and a re-solve
-one (a request's own solution with its multipliers, :func:`ffplan.planner.ocp.solve.ipopt_options`).  A
+one (a request's own solution with its multipliers, :func:`ffplan.planner.ocp.solve.ipopt_options`),
+and a fourth, the filter-only cold solver, is built on first use (:meth:`Built.filter_solver`).  A
 structure built while its compiled derivatives were compiled in the background
 (:mod:`ffplan.planner.ocp.compiled`) is rebuilt with them by the first :meth:`BuildCache.get`
 that finds them on disk.
@@ -50,8 +51,9 @@ class Built:
 
     def filter_solver(self) -> solve_mod.Solver:
         """A cold solver whose line search accepts only what its filter accepts
-        (``solve.ipopt_options(filter_only=True)``), built on first use: the last resort of a
-        first solve whose guesses all failed (:func:`ffplan.planner.planning.attempt.attempt`)."""
+        (``solve.ipopt_options(filter_only=True)``), built on first use: the solver of the re-solves
+        from a point that is not a solution and of the pipeline's retry of a failed plan
+        (:func:`ffplan.planner.planning.attempt.resolve_with`, :mod:`ffplan.planner.planning.pipeline`)."""
         with self._filter_lock:
             if not self._filter:
                 tr, s = self.transcription, self.structure
