@@ -107,7 +107,9 @@ def attempt(req: Request, ocp: OCP, built: Built, library: SolutionLibrary, feat
     out = Outcome(ocp=ocp, transcription=tr)
     seeds: list = []
     for c in candidates(req, ocp.structure, feats, library, extra, piw):
-        if req.remaining() <= 0 or (filter_only and c.kind == "warm"):
+        if req.remaining() <= 0:
+            break
+        if filter_only and c.kind == "warm":
             continue
         sp = start_point(c, req, ocp, tr, extra, seeds, piw)
         if sp is None:

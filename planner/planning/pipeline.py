@@ -186,8 +186,9 @@ def _filter_retry_due(req: Request, ocp: OCP) -> bool:
 
 
 def _solved_or_failed(planner, req: Request, out: Outcome, key, extra: dict) -> Plan:
-    """The plan of a first solve's outcome (``key``: the first OCP's structure, the library's): the margin and torque re-solves, the plan arrays
-    and metrics, the verification; a solved plan's NLP point goes to the library."""
+    """The plan of a first solve's outcome (``key``: the first OCP's structure, the library's):
+    the margin and torque re-solves, the plan arrays and metrics, the verification; a solved
+    plan's NLP point goes to the library."""
     out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
     out = add_torque_limits(req, out, planner.builds, extra, piw=planner.piw)
     if "torque_resolve" in extra or "torque_resolve_tightened" in extra:   # may move a knot into the margin
