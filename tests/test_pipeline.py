@@ -18,6 +18,8 @@ from ffplan.planner.errors import InvalidRequestError, ProblemError, Unreachable
 from ffplan.planner.model import momentum as mo
 from ffplan.planner.model import simulate
 from ffplan.planner.model.robot import attitude_distance, get_robot
+from ffplan.planner.ocp import solve as solve_mod
+from ffplan.planner.ocp.structure import first_ocp
 from ffplan.planner.planning.session import Planner, plan
 from ffplan.planner.problem.loading import list_problems, load_problem
 from ffplan.planner.results.dense_check import RATE_TOL, TORQUE_REL_TOL
@@ -361,9 +363,6 @@ def test_a_failed_plan_is_planned_again_with_the_filter_line_search():
     """The first solves' solver (accepting the second trial point) is swapped for one that stops
     after 2 iterations: every guess fails, and the pipeline's retry from the seed with the
     filter-only solver (its own iteration limit) is the run that solves the plan."""
-    from ffplan.planner.ocp import solve as solve_mod
-    from ffplan.planner.ocp.structure import first_ocp
-
     planner = Planner()
     ocp = first_ocp(load_problem("planar3-reach"), piw_cache=planner.piw)
     built, _ = planner.builds.get(ocp)

@@ -143,25 +143,26 @@ def run(planner, spec, overrides=None, *, time_budget_s=None, warm_start=True, s
     ocp, built, fresh = set_up(planner, req)
     extra = build_info(ocp, built, fresh, req.budget_s)
     extra["setup_time_s"] = req.setup_s
-    out = attempt(req, ocp, built, planner.library, features(req.problem), extra, piw=planner.piw)
+    key, feats = ocp.structure, features(req.problem)
+    out = attempt(req, ocp, built, planner.library, feats, extra, piw=planner.piw)
     if out.result is None:
         metrics = out.solver_metrics()
         metrics["plan_time_s"] = req.elapsed()
         return failed_plan(req, no_start_error(req, extra), metrics, extra)
-    p = _solved_or_failed(planner, req, out, ocp.structure, extra)
+    p = _solved_or_failed(planner, req, out, key, feats, extra)
     if p.solved or not _filter_retry_due(req, ocp):
         return _diagnosed(planner, req, p)
     extra2 = build_info(ocp, built, False, req.budget_s)
     extra2["attempts"] = list(extra["attempts"])
     extra2["filter_retry"] = {"first_failure": dict(p.error or {})}
-    out2 = attempt(req, ocp, built, planner.library, features(req.problem), extra2,
-                   piw=planner.piw, filter_only=True)
+    out2 = attempt(req, ocp, built, planner.library, feats, extra2, piw=planner.piw,
+                   filter_only=True)
     if out2.result is None:
         return _diagnosed(planner, req, p)
     n_first = len(extra["attempts"])
     out2.iterations += sum(a["iterations"] for a in extra["attempts"])     # the user waited for both
     out2.solve_time_s += sum(a["time_s"] for a in extra["attempts"])
-    p2 = _solved_or_failed(planner, req, out2, ocp.structure, extra2)
+    p2 = _solved_or_failed(planner, req, out2, key, feats, extra2)
     if p2.solved:
         return p2
     return _diagnosed(planner, req, _with_retry(req, p, p2, extra2["attempts"][n_first:]))
@@ -185,8 +186,9 @@ def _filter_retry_due(req: Request, ocp: OCP) -> bool:
     return RETRY_WITH_FILTER and ocp.structure.nlpsol == "ipopt" and req.remaining() > 0
 
 
-def _solved_or_failed(planner, req: Request, out: Outcome, key, extra: dict) -> Plan:
-    """The plan of a first solve's outcome (``key``: the first OCP's structure, the library's):
+def _solved_or_failed(planner, req: Request, out: Outcome, key, feats, extra: dict) -> Plan:
+    """The plan of a first solve's outcome (``key``, ``feats``: the first OCP's structure and the
+    request's features, the library's):
     the margin and torque re-solves, the plan arrays and metrics, the verification; a solved
     plan's NLP point goes to the library."""
     out = add_sigma_margin(req, out, planner.builds, extra, piw=planner.piw)
@@ -210,5 +212,5 @@ def _solved_or_failed(planner, req: Request, out: Outcome, key, extra: dict) -> 
     if reasons:
         mark_failed(p, reasons)
         return p
-    remember(planner.library, key, features(req.problem), out)
+    remember(planner.library, key, feats, out)
     return p
